@@ -1,0 +1,7 @@
+//! Cost maps: a motion graph unrolled over the ground into seconds to reach
+//! every cell (Sukthankar et al. 2004, §3), and the planning queries on
+//! top of them.
+
+pub mod grid;
+
+pub use grid::{CostMap, GridSpec};

@@ -1,0 +1,3 @@
+//! (in progress)
+pub struct Poses;
+pub struct Trajectory;

@@ -1,0 +1,30 @@
+//! Motion capture in: parsers for BVH and Acclaim ASF/AMC, one skeleton
+//! model both map onto, forward kinematics to global joint positions in
+//! meters, the root's ground trajectory, resampling to the graph rate and
+//! behavior labels.
+//!
+//! # Conventions
+//! - Mocap space is y-up, as both formats are. Positions from [`fk`] are in
+//!   meters in that space.
+//! - The ground plane is `(x, y) = (x_m, -z_m)`; heading is measured
+//!   counter-clockwise from ground +x. A positive rotation about mocap +y is
+//!   therefore a left turn on the ground, as it is in the data.
+//! - Angles inside the crate are radians; times are seconds.
+
+pub mod amc;
+pub mod asf;
+pub mod bvh;
+mod error;
+pub mod fk;
+pub mod labels;
+mod limits;
+pub mod load;
+pub mod resample;
+mod skeleton;
+mod text;
+
+pub use error::{ParseError, ParseErrorKind};
+pub use fk::{Poses, Trajectory};
+pub use labels::Labels;
+pub use limits::Limits;
+pub use skeleton::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
