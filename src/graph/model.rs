@@ -3,46 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A root pose on the ground: meters and radians, heading counter-clockwise
-/// from +x.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct GroundPose {
-    pub x: f64,
-    pub y: f64,
-    pub heading: f64,
-}
-
-impl GroundPose {
-    #[must_use]
-    pub const fn new(x: f64, y: f64, heading: f64) -> Self {
-        Self { x, y, heading }
-    }
-
-    /// `local` (given in this pose's frame) expressed in this pose's parent
-    /// frame: the composition `self ∘ local`.
-    #[must_use]
-    pub fn compose(self, local: GroundPose) -> GroundPose {
-        let (s, c) = self.heading.sin_cos();
-        GroundPose {
-            x: self.x + c * local.x - s * local.y,
-            y: self.y + s * local.x + c * local.y,
-            heading: self.heading + local.heading,
-        }
-    }
-
-    /// `other` expressed in this pose's local frame: the inverse of
-    /// [`compose`](Self::compose).
-    #[must_use]
-    pub fn relative(self, other: GroundPose) -> GroundPose {
-        let (s, c) = self.heading.sin_cos();
-        let (dx, dy) = (other.x - self.x, other.y - self.y);
-        GroundPose {
-            x: c * dx + s * dy,
-            y: -s * dx + c * dy,
-            heading: other.heading - self.heading,
-        }
-    }
-}
+pub use crate::mocap::GroundPose;
 
 /// One source clip of a graph.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

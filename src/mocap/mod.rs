@@ -15,6 +15,7 @@ pub mod amc;
 pub mod asf;
 pub mod bvh;
 mod error;
+mod ground;
 pub mod fk;
 pub mod labels;
 mod limits;
@@ -24,6 +25,7 @@ mod skeleton;
 mod text;
 
 pub use error::{ParseError, ParseErrorKind};
+pub use ground::{GroundPose, wrap_angle};
 pub use fk::{Poses, Trajectory};
 pub use labels::Labels;
 pub use limits::Limits;

@@ -102,6 +102,12 @@ impl<R: Read> Lines<R> {
         Ok(Some(&self.line))
     }
 
+    /// Like [`next_line`](Self::next_line), with the line's 1-based number.
+    pub fn next_numbered(&mut self) -> Result<Option<(usize, &str)>, ParseError> {
+        let number = self.number + 1;
+        Ok(self.next_line()?.map(|line| (number, line)))
+    }
+
     /// An error at the current line.
     pub fn error(&self, kind: ParseErrorKind, column: Option<usize>) -> ParseError {
         ParseError::new(kind, self.number, column)
