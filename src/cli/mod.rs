@@ -1,1 +1,53 @@
-//! The command-line subcommands.
+//! The command-line subcommands: argument parsing, then calls into the
+//! library and printing. `main.rs` only calls [`run`].
+
+mod clips;
+mod demo;
+mod graph;
+mod inspect;
+mod output;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+pub use output::Output;
+
+/// motioncost: physical-capability models from motion capture.
+#[derive(Debug, Parser)]
+#[command(name = "motioncost", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Summarise one clip: frames, rate, height, path, speed, net turn.
+    Inspect(inspect::InspectArgs),
+    /// Build and show motion graphs.
+    #[command(subcommand)]
+    Graph(graph::GraphCommand),
+    /// The main job on the bundled samples.
+    Demo(demo::DemoArgs),
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Graph(cmd) => graph::run(cmd),
+        Command::Demo(args) => demo::run(&args),
+    }
+}
+
+/// Where the bundled samples live: `MOTIONCOST_SAMPLES`, else `samples/`
+/// beside the crate (a source checkout), else `./samples`.
+#[must_use]
+pub fn samples_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("MOTIONCOST_SAMPLES") {
+        return PathBuf::from(dir);
+    }
+    let beside_crate = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples");
+    if beside_crate.is_dir() { beside_crate } else { PathBuf::from("samples") }
+}

@@ -12,6 +12,7 @@ pub mod distance;
 pub mod edit;
 pub mod format;
 mod model;
+pub mod prune;
 pub mod transitions;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};

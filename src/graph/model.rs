@@ -98,10 +98,6 @@ impl MotionGraph {
     /// Frames a behavior's edges hold, and their total.
     #[must_use]
     pub fn frames_with(&self, behavior: usize) -> u64 {
-        self.edges
-            .iter()
-            .filter(|e| e.has_label(behavior))
-            .map(|e| u64::from(e.frames))
-            .sum()
+        self.edges.iter().filter(|e| e.has_label(behavior)).map(|e| u64::from(e.frames)).sum()
     }
 }

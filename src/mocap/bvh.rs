@@ -49,16 +49,9 @@ const RESERVE_FRAMES: usize = 1024;
 /// (second root, duplicate name or channel, no channels at all, frame time
 /// not positive, too many frame lines).
 pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
-    let mut ts = TokenStream {
-        lines: Lines::new(reader, limits),
-        pending: VecDeque::new(),
-    };
+    let mut ts = TokenStream { lines: Lines::new(reader, limits), pending: VecDeque::new() };
     let joints = parse_hierarchy(&mut ts, limits)?;
-    let skeleton = Skeleton {
-        joints,
-        angle_unit: AngleUnit::Degrees,
-        meters_per_unit: None,
-    };
+    let skeleton = Skeleton { joints, angle_unit: AngleUnit::Degrees, meters_per_unit: None };
 
     let motion = ts.expect("MOTION")?;
     if motion.is("ROOT") {
@@ -69,9 +62,7 @@ pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
     }
     let channels = skeleton.channel_count();
     if channels == 0 {
-        return Err(motion.error(ParseErrorKind::Invalid(
-            "the skeleton has no channels".into(),
-        )));
+        return Err(motion.error(ParseErrorKind::Invalid("the skeleton has no channels".into())));
     }
     ts.keyword("Frames:")?;
     let count = ts.expect("the frame count")?;
@@ -82,10 +73,8 @@ pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
     let dt = parse_f64(time.token(), time.line)?;
     let fps = 1.0 / dt;
     if dt <= 0.0 || !fps.is_finite() {
-        let why = format!(
-            "frame time must be positive and give a finite rate, found {}",
-            time.text
-        );
+        let why =
+            format!("frame time must be positive and give a finite rate, found {}", time.text);
         return Err(time.error(ParseErrorKind::Invalid(why)));
     }
     if let Some(extra) = ts.pending.pop_front() {
@@ -95,11 +84,7 @@ pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
         ))));
     }
     let values = parse_frames(&mut ts.lines, frames, channels)?;
-    Ok(Motion {
-        skeleton,
-        fps,
-        values,
-    })
+    Ok(Motion { skeleton, fps, values })
 }
 
 /// One joint block still open, innermost last.
@@ -129,12 +114,7 @@ fn parse_hierarchy<R: Read>(
         return Err(first.unexpected("HIERARCHY"));
     }
     let root = ts.keyword("ROOT")?;
-    let mut b = Builder {
-        joints: Vec::new(),
-        names: HashSet::new(),
-        stack: Vec::new(),
-        limits,
-    };
+    let mut b = Builder { joints: Vec::new(), names: HashSet::new(), stack: Vec::new(), limits };
     let name = ts.name(&root)?;
     b.open(ts, &root, name, false)?;
 
@@ -290,17 +270,11 @@ const CHANNEL_NAMES: [(Channel, &str); 6] = [
 ];
 
 fn channel_from_name(name: &str) -> Option<Channel> {
-    CHANNEL_NAMES
-        .iter()
-        .find(|(_, n)| n.eq_ignore_ascii_case(name))
-        .map(|&(c, _)| c)
+    CHANNEL_NAMES.iter().find(|(_, n)| n.eq_ignore_ascii_case(name)).map(|&(c, _)| c)
 }
 
 fn channel_name(channel: Channel) -> &'static str {
-    CHANNEL_NAMES
-        .iter()
-        .find(|(c, _)| *c == channel)
-        .map_or("", |&(_, n)| n)
+    CHANNEL_NAMES.iter().find(|(c, _)| *c == channel).map_or("", |&(_, n)| n)
 }
 
 /// Reads exactly `frames` lines of `channels` numbers each, line by line.
@@ -360,10 +334,7 @@ impl Tok {
     }
 
     fn token(&self) -> Token<'_> {
-        Token {
-            text: &self.text,
-            column: self.column,
-        }
+        Token { text: &self.text, column: self.column }
     }
 
     fn error(&self, kind: ParseErrorKind) -> ParseError {
@@ -393,11 +364,7 @@ impl<R: Read> TokenStream<R> {
                 return Ok(None);
             };
             // A UTF-8 byte order mark is not part of the first keyword.
-            let body = if line == 1 {
-                text.trim_start_matches('\u{feff}')
-            } else {
-                text
-            };
+            let body = if line == 1 { text.trim_start_matches('\u{feff}') } else { text };
             let shift = text.len() - body.len();
             self.pending.extend(tokens(body).map(|t| Tok {
                 text: t.text.to_string(),
@@ -412,19 +379,15 @@ impl<R: Read> TokenStream<R> {
     fn expect(&mut self, what: &str) -> Result<Tok, ParseError> {
         match self.next()? {
             Some(tok) => Ok(tok),
-            None => Err(self
-                .lines
-                .error(ParseErrorKind::Truncated(format!("expected {what}")), None)),
+            None => {
+                Err(self.lines.error(ParseErrorKind::Truncated(format!("expected {what}")), None))
+            }
         }
     }
 
     fn keyword(&mut self, keyword: &str) -> Result<Tok, ParseError> {
         let tok = self.expect(keyword)?;
-        if tok.is(keyword) {
-            Ok(tok)
-        } else {
-            Err(tok.unexpected(keyword))
-        }
+        if tok.is(keyword) { Ok(tok) } else { Err(tok.unexpected(keyword)) }
     }
 
     /// A joint name: the rest of `keyword`'s line up to `{`.
@@ -460,30 +423,20 @@ pub fn write(motion: &Motion, writer: impl Write) -> io::Result<()> {
     let hierarchy = hierarchy_text(&motion.skeleton).map_err(invalid)?;
     let channels = motion.skeleton.channel_count();
     if channels == 0 || !motion.values.len().is_multiple_of(channels) {
-        return Err(invalid(
-            "values do not fill whole frames of at least one channel".into(),
-        ));
+        return Err(invalid("values do not fill whole frames of at least one channel".into()));
     }
     if !(motion.fps.is_finite() && motion.fps > 0.0) || motion.values.iter().any(|v| !v.is_finite())
     {
-        return Err(invalid(
-            "fps and all values must be finite, fps positive".into(),
-        ));
+        return Err(invalid("fps and all values must be finite, fps positive".into()));
     }
     // 1/(1/fps) may miss fps by an ulp; a neighbour of 1/fps often hits it.
     let t = 1.0 / motion.fps;
-    let t = [t, t.next_up(), t.next_down()]
-        .into_iter()
-        .find(|t| 1.0 / t == motion.fps)
-        .unwrap_or(t);
+    let t =
+        [t, t.next_up(), t.next_down()].into_iter().find(|t| 1.0 / t == motion.fps).unwrap_or(t);
 
     let mut w = BufWriter::new(writer);
     w.write_all(hierarchy.as_bytes())?;
-    writeln!(
-        w,
-        "MOTION\nFrames: {}\nFrame Time: {t}",
-        motion.values.len() / channels
-    )?;
+    writeln!(w, "MOTION\nFrames: {}\nFrame Time: {t}", motion.values.len() / channels)?;
     for frame in motion.values.chunks_exact(channels) {
         for (i, v) in frame.iter().enumerate() {
             let sep = if i == 0 { "" } else { " " };
@@ -526,18 +479,14 @@ fn hierarchy_text(skeleton: &Skeleton) -> Result<String, String> {
             }
         }
         if joint.offset_frame != OffsetFrame::Parent || joint.axis != DMat3::IDENTITY {
-            return Err(format!(
-                "joint {name:?} is not BVH-shaped (offset frame, axis)"
-            ));
+            return Err(format!("joint {name:?} is not BVH-shaped (offset frame, axis)"));
         }
         let rotations = joint.channels.iter().filter_map(|c| match c {
             Channel::Rotation(a) => Some(*a),
             Channel::Translation(_) => None,
         });
         if !rotations.eq(joint.rotation_order.iter().copied()) {
-            return Err(format!(
-                "joint {name:?}: rotation_order differs from its channels"
-            ));
+            return Err(format!("joint {name:?}: rotation_order differs from its channels"));
         }
         let indent = "\t".repeat(open.len());
         let o = joint.offset;
@@ -553,9 +502,7 @@ fn hierarchy_text(skeleton: &Skeleton) -> Result<String, String> {
         } else {
             let words: Vec<&str> = name.split_ascii_whitespace().collect();
             if words.join(" ") != *name || words.contains(&"{") || name.bytes().any(|b| b < 0x20) {
-                return Err(format!(
-                    "joint name {name:?} does not survive BVH tokenizing"
-                ));
+                return Err(format!("joint name {name:?} does not survive BVH tokenizing"));
             }
             if !names.insert(name) {
                 return Err(format!("a second joint named {name:?}"));

@@ -99,7 +99,14 @@ pub fn forward_kinematics(motion: &Motion, meters_per_unit: f64) -> Poses {
     let mut previous_heading: Option<f64> = None;
     for f in 0..frames {
         let start = positions.len();
-        pose_frame(skeleton, &plan, motion.frame(f), meters_per_unit, &mut rotations, &mut positions);
+        pose_frame(
+            skeleton,
+            &plan,
+            motion.frame(f),
+            meters_per_unit,
+            &mut rotations,
+            &mut positions,
+        );
         let p = positions[start + pelvis];
         let facing = rotations[pelvis] * forward;
         let raw = (-facing.z).atan2(facing.x);
@@ -227,10 +234,9 @@ fn pelvis_joint(motion: &Motion) -> usize {
         }
         first_translated.get_or_insert(j);
         let moves = columns.iter().any(|&c| {
-            let (lo, hi) = (0..frames).map(|f| motion.frame(f)[c]).fold(
-                (f64::INFINITY, f64::NEG_INFINITY),
-                |(lo, hi), v| (lo.min(v), hi.max(v)),
-            );
+            let (lo, hi) = (0..frames)
+                .map(|f| motion.frame(f)[c])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
             hi - lo > 1e-6 * (1.0 + hi.abs().max(lo.abs()))
         });
         if moves {

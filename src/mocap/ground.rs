@@ -43,7 +43,6 @@ impl GroundPose {
     }
 }
 
-
 /// `angle` wrapped into `(-π, π]`.
 #[must_use]
 pub fn wrap_angle(angle: f64) -> f64 {

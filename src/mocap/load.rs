@@ -118,13 +118,16 @@ pub fn load_clip(
     } else {
         Labels::default()
     };
-    let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let name = path
+        .file_name()
+        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
     Ok(Clip { name, motion, meters_per_unit, poses, labels })
 }
 
 fn open(path: &Path) -> Result<File, ParseError> {
     File::open(path).map_err(|e| {
-        ParseError::whole_file(ParseErrorKind::Io(e.to_string())).in_file(path.display().to_string())
+        ParseError::whole_file(ParseErrorKind::Io(e.to_string()))
+            .in_file(path.display().to_string())
     })
 }
 
@@ -136,9 +139,10 @@ fn find_skeleton(amc: &Path) -> Option<PathBuf> {
     if sibling.is_file() {
         return Some(sibling);
     }
-    let mut found = std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| {
-        p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("asf"))
-    });
+    let mut found =
+        std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("asf"))
+        });
     let first = found.next()?;
     found.next().is_none().then_some(first)
 }

@@ -141,8 +141,7 @@ pub struct Motion {
 impl Motion {
     #[must_use]
     pub fn frame_count(&self) -> usize {
-        let c = self.skeleton.channel_count();
-        if c == 0 { 0 } else { self.values.len() / c }
+        self.values.len().checked_div(self.skeleton.channel_count()).unwrap_or(0)
     }
 
     /// The channel values of one frame.

@@ -43,11 +43,6 @@ impl<R: Read> Lines<R> {
         self.number
     }
 
-    /// Total bytes consumed so far.
-    pub fn bytes_read(&self) -> u64 {
-        self.bytes
-    }
-
     /// The next line without its line ending, or `None` at end of file.
     pub fn next_line(&mut self) -> Result<Option<&str>, ParseError> {
         self.buf.clear();
@@ -84,7 +79,11 @@ impl<R: Read> Lines<R> {
                 None,
             ));
         }
-        if let Some(pos) = self.buf.iter().position(|&b| b == 0 || (b < 0x20 && b != b'\t' && b != b'\r' && b != 0x0c)) {
+        if let Some(pos) = self
+            .buf
+            .iter()
+            .position(|&b| b == 0 || (b < 0x20 && b != b'\t' && b != b'\r' && b != 0x0c))
+        {
             return Err(self.error(
                 ParseErrorKind::Binary(format!("control byte 0x{:02x}", self.buf[pos])),
                 Some(pos + 1),
@@ -117,21 +116,15 @@ impl<R: Read> Lines<R> {
 /// Whitespace-separated tokens of `line` with their columns.
 pub(crate) fn tokens(line: &str) -> impl Iterator<Item = Token<'_>> {
     let base = line.as_ptr() as usize;
-    line.split_ascii_whitespace().map(move |t| Token {
-        text: t,
-        column: t.as_ptr() as usize - base + 1,
-    })
+    line.split_ascii_whitespace()
+        .map(move |t| Token { text: t, column: t.as_ptr() as usize - base + 1 })
 }
 
 /// Parses a finite decimal number in any float form (`1`, `-.5`, `1e-07`,
 /// `7.62852e-016`).
 pub(crate) fn parse_f64(tok: Token<'_>, line: usize) -> Result<f64, ParseError> {
     let value: f64 = tok.text.parse().map_err(|_| {
-        ParseError::new(
-            ParseErrorKind::BadNumber(tok.text.to_string()),
-            line,
-            Some(tok.column),
-        )
+        ParseError::new(ParseErrorKind::BadNumber(tok.text.to_string()), line, Some(tok.column))
     })?;
     if !value.is_finite() {
         return Err(ParseError::new(
@@ -151,11 +144,7 @@ pub(crate) fn parse_count(
     max: usize,
 ) -> Result<usize, ParseError> {
     let value: u64 = tok.text.parse().map_err(|_| {
-        ParseError::new(
-            ParseErrorKind::BadNumber(tok.text.to_string()),
-            line,
-            Some(tok.column),
-        )
+        ParseError::new(ParseErrorKind::BadNumber(tok.text.to_string()), line, Some(tok.column))
     })?;
     if value > max as u64 {
         return Err(ParseError::new(

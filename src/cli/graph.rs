@@ -1,0 +1,182 @@
+//! `motioncost graph build|show`: motion graphs from clips, and what a
+//! built graph holds.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use serde_json::{Value, json};
+
+use super::clips::{ClipArg, load_all, parse_unit};
+use super::output::{Output, round};
+use crate::graph::build::{BuildParams, BuildReport, build, prepare};
+use crate::graph::distance::Threshold;
+use crate::graph::{EdgeKind, MotionGraph, format};
+
+#[derive(Debug, Subcommand)]
+pub enum GraphCommand {
+    /// Build a motion graph from clips.
+    Build(BuildArgs),
+    /// Summarise a built graph.
+    Show(ShowArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Agent class, e.g. soldier.
+    #[arg(long)]
+    pub class: String,
+    /// ASF skeleton for AMC clips (default: SUBJECT.asf beside each clip).
+    #[arg(long)]
+    pub skeleton: Option<PathBuf>,
+    /// Length unit of BVH clips.
+    #[arg(long, default_value = "auto")]
+    pub unit: String,
+    /// Clips: PATH or PATH=LABEL[,LABEL…]; a PATH.labels sidecar adds labels.
+    #[arg(required = true, value_name = "CLIP")]
+    pub clips: Vec<String>,
+    /// Where to write the graph.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Graph frame rate.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Transition window, frames.
+    #[arg(long, default_value_t = 10)]
+    pub window: usize,
+    /// Transition threshold as a percentile of all window distances.
+    #[arg(long, conflicts_with = "threshold")]
+    pub threshold_percentile: Option<f64>,
+    /// Transition threshold as an absolute window distance (m², summed).
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    pub graph: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(command: GraphCommand) -> anyhow::Result<()> {
+    match command {
+        GraphCommand::Build(args) => {
+            let summary = build_command(&args)?;
+            Output::from_flag(args.json).print(&summary);
+        }
+        GraphCommand::Show(args) => {
+            let graph = read_graph(&args.graph)?;
+            Output::from_flag(args.json).print(&describe(&graph));
+        }
+    }
+    Ok(())
+}
+
+fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
+    let unit = parse_unit(&args.unit)?;
+    let clip_args =
+        args.clips.iter().map(|c| ClipArg::parse(c)).collect::<anyhow::Result<Vec<_>>>()?;
+    let threshold = match (args.threshold, args.threshold_percentile) {
+        (Some(d), _) => Threshold::Absolute(d),
+        (None, Some(p)) => Threshold::Percentile(p),
+        (None, None) => BuildParams::default().threshold,
+    };
+    let params = BuildParams {
+        class: args.class.clone(),
+        fps: args.fps,
+        window: args.window,
+        threshold,
+        ..BuildParams::default()
+    };
+    let (graph, report) = build_from_files(&clip_args, args.skeleton.as_deref(), unit, &params)?;
+    let started = Instant::now();
+    std::fs::write(&args.out, format::to_bytes(&graph))
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let mut summary = build_summary(&graph, &report);
+    summary["seconds"]["write"] = json!(round(started.elapsed().as_secs_f64(), 4));
+    summary["out"] = json!(args.out.display().to_string());
+    Ok(summary)
+}
+
+/// Loads clips and builds their graph; the report's first stage is `load`.
+pub fn build_from_files(
+    clips: &[ClipArg],
+    skeleton: Option<&Path>,
+    unit: crate::mocap::load::LengthUnit,
+    params: &BuildParams,
+) -> anyhow::Result<(MotionGraph, BuildReport)> {
+    let started = Instant::now();
+    let loaded = load_all(clips, skeleton, unit)?;
+    let (prepared, behaviors) = prepare(&loaded, params.fps)?;
+    let load_s = started.elapsed().as_secs_f64();
+    let (graph, mut report) = build(&prepared, behaviors, params)?;
+    report.seconds.insert(0, ("load", load_s));
+    Ok((graph, report))
+}
+
+/// Reads a graph file.
+pub fn read_graph(path: &Path) -> anyhow::Result<MotionGraph> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    format::from_bytes(&bytes).with_context(|| format!("{} is not a usable graph", path.display()))
+}
+
+/// What `graph build` prints.
+#[must_use]
+pub fn build_summary(graph: &MotionGraph, report: &BuildReport) -> Value {
+    let mut summary = describe(graph);
+    summary["frames"] = json!(report.frames);
+    summary["windows"] = json!(report.windows);
+    summary["transitions"] = json!(report.transitions_kept);
+    summary["transitions_found"] = json!(report.transitions);
+    summary["threshold"] = json!(round(report.threshold, 6));
+    summary["scc_fraction"] = json!(round(report.scc_fraction, 4));
+    let seconds: serde_json::Map<String, Value> =
+        report.seconds.iter().map(|(stage, s)| (stage.to_string(), json!(round(*s, 4)))).collect();
+    summary["seconds"] = Value::Object(seconds);
+    summary
+}
+
+/// What `graph show` prints: sizes and per-behavior counts.
+#[must_use]
+pub fn describe(graph: &MotionGraph) -> Value {
+    let transitions =
+        graph.edges.iter().filter(|e| matches!(e.kind, EdgeKind::Transition { .. })).count();
+    let behaviors: serde_json::Map<String, Value> = graph
+        .behaviors
+        .iter()
+        .enumerate()
+        .map(|(b, name)| {
+            let edges = graph.edges.iter().filter(|e| e.has_label(b)).count();
+            let frames = graph.frames_with(b);
+            let top_speed = graph
+                .edges
+                .iter()
+                .filter(|e| e.has_label(b))
+                .map(|e| e.max_speed)
+                .fold(0.0, f64::max);
+            (
+                name.clone(),
+                json!({
+                    "edges": edges,
+                    "frames": frames,
+                    "seconds": round(frames as f64 / graph.fps, 3),
+                    "top_speed_mps": round(top_speed, 3),
+                }),
+            )
+        })
+        .collect();
+    json!({
+        "class": graph.class,
+        "fps": graph.fps,
+        "window": graph.window,
+        "clips": graph.clips.len(),
+        "nodes": graph.nodes.len(),
+        "edges": graph.edges.len(),
+        "transitions": transitions,
+        "behaviors": behaviors,
+    })
+}

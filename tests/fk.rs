@@ -1,0 +1,129 @@
+//! Forward kinematics, trajectory and resampling against exact answers.
+
+mod support;
+
+use glam::{DMat3, DVec3};
+use motioncost::mocap::fk::forward_kinematics;
+use motioncost::mocap::resample::resample;
+use motioncost::mocap::{AngleUnit, Axis, Channel, Motion, OffsetFrame, Skeleton};
+use support::{joint, walker};
+
+fn assert_vec(a: DVec3, b: DVec3) {
+    assert!((a - b).length() < 1e-9, "{a} != {b}");
+}
+
+#[test]
+fn bvh_style_chain_matches_hand_computation() {
+    use Channel::*;
+    let skeleton = Skeleton {
+        joints: vec![
+            joint(
+                "root",
+                None,
+                DVec3::ZERO,
+                vec![
+                    Translation(Axis::X),
+                    Translation(Axis::Y),
+                    Translation(Axis::Z),
+                    Rotation(Axis::Y),
+                ],
+            ),
+            joint("child", Some(0), DVec3::new(0.0, 0.0, 1.0), vec![Rotation(Axis::X)]),
+            joint("tip", Some(1), DVec3::new(0.0, 1.0, 0.0), vec![]),
+        ],
+        angle_unit: AngleUnit::Degrees,
+        meters_per_unit: None,
+    };
+    let motion = Motion { skeleton, fps: 30.0, values: vec![1.0, 2.0, 3.0, 90.0, 90.0] };
+    let poses = forward_kinematics(&motion, 1.0);
+    let p = poses.frame(0);
+    assert_vec(p[0], DVec3::new(1.0, 2.0, 3.0));
+    // R_y(90°)·(0,0,1) = (1,0,0).
+    assert_vec(p[1], DVec3::new(2.0, 2.0, 3.0));
+    // R_y(90°)·R_x(90°)·(0,1,0) = R_y(90°)·(0,0,1) = (1,0,0).
+    assert_vec(p[2], DVec3::new(3.0, 2.0, 3.0));
+    // Units scale lengths, not angles.
+    let scaled = forward_kinematics(&motion, 0.01);
+    assert_vec(scaled.frame(0)[2], DVec3::new(0.03, 0.02, 0.03));
+}
+
+#[test]
+fn asf_style_bone_turns_with_its_own_axis_frame() {
+    use Channel::*;
+    let mut bone = joint("bone", Some(0), DVec3::new(0.0, 0.0, 1.0), vec![Rotation(Axis::X)]);
+    bone.offset_frame = OffsetFrame::Own;
+    // C = R_z(90°): the bone's local x is global y, so a local rx is a global ry.
+    bone.axis = DMat3::from_rotation_z(90f64.to_radians());
+    let mut root = joint("root", None, DVec3::ZERO, vec![Translation(Axis::X)]);
+    root.offset_frame = OffsetFrame::Own;
+    let skeleton = Skeleton {
+        joints: vec![root, bone],
+        angle_unit: AngleUnit::Radians,
+        meters_per_unit: Some(1.0),
+    };
+    let motion = Motion { skeleton, fps: 120.0, values: vec![5.0, std::f64::consts::FRAC_PI_2] };
+    let p = forward_kinematics(&motion, 1.0);
+    assert_vec(p.frame(0)[1], DVec3::new(6.0, 0.0, 0.0));
+}
+
+#[test]
+fn ground_frame_keeps_left_left() {
+    // Walking toward mocap −z is ground +y: with y up, a character facing
+    // −z who turns about +y turns counter-clockwise seen from above.
+    let motion = walker(1.5, 2.0, 120.0, 0.0);
+    let poses = forward_kinematics(&motion, 1.0);
+    let traj = &poses.trajectory.poses;
+    let (first, last) = (traj[0], traj[traj.len() - 1]);
+    // The walker walks along mocap +z: ground −y, facing heading −90°.
+    assert_close!(last.x - first.x, 0.0, 1e-9);
+    assert_close!(last.y - first.y, -3.0, 0.02);
+    assert_close!(first.heading.to_degrees(), -90.0, 1e-6);
+}
+
+#[test]
+fn procedural_walker_turning_left_reports_plus_90() {
+    for fps in [120.0, 60.0, 100.0, 25.0] {
+        let poses = forward_kinematics(&walker(1.4, 4.0, fps, 90.0), 1.0);
+        let turn = poses.trajectory.heading_change().to_degrees();
+        assert_close!(turn, 90.0, 1.0);
+        let right = forward_kinematics(&walker(1.4, 4.0, fps, -90.0), 1.0);
+        assert_close!(right.trajectory.heading_change().to_degrees(), -90.0, 1.0);
+        // A left turn bends the path to the left of the start heading.
+        let t = &poses.trajectory.poses;
+        let end = t[0].relative(t[t.len() - 1]);
+        assert!(end.y > 1.0 && end.x > 1.0, "left turn ends ahead-left, got {end:?}");
+    }
+}
+
+#[test]
+fn heading_is_facing_not_travel() {
+    // Walk backward: move along −facing; the heading stays put.
+    let mut motion = walker(1.0, 2.0, 30.0, 0.0);
+    let c = motion.skeleton.channel_count();
+    for f in 0..motion.frame_count() {
+        motion.values[f * c + 2] = -(f as f64) / 30.0;
+    }
+    let poses = forward_kinematics(&motion, 1.0);
+    for p in &poses.trajectory.poses {
+        assert_close!(p.heading.to_degrees(), -90.0, 1e-6);
+    }
+}
+
+#[test]
+fn resampling_interpolates_any_rate() {
+    for (source, target) in [(120.0, 30.0), (100.0, 30.0), (25.0, 30.0), (60.0, 30.0)] {
+        let poses = forward_kinematics(&walker(1.5, 3.0, source, 45.0), 1.0);
+        let out = resample(&poses, target);
+        assert_eq!(out.frame_count(), 91, "{source} Hz → {target} Hz");
+        assert_eq!(out.fps, target);
+        // Straight-line speed along the arc is preserved at any rate.
+        let path = out.trajectory.path_length(1);
+        assert_close!(path, 4.5, 0.05);
+        assert_close!(out.trajectory.heading_change().to_degrees(), 45.0, 0.01);
+        if (1.5 * source).fract() == 0.0 {
+            let mid = out.frame(45)[0];
+            let src_mid = poses.trajectory.poses[(1.5 * source) as usize];
+            assert_close!(mid.x, src_mid.x, 1e-6);
+        }
+    }
+}

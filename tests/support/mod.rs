@@ -1,0 +1,102 @@
+//! Shared test helpers: tolerant float asserts, sample paths and a
+//! procedural walker whose motion is known exactly.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use glam::{DMat3, DVec3};
+use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
+
+/// Asserts `|a - b| <= tol`, printing both and the difference.
+#[macro_export]
+macro_rules! assert_close {
+    ($a:expr, $b:expr, $tol:expr) => {{
+        let (a, b, tol): (f64, f64, f64) = ($a, $b, $tol);
+        assert!(
+            (a - b).abs() <= tol,
+            "{} = {a} vs {} = {b}: diff {} > {tol}",
+            stringify!($a),
+            stringify!($b),
+            (a - b).abs()
+        );
+    }};
+}
+
+/// A bundled sample file.
+pub fn sample(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples").join(rel)
+}
+
+/// A BVH-style joint.
+pub fn joint(name: &str, parent: Option<usize>, offset: DVec3, channels: Vec<Channel>) -> Joint {
+    let rotation_order = channels
+        .iter()
+        .filter_map(|c| match c {
+            Channel::Rotation(a) => Some(*a),
+            Channel::Translation(_) => None,
+        })
+        .collect();
+    Joint {
+        name: name.into(),
+        parent,
+        offset,
+        offset_frame: OffsetFrame::Parent,
+        axis: DMat3::IDENTITY,
+        end_site: channels.is_empty(),
+        channels,
+        rotation_order,
+    }
+}
+
+/// A stick figure facing +z at rest (toes ahead, left hip at +x, as CMU),
+/// 1 unit = 1 m: hips at 0.95 m, legs 0.9 m, torso and head 0.75 m.
+pub fn walker_skeleton() -> Skeleton {
+    use Axis::*;
+    use Channel::*;
+    let root =
+        vec![Translation(X), Translation(Y), Translation(Z), Rotation(Z), Rotation(X), Rotation(Y)];
+    let rot = || vec![Rotation(Z), Rotation(X), Rotation(Y)];
+    let v = DVec3::new;
+    let joints = vec![
+        joint("hips", None, DVec3::ZERO, root),
+        joint("lhip", Some(0), v(0.1, 0.0, 0.0), rot()),
+        joint("lknee", Some(1), v(0.0, -0.45, 0.0), rot()),
+        joint("lankle", Some(2), v(0.0, -0.45, 0.0), rot()),
+        joint("ltoe", Some(3), v(0.0, -0.05, 0.15), vec![]),
+        joint("rhip", Some(0), v(-0.1, 0.0, 0.0), rot()),
+        joint("rknee", Some(5), v(0.0, -0.45, 0.0), rot()),
+        joint("rankle", Some(6), v(0.0, -0.45, 0.0), rot()),
+        joint("rtoe", Some(7), v(0.0, -0.05, 0.15), vec![]),
+        joint("spine", Some(0), v(0.0, 0.3, 0.0), rot()),
+        joint("head", Some(9), v(0.0, 0.45, 0.0), vec![]),
+    ];
+    Skeleton { joints, angle_unit: AngleUnit::Degrees, meters_per_unit: None }
+}
+
+/// A walker at `speed` m/s for `seconds` at `fps`, turning at a constant
+/// rate by `turn_deg` in total (positive = left), legs swinging.
+pub fn walker(speed: f64, seconds: f64, fps: f64, turn_deg: f64) -> Motion {
+    let skeleton = walker_skeleton();
+    let frames = (seconds * fps).round() as usize + 1;
+    let channels = skeleton.channel_count();
+    let mut values = Vec::with_capacity(frames * channels);
+    let (mut x, mut z) = (0.0f64, 0.0f64);
+    for f in 0..frames {
+        let t = f as f64 / fps;
+        let yaw = turn_deg * t / seconds;
+        let swing = 25.0 * (t * 2.0 * std::f64::consts::PI).sin();
+        // Root: position, then Z X Y rotations (only yaw about Y).
+        values.extend([x, 0.95, z, 0.0, 0.0, yaw]);
+        for leg_sign in [1.0, -1.0] {
+            values.extend([0.0, swing * leg_sign, 0.0]);
+            values.extend([0.0, (swing * leg_sign).max(0.0), 0.0]);
+            values.extend([0.0, 0.0, 0.0]);
+        }
+        values.extend([0.0, 3.0, 0.0]);
+        // Facing at this yaw: R_y(yaw)·(0,0,1) = (sin, 0, cos).
+        let (s, c) = yaw.to_radians().sin_cos();
+        x += s * speed / fps;
+        z += c * speed / fps;
+    }
+    Motion { skeleton, fps, values }
+}
