@@ -60,17 +60,7 @@ fn small_file_parses_exactly() {
     let m = parse(SMALL).unwrap();
     let j = &m.skeleton.joints;
     let names: Vec<&str> = j.iter().map(|j| j.name.as_str()).collect();
-    assert_eq!(
-        names,
-        [
-            "Hips",
-            "Chest",
-            "Chest_end",
-            "LeftHip",
-            "LeftKnee",
-            "LeftKnee_end"
-        ]
-    );
+    assert_eq!(names, ["Hips", "Chest", "Chest_end", "LeftHip", "LeftKnee", "LeftKnee_end"]);
     let parents: Vec<Option<usize>> = j.iter().map(|j| j.parent).collect();
     assert_eq!(parents, [None, Some(0), Some(1), Some(0), Some(3), Some(4)]);
     let offsets: Vec<DVec3> = j.iter().map(|j| j.offset).collect();
@@ -101,12 +91,7 @@ fn small_file_parses_exactly() {
     assert_eq!(m.skeleton.meters_per_unit, None);
     assert_eq!(m.fps, 1.0 / 0.0333333);
     assert_eq!(m.frame_count(), 3);
-    assert_eq!(
-        m.frame(1),
-        [
-            1.5, 35.25, -2.5, 10., -20., 30., 1., 2., 3., -4., -5., -6., 45.
-        ]
-    );
+    assert_eq!(m.frame(1), [1.5, 35.25, -2.5, 10., -20., 30., 1., 2., 3., -4., -5., -6., 45.]);
     assert_eq!(m.values.len(), 39);
     assert_eq!(m.values[38], 90.0);
 }
@@ -213,11 +198,7 @@ fn write_rejects_non_bvh_skeletons() {
     }
     // Parents must precede their subtrees contiguously (pre-order).
     let mut m = base;
-    let knee = Joint {
-        name: "Late".into(),
-        parent: Some(1),
-        ..m.skeleton.joints[1].clone()
-    };
+    let knee = Joint { name: "Late".into(), parent: Some(1), ..m.skeleton.joints[1].clone() };
     m.skeleton.joints.push(knee);
     assert!(bvh::write(&m, &mut Vec::new()).is_err());
 }
@@ -232,102 +213,48 @@ fn empty_file() {
 #[test]
 fn truncated_inside_hierarchy() {
     let cut: String = HEAD.lines().take(10).map(|l| format!("{l}\n")).collect();
-    assert_err(
-        parse(&cut),
-        |k| matches!(k, ParseErrorKind::Truncated(_)),
-        10,
-        None,
-    );
-    let no_motion = assert_err(
-        parse(HEAD),
-        |k| matches!(k, ParseErrorKind::Truncated(_)),
-        15,
-        None,
-    );
+    assert_err(parse(&cut), |k| matches!(k, ParseErrorKind::Truncated(_)), 10, None);
+    let no_motion =
+        assert_err(parse(HEAD), |k| matches!(k, ParseErrorKind::Truncated(_)), 15, None);
     assert!(no_motion.to_string().contains("MOTION"), "{no_motion}");
 }
 
 #[test]
 fn truncated_frames() {
     let text = clip("3", "0.1", &["1 2 3 4 5", "1 2 3 4 5"]);
-    let err = assert_err(
-        parse(&text),
-        |k| matches!(k, ParseErrorKind::Truncated(_)),
-        20,
-        None,
-    );
+    let err = assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Truncated(_)), 20, None);
     assert!(err.to_string().contains("only 2"), "{err}");
 }
 
 #[test]
 fn wrong_value_count() {
     let few = clip("2", "0.1", &["1 2 3 4 5", "1 2 3 4"]);
-    let err = assert_err(
-        parse(&few),
-        |k| matches!(k, ParseErrorKind::ChannelCount(_)),
-        20,
-        None,
-    );
-    assert!(
-        err.to_string().contains("expected 5 values, found 4"),
-        "{err}"
-    );
+    let err = assert_err(parse(&few), |k| matches!(k, ParseErrorKind::ChannelCount(_)), 20, None);
+    assert!(err.to_string().contains("expected 5 values, found 4"), "{err}");
     let many = clip("1", "0.1", &["1 2 3 4 5 66 7"]);
-    let err = assert_err(
-        parse(&many),
-        |k| matches!(k, ParseErrorKind::ChannelCount(_)),
-        19,
-        Some(11),
-    );
-    assert!(
-        err.to_string().contains("expected 5 values, found 7"),
-        "{err}"
-    );
+    let err =
+        assert_err(parse(&many), |k| matches!(k, ParseErrorKind::ChannelCount(_)), 19, Some(11));
+    assert!(err.to_string().contains("expected 5 values, found 7"), "{err}");
 }
 
 #[test]
 fn not_finite_values() {
     for bad in ["nan", "inf", "-Infinity", "1e999"] {
         let text = clip("1", "0.1", &[&format!("1 2 {bad} 4 5")]);
-        assert_err(
-            parse(&text),
-            |k| matches!(k, ParseErrorKind::NotFinite(_)),
-            19,
-            Some(5),
-        );
+        assert_err(parse(&text), |k| matches!(k, ParseErrorKind::NotFinite(_)), 19, Some(5));
     }
     let offset = HEAD.replace("OFFSET 0 1 0\n\t\tCHANNELS", "OFFSET 0 NaN 0\n\t\tCHANNELS");
-    assert_err(
-        parse(&offset),
-        |k| matches!(k, ParseErrorKind::NotFinite(_)),
-        8,
-        Some(12),
-    );
+    assert_err(parse(&offset), |k| matches!(k, ParseErrorKind::NotFinite(_)), 8, Some(12));
 }
 
 #[test]
 fn bad_numbers() {
     let text = clip("1", "0.1", &["1 2 3 4,5 5"]);
-    assert_err(
-        parse(&text),
-        |k| matches!(k, ParseErrorKind::BadNumber(_)),
-        19,
-        Some(7),
-    );
+    assert_err(parse(&text), |k| matches!(k, ParseErrorKind::BadNumber(_)), 19, Some(7));
     let count = clip("many", "0.1", &[]);
-    assert_err(
-        parse(&count),
-        |k| matches!(k, ParseErrorKind::BadNumber(_)),
-        17,
-        Some(9),
-    );
+    assert_err(parse(&count), |k| matches!(k, ParseErrorKind::BadNumber(_)), 17, Some(9));
     let time = clip("1", "0.1s", &[]);
-    assert_err(
-        parse(&time),
-        |k| matches!(k, ParseErrorKind::BadNumber(_)),
-        18,
-        Some(13),
-    );
+    assert_err(parse(&time), |k| matches!(k, ParseErrorKind::BadNumber(_)), 18, Some(13));
 }
 
 #[test]
@@ -335,73 +262,31 @@ fn binary_garbage() {
     let mut bytes = b"HIERARCHY\nROOT a\n{ OFF".to_vec();
     bytes.extend_from_slice(&[0x00, 0x9f, 0x92, 0x96]);
     let result = bvh::parse(&bytes[..], &Limits::default());
-    assert_err(
-        result,
-        |k| matches!(k, ParseErrorKind::Binary(_)),
-        3,
-        Some(6),
-    );
+    assert_err(result, |k| matches!(k, ParseErrorKind::Binary(_)), 3, Some(6));
     let utf8 = [b"HIERARCHY\n".as_slice(), &[0xff, 0xfe, b'\n']].concat();
     let result = bvh::parse(&utf8[..], &Limits::default());
-    assert_err(
-        result,
-        |k| matches!(k, ParseErrorKind::Binary(_)),
-        2,
-        Some(1),
-    );
+    assert_err(result, |k| matches!(k, ParseErrorKind::Binary(_)), 2, Some(1));
 }
 
 #[test]
 fn extra_frame_lines_are_invalid() {
     let text = clip("1", "0.1", &["1 2 3 4 5", "", "  6 7 8 9 10"]);
-    assert_err(
-        parse(&text),
-        |k| matches!(k, ParseErrorKind::Invalid(_)),
-        21,
-        Some(3),
-    );
+    assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Invalid(_)), 21, Some(3));
 }
 
 #[test]
 fn unknown_keywords() {
-    let text = HEAD.replace(
-        "\t\tOFFSET 0 1 0\n\t\tCHANNELS",
-        "\t\tOFSET 0 1 0\n\t\tCHANNELS",
-    );
-    assert_err(
-        parse(&text),
-        |k| matches!(k, ParseErrorKind::Syntax(_)),
-        8,
-        Some(3),
-    );
+    let text = HEAD.replace("\t\tOFFSET 0 1 0\n\t\tCHANNELS", "\t\tOFSET 0 1 0\n\t\tCHANNELS");
+    assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Syntax(_)), 8, Some(3));
     let channel = HEAD.replace("Zrotation Xrotation", "Zrotation Wrotation");
-    assert_err(
-        parse(&channel),
-        |k| matches!(k, ParseErrorKind::Syntax(_)),
-        9,
-        Some(24),
-    );
+    assert_err(parse(&channel), |k| matches!(k, ParseErrorKind::Syntax(_)), 9, Some(24));
     let motion = format!("{HEAD}MOTOIN\n");
-    assert_err(
-        parse(&motion),
-        |k| matches!(k, ParseErrorKind::Syntax(_)),
-        16,
-        Some(1),
-    );
+    assert_err(parse(&motion), |k| matches!(k, ParseErrorKind::Syntax(_)), 16, Some(1));
     let time = clip("1", "0.1 0.2", &["1 2 3 4 5"]);
-    assert_err(
-        parse(&time),
-        |k| matches!(k, ParseErrorKind::Syntax(_)),
-        18,
-        Some(17),
-    );
+    assert_err(parse(&time), |k| matches!(k, ParseErrorKind::Syntax(_)), 18, Some(17));
     let site_channels = HEAD.replace("\t\t\tOFFSET 0 1 0", "\t\t\tCHANNELS 1 Xrotation");
-    let err = assert_err(
-        parse(&site_channels),
-        |k| matches!(k, ParseErrorKind::Syntax(_)),
-        12,
-        Some(4),
-    );
+    let err =
+        assert_err(parse(&site_channels), |k| matches!(k, ParseErrorKind::Syntax(_)), 12, Some(4));
     assert!(err.to_string().contains("End Site of \"Chest\""), "{err}");
 }
 
@@ -420,12 +305,7 @@ fn invalid_structure() {
     let same_name = HEAD.replace("JOINT Chest", "JOINT Hips");
     assert_err(parse(&same_name), is_invalid, 6, Some(2));
     for time in ["0", "-0.1"] {
-        assert_err(
-            parse(&clip("1", time, &["1 2 3 4 5"])),
-            is_invalid,
-            18,
-            Some(13),
-        );
+        assert_err(parse(&clip("1", time, &["1 2 3 4 5"])), is_invalid, 18, Some(13));
     }
 }
 
@@ -433,9 +313,7 @@ fn invalid_structure() {
 fn hierarchy_ten_thousand_deep_is_a_limit() {
     let mut text = String::from("HIERARCHY\nROOT j0 { OFFSET 0 0 0 CHANNELS 1 Xrotation\n");
     for k in 1..10_000 {
-        text.push_str(&format!(
-            "JOINT j{k} {{ OFFSET 0 1 0 CHANNELS 1 Xrotation\n"
-        ));
+        text.push_str(&format!("JOINT j{k} {{ OFFSET 0 1 0 CHANNELS 1 Xrotation\n"));
     }
     text.push_str(&"}".repeat(10_000));
     let limits = Limits::default();
@@ -451,59 +329,32 @@ fn hierarchy_ten_thousand_deep_is_a_limit() {
 
 #[test]
 fn joint_count_limit() {
-    let limits = Limits {
-        max_joints: 2,
-        ..Limits::default()
-    };
+    let limits = Limits { max_joints: 2, ..Limits::default() };
     let result = bvh::parse(clip("0", "1", &[]).as_bytes(), &limits);
-    assert_err(
-        result,
-        |k| matches!(k, ParseErrorKind::Limit(_)),
-        10,
-        Some(3),
-    );
+    assert_err(result, |k| matches!(k, ParseErrorKind::Limit(_)), 10, Some(3));
 }
 
 #[test]
 fn huge_frame_count_fails_fast() {
     let start = std::time::Instant::now();
     let text = clip("1000000000000", "0.1", &["1 2 3 4 5"]);
-    let err = assert_err(
-        parse(&text),
-        |k| matches!(k, ParseErrorKind::Limit(_)),
-        17,
-        Some(9),
-    );
+    let err = assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Limit(_)), 17, Some(9));
     assert!(err.to_string().contains("1000000000000"), "{err}");
     assert!(start.elapsed().as_secs() < 5, "took {:?}", start.elapsed());
     // At the limit itself a lying count only reports truncation.
-    let limits = Limits {
-        max_frames: 10_000_000,
-        ..Limits::default()
-    };
+    let limits = Limits { max_frames: 10_000_000, ..Limits::default() };
     let text = clip("10000000", "0.1", &["1 2 3 4 5"]);
     let result = bvh::parse(text.as_bytes(), &limits);
-    assert_err(
-        result,
-        |k| matches!(k, ParseErrorKind::Truncated(_)),
-        19,
-        None,
-    );
+    assert_err(result, |k| matches!(k, ParseErrorKind::Truncated(_)), 19, None);
 }
 
 #[test]
 fn file_over_max_bytes() {
-    let limits = Limits {
-        max_bytes: SMALL.len() as u64 - 1,
-        ..Limits::default()
-    };
+    let limits = Limits { max_bytes: SMALL.len() as u64 - 1, ..Limits::default() };
     let err = bvh::parse(SMALL.as_bytes(), &limits).expect_err("too big");
     assert!(matches!(err.kind, ParseErrorKind::Limit(_)), "{err}");
     assert_eq!(err.line, SMALL.lines().count());
-    let exact = Limits {
-        max_bytes: SMALL.len() as u64,
-        ..Limits::default()
-    };
+    let exact = Limits { max_bytes: SMALL.len() as u64, ..Limits::default() };
     assert!(bvh::parse(SMALL.as_bytes(), &exact).is_ok());
 }
 
