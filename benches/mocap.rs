@@ -1,0 +1,98 @@
+//! Mocap and graph benchmark: parse frames/s (BVH, AMC), FK frames/s and
+//! graph-build seconds end to end for the bundled sample set.
+//!
+//! Run: `cargo bench --bench mocap`.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use motioncost::graph::build::{BuildParams, build, prepare};
+use motioncost::mocap::fk::forward_kinematics;
+use motioncost::mocap::load::{LengthUnit, load_clip};
+use motioncost::mocap::{Limits, amc, asf, bvh};
+
+fn samples() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples")
+}
+
+/// Runs `f` until at least `min_s` seconds have passed; returns runs/s.
+fn rate(min_s: f64, mut f: impl FnMut()) -> f64 {
+    let started = Instant::now();
+    let mut runs = 0u64;
+    while started.elapsed().as_secs_f64() < min_s {
+        f();
+        runs += 1;
+    }
+    runs as f64 / started.elapsed().as_secs_f64()
+}
+
+/// A CMU-sized BVH (31 joints, 96 channels) of `frames` frames.
+fn synthetic_bvh(frames: usize) -> String {
+    let mut text = String::from("HIERARCHY\nROOT hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n");
+    for j in 0..30 {
+        text += &format!("JOINT j{j}\n{{\n OFFSET 0 1.5 0.2\n CHANNELS 3 Zrotation Xrotation Yrotation\n");
+    }
+    text += "End Site\n{\n OFFSET 0 1 0\n}\n";
+    for _ in 0..30 {
+        text += "}\n";
+    }
+    text += &format!("}}\nMOTION\nFrames: {frames}\nFrame Time: 0.008333\n");
+    for f in 0..frames {
+        let line: Vec<String> = (0..96).map(|c| format!("{:.5}", ((f * 31 + c * 7) % 360) as f64 * 0.173 - 31.1)).collect();
+        text += &line.join(" ");
+        text += "\n";
+    }
+    text
+}
+
+fn main() {
+    let limits = Limits::default();
+    let bvh_text = synthetic_bvh(4000);
+    let bvh_rate = rate(1.0, || {
+        black_box(bvh::parse(bvh_text.as_bytes(), &limits).ok());
+    });
+    println!("parse BVH            {:>12.0} frames/s  (31 joints, 96 channels)", bvh_rate * 4000.0);
+
+    let dir = samples().join("cmu-16");
+    let asf_text = std::fs::read(dir.join("16.asf")).expect("samples/cmu-16/16.asf");
+    let amc_text = std::fs::read(dir.join("16_17.amc")).expect("samples/cmu-16/16_17.amc");
+    let skeleton = asf::parse(asf_text.as_slice(), &limits).expect("16.asf parses");
+    let motion = amc::parse(amc_text.as_slice(), &skeleton, amc::CMU_FPS, &limits).expect("16_17 parses");
+    let frames = motion.frame_count() as f64;
+    let amc_rate = rate(1.0, || {
+        black_box(amc::parse(amc_text.as_slice(), &skeleton, amc::CMU_FPS, &limits).ok());
+    });
+    println!("parse AMC            {:>12.0} frames/s  (CMU 16_17, 31 bones)", amc_rate * frames);
+    let fk_rate = rate(1.0, || {
+        black_box(forward_kinematics(&motion, 0.0254 / 0.45));
+    });
+    println!("forward kinematics   {:>12.0} frames/s", fk_rate * frames);
+
+    for behavior in ["walk", "run"] {
+        let started = Instant::now();
+        let mut clips = Vec::new();
+        let mut entries: Vec<_> = std::fs::read_dir(&dir).expect("samples").filter_map(|e| e.ok().map(|e| e.path())).collect();
+        entries.sort();
+        for path in entries.iter().filter(|p| p.extension().is_some_and(|e| e == "labels")) {
+            let label = std::fs::read_to_string(path).unwrap_or_default();
+            if label.trim() == behavior {
+                let clip = load_clip(&path.with_extension(""), None, LengthUnit::Auto, &limits).expect("sample loads");
+                clips.push((clip, Vec::new()));
+            }
+        }
+        let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
+        let load_s = started.elapsed().as_secs_f64();
+        let (graph, report) = build(&prepared, behaviors, &BuildParams::default()).expect("build");
+        let total = started.elapsed().as_secs_f64();
+        let stages: Vec<String> = report.seconds.iter().map(|(s, t)| format!("{s} {t:.3}")).collect();
+        println!(
+            "graph build {behavior:<5}    {total:>9.3} s end to end  ({} clips, {} frames, {} nodes, {} edges; load {load_s:.3}, {})",
+            clips.len(),
+            report.frames,
+            graph.nodes.len(),
+            graph.edges.len(),
+            stages.join(", ")
+        );
+    }
+}
