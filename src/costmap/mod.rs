@@ -5,3 +5,9 @@
 pub mod grid;
 
 pub use grid::{CostMap, GridSpec};
+
+// Queries over finished maps, and their pictures.
+pub mod embed;
+pub mod reach;
+pub mod render;
+pub mod select;

@@ -1,0 +1,355 @@
+//! PNG heat maps of cost maps, like the paper's figures 4 and 5, so people
+//! can see asymmetry (a runner turns left faster than right) at a glance.
+//!
+//! Picture conventions: each cell is a square block; the map's +y is *up*
+//! (row 0, the lowest y, is the bottom block row) and +x is right, so with
+//! the agent facing right (+x) its left is up, as on a map. Seconds use a
+//! viridis-like ramp with *fast = bright yellow* and slow = dark purple,
+//! shared by all panels of one picture; unreachable cells are mid grey
+//! with a light diagonal hatch; the start cell carries a crimson dot in a
+//! white ring. Difference maps use a diverging ramp: blue where the agent
+//! gets there first, red where an opponent does, qualifying reach-first
+//! cells boxed in black, opponents as black dots. Text is the public-domain
+//! 8×8 bitmap font of `font8x8`.
+
+mod canvas;
+mod scale;
+
+use std::io::Write;
+
+use thiserror::Error;
+
+use super::embed::{QueryError, check_map};
+use super::grid::{CostMap, GridSpec};
+use super::reach::DifferenceMap;
+use canvas::Canvas;
+pub use canvas::{MAX_SIDE_PX, Rgb};
+use scale::{DIVERGING, VIRIDIS, ramp, ticks, unit};
+
+pub const BACKGROUND: Rgb = [255, 255, 255];
+pub const INK: Rgb = [20, 20, 20];
+pub const UNREACHABLE: Rgb = [128, 128, 128];
+pub const HATCH: Rgb = [168, 168, 168];
+pub const MARKER: Rgb = [220, 20, 60];
+pub const OBSTACLE: Rgb = [0, 0, 0];
+/// Gap between panels, pixels.
+pub const PANEL_GAP_PX: usize = 16;
+
+const MARGIN: usize = 12;
+const TITLE_H: usize = 28;
+const BAR_W: usize = 16;
+const LABEL_W: usize = 64;
+const FOOTER_H: usize = 28;
+const TARGET_PX: usize = 320;
+
+/// One cost map to draw, with its title and obstacle outlines (closed
+/// polygons in the map's local frame, meters).
+#[derive(Debug, Clone, Copy)]
+pub struct Panel<'a> {
+    pub title: &'a str,
+    pub map: &'a CostMap,
+    pub obstacles: &'a [Vec<(f64, f64)>],
+}
+
+/// A reach-first picture: who gets where first, and the qualifying cells
+/// as `(col, row)` (e.g. from [`ReachCell`](super::reach::ReachCell)).
+#[derive(Debug, Clone, Copy)]
+pub struct DifferencePanel<'a> {
+    pub title: &'a str,
+    pub diff: &'a DifferenceMap,
+    pub qualifying: &'a [(usize, usize)],
+    pub obstacles: &'a [Vec<(f64, f64)>],
+}
+
+#[derive(Debug, Error)]
+pub enum RenderError {
+    #[error("nothing to draw: no panels")]
+    NoPanels,
+    #[error(transparent)]
+    Map(#[from] QueryError),
+    #[error("picture would be {width}×{height} px, over the {MAX_SIDE_PX} px limit")]
+    TooLarge { width: usize, height: usize },
+    #[error("PNG encoding: {0}")]
+    Png(#[from] png::EncodingError),
+}
+
+/// Side of one cell's block in pixels for a picture of these grids: a
+/// panel comes out about 320 px across (a 10×10 map gets 32 px cells).
+#[must_use]
+pub fn cell_px<'a>(grids: impl IntoIterator<Item = &'a GridSpec>) -> usize {
+    let cells = grids.into_iter().map(|g| g.cells_x.max(g.cells_y)).max();
+    TARGET_PX.div_ceil(cells.unwrap_or(1).max(1)).clamp(1, 64)
+}
+
+/// Draws cost maps side by side under one seconds scale and writes a PNG.
+/// The picture is `2·12 + Σ(cells_x·cell) + panels·16 + 80` pixels wide.
+///
+/// # Errors
+/// No panels, a malformed map, a picture over [`MAX_SIDE_PX`] a side, or
+/// a write failure.
+pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), RenderError> {
+    for p in panels {
+        check_map(p.title, p.map)?;
+    }
+    let seconds = |p: &Panel<'_>, i: usize| {
+        let s = p.map.frames.get(i).map(|f| f / p.map.fps);
+        s.filter(|s| s.is_finite())
+    };
+    let all = panels
+        .iter()
+        .flat_map(|p| (0..p.map.frames.len()).filter_map(|i| seconds(p, i)));
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+        (lo.min(s), hi.max(s))
+    });
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
+    let colour = |s: f64| ramp(&VIRIDIS, 1.0 - unit(s, lo, hi));
+    let grids: Vec<GridSpec> = panels.iter().map(|p| p.map.grid).collect();
+    let mut sheet = Sheet::new(&grids, false)?;
+    for (i, p) in panels.iter().enumerate() {
+        let at = sheet.panel_origin(i);
+        let g = &p.map.grid;
+        sheet.draw_cells(at, g, |index| seconds(p, index).map(colour));
+        sheet.draw_obstacles(at, g, p.obstacles);
+        sheet.draw_start(at, g);
+        sheet.draw_title(at, g.cells_x, p.title);
+    }
+    sheet.draw_bar(lo, hi, false, colour);
+    sheet.canvas.encode(out)
+}
+
+/// Draws a reach-first difference map (see [`DifferenceMap`]) with its
+/// diverging scale (symmetric about 0 s, ±∞ at the ends) and writes a PNG.
+///
+/// # Errors
+/// A difference vector that does not fill its grid, a picture over
+/// [`MAX_SIDE_PX`] a side, or a write failure.
+pub fn render_difference(panel: &DifferencePanel<'_>, out: impl Write) -> Result<(), RenderError> {
+    let d = panel.diff;
+    let cells = d.grid.cells_x.checked_mul(d.grid.cells_y);
+    if cells != Some(d.diff_s.len()) {
+        let (what, costs) = (panel.title.to_owned(), d.diff_s.len());
+        return Err(QueryError::MapShape { what, cells, costs }.into());
+    }
+    let finite = d.diff_s.iter().flatten().filter(|v| v.is_finite());
+    let span = finite.fold(0.0_f64, |m, v| m.max(v.abs()));
+    let span = if span > 0.0 { span } else { 1.0 };
+    let colour = |v: f64| ramp(&DIVERGING, unit(v, -span, span));
+    let mut sheet = Sheet::new(std::slice::from_ref(&d.grid), true)?;
+    let at = sheet.panel_origin(0);
+    let g = &d.grid;
+    sheet.draw_cells(at, g, |index| {
+        d.diff_s.get(index).copied().flatten().map(colour)
+    });
+    let cell = sheet.cell;
+    for &(col, row) in panel.qualifying {
+        if col < g.cells_x && row < g.cells_y {
+            let (x, y) = sheet.cell_corner(at, g, col, row);
+            let inner = cell.saturating_sub(2);
+            sheet.canvas.frame(x + 1, y + 1, inner, inner, 2, INK);
+        }
+    }
+    sheet.draw_obstacles(at, g, panel.obstacles);
+    let (w, h) = ((g.cells_x * cell) as f64, (g.cells_y * cell) as f64);
+    for &(x, y) in &d.opponents {
+        let (px, py) = sheet.to_pixel(at, g, x, y);
+        if (0.0..w).contains(&(px - at.0 as f64)) && (0.0..h).contains(&(py - at.1 as f64)) {
+            sheet
+                .canvas
+                .disc((px, py), (cell as f64 / 4.0).max(2.0), INK, BACKGROUND);
+        }
+    }
+    sheet.draw_start(at, g);
+    sheet.draw_title(at, g.cells_x, panel.title);
+    sheet.draw_bar(-span, span, true, colour);
+    let y = sheet.canvas.height - MARGIN - FOOTER_H + 8;
+    sheet
+        .canvas
+        .text(MARGIN, y, "blue: agent first   red: opponent first", 1, INK);
+    sheet
+        .canvas
+        .text(MARGIN, y + 11, "box: reach first   dots: opponents", 1, INK);
+    sheet.canvas.encode(out)
+}
+
+/// The canvas laid out as panels in a row with a scale bar on the right.
+struct Sheet {
+    canvas: Canvas,
+    cell: usize,
+    map_h: usize,
+    /// Left edge of each panel's map.
+    lefts: Vec<usize>,
+}
+
+impl Sheet {
+    fn new(grids: &[GridSpec], footer: bool) -> Result<Self, RenderError> {
+        if grids.is_empty() {
+            return Err(RenderError::NoPanels);
+        }
+        let cell = cell_px(grids);
+        let mut lefts = Vec::with_capacity(grids.len());
+        let mut x = MARGIN;
+        for g in grids {
+            lefts.push(x);
+            x = x
+                .saturating_add(g.cells_x.saturating_mul(cell))
+                .saturating_add(PANEL_GAP_PX);
+        }
+        let width = x.saturating_add(BAR_W + LABEL_W + MARGIN);
+        let map_h = grids
+            .iter()
+            .map(|g| g.cells_y.saturating_mul(cell))
+            .max()
+            .unwrap_or(0);
+        let extra = 2 * MARGIN + TITLE_H + if footer { FOOTER_H } else { 0 };
+        let canvas = Canvas::new(width, map_h.saturating_add(extra), BACKGROUND)?;
+        Ok(Self {
+            canvas,
+            cell,
+            map_h,
+            lefts,
+        })
+    }
+
+    fn panel_origin(&self, i: usize) -> (usize, usize) {
+        (
+            self.lefts.get(i).copied().unwrap_or(MARGIN),
+            MARGIN + TITLE_H,
+        )
+    }
+
+    /// Top-left pixel of a cell: rows grow upward in the picture.
+    fn cell_corner(
+        &self,
+        at: (usize, usize),
+        g: &GridSpec,
+        col: usize,
+        row: usize,
+    ) -> (usize, usize) {
+        (
+            at.0 + col * self.cell,
+            at.1 + (g.cells_y - 1 - row) * self.cell,
+        )
+    }
+
+    /// A local point (meters) as a pixel position.
+    fn to_pixel(&self, at: (usize, usize), g: &GridSpec, x: f64, y: f64) -> (f64, f64) {
+        let cell = self.cell as f64;
+        let col = x / g.cell_size_m + g.origin[0] as f64 + 0.5;
+        let row = y / g.cell_size_m + g.origin[1] as f64 + 0.5;
+        (
+            at.0 as f64 + col * cell,
+            at.1 as f64 + (g.cells_y as f64 - row) * cell,
+        )
+    }
+
+    /// Every cell as a block of `colour(index)`, hatched grey where `None`.
+    fn draw_cells(
+        &mut self,
+        at: (usize, usize),
+        g: &GridSpec,
+        colour: impl Fn(usize) -> Option<Rgb>,
+    ) {
+        let cell = self.cell;
+        for row in 0..g.cells_y {
+            for col in 0..g.cells_x {
+                let (x, y) = self.cell_corner(at, g, col, row);
+                if let Some(c) = colour(g.index(col, row)) {
+                    self.canvas.fill(x, y, cell, cell, c);
+                    continue;
+                }
+                for yy in y..y + cell {
+                    for xx in x..x + cell {
+                        let c = if (xx + yy) % 6 == 0 {
+                            HATCH
+                        } else {
+                            UNREACHABLE
+                        };
+                        self.canvas.put(xx, yy, c);
+                    }
+                }
+            }
+        }
+        let (w, h) = (g.cells_x * cell + 2, g.cells_y * cell + 2);
+        self.canvas.frame(at.0 - 1, at.1 - 1, w, h, 1, INK);
+    }
+
+    fn draw_start(&mut self, at: (usize, usize), g: &GridSpec) {
+        let [col, row] = g.origin;
+        if col < g.cells_x && row < g.cells_y {
+            let (x, y) = self.cell_corner(at, g, col, row);
+            let half = self.cell as f64 / 2.0;
+            let centre = (x as f64 + half, y as f64 + half);
+            self.canvas
+                .disc(centre, (half / 2.0).max(2.0), MARKER, BACKGROUND);
+        }
+    }
+
+    /// Closed polygons (local meters) as lines clipped to the panel.
+    fn draw_obstacles(&mut self, at: (usize, usize), g: &GridSpec, polygons: &[Vec<(f64, f64)>]) {
+        let (w, h) = (
+            (g.cells_x * self.cell) as f64,
+            (g.cells_y * self.cell) as f64,
+        );
+        let rect = (
+            at.0 as f64,
+            at.1 as f64,
+            at.0 as f64 + w - 2.0,
+            at.1 as f64 + h - 2.0,
+        );
+        for poly in polygons {
+            let next = poly.iter().cycle().skip(1);
+            for (&a, &b) in poly.iter().zip(next) {
+                let (a, b) = (
+                    self.to_pixel(at, g, a.0, a.1),
+                    self.to_pixel(at, g, b.0, b.1),
+                );
+                self.canvas.line(a, b, rect, OBSTACLE);
+            }
+        }
+    }
+
+    /// The title centred over the panel, shrunk then cut to fit.
+    fn draw_title(&mut self, at: (usize, usize), cells_x: usize, title: &str) {
+        let room = cells_x * self.cell;
+        let scale = if title.chars().count() * 16 <= room {
+            2
+        } else {
+            1
+        };
+        let shown: String = title.chars().take(room / (8 * scale)).collect();
+        let x = at.0 + (room - shown.chars().count() * 8 * scale) / 2;
+        self.canvas.text(
+            x,
+            MARGIN + (TITLE_H - 8 * scale) / 2 - 2,
+            &shown,
+            scale,
+            INK,
+        );
+    }
+
+    /// A vertical colour bar right of the panels, `hi` at the top, with
+    /// labelled ticks in seconds (`signed`: positive ones with a `+`).
+    fn draw_bar(&mut self, lo: f64, hi: f64, signed: bool, colour: impl Fn(f64) -> Rgb) {
+        let x = self.canvas.width - MARGIN - LABEL_W - BAR_W;
+        let (top, h) = (MARGIN + TITLE_H, self.map_h.max(2));
+        for dy in 0..h {
+            let v = hi - (hi - lo) * dy as f64 / (h - 1) as f64;
+            self.canvas.fill(x, top + dy, BAR_W, 1, colour(v));
+        }
+        self.canvas.frame(x - 1, top - 1, BAR_W + 2, h + 2, 1, INK);
+        let (values, decimals) = ticks(lo, hi);
+        for v in values {
+            let y = top + ((1.0 - unit(v, lo, hi)) * (h - 1) as f64).round() as usize;
+            self.canvas.fill(x + BAR_W, y, 4, 1, INK);
+            let label = if signed && v > 0.0 {
+                format!("+{v:.decimals$}")
+            } else {
+                format!("{v:.decimals$}")
+            };
+            self.canvas
+                .text(x + BAR_W + 6, y.saturating_sub(4), &label, 1, INK);
+        }
+        self.canvas
+            .text(x, MARGIN + (TITLE_H - 8) / 2 - 2, "sec", 1, INK);
+    }
+}
