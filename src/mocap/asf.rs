@@ -1,1 +1,706 @@
-//! (in progress)
+//! Acclaim ASF skeletons (as the CMU database ships them) read onto the
+//! shared [`Skeleton`] model, and written back out, so forward kinematics
+//! needs to know only one model.
+//!
+//! # Mapping
+//! - Joint 0 is `root`: `offset` is `:root position`, `axis` is C built from
+//!   `orientation` with the root `axis` order, `channels` follow `order`.
+//! - Every bone is one joint *at the bone's end*: `parent` is the joint of
+//!   its parent bone in `:hierarchy` (0 for root's children), `offset` is
+//!   the normalized `direction` × `length` in rest-pose global axes, and
+//!   [`OffsetFrame::Own`]: `R_bone = R_parent · C·M·Cᵀ`, `end = start +
+//!   R_bone · offset`. Bones without `dof` have no channels.
+//! - `axis ax ay az ORDER` gives one angle per axis X, Y, Z; the order string
+//!   (any permutation) says which is applied first: `XYZ` means
+//!   `C = Rz(az)·Ry(ay)·Rx(ax)`. Angles are in the `:units angle` unit.
+//! - `dof` (any subset and order of `rx ry rz tx ty tz`; `l` is rejected)
+//!   is applied in listed order too, so `rotation_order` holds the rotation
+//!   dofs reversed: `rx ry rz` gives `M = Rz·Ry·Rx`, stored `[Z, Y, X]`.
+//! - Joints are stored depth-first pre-order from root, children in
+//!   `:hierarchy` order (CMU files list `:bonedata` in that order too).
+//! - Acclaim's length unit is the inch scaled by `:units length`: CMU's
+//!   `length 0.45` makes one unit 1/0.45 inch, so `meters_per_unit` is
+//!   `0.0254 / length` (default `length 1`, one inch). `angle` is `deg`
+//!   (the default) or `rad`; `mass` is read and ignored.
+//! - `limits` are checked for syntax (pairs in parentheses, over any number
+//!   of lines, `inf`/`-inf` allowed) and for one pair per dof, then dropped:
+//!   motion is never clamped to them.
+//! - Unknown `:sections` (e.g. `:skin`) are skipped; `#` lines are comments.
+
+use std::collections::{HashMap, HashSet};
+use std::io::{self, Read, Write};
+
+use glam::{DMat3, DVec3};
+
+use super::text::{Lines, Token, parse_f64, tokens};
+use super::{AngleUnit, Axis, Channel, Joint, Limits, OffsetFrame, ParseError};
+use super::{ParseErrorKind as K, Skeleton};
+
+/// Meters per inch, Acclaim's base length unit.
+pub const INCH: f64 = 0.0254;
+
+/// Returns a [`ParseError`] `K::$kind(message)` at token `$tok` of line `$n`.
+macro_rules! bail {
+    ($kind:ident, $n:expr, $tok:expr, $($msg:tt)+) => {
+        return Err(ParseError::new(K::$kind(format!($($msg)+)), $n, Some($tok.column)))
+    };
+}
+pub(super) use bail;
+
+/// Reads an ASF skeleton; see the module doc for how it maps.
+pub fn parse(reader: impl Read, limits: &Limits) -> Result<Skeleton, ParseError> {
+    let mut lines = Lines::new(reader, limits);
+    let mut parser = Parser {
+        limits: *limits,
+        ..Parser::default()
+    };
+    let mut text = String::new();
+    while next_line(&mut lines, &mut text)? {
+        let toks: Vec<Token> = tokens(&text).collect();
+        parser.line(&toks, lines.number())?;
+    }
+    parser.finish()
+}
+
+/// Copies the next line into `text`, so that the reader is free to report
+/// the line number while the copy is parsed; false at end of file.
+pub(super) fn next_line(
+    lines: &mut Lines<impl Read>,
+    text: &mut String,
+) -> Result<bool, ParseError> {
+    text.clear();
+    let Some(line) = lines.next_line()? else {
+        return Ok(false);
+    };
+    text.push_str(line);
+    Ok(true)
+}
+
+fn fail<T>(kind: K, line: usize) -> Result<T, ParseError> {
+    Err(ParseError::new(kind, line, None))
+}
+
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+enum Section {
+    #[default]
+    None,
+    Units,
+    Root,
+    Bonedata,
+    Hierarchy,
+    /// `:version`, `:name`, `:documentation` and unknown sections.
+    Skipped,
+}
+
+#[derive(Default)]
+struct Parser {
+    limits: Limits,
+    section: Section,
+    /// Sections entered, with their lines.
+    seen: Vec<(Section, usize)>,
+    content: bool,
+    angle_unit: Option<AngleUnit>,
+    length: Option<f64>,
+    root: Part,
+    bones: Vec<Bone>,
+    names: HashMap<String, usize>,
+    open: Option<Bone>,
+    hierarchy: Hierarchy,
+}
+
+/// What the root and a bone both turn into a [`Joint`].
+#[derive(Default)]
+struct Part {
+    offset: DVec3,
+    /// Angles about X, Y, Z in the file's unit.
+    angles: [f64; 3],
+    /// `None` for the default `XYZ`.
+    order: Option<[Axis; 3]>,
+    channels: Vec<Channel>,
+}
+
+impl Part {
+    fn joint(&self, name: &str, parent: Option<usize>, unit: AngleUnit) -> Joint {
+        let order = self.order.unwrap_or([Axis::X, Axis::Y, Axis::Z]);
+        // C: the first axis of the order string is applied first.
+        let axis = order.iter().fold(DMat3::IDENTITY, |c, &a| {
+            a.rotation(unit.to_radians(self.angles[a as usize])) * c
+        });
+        Joint {
+            name: name.into(),
+            parent,
+            offset: self.offset,
+            offset_frame: OffsetFrame::Own,
+            axis,
+            channels: self.channels.clone(),
+            rotation_order: rotation_order(&self.channels),
+            end_site: false,
+        }
+    }
+}
+
+#[derive(Default)]
+struct Bone {
+    name: String,
+    line: usize,
+    part: Part,
+    /// Keys given so far, to reject repeats and find missing ones.
+    keys: Vec<String>,
+    direction: (DVec3, usize),
+    length: f64,
+    /// Line of `limits` and the pairs closed so far.
+    limits: Option<(usize, usize)>,
+    /// Values read inside a still-open `(`.
+    pair: Option<usize>,
+    /// The last key was `limits`, so a line opening with `(` continues it.
+    in_limits: bool,
+}
+
+#[derive(Default)]
+struct Hierarchy {
+    begin: Option<usize>,
+    closed: bool,
+    /// Per node (0 = root, i + 1 = bone i): children in listed order.
+    children: Vec<Vec<usize>>,
+    /// Per node: line and column where it is listed as a child.
+    listed: Vec<Option<(usize, usize)>>,
+}
+
+impl Parser {
+    fn line(&mut self, toks: &[Token], n: usize) -> Result<(), ParseError> {
+        let Some(first) = toks.first() else {
+            return Ok(());
+        };
+        if first.text.starts_with('#') {
+            return Ok(());
+        }
+        self.content = true;
+        let Some(key) = first.text.strip_prefix(':') else {
+            return self.section_line(first, &toks[1..], n);
+        };
+        self.enter(key, first, n)?;
+        match toks.get(1) {
+            Some(next) => self.section_line(next, &toks[2..], n),
+            None => Ok(()),
+        }
+    }
+
+    fn enter(&mut self, key: &str, tok: &Token, n: usize) -> Result<(), ParseError> {
+        let h = &self.hierarchy;
+        if self.open.is_some() || (h.begin.is_some() && !h.closed) {
+            bail!(Syntax, n, tok, "{:?} inside a `begin` block", tok.text);
+        }
+        let section = match key.to_ascii_lowercase().as_str() {
+            "units" => Section::Units,
+            "root" => Section::Root,
+            "bonedata" => Section::Bonedata,
+            "hierarchy" => Section::Hierarchy,
+            _ => Section::Skipped,
+        };
+        if section != Section::Skipped && self.seen_at(section).is_some() {
+            bail!(Syntax, n, tok, "second {:?} section", tok.text);
+        }
+        if section == Section::Hierarchy {
+            if self.seen_at(Section::Bonedata).is_none() {
+                bail!(Syntax, n, tok, "`:hierarchy` before `:bonedata`");
+            }
+            let nodes = self.bones.len() + 1;
+            self.hierarchy.children = vec![Vec::new(); nodes];
+            self.hierarchy.listed = vec![None; nodes];
+        }
+        self.seen.push((section, n));
+        self.section = section;
+        Ok(())
+    }
+
+    fn seen_at(&self, section: Section) -> Option<usize> {
+        self.seen.iter().find(|s| s.0 == section).map(|s| s.1)
+    }
+
+    fn section_line(&mut self, key: &Token, rest: &[Token], n: usize) -> Result<(), ParseError> {
+        let lower = key.text.to_ascii_lowercase();
+        let root = &mut self.root;
+        match (self.section, lower.as_str()) {
+            (Section::None, _) => bail!(Syntax, n, key, "text before the first `:` keyword"),
+            (Section::Skipped, _) => {}
+            (Section::Units, "mass") => drop(parse_f64(exactly(key, rest, 1, n)?[0], n)?),
+            (Section::Units, "length") => {
+                let tok = exactly(key, rest, 1, n)?[0];
+                let length = parse_f64(tok, n)?;
+                if length <= 0.0 {
+                    bail!(Invalid, n, tok, "length unit {length} is not positive");
+                }
+                self.length = Some(length);
+            }
+            (Section::Units, "angle") => {
+                let tok = exactly(key, rest, 1, n)?[0];
+                self.angle_unit = Some(match tok.text.to_ascii_lowercase().as_str() {
+                    "deg" | "degree" | "degrees" => AngleUnit::Degrees,
+                    "rad" | "radian" | "radians" => AngleUnit::Radians,
+                    _ => bail!(Syntax, n, tok, "angle unit is not deg or rad"),
+                });
+            }
+            (Section::Root, "order") => root.channels = channels(rest, n, true)?,
+            (Section::Root, "axis") => {
+                root.order = Some(axis_order(exactly(key, rest, 1, n)?[0], n)?)
+            }
+            (Section::Root, "position") => root.offset = vec3(key, rest, n)?,
+            (Section::Root, "orientation") => root.angles = vec3(key, rest, n)?.to_array(),
+            (Section::Bonedata, _) => return self.bone_line(key, rest, n),
+            (Section::Hierarchy, _) => return self.hierarchy_line(key, rest, n),
+            _ => bail!(Syntax, n, key, "unknown key {:?}", key.text),
+        }
+        Ok(())
+    }
+
+    fn bone_line(&mut self, key: &Token, rest: &[Token], n: usize) -> Result<(), ParseError> {
+        let Some(bone) = &mut self.open else {
+            if !key.text.eq_ignore_ascii_case("begin") {
+                bail!(Syntax, n, key, "expected `begin`, found {:?}", key.text);
+            }
+            exactly(key, rest, 0, n)?;
+            if self.bones.len() + 2 > self.limits.max_joints {
+                bail!(Limit, n, key, "more than {} joints", self.limits.max_joints);
+            }
+            self.open = Some(Bone {
+                line: n,
+                ..Bone::default()
+            });
+            return Ok(());
+        };
+        if key.text.starts_with('(') && bone.in_limits {
+            return bone.limit_tokens(std::slice::from_ref(key).iter().chain(rest), n);
+        }
+        if bone.pair.is_some() {
+            bail!(Syntax, n, key, "a `limits` pair is not closed");
+        }
+        bone.in_limits = false;
+        let lower = key.text.to_ascii_lowercase();
+        if bone.keys.contains(&lower) {
+            bail!(Syntax, n, key, "second {lower:?} in one bone");
+        }
+        bone.keys.push(lower.clone());
+        match lower.as_str() {
+            "end" => {
+                exactly(key, rest, 0, n)?;
+                let bone = self.open.take().unwrap_or_default();
+                return self.close_bone(bone, key, n);
+            }
+            "id" => drop(exactly(key, rest, 1, n)?),
+            "bodymass" | "cofmass" => {}
+            "name" => {
+                let name = exactly(key, rest, 1, n)?[0];
+                if name.text == "root" || self.names.contains_key(name.text) {
+                    bail!(Invalid, n, name, "bone name {:?} is taken", name.text);
+                }
+                bone.name = name.text.into();
+            }
+            "direction" => bone.direction = (vec3(key, rest, n)?, n),
+            "length" => {
+                let tok = exactly(key, rest, 1, n)?[0];
+                bone.length = parse_f64(tok, n)?;
+                if bone.length < 0.0 {
+                    bail!(Invalid, n, tok, "negative bone length");
+                }
+            }
+            "axis" => {
+                let v = exactly(key, rest, 4, n)?;
+                bone.part.angles = vec3(key, &v[..3], n)?.to_array();
+                bone.part.order = Some(axis_order(v[3], n)?);
+            }
+            "dof" => bone.part.channels = channels(rest, n, false)?,
+            "limits" => {
+                bone.limits = Some((n, 0));
+                bone.in_limits = true;
+                return bone.limit_tokens(rest.iter(), n);
+            }
+            _ => bail!(Syntax, n, key, "unknown bone key {:?}", key.text),
+        }
+        Ok(())
+    }
+
+    fn close_bone(&mut self, mut bone: Bone, end: &Token, n: usize) -> Result<(), ParseError> {
+        let given = |k: &&str| bone.keys.iter().any(|g| g == k);
+        if let Some(key) = ["name", "direction", "length"].iter().find(|k| !given(k)) {
+            bail!(
+                Syntax,
+                n,
+                end,
+                "the bone from line {} has no `{key}`",
+                bone.line
+            );
+        }
+        let dofs = bone.part.channels.len();
+        if let Some((line, pairs)) = bone.limits.filter(|&(_, p)| p != dofs) {
+            let msg = format!("bone {} has {dofs} dofs but {pairs} limits", bone.name);
+            return fail(K::Invalid(msg), line);
+        }
+        let (direction, line) = bone.direction;
+        let Some(unit) = direction
+            .try_normalize()
+            .or((bone.length == 0.0).then_some(DVec3::X))
+        else {
+            return fail(
+                K::Invalid(format!("bone {} has no direction", bone.name)),
+                line,
+            );
+        };
+        bone.part.offset = unit * bone.length;
+        self.names.insert(bone.name.clone(), self.bones.len());
+        self.bones.push(bone);
+        Ok(())
+    }
+
+    fn hierarchy_line(&mut self, key: &Token, rest: &[Token], n: usize) -> Result<(), ParseError> {
+        let h = &mut self.hierarchy;
+        match (h.begin, h.closed, key.text.to_ascii_lowercase().as_str()) {
+            (None, _, "begin") => h.begin = Some(n),
+            (Some(_), false, "end") => h.closed = true,
+            (Some(_), false, _) => return self.hierarchy_entry(key, rest, n),
+            _ => bail!(Syntax, n, key, "unexpected {:?} in `:hierarchy`", key.text),
+        }
+        exactly(key, rest, 0, n).map(drop)
+    }
+
+    fn hierarchy_entry(&mut self, key: &Token, rest: &[Token], n: usize) -> Result<(), ParseError> {
+        let node = |t: &Token| match self.names.get(t.text) {
+            _ if t.text == "root" => Ok(0),
+            Some(&i) => Ok(i + 1),
+            None => bail!(UnknownBone, n, t, "{}", t.text),
+        };
+        let parent = node(key)?;
+        let h = &mut self.hierarchy;
+        for child in rest {
+            let c = node(child)?;
+            if c == 0 || c == parent {
+                bail!(
+                    Invalid,
+                    n,
+                    child,
+                    "{} cannot be a child here (cycle)",
+                    child.text
+                );
+            }
+            if let Some((line, _)) = h.listed[c] {
+                bail!(
+                    Invalid,
+                    n,
+                    child,
+                    "a second parent; the first is on line {line}"
+                );
+            }
+            h.listed[c] = Some((n, child.column));
+            h.children[parent].push(c);
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Skeleton, ParseError> {
+        let h = &self.hierarchy;
+        if !self.content {
+            return Err(ParseError::whole_file(K::Empty));
+        } else if let Some(bone) = &self.open {
+            return fail(K::Truncated("bone without `end`".into()), bone.line);
+        } else if let (Some(begin), false) = (h.begin, h.closed) {
+            return fail(K::Truncated("`:hierarchy` without `end`".into()), begin);
+        }
+        let sections = (
+            self.seen_at(Section::Root),
+            self.seen_at(Section::Bonedata),
+            h.begin,
+        );
+        let (Some(_), Some(bonedata), Some(_)) = sections else {
+            let msg = "needs `:root`, `:bonedata` and `:hierarchy`".into();
+            return Err(ParseError::whole_file(K::MissingSkeleton(msg)));
+        };
+        if self.bones.is_empty() {
+            return fail(
+                K::MissingSkeleton("`:bonedata` has no bones".into()),
+                bonedata,
+            );
+        }
+        let unit = self.angle_unit.unwrap_or(AngleUnit::Degrees);
+        let mut joints = vec![self.root.joint("root", None, unit)];
+        // Iterative depth-first walk, so no input can overflow the stack.
+        // Each node has at most one parent and root none: a tree, no revisits.
+        let mut stack: Vec<_> = h.children[0].iter().rev().map(|&c| (c, 0, 2)).collect();
+        let mut reached = vec![false; h.children.len()];
+        while let Some((node, parent, depth)) = stack.pop() {
+            if depth > self.limits.max_depth {
+                let (line, column) = h.listed[node].unwrap_or_default();
+                let msg = format!("hierarchy deeper than {}", self.limits.max_depth);
+                return Err(ParseError::new(K::Limit(msg), line, Some(column)));
+            }
+            reached[node] = true;
+            let bone = &self.bones[node - 1];
+            let index = joints.len();
+            joints.push(bone.part.joint(&bone.name, Some(parent), unit));
+            stack.extend(
+                h.children[node]
+                    .iter()
+                    .rev()
+                    .map(|&c| (c, index, depth + 1)),
+            );
+        }
+        if let Some(node) = (1..reached.len()).find(|&i| !reached[i]) {
+            let bone = &self.bones[node - 1];
+            let msg = format!("bone {} is not connected to root", bone.name);
+            let (line, column) = h.listed[node].map_or((bone.line, None), |(l, c)| (l, Some(c)));
+            return Err(ParseError::new(K::Invalid(msg), line, column));
+        }
+        let meters_per_unit = Some(INCH / self.length.unwrap_or(1.0));
+        Ok(Skeleton {
+            joints,
+            angle_unit: unit,
+            meters_per_unit,
+        })
+    }
+}
+
+impl Bone {
+    /// Reads `(lo hi)` pairs, parentheses attached to the numbers or not.
+    fn limit_tokens<'t, 'a: 't>(
+        &mut self,
+        toks: impl Iterator<Item = &'t Token<'a>>,
+        n: usize,
+    ) -> Result<(), ParseError> {
+        for tok in toks {
+            let mut core = tok.text;
+            while let Some(rest) = core.strip_prefix('(') {
+                if self.pair.replace(0).is_some() {
+                    bail!(Syntax, n, tok, "`(` inside a limits pair");
+                }
+                core = rest;
+            }
+            let closes = core.len() - core.trim_end_matches(')').len();
+            core = core.trim_end_matches(')');
+            if !core.is_empty() {
+                let Some(count) = self.pair.as_mut().filter(|c| **c < 2) else {
+                    bail!(Syntax, n, tok, "limits need pairs `(lo hi)`");
+                };
+                *count += 1;
+                if !matches!(core.to_ascii_lowercase().as_str(), "inf" | "+inf" | "-inf") {
+                    parse_f64(Token { text: core, ..*tok }, n)?;
+                }
+            }
+            for _ in 0..closes {
+                let pairs = self.limits.map_or(0, |(_, p)| p);
+                if self.pair.take() != Some(2) || pairs >= 6 {
+                    bail!(Syntax, n, tok, "limits need up to six pairs `(lo hi)`");
+                }
+                self.limits = self.limits.map(|(l, p)| (l, p + 1));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn exactly<'t, 'a>(
+    key: &Token,
+    rest: &'t [Token<'a>],
+    count: usize,
+    n: usize,
+) -> Result<&'t [Token<'a>], ParseError> {
+    if rest.len() != count {
+        let at = rest.get(count).unwrap_or(key);
+        bail!(Syntax, n, at, "{:?} takes {count} values", key.text);
+    }
+    Ok(rest)
+}
+
+fn vec3(key: &Token, rest: &[Token], n: usize) -> Result<DVec3, ParseError> {
+    let v: Result<Vec<f64>, _> = exactly(key, rest, 3, n)?
+        .iter()
+        .map(|t| parse_f64(*t, n))
+        .collect();
+    Ok(DVec3::from_slice(&v?))
+}
+
+fn axis_of(letter: u8) -> Option<Axis> {
+    match letter.to_ascii_lowercase() {
+        b'x' => Some(Axis::X),
+        b'y' => Some(Axis::Y),
+        b'z' => Some(Axis::Z),
+        _ => None,
+    }
+}
+
+fn axis_order(tok: Token, n: usize) -> Result<[Axis; 3], ParseError> {
+    let axes: Option<Vec<Axis>> = tok.text.bytes().map(axis_of).collect();
+    match axes.as_deref() {
+        Some(&[a, b, c]) if a != b && b != c && a != c => Ok([a, b, c]),
+        _ => bail!(Syntax, n, tok, "axis order {:?} is not like XYZ", tok.text),
+    }
+}
+
+/// `TX RY …` (root `order`) or `tx ry …` (`dof`), without repeats.
+fn channels(toks: &[Token], n: usize, root: bool) -> Result<Vec<Channel>, ParseError> {
+    let mut out = Vec::new();
+    for tok in toks {
+        let channel = match tok.text.to_ascii_lowercase().as_bytes() {
+            [b't', a] => axis_of(*a).map(Channel::Translation),
+            [b'r', a] => axis_of(*a).map(Channel::Rotation),
+            b"l" if !root => bail!(Syntax, n, tok, "the length dof `l` is not supported"),
+            _ => None,
+        };
+        match channel {
+            Some(c) if !out.contains(&c) => out.push(c),
+            _ => bail!(Syntax, n, tok, "unknown or repeated channel {:?}", tok.text),
+        }
+    }
+    Ok(out)
+}
+
+fn rotation_order(channels: &[Channel]) -> Vec<Axis> {
+    let rotation = |c: &Channel| match *c {
+        Channel::Rotation(a) => Some(a),
+        Channel::Translation(_) => None,
+    };
+    channels.iter().rev().filter_map(rotation).collect()
+}
+
+/// Writes `skeleton` as ASF that [`parse`] reads back equal, up to rounding
+/// in offsets and axis matrices (about 1e-12 relative).
+///
+/// Preconditions, checked (an `InvalidInput` error, and nothing is
+/// written): joint 0 is the only root and is named `root`; joints are in
+/// depth-first pre-order (as [`parse`] stores them); every joint is
+/// [`OffsetFrame::Own`], not an end site, with `rotation_order` its rotation
+/// channels reversed; names are unique single tokens; numbers are finite.
+/// Angles are written in the skeleton's unit, axis orders as `XYZ`, and
+/// `meters_per_unit: None` as inches.
+pub fn write(skeleton: &Skeleton, mut w: impl Write) -> io::Result<()> {
+    check_writable(skeleton)?;
+    let unit = skeleton.angle_unit;
+    let length = INCH / skeleton.meters_per_unit.unwrap_or(INCH);
+    let angle = if unit == AngleUnit::Degrees {
+        "deg"
+    } else {
+        "rad"
+    };
+    let root = &skeleton.joints[0];
+    let [x, y, z] = root.offset.to_array();
+    write!(
+        w,
+        "# ASF written by motioncost\n:version 1.10\n:name motioncost\n\
+         :units\n  mass 1.0\n  length {length}\n  angle {angle}\n\
+         :root\n  order{}\n  axis XYZ\n  position {x} {y} {z}\n  orientation {}\n\
+         :bonedata\n",
+        channel_list(&root.channels, true),
+        xyz_angles(&root.axis, unit),
+    )?;
+    for (id, joint) in skeleton.joints.iter().enumerate().skip(1) {
+        let length = joint.offset.length();
+        let [x, y, z] = joint.offset.try_normalize().unwrap_or(DVec3::Z).to_array();
+        write!(
+            w,
+            "  begin\n    id {id}\n    name {}\n    direction {x} {y} {z}\n    length {length}\n    \
+             axis {} XYZ\n",
+            joint.name,
+            xyz_angles(&joint.axis, unit),
+        )?;
+        if !joint.channels.is_empty() {
+            writeln!(w, "    dof{}", channel_list(&joint.channels, false))?;
+        }
+        writeln!(w, "  end")?;
+    }
+    writeln!(w, ":hierarchy\n  begin")?;
+    for (i, joint) in skeleton.joints.iter().enumerate() {
+        let children = skeleton.joints.iter().filter(|c| c.parent == Some(i));
+        let names: Vec<&str> = children.map(|c| c.name.as_str()).collect();
+        if !names.is_empty() {
+            writeln!(w, "    {} {}", joint.name, names.join(" "))?;
+        }
+    }
+    writeln!(w, "  end")
+}
+
+fn check_writable(skeleton: &Skeleton) -> io::Result<()> {
+    let bad = |msg: String| Err(io::Error::new(io::ErrorKind::InvalidInput, msg));
+    let Some(root) = skeleton.joints.first() else {
+        return bad("no joints".into());
+    };
+    if root.name != "root" || root.parent.is_some() {
+        return bad("joint 0 must be the root, named `root`".into());
+    }
+    if skeleton
+        .meters_per_unit
+        .is_some_and(|m| !(m.is_finite() && m > 0.0))
+    {
+        return bad("meters_per_unit must be positive".into());
+    }
+    let mut names = HashSet::new();
+    for (i, joint) in skeleton.joints.iter().enumerate() {
+        let name = joint.name.as_str();
+        let reserved = i > 0 && ["root", "begin", "end"].contains(&name);
+        if !is_token(name) || name.starts_with('(') || reserved || !names.insert(name) {
+            return bad(format!(
+                "joint name {name:?} is reserved, repeated or not a token"
+            ));
+        }
+        let bone = joint.offset_frame == OffsetFrame::Own && !joint.end_site;
+        if !bone || joint.rotation_order != rotation_order(&joint.channels) {
+            return bad(format!("joint {name}: not an ASF bone or rotation order"));
+        }
+        if i > 0 && !follows_depth_first(skeleton, i) {
+            return bad(format!("joint {name} breaks depth-first order"));
+        }
+        if !(joint.offset.is_finite() && joint.axis.is_finite()) {
+            return bad(format!("joint {name} has a non-finite offset or axis"));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `name` reads back as one name token in ASF and AMC.
+pub(super) fn is_token(name: &str) -> bool {
+    let special = name.starts_with([':', '#']) || name.contains(char::is_whitespace);
+    !name.is_empty() && !special
+}
+
+/// Depth-first pre-order: joint `i`'s parent is `i - 1` or one of its
+/// ancestors.
+fn follows_depth_first(skeleton: &Skeleton, i: usize) -> bool {
+    let Some(parent) = skeleton.joints[i].parent else {
+        return false;
+    };
+    let mut at = Some(i - 1);
+    while let Some(j) = at {
+        if j == parent {
+            return true;
+        }
+        at = skeleton.joints[j].parent.filter(|&p| p < j);
+    }
+    false
+}
+
+/// `"x y z"`, angles in `unit` with `c = Rz(z)·Ry(y)·Rx(x)`.
+fn xyz_angles(c: &DMat3, unit: AngleUnit) -> String {
+    let y = (-c.x_axis.z).clamp(-1.0, 1.0).asin();
+    let (x, z) = if c.x_axis.x.hypot(c.x_axis.y) > 1e-12 {
+        (c.y_axis.z.atan2(c.z_axis.z), c.x_axis.y.atan2(c.x_axis.x))
+    } else {
+        // Gimbal lock: only z ± x is defined, so it all goes into z.
+        (0.0, (-c.y_axis.x).atan2(c.y_axis.y))
+    };
+    let in_unit = |a: f64| {
+        if unit == AngleUnit::Degrees {
+            a.to_degrees()
+        } else {
+            a
+        }
+    };
+    format!("{} {} {}", in_unit(x), in_unit(y), in_unit(z))
+}
+
+fn channel_list(channels: &[Channel], upper: bool) -> String {
+    let name = |c: &Channel| {
+        let (kind, axis) = match *c {
+            Channel::Translation(a) => ("t", a),
+            Channel::Rotation(a) => ("r", a),
+        };
+        let s = format!(" {kind}{}", ["x", "y", "z"][axis as usize]);
+        if upper { s.to_ascii_uppercase() } else { s }
+    };
+    channels.iter().map(name).collect()
+}
