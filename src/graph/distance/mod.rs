@@ -1,0 +1,370 @@
+//! The all-pairs window distance of Kovar et al. (2002), DESIGN.md §2:
+//! how well the motion starting at one window can be continued from
+//! another once the second is turned about the vertical and slid on the
+//! ground to match the first. Everything later in the motion graph
+//! (transitions, blends) starts from these numbers.
+//!
+//! # Definition
+//! Frames are global joint positions in meters, mocap y-up, frame-major
+//! (`joints` positions per frame). A window of `WS` frames starting at frame
+//! `f` is the weighted point set `{p(f+i, j)}` (`i < WS`, weight `w_j`), and
+//!
+//! `D(a, b) = min_T Σ_i Σ_j w_j ‖p(f_a+i, j) − T p(f_b+i, j)‖²`
+//!
+//! where `T q = R_y(θ) q + (t_x, 0, t_z)`: window **b is moved onto window
+//! a**. `R_y(θ)` is the right-handed rotation about mocap +y (glam's
+//! `from_rotation_y`), so a positive θ turns the ground plane
+//! `(x, y) = (x_m, −z_m)` counter-clockwise: a left turn. With `W = WS·Σw`,
+//! window centroids `c_a, c_b` and centred coordinates,
+//! `B = Σw(x x' + z z')`, `A = Σw(x z' − x' z)`, `θ = atan2(A, B)`,
+//! `t = c_a − R_y(θ) c_b` and `D = S_a + S_b − 2Σw y y' − 2√(A² + B²)`,
+//! `S` being each window's centred second moment (y is centred on one
+//! global mean only: the alignment does not move vertically). D is
+//! symmetric.
+//!
+//! # Layout
+//! - this file: [`Windows`] (the window set, clip-aware), the exact f64
+//!   per-pair [`Windows::pair`] and [`Alignment`].
+//! - [`tile`](self): the f32 GEMM tiles of the all-pairs pass.
+//! - `candidates`: the pass itself, keeping only transition candidates.
+
+mod candidates;
+mod tile;
+
+#[cfg(test)]
+mod tests;
+
+use std::ops::Range;
+
+use glam::DVec3;
+
+use crate::graph::GroundPose;
+
+pub use candidates::{Candidate, CandidateParams, Candidates, PhaseSeconds, Threshold};
+
+/// Why a window set or a candidate request was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DistanceError {
+    #[error("a frame needs at least one joint")]
+    NoJoints,
+    #[error("{positions} positions are not a whole number of {joints}-joint frames")]
+    Shape { positions: usize, joints: usize },
+    #[error("{weights} weights for {joints} joints")]
+    WeightCount { weights: usize, joints: usize },
+    #[error("weight of joint {joint} is {value}; weights must be finite and >= 0")]
+    BadWeight { joint: usize, value: f64 },
+    #[error("all joint weights are zero")]
+    ZeroWeights,
+    #[error("the window must be at least one frame")]
+    ZeroWindow,
+    #[error("clip {clip} spans frames {start}..{end} but there are {frames} frames")]
+    ClipRange {
+        clip: usize,
+        start: usize,
+        end: usize,
+        frames: usize,
+    },
+    #[error("too many clips ({0})")]
+    TooManyClips(usize),
+    #[error("position of joint {joint} in frame {frame} is not finite")]
+    NotFinite { frame: usize, joint: usize },
+    #[error("invalid candidate parameter: {0}")]
+    Params(String),
+}
+
+/// The rigid ground motion that best puts window b onto window a, and the
+/// distance left after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Alignment {
+    /// `D(a, b)`, in m² summed over the weighted window points.
+    pub distance: f64,
+    /// Rotation about mocap +y, radians; positive is a left turn.
+    pub theta: f64,
+    /// Ground translation `(t_x, t_z)` in mocap meters, applied after the
+    /// rotation.
+    pub translation: (f64, f64),
+}
+
+impl Alignment {
+    /// Moves a point of window b's clip into window a's frame:
+    /// `R_y(θ) p + (t_x, 0, t_z)`. Blending a transition a → b plays b's
+    /// frames through this.
+    #[inline]
+    #[must_use]
+    pub fn apply(&self, p: DVec3) -> DVec3 {
+        let (s, c) = self.theta.sin_cos();
+        let (tx, tz) = self.translation;
+        DVec3::new(c * p.x + s * p.z + tx, p.y, -s * p.x + c * p.z + tz)
+    }
+
+    /// The same motion on the ground plane `(x_m, −z_m)`:
+    /// `ground_pose().compose(q)` is where [`apply`](Self::apply) puts a
+    /// ground pose `q` of window b.
+    #[inline]
+    #[must_use]
+    pub fn ground_pose(&self) -> GroundPose {
+        GroundPose::new(self.translation.0, -self.translation.1, self.theta)
+    }
+}
+
+/// All windows of a set of clips, ready for window distances.
+///
+/// Window `k` starts at global frame `starts[k]` and covers `window`
+/// frames of one clip; windows never cross a clip boundary, and windows of
+/// one clip are numbered consecutively in frame order, clip by clip.
+#[derive(Debug, Clone)]
+pub struct Windows<'a> {
+    positions: &'a [DVec3],
+    joints: usize,
+    weights: &'a [f64],
+    window: usize,
+    starts: Vec<usize>,
+    clip_of: Vec<u32>,
+    /// Weighted ground centroid `(x, z)` of each window, mocap meters.
+    centroids: Vec<(f64, f64)>,
+    /// Centred second moment `S` of each window (x, z about its centroid,
+    /// y about `mean_y`).
+    moments: Vec<f64>,
+    /// Weighted mean height of all frames: subtracting it is exact (D only
+    /// sees height differences) and keeps the f32 pass small-valued.
+    mean_y: f64,
+    /// `Σ_j w_j`.
+    weight_sum: f64,
+}
+
+impl<'a> Windows<'a> {
+    /// Windows of `window` frames at every start inside each clip; `clips`
+    /// are global frame ranges into `positions`.
+    ///
+    /// # Errors
+    /// Shapes that do not match, negative or non-finite weights, all-zero
+    /// weights, a zero window, clip ranges outside the frames, non-finite
+    /// positions inside a clip.
+    pub fn new(
+        positions: &'a [DVec3],
+        joints: usize,
+        weights: &'a [f64],
+        window: usize,
+        clips: &[Range<usize>],
+    ) -> Result<Self, DistanceError> {
+        if joints == 0 {
+            return Err(DistanceError::NoJoints);
+        }
+        if positions.len() % joints != 0 {
+            return Err(DistanceError::Shape {
+                positions: positions.len(),
+                joints,
+            });
+        }
+        if weights.len() != joints {
+            return Err(DistanceError::WeightCount {
+                weights: weights.len(),
+                joints,
+            });
+        }
+        if let Some((joint, &value)) = weights
+            .iter()
+            .enumerate()
+            .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
+        {
+            return Err(DistanceError::BadWeight { joint, value });
+        }
+        let weight_sum: f64 = weights.iter().sum();
+        if weight_sum <= 0.0 {
+            return Err(DistanceError::ZeroWeights);
+        }
+        if window == 0 {
+            return Err(DistanceError::ZeroWindow);
+        }
+        if u32::try_from(clips.len()).is_err() {
+            return Err(DistanceError::TooManyClips(clips.len()));
+        }
+        let frames = positions.len() / joints;
+        let mut starts = Vec::new();
+        let mut clip_of = Vec::new();
+        for (clip, r) in clips.iter().enumerate() {
+            if r.start > r.end || r.end > frames {
+                let (start, end) = (r.start, r.end);
+                return Err(DistanceError::ClipRange {
+                    clip,
+                    start,
+                    end,
+                    frames,
+                });
+            }
+            let flat = &positions[r.start * joints..r.end * joints];
+            if let Some(k) = flat.iter().position(|p| !p.is_finite()) {
+                let (frame, joint) = (r.start + k / joints, k % joints);
+                return Err(DistanceError::NotFinite { frame, joint });
+            }
+            if r.end - r.start >= window {
+                starts.extend(r.start..=r.end - window);
+                // Cannot truncate: clips.len() fits u32 (checked above).
+                clip_of.resize(starts.len(), clip as u32);
+            }
+        }
+        let (mut wy, mut count) = (0.0, 0.0);
+        for r in clips {
+            for frame in positions[r.start * joints..r.end * joints].chunks_exact(joints) {
+                wy += frame.iter().zip(weights).map(|(p, w)| w * p.y).sum::<f64>();
+                count += weight_sum;
+            }
+        }
+        let mean_y = if count > 0.0 { wy / count } else { 0.0 };
+        let mut set = Windows {
+            positions,
+            joints,
+            weights,
+            window,
+            starts,
+            clip_of,
+            centroids: Vec::new(),
+            moments: Vec::new(),
+            mean_y,
+            weight_sum,
+        };
+        (set.centroids, set.moments) = (0..set.len()).map(|k| set.centroid_and_moment(k)).unzip();
+        Ok(set)
+    }
+
+    /// Number of windows.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.starts.len()
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.starts.is_empty()
+    }
+
+    /// Frames per window (`WS`).
+    #[must_use]
+    pub fn window(&self) -> usize {
+        self.window
+    }
+
+    /// Joints per frame (`J`).
+    #[must_use]
+    pub fn joints(&self) -> usize {
+        self.joints
+    }
+
+    /// Global start frame of every window.
+    #[must_use]
+    pub fn starts(&self) -> &[usize] {
+        &self.starts
+    }
+
+    /// Clip index of every window.
+    #[must_use]
+    pub fn clip_of(&self) -> &[u32] {
+        &self.clip_of
+    }
+
+    /// Whether `(a, b)` may ever be a transition: not the same clip closer
+    /// than one window.
+    #[must_use]
+    pub fn allowed(&self, a: usize, b: usize) -> bool {
+        self.clip_of[a] != self.clip_of[b] || self.starts[a].abs_diff(self.starts[b]) >= self.window
+    }
+
+    /// The windows next to `k` in its own clip (`k − 1`, `k + 1`), which
+    /// make up the local-minimum neighbourhood.
+    fn has_prev(&self, k: usize) -> bool {
+        k > 0 && self.clip_of[k - 1] == self.clip_of[k]
+    }
+
+    fn has_next(&self, k: usize) -> bool {
+        k + 1 < self.len() && self.clip_of[k + 1] == self.clip_of[k]
+    }
+
+    /// Indices of the valid 3×3 neighbours of `(a, b)` (excluding itself).
+    fn neighbours(&self, a: usize, b: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let steps = |k: usize| {
+            let lo = if self.has_prev(k) { k - 1 } else { k };
+            let hi = if self.has_next(k) { k + 1 } else { k };
+            lo..=hi
+        };
+        let cols = steps(b);
+        steps(a)
+            .flat_map(move |x| cols.clone().map(move |y| (x, y)))
+            .filter(move |&n| n != (a, b))
+    }
+
+    /// The points of window `k`, frame by frame, with their weights.
+    fn points(&self, k: usize) -> impl Iterator<Item = (f64, DVec3)> + '_ {
+        let start = self.starts[k] * self.joints;
+        let span = &self.positions[start..start + self.window * self.joints];
+        span.iter()
+            .zip(self.weights.iter().cycle())
+            .map(|(p, &w)| (w, *p))
+    }
+
+    fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
+        let total = self.weight_sum * self.window as f64;
+        let (sx, sz) = self
+            .points(k)
+            .fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
+        let (cx, cz) = (sx / total, sz / total);
+        let moment = self
+            .points(k)
+            .map(|(w, p)| {
+                let (x, y, z) = (p.x - cx, p.y - self.mean_y, p.z - cz);
+                w * (x * x + y * y + z * z)
+            })
+            .sum();
+        ((cx, cz), moment)
+    }
+
+    /// The exact f64 distance and alignment of windows `a` and `b` (b moved
+    /// onto a), from direct sums over the points. Bitwise symmetric in the
+    /// distance; `pair(b, a)` is the inverse motion.
+    ///
+    /// # Complexity
+    /// `O(WS · J)`.
+    ///
+    /// # Panics
+    /// If `a` or `b` is not below [`len`](Self::len).
+    #[must_use]
+    pub fn pair(&self, a: usize, b: usize) -> Alignment {
+        let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
+        let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
+        for ((w, p), (_, q)) in self.points(a).zip(self.points(b)) {
+            let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
+            cross_b += w * (px * qx + pz * qz);
+            cross_a += w * (px * qz - qx * pz);
+            cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+        }
+        let rotation = cross_a.hypot(cross_b);
+        let distance = (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0);
+        let theta = cross_a.atan2(cross_b);
+        let (s, c) = theta.sin_cos();
+        let translation = (ax - (c * bx + s * bz), az - (-s * bx + c * bz));
+        Alignment {
+            distance,
+            theta,
+            translation,
+        }
+    }
+
+    /// The full `len × len` matrix of [`pair`](Self::pair) distances,
+    /// row-major. For tests and small sets only.
+    ///
+    /// # Complexity
+    /// `O(N² · WS · J)` time and `O(N²)` memory.
+    #[must_use]
+    pub fn distance_matrix_f64(&self) -> Vec<f64> {
+        let n = self.len();
+        let mut m = vec![0.0; n * n];
+        for a in 0..n {
+            for b in a..n {
+                let d = self.pair(a, b).distance;
+                m[a * n + b] = d;
+                m[b * n + a] = d;
+            }
+        }
+        m
+    }
+}

@@ -1,0 +1,310 @@
+//! The f32 GEMM tiles of the all-pairs pass: `D` for a block of window
+//! rows × window columns, from frame-level matrix products.
+//!
+//! Why frames and not windows: every window sum in the closed form is
+//! `Σ_i G(f_a + i, f_b + i)` for a frame-level Gram matrix `G`, so one
+//! GEMM over frames (depth `2J` or `J`) plus `WS` shifted row additions
+//! gives what a GEMM over `N × (WS·J)` window matrices would, with `WS`
+//! times fewer flops.
+//!
+//! Why frame-centred coordinates: f32 cannot afford `Σ x x'` on
+//! coordinates meters away from the origin. Each frame's ground coordinates
+//! are taken about that frame's weighted centroid `c(f)`, which makes the
+//! cross terms with `c` vanish exactly; what remains of `c` is the
+//! covariance of the two windows' centroid tracks, a small window-level
+//! GEMM of depth `2·WS` (the `u` rows below). All values stay body-sized.
+
+use std::ops::Range;
+
+use gemm::Parallelism;
+
+use super::Windows;
+
+/// The per-frame and per-window f32 rows the tiles multiply.
+pub(super) struct Packed {
+    /// Per frame: `√w_j (x − c_x)` then `√w_j (z − c_z)`, `2J` values.
+    xz: Vec<f32>,
+    /// Per frame: `√w_j (y − ȳ)`, `J` values.
+    y: Vec<f32>,
+    /// Per window: `√Σw (c_x(f+i) − c̄_x)` then the same for z, `2·WS`.
+    u: Vec<f32>,
+    /// Per window: `u` turned a quarter: z part, then minus the x part.
+    uq: Vec<f32>,
+    /// Per window: its moment `S` in f32.
+    pub moment: Vec<f32>,
+    /// Per window: a bound on its share of the f32 error of any `D(a, ·)`;
+    /// `|D₃₂(a, b) − D(a, b)| ≤ slack[a] + slack[b]`.
+    pub slack: Vec<f32>,
+}
+
+impl Packed {
+    pub fn new(set: &Windows<'_>) -> Self {
+        let j = set.joints;
+        let frames = set.positions.len() / j;
+        let roots: Vec<f64> = set.weights.iter().map(|w| w.sqrt()).collect();
+        let mut xz = vec![0.0f32; frames * 2 * j];
+        let mut y = vec![0.0f32; frames * j];
+        let mut centre = Vec::with_capacity(frames);
+        let frame_rows = set
+            .positions
+            .chunks_exact(j)
+            .zip(xz.chunks_exact_mut(2 * j));
+        for ((frame, xz_row), y_row) in frame_rows.zip(y.chunks_exact_mut(j)) {
+            let (cx, cz) = frame
+                .iter()
+                .zip(set.weights)
+                .fold((0.0, 0.0), |(x, z), (p, w)| (x + w * p.x, z + w * p.z));
+            let (cx, cz) = (cx / set.weight_sum, cz / set.weight_sum);
+            centre.push((cx, cz));
+            for (k, (p, r)) in frame.iter().zip(&roots).enumerate() {
+                xz_row[k] = (r * (p.x - cx)) as f32;
+                xz_row[j + k] = (r * (p.z - cz)) as f32;
+                y_row[k] = (r * (p.y - set.mean_y)) as f32;
+            }
+        }
+        let ws = set.window;
+        let root_sum = set.weight_sum.sqrt();
+        let mut u = vec![0.0f32; set.len() * 2 * ws];
+        let mut uq = vec![0.0f32; set.len() * 2 * ws];
+        let rows = u.chunks_exact_mut(2 * ws).zip(uq.chunks_exact_mut(2 * ws));
+        for (&start, (u_row, uq_row)) in set.starts.iter().zip(rows) {
+            let track = &centre[start..start + ws];
+            let (mx, mz) = track
+                .iter()
+                .fold((0.0, 0.0), |(x, z), c| (x + c.0, z + c.1));
+            let (mx, mz) = (mx / ws as f64, mz / ws as f64);
+            for (i, c) in track.iter().enumerate() {
+                let (dx, dz) = (root_sum * (c.0 - mx), root_sum * (c.1 - mz));
+                (u_row[i], u_row[ws + i]) = (dx as f32, dz as f32);
+                (uq_row[i], uq_row[ws + i]) = (dz as f32, -dx as f32);
+            }
+        }
+        // Each cross term is a dot product of depth `depth` on body-sized
+        // values bounded by the moments (Cauchy–Schwarz), so its f32 error
+        // is under depth·ε·(S_a + S_b)/2; D has four such terms plus the
+        // rounding of S itself. Twice that, for the additions around them.
+        let depth = (2 * j + 2) * ws + 8;
+        let factor = 4.0 * depth as f64 * f64::from(f32::EPSILON);
+        let moment = set.moments.iter().map(|&s| s as f32).collect();
+        let slack = set
+            .moments
+            .iter()
+            .map(|&s| (factor * s + 1e-30) as f32)
+            .collect();
+        Packed {
+            xz,
+            y,
+            u,
+            uq,
+            moment,
+            slack,
+        }
+    }
+}
+
+/// Reused buffers of one worker.
+#[derive(Default)]
+pub(super) struct Scratch {
+    row_xz: Vec<f32>,
+    row_y: Vec<f32>,
+    col_xzq: Vec<f32>,
+    col_y: Vec<f32>,
+    gram_ba: Vec<f32>,
+    gram_y: Vec<f32>,
+    cross_a: Vec<f32>,
+    cross_y: Vec<f32>,
+    /// `D₃₂` of the last tile, row-major over its rows × columns.
+    pub d: Vec<f32>,
+}
+
+/// A run of consecutive windows of one clip inside a tile, and where its
+/// frames start in the tile's frame rows.
+struct Segment {
+    windows: Range<usize>,
+    frame_row: usize,
+}
+
+/// Splits a window range at clip boundaries; returns the segments and the
+/// number of frame rows they need.
+fn segments(set: &Windows<'_>, windows: Range<usize>) -> (Vec<Segment>, usize) {
+    let mut out = Vec::new();
+    let mut rows = 0;
+    let mut k = windows.start;
+    while k < windows.end {
+        let mut end = k + 1;
+        while end < windows.end && set.has_prev(end) {
+            end += 1;
+        }
+        out.push(Segment {
+            windows: k..end,
+            frame_row: rows,
+        });
+        rows += end - k + set.window - 1;
+        k = end;
+    }
+    (out, rows)
+}
+
+/// Copies the frames of `segs` into `xz` (`2J` per frame) and `y` (`J`).
+fn gather(
+    set: &Windows<'_>,
+    p: &Packed,
+    segs: &[Segment],
+    rows: usize,
+    xz: &mut Vec<f32>,
+    y: &mut Vec<f32>,
+) {
+    let j = set.joints;
+    xz.clear();
+    y.clear();
+    for s in segs {
+        let first = set.starts[s.windows.start];
+        let frames = first..first + s.windows.len() + set.window - 1;
+        xz.extend_from_slice(&p.xz[frames.start * 2 * j..frames.end * 2 * j]);
+        y.extend_from_slice(&p.y[frames.start * j..frames.end * j]);
+    }
+    debug_assert_eq!(y.len(), rows * j);
+}
+
+/// `dst (m×n) = [dst +] lhs (m×k) · rhs (n×k)ᵀ`, all row-major; returns the
+/// flops of the product.
+fn gemm_nt(
+    dst: &mut [f32],
+    lhs: &[f32],
+    rhs: &[f32],
+    (m, n, k): (usize, usize, usize),
+    accumulate: bool,
+) -> u64 {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k && rhs.len() >= n * k);
+    if m == 0 || n == 0 || k == 0 {
+        return 0;
+    }
+    // SAFETY: the assert above keeps every strided access of an m×n dst,
+    // m×k lhs and k×n rhs (the transpose of a row-major n×k) in bounds, and
+    // the three slices cannot alias (one is &mut).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            k as isize,
+            1,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+    2 * (m * n * k) as u64
+}
+
+/// Computes `D₃₂` for every pair in `rows × cols` into `scratch.d`
+/// (row-major, `cols.len()` per row); returns the GEMM flops run.
+pub(super) fn distances(
+    set: &Windows<'_>,
+    p: &Packed,
+    rows: Range<usize>,
+    cols: Range<usize>,
+    s: &mut Scratch,
+) -> u64 {
+    let (j, ws) = (set.joints, set.window);
+    let (nr, nc) = (rows.len(), cols.len());
+    let (row_segs, fr) = segments(set, rows.clone());
+    let (col_segs, fc) = segments(set, cols.clone());
+    gather(set, p, &row_segs, fr, &mut s.row_xz, &mut s.row_y);
+    gather(set, p, &col_segs, fc, &mut s.col_xzq, &mut s.col_y);
+    // Columns fc..2fc of the first product give A: rows [z̃, −x̃].
+    s.col_xzq.extend_from_within(..);
+    let (plain, turned) = s.col_xzq.split_at_mut(fc * 2 * j);
+    for (q, xz) in turned
+        .chunks_exact_mut(2 * j)
+        .zip(plain.chunks_exact(2 * j))
+    {
+        let (x, z) = xz.split_at(j);
+        q[..j].copy_from_slice(z);
+        q[j..].iter_mut().zip(x).for_each(|(q, x)| *q = -x);
+    }
+    s.gram_ba.resize(fr * 2 * fc, 0.0);
+    s.gram_y.resize(fr * fc, 0.0);
+    let mut flops = gemm_nt(
+        &mut s.gram_ba,
+        &s.row_xz,
+        &s.col_xzq,
+        (fr, 2 * fc, 2 * j),
+        false,
+    );
+    flops += gemm_nt(&mut s.gram_y, &s.row_y, &s.col_y, (fr, fc, j), false);
+
+    // Window sums: the diagonal of WS frame pairs, as shifted row slices.
+    for buf in [&mut s.d, &mut s.cross_a, &mut s.cross_y] {
+        buf.clear();
+        buf.resize(nr * nc, 0.0);
+    }
+    for rs in &row_segs {
+        for (ai, a) in rs.windows.clone().enumerate() {
+            let (fa, out) = (rs.frame_row + ai, (a - rows.start) * nc);
+            for cs in &col_segs {
+                let (len, c0) = (cs.windows.len(), out + cs.windows.start - cols.start);
+                let out_b = &mut s.d[c0..c0 + len];
+                let out_a = &mut s.cross_a[c0..c0 + len];
+                let out_y = &mut s.cross_y[c0..c0 + len];
+                for i in 0..ws {
+                    let g = (fa + i) * 2 * fc + cs.frame_row + i;
+                    let gy = (fa + i) * fc + cs.frame_row + i;
+                    add(out_b, &s.gram_ba[g..g + len]);
+                    add(out_a, &s.gram_ba[g + fc..g + fc + len]);
+                    add(out_y, &s.gram_y[gy..gy + len]);
+                }
+            }
+        }
+    }
+    let (u_rows, u_cols) = (
+        &p.u[rows.start * 2 * ws..rows.end * 2 * ws],
+        cols.start * 2 * ws..cols.end * 2 * ws,
+    );
+    flops += gemm_nt(
+        &mut s.d,
+        u_rows,
+        &p.u[u_cols.clone()],
+        (nr, nc, 2 * ws),
+        true,
+    );
+    flops += gemm_nt(
+        &mut s.cross_a,
+        u_rows,
+        &p.uq[u_cols],
+        (nr, nc, 2 * ws),
+        true,
+    );
+
+    for (ai, a) in rows.enumerate() {
+        let sa = p.moment[a];
+        let range = ai * nc..(ai + 1) * nc;
+        let moments = &p.moment[cols.clone()];
+        let d = &mut s.d[range.clone()];
+        for (((d, &ca), &cy), &sb) in d
+            .iter_mut()
+            .zip(&s.cross_a[range.clone()])
+            .zip(&s.cross_y[range.clone()])
+            .zip(moments)
+        {
+            *d = sa + sb - 2.0 * (cy + (ca * ca + *d * *d).sqrt());
+        }
+    }
+    flops
+}
+
+#[inline]
+fn add(out: &mut [f32], src: &[f32]) {
+    out.iter_mut().zip(src).for_each(|(o, s)| *o += s);
+}
