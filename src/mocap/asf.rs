@@ -152,7 +152,8 @@ struct Bone {
     limits: Option<(usize, usize)>,
     /// Values read inside a still-open `(`.
     pair: Option<usize>,
-    /// The last key was `limits`, so a line opening with `(` continues it.
+    /// The last key was `limits`, so a line opening with `(`, or any line
+    /// while a pair is open, continues it.
     in_limits: bool,
 }
 
@@ -268,11 +269,8 @@ impl Parser {
             });
             return Ok(());
         };
-        if key.text.starts_with('(') && bone.in_limits {
+        if bone.in_limits && (key.text.starts_with('(') || bone.pair.is_some()) {
             return bone.limit_tokens(std::slice::from_ref(key).iter().chain(rest), n);
-        }
-        if bone.pair.is_some() {
-            bail!(Syntax, n, key, "a `limits` pair is not closed");
         }
         bone.in_limits = false;
         let lower = key.text.to_ascii_lowercase();
@@ -676,13 +674,12 @@ fn follows_depth_first(skeleton: &Skeleton, i: usize) -> bool {
 
 /// `"x y z"`, angles in `unit` with `c = Rz(z)·Ry(y)·Rx(x)`.
 fn xyz_angles(c: &DMat3, unit: AngleUnit) -> String {
-    let y = (-c.x_axis.z).clamp(-1.0, 1.0).asin();
-    let (x, z) = if c.x_axis.x.hypot(c.x_axis.y) > 1e-12 {
-        (c.y_axis.z.atan2(c.z_axis.z), c.x_axis.y.atan2(c.x_axis.x))
-    } else {
-        // Gimbal lock: only z ± x is defined, so it all goes into z.
-        (0.0, (-c.y_axis.x).atan2(c.y_axis.y))
-    };
+    let y = (-c.x_axis.z).atan2(c.x_axis.x.hypot(c.x_axis.y));
+    let z = c.x_axis.y.atan2(c.x_axis.x);
+    // x from what z and y leave, which stays exact near gimbal lock, where
+    // z is ill-conditioned but x absorbs its error.
+    let rest = (DMat3::from_rotation_z(z) * DMat3::from_rotation_y(y)).transpose() * *c;
+    let x = rest.y_axis.z.atan2(rest.y_axis.y);
     let in_unit = |a: f64| {
         if unit == AngleUnit::Degrees {
             a.to_degrees()
