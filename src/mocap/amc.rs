@@ -32,28 +32,23 @@ pub fn parse(
     limits: &Limits,
 ) -> Result<Motion, ParseError> {
     if !(fps.is_finite() && fps > 0.0) {
-        return Err(ParseError::whole_file(K::Invalid(format!(
-            "frame rate {fps} is not positive"
-        ))));
+        let msg = format!("frame rate {fps} is not positive");
+        return Err(ParseError::whole_file(K::Invalid(msg)));
     }
     let width = skeleton.channel_count();
-    if skeleton
-        .joints
-        .first()
-        .is_none_or(|root| root.parent.is_some())
-        || width == 0
-    {
+    let rooted = skeleton.joints.first().is_some_and(|j| j.parent.is_none());
+    if !rooted || width == 0 {
         let msg = "the skeleton has no root or no channels for AMC values";
         return Err(ParseError::whole_file(K::MissingSkeleton(msg.into())));
     }
+    let names = skeleton
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.as_str(), i));
     let mut frames = Frames {
         skeleton,
-        names: skeleton
-            .joints
-            .iter()
-            .enumerate()
-            .map(|(i, j)| (j.name.as_str(), i))
-            .collect(),
+        names: names.collect(),
         columns: skeleton.channel_offsets().0,
         width,
         values: Vec::new(),

@@ -565,6 +565,7 @@ fn rotation_order(channels: &[Channel]) -> Vec<Axis> {
 /// depth-first pre-order (as [`parse`] stores them); every joint is
 /// [`OffsetFrame::Own`], not an end site, with `rotation_order` its rotation
 /// channels reversed; names are unique single tokens; numbers are finite.
+/// Not checked: each `axis` is a rotation (it is written as XYZ angles).
 /// Angles are written in the skeleton's unit, axis orders as `XYZ`, and
 /// `meters_per_unit: None` as inches.
 pub fn write(skeleton: &Skeleton, mut w: impl Write) -> io::Result<()> {
