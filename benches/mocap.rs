@@ -29,9 +29,13 @@ fn rate(min_s: f64, mut f: impl FnMut()) -> f64 {
 
 /// A CMU-sized BVH (31 joints, 96 channels) of `frames` frames.
 fn synthetic_bvh(frames: usize) -> String {
-    let mut text = String::from("HIERARCHY\nROOT hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n");
+    let mut text = String::from(
+        "HIERARCHY\nROOT hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n",
+    );
     for j in 0..30 {
-        text += &format!("JOINT j{j}\n{{\n OFFSET 0 1.5 0.2\n CHANNELS 3 Zrotation Xrotation Yrotation\n");
+        text += &format!(
+            "JOINT j{j}\n{{\n OFFSET 0 1.5 0.2\n CHANNELS 3 Zrotation Xrotation Yrotation\n"
+        );
     }
     text += "End Site\n{\n OFFSET 0 1 0\n}\n";
     for _ in 0..30 {
@@ -39,7 +43,9 @@ fn synthetic_bvh(frames: usize) -> String {
     }
     text += &format!("}}\nMOTION\nFrames: {frames}\nFrame Time: 0.008333\n");
     for f in 0..frames {
-        let line: Vec<String> = (0..96).map(|c| format!("{:.5}", ((f * 31 + c * 7) % 360) as f64 * 0.173 - 31.1)).collect();
+        let line: Vec<String> = (0..96)
+            .map(|c| format!("{:.5}", ((f * 31 + c * 7) % 360) as f64 * 0.173 - 31.1))
+            .collect();
         text += &line.join(" ");
         text += "\n";
     }
@@ -58,7 +64,8 @@ fn main() {
     let asf_text = std::fs::read(dir.join("16.asf")).expect("samples/cmu-16/16.asf");
     let amc_text = std::fs::read(dir.join("16_17.amc")).expect("samples/cmu-16/16_17.amc");
     let skeleton = asf::parse(asf_text.as_slice(), &limits).expect("16.asf parses");
-    let motion = amc::parse(amc_text.as_slice(), &skeleton, amc::CMU_FPS, &limits).expect("16_17 parses");
+    let motion =
+        amc::parse(amc_text.as_slice(), &skeleton, amc::CMU_FPS, &limits).expect("16_17 parses");
     let frames = motion.frame_count() as f64;
     let amc_rate = rate(1.0, || {
         black_box(amc::parse(amc_text.as_slice(), &skeleton, amc::CMU_FPS, &limits).ok());
@@ -72,12 +79,16 @@ fn main() {
     for behavior in ["walk", "run"] {
         let started = Instant::now();
         let mut clips = Vec::new();
-        let mut entries: Vec<_> = std::fs::read_dir(&dir).expect("samples").filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let mut entries: Vec<_> = std::fs::read_dir(&dir)
+            .expect("samples")
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
         entries.sort();
         for path in entries.iter().filter(|p| p.extension().is_some_and(|e| e == "labels")) {
             let label = std::fs::read_to_string(path).unwrap_or_default();
             if label.trim() == behavior {
-                let clip = load_clip(&path.with_extension(""), None, LengthUnit::Auto, &limits).expect("sample loads");
+                let clip = load_clip(&path.with_extension(""), None, LengthUnit::Auto, &limits)
+                    .expect("sample loads");
                 clips.push((clip, Vec::new()));
             }
         }
@@ -85,7 +96,8 @@ fn main() {
         let load_s = started.elapsed().as_secs_f64();
         let (graph, report) = build(&prepared, behaviors, &BuildParams::default()).expect("build");
         let total = started.elapsed().as_secs_f64();
-        let stages: Vec<String> = report.seconds.iter().map(|(s, t)| format!("{s} {t:.3}")).collect();
+        let stages: Vec<String> =
+            report.seconds.iter().map(|(s, t)| format!("{s} {t:.3}")).collect();
         println!(
             "graph build {behavior:<5}    {total:>9.3} s end to end  ({} clips, {} frames, {} nodes, {} edges; load {load_s:.3}, {})",
             clips.len(),

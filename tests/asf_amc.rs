@@ -14,10 +14,16 @@ use rand::{RngExt, SeedableRng};
 use Axis::{X, Y, Z};
 use Channel::{Rotation as R, Translation as T};
 
-/// The shared CMU data; `MOTIONCOST_DATA` points elsewhere.
+/// CMU data: `MOTIONCOST_DATA`, else the full shared set beside the
+/// checkout (`../shared/data`), else the bundled `samples/` subset.
 fn data(path: &str) -> PathBuf {
-    let root = std::env::var("MOTIONCOST_DATA").unwrap_or_else(|_| "/work/shared/data".into());
-    PathBuf::from(root).join(path)
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let root = match std::env::var_os("MOTIONCOST_DATA") {
+        Some(dir) => PathBuf::from(dir),
+        None if manifest.join("../shared/data/cmu-16").is_dir() => manifest.join("../shared/data"),
+        None => manifest.join("samples"),
+    };
+    root.join(path)
 }
 
 fn read(path: &str) -> Vec<u8> {
@@ -25,9 +31,7 @@ fn read(path: &str) -> Vec<u8> {
 }
 
 fn fixture(name: &str) -> Vec<u8> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/asf")
-        .join(name);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/asf").join(name);
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -44,16 +48,11 @@ fn motion(bytes: &[u8], skeleton: &Skeleton) -> Result<Motion, ParseError> {
 }
 
 fn joint<'s>(s: &'s Skeleton, name: &str) -> &'s motioncost::mocap::Joint {
-    &s.joints[s
-        .joint_index(name)
-        .unwrap_or_else(|| panic!("no joint {name}"))]
+    &s.joints[s.joint_index(name).unwrap_or_else(|| panic!("no joint {name}"))]
 }
 
 fn assert_mat_eq(a: DMat3, b: DMat3, tol: f64) {
-    let d = (a - b)
-        .to_cols_array()
-        .iter()
-        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let d = (a - b).to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
     assert!(d < tol, "matrices differ by {d}:\n{a}\n{b}");
 }
 
@@ -69,10 +68,7 @@ fn assert_err(e: ParseError, kind: fn(&ParseErrorKind) -> bool, line: usize, col
 
 /// Line number (1-based) of the first line equal to `text` after trimming.
 fn line_of(file: &str, text: &str) -> usize {
-    file.lines()
-        .position(|l| l.trim() == text)
-        .expect("line present")
-        + 1
+    file.lines().position(|l| l.trim() == text).expect("line present") + 1
 }
 
 #[test]
@@ -94,35 +90,19 @@ fn cmu16_skeleton_maps_bones_onto_joints() {
     assert_eq!(parent("rclavicle"), Some("thorax"));
     assert_eq!(parent("rthumb"), Some("rwrist"));
     for (i, j) in s.joints.iter().enumerate() {
-        assert!(
-            j.parent.is_none_or(|p| p < i),
-            "{} before its parent",
-            j.name
-        );
+        assert!(j.parent.is_none_or(|p| p < i), "{} before its parent", j.name);
         assert_eq!((j.offset_frame, j.end_site), (OffsetFrame::Own, false));
     }
     // Depth-first pre-order, which CMU's :bonedata order happens to be.
     let names: Vec<&str> = s.joints.iter().map(|j| j.name.as_str()).collect();
     assert_eq!(
         names[..7],
-        [
-            "root",
-            "lhipjoint",
-            "lfemur",
-            "ltibia",
-            "lfoot",
-            "ltoes",
-            "rhipjoint"
-        ]
+        ["root", "lhipjoint", "lfemur", "ltibia", "lfoot", "ltoes", "rhipjoint"]
     );
     let lfemur = joint(&s, "lfemur");
     let dir = DVec3::new(0.34202, -0.939693, 0.0).normalize();
     assert_vec_eq(lfemur.offset, dir * 7.03469, 1e-12);
-    assert_mat_eq(
-        lfemur.axis,
-        DMat3::from_rotation_z(20f64.to_radians()),
-        1e-15,
-    );
+    assert_mat_eq(lfemur.axis, DMat3::from_rotation_z(20f64.to_radians()), 1e-15);
     let lhip = DVec3::new(0.635348, -0.713158, 0.296208).normalize() * 2.47672;
     assert_vec_eq(joint(&s, "lhipjoint").offset, lhip, 1e-12);
     let lfoot = joint(&s, "lfoot");
@@ -178,23 +158,27 @@ fn every_cmu16_clip_parses_with_the_readme_frame_counts() {
         (56, 169),
         (57, 268),
     ];
+    let mut checked = 0;
     for (trial, frames) in table {
         let name = format!("cmu-16/16_{trial:02}.amc");
+        // The bundled samples hold 18 of the 34 trials.
+        if !data(&name).exists() {
+            continue;
+        }
+        checked += 1;
         let m = motion(&read(&name), &s).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(m.frame_count(), frames, "{name}");
         assert_eq!(m.values.len(), frames * 62, "{name}");
         assert_eq!(m.fps, 120.0);
     }
+    assert!(checked >= 18, "only {checked} CMU-16 clips found");
 }
 
 #[test]
 fn first_frame_of_16_35_has_the_file_values() {
     let s = cmu16();
     let m = motion(&read("cmu-16/16_35.amc"), &s).unwrap();
-    assert_eq!(
-        m.frame(0)[..6],
-        [0.948937, 18.0131, -32.5725, 6.12902, 1.80495, -4.05368]
-    );
+    assert_eq!(m.frame(0)[..6], [0.948937, 18.0131, -32.5725, 6.12902, 1.80495, -4.05368]);
     let (columns, _) = s.channel_offsets();
     let at = |name: &str| &m.frame(0)[columns[s.joint_index(name).unwrap()]..];
     assert_eq!(at("lfemur")[..3], [-34.5412, -0.234509, -18.0331]);
@@ -220,11 +204,7 @@ fn crlf_subjects_06_and_17_parse() {
 fn handmade_skeleton_in_radians_with_odd_orders_and_keys() {
     let s = skeleton(&fixture("handmade.asf"));
     assert_eq!(s.angle_unit, AngleUnit::Radians);
-    assert_eq!(
-        s.meters_per_unit,
-        Some(0.0254),
-        "default length is one inch"
-    );
+    assert_eq!(s.meters_per_unit, Some(0.0254), "default length is one inch");
     let names: Vec<&str> = s.joints.iter().map(|j| j.name.as_str()).collect();
     assert_eq!(names, ["root", "hips", "spine", "head", "tail"]);
     let parents: Vec<Option<usize>> = s.joints.iter().map(|j| j.parent).collect();
@@ -242,11 +222,7 @@ fn handmade_skeleton_in_radians_with_odd_orders_and_keys() {
     assert_mat_eq(hips.axis, c, 1e-15);
     assert_vec_eq(hips.offset, DVec3::new(1.2, 0.0, 1.6), 1e-15);
     assert!(s.joints[2].channels.is_empty());
-    assert_vec_eq(
-        s.joints[2].offset,
-        DVec3::new(0.0, 1.0, -5.5e-7).normalize(),
-        1e-15,
-    );
+    assert_vec_eq(s.joints[2].offset, DVec3::new(0.0, 1.0, -5.5e-7).normalize(), 1e-15);
     let head = &s.joints[3];
     assert_eq!(head.channels, [R(Y)]);
     let c = DMat3::from_rotation_z(0.35)
@@ -261,9 +237,7 @@ fn handmade_skeleton_in_radians_with_odd_orders_and_keys() {
     assert_eq!(m.frame_count(), 2);
     assert_eq!(m.skeleton.angle_unit, AngleUnit::Radians);
     // Columns follow joint order, whatever order the file lists bones in.
-    let frame1 = [
-        1.0, 2.0, 3.0, 0.1, -0.2, 0.3, 0.5, -0.5, 0.25, 1e-3, -25.0, 0.0,
-    ];
+    let frame1 = [1.0, 2.0, 3.0, 0.1, -0.2, 0.3, 0.5, -0.5, 0.25, 1e-3, -25.0, 0.0];
     assert_eq!(m.frame(0), frame1);
     assert_eq!(m.frame(1)[8], -7.62852e-16);
 }
@@ -271,9 +245,7 @@ fn handmade_skeleton_in_radians_with_odd_orders_and_keys() {
 #[test]
 fn amc_unit_keyword_sets_the_motion_unit_without_converting() {
     let s = cmu16();
-    let text = String::from_utf8(read("cmu-16/16_35.amc"))
-        .unwrap()
-        .replace(":DEGREES", ":RADIANS");
+    let text = String::from_utf8(read("cmu-16/16_35.amc")).unwrap().replace(":DEGREES", ":RADIANS");
     let m = motion(text.as_bytes(), &s).unwrap();
     assert_eq!(m.skeleton.angle_unit, AngleUnit::Radians);
     assert_eq!(m.frame(0)[3], 6.12902);
@@ -289,10 +261,7 @@ fn round_trip(s: &Skeleton, m: Option<&Motion>) {
     let (a, b) = (back.meters_per_unit.unwrap(), s.meters_per_unit.unwrap());
     assert!((a - b).abs() < 1e-15 * b);
     for (j, k) in back.joints.iter().zip(&s.joints) {
-        assert_eq!(
-            (&j.name, j.parent, &j.channels),
-            (&k.name, k.parent, &k.channels)
-        );
+        assert_eq!((&j.name, j.parent, &j.channels), (&k.name, k.parent, &k.channels));
         assert_eq!(j.rotation_order, k.rotation_order);
         assert_vec_eq(j.offset, k.offset, 1e-12);
         assert_mat_eq(j.axis, k.axis, 1e-12);
@@ -311,13 +280,7 @@ fn write_then_parse_gives_back_the_data() {
     let s = cmu16();
     round_trip(&s, Some(&motion(&read("cmu-16/16_17.amc"), &s).unwrap()));
     let hand = skeleton(&fixture("handmade.asf"));
-    let m = amc::parse(
-        &fixture("handmade.amc")[..],
-        &hand,
-        30.0,
-        &Limits::default(),
-    )
-    .unwrap();
+    let m = amc::parse(&fixture("handmade.amc")[..], &hand, 30.0, &Limits::default()).unwrap();
     round_trip(&hand, Some(&m));
     // A synthetic skeleton, as a test writing one take as BVH and ASF would
     // build it: axes near gimbal lock, translation dofs, meters unknown.
@@ -346,15 +309,8 @@ fn writers_refuse_what_would_not_read_back() {
     let mut bvh_like = s.clone();
     bvh_like.joints[4].offset_frame = OffsetFrame::Parent;
     assert_eq!(invalid(&bvh_like), std::io::ErrorKind::InvalidInput);
-    let m = Motion {
-        skeleton: s,
-        fps: 120.0,
-        values: vec![f64::NAN; 62],
-    };
-    assert_eq!(
-        amc::write(&m, Vec::new()).unwrap_err().kind(),
-        std::io::ErrorKind::InvalidInput
-    );
+    let m = Motion { skeleton: s, fps: 120.0, values: vec![f64::NAN; 62] };
+    assert_eq!(amc::write(&m, Vec::new()).unwrap_err().kind(), std::io::ErrorKind::InvalidInput);
 }
 
 // ---- bad input: one test per class, each pinning kind and place ----
@@ -371,45 +327,21 @@ fn truncated_amc_names_the_cut_frame() {
     let s = cmu16();
     let text = amc_head(2);
     // Cut frame 2 (line 34) after its "rtibia" line.
-    let rtibia = 34
-        + text
-            .lines()
-            .skip(34)
-            .position(|l| l.starts_with("rtibia"))
-            .unwrap();
-    let cut: String = text
-        .lines()
-        .take(rtibia + 1)
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let rtibia = 34 + text.lines().skip(34).position(|l| l.starts_with("rtibia")).unwrap();
+    let cut: String = text.lines().take(rtibia + 1).map(|l| format!("{l}\n")).collect();
     let e = motion(cut.as_bytes(), &s).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Truncated(m) if m.contains("lfemur")),
-        34,
-        None,
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Truncated(m) if m.contains("lfemur")), 34, None);
     // Cut in the middle of a line: that line has too few values.
     let mid = &text[..text.find("lfemur -34.5412").unwrap() + "lfemur -34.5412".len()];
     let e = motion(mid.as_bytes(), &s).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::ChannelCount(_)),
-        30,
-        Some(1),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::ChannelCount(_)), 30, Some(1));
 }
 
 #[test]
 fn wrong_value_count_points_at_the_extra_value() {
     let text = amc_head(2).replace("ltibia 28.1479\n", "ltibia 28.1479 1.0\n");
     let e = motion(text.as_bytes(), &cmu16()).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::ChannelCount(_)),
-        31,
-        Some(16),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::ChannelCount(_)), 31, Some(16));
     // A bone that has no line in a frame, noticed when the next one starts.
     let text = amc_head(2).replace("ltibia 28.1479\n", "");
     let e = motion(text.as_bytes(), &cmu16()).unwrap_err();
@@ -431,12 +363,7 @@ fn nan_and_infinite_values_are_rejected_where_they_are() {
         let text = amc_head(1).replace("rtibia 46.459", &format!("rtibia {bad}"));
         let e = motion(text.as_bytes(), &cmu16()).unwrap_err();
         let line = line_of(&text, &format!("rtibia {bad}"));
-        assert_err(
-            e,
-            |k| matches!(k, ParseErrorKind::NotFinite(_)),
-            line,
-            Some(8),
-        );
+        assert_err(e, |k| matches!(k, ParseErrorKind::NotFinite(_)), line, Some(8));
     }
 }
 
@@ -445,12 +372,7 @@ fn unknown_bone_in_amc_has_line_and_column() {
     let text = amc_head(1).replace("lradius 103.166", "lradiux 103.166");
     let e = motion(text.as_bytes(), &cmu16()).unwrap_err();
     let line = line_of(&text, "lradiux 103.166");
-    assert_err(
-        e,
-        |k| *k == ParseErrorKind::UnknownBone("lradiux".into()),
-        line,
-        Some(1),
-    );
+    assert_err(e, |k| *k == ParseErrorKind::UnknownBone("lradiux".into()), line, Some(1));
 }
 
 #[test]
@@ -467,34 +389,15 @@ fn frame_numbers_must_count_up_from_one() {
 
 #[test]
 fn missing_skeleton_data_is_reported() {
-    let empty = Skeleton {
-        joints: vec![],
-        angle_unit: AngleUnit::Degrees,
-        meters_per_unit: None,
-    };
+    let empty = Skeleton { joints: vec![], angle_unit: AngleUnit::Degrees, meters_per_unit: None };
     let e = motion(amc_head(1).as_bytes(), &empty).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::MissingSkeleton(_)),
-        0,
-        None,
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::MissingSkeleton(_)), 0, None);
     let text =
         ":units\n  angle deg\n:root\n  order TX TY TZ\n:bonedata\n:hierarchy\n  begin\n  end\n";
     let e = asf::parse(text.as_bytes(), &Limits::default()).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::MissingSkeleton(_)),
-        5,
-        None,
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::MissingSkeleton(_)), 5, None);
     let e = asf::parse(&b":name x\n:units\n  angle deg\n"[..], &Limits::default()).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::MissingSkeleton(_)),
-        0,
-        None,
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::MissingSkeleton(_)), 0, None);
 }
 
 #[test]
@@ -530,48 +433,20 @@ fn a_hierarchy_10000_deep_hits_a_limit_not_the_stack() {
     let text = chain_asf(10_000);
     let e = asf::parse(text.as_bytes(), &Limits::default()).unwrap_err();
     // Root plus 1023 bones fill max_joints 1024; the next `begin` is over.
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Limit(_)),
-        4 + 5 * 1023,
-        Some(3),
-    );
-    let many = Limits {
-        max_joints: 20_000,
-        ..Limits::default()
-    };
+    assert_err(e, |k| matches!(k, ParseErrorKind::Limit(_)), 4 + 5 * 1023, Some(3));
+    let many = Limits { max_joints: 20_000, ..Limits::default() };
     let e = asf::parse(text.as_bytes(), &many).unwrap_err();
     // Root is depth 1, so b127 is the first bone deeper than 128.
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Limit(_)),
-        line_of(&text, "b126 b127"),
-        Some(10),
-    );
-    let deep = Limits {
-        max_joints: 20_000,
-        max_depth: 20_000,
-        ..Limits::default()
-    };
-    assert_eq!(
-        asf::parse(text.as_bytes(), &deep).unwrap().joints.len(),
-        10_001
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Limit(_)), line_of(&text, "b126 b127"), Some(10));
+    let deep = Limits { max_joints: 20_000, max_depth: 20_000, ..Limits::default() };
+    assert_eq!(asf::parse(text.as_bytes(), &deep).unwrap().joints.len(), 10_001);
 }
 
 #[test]
 fn frame_count_over_max_frames_is_a_limit() {
-    let small = Limits {
-        max_frames: 100,
-        ..Limits::default()
-    };
+    let small = Limits { max_frames: 100, ..Limits::default() };
     let e = amc::parse(&read("cmu-16/16_35.amc")[..], &cmu16(), 120.0, &small).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Limit(_)),
-        3 + 30 * 100 + 1,
-        Some(1),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Limit(_)), 3 + 30 * 100 + 1, Some(1));
 }
 
 #[test]
@@ -586,20 +461,10 @@ fn cycles_and_second_parents_in_hierarchy_are_errors() {
     );
     let text = chain_asf(3).replace("    root b0\n", "    root b0 b2\n");
     let e = asf::parse(text.as_bytes(), &Limits::default()).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Invalid(_)),
-        line_of(&text, "b1 b2"),
-        Some(8),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Invalid(_)), line_of(&text, "b1 b2"), Some(8));
     let text = chain_asf(3).replace("    b1 b2\n", "    b1 b1\n");
     let e = asf::parse(text.as_bytes(), &Limits::default()).unwrap_err();
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Invalid(_)),
-        line_of(&text, "b1 b1"),
-        Some(8),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Invalid(_)), line_of(&text, "b1 b1"), Some(8));
     let text = chain_asf(3).replace("    b1 b2\n", "    b1 b3\n");
     let e = asf::parse(text.as_bytes(), &Limits::default()).unwrap_err();
     assert_err(
@@ -622,19 +487,9 @@ fn asf_bone_blocks_are_checked() {
         None,
     );
     let e = parse(chain_asf(2).replacen("    length 1\n", "    length 1\n    dof rx l\n", 1));
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Syntax(m) if m.contains("`l`")),
-        8,
-        Some(12),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Syntax(m) if m.contains("`l`")), 8, Some(12));
     let e = parse(chain_asf(2).replacen("    length 1\n", "", 1));
-    assert_err(
-        e,
-        |k| matches!(k, ParseErrorKind::Syntax(m) if m.contains("length")),
-        7,
-        Some(3),
-    );
+    assert_err(e, |k| matches!(k, ParseErrorKind::Syntax(m) if m.contains("length")), 7, Some(3));
     let e = parse(chain_asf(2).replacen("direction 0 1 0", "direction 0 1", 1));
     assert_err(e, |k| matches!(k, ParseErrorKind::Syntax(_)), 6, Some(5));
     let e = parse(chain_asf(2).replacen("name b1", "name b0", 1));
@@ -646,18 +501,8 @@ fn asf_bone_blocks_are_checked() {
 // ---- robustness ----
 
 fn mutate(rng: &mut StdRng, input: &[u8]) -> Vec<u8> {
-    const PIECES: [&[u8]; 10] = [
-        b"nan",
-        b"1e999",
-        b"(",
-        b")",
-        b"\n",
-        b":bonedata\n",
-        b"begin\n",
-        b"end\n",
-        b"-",
-        b"root",
-    ];
+    const PIECES: [&[u8]; 10] =
+        [b"nan", b"1e999", b"(", b")", b"\n", b":bonedata\n", b"begin\n", b"end\n", b"-", b"root"];
     let mut out = input.to_vec();
     for _ in 0..rng.random_range(1..4) {
         let at = rng.random_range(0..=out.len());
@@ -673,10 +518,9 @@ fn mutate(rng: &mut StdRng, input: &[u8]) -> Vec<u8> {
                 let copy = out[at..end].to_vec();
                 out.splice(at..at, copy);
             }
-            _ => drop(out.splice(
-                at..at,
-                PIECES[rng.random_range(0..PIECES.len())].iter().copied(),
-            )),
+            _ => {
+                drop(out.splice(at..at, PIECES[rng.random_range(0..PIECES.len())].iter().copied()))
+            }
         }
     }
     out
@@ -699,9 +543,6 @@ fn random_mutations_never_panic() {
         if result.is_ok() { ok += 1 } else { failed += 1 }
     }
     assert_eq!(ok + failed, 2000);
-    assert!(
-        failed > 500,
-        "mutations should mostly break the files ({ok} parsed)"
-    );
+    assert!(failed > 500, "mutations should mostly break the files ({ok} parsed)");
     assert!(start.elapsed().as_secs() < 20, "took {:?}", start.elapsed());
 }

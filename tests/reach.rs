@@ -28,17 +28,8 @@ macro_rules! assert_close {
 
 /// A 1 m grid with costs given in seconds (fps 1), rows by increasing y.
 fn map(origin: [usize; 2], rows: &[&[f64]]) -> CostMap {
-    let grid = GridSpec {
-        cell_size_m: 1.0,
-        cells_x: rows[0].len(),
-        cells_y: rows.len(),
-        origin,
-    };
-    CostMap {
-        grid,
-        fps: 1.0,
-        frames: rows.concat(),
-    }
+    let grid = GridSpec { cell_size_m: 1.0, cells_x: rows[0].len(), cells_y: rows.len(), origin };
+    CostMap { grid, fps: 1.0, frames: rows.concat() }
 }
 
 /// A 1×n strip whose costs are given by the *world* x they land on for an
@@ -68,29 +59,14 @@ fn local_point_inverts_compose() {
 #[test]
 fn path_cost_reads_the_rotated_frame() {
     // 3×3 around the agent; cell (col, row) costs 10·row + col seconds.
-    let m = map(
-        [1, 1],
-        &[&[0.0, 1.0, 2.0], &[10.0, 11.0, 12.0], &[20.0, 21.0, INF]],
-    );
+    let m = map([1, 1], &[&[0.0, 1.0, 2.0], &[10.0, 11.0, 12.0], &[20.0, 21.0, INF]]);
     let facing_up = GroundPose::new(5.0, 5.0, FRAC_PI_2);
     // Facing world +y, the agent's left is world −x: the local +y cell.
     assert_eq!(path_cost(&m, facing_up, (4.0, 5.0)), Some(21.0));
-    assert_eq!(
-        path_cost(&m, facing_up, (5.0, 6.0)),
-        Some(12.0),
-        "ahead is local +x"
-    );
-    assert_eq!(
-        path_cost(&m, facing_up, (6.0, 5.0)),
-        Some(1.0),
-        "right is local −y"
-    );
+    assert_eq!(path_cost(&m, facing_up, (5.0, 6.0)), Some(12.0), "ahead is local +x");
+    assert_eq!(path_cost(&m, facing_up, (6.0, 5.0)), Some(1.0), "right is local −y");
     assert_eq!(path_cost(&m, facing_up, (5.0, 5.0)), Some(11.0));
-    assert_eq!(
-        path_cost(&m, facing_up, (4.0, 6.0)),
-        None,
-        "unreachable cell"
-    );
+    assert_eq!(path_cost(&m, facing_up, (4.0, 6.0)), None, "unreachable cell");
     assert_eq!(path_cost(&m, facing_up, (5.0, 7.0)), None, "off the grid");
     let facing_back = GroundPose::new(0.0, 0.0, PI);
     assert_eq!(path_cost(&m, facing_back, (-1.0, 0.0)), Some(12.0));
@@ -100,19 +76,12 @@ fn path_cost_reads_the_rotated_frame() {
 
 #[test]
 fn cell_world_centres_read_their_own_cell() {
-    let m = map(
-        [1, 1],
-        &[&[0.0, 1.0, 2.0], &[10.0, 11.0, 12.0], &[20.0, 21.0, 22.0]],
-    );
+    let m = map([1, 1], &[&[0.0, 1.0, 2.0], &[10.0, 11.0, 12.0], &[20.0, 21.0, 22.0]]);
     let pose = GroundPose::new(-7.0, 2.5, 2.2);
     for row in 0..3 {
         for col in 0..3 {
             let world = cell_world_center(&m.grid, pose, col, row);
-            assert_eq!(
-                path_cost(&m, pose, world),
-                m.seconds(col, row),
-                "cell {col},{row}"
-            );
+            assert_eq!(path_cost(&m, pose, world), m.seconds(col, row), "cell {col},{row}");
         }
     }
 }
@@ -138,31 +107,18 @@ impl Scene {
     }
 
     fn agent(&self) -> Actor<'_> {
-        Actor {
-            map: &self.agent,
-            pose: GroundPose::new(0.0, 0.0, 0.0),
-        }
+        Actor { map: &self.agent, pose: GroundPose::new(0.0, 0.0, 0.0) }
     }
 
     fn opponents(&self) -> [Actor<'_>; 2] {
         [
-            Actor {
-                map: &self.a,
-                pose: GroundPose::new(5.0, 0.0, PI),
-            },
-            Actor {
-                map: &self.b,
-                pose: GroundPose::new(1.0, 0.0, 0.0),
-            },
+            Actor { map: &self.a, pose: GroundPose::new(5.0, 0.0, PI) },
+            Actor { map: &self.b, pose: GroundPose::new(1.0, 0.0, 0.0) },
         ]
     }
 
     fn qualifying(&self, action_s: f64, margin_s: f64) -> Vec<usize> {
-        let params = ReachParams {
-            action_s,
-            margin_s,
-            scoring: Scoring::Uniform,
-        };
+        let params = ReachParams { action_s, margin_s, scoring: Scoring::Uniform };
         let found = reach_first(self.agent(), &self.opponents(), &params).expect("valid");
         let mut cols: Vec<usize> = found.cells.iter().map(|c| c.col).collect();
         cols.sort_unstable();
@@ -186,11 +142,7 @@ fn reach_first_qualifying_set_shifts_exactly_with_t_and_epsilon() {
 #[test]
 fn reach_first_counts_the_fastest_opponent() {
     let s = Scene::new();
-    let params = ReachParams {
-        action_s: 1.0,
-        margin_s: 0.0,
-        scoring: Scoring::Uniform,
-    };
+    let params = ReachParams { action_s: 1.0, margin_s: 0.0, scoring: Scoring::Uniform };
     let [a, b] = s.opponents();
     let cols = |opps: &[Actor<'_>]| -> Vec<usize> {
         let found = reach_first(s.agent(), opps, &params).expect("valid");
@@ -199,17 +151,9 @@ fn reach_first_counts_the_fastest_opponent() {
         cols
     };
     assert_eq!(cols(&[a]), [0, 1, 3], "A alone is slow at x = 1");
-    assert_eq!(
-        cols(&[b]),
-        [0, 2, 3, 4],
-        "B alone: off its grid counts as never"
-    );
+    assert_eq!(cols(&[b]), [0, 2, 3, 4], "B alone: off its grid counts as never");
     assert_eq!(cols(&[a, b]), [0, 3]);
-    assert_eq!(
-        cols(&[]),
-        [0, 1, 2, 3, 4],
-        "no opponents: every reachable cell"
-    );
+    assert_eq!(cols(&[]), [0, 1, 2, 3, 4], "no opponents: every reachable cell");
 }
 
 #[test]
@@ -226,20 +170,11 @@ fn reach_first_ranks_by_score_then_margin_then_position() {
     assert_eq!(order, [3, 2, 4, 1, 0]);
     let best = found.best().expect("some cell qualifies");
     assert_eq!((best.x, best.y, best.self_s), (3.0, 0.0, 3.0));
-    assert_eq!(
-        (best.opponent_s, best.margin_s, best.score),
-        (None, INF, 1.0)
-    );
+    assert_eq!((best.opponent_s, best.margin_s, best.score), (None, INF, 1.0));
     let x1 = &found.cells[3];
-    assert_eq!(
-        (x1.opponent_s, x1.margin_s, x1.score),
-        (Some(2.0), 1.0, 1.0 / 3.0)
-    );
+    assert_eq!((x1.opponent_s, x1.margin_s, x1.score), (Some(2.0), 1.0, 1.0 / 3.0));
 
-    let uniform = ReachParams {
-        scoring: Scoring::Uniform,
-        ..near_basket
-    };
+    let uniform = ReachParams { scoring: Scoring::Uniform, ..near_basket };
     let found = reach_first(s.agent(), &s.opponents(), &uniform).expect("valid");
     let order: Vec<usize> = found.cells.iter().map(|c| c.col).collect();
     assert_eq!(order, [3, 0, 1, 2, 4], "widest margin first, then position");
@@ -256,19 +191,11 @@ fn reach_first_is_invariant_under_moving_the_whole_scene() {
     let here = reach_first(s.agent(), &s.opponents(), &params).expect("valid");
     let moved = GroundPose::new(-4.0, 9.0, 1.1);
     fn shift(moved: GroundPose, a: Actor<'_>) -> Actor<'_> {
-        Actor {
-            pose: moved.compose(a.pose),
-            ..a
-        }
+        Actor { pose: moved.compose(a.pose), ..a }
     }
     let target = world_point(moved, (2.6, 0.0));
-    let params = ReachParams {
-        scoring: Scoring::NearTarget {
-            x: target.0,
-            y: target.1,
-        },
-        ..params
-    };
+    let params =
+        ReachParams { scoring: Scoring::NearTarget { x: target.0, y: target.1 }, ..params };
     let opponents = s.opponents().map(|a| shift(moved, a));
     let there = reach_first(shift(moved, s.agent()), &opponents, &params).expect("valid");
     assert_eq!(here.cells.len(), there.cells.len());
@@ -287,10 +214,7 @@ fn reach_cells_carry_infinite_margin_as_json_null() {
     let s = Scene::new();
     let found = reach_first(s.agent(), &s.opponents(), &ReachParams::default()).expect("valid");
     let json = serde_json::to_string(&found).expect("serializes");
-    assert!(
-        json.contains(r#""opponent_s":null,"margin_s":null"#),
-        "{json}"
-    );
+    assert!(json.contains(r#""opponent_s":null,"margin_s":null"#), "{json}");
     let back: motioncost::costmap::reach::ReachFirst = serde_json::from_str(&json).expect("parses");
     assert_eq!(back, found);
 }
@@ -298,36 +222,24 @@ fn reach_cells_carry_infinite_margin_as_json_null() {
 #[test]
 fn reach_first_refuses_bad_inputs() {
     let s = Scene::new();
-    let negative = ReachParams {
-        action_s: -1.0,
-        ..ReachParams::default()
-    };
+    let negative = ReachParams { action_s: -1.0, ..ReachParams::default() };
     assert!(matches!(
         reach_first(s.agent(), &s.opponents(), &negative),
         Err(QueryError::Negative { .. })
     ));
-    let nan_margin = ReachParams {
-        margin_s: f64::NAN,
-        ..ReachParams::default()
-    };
+    let nan_margin = ReachParams { margin_s: f64::NAN, ..ReachParams::default() };
     assert!(matches!(
         reach_first(s.agent(), &s.opponents(), &nan_margin),
         Err(QueryError::NonFinite { .. })
     ));
-    let lost = Actor {
-        map: &s.a,
-        pose: GroundPose::new(f64::NAN, 0.0, 0.0),
-    };
+    let lost = Actor { map: &s.a, pose: GroundPose::new(f64::NAN, 0.0, 0.0) };
     assert!(matches!(
         reach_first(s.agent(), &[lost], &ReachParams::default()),
         Err(QueryError::NonFinite { .. })
     ));
     let mut short = s.b.clone();
     short.frames.pop();
-    let broken = Actor {
-        map: &short,
-        pose: GroundPose::default(),
-    };
+    let broken = Actor { map: &short, pose: GroundPose::default() };
     assert!(matches!(
         difference_map(s.agent(), &[broken]),
         Err(QueryError::MapShape { costs: 2, .. })
@@ -338,17 +250,11 @@ fn reach_first_refuses_bad_inputs() {
 fn difference_map_signs_who_is_first() {
     let s = Scene::new();
     let d = difference_map(s.agent(), &s.opponents()).expect("valid");
-    assert_eq!(
-        d.diff_s,
-        [Some(9.0), Some(1.0), Some(1.0), Some(INF), Some(1.0), None]
-    );
+    assert_eq!(d.diff_s, [Some(9.0), Some(1.0), Some(1.0), Some(INF), Some(1.0), None]);
     assert_close!(d.opponents[0], (5.0, 0.0));
     assert_close!(d.opponents[1], (1.0, 0.0));
     let only_them = strip_facing_back(&[1.0, 1.0, 1.0, 1.0, 1.0, 0.0]);
-    let them = Actor {
-        map: &only_them,
-        pose: GroundPose::new(5.0, 0.0, PI),
-    };
+    let them = Actor { map: &only_them, pose: GroundPose::new(5.0, 0.0, PI) };
     let d = difference_map(s.agent(), &[them]).expect("valid");
     assert_eq!(d.diff_s[0], Some(1.0));
     assert_eq!(d.diff_s[2], Some(-1.0));
@@ -362,22 +268,14 @@ fn select_picks_the_cheapest_and_reports_the_rest() {
     let (run, walk, sneak, crawl) = (at_left(2.0), at_left(2.0), at_left(5.0), at_left(INF));
     let start = GroundPose::new(10.0, 0.0, FRAC_PI_2);
     let goal = (9.0, 0.0);
-    let maps = [
-        ("sneak", &sneak),
-        ("run", &run),
-        ("crawl", &crawl),
-        ("walk", &walk),
-    ];
+    let maps = [("sneak", &sneak), ("run", &run), ("crawl", &crawl), ("walk", &walk)];
     let sel = select_behavior(&maps, start, goal).expect("valid");
     let seconds: Vec<Option<f64>> = sel.costs.iter().map(|c| c.seconds).collect();
     assert_eq!(seconds, [Some(5.0), Some(2.0), None, Some(2.0)]);
     assert_eq!(sel.costs[2].behavior, "crawl");
     assert!(!sel.costs[2].reachable && sel.costs[0].reachable);
     assert_eq!(sel.best, Some(1), "run ties walk and was given first");
-    assert_eq!(
-        sel.best_behavior().map(|b| b.behavior.as_str()),
-        Some("run")
-    );
+    assert_eq!(sel.best_behavior().map(|b| b.behavior.as_str()), Some("run"));
 
     let none = select_behavior(&[("crawl", &crawl)], start, goal).expect("valid");
     assert_eq!((none.best, none.costs.len()), (None, 1));
@@ -419,10 +317,7 @@ fn test_map() -> CostMap {
 /// Centre pixel of a cell of panel 0, given the layout constants of
 /// `render` (12 px margin, 28 px title strip).
 fn cell_pixel(cell: usize, col: usize, row: usize, rows: usize) -> (usize, usize) {
-    (
-        12 + col * cell + cell / 2,
-        12 + 28 + (rows - 1 - row) * cell + cell / 2,
-    )
+    (12 + col * cell + cell / 2, 12 + 28 + (rows - 1 - row) * cell + cell / 2)
 }
 
 #[test]
@@ -430,40 +325,23 @@ fn panels_render_as_a_proper_figure() {
     let m = test_map();
     let cell = render::cell_px([&m.grid]);
     let box_around = vec![vec![(2.0, -3.0), (3.0, -3.0), (3.0, -2.0), (2.0, -2.0)]];
-    let panel = Panel {
-        title: "run",
-        map: &m,
-        obstacles: &box_around,
-    };
+    let panel = Panel { title: "run", map: &m, obstacles: &box_around };
     let mut bytes = Vec::new();
     render_panels(&[panel], &mut bytes).expect("renders");
     let image = decode(&bytes);
     assert!(10 * cell >= 300, "a 10×10 map is at least 300 px across");
-    assert_eq!(
-        (image.0, image.1),
-        (24 + 10 * cell + PANEL_GAP_PX + 80, 24 + 28 + 10 * cell)
-    );
+    assert_eq!((image.0, image.1), (24 + 10 * cell + PANEL_GAP_PX + 80, 24 + 28 + 10 * cell));
 
     let (sx, sy) = cell_pixel(cell, 5, 5, 10);
     assert_eq!(pixel(&image, sx, sy), MARKER);
     let (ux, uy) = cell_pixel(cell, 5, 9, 10);
     let grey = [UNREACHABLE, HATCH];
     for (dx, dy) in [(0, 0), (1, 0), (0, 1), (5, 3), (cell / 3, cell / 3)] {
-        assert!(grey.contains(&pixel(
-            &image,
-            ux - cell / 2 + 2 + dx,
-            uy - cell / 2 + 2 + dy
-        )));
+        assert!(grey.contains(&pixel(&image, ux - cell / 2 + 2 + dx, uy - cell / 2 + 2 + dy)));
     }
-    assert!(
-        uy < sy,
-        "+y is up: the unreachable row-9 cell is above the agent"
-    );
+    assert!(uy < sy, "+y is up: the unreachable row-9 cell is above the agent");
     let (cheap, dear) = (cell_pixel(cell, 6, 5, 10), cell_pixel(cell, 0, 0, 10));
-    let (cheap, dear) = (
-        pixel(&image, cheap.0, cheap.1),
-        pixel(&image, dear.0, dear.1),
-    );
+    let (cheap, dear) = (pixel(&image, cheap.0, cheap.1), pixel(&image, dear.0, dear.1));
     assert_ne!(cheap, dear);
     assert!(!grey.contains(&cheap) && !grey.contains(&dear));
     let bright = |c: [u8; 3]| c.iter().map(|&v| u32::from(v)).sum::<u32>();
@@ -478,11 +356,7 @@ fn panels_render_as_a_proper_figure() {
 fn side_by_side_panels_share_the_width_formula() {
     let m = test_map();
     let cell = render::cell_px([&m.grid]);
-    let panel = |title| Panel {
-        title,
-        map: &m,
-        obstacles: &[],
-    };
+    let panel = |title| Panel { title, map: &m, obstacles: &[] };
     let size = |panels: &[Panel<'_>]| {
         let mut bytes = Vec::new();
         render_panels(panels, &mut bytes).expect("renders");
@@ -493,47 +367,27 @@ fn side_by_side_panels_share_the_width_formula() {
     let three = size(&[panel("grassfire"), panel("run"), panel("sneak")]);
     assert_eq!(three.0 - one.0, 2 * (10 * cell + PANEL_GAP_PX));
     assert_eq!(three.1, one.1);
-    assert!(matches!(
-        render_panels(&[], &mut Vec::new()),
-        Err(RenderError::NoPanels)
-    ));
+    assert!(matches!(render_panels(&[], &mut Vec::new()), Err(RenderError::NoPanels)));
     let mut broken = m.clone();
     broken.fps = 0.0;
-    let bad = Panel {
-        title: "bad",
-        map: &broken,
-        obstacles: &[],
-    };
-    assert!(matches!(
-        render_panels(&[bad], &mut Vec::new()),
-        Err(RenderError::Map(_))
-    ));
+    let bad = Panel { title: "bad", map: &broken, obstacles: &[] };
+    assert!(matches!(render_panels(&[bad], &mut Vec::new()), Err(RenderError::Map(_))));
 }
 
 #[test]
 fn difference_render_marks_sides_and_qualifying_cells() {
     let s = Scene::new();
     let d = difference_map(s.agent(), &s.opponents()).expect("valid");
-    let params = ReachParams {
-        action_s: 1.0,
-        ..ReachParams::default()
-    };
+    let params = ReachParams { action_s: 1.0, ..ReachParams::default() };
     let found = reach_first(s.agent(), &s.opponents(), &params).expect("valid");
     let qualifying: Vec<(usize, usize)> = found.cells.iter().map(|c| (c.col, c.row)).collect();
-    let panel = DifferencePanel {
-        title: "reach first",
-        diff: &d,
-        qualifying: &qualifying,
-        obstacles: &[],
-    };
+    let panel =
+        DifferencePanel { title: "reach first", diff: &d, qualifying: &qualifying, obstacles: &[] };
     let mut bytes = Vec::new();
     render_difference(&panel, &mut bytes).expect("renders");
     let image = decode(&bytes);
     let cell = render::cell_px([&d.grid]);
-    assert_eq!(
-        (image.0, image.1),
-        (24 + 6 * cell + PANEL_GAP_PX + 80, 24 + 28 + cell + 28)
-    );
+    assert_eq!((image.0, image.1), (24 + 6 * cell + PANEL_GAP_PX + 80, 24 + 28 + cell + 28));
     let (sx, sy) = cell_pixel(cell, 0, 0, 1);
     assert_eq!(pixel(&image, sx, sy), MARKER);
     let blue = pixel(&image, sx - cell / 2 + 6, sy);
@@ -547,9 +401,5 @@ fn difference_render_marks_sides_and_qualifying_cells() {
     let (gx, gy) = (12 + 5 * cell + 3, 12 + 28 + 3);
     assert!([UNREACHABLE, HATCH].contains(&pixel(&image, gx, gy)));
     let (ax, ay) = cell_pixel(cell, 5, 0, 1);
-    assert_eq!(
-        pixel(&image, ax, ay),
-        INK,
-        "opponent A is drawn where it stands"
-    );
+    assert_eq!(pixel(&image, ax, ay), INK, "opponent A is drawn where it stands");
 }

@@ -33,20 +33,14 @@ impl Embedding {
     #[must_use]
     pub fn to_local(&self, (x, y): (f64, f64)) -> (f64, f64) {
         let (dx, dy) = (x - self.pose.x, y - self.pose.y);
-        (
-            self.cos * dx + self.sin * dy,
-            -self.sin * dx + self.cos * dy,
-        )
+        (self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy)
     }
 
     /// A local point in the world frame (as [`GroundPose::compose`]).
     #[inline]
     #[must_use]
     pub fn to_world(&self, (x, y): (f64, f64)) -> (f64, f64) {
-        (
-            self.pose.x + self.cos * x - self.sin * y,
-            self.pose.y + self.sin * x + self.cos * y,
-        )
+        (self.pose.x + self.cos * x - self.sin * y, self.pose.y + self.sin * x + self.cos * y)
     }
 
     /// Seconds for an agent at this pose to reach a world point on `map`:
@@ -114,11 +108,7 @@ pub enum QueryError {
     #[error("{what} must be at least 0 s, got {value}")]
     Negative { what: String, value: f64 },
     #[error("map of {what}: grid has {cells:?} cells but {costs} costs")]
-    MapShape {
-        what: String,
-        cells: Option<usize>,
-        costs: usize,
-    },
+    MapShape { what: String, cells: Option<usize>, costs: usize },
     #[error("map of {what}: fps must be positive and finite, got {fps}")]
     BadFps { what: String, fps: f64 },
     #[error("map of {what}: cell size must be positive and finite, got {size} m")]
@@ -130,10 +120,7 @@ pub fn check_finite(what: &str, value: f64) -> Result<f64, QueryError> {
     if value.is_finite() {
         Ok(value)
     } else {
-        Err(QueryError::NonFinite {
-            what: what.to_owned(),
-            value,
-        })
+        Err(QueryError::NonFinite { what: what.to_owned(), value })
     }
 }
 
@@ -142,10 +129,7 @@ pub fn check_finite(what: &str, value: f64) -> Result<f64, QueryError> {
 pub fn check_pose(what: &str, pose: GroundPose) -> Result<GroundPose, QueryError> {
     for (part, value) in [("x", pose.x), ("y", pose.y), ("heading", pose.heading)] {
         if !value.is_finite() {
-            return Err(QueryError::NonFinite {
-                what: format!("{what} {part}"),
-                value,
-            });
+            return Err(QueryError::NonFinite { what: format!("{what} {part}"), value });
         }
     }
     Ok(pose)
@@ -156,24 +140,14 @@ pub fn check_pose(what: &str, pose: GroundPose) -> Result<GroundPose, QueryError
 pub fn check_map(what: &str, map: &CostMap) -> Result<(), QueryError> {
     let cells = map.grid.cells_x.checked_mul(map.grid.cells_y);
     if cells != Some(map.frames.len()) {
-        return Err(QueryError::MapShape {
-            what: what.to_owned(),
-            cells,
-            costs: map.frames.len(),
-        });
+        return Err(QueryError::MapShape { what: what.to_owned(), cells, costs: map.frames.len() });
     }
     if !(map.fps.is_finite() && map.fps > 0.0) {
-        return Err(QueryError::BadFps {
-            what: what.to_owned(),
-            fps: map.fps,
-        });
+        return Err(QueryError::BadFps { what: what.to_owned(), fps: map.fps });
     }
     let size = map.grid.cell_size_m;
     if !(size.is_finite() && size > 0.0) {
-        return Err(QueryError::BadCellSize {
-            what: what.to_owned(),
-            size,
-        });
+        return Err(QueryError::BadCellSize { what: what.to_owned(), size });
     }
     Ok(())
 }
@@ -187,10 +161,7 @@ mod tests {
         let mut map = CostMap::unreachable(GridSpec::square(3.0, 3), 30.0);
         map.frames.truncate(2);
         assert_eq!(seconds_at_local(&map, 1.0, 1.0), None);
-        assert!(matches!(
-            check_map("m", &map),
-            Err(QueryError::MapShape { costs: 2, .. })
-        ));
+        assert!(matches!(check_map("m", &map), Err(QueryError::MapShape { costs: 2, .. })));
     }
 
     #[test]
@@ -199,13 +170,7 @@ mod tests {
             frames: vec![0.0; 9],
             ..CostMap::unreachable(GridSpec::square(3.0, 3), 30.0)
         };
-        assert_eq!(
-            path_cost(&map, GroundPose::default(), (f64::NAN, 0.0)),
-            None
-        );
-        assert_eq!(
-            path_cost(&map, GroundPose::default(), (0.0, 0.0)),
-            Some(0.0)
-        );
+        assert_eq!(path_cost(&map, GroundPose::default(), (f64::NAN, 0.0)), None);
+        assert_eq!(path_cost(&map, GroundPose::default(), (0.0, 0.0)), Some(0.0));
     }
 }

@@ -165,15 +165,8 @@ pub fn difference_map(
         diff_s.push(diff);
     })?;
     let me = Embedding::new(agent.pose);
-    let opponents = opponents
-        .iter()
-        .map(|o| me.to_local((o.pose.x, o.pose.y)))
-        .collect();
-    Ok(DifferenceMap {
-        grid: agent.map.grid,
-        diff_s,
-        opponents,
-    })
+    let opponents = opponents.iter().map(|o| me.to_local((o.pose.x, o.pose.y))).collect();
+    Ok(DifferenceMap { grid: agent.map.grid, diff_s, opponents })
 }
 
 /// Calls `visit(col, row, world centre, C_self, C_opp)` for every cell of
@@ -190,10 +183,8 @@ fn for_each_contest(
         check_pose(&format!("opponent {i} pose"), o.pose)?;
     }
     let me = Embedding::new(agent.pose);
-    let them: Vec<(Embedding, &CostMap)> = opponents
-        .iter()
-        .map(|o| (Embedding::new(o.pose), o.map))
-        .collect();
+    let them: Vec<(Embedding, &CostMap)> =
+        opponents.iter().map(|o| (Embedding::new(o.pose), o.map)).collect();
     let grid = &agent.map.grid;
     for row in 0..grid.cells_y {
         for col in 0..grid.cells_x {
@@ -211,15 +202,9 @@ fn for_each_contest(
 }
 
 fn check_params(params: &ReachParams) -> Result<(), QueryError> {
-    for (what, value) in [
-        ("action time", params.action_s),
-        ("margin", params.margin_s),
-    ] {
+    for (what, value) in [("action time", params.action_s), ("margin", params.margin_s)] {
         if check_finite(what, value)? < 0.0 {
-            return Err(QueryError::Negative {
-                what: what.to_owned(),
-                value,
-            });
+            return Err(QueryError::Negative { what: what.to_owned(), value });
         }
     }
     if let Scoring::NearTarget { x, y } = params.scoring {

@@ -95,12 +95,9 @@ pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), Render
         let s = p.map.frames.get(i).map(|f| f / p.map.fps);
         s.filter(|s| s.is_finite())
     };
-    let all = panels
-        .iter()
-        .flat_map(|p| (0..p.map.frames.len()).filter_map(|i| seconds(p, i)));
-    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
-        (lo.min(s), hi.max(s))
-    });
+    let all = panels.iter().flat_map(|p| (0..p.map.frames.len()).filter_map(|i| seconds(p, i)));
+    let (lo, hi) =
+        all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
     let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
     let colour = |s: f64| ramp(&VIRIDIS, 1.0 - unit(s, lo, hi));
     let grids: Vec<GridSpec> = panels.iter().map(|p| p.map.grid).collect();
@@ -137,9 +134,7 @@ pub fn render_difference(panel: &DifferencePanel<'_>, out: impl Write) -> Result
     let mut sheet = Sheet::new(std::slice::from_ref(&d.grid), true)?;
     let at = sheet.panel_origin(0);
     let g = &d.grid;
-    sheet.draw_cells(at, g, |index| {
-        d.diff_s.get(index).copied().flatten().map(colour)
-    });
+    sheet.draw_cells(at, g, |index| d.diff_s.get(index).copied().flatten().map(colour));
     let cell = sheet.cell;
     for &(col, row) in panel.qualifying {
         if col < g.cells_x && row < g.cells_y {
@@ -153,21 +148,15 @@ pub fn render_difference(panel: &DifferencePanel<'_>, out: impl Write) -> Result
     for &(x, y) in &d.opponents {
         let (px, py) = sheet.to_pixel(at, g, x, y);
         if (0.0..w).contains(&(px - at.0 as f64)) && (0.0..h).contains(&(py - at.1 as f64)) {
-            sheet
-                .canvas
-                .disc((px, py), (cell as f64 / 4.0).max(2.0), INK, BACKGROUND);
+            sheet.canvas.disc((px, py), (cell as f64 / 4.0).max(2.0), INK, BACKGROUND);
         }
     }
     sheet.draw_start(at, g);
     sheet.draw_title(at, g.cells_x, panel.title);
     sheet.draw_bar(-span, span, true, colour);
     let y = sheet.canvas.height - MARGIN - FOOTER_H + 8;
-    sheet
-        .canvas
-        .text(MARGIN, y, "blue: agent first   red: opponent first", 1, INK);
-    sheet
-        .canvas
-        .text(MARGIN, y + 11, "box: reach first   dots: opponents", 1, INK);
+    sheet.canvas.text(MARGIN, y, "blue: agent first   red: opponent first", 1, INK);
+    sheet.canvas.text(MARGIN, y + 11, "box: reach first   dots: opponents", 1, INK);
     sheet.canvas.encode(out)
 }
 
@@ -190,31 +179,17 @@ impl Sheet {
         let mut x = MARGIN;
         for g in grids {
             lefts.push(x);
-            x = x
-                .saturating_add(g.cells_x.saturating_mul(cell))
-                .saturating_add(PANEL_GAP_PX);
+            x = x.saturating_add(g.cells_x.saturating_mul(cell)).saturating_add(PANEL_GAP_PX);
         }
         let width = x.saturating_add(BAR_W + LABEL_W + MARGIN);
-        let map_h = grids
-            .iter()
-            .map(|g| g.cells_y.saturating_mul(cell))
-            .max()
-            .unwrap_or(0);
+        let map_h = grids.iter().map(|g| g.cells_y.saturating_mul(cell)).max().unwrap_or(0);
         let extra = 2 * MARGIN + TITLE_H + if footer { FOOTER_H } else { 0 };
         let canvas = Canvas::new(width, map_h.saturating_add(extra), BACKGROUND)?;
-        Ok(Self {
-            canvas,
-            cell,
-            map_h,
-            lefts,
-        })
+        Ok(Self { canvas, cell, map_h, lefts })
     }
 
     fn panel_origin(&self, i: usize) -> (usize, usize) {
-        (
-            self.lefts.get(i).copied().unwrap_or(MARGIN),
-            MARGIN + TITLE_H,
-        )
+        (self.lefts.get(i).copied().unwrap_or(MARGIN), MARGIN + TITLE_H)
     }
 
     /// Top-left pixel of a cell: rows grow upward in the picture.
@@ -225,10 +200,7 @@ impl Sheet {
         col: usize,
         row: usize,
     ) -> (usize, usize) {
-        (
-            at.0 + col * self.cell,
-            at.1 + (g.cells_y - 1 - row) * self.cell,
-        )
+        (at.0 + col * self.cell, at.1 + (g.cells_y - 1 - row) * self.cell)
     }
 
     /// A local point (meters) as a pixel position.
@@ -236,10 +208,7 @@ impl Sheet {
         let cell = self.cell as f64;
         let col = x / g.cell_size_m + g.origin[0] as f64 + 0.5;
         let row = y / g.cell_size_m + g.origin[1] as f64 + 0.5;
-        (
-            at.0 as f64 + col * cell,
-            at.1 as f64 + (g.cells_y as f64 - row) * cell,
-        )
+        (at.0 as f64 + col * cell, at.1 as f64 + (g.cells_y as f64 - row) * cell)
     }
 
     /// Every cell as a block of `colour(index)`, hatched grey where `None`.
@@ -259,11 +228,7 @@ impl Sheet {
                 }
                 for yy in y..y + cell {
                     for xx in x..x + cell {
-                        let c = if (xx + yy) % 6 == 0 {
-                            HATCH
-                        } else {
-                            UNREACHABLE
-                        };
+                        let c = if (xx + yy) % 6 == 0 { HATCH } else { UNREACHABLE };
                         self.canvas.put(xx, yy, c);
                     }
                 }
@@ -279,30 +244,18 @@ impl Sheet {
             let (x, y) = self.cell_corner(at, g, col, row);
             let half = self.cell as f64 / 2.0;
             let centre = (x as f64 + half, y as f64 + half);
-            self.canvas
-                .disc(centre, (half / 2.0).max(2.0), MARKER, BACKGROUND);
+            self.canvas.disc(centre, (half / 2.0).max(2.0), MARKER, BACKGROUND);
         }
     }
 
     /// Closed polygons (local meters) as lines clipped to the panel.
     fn draw_obstacles(&mut self, at: (usize, usize), g: &GridSpec, polygons: &[Vec<(f64, f64)>]) {
-        let (w, h) = (
-            (g.cells_x * self.cell) as f64,
-            (g.cells_y * self.cell) as f64,
-        );
-        let rect = (
-            at.0 as f64,
-            at.1 as f64,
-            at.0 as f64 + w - 2.0,
-            at.1 as f64 + h - 2.0,
-        );
+        let (w, h) = ((g.cells_x * self.cell) as f64, (g.cells_y * self.cell) as f64);
+        let rect = (at.0 as f64, at.1 as f64, at.0 as f64 + w - 2.0, at.1 as f64 + h - 2.0);
         for poly in polygons {
             let next = poly.iter().cycle().skip(1);
             for (&a, &b) in poly.iter().zip(next) {
-                let (a, b) = (
-                    self.to_pixel(at, g, a.0, a.1),
-                    self.to_pixel(at, g, b.0, b.1),
-                );
+                let (a, b) = (self.to_pixel(at, g, a.0, a.1), self.to_pixel(at, g, b.0, b.1));
                 self.canvas.line(a, b, rect, OBSTACLE);
             }
         }
@@ -311,20 +264,10 @@ impl Sheet {
     /// The title centred over the panel, shrunk then cut to fit.
     fn draw_title(&mut self, at: (usize, usize), cells_x: usize, title: &str) {
         let room = cells_x * self.cell;
-        let scale = if title.chars().count() * 16 <= room {
-            2
-        } else {
-            1
-        };
+        let scale = if title.chars().count() * 16 <= room { 2 } else { 1 };
         let shown: String = title.chars().take(room / (8 * scale)).collect();
         let x = at.0 + (room - shown.chars().count() * 8 * scale) / 2;
-        self.canvas.text(
-            x,
-            MARGIN + (TITLE_H - 8 * scale) / 2 - 2,
-            &shown,
-            scale,
-            INK,
-        );
+        self.canvas.text(x, MARGIN + (TITLE_H - 8 * scale) / 2 - 2, &shown, scale, INK);
     }
 
     /// A vertical colour bar right of the panels, `hi` at the top, with
@@ -346,10 +289,8 @@ impl Sheet {
             } else {
                 format!("{v:.decimals$}")
             };
-            self.canvas
-                .text(x + BAR_W + 6, y.saturating_sub(4), &label, 1, INK);
+            self.canvas.text(x + BAR_W + 6, y.saturating_sub(4), &label, 1, INK);
         }
-        self.canvas
-            .text(x, MARGIN + (TITLE_H - 8) / 2 - 2, "sec", 1, INK);
+        self.canvas.text(x, MARGIN + (TITLE_H - 8) / 2 - 2, "sec", 1, INK);
     }
 }

@@ -68,8 +68,5 @@ pub fn select_behavior(
             reachable: seconds.is_some(),
         });
     }
-    Ok(Selection {
-        costs,
-        best: best.map(|(i, _)| i),
-    })
+    Ok(Selection { costs, best: best.map(|(i, _)| i) })
 }

@@ -41,11 +41,7 @@ pub fn parse(
         let msg = "the skeleton has no root or no channels for AMC values";
         return Err(ParseError::whole_file(K::MissingSkeleton(msg.into())));
     }
-    let names = skeleton
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| (j.name.as_str(), i));
+    let names = skeleton.joints.iter().enumerate().map(|(i, j)| (j.name.as_str(), i));
     let mut frames = Frames {
         skeleton,
         names: names.collect(),
@@ -136,25 +132,12 @@ impl Frames<'_> {
             bail!(UnknownBone, n, name, "{}", name.text);
         };
         if std::mem::replace(&mut self.seen[joint], true) {
-            bail!(
-                Invalid,
-                n,
-                name,
-                "bone {} twice in frame {number}",
-                name.text
-            );
+            bail!(Invalid, n, name, "bone {} twice in frame {number}", name.text);
         }
         let count = self.skeleton.joints[joint].channels.len();
         if values.len() != count {
             let at = values.get(count).unwrap_or(name);
-            bail!(
-                ChannelCount,
-                n,
-                at,
-                "bone {} has {count}, not {}",
-                name.text,
-                values.len()
-            );
+            bail!(ChannelCount, n, at, "bone {} has {count}, not {}", name.text, values.len());
         }
         let start = self.values.len() - self.width + self.columns[joint];
         for (slot, tok) in self.values[start..start + count].iter_mut().zip(values) {
@@ -169,20 +152,14 @@ impl Frames<'_> {
             return Ok(());
         };
         let joints = self.skeleton.joints.iter().zip(&self.seen);
-        let Some((joint, _)) = joints
-            .filter(|(j, _)| !j.channels.is_empty())
-            .find(|(_, s)| !**s)
+        let Some((joint, _)) = joints.filter(|(j, _)| !j.channels.is_empty()).find(|(_, s)| !**s)
         else {
             return Ok(());
         };
         let msg = format!("frame {number} has no line for bone {}", joint.name);
         // Cut off by the end of the file, the file is truncated; cut off by
         // the next frame, this frame is short of channels.
-        let kind = if at_end {
-            K::Truncated(msg)
-        } else {
-            K::ChannelCount(msg)
-        };
+        let kind = if at_end { K::Truncated(msg) } else { K::ChannelCount(msg) };
         Err(ParseError::new(kind, line, None))
     }
 
@@ -194,15 +171,8 @@ impl Frames<'_> {
             return Err(ParseError::whole_file(K::Truncated("no frames".into())));
         }
         self.check_complete(true)?;
-        let skeleton = Skeleton {
-            angle_unit: self.angle_unit,
-            ..self.skeleton.clone()
-        };
-        Ok(Motion {
-            skeleton,
-            fps,
-            values: self.values,
-        })
+        let skeleton = Skeleton { angle_unit: self.angle_unit, ..self.skeleton.clone() };
+        Ok(Motion { skeleton, fps, values: self.values })
     }
 }
 
@@ -223,11 +193,7 @@ pub fn write(motion: &Motion, mut w: impl Write) -> io::Result<()> {
         return bad("values must be finite");
     }
     let mut names = std::collections::HashSet::new();
-    if !skeleton
-        .joints
-        .iter()
-        .all(|j| is_token(&j.name) && names.insert(&j.name))
-    {
+    if !skeleton.joints.iter().all(|j| is_token(&j.name) && names.insert(&j.name)) {
         return bad("joint names must be unique single tokens");
     }
     let unit = match skeleton.angle_unit {

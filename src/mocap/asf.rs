@@ -50,10 +50,7 @@ pub(super) use bail;
 /// Reads an ASF skeleton; see the module doc for how it maps.
 pub fn parse(reader: impl Read, limits: &Limits) -> Result<Skeleton, ParseError> {
     let mut lines = Lines::new(reader, limits);
-    let mut parser = Parser {
-        limits: *limits,
-        ..Parser::default()
-    };
+    let mut parser = Parser { limits: *limits, ..Parser::default() };
     let mut text = String::new();
     while next_line(&mut lines, &mut text)? {
         let toks: Vec<Token> = tokens(&text).collect();
@@ -263,10 +260,7 @@ impl Parser {
             if self.bones.len() + 2 > self.limits.max_joints {
                 bail!(Limit, n, key, "more than {} joints", self.limits.max_joints);
             }
-            self.open = Some(Bone {
-                line: n,
-                ..Bone::default()
-            });
+            self.open = Some(Bone { line: n, ..Bone::default() });
             return Ok(());
         };
         if bone.in_limits && (key.text.starts_with('(') || bone.pair.is_some()) {
@@ -320,13 +314,7 @@ impl Parser {
     fn close_bone(&mut self, mut bone: Bone, end: &Token, n: usize) -> Result<(), ParseError> {
         let given = |k: &&str| bone.keys.iter().any(|g| g == k);
         if let Some(key) = ["name", "direction", "length"].iter().find(|k| !given(k)) {
-            bail!(
-                Syntax,
-                n,
-                end,
-                "the bone from line {} has no `{key}`",
-                bone.line
-            );
+            bail!(Syntax, n, end, "the bone from line {} has no `{key}`", bone.line);
         }
         let dofs = bone.part.channels.len();
         if let Some((line, pairs)) = bone.limits.filter(|&(_, p)| p != dofs) {
@@ -334,14 +322,9 @@ impl Parser {
             return fail(K::Invalid(msg), line);
         }
         let (direction, line) = bone.direction;
-        let Some(unit) = direction
-            .try_normalize()
-            .or((bone.length == 0.0).then_some(DVec3::X))
+        let Some(unit) = direction.try_normalize().or((bone.length == 0.0).then_some(DVec3::X))
         else {
-            return fail(
-                K::Invalid(format!("bone {} has no direction", bone.name)),
-                line,
-            );
+            return fail(K::Invalid(format!("bone {} has no direction", bone.name)), line);
         };
         bone.part.offset = unit * bone.length;
         self.names.insert(bone.name.clone(), self.bones.len());
@@ -371,21 +354,10 @@ impl Parser {
         for child in rest {
             let c = node(child)?;
             if c == 0 || c == parent {
-                bail!(
-                    Invalid,
-                    n,
-                    child,
-                    "{} cannot be a child here (cycle)",
-                    child.text
-                );
+                bail!(Invalid, n, child, "{} cannot be a child here (cycle)", child.text);
             }
             if let Some((line, _)) = h.listed[c] {
-                bail!(
-                    Invalid,
-                    n,
-                    child,
-                    "a second parent; the first is on line {line}"
-                );
+                bail!(Invalid, n, child, "a second parent; the first is on line {line}");
             }
             h.listed[c] = Some((n, child.column));
             h.children[parent].push(c);
@@ -402,20 +374,13 @@ impl Parser {
         } else if let (Some(begin), false) = (h.begin, h.closed) {
             return fail(K::Truncated("`:hierarchy` without `end`".into()), begin);
         }
-        let sections = (
-            self.seen_at(Section::Root),
-            self.seen_at(Section::Bonedata),
-            h.begin,
-        );
+        let sections = (self.seen_at(Section::Root), self.seen_at(Section::Bonedata), h.begin);
         let (Some(_), Some(bonedata), Some(_)) = sections else {
             let msg = "needs `:root`, `:bonedata` and `:hierarchy`".into();
             return Err(ParseError::whole_file(K::MissingSkeleton(msg)));
         };
         if self.bones.is_empty() {
-            return fail(
-                K::MissingSkeleton("`:bonedata` has no bones".into()),
-                bonedata,
-            );
+            return fail(K::MissingSkeleton("`:bonedata` has no bones".into()), bonedata);
         }
         let unit = self.angle_unit.unwrap_or(AngleUnit::Degrees);
         let mut joints = vec![self.root.joint("root", None, unit)];
@@ -433,12 +398,7 @@ impl Parser {
             let bone = &self.bones[node - 1];
             let index = joints.len();
             joints.push(bone.part.joint(&bone.name, Some(parent), unit));
-            stack.extend(
-                h.children[node]
-                    .iter()
-                    .rev()
-                    .map(|&c| (c, index, depth + 1)),
-            );
+            stack.extend(h.children[node].iter().rev().map(|&c| (c, index, depth + 1)));
         }
         if let Some(node) = (1..reached.len()).find(|&i| !reached[i]) {
             let bone = &self.bones[node - 1];
@@ -447,11 +407,7 @@ impl Parser {
             return Err(ParseError::new(K::Invalid(msg), line, column));
         }
         let meters_per_unit = Some(INCH / self.length.unwrap_or(1.0));
-        Ok(Skeleton {
-            joints,
-            angle_unit: unit,
-            meters_per_unit,
-        })
+        Ok(Skeleton { joints, angle_unit: unit, meters_per_unit })
     }
 }
 
@@ -507,10 +463,8 @@ fn exactly<'t, 'a>(
 }
 
 fn vec3(key: &Token, rest: &[Token], n: usize) -> Result<DVec3, ParseError> {
-    let v: Result<Vec<f64>, _> = exactly(key, rest, 3, n)?
-        .iter()
-        .map(|t| parse_f64(*t, n))
-        .collect();
+    let v: Result<Vec<f64>, _> =
+        exactly(key, rest, 3, n)?.iter().map(|t| parse_f64(*t, n)).collect();
     Ok(DVec3::from_slice(&v?))
 }
 
@@ -572,11 +526,7 @@ pub fn write(skeleton: &Skeleton, mut w: impl Write) -> io::Result<()> {
     check_writable(skeleton)?;
     let unit = skeleton.angle_unit;
     let length = INCH / skeleton.meters_per_unit.unwrap_or(INCH);
-    let angle = if unit == AngleUnit::Degrees {
-        "deg"
-    } else {
-        "rad"
-    };
+    let angle = if unit == AngleUnit::Degrees { "deg" } else { "rad" };
     let root = &skeleton.joints[0];
     let [x, y, z] = root.offset.to_array();
     write!(
@@ -622,10 +572,7 @@ fn check_writable(skeleton: &Skeleton) -> io::Result<()> {
     if root.name != "root" || root.parent.is_some() {
         return bad("joint 0 must be the root, named `root`".into());
     }
-    if skeleton
-        .meters_per_unit
-        .is_some_and(|m| !(m.is_finite() && m > 0.0))
-    {
+    if skeleton.meters_per_unit.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
         return bad("meters_per_unit must be positive".into());
     }
     let mut names = HashSet::new();
@@ -633,9 +580,7 @@ fn check_writable(skeleton: &Skeleton) -> io::Result<()> {
         let name = joint.name.as_str();
         let reserved = i > 0 && ["root", "begin", "end"].contains(&name);
         if !is_token(name) || name.starts_with('(') || reserved || !names.insert(name) {
-            return bad(format!(
-                "joint name {name:?} is reserved, repeated or not a token"
-            ));
+            return bad(format!("joint name {name:?} is reserved, repeated or not a token"));
         }
         let bone = joint.offset_frame == OffsetFrame::Own && !joint.end_site;
         if !bone || joint.rotation_order != rotation_order(&joint.channels) {
@@ -682,11 +627,7 @@ fn xyz_angles(c: &DMat3, unit: AngleUnit) -> String {
     let rest = (DMat3::from_rotation_z(z) * DMat3::from_rotation_y(y)).transpose() * *c;
     let x = rest.y_axis.z.atan2(rest.y_axis.y);
     let in_unit = |a: f64| {
-        if unit == AngleUnit::Degrees {
-            a.to_degrees()
-        } else {
-            a
-        }
+        if unit == AngleUnit::Degrees { a.to_degrees() } else { a }
     };
     format!("{} {} {}", in_unit(x), in_unit(y), in_unit(z))
 }

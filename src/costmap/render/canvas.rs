@@ -26,11 +26,7 @@ impl Canvas {
         if width > MAX_SIDE_PX || height > MAX_SIDE_PX {
             return Err(RenderError::TooLarge { width, height });
         }
-        Ok(Self {
-            width,
-            height,
-            rgb: background.repeat(width * height),
-        })
+        Ok(Self { width, height, rgb: background.repeat(width * height) })
     }
 
     pub fn put(&mut self, x: usize, y: usize, c: Rgb) {
@@ -74,11 +70,7 @@ impl Canvas {
     /// ASCII text, top-left at `(x, y)`, each font pixel `scale` pixels.
     pub fn text(&mut self, x: usize, y: usize, s: &str, scale: usize, c: Rgb) {
         for (i, ch) in s.chars().enumerate() {
-            let glyph = BASIC_LEGACY[if ch.is_ascii() {
-                ch as usize
-            } else {
-                '?' as usize
-            }];
+            let glyph = BASIC_LEGACY[if ch.is_ascii() { ch as usize } else { '?' as usize }];
             for (gy, bits) in glyph.iter().enumerate() {
                 // font8x8 stores the leftmost pixel in bit 0.
                 for gx in (0..8).filter(|b| bits & (1 << b) != 0) {
@@ -95,21 +87,14 @@ impl Canvas {
         };
         let steps = (b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize;
         for s in 0..=steps {
-            let f = if steps == 0 {
-                0.0
-            } else {
-                s as f64 / steps as f64
-            };
+            let f = if steps == 0 { 0.0 } else { s as f64 / steps as f64 };
             let (x, y) = (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
             self.fill(x as usize, y as usize, 2, 2, c);
         }
     }
 
     pub fn encode(&self, out: impl Write) -> Result<(), RenderError> {
-        let too_large = || RenderError::TooLarge {
-            width: self.width,
-            height: self.height,
-        };
+        let too_large = || RenderError::TooLarge { width: self.width, height: self.height };
         let w = u32::try_from(self.width).map_err(|_| too_large())?;
         let h = u32::try_from(self.height).map_err(|_| too_large())?;
         let mut encoder = png::Encoder::new(out, w, h);
@@ -131,12 +116,7 @@ fn clip(
 ) -> Option<((f64, f64), (f64, f64))> {
     let (dx, dy) = (b.0 - a.0, b.1 - a.1);
     let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-    for (p, q) in [
-        (-dx, a.0 - x0),
-        (dx, x1 - a.0),
-        (-dy, a.1 - y0),
-        (dy, y1 - a.1),
-    ] {
+    for (p, q) in [(-dx, a.0 - x0), (dx, x1 - a.0), (-dy, a.1 - y0), (dy, y1 - a.1)] {
         if !(p.is_finite() && q.is_finite()) {
             return None;
         }
@@ -150,10 +130,7 @@ fn clip(
             t1 = t1.min(q / p);
         }
     }
-    (t0 <= t1).then_some((
-        (a.0 + t0 * dx, a.1 + t0 * dy),
-        (a.0 + t1 * dx, a.1 + t1 * dy),
-    ))
+    (t0 <= t1).then_some(((a.0 + t0 * dx, a.1 + t0 * dy), (a.0 + t1 * dx, a.1 + t1 * dy)))
 }
 
 #[cfg(test)]
@@ -163,10 +140,7 @@ mod tests {
     #[test]
     fn clip_keeps_inside_part_only() {
         let rect = (0.0, 0.0, 10.0, 10.0);
-        assert_eq!(
-            clip((-10.0, 5.0), (20.0, 5.0), rect),
-            Some(((0.0, 5.0), (10.0, 5.0)))
-        );
+        assert_eq!(clip((-10.0, 5.0), (20.0, 5.0), rect), Some(((0.0, 5.0), (10.0, 5.0))));
         assert_eq!(clip((-10.0, -5.0), (20.0, -5.0), rect), None);
         assert_eq!(clip((f64::NAN, 5.0), (2.0, 5.0), rect), None);
     }

@@ -17,22 +17,13 @@ pub const VIRIDIS: [Rgb; 9] = [
     [253, 231, 37],
 ];
 /// ColorBrewer RdBu, from opponent first (0, red) to agent first (1, blue).
-pub const DIVERGING: [Rgb; 5] = [
-    [178, 24, 43],
-    [239, 138, 98],
-    [247, 247, 247],
-    [103, 169, 207],
-    [33, 102, 172],
-];
+pub const DIVERGING: [Rgb; 5] =
+    [[178, 24, 43], [239, 138, 98], [247, 247, 247], [103, 169, 207], [33, 102, 172]];
 
 /// `v` placed on `[lo, hi]` as `[0, 1]`, saturating (±∞ included); a flat
 /// range maps to 0.
 pub fn unit(v: f64, lo: f64, hi: f64) -> f64 {
-    if hi > lo {
-        ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
-    } else {
-        0.0
-    }
+    if hi > lo { ((v - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.0 }
 }
 
 /// Piecewise-linear colour at `t` in `[0, 1]` through even stops.
@@ -58,20 +49,14 @@ pub fn ticks(lo: f64, hi: f64) -> (Vec<f64>, usize) {
     }
     let raw = span / 6.0;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * mag)
-        .find(|s| *s >= raw);
+    let step = [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| m * mag).find(|s| *s >= raw);
     let step = step.unwrap_or(raw);
     let decimals = (-step.log10()).ceil().clamp(1.0, 3.0) as usize;
     let first = (lo / step).ceil() * step;
     // Counted steps, not `v += step`: at 1e17 s adding 5 s changes nothing.
     let inner = (0..8).map(|k| first + k as f64 * step);
     let inner = inner.filter(|v| *v > lo + 0.1 * span && *v < hi - 0.1 * span);
-    (
-        std::iter::once(lo).chain(inner).chain([hi]).collect(),
-        decimals,
-    )
+    (std::iter::once(lo).chain(inner).chain([hi]).collect(), decimals)
 }
 
 #[cfg(test)]

@@ -49,11 +49,7 @@ pub struct CandidateParams {
 impl CandidateParams {
     #[must_use]
     pub fn new(threshold: Threshold) -> Self {
-        CandidateParams {
-            threshold,
-            block: DEFAULT_BLOCK,
-            max_candidates: 1 << 20,
-        }
+        CandidateParams { threshold, block: DEFAULT_BLOCK, max_candidates: 1 << 20 }
     }
 }
 
@@ -108,9 +104,7 @@ impl Screened {
 }
 
 fn by_key(x: &Screened, y: &Screened) -> std::cmp::Ordering {
-    x.key()
-        .partial_cmp(&y.key())
-        .unwrap_or(std::cmp::Ordering::Equal)
+    x.key().partial_cmp(&y.key()).unwrap_or(std::cmp::Ordering::Equal)
 }
 
 /// One worker's share of the pass.
@@ -172,10 +166,7 @@ impl Windows<'_> {
         let mut total = n * n.saturating_sub(1) / 2;
         let mut k = 0;
         while k < self.len() {
-            let run = self.clip_of[k..]
-                .iter()
-                .take_while(|&&c| c == self.clip_of[k])
-                .count();
+            let run = self.clip_of[k..].iter().take_while(|&&c| c == self.clip_of[k]).count();
             let near = (self.window - 1).min(run.saturating_sub(1)) as u64;
             total -= (1..=near).map(|d| run as u64 - d).sum::<u64>();
             k += run;
@@ -219,9 +210,8 @@ impl Windows<'_> {
             Some(_) => Some(((PERCENTILE_SAMPLE as f64 / total as f64) * u64::MAX as f64) as u64),
         };
         let tiles = self.len().div_ceil(params.block);
-        let jobs: Vec<(usize, usize)> = (0..tiles)
-            .flat_map(|i| (i..tiles).map(move |j| (i, j)))
-            .collect();
+        let jobs: Vec<(usize, usize)> =
+            (0..tiles).flat_map(|i| (i..tiles).map(move |j| (i, j))).collect();
         let cap = params.max_candidates;
         let screen = Screen {
             set: self,
@@ -232,10 +222,7 @@ impl Windows<'_> {
         let acc = jobs
             .par_iter()
             .fold(
-                || Acc {
-                    cutoff: f32::INFINITY,
-                    ..Acc::default()
-                },
+                || Acc { cutoff: f32::INFINITY, ..Acc::default() },
                 |mut acc, &(i, j)| {
                     let block = params.block;
                     let rows = i * block..((i + 1) * block).min(self.len());
@@ -245,20 +232,8 @@ impl Windows<'_> {
                     acc
                 },
             )
-            .reduce(
-                || Acc {
-                    cutoff: f32::INFINITY,
-                    ..Acc::default()
-                },
-                |x, y| x.merge(y, cap),
-            );
-        let Acc {
-            mut kept,
-            sample,
-            evaluated,
-            flops,
-            ..
-        } = acc;
+            .reduce(|| Acc { cutoff: f32::INFINITY, ..Acc::default() }, |x, y| x.merge(y, cap));
+        let Acc { mut kept, sample, evaluated, flops, .. } = acc;
         shrink(&mut kept, cap);
         seconds.pass = clock.elapsed().as_secs_f64();
 
@@ -276,21 +251,12 @@ impl Windows<'_> {
             .filter_map(|s| self.confirm(s.a as usize, s.b as usize, threshold))
             .collect();
         pairs.sort_by(|x, y| {
-            x.alignment
-                .distance
-                .total_cmp(&y.alignment.distance)
-                .then((x.a, x.b).cmp(&(y.a, y.b)))
+            x.alignment.distance.total_cmp(&y.alignment.distance).then((x.a, x.b).cmp(&(y.a, y.b)))
         });
         pairs.truncate(cap);
         pairs.sort_by_key(|c| (c.a, c.b));
         seconds.refine = clock.elapsed().as_secs_f64();
-        Ok(Candidates {
-            pairs,
-            threshold,
-            pairs_evaluated: evaluated,
-            gemm_flops: flops,
-            seconds,
-        })
+        Ok(Candidates { pairs, threshold, pairs_evaluated: evaluated, gemm_flops: flops, seconds })
     }
 
     /// The f64 verdict on a screened pair: within the threshold and a
@@ -380,11 +346,7 @@ impl Screen<'_, '_> {
                 }
                 acc.evaluated += 1;
                 let value = at(a, b);
-                let screened = Screened {
-                    d: value,
-                    a: a as u32,
-                    b: b as u32,
-                };
+                let screened = Screened { d: value, a: a as u32, b: b as u32 };
                 if self.sample_cut.is_some_and(|cut| pair_hash(a, b) <= cut) {
                     acc.sample.push(screened);
                 }
@@ -392,9 +354,8 @@ impl Screen<'_, '_> {
                 if f64::from(low) > self.limit || value > acc.cutoff {
                     continue;
                 }
-                let is_min = set
-                    .neighbours(a, b)
-                    .all(|(x, y)| at(x, y) + slack[x] + slack[y] >= low);
+                let is_min =
+                    set.neighbours(a, b).all(|(x, y)| at(x, y) + slack[x] + slack[y] >= low);
                 if is_min {
                     acc.kept.push(screened);
                 }

@@ -59,12 +59,7 @@ pub enum DistanceError {
     #[error("the window must be at least one frame")]
     ZeroWindow,
     #[error("clip {clip} spans frames {start}..{end} but there are {frames} frames")]
-    ClipRange {
-        clip: usize,
-        start: usize,
-        end: usize,
-        frames: usize,
-    },
+    ClipRange { clip: usize, start: usize, end: usize, frames: usize },
     #[error("too many clips ({0})")]
     TooManyClips(usize),
     #[error("position of joint {joint} in frame {frame} is not finite")]
@@ -152,21 +147,13 @@ impl<'a> Windows<'a> {
             return Err(DistanceError::NoJoints);
         }
         if positions.len() % joints != 0 {
-            return Err(DistanceError::Shape {
-                positions: positions.len(),
-                joints,
-            });
+            return Err(DistanceError::Shape { positions: positions.len(), joints });
         }
         if weights.len() != joints {
-            return Err(DistanceError::WeightCount {
-                weights: weights.len(),
-                joints,
-            });
+            return Err(DistanceError::WeightCount { weights: weights.len(), joints });
         }
-        if let Some((joint, &value)) = weights
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
+        if let Some((joint, &value)) =
+            weights.iter().enumerate().find(|(_, w)| !(w.is_finite() && **w >= 0.0))
         {
             return Err(DistanceError::BadWeight { joint, value });
         }
@@ -186,12 +173,7 @@ impl<'a> Windows<'a> {
         for (clip, r) in clips.iter().enumerate() {
             if r.start > r.end || r.end > frames {
                 let (start, end) = (r.start, r.end);
-                return Err(DistanceError::ClipRange {
-                    clip,
-                    start,
-                    end,
-                    frames,
-                });
+                return Err(DistanceError::ClipRange { clip, start, end, frames });
             }
             let flat = &positions[r.start * joints..r.end * joints];
             if let Some(k) = flat.iter().position(|p| !p.is_finite()) {
@@ -288,25 +270,19 @@ impl<'a> Windows<'a> {
             lo..=hi
         };
         let cols = steps(b);
-        steps(a)
-            .flat_map(move |x| cols.clone().map(move |y| (x, y)))
-            .filter(move |&n| n != (a, b))
+        steps(a).flat_map(move |x| cols.clone().map(move |y| (x, y))).filter(move |&n| n != (a, b))
     }
 
     /// The points of window `k`, frame by frame, with their weights.
     fn points(&self, k: usize) -> impl Iterator<Item = (f64, DVec3)> + '_ {
         let start = self.starts[k] * self.joints;
         let span = &self.positions[start..start + self.window * self.joints];
-        span.iter()
-            .zip(self.weights.iter().cycle())
-            .map(|(p, &w)| (w, *p))
+        span.iter().zip(self.weights.iter().cycle()).map(|(p, &w)| (w, *p))
     }
 
     fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
         let total = self.weight_sum * self.window as f64;
-        let (sx, sz) = self
-            .points(k)
-            .fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
+        let (sx, sz) = self.points(k).fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
         let (cx, cz) = (sx / total, sz / total);
         let moment = self
             .points(k)
@@ -342,11 +318,7 @@ impl<'a> Windows<'a> {
         let theta = cross_a.atan2(cross_b);
         let (s, c) = theta.sin_cos();
         let translation = (ax - (c * bx + s * bz), az - (-s * bx + c * bz));
-        Alignment {
-            distance,
-            theta,
-            translation,
-        }
+        Alignment { distance, theta, translation }
     }
 
     /// The full `len × len` matrix of [`pair`](Self::pair) distances,

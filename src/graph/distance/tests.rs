@@ -23,14 +23,7 @@ struct Data {
 
 impl Data {
     fn windows(&self, window: usize) -> Windows<'_> {
-        Windows::new(
-            &self.positions,
-            self.joints,
-            &self.weights,
-            window,
-            &self.clips,
-        )
-        .unwrap()
+        Windows::new(&self.positions, self.joints, &self.weights, window, &self.clips).unwrap()
     }
 }
 
@@ -47,12 +40,7 @@ fn random_data(seed: u64, lengths: &[usize], joints: usize) -> Data {
         })
         .collect();
     let weights = (0..joints).map(|_| rng.random_range(0.1..2.0)).collect();
-    Data {
-        positions,
-        joints,
-        weights,
-        clips: ranges(lengths),
-    }
+    Data { positions, joints, weights, clips: ranges(lengths) }
 }
 
 fn ranges(lengths: &[usize]) -> Vec<Range<usize>> {
@@ -94,50 +82,29 @@ fn walker_frames(frames: usize, joints: usize, turn: f64, phase: f64, out: &mut 
 fn walker_data(lengths: &[usize], joints: usize) -> Data {
     let mut positions = Vec::new();
     for (c, &n) in lengths.iter().enumerate() {
-        walker_frames(
-            n,
-            joints,
-            0.004 * (c as f64 - 1.0),
-            0.9 * c as f64,
-            &mut positions,
-        );
+        walker_frames(n, joints, 0.004 * (c as f64 - 1.0), 0.9 * c as f64, &mut positions);
     }
     let weights = (0..joints).map(|j| 1.0 + (j % 3) as f64).collect();
-    Data {
-        positions,
-        joints,
-        weights,
-        clips: ranges(lengths),
-    }
+    Data { positions, joints, weights, clips: ranges(lengths) }
 }
 
 /// `Σ w ‖p_a − R_y(θ) p_b − t‖²` with the best `t` for this θ.
 fn objective(set: &Windows<'_>, a: usize, b: usize, theta: f64, shift: (f64, f64)) -> f64 {
     let r = DMat3::from_rotation_y(theta);
-    let pts: Vec<_> = set
-        .points(a)
-        .zip(set.points(b))
-        .map(|((w, p), (_, q))| (w, p, r * q))
-        .collect();
+    let pts: Vec<_> =
+        set.points(a).zip(set.points(b)).map(|((w, p), (_, q))| (w, p, r * q)).collect();
     let total: f64 = pts.iter().map(|p| p.0).sum();
-    let mean = pts
-        .iter()
-        .fold(DVec3::ZERO, |m, (w, p, q)| m + *w * (*p - *q))
-        / total;
+    let mean = pts.iter().fold(DVec3::ZERO, |m, (w, p, q)| m + *w * (*p - *q)) / total;
     let t = DVec3::new(mean.x + shift.0, 0.0, mean.z + shift.1);
-    pts.iter()
-        .map(|(w, p, q)| w * (*p - *q - t).length_squared())
-        .sum()
+    pts.iter().map(|(w, p, q)| w * (*p - *q - t).length_squared()).sum()
 }
 
 /// Minimises [`objective`] over θ on a grid, then by golden section.
 fn brute_force(set: &Windows<'_>, a: usize, b: usize) -> (f64, f64) {
     let f = |th: f64| objective(set, a, b, th, (0.0, 0.0));
     let step = TAU / 3600.0;
-    let best = (0..3600)
-        .map(|k| -PI + k as f64 * step)
-        .min_by(|x, y| f(*x).total_cmp(&f(*y)))
-        .unwrap();
+    let best =
+        (0..3600).map(|k| -PI + k as f64 * step).min_by(|x, y| f(*x).total_cmp(&f(*y))).unwrap();
     let (mut lo, mut hi) = (best - step, best + step);
     let g = (5f64.sqrt() - 1.0) / 2.0;
     for _ in 0..200 {
@@ -158,23 +125,12 @@ fn closed_form_matches_brute_force() {
     let set = data.windows(5);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     for _ in 0..25 {
-        let (a, b) = (
-            rng.random_range(0..set.len()),
-            rng.random_range(0..set.len()),
-        );
+        let (a, b) = (rng.random_range(0..set.len()), rng.random_range(0..set.len()));
         let al = set.pair(a, b);
         let (d, th) = brute_force(&set, a, b);
-        assert!(
-            (al.distance - d).abs() <= 1e-9 * d + 1e-12,
-            "{a},{b}: {} vs {d}",
-            al.distance
-        );
+        assert!((al.distance - d).abs() <= 1e-9 * d + 1e-12, "{a},{b}: {} vs {d}", al.distance);
         if a != b {
-            assert!(
-                angle_gap(al.theta, th).abs() < 1e-5,
-                "θ {} vs {th}",
-                al.theta
-            );
+            assert!(angle_gap(al.theta, th).abs() < 1e-5, "θ {} vs {th}", al.theta);
         }
         // The residual at the reported motion is the distance, and moving
         // the translation off it only makes things worse.
@@ -194,11 +150,8 @@ fn closed_form_matches_brute_force() {
 fn rotated_copy_has_zero_distance_and_the_inverse_rotation() {
     let mut data = walker_data(&[60], 8);
     let (theta, shift) = (0.7, DVec3::new(3.0, 0.0, -2.0));
-    let moved: Vec<DVec3> = data
-        .positions
-        .iter()
-        .map(|p| DMat3::from_rotation_y(theta) * *p + shift)
-        .collect();
+    let moved: Vec<DVec3> =
+        data.positions.iter().map(|p| DMat3::from_rotation_y(theta) * *p + shift).collect();
     data.positions.extend(moved);
     data.clips = ranges(&[60, 60]);
     let set = data.windows(10);
@@ -218,22 +171,14 @@ fn rotated_copy_has_zero_distance_and_the_inverse_rotation() {
 
 #[test]
 fn ground_pose_is_apply_on_the_ground() {
-    let al = Alignment {
-        distance: 0.0,
-        theta: 0.4,
-        translation: (1.5, -0.5),
-    };
+    let al = Alignment { distance: 0.0, theta: 0.4, translation: (1.5, -0.5) };
     let p = DVec3::new(2.0, 1.0, 3.0);
     let moved = al.apply(p);
     let g = al.ground_pose().compose(GroundPose::new(p.x, -p.z, 0.1));
     assert!((g.x - moved.x).abs() < 1e-12 && (g.y + moved.z).abs() < 1e-12);
     assert!((g.heading - 0.5).abs() < 1e-12);
     // Positive θ turns ground +x toward ground +y: a left turn.
-    let turned = Alignment {
-        translation: (0.0, 0.0),
-        ..al
-    }
-    .apply(DVec3::X);
+    let turned = Alignment { translation: (0.0, 0.0), ..al }.apply(DVec3::X);
     assert!(-turned.z > 0.0);
 }
 
@@ -247,10 +192,7 @@ fn distance_is_symmetric_and_the_motions_inverse() {
         assert!(m[a * n + a] <= 1e-12 * set.moments[a]);
         for b in 0..n {
             assert_eq!(m[a * n + b].to_bits(), m[b * n + a].to_bits());
-            assert_eq!(
-                set.pair(a, b).distance.to_bits(),
-                set.pair(b, a).distance.to_bits()
-            );
+            assert_eq!(set.pair(a, b).distance.to_bits(), set.pair(b, a).distance.to_bits());
         }
     }
     let (ab, ba) = (set.pair(3, 40), set.pair(40, 3));
@@ -303,11 +245,7 @@ fn brute_candidates(set: &Windows<'_>, threshold: f64) -> Vec<(usize, usize)> {
     let same = |x: usize, y: usize| set.clip_of()[x] == set.clip_of()[y];
     let near = |k: usize| {
         let lo = if k > 0 && same(k - 1, k) { k - 1 } else { k };
-        let hi = if k + 1 < n && same(k + 1, k) {
-            k + 1
-        } else {
-            k
-        };
+        let hi = if k + 1 < n && same(k + 1, k) { k + 1 } else { k };
         lo..=hi
     };
     let mut out = Vec::new();
@@ -325,11 +263,7 @@ fn brute_candidates(set: &Windows<'_>, threshold: f64) -> Vec<(usize, usize)> {
 }
 
 fn params(threshold: Threshold, block: usize) -> CandidateParams {
-    CandidateParams {
-        threshold,
-        block,
-        max_candidates: 1 << 20,
-    }
+    CandidateParams { threshold, block, max_candidates: 1 << 20 }
 }
 
 #[test]
@@ -337,15 +271,9 @@ fn candidates_are_exactly_the_thresholded_local_minima() {
     let data = walker_data(&[120, 80, 100], 10);
     let set = data.windows(10);
     let threshold = 20.0;
-    let found = set
-        .candidates(&params(Threshold::Absolute(threshold), 37))
-        .unwrap();
+    let found = set.candidates(&params(Threshold::Absolute(threshold), 37)).unwrap();
     let expected = brute_candidates(&set, threshold);
-    assert!(
-        expected.len() > 10,
-        "too few to mean anything: {}",
-        expected.len()
-    );
+    assert!(expected.len() > 10, "too few to mean anything: {}", expected.len());
     let got: Vec<_> = found.pairs.iter().map(|c| (c.a, c.b)).collect();
     assert_eq!(got, expected);
     for c in &found.pairs {
@@ -360,15 +288,10 @@ fn candidates_are_exactly_the_thresholded_local_minima() {
 fn no_candidate_within_a_window_of_its_own_clip() {
     let data = walker_data(&[200], 6);
     let set = data.windows(10);
-    let found = set
-        .candidates(&params(Threshold::Absolute(1e9), 50))
-        .unwrap();
+    let found = set.candidates(&params(Threshold::Absolute(1e9), 50)).unwrap();
     assert!(!found.pairs.is_empty());
     for c in &found.pairs {
-        assert!(
-            c.a < c.b && set.starts()[c.b] - set.starts()[c.a] >= 10,
-            "{c:?}"
-        );
+        assert!(c.a < c.b && set.starts()[c.b] - set.starts()[c.a] >= 10, "{c:?}");
     }
 }
 
@@ -385,9 +308,7 @@ fn percentile_is_exact_on_small_sets() {
         .collect();
     values.sort_by(f64::total_cmp);
     for p in [0.0, 3.0, 50.0, 100.0] {
-        let found = set
-            .candidates(&params(Threshold::Percentile(p), 29))
-            .unwrap();
+        let found = set.candidates(&params(Threshold::Percentile(p), 29)).unwrap();
         let rank = ((p / 100.0 * values.len() as f64).ceil() as usize).clamp(1, values.len());
         assert_eq!(found.threshold, values[rank - 1], "p = {p}");
         let got: Vec<_> = found.pairs.iter().map(|c| (c.a, c.b)).collect();
@@ -399,14 +320,10 @@ fn percentile_is_exact_on_small_sets() {
 fn block_size_and_cap_behave() {
     let data = random_data(5, &[60, 50], 4);
     let set = data.windows(3);
-    let all = set
-        .candidates(&params(Threshold::Absolute(1e9), 1000))
-        .unwrap();
+    let all = set.candidates(&params(Threshold::Absolute(1e9), 1000)).unwrap();
     for block in [1, 7, 16] {
         assert_eq!(
-            set.candidates(&params(Threshold::Absolute(1e9), block))
-                .unwrap()
-                .pairs,
+            set.candidates(&params(Threshold::Absolute(1e9), block)).unwrap().pairs,
             all.pairs
         );
     }
@@ -429,18 +346,9 @@ fn rejects_bad_input() {
     let p = vec![DVec3::ONE; 12];
     let w = [1.0, 1.0, 1.0];
     let ok = [0..4];
-    assert_eq!(
-        Windows::new(&p, 0, &w, 2, &ok).unwrap_err(),
-        DistanceError::NoJoints
-    );
-    assert!(matches!(
-        Windows::new(&p, 5, &w, 2, &ok),
-        Err(DistanceError::Shape { .. })
-    ));
-    assert!(matches!(
-        Windows::new(&p, 3, &w[..2], 2, &ok),
-        Err(DistanceError::WeightCount { .. })
-    ));
+    assert_eq!(Windows::new(&p, 0, &w, 2, &ok).unwrap_err(), DistanceError::NoJoints);
+    assert!(matches!(Windows::new(&p, 5, &w, 2, &ok), Err(DistanceError::Shape { .. })));
+    assert!(matches!(Windows::new(&p, 3, &w[..2], 2, &ok), Err(DistanceError::WeightCount { .. })));
     assert!(matches!(
         Windows::new(&p, 3, &[1.0, -1.0, 1.0], 2, &ok),
         Err(DistanceError::BadWeight { joint: 1, .. })
@@ -449,14 +357,8 @@ fn rejects_bad_input() {
         Windows::new(&p, 3, &[1.0, f64::NAN, 1.0], 2, &ok),
         Err(DistanceError::BadWeight { .. })
     ));
-    assert_eq!(
-        Windows::new(&p, 3, &[0.0; 3], 2, &ok).unwrap_err(),
-        DistanceError::ZeroWeights
-    );
-    assert_eq!(
-        Windows::new(&p, 3, &w, 0, &ok).unwrap_err(),
-        DistanceError::ZeroWindow
-    );
+    assert_eq!(Windows::new(&p, 3, &[0.0; 3], 2, &ok).unwrap_err(), DistanceError::ZeroWeights);
+    assert_eq!(Windows::new(&p, 3, &w, 0, &ok).unwrap_err(), DistanceError::ZeroWindow);
     assert!(matches!(
         Windows::new(&p, 3, &w, 2, &[0..5]),
         Err(DistanceError::ClipRange { clip: 0, .. })
@@ -469,10 +371,7 @@ fn rejects_bad_input() {
     );
     let set = Windows::new(&p, 3, &w, 2, &ok).unwrap();
     for t in [Threshold::Absolute(f64::NAN), Threshold::Percentile(101.0)] {
-        assert!(matches!(
-            set.candidates(&params(t, 8)),
-            Err(DistanceError::Params(_))
-        ));
+        assert!(matches!(set.candidates(&params(t, 8)), Err(DistanceError::Params(_))));
     }
     assert!(matches!(
         set.candidates(&params(Threshold::Absolute(1.0), 0)),
@@ -481,11 +380,5 @@ fn rejects_bad_input() {
     // A clip shorter than the window has no windows, and that is fine.
     let short = Windows::new(&p, 3, &w, 5, &ok).unwrap();
     assert!(short.is_empty());
-    assert!(
-        short
-            .candidates(&params(Threshold::Percentile(10.0), 8))
-            .unwrap()
-            .pairs
-            .is_empty()
-    );
+    assert!(short.candidates(&params(Threshold::Percentile(10.0), 8)).unwrap().pairs.is_empty());
 }

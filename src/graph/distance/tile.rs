@@ -45,10 +45,7 @@ impl Packed {
         let mut xz = vec![0.0f32; frames * 2 * j];
         let mut y = vec![0.0f32; frames * j];
         let mut centre = Vec::with_capacity(frames);
-        let frame_rows = set
-            .positions
-            .chunks_exact(j)
-            .zip(xz.chunks_exact_mut(2 * j));
+        let frame_rows = set.positions.chunks_exact(j).zip(xz.chunks_exact_mut(2 * j));
         for ((frame, xz_row), y_row) in frame_rows.zip(y.chunks_exact_mut(j)) {
             let (cx, cz) = frame
                 .iter()
@@ -69,9 +66,7 @@ impl Packed {
         let rows = u.chunks_exact_mut(2 * ws).zip(uq.chunks_exact_mut(2 * ws));
         for (&start, (u_row, uq_row)) in set.starts.iter().zip(rows) {
             let track = &centre[start..start + ws];
-            let (mx, mz) = track
-                .iter()
-                .fold((0.0, 0.0), |(x, z), c| (x + c.0, z + c.1));
+            let (mx, mz) = track.iter().fold((0.0, 0.0), |(x, z), c| (x + c.0, z + c.1));
             let (mx, mz) = (mx / ws as f64, mz / ws as f64);
             for (i, c) in track.iter().enumerate() {
                 let (dx, dz) = (root_sum * (c.0 - mx), root_sum * (c.1 - mz));
@@ -86,19 +81,8 @@ impl Packed {
         let depth = (2 * j + 2) * ws + 8;
         let factor = 4.0 * depth as f64 * f64::from(f32::EPSILON);
         let moment = set.moments.iter().map(|&s| s as f32).collect();
-        let slack = set
-            .moments
-            .iter()
-            .map(|&s| (factor * s + 1e-30) as f32)
-            .collect();
-        Packed {
-            xz,
-            y,
-            u,
-            uq,
-            moment,
-            slack,
-        }
+        let slack = set.moments.iter().map(|&s| (factor * s + 1e-30) as f32).collect();
+        Packed { xz, y, u, uq, moment, slack }
     }
 }
 
@@ -135,10 +119,7 @@ fn segments(set: &Windows<'_>, windows: Range<usize>) -> (Vec<Segment>, usize) {
         while end < windows.end && set.has_prev(end) {
             end += 1;
         }
-        out.push(Segment {
-            windows: k..end,
-            frame_row: rows,
-        });
+        out.push(Segment { windows: k..end, frame_row: rows });
         rows += end - k + set.window - 1;
         k = end;
     }
@@ -226,23 +207,14 @@ pub(super) fn distances(
     // Columns fc..2fc of the first product give A: rows [z̃, −x̃].
     s.col_xzq.extend_from_within(..);
     let (plain, turned) = s.col_xzq.split_at_mut(fc * 2 * j);
-    for (q, xz) in turned
-        .chunks_exact_mut(2 * j)
-        .zip(plain.chunks_exact(2 * j))
-    {
+    for (q, xz) in turned.chunks_exact_mut(2 * j).zip(plain.chunks_exact(2 * j)) {
         let (x, z) = xz.split_at(j);
         q[..j].copy_from_slice(z);
         q[j..].iter_mut().zip(x).for_each(|(q, x)| *q = -x);
     }
     s.gram_ba.resize(fr * 2 * fc, 0.0);
     s.gram_y.resize(fr * fc, 0.0);
-    let mut flops = gemm_nt(
-        &mut s.gram_ba,
-        &s.row_xz,
-        &s.col_xzq,
-        (fr, 2 * fc, 2 * j),
-        false,
-    );
+    let mut flops = gemm_nt(&mut s.gram_ba, &s.row_xz, &s.col_xzq, (fr, 2 * fc, 2 * j), false);
     flops += gemm_nt(&mut s.gram_y, &s.row_y, &s.col_y, (fr, fc, j), false);
 
     // Window sums: the diagonal of WS frame pairs, as shifted row slices.
@@ -268,35 +240,18 @@ pub(super) fn distances(
             }
         }
     }
-    let (u_rows, u_cols) = (
-        &p.u[rows.start * 2 * ws..rows.end * 2 * ws],
-        cols.start * 2 * ws..cols.end * 2 * ws,
-    );
-    flops += gemm_nt(
-        &mut s.d,
-        u_rows,
-        &p.u[u_cols.clone()],
-        (nr, nc, 2 * ws),
-        true,
-    );
-    flops += gemm_nt(
-        &mut s.cross_a,
-        u_rows,
-        &p.uq[u_cols],
-        (nr, nc, 2 * ws),
-        true,
-    );
+    let (u_rows, u_cols) =
+        (&p.u[rows.start * 2 * ws..rows.end * 2 * ws], cols.start * 2 * ws..cols.end * 2 * ws);
+    flops += gemm_nt(&mut s.d, u_rows, &p.u[u_cols.clone()], (nr, nc, 2 * ws), true);
+    flops += gemm_nt(&mut s.cross_a, u_rows, &p.uq[u_cols], (nr, nc, 2 * ws), true);
 
     for (ai, a) in rows.enumerate() {
         let sa = p.moment[a];
         let range = ai * nc..(ai + 1) * nc;
         let moments = &p.moment[cols.clone()];
         let d = &mut s.d[range.clone()];
-        for (((d, &ca), &cy), &sb) in d
-            .iter_mut()
-            .zip(&s.cross_a[range.clone()])
-            .zip(&s.cross_y[range.clone()])
-            .zip(moments)
+        for (((d, &ca), &cy), &sb) in
+            d.iter_mut().zip(&s.cross_a[range.clone()]).zip(&s.cross_y[range.clone()]).zip(moments)
         {
             *d = sa + sb - 2.0 * (cy + (ca * ca + *d * *d).sqrt());
         }
