@@ -1,0 +1,257 @@
+//! Motion graphs on real CMU capture: clip facts, transitions, pruning,
+//! edits and the file format.
+
+mod support;
+
+use std::collections::VecDeque;
+
+use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
+use motioncost::graph::distance::{Threshold, Windows};
+use motioncost::graph::edit::{Edit, derive};
+use motioncost::graph::prune::restrict_to_behavior;
+use motioncost::graph::{EdgeKind, MotionGraph, format};
+use motioncost::mocap::Limits;
+use motioncost::mocap::load::{Clip, LengthUnit, load_clip};
+use motioncost::mocap::resample::resample;
+use support::sample;
+
+fn clip(name: &str) -> Clip {
+    load_clip(&sample(&format!("cmu-16/{name}.amc")), None, LengthUnit::Auto, &Limits::default())
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn speed(c: &Clip) -> f64 {
+    let stride = (c.poses.fps * 0.1).round() as usize;
+    c.poses.trajectory.path_length(stride) / c.poses.duration_s()
+}
+
+#[test]
+fn cmu_turns_heights_and_speeds() {
+    for name in ["16_17", "16_18"] {
+        let turn = clip(name).poses.trajectory.heading_change().to_degrees();
+        assert!((80.0..=110.0).contains(&turn), "{name} turns left: {turn}");
+    }
+    let turn = clip("16_29").poses.trajectory.heading_change().to_degrees();
+    assert!((-110.0..=-80.0).contains(&turn), "16_29 turns right: {turn}");
+    for name in ["16_41", "16_51"] {
+        let turn = clip(name).poses.trajectory.heading_change().to_degrees();
+        assert!((70.0..=110.0).contains(&turn), "run {name} turns left: {turn}");
+    }
+    for name in ["16_43", "16_53"] {
+        let turn = clip(name).poses.trajectory.heading_change().to_degrees();
+        assert!((-110.0..=-55.0).contains(&turn), "run {name} turns right: {turn}");
+    }
+    for name in ["16_12", "16_15", "16_17", "16_24", "16_29"] {
+        let c = clip(name);
+        assert!((1.5..=1.9).contains(&c.height_m()), "{name} height {}", c.height_m());
+        let v = speed(&c);
+        assert!((0.8..=1.7).contains(&v), "{name} walks at {v} m/s");
+    }
+    for name in ["16_35", "16_36", "16_41", "16_55"] {
+        let v = speed(&clip(name));
+        assert!((2.0..=5.0).contains(&v), "{name} runs at {v} m/s");
+    }
+}
+
+fn soldier(names: &[(&str, &str)], params: &BuildParams) -> (MotionGraph, BuildReport) {
+    let clips: Vec<(Clip, Vec<String>)> =
+        names.iter().map(|(n, l)| (clip(n), vec![l.to_string()])).collect();
+    let (prepared, behaviors) = prepare(&clips, params.fps).unwrap();
+    build(&prepared, behaviors, params).unwrap()
+}
+
+const WALKS: [(&str, &str); 5] =
+    [("16_15", "walk"), ("16_16", "walk"), ("16_17", "walk"), ("16_18", "walk"), ("16_29", "walk")];
+const MIXED: [(&str, &str); 6] = [
+    ("16_15", "walk"),
+    ("16_17", "walk"),
+    ("16_29", "walk"),
+    ("16_35", "run"),
+    ("16_41", "run"),
+    ("16_43", "run"),
+];
+
+/// Every node reaches every other and back over `graph`'s edges (BFS both
+/// ways from node 0): an independent check of strong connectivity.
+fn strongly_connected(graph: &MotionGraph) -> bool {
+    let n = graph.nodes.len();
+    let reach = |forward: bool| {
+        let mut seen = vec![false; n];
+        let mut queue = VecDeque::from([0usize]);
+        seen[0] = true;
+        while let Some(v) = queue.pop_front() {
+            for e in &graph.edges {
+                let (a, b) = if forward { (e.from, e.to) } else { (e.to, e.from) };
+                if a as usize == v && !seen[b as usize] {
+                    seen[b as usize] = true;
+                    queue.push_back(b as usize);
+                }
+            }
+        }
+        seen.into_iter().all(|s| s)
+    };
+    n > 0 && reach(true) && reach(false)
+}
+
+#[test]
+fn transitions_are_exact_local_minima_under_threshold() {
+    let params = BuildParams::default();
+    let (graph, report) = soldier(&WALKS, &params);
+    assert!(report.transitions_kept > 10, "{report:?}");
+    // Rebuild the windows the build used, from the same clips.
+    let clips: Vec<_> = WALKS.iter().map(|(n, _)| resample(&clip(n).poses, params.fps)).collect();
+    let joints = clips[0].joints();
+    let mut positions = Vec::new();
+    let mut ranges = Vec::new();
+    for c in &clips {
+        let start = positions.len() / joints;
+        positions.extend_from_slice(&c.positions);
+        ranges.push(start..start + c.frame_count());
+    }
+    let weights = vec![1.0; joints];
+    let windows = Windows::new(&positions, joints, &weights, params.window, &ranges).unwrap();
+    let index = |clip: u32, frame: u32| {
+        let global = ranges[clip as usize].start + frame as usize;
+        windows.starts().iter().position(|&s| s == global).unwrap()
+    };
+    let last = graph.window - 1;
+    for e in &graph.edges {
+        let EdgeKind::Transition { distance } = e.kind else { continue };
+        let (from, to) = (graph.nodes[e.from as usize], graph.nodes[e.to as usize]);
+        let (a, b) = (index(from.clip, from.frame), index(to.clip, to.frame - last));
+        let exact = windows.pair(a, b).distance;
+        assert!((exact - distance).abs() <= 1e-9 * exact.max(1e-12), "{exact} vs {distance}");
+        assert!(distance <= report.threshold, "{distance} over {}", report.threshold);
+        for (da, db) in [(-1i64, -1i64), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+        {
+            let (na, nb) = (a as i64 + da, b as i64 + db);
+            if na < 0 || nb < 0 || na as usize >= windows.len() || nb as usize >= windows.len() {
+                continue;
+            }
+            let (na, nb) = (na as usize, nb as usize);
+            let same_clips = windows.clip_of()[na] == windows.clip_of()[a]
+                && windows.clip_of()[nb] == windows.clip_of()[b];
+            if same_clips && windows.allowed(na, nb) {
+                assert!(
+                    distance <= windows.pair(na, nb).distance + 1e-9 * distance,
+                    "not a local minimum"
+                );
+            }
+        }
+        // Same-clip transitions are at least a window apart.
+        if from.clip == to.clip {
+            assert!((a as i64 - b as i64).unsigned_abs() >= u64::from(graph.window));
+        }
+    }
+}
+
+#[test]
+fn pruned_graph_is_strongly_connected_per_behavior() {
+    let (graph, report) = soldier(&MIXED, &BuildParams::default());
+    assert!(report.scc_fraction > 0.3 && report.scc_fraction <= 1.0, "{}", report.scc_fraction);
+    assert_eq!(graph.behaviors, vec!["run", "walk"]);
+    for b in 0..graph.behaviors.len() {
+        let sub = restrict_to_behavior(&graph, b);
+        assert!(!sub.edges.is_empty(), "{} has a cycle", graph.behaviors[b]);
+        assert!(sub.edges.iter().all(|e| e.has_label(b)));
+        assert!(strongly_connected(&sub), "{} subgraph", graph.behaviors[b]);
+    }
+    // Edge paths start at the origin and end at their delta.
+    for e in &graph.edges {
+        assert_eq!(e.path.len(), e.frames as usize + 1);
+        assert!(
+            e.path[0].x.abs() < 1e-12
+                && e.path[0].y.abs() < 1e-12
+                && e.path[0].heading.abs() < 1e-12
+        );
+        assert_eq!(e.path[e.frames as usize], e.delta);
+    }
+}
+
+#[test]
+fn walking_edges_move_at_walking_speed_and_running_faster() {
+    let (graph, _) = soldier(&MIXED, &BuildParams::default());
+    let mean = |b: usize| {
+        let (dist, frames) = graph
+            .edges
+            .iter()
+            .filter(|e| e.has_label(b) && e.kind == EdgeKind::Clip)
+            .fold((0.0, 0u32), |(d, f), e| (d + e.delta.x.hypot(e.delta.y), f + e.frames));
+        dist * graph.fps / f64::from(frames)
+    };
+    let (run, walk) = (mean(0), mean(1));
+    assert!((0.7..=1.8).contains(&walk), "walk {walk}");
+    assert!((2.0..=5.0).contains(&run), "run {run}");
+}
+
+#[test]
+fn derived_graphs_only_lose_what_was_disabled() {
+    let (base, _) = soldier(&MIXED, &BuildParams::default());
+    let find = |id: u32| base.edges.iter().find(|e| e.id == id).unwrap();
+    let cases = [
+        (Edit::DisableBehavior("run".into()), "soldier/no-run"),
+        (Edit::MaxSpeed(2.0), "soldier/slow"),
+        (Edit::MaxTurnRate(1.0), "soldier/steady"),
+        (Edit::DisableEdges(base.edges.iter().take(5).map(|e| e.id).collect()), "soldier/minus5"),
+    ];
+    for (edit, class) in cases {
+        let derived = derive(&base, class, std::slice::from_ref(&edit)).unwrap();
+        assert_eq!(derived.class, class);
+        assert!(derived.edges.len() < base.edges.len(), "{edit:?} removed something");
+        for e in &derived.edges {
+            let original = find(e.id);
+            assert_eq!(
+                (e.frames, e.delta, e.labels, e.kind),
+                (original.frames, original.delta, original.labels, original.kind)
+            );
+            assert_eq!(derived.nodes[e.from as usize], base.nodes[original.from as usize]);
+            match &edit {
+                Edit::DisableBehavior(_) => assert!(!e.has_label(0)),
+                Edit::MaxSpeed(v) => assert!(e.max_speed <= *v),
+                Edit::MaxTurnRate(v) => assert!(e.turn_rate <= *v),
+                Edit::DisableEdges(ids) => assert!(!ids.contains(&e.id)),
+            }
+        }
+    }
+    assert!(derive(&base, "x", &[Edit::DisableBehavior("crawl".into())]).is_err());
+    assert!(derive(&base, "x", &[Edit::MaxSpeed(f64::NAN)]).is_err());
+    assert!(derive(&base, "x", &[Edit::DisableEdges(vec![u32::MAX])]).is_err());
+}
+
+#[test]
+fn format_round_trips_deterministically_and_rejects_damage() {
+    let params = BuildParams { threshold: Threshold::Percentile(5.0), ..BuildParams::default() };
+    let (graph, _) = soldier(&WALKS[..3], &params);
+    let bytes = format::to_bytes(&graph);
+    assert_eq!(format::from_bytes(&bytes).unwrap(), graph);
+    let (again, _) = soldier(&WALKS[..3], &params);
+    assert_eq!(format::to_bytes(&again), bytes, "same clips, same bytes");
+    assert!(matches!(format::from_bytes(b"garbage!"), Err(format::FormatError::BadMagic)));
+    let mut newer = bytes.clone();
+    newer[8] = 99;
+    assert!(matches!(format::from_bytes(&newer), Err(format::FormatError::Version(99))));
+    for cut in (0..bytes.len()).step_by(bytes.len() / 97 + 1) {
+        assert!(format::from_bytes(&bytes[..cut]).is_err(), "truncated at {cut}");
+    }
+    let mut flipped = bytes;
+    for i in (12..flipped.len()).step_by(131) {
+        flipped[i] ^= 0x5a;
+        let _ = format::from_bytes(&flipped);
+    }
+}
+
+#[test]
+fn build_rejects_bad_parameters() {
+    let clips = vec![(clip("16_15"), vec!["walk".to_string()])];
+    let (prepared, behaviors) = prepare(&clips, 30.0).unwrap();
+    for params in [
+        BuildParams { window: 0, ..BuildParams::default() },
+        BuildParams { fps: f64::NAN, ..BuildParams::default() },
+        BuildParams { threshold: Threshold::Percentile(0.0), ..BuildParams::default() },
+        BuildParams { threshold: Threshold::Absolute(-1.0), ..BuildParams::default() },
+        BuildParams { window: 500, ..BuildParams::default() },
+    ] {
+        assert!(build(&prepared, behaviors.clone(), &params).is_err(), "{params:?}");
+    }
+    assert!(build(&[], vec![], &BuildParams::default()).is_err());
+}
