@@ -8,12 +8,13 @@
 //! candidate can be lost; every survivor is then recomputed, re-checked and
 //! thresholded in f64 with [`Windows::pair`].
 
+use std::ops::Range;
 use std::time::Instant;
 
 use rayon::prelude::*;
 
 use super::tile::{self, Packed, Scratch};
-use super::{Alignment, DistanceError, Windows};
+use super::{Alignment, DistanceError, NEIGHBOURS, Windows};
 
 /// Largest number of pair values a percentile is estimated from.
 pub const PERCENTILE_SAMPLE: u64 = 1 << 21;
@@ -29,8 +30,9 @@ pub enum Threshold {
     Absolute(f64),
     /// `D ≤` the nearest-rank `p`-th percentile (`0 ≤ p ≤ 100`) of `D` over
     /// all allowed pairs `a < b`: exact when there are at most
-    /// [`PERCENTILE_SAMPLE`] pairs, else of a deterministic uniform sample of
-    /// about that many.
+    /// [`PERCENTILE_SAMPLE`] pairs, else the exact percentile of a
+    /// deterministic uniform sample of about that many (every `step`-th
+    /// allowed pair of each row, from a hashed per-row offset).
     Percentile(f64),
 }
 
@@ -93,6 +95,16 @@ pub struct Candidates {
     pub seconds: PhaseSeconds,
 }
 
+/// A pair that passed the f32 screen, with lower bounds on its
+/// neighbours' distances (`+∞` where there is no neighbour), in
+/// [`NEIGHBOURS`] order: the f64 re-check skips every neighbour whose bound
+/// already exceeds the pair's exact distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Kept {
+    pair: Screened,
+    floors: [f32; 8],
+}
+
 /// A screened pair: its f32 distance and indices, ordered totally.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Screened {
@@ -113,11 +125,21 @@ fn by_key(x: &Screened, y: &Screened) -> std::cmp::Ordering {
         .unwrap_or(std::cmp::Ordering::Equal)
 }
 
+fn kept_by_key(x: &Kept, y: &Kept) -> std::cmp::Ordering {
+    by_key(&x.pair, &y.pair)
+}
+
 /// One worker's share of the pass.
-#[derive(Default)]
 struct Acc {
     scratch: Scratch,
-    kept: Vec<Screened>,
+    /// Per tile: D₃₂ + slack of one row, the column-neighbour penalties,
+    /// the column-neighbour minima of every row, one row's screen bounds.
+    upper: Vec<f32>,
+    left: Vec<f32>,
+    right: Vec<f32>,
+    across: Vec<f32>,
+    bound: Vec<f32>,
+    kept: Vec<Kept>,
     sample: Vec<Screened>,
     evaluated: u64,
     flops: u64,
@@ -126,10 +148,26 @@ struct Acc {
 }
 
 impl Acc {
+    fn new() -> Acc {
+        Acc {
+            scratch: Scratch::default(),
+            upper: Vec::new(),
+            left: Vec::new(),
+            right: Vec::new(),
+            across: Vec::new(),
+            bound: Vec::new(),
+            kept: Vec::new(),
+            sample: Vec::new(),
+            evaluated: 0,
+            flops: 0,
+            cutoff: f32::INFINITY,
+        }
+    }
+
     fn bound(&mut self, cap: usize) {
         if self.kept.len() > 2 * cap.max(1) {
             shrink(&mut self.kept, cap);
-            self.cutoff = self.kept.last().map_or(f32::NEG_INFINITY, |s| s.d);
+            self.cutoff = self.kept.last().map_or(f32::NEG_INFINITY, |k| k.pair.d);
         }
     }
 
@@ -145,14 +183,14 @@ impl Acc {
 }
 
 /// Keeps the `cap` lowest by key, sorted.
-fn shrink(v: &mut Vec<Screened>, cap: usize) {
+fn shrink(v: &mut Vec<Kept>, cap: usize) {
     if v.len() > cap {
         if cap > 0 {
-            v.select_nth_unstable_by(cap - 1, by_key);
+            v.select_nth_unstable_by(cap - 1, kept_by_key);
         }
         v.truncate(cap);
     }
-    v.sort_unstable_by(by_key);
+    v.sort_unstable_by(kept_by_key);
 }
 
 /// A fixed pseudo-random hash of a pair, for the uniform sample.
@@ -213,11 +251,8 @@ impl Windows<'_> {
 
         let clock = Instant::now();
         let total = self.allowed_pairs();
-        let sample_cut = match percentile {
-            None => None,
-            Some(_) if total <= PERCENTILE_SAMPLE => Some(u64::MAX),
-            Some(_) => Some(((PERCENTILE_SAMPLE as f64 / total as f64) * u64::MAX as f64) as u64),
-        };
+        // Every step-th allowed pair of each row: about PERCENTILE_SAMPLE.
+        let sample_step = percentile.map(|_| total.div_ceil(PERCENTILE_SAMPLE).max(1) as usize);
         let tiles = self.len().div_ceil(params.block);
         let jobs: Vec<(usize, usize)> = (0..tiles)
             .flat_map(|i| (i..tiles).map(move |j| (i, j)))
@@ -227,31 +262,19 @@ impl Windows<'_> {
             set: self,
             packed: &packed,
             limit: absolute.unwrap_or(f64::INFINITY),
-            sample_cut,
+            sample_step,
         };
         let acc = jobs
             .par_iter()
-            .fold(
-                || Acc {
-                    cutoff: f32::INFINITY,
-                    ..Acc::default()
-                },
-                |mut acc, &(i, j)| {
-                    let block = params.block;
-                    let rows = i * block..((i + 1) * block).min(self.len());
-                    let cols = j * block..((j + 1) * block).min(self.len());
-                    screen.tile(rows, cols, &mut acc);
-                    acc.bound(cap);
-                    acc
-                },
-            )
-            .reduce(
-                || Acc {
-                    cutoff: f32::INFINITY,
-                    ..Acc::default()
-                },
-                |x, y| x.merge(y, cap),
-            );
+            .fold(Acc::new, |mut acc, &(i, j)| {
+                let block = params.block;
+                let rows = i * block..((i + 1) * block).min(self.len());
+                let cols = j * block..((j + 1) * block).min(self.len());
+                screen.tile(rows, cols, &mut acc);
+                acc.bound(cap);
+                acc
+            })
+            .reduce(Acc::new, |x, y| x.merge(y, cap));
         let Acc {
             mut kept,
             sample,
@@ -271,9 +294,11 @@ impl Windows<'_> {
         seconds.threshold = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
+        let slack = |s: &Screened| packed.slack[s.a as usize] + packed.slack[s.b as usize];
         let mut pairs: Vec<Candidate> = kept
             .par_iter()
-            .filter_map(|s| self.confirm(s.a as usize, s.b as usize, threshold))
+            .filter(|k| f64::from(k.pair.d - slack(&k.pair)) <= threshold)
+            .filter_map(|k| self.confirm(k, threshold))
             .collect();
         pairs.sort_by(|x, y| {
             x.alignment
@@ -295,42 +320,39 @@ impl Windows<'_> {
 
     /// The f64 verdict on a screened pair: within the threshold and a
     /// local minimum among its exact neighbours.
-    fn confirm(&self, a: usize, b: usize, threshold: f64) -> Option<Candidate> {
+    fn confirm(&self, kept: &Kept, threshold: f64) -> Option<Candidate> {
+        let (a, b) = (kept.pair.a as usize, kept.pair.b as usize);
         let alignment = self.pair(a, b);
         let d = alignment.distance;
-        let lower = |(x, y): (usize, usize)| self.pair(x.min(y), x.max(y)).distance < d;
-        (d <= threshold && !self.neighbours(a, b).any(lower)).then_some(Candidate {
-            a,
-            b,
-            alignment,
-        })
+        let lower = |(&step, &floor): (&(i8, i8), &f32)| {
+            f64::from(floor) < d
+                && self
+                    .neighbour(a, b, step)
+                    .is_some_and(|(x, y)| self.pair(x.min(y), x.max(y)).distance < d)
+        };
+        let minimum = !NEIGHBOURS.iter().zip(&kept.floors).any(lower);
+        (d <= threshold && minimum).then_some(Candidate { a, b, alignment })
     }
 
     /// The exact nearest-rank percentile of the sampled pairs' f64
-    /// distances. Only the sample items whose f32 error interval can reach
-    /// the rank are recomputed in f64.
-    fn percentile(&self, packed: &Packed, sample: Vec<Screened>, p: f64) -> f64 {
+    /// distances. Each true value is within `spread` (the largest pair
+    /// slack) of its f32 value, and so is the rank's order statistic; only
+    /// the items whose f32 value lies within `2·spread` of the rank's f32
+    /// value can be it, and only those are recomputed in f64.
+    fn percentile(&self, packed: &Packed, mut sample: Vec<Screened>, p: f64) -> f64 {
         let n = sample.len();
         if n == 0 {
             return 0.0;
         }
         let rank = ((p / 100.0 * n as f64).ceil() as usize).clamp(1, n);
-        let interval = |s: &Screened| {
-            let e = f64::from(packed.slack[s.a as usize] + packed.slack[s.b as usize]);
-            (f64::from(s.d) - e, f64::from(s.d) + e)
-        };
-        let mut lows: Vec<f64> = sample.iter().map(|s| interval(s).0).collect();
-        let mut highs: Vec<f64> = sample.iter().map(|s| interval(s).1).collect();
-        let lo = *lows.select_nth_unstable_by(rank - 1, f64::total_cmp).1;
-        let hi = *highs.select_nth_unstable_by(rank - 1, f64::total_cmp).1;
-        let below = sample.iter().filter(|s| interval(s).1 < lo).count();
+        let spread = 2.0 * f64::from(packed.slack.iter().fold(0.0f32, |m, &s| m.max(s)));
+        let at_rank = f64::from(sample.select_nth_unstable_by(rank - 1, by_key).1.d);
+        let (lo, hi) = (at_rank - 2.0 * spread, at_rank + 2.0 * spread);
+        let below = sample.iter().filter(|s| f64::from(s.d) < lo).count();
         let exact = |s: &Screened| self.pair(s.a as usize, s.b as usize).distance;
         let mut band: Vec<f64> = sample
             .par_iter()
-            .filter(|s| {
-                let (l, h) = interval(s);
-                h >= lo && l <= hi
-            })
+            .filter(|s| (lo..=hi).contains(&f64::from(s.d)))
             .map(exact)
             .collect();
         band.sort_by(f64::total_cmp);
@@ -351,54 +373,185 @@ struct Screen<'s, 'a> {
     packed: &'s Packed,
     /// Absolute threshold, or infinity when it is a percentile.
     limit: f64,
-    /// Pairs whose hash is at most this go into the percentile sample.
-    sample_cut: Option<u64>,
+    /// Percentile sampling: pair `(a, b)` is in the sample when
+    /// `(b + offset(a)) % step == 0`, `offset` a fixed hash of the row.
+    sample_step: Option<usize>,
 }
 
 impl Screen<'_, '_> {
     /// Computes the tile `rows × cols` with a one-window halo and screens
-    /// its pairs `a < b`.
-    fn tile(&self, rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, acc: &mut Acc) {
-        let set = self.set;
+    /// its allowed pairs `a < b`.
+    fn tile(&self, rows: Range<usize>, cols: Range<usize>, acc: &mut Acc) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, all `tile_avx2` is compiled for.
+            return unsafe { self.tile_avx2(rows, cols, acc) };
+        }
+        self.tile_body(rows, cols, acc);
+    }
+
+    /// The same code with 256-bit vectors; the results are bitwise the
+    /// same (no reassociation, no fused multiply-adds).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn tile_avx2(&self, rows: Range<usize>, cols: Range<usize>, acc: &mut Acc) {
+        self.tile_body(rows, cols, acc);
+    }
+
+    #[inline(always)]
+    fn tile_body(&self, rows: Range<usize>, cols: Range<usize>, acc: &mut Acc) {
+        let (set, p) = (self.set, self.packed);
         let n = set.len();
         let halo_rows = rows.start.saturating_sub(1)..(rows.end + 1).min(n);
         let halo_cols = cols.start.saturating_sub(1)..(cols.end + 1).min(n);
         acc.flops += tile::distances(
             set,
-            self.packed,
+            p,
             halo_rows.clone(),
             halo_cols.clone(),
             &mut acc.scratch,
         );
-        let (d, nc) = (&acc.scratch.d, halo_cols.len());
-        let at = |a: usize, b: usize| d[(a - halo_rows.start) * nc + b - halo_cols.start];
-        let slack = &self.packed.slack;
-        for a in rows.clone() {
-            for b in cols.start.max(a + 1)..cols.end {
-                if !set.allowed(a, b) {
+        let (d, nc, width) = (&acc.scratch.d, halo_cols.len(), cols.len());
+        let skip = cols.start - halo_cols.start;
+
+        // The 3×3 minimum of D₃₂ + slack, separably: along each row over
+        // the column neighbours of the same clip (a neighbour outside the
+        // clip is pushed away by +∞), then over the row neighbours. A pair
+        // is screened in when D₃₂ − slack is at most that minimum;
+        // including the pair itself in the minimum changes nothing.
+        let col_slack = &p.slack[halo_cols.clone()];
+        let away = |near: bool| if near { 0.0 } else { f32::INFINITY };
+        acc.left.clear();
+        acc.left.extend(
+            halo_cols
+                .clone()
+                .enumerate()
+                .map(|(c, b)| away(c > 0 && p.prev[b])),
+        );
+        acc.right.clear();
+        acc.right.extend(
+            halo_cols
+                .clone()
+                .enumerate()
+                .map(|(c, b)| away(c + 1 < nc && p.next[b])),
+        );
+        acc.upper.resize(nc, 0.0);
+        acc.across.resize(halo_rows.len() * nc, 0.0);
+        for (r, (row, out)) in d
+            .chunks_exact(nc)
+            .zip(acc.across.chunks_exact_mut(nc))
+            .enumerate()
+        {
+            let row_slack = p.slack[halo_rows.start + r];
+            for ((u, &v), &c) in acc.upper.iter_mut().zip(row).zip(col_slack) {
+                *u = v + row_slack + c;
+            }
+            min3(&acc.upper, &acc.left, &acc.right, out);
+        }
+        acc.bound.resize(width, 0.0);
+        let limit = (self.limit as f32).next_up();
+        for a in rows {
+            // Same-clip windows closer than WS are the run right after a.
+            let start = cols.start.max((a + set.window).min(p.clip_end[a]));
+            if start >= cols.end {
+                continue;
+            }
+            acc.evaluated += (cols.end - start) as u64;
+            let r = a - halo_rows.start;
+            let line = |r: usize| &acc.across[r * nc + skip..r * nc + skip + width];
+            let (up, here, down) = (
+                line(if p.prev[a] { r - 1 } else { r }),
+                line(r),
+                line(if p.next[a] { r + 1 } else { r }),
+            );
+            let slack_a = p.slack[a];
+            let lows = up.iter().zip(here).zip(down).zip(&p.slack[cols.clone()]);
+            for (o, (((&u, &h), &w), &slack_b)) in acc.bound.iter_mut().zip(lows) {
+                let lowest = min(min(min(u, h), w), limit);
+                *o = min(lowest + (slack_a + slack_b), acc.cutoff);
+            }
+            let row = &d[r * nc + skip..r * nc + skip + width];
+            if let Some(step) = self.sample_step {
+                let offset = (pair_hash(a, 0) % step as u64) as usize;
+                let from = start + (step - (start + offset) % step) % step;
+                for b in (from..cols.end).step_by(step) {
+                    acc.sample.push(Screened {
+                        d: row[b - cols.start],
+                        a: a as u32,
+                        b: b as u32,
+                    });
+                }
+            }
+            let first = start - cols.start;
+            let chunks = row[first..].chunks(16).zip(acc.bound[first..].chunks(16));
+            for (i, (values, bounds)) in chunks.enumerate() {
+                let pairs = values.iter().zip(bounds);
+                if !pairs.clone().fold(false, |hit, (v, b)| hit | (v <= b)) {
                     continue;
                 }
-                acc.evaluated += 1;
-                let value = at(a, b);
-                let screened = Screened {
-                    d: value,
-                    a: a as u32,
-                    b: b as u32,
-                };
-                if self.sample_cut.is_some_and(|cut| pair_hash(a, b) <= cut) {
-                    acc.sample.push(screened);
-                }
-                let low = value - (slack[a] + slack[b]);
-                if f64::from(low) > self.limit || value > acc.cutoff {
-                    continue;
-                }
-                let is_min = set
-                    .neighbours(a, b)
-                    .all(|(x, y)| at(x, y) + slack[x] + slack[y] >= low);
-                if is_min {
-                    acc.kept.push(screened);
+                for (j, (&v, &b)) in pairs.enumerate() {
+                    if v <= b {
+                        let col = cols.start + first + 16 * i + j;
+                        let floor = |(da, db): (i8, i8)| {
+                            let near = |k: usize, d: i8| match d {
+                                -1 => p.prev[k].then(|| k - 1),
+                                1 => p.next[k].then(|| k + 1),
+                                _ => Some(k),
+                            };
+                            let (Some(x), Some(y)) = (near(a, da), near(col, db)) else {
+                                return f32::INFINITY;
+                            };
+                            d[(x - halo_rows.start) * nc + y - halo_cols.start]
+                                - (p.slack[x] + p.slack[y])
+                        };
+                        let pair = Screened {
+                            d: v,
+                            a: a as u32,
+                            b: col as u32,
+                        };
+                        acc.kept.push(Kept {
+                            pair,
+                            floors: NEIGHBOURS.map(floor),
+                        });
+                    }
                 }
             }
         }
+    }
+}
+
+/// `x.min(y)` for values known not to be NaN, in one vector instruction.
+#[inline(always)]
+fn min(x: f32, y: f32) -> f32 {
+    if x < y { x } else { y }
+}
+
+/// `out[c] = min(v[c], v[c−1] + left[c], v[c+1] + right[c])`, where the
+/// penalties are 0 or +∞ and +∞ at the ends.
+#[inline(always)]
+fn min3(v: &[f32], left: &[f32], right: &[f32], out: &mut [f32]) {
+    let n = v.len();
+    if n < 3 {
+        for c in 0..n {
+            let l = if c > 0 {
+                v[c - 1] + left[c]
+            } else {
+                f32::INFINITY
+            };
+            let r = if c + 1 < n {
+                v[c + 1] + right[c]
+            } else {
+                f32::INFINITY
+            };
+            out[c] = min(min(v[c], l), r);
+        }
+        return;
+    }
+    out[0] = min(v[0], v[1] + right[0]);
+    out[n - 1] = min(v[n - 1], v[n - 2] + left[n - 1]);
+    let mid = v[1..n - 1].iter().zip(&v[..n - 2]).zip(&v[2..]);
+    let pens = left[1..n - 1].iter().zip(&right[1..n - 1]);
+    for (o, (((&m, &l), &r), (&pl, &pr))) in out[1..n - 1].iter_mut().zip(mid.zip(pens)) {
+        *o = min(min(m, l + pl), r + pr);
     }
 }

@@ -42,6 +42,19 @@ use crate::graph::GroundPose;
 
 pub use candidates::{Candidate, CandidateParams, Candidates, PhaseSeconds, Threshold};
 
+/// The 3×3 neighbourhood of a pair, without the pair itself, in the
+/// order both the pass and the f64 re-check use.
+const NEIGHBOURS: [(i8, i8); 8] = [
+    (-1, -1),
+    (-1, 0),
+    (-1, 1),
+    (0, -1),
+    (0, 1),
+    (1, -1),
+    (1, 0),
+    (1, 1),
+];
+
 /// Why a window set or a candidate request was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -151,7 +164,7 @@ impl<'a> Windows<'a> {
         if joints == 0 {
             return Err(DistanceError::NoJoints);
         }
-        if positions.len() % joints != 0 {
+        if !positions.len().is_multiple_of(joints) {
             return Err(DistanceError::Shape {
                 positions: positions.len(),
                 joints,
@@ -280,26 +293,27 @@ impl<'a> Windows<'a> {
         k + 1 < self.len() && self.clip_of[k + 1] == self.clip_of[k]
     }
 
-    /// Indices of the valid 3×3 neighbours of `(a, b)` (excluding itself).
-    fn neighbours(&self, a: usize, b: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
-        let steps = |k: usize| {
-            let lo = if self.has_prev(k) { k - 1 } else { k };
-            let hi = if self.has_next(k) { k + 1 } else { k };
-            lo..=hi
+    /// The neighbour of `(a, b)` at `step` (from [`NEIGHBOURS`]), when
+    /// both moved windows stay in their clips.
+    fn neighbour(&self, a: usize, b: usize, (da, db): (i8, i8)) -> Option<(usize, usize)> {
+        let step = |k: usize, d: i8| match d {
+            -1 => self.has_prev(k).then(|| k - 1),
+            1 => self.has_next(k).then(|| k + 1),
+            _ => Some(k),
         };
-        let cols = steps(b);
-        steps(a)
-            .flat_map(move |x| cols.clone().map(move |y| (x, y)))
-            .filter(move |&n| n != (a, b))
+        Some((step(a, da)?, step(b, db)?))
+    }
+
+    /// The positions of window `k`, frame-major.
+    fn span(&self, k: usize) -> &[DVec3] {
+        let start = self.starts[k] * self.joints;
+        &self.positions[start..start + self.window * self.joints]
     }
 
     /// The points of window `k`, frame by frame, with their weights.
     fn points(&self, k: usize) -> impl Iterator<Item = (f64, DVec3)> + '_ {
-        let start = self.starts[k] * self.joints;
-        let span = &self.positions[start..start + self.window * self.joints];
-        span.iter()
-            .zip(self.weights.iter().cycle())
-            .map(|(p, &w)| (w, *p))
+        let frames = self.span(k).chunks_exact(self.joints);
+        frames.flat_map(|f| self.weights.iter().zip(f).map(|(&w, &p)| (w, p)))
     }
 
     fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
@@ -331,11 +345,14 @@ impl<'a> Windows<'a> {
     pub fn pair(&self, a: usize, b: usize) -> Alignment {
         let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
         let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
-        for ((w, p), (_, q)) in self.points(a).zip(self.points(b)) {
-            let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
-            cross_b += w * (px * qx + pz * qz);
-            cross_a += w * (px * qz - qx * pz);
-            cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+        let frames = |k: usize| self.span(k).chunks_exact(self.joints);
+        for (fa, fb) in frames(a).zip(frames(b)) {
+            for ((p, q), &w) in fa.iter().zip(fb).zip(self.weights) {
+                let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
+                cross_b += w * (px * qx + pz * qz);
+                cross_a += w * (px * qz - qx * pz);
+                cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+            }
         }
         let rotation = cross_a.hypot(cross_b);
         let distance = (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0);

@@ -428,7 +428,7 @@ fn block_size_and_cap_behave() {
 fn rejects_bad_input() {
     let p = vec![DVec3::ONE; 12];
     let w = [1.0, 1.0, 1.0];
-    let ok = [0..4];
+    let ok = ranges(&[4]);
     assert_eq!(
         Windows::new(&p, 0, &w, 2, &ok).unwrap_err(),
         DistanceError::NoJoints
@@ -458,7 +458,7 @@ fn rejects_bad_input() {
         DistanceError::ZeroWindow
     );
     assert!(matches!(
-        Windows::new(&p, 3, &w, 2, &[0..5]),
+        Windows::new(&p, 3, &w, 2, &ranges(&[5])),
         Err(DistanceError::ClipRange { clip: 0, .. })
     ));
     let mut bad = p.clone();

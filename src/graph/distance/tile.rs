@@ -35,6 +35,11 @@ pub(super) struct Packed {
     /// Per window: a bound on its share of the f32 error of any `D(a, ·)`;
     /// `|D₃₂(a, b) − D(a, b)| ≤ slack[a] + slack[b]`.
     pub slack: Vec<f32>,
+    /// Per window: whether `k − 1` / `k + 1` is in the same clip.
+    pub prev: Vec<bool>,
+    pub next: Vec<bool>,
+    /// Per window: one past the last window of its clip.
+    pub clip_end: Vec<usize>,
 }
 
 impl Packed {
@@ -79,18 +84,31 @@ impl Packed {
                 (uq_row[i], uq_row[ws + i]) = (dz as f32, -dx as f32);
             }
         }
-        // Each cross term is a dot product of depth `depth` on body-sized
-        // values bounded by the moments (Cauchy–Schwarz), so its f32 error
-        // is under depth·ε·(S_a + S_b)/2; D has four such terms plus the
-        // rounding of S itself. Twice that, for the additions around them.
-        let depth = (2 * j + 2) * ws + 8;
-        let factor = 4.0 * depth as f64 * f64::from(f32::EPSILON);
+        // A rigorous f32 error bound. Each of the three cross terms (B, A
+        // and the y term) is a sum of products whose absolute values add up
+        // to at most (S_a + S_b)/2 (Cauchy–Schwarz on the centred
+        // coordinates), through at most `depth` roundings: the inputs (2),
+        // the frame GEMM (2J), the window sum (WS), the window GEMM
+        // (2·WS + 1). D takes 2·(|ΔB| + |ΔA| + |Δy|), plus a few roundings of
+        // the moments and of the final combination.
+        let depth = 2 * j + 2 + 3 * ws + 1;
+        let factor = (3 * depth + 8) as f64 * f64::from(f32::EPSILON);
         let moment = set.moments.iter().map(|&s| s as f32).collect();
         let slack = set
             .moments
             .iter()
-            .map(|&s| (factor * s + 1e-30) as f32)
+            .map(|&s| (factor * s) as f32 + f32::MIN_POSITIVE)
             .collect();
+        let prev = (0..set.len()).map(|k| set.has_prev(k)).collect();
+        let next = (0..set.len()).map(|k| set.has_next(k)).collect();
+        let mut clip_end = vec![0; set.len()];
+        for k in (0..set.len()).rev() {
+            clip_end[k] = if set.has_next(k) {
+                clip_end[k + 1]
+            } else {
+                k + 1
+            };
+        }
         Packed {
             xz,
             y,
@@ -98,6 +116,9 @@ impl Packed {
             uq,
             moment,
             slack,
+            prev,
+            next,
+            clip_end,
         }
     }
 }
@@ -210,6 +231,7 @@ fn gemm_nt(
 
 /// Computes `D₃₂` for every pair in `rows × cols` into `scratch.d`
 /// (row-major, `cols.len()` per row); returns the GEMM flops run.
+#[inline(always)]
 pub(super) fn distances(
     set: &Windows<'_>,
     p: &Packed,
@@ -247,24 +269,29 @@ pub(super) fn distances(
 
     // Window sums: the diagonal of WS frame pairs, as shifted row slices.
     for buf in [&mut s.d, &mut s.cross_a, &mut s.cross_y] {
-        buf.clear();
         buf.resize(nr * nc, 0.0);
     }
     for rs in &row_segs {
         for (ai, a) in rs.windows.clone().enumerate() {
             let (fa, out) = (rs.frame_row + ai, (a - rows.start) * nc);
             for cs in &col_segs {
-                let (len, c0) = (cs.windows.len(), out + cs.windows.start - cols.start);
-                let out_b = &mut s.d[c0..c0 + len];
-                let out_a = &mut s.cross_a[c0..c0 + len];
-                let out_y = &mut s.cross_y[c0..c0 + len];
-                for i in 0..ws {
-                    let g = (fa + i) * 2 * fc + cs.frame_row + i;
-                    let gy = (fa + i) * fc + cs.frame_row + i;
-                    add(out_b, &s.gram_ba[g..g + len]);
-                    add(out_a, &s.gram_ba[g + fc..g + fc + len]);
-                    add(out_y, &s.gram_y[gy..gy + len]);
-                }
+                let out = out + cs.windows.start - cols.start..out + cs.windows.end - cols.start;
+                let g = fa * 2 * fc + cs.frame_row;
+                shifted_sum(&mut s.d[out.clone()], &s.gram_ba, g, 2 * fc + 1, ws);
+                shifted_sum(
+                    &mut s.cross_a[out.clone()],
+                    &s.gram_ba,
+                    g + fc,
+                    2 * fc + 1,
+                    ws,
+                );
+                shifted_sum(
+                    &mut s.cross_y[out],
+                    &s.gram_y,
+                    fa * fc + cs.frame_row,
+                    fc + 1,
+                    ws,
+                );
             }
         }
     }
@@ -304,7 +331,23 @@ pub(super) fn distances(
     flops
 }
 
-#[inline]
-fn add(out: &mut [f32], src: &[f32]) {
-    out.iter_mut().zip(src).for_each(|(o, s)| *o += s);
+/// `out[k] = Σ_{i < terms} g[base + i·step + k]`: one diagonal window sum
+/// per output, summed in registers a chunk at a time.
+#[inline(always)]
+fn shifted_sum(out: &mut [f32], g: &[f32], base: usize, step: usize, terms: usize) {
+    const LANES: usize = 16;
+    let mut chunks = out.chunks_exact_mut(LANES);
+    let mut k = base;
+    for chunk in &mut chunks {
+        let mut acc = [0.0f32; LANES];
+        for i in 0..terms {
+            let src = &g[k + i * step..][..LANES];
+            acc.iter_mut().zip(src).for_each(|(a, s)| *a += s);
+        }
+        chunk.copy_from_slice(&acc);
+        k += LANES;
+    }
+    for (j, o) in chunks.into_remainder().iter_mut().enumerate() {
+        *o = (0..terms).fold(0.0, |acc, i| acc + g[k + j + i * step]);
+    }
 }
