@@ -19,14 +19,16 @@
 //! `B = Σw(x x' + z z')`, `A = Σw(x z' − x' z)`, `θ = atan2(A, B)`,
 //! `t = c_a − R_y(θ) c_b` and `D = S_a + S_b − 2Σw y y' − 2√(A² + B²)`,
 //! `S` being each window's centred second moment (y is centred on one
-//! global mean only: the alignment does not move vertically). D is
-//! symmetric.
+//! global mean only: the alignment does not move vertically). `W` is
+//! folded into the centring. D is symmetric; `D(a, a) = 0`.
 //!
 //! # Layout
 //! - this file: [`Windows`] (the window set, clip-aware), the exact f64
 //!   per-pair [`Windows::pair`] and [`Alignment`].
-//! - [`tile`](self): the f32 GEMM tiles of the all-pairs pass.
-//! - `candidates`: the pass itself, keeping only transition candidates.
+//! - `tile`: the f32 GEMM tiles of the all-pairs pass (frame-level Gram
+//!   matrices summed along diagonals; see there for why).
+//! - `candidates`: [`Windows::candidates`], the pass itself, keeping only
+//!   transition candidates, and their exact f64 re-check.
 
 mod candidates;
 mod tile;
@@ -40,7 +42,10 @@ use glam::DVec3;
 
 use crate::graph::GroundPose;
 
-pub use candidates::{Candidate, CandidateParams, Candidates, PhaseSeconds, Threshold};
+pub use candidates::{
+    Candidate, CandidateParams, Candidates, DEFAULT_BLOCK, PERCENTILE_SAMPLE, PhaseSeconds,
+    Threshold,
+};
 
 /// The 3×3 neighbourhood of a pair, without the pair itself, in the
 /// order both the pass and the f64 re-check use.

@@ -489,3 +489,26 @@ fn rejects_bad_input() {
             .is_empty()
     );
 }
+
+#[test]
+fn sampled_percentile_is_close_to_the_exact_one() {
+    // Over PERCENTILE_SAMPLE pairs, so the threshold comes from a sample.
+    let data = random_data(6, &[1500, 700], 2);
+    let set = data.windows(2);
+    assert!(set.allowed_pairs() > candidates::PERCENTILE_SAMPLE);
+    let m = set.distance_matrix_f64();
+    let n = set.len();
+    let mut values: Vec<f64> = (0..n)
+        .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+        .filter(|&(a, b)| set.allowed(a, b))
+        .map(|(a, b)| m[a * n + b])
+        .collect();
+    values.sort_by(f64::total_cmp);
+    let found = set
+        .candidates(&params(Threshold::Percentile(10.0), 256))
+        .unwrap();
+    let rank = values.partition_point(|&v| v <= found.threshold);
+    let share = rank as f64 / values.len() as f64;
+    assert!((share - 0.10).abs() < 0.005, "threshold sits at {share}");
+    assert_eq!(found.pairs_evaluated, values.len() as u64);
+}
