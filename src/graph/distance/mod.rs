@@ -29,8 +29,10 @@
 //!   matrices summed along diagonals; see there for why).
 //! - `candidates`: [`Windows::candidates`], the pass itself, keeping only
 //!   transition candidates, and their exact f64 re-check.
+//! - `screen`: the vectorised f32 screen of one tile.
 
 mod candidates;
+mod screen;
 mod tile;
 
 #[cfg(test)]
