@@ -12,8 +12,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::tile::{self, Packed, Scratch};
-use super::{Alignment, DistanceError, Windows};
+use super::screen::Screen;
+use super::tile::{Packed, Scratch};
+use super::{Alignment, DistanceError, NEIGHBOURS, Windows};
 
 /// Largest number of pair values a percentile is estimated from.
 pub const PERCENTILE_SAMPLE: u64 = 1 << 21;
@@ -29,8 +30,9 @@ pub enum Threshold {
     Absolute(f64),
     /// `D ≤` the nearest-rank `p`-th percentile (`0 ≤ p ≤ 100`) of `D` over
     /// all allowed pairs `a < b`: exact when there are at most
-    /// [`PERCENTILE_SAMPLE`] pairs, else of a deterministic uniform sample of
-    /// about that many.
+    /// [`PERCENTILE_SAMPLE`] pairs, else the exact percentile of a
+    /// deterministic uniform sample of about that many (every `step`-th
+    /// allowed pair of each row, from a hashed per-row offset).
     Percentile(f64),
 }
 
@@ -89,12 +91,22 @@ pub struct Candidates {
     pub seconds: PhaseSeconds,
 }
 
+/// A pair that passed the f32 screen, with lower bounds on its
+/// neighbours' distances (`+∞` where there is no neighbour), in
+/// [`NEIGHBOURS`] order: the f64 re-check skips every neighbour whose bound
+/// already exceeds the pair's exact distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Kept {
+    pub pair: Screened,
+    pub floors: [f32; 8],
+}
+
 /// A screened pair: its f32 distance and indices, ordered totally.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Screened {
-    d: f32,
-    a: u32,
-    b: u32,
+pub(super) struct Screened {
+    pub d: f32,
+    pub a: u32,
+    pub b: u32,
 }
 
 impl Screened {
@@ -107,23 +119,49 @@ fn by_key(x: &Screened, y: &Screened) -> std::cmp::Ordering {
     x.key().partial_cmp(&y.key()).unwrap_or(std::cmp::Ordering::Equal)
 }
 
+fn kept_by_key(x: &Kept, y: &Kept) -> std::cmp::Ordering {
+    by_key(&x.pair, &y.pair)
+}
+
 /// One worker's share of the pass.
-#[derive(Default)]
-struct Acc {
-    scratch: Scratch,
-    kept: Vec<Screened>,
-    sample: Vec<Screened>,
-    evaluated: u64,
-    flops: u64,
+pub(super) struct Acc {
+    pub scratch: Scratch,
+    /// Per tile: D₃₂ + slack of one row, the column-neighbour penalties,
+    /// the column-neighbour minima of every row, one row's screen bounds.
+    pub upper: Vec<f32>,
+    pub left: Vec<f32>,
+    pub right: Vec<f32>,
+    pub across: Vec<f32>,
+    pub bound: Vec<f32>,
+    pub kept: Vec<Kept>,
+    pub sample: Vec<Screened>,
+    pub evaluated: u64,
+    pub flops: u64,
     /// Once `kept` is full: pairs above this cannot make the final cut.
-    cutoff: f32,
+    pub cutoff: f32,
 }
 
 impl Acc {
+    fn new() -> Acc {
+        Acc {
+            scratch: Scratch::default(),
+            upper: Vec::new(),
+            left: Vec::new(),
+            right: Vec::new(),
+            across: Vec::new(),
+            bound: Vec::new(),
+            kept: Vec::new(),
+            sample: Vec::new(),
+            evaluated: 0,
+            flops: 0,
+            cutoff: f32::INFINITY,
+        }
+    }
+
     fn bound(&mut self, cap: usize) {
         if self.kept.len() > 2 * cap.max(1) {
             shrink(&mut self.kept, cap);
-            self.cutoff = self.kept.last().map_or(f32::NEG_INFINITY, |s| s.d);
+            self.cutoff = self.kept.last().map_or(f32::NEG_INFINITY, |k| k.pair.d);
         }
     }
 
@@ -139,18 +177,18 @@ impl Acc {
 }
 
 /// Keeps the `cap` lowest by key, sorted.
-fn shrink(v: &mut Vec<Screened>, cap: usize) {
+fn shrink(v: &mut Vec<Kept>, cap: usize) {
     if v.len() > cap {
         if cap > 0 {
-            v.select_nth_unstable_by(cap - 1, by_key);
+            v.select_nth_unstable_by(cap - 1, kept_by_key);
         }
         v.truncate(cap);
     }
-    v.sort_unstable_by(by_key);
+    v.sort_unstable_by(kept_by_key);
 }
 
 /// A fixed pseudo-random hash of a pair, for the uniform sample.
-fn pair_hash(a: usize, b: usize) -> u64 {
+pub(super) fn pair_hash(a: usize, b: usize) -> u64 {
     let mut z = ((a as u64) << 32 ^ b as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -204,11 +242,8 @@ impl Windows<'_> {
 
         let clock = Instant::now();
         let total = self.allowed_pairs();
-        let sample_cut = match percentile {
-            None => None,
-            Some(_) if total <= PERCENTILE_SAMPLE => Some(u64::MAX),
-            Some(_) => Some(((PERCENTILE_SAMPLE as f64 / total as f64) * u64::MAX as f64) as u64),
-        };
+        // Every step-th allowed pair of each row: about PERCENTILE_SAMPLE.
+        let sample_step = percentile.map(|_| total.div_ceil(PERCENTILE_SAMPLE).max(1) as usize);
         let tiles = self.len().div_ceil(params.block);
         let jobs: Vec<(usize, usize)> =
             (0..tiles).flat_map(|i| (i..tiles).map(move |j| (i, j))).collect();
@@ -217,22 +252,19 @@ impl Windows<'_> {
             set: self,
             packed: &packed,
             limit: absolute.unwrap_or(f64::INFINITY),
-            sample_cut,
+            sample_step,
         };
         let acc = jobs
             .par_iter()
-            .fold(
-                || Acc { cutoff: f32::INFINITY, ..Acc::default() },
-                |mut acc, &(i, j)| {
-                    let block = params.block;
-                    let rows = i * block..((i + 1) * block).min(self.len());
-                    let cols = j * block..((j + 1) * block).min(self.len());
-                    screen.tile(rows, cols, &mut acc);
-                    acc.bound(cap);
-                    acc
-                },
-            )
-            .reduce(|| Acc { cutoff: f32::INFINITY, ..Acc::default() }, |x, y| x.merge(y, cap));
+            .fold(Acc::new, |mut acc, &(i, j)| {
+                let block = params.block;
+                let rows = i * block..((i + 1) * block).min(self.len());
+                let cols = j * block..((j + 1) * block).min(self.len());
+                screen.tile(rows, cols, &mut acc);
+                acc.bound(cap);
+                acc
+            })
+            .reduce(Acc::new, |x, y| x.merge(y, cap));
         let Acc { mut kept, sample, evaluated, flops, .. } = acc;
         shrink(&mut kept, cap);
         seconds.pass = clock.elapsed().as_secs_f64();
@@ -246,9 +278,11 @@ impl Windows<'_> {
         seconds.threshold = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
+        let slack = |s: &Screened| packed.slack[s.a as usize] + packed.slack[s.b as usize];
         let mut pairs: Vec<Candidate> = kept
             .par_iter()
-            .filter_map(|s| self.confirm(s.a as usize, s.b as usize, threshold))
+            .filter(|k| f64::from(k.pair.d - slack(&k.pair)) <= threshold)
+            .filter_map(|k| self.confirm(k, threshold))
             .collect();
         pairs.sort_by(|x, y| {
             x.alignment.distance.total_cmp(&y.alignment.distance).then((x.a, x.b).cmp(&(y.a, y.b)))
@@ -261,44 +295,38 @@ impl Windows<'_> {
 
     /// The f64 verdict on a screened pair: within the threshold and a
     /// local minimum among its exact neighbours.
-    fn confirm(&self, a: usize, b: usize, threshold: f64) -> Option<Candidate> {
+    fn confirm(&self, kept: &Kept, threshold: f64) -> Option<Candidate> {
+        let (a, b) = (kept.pair.a as usize, kept.pair.b as usize);
         let alignment = self.pair(a, b);
         let d = alignment.distance;
-        let lower = |(x, y): (usize, usize)| self.pair(x.min(y), x.max(y)).distance < d;
-        (d <= threshold && !self.neighbours(a, b).any(lower)).then_some(Candidate {
-            a,
-            b,
-            alignment,
-        })
+        let lower = |(&step, &floor): (&(i8, i8), &f32)| {
+            f64::from(floor) < d
+                && self
+                    .neighbour(a, b, step)
+                    .is_some_and(|(x, y)| self.pair(x.min(y), x.max(y)).distance < d)
+        };
+        let minimum = !NEIGHBOURS.iter().zip(&kept.floors).any(lower);
+        (d <= threshold && minimum).then_some(Candidate { a, b, alignment })
     }
 
     /// The exact nearest-rank percentile of the sampled pairs' f64
-    /// distances. Only the sample items whose f32 error interval can reach
-    /// the rank are recomputed in f64.
-    fn percentile(&self, packed: &Packed, sample: Vec<Screened>, p: f64) -> f64 {
+    /// distances. Each true value is within `spread` (the largest pair
+    /// slack) of its f32 value, and so is the rank's order statistic; only
+    /// the items whose f32 value lies within `2·spread` of the rank's f32
+    /// value can be it, and only those are recomputed in f64.
+    fn percentile(&self, packed: &Packed, mut sample: Vec<Screened>, p: f64) -> f64 {
         let n = sample.len();
         if n == 0 {
             return 0.0;
         }
         let rank = ((p / 100.0 * n as f64).ceil() as usize).clamp(1, n);
-        let interval = |s: &Screened| {
-            let e = f64::from(packed.slack[s.a as usize] + packed.slack[s.b as usize]);
-            (f64::from(s.d) - e, f64::from(s.d) + e)
-        };
-        let mut lows: Vec<f64> = sample.iter().map(|s| interval(s).0).collect();
-        let mut highs: Vec<f64> = sample.iter().map(|s| interval(s).1).collect();
-        let lo = *lows.select_nth_unstable_by(rank - 1, f64::total_cmp).1;
-        let hi = *highs.select_nth_unstable_by(rank - 1, f64::total_cmp).1;
-        let below = sample.iter().filter(|s| interval(s).1 < lo).count();
+        let spread = 2.0 * f64::from(packed.slack.iter().fold(0.0f32, |m, &s| m.max(s)));
+        let at_rank = f64::from(sample.select_nth_unstable_by(rank - 1, by_key).1.d);
+        let (lo, hi) = (at_rank - 2.0 * spread, at_rank + 2.0 * spread);
+        let below = sample.iter().filter(|s| f64::from(s.d) < lo).count();
         let exact = |s: &Screened| self.pair(s.a as usize, s.b as usize).distance;
-        let mut band: Vec<f64> = sample
-            .par_iter()
-            .filter(|s| {
-                let (l, h) = interval(s);
-                h >= lo && l <= hi
-            })
-            .map(exact)
-            .collect();
+        let mut band: Vec<f64> =
+            sample.par_iter().filter(|s| (lo..=hi).contains(&f64::from(s.d))).map(exact).collect();
         band.sort_by(f64::total_cmp);
         match rank.checked_sub(below + 1).and_then(|k| band.get(k)) {
             Some(&d) => d,
@@ -306,59 +334,6 @@ impl Windows<'_> {
             None => {
                 let mut all: Vec<f64> = sample.par_iter().map(exact).collect();
                 *all.select_nth_unstable_by(rank - 1, f64::total_cmp).1
-            }
-        }
-    }
-}
-
-/// What every tile of one pass shares.
-struct Screen<'s, 'a> {
-    set: &'s Windows<'a>,
-    packed: &'s Packed,
-    /// Absolute threshold, or infinity when it is a percentile.
-    limit: f64,
-    /// Pairs whose hash is at most this go into the percentile sample.
-    sample_cut: Option<u64>,
-}
-
-impl Screen<'_, '_> {
-    /// Computes the tile `rows × cols` with a one-window halo and screens
-    /// its pairs `a < b`.
-    fn tile(&self, rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, acc: &mut Acc) {
-        let set = self.set;
-        let n = set.len();
-        let halo_rows = rows.start.saturating_sub(1)..(rows.end + 1).min(n);
-        let halo_cols = cols.start.saturating_sub(1)..(cols.end + 1).min(n);
-        acc.flops += tile::distances(
-            set,
-            self.packed,
-            halo_rows.clone(),
-            halo_cols.clone(),
-            &mut acc.scratch,
-        );
-        let (d, nc) = (&acc.scratch.d, halo_cols.len());
-        let at = |a: usize, b: usize| d[(a - halo_rows.start) * nc + b - halo_cols.start];
-        let slack = &self.packed.slack;
-        for a in rows.clone() {
-            for b in cols.start.max(a + 1)..cols.end {
-                if !set.allowed(a, b) {
-                    continue;
-                }
-                acc.evaluated += 1;
-                let value = at(a, b);
-                let screened = Screened { d: value, a: a as u32, b: b as u32 };
-                if self.sample_cut.is_some_and(|cut| pair_hash(a, b) <= cut) {
-                    acc.sample.push(screened);
-                }
-                let low = value - (slack[a] + slack[b]);
-                if f64::from(low) > self.limit || value > acc.cutoff {
-                    continue;
-                }
-                let is_min =
-                    set.neighbours(a, b).all(|(x, y)| at(x, y) + slack[x] + slack[y] >= low);
-                if is_min {
-                    acc.kept.push(screened);
-                }
             }
         }
     }

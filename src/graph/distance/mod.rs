@@ -19,16 +19,20 @@
 //! `B = Σw(x x' + z z')`, `A = Σw(x z' − x' z)`, `θ = atan2(A, B)`,
 //! `t = c_a − R_y(θ) c_b` and `D = S_a + S_b − 2Σw y y' − 2√(A² + B²)`,
 //! `S` being each window's centred second moment (y is centred on one
-//! global mean only: the alignment does not move vertically). D is
-//! symmetric.
+//! global mean only: the alignment does not move vertically). `W` is
+//! folded into the centring. D is symmetric; `D(a, a) = 0`.
 //!
 //! # Layout
 //! - this file: [`Windows`] (the window set, clip-aware), the exact f64
 //!   per-pair [`Windows::pair`] and [`Alignment`].
-//! - [`tile`](self): the f32 GEMM tiles of the all-pairs pass.
-//! - `candidates`: the pass itself, keeping only transition candidates.
+//! - `tile`: the f32 GEMM tiles of the all-pairs pass (frame-level Gram
+//!   matrices summed along diagonals; see there for why).
+//! - `candidates`: [`Windows::candidates`], the pass itself, keeping only
+//!   transition candidates, and their exact f64 re-check.
+//! - `screen`: the vectorised f32 screen of one tile.
 
 mod candidates;
+mod screen;
 mod tile;
 
 #[cfg(test)]
@@ -40,7 +44,15 @@ use glam::DVec3;
 
 use crate::graph::GroundPose;
 
-pub use candidates::{Candidate, CandidateParams, Candidates, PhaseSeconds, Threshold};
+pub use candidates::{
+    Candidate, CandidateParams, Candidates, DEFAULT_BLOCK, PERCENTILE_SAMPLE, PhaseSeconds,
+    Threshold,
+};
+
+/// The 3×3 neighbourhood of a pair, without the pair itself, in the
+/// order both the pass and the f64 re-check use.
+const NEIGHBOURS: [(i8, i8); 8] =
+    [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
 
 /// Why a window set or a candidate request was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -146,7 +158,7 @@ impl<'a> Windows<'a> {
         if joints == 0 {
             return Err(DistanceError::NoJoints);
         }
-        if positions.len() % joints != 0 {
+        if !positions.len().is_multiple_of(joints) {
             return Err(DistanceError::Shape { positions: positions.len(), joints });
         }
         if weights.len() != joints {
@@ -262,22 +274,27 @@ impl<'a> Windows<'a> {
         k + 1 < self.len() && self.clip_of[k + 1] == self.clip_of[k]
     }
 
-    /// Indices of the valid 3×3 neighbours of `(a, b)` (excluding itself).
-    fn neighbours(&self, a: usize, b: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
-        let steps = |k: usize| {
-            let lo = if self.has_prev(k) { k - 1 } else { k };
-            let hi = if self.has_next(k) { k + 1 } else { k };
-            lo..=hi
+    /// The neighbour of `(a, b)` at `step` (from [`NEIGHBOURS`]), when
+    /// both moved windows stay in their clips.
+    fn neighbour(&self, a: usize, b: usize, (da, db): (i8, i8)) -> Option<(usize, usize)> {
+        let step = |k: usize, d: i8| match d {
+            -1 => self.has_prev(k).then(|| k - 1),
+            1 => self.has_next(k).then(|| k + 1),
+            _ => Some(k),
         };
-        let cols = steps(b);
-        steps(a).flat_map(move |x| cols.clone().map(move |y| (x, y))).filter(move |&n| n != (a, b))
+        Some((step(a, da)?, step(b, db)?))
+    }
+
+    /// The positions of window `k`, frame-major.
+    fn span(&self, k: usize) -> &[DVec3] {
+        let start = self.starts[k] * self.joints;
+        &self.positions[start..start + self.window * self.joints]
     }
 
     /// The points of window `k`, frame by frame, with their weights.
     fn points(&self, k: usize) -> impl Iterator<Item = (f64, DVec3)> + '_ {
-        let start = self.starts[k] * self.joints;
-        let span = &self.positions[start..start + self.window * self.joints];
-        span.iter().zip(self.weights.iter().cycle()).map(|(p, &w)| (w, *p))
+        let frames = self.span(k).chunks_exact(self.joints);
+        frames.flat_map(|f| self.weights.iter().zip(f).map(|(&w, &p)| (w, p)))
     }
 
     fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
@@ -307,11 +324,14 @@ impl<'a> Windows<'a> {
     pub fn pair(&self, a: usize, b: usize) -> Alignment {
         let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
         let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
-        for ((w, p), (_, q)) in self.points(a).zip(self.points(b)) {
-            let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
-            cross_b += w * (px * qx + pz * qz);
-            cross_a += w * (px * qz - qx * pz);
-            cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+        let frames = |k: usize| self.span(k).chunks_exact(self.joints);
+        for (fa, fb) in frames(a).zip(frames(b)) {
+            for ((p, q), &w) in fa.iter().zip(fb).zip(self.weights) {
+                let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
+                cross_b += w * (px * qx + pz * qz);
+                cross_a += w * (px * qz - qx * pz);
+                cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+            }
         }
         let rotation = cross_a.hypot(cross_b);
         let distance = (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0);

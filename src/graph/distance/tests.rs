@@ -345,7 +345,7 @@ fn block_size_and_cap_behave() {
 fn rejects_bad_input() {
     let p = vec![DVec3::ONE; 12];
     let w = [1.0, 1.0, 1.0];
-    let ok = [0..4];
+    let ok = ranges(&[4]);
     assert_eq!(Windows::new(&p, 0, &w, 2, &ok).unwrap_err(), DistanceError::NoJoints);
     assert!(matches!(Windows::new(&p, 5, &w, 2, &ok), Err(DistanceError::Shape { .. })));
     assert!(matches!(Windows::new(&p, 3, &w[..2], 2, &ok), Err(DistanceError::WeightCount { .. })));
@@ -360,7 +360,7 @@ fn rejects_bad_input() {
     assert_eq!(Windows::new(&p, 3, &[0.0; 3], 2, &ok).unwrap_err(), DistanceError::ZeroWeights);
     assert_eq!(Windows::new(&p, 3, &w, 0, &ok).unwrap_err(), DistanceError::ZeroWindow);
     assert!(matches!(
-        Windows::new(&p, 3, &w, 2, &[0..5]),
+        Windows::new(&p, 3, &w, 2, &ranges(&[5])),
         Err(DistanceError::ClipRange { clip: 0, .. })
     ));
     let mut bad = p.clone();
@@ -381,4 +381,25 @@ fn rejects_bad_input() {
     let short = Windows::new(&p, 3, &w, 5, &ok).unwrap();
     assert!(short.is_empty());
     assert!(short.candidates(&params(Threshold::Percentile(10.0), 8)).unwrap().pairs.is_empty());
+}
+
+#[test]
+fn sampled_percentile_is_close_to_the_exact_one() {
+    // Over PERCENTILE_SAMPLE pairs, so the threshold comes from a sample.
+    let data = random_data(6, &[1500, 700], 2);
+    let set = data.windows(2);
+    assert!(set.allowed_pairs() > candidates::PERCENTILE_SAMPLE);
+    let m = set.distance_matrix_f64();
+    let n = set.len();
+    let mut values: Vec<f64> = (0..n)
+        .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+        .filter(|&(a, b)| set.allowed(a, b))
+        .map(|(a, b)| m[a * n + b])
+        .collect();
+    values.sort_by(f64::total_cmp);
+    let found = set.candidates(&params(Threshold::Percentile(10.0), 256)).unwrap();
+    let rank = values.partition_point(|&v| v <= found.threshold);
+    let share = rank as f64 / values.len() as f64;
+    assert!((share - 0.10).abs() < 0.005, "threshold sits at {share}");
+    assert_eq!(found.pairs_evaluated, values.len() as u64);
 }
