@@ -72,7 +72,7 @@ impl Trajectory {
         let stride = stride.max(1);
         let mut samples: Vec<&GroundPose> = self.poses.iter().step_by(stride).collect();
         if let Some(last) = self.poses.last()
-            && (self.poses.len() - 1) % stride != 0
+            && !(self.poses.len() - 1).is_multiple_of(stride)
         {
             samples.push(last);
         }
