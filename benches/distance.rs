@@ -12,6 +12,9 @@ use std::time::Instant;
 
 use glam::{DMat3, DVec3};
 use motioncost::graph::distance::{CandidateParams, Threshold, Windows};
+use motioncost::mocap::Limits;
+use motioncost::mocap::load::{LengthUnit, load_clip};
+use motioncost::mocap::resample::resample;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -25,46 +28,50 @@ struct Clips {
     ranges: Vec<Range<usize>>,
 }
 
-/// The motion the pass runs on: `windows` windows of `JOINTS` joints. For
-/// now a procedural walker, replicated over clips of 512 windows with
-/// different turn rates, phases and 5 mm noise; swap in real clips here.
+/// The motion the pass runs on: `windows` windows of real CMU capture (the
+/// bundled subject-16 walks and runs at 30 Hz, 31 joints), replicated with
+/// a rigid ground motion and 1 mm of noise per copy so copies are not
+/// bit-identical (which would make every copy a zero-distance match).
 fn bench_clips(windows: usize) -> Clips {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/cmu-16");
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .expect("samples/cmu-16")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "amc"))
+        .collect();
+    paths.sort();
+    let clips: Vec<_> = paths
+        .iter()
+        .map(|p| {
+            let clip = load_clip(p, None, LengthUnit::Auto, &Limits::default()).expect("sample loads");
+            resample(&clip.poses, 30.0)
+        })
+        .collect();
+    assert_eq!(clips[0].joints(), JOINTS);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let per_clip = 512;
     let (mut positions, mut ranges) = (Vec::new(), Vec::new());
     let mut left = windows;
-    while left > 0 {
-        let n = left.min(per_clip);
-        left -= n;
-        let frames = n + WINDOW - 1;
-        let start = positions.len() / JOINTS;
-        let turn = rng.random_range(-0.01..0.01);
-        let phase = rng.random_range(0.0..std::f64::consts::TAU);
-        let (mut root, mut heading) = (DVec3::ZERO, rng.random_range(-3.0..3.0));
-        for f in 0..frames {
-            let t = f as f64 / 30.0;
-            let rot = DMat3::from_rotation_y(heading);
-            for j in 0..JOINTS {
-                let k = j as f64;
-                let offset = DVec3::new(
-                    0.2 * (1.3 * k).sin(),
-                    1.7 * k / JOINTS as f64,
-                    0.2 * (0.7 * k).cos(),
-                );
-                let swing = 0.3 * (std::f64::consts::TAU * 0.9 * t + phase + 0.4 * k).sin();
+    'copies: loop {
+        let rot = DMat3::from_rotation_y(rng.random_range(-3.0..3.0));
+        let shift = DVec3::new(rng.random_range(-5.0..5.0), 0.0, rng.random_range(-5.0..5.0));
+        for clip in &clips {
+            let n = (clip.frame_count() + 1 - WINDOW).min(left);
+            let frames = n + WINDOW - 1;
+            let start = positions.len() / JOINTS;
+            for p in &clip.positions[..frames * JOINTS] {
                 let noise = DVec3::new(
                     rng.random_range(-1.0..1.0),
                     rng.random_range(-1.0..1.0),
                     rng.random_range(-1.0..1.0),
                 );
-                let local =
-                    offset + DVec3::new(swing, 0.05 * swing.abs(), 0.2 * swing * (0.9 * k).sin());
-                positions.push(root + rot * local + 0.005 * noise);
+                positions.push(rot * *p + shift + 0.001 * noise);
             }
-            root += rot * DVec3::new(1.4 / 30.0, 0.0, 0.0);
-            heading += turn;
+            ranges.push(start..start + frames);
+            left -= n;
+            if left == 0 {
+                break 'copies;
+            }
         }
-        ranges.push(start..start + frames);
     }
     Clips { positions, ranges }
 }
