@@ -1,7 +1,25 @@
 //! Cost maps: a motion graph unrolled over the ground into seconds to reach
 //! every cell (Sukthankar et al. 2004, §3), and the planning queries on
 //! top of them.
+//!
+//! Flow: [`grid`] (the map and its geometry) → [`obstacles`] (environment
+//! in the agent's frame) → [`unroll`] (validated request, start states,
+//! edge placement) → one algorithm: [`monte_carlo`] (the paper's random
+//! walks), [`exact`] (best-first search) or [`grassfire`] (the baseline).
 
+pub mod exact;
+pub mod grassfire;
 pub mod grid;
+pub mod monte_carlo;
+pub mod obstacles;
+pub mod unroll;
 
+pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
+pub use grassfire::grassfire;
 pub use grid::{CostMap, GridSpec};
+pub use monte_carlo::{
+    MonteCarloOutcome, MonteCarloParams, MonteCarloStats, StopReason, monte_carlo,
+    monte_carlo_with_progress,
+};
+pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};

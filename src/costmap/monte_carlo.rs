@@ -1,0 +1,290 @@
+//! Monte Carlo unrolling, exactly as the paper does it (Sukthankar et al.
+//! 2004 §3): random walks from random start states through the behavior's
+//! edges, each cell keeping the best cost any walk gave it. It is an
+//! anytime algorithm: every partial map is a valid upper bound.
+//!
+//! Reproducibility: walks run in batches of [`BATCH_WALKS`]; batch `b`
+//! draws from ChaCha8 seeded with the run's seed on stream `b`, and
+//! batches are merged and checked for stopping strictly in index order.
+//! So the map, the walk count and the stop point depend only on the seed
+//! and the parameters, never on the number of threads (time budgets and
+//! cancellation excepted, by nature).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use super::grid::CostMap;
+use super::unroll::{CostMapError, Start, Unroll};
+
+/// Walks per batch: the unit of parallel work, seeding and stop checks.
+pub const BATCH_WALKS: u64 = 1024;
+
+/// When to stop walking; at least one of the three limits must be set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MonteCarloParams {
+    pub seed: u64,
+    /// Stop once this many consecutive walks improved no cell.
+    pub patience: Option<u64>,
+    /// Stop after this many walks.
+    pub max_walks: Option<u64>,
+    /// Stop after about this long (checked between rounds of batches).
+    pub time_limit: Option<Duration>,
+}
+
+impl Default for MonteCarloParams {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            patience: Some(100_000),
+            max_walks: Some(100_000_000),
+            time_limit: None,
+        }
+    }
+}
+
+/// Why a run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// `patience` walks in a row improved nothing.
+    Converged,
+    WalkBudget,
+    TimeBudget,
+    Cancelled,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonteCarloStats {
+    /// Walks merged into the map (whole batches only).
+    pub walks: u64,
+    /// Frames those walks played.
+    pub frames: u64,
+    pub cells_reached: usize,
+    /// Index (from 0) of the last walk that lowered some cell.
+    pub last_improving_walk: Option<u64>,
+    /// `None` while running (progress reports).
+    pub stop: Option<StopReason>,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MonteCarloOutcome {
+    pub map: CostMap,
+    pub stats: MonteCarloStats,
+}
+
+/// Runs random walks until a stop rule fires; see [`MonteCarloParams`].
+///
+/// # Errors
+/// A zero budget, or no stop rule at all.
+pub fn monte_carlo(
+    unroll: &Unroll,
+    params: &MonteCarloParams,
+    cancel: &AtomicBool,
+) -> Result<MonteCarloOutcome, CostMapError> {
+    monte_carlo_with_progress(unroll, params, cancel, |_, _| {})
+}
+
+/// [`monte_carlo`], calling `progress` with the stats and partial map after
+/// every round of batches.
+///
+/// # Errors
+/// As [`monte_carlo`].
+pub fn monte_carlo_with_progress(
+    unroll: &Unroll,
+    params: &MonteCarloParams,
+    cancel: &AtomicBool,
+    mut progress: impl FnMut(&MonteCarloStats, &CostMap),
+) -> Result<MonteCarloOutcome, CostMapError> {
+    validate(params)?;
+    let began = Instant::now();
+    let mut map = unroll.initial_map();
+    let mut stats = MonteCarloStats {
+        walks: 0,
+        frames: 0,
+        cells_reached: map.reached(),
+        last_improving_walk: None,
+        stop: None,
+        seconds: 0.0,
+    };
+    // Enough batches per round to keep every thread busy, few enough that
+    // the per-batch maps stay small next to the grid.
+    let cells = unroll.grid().len().max(1);
+    let threads = rayon::current_num_threads().max(1);
+    let round = (threads * 4).min((64 << 20) / (cells * 12)).max(threads);
+    let mut batch = 0u64;
+    while stats.stop.is_none() {
+        let first = batch;
+        let jobs: Vec<(u64, u64)> = (0..round as u64)
+            .map(|i| (first + i, batch_size(params.max_walks, first + i)))
+            .take_while(|&(_, n)| n > 0)
+            .collect();
+        let results: Vec<Option<Batch>> = jobs
+            .par_iter()
+            .map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel))
+            .collect();
+        for result in results {
+            let Some(result) = result else {
+                stats.stop = Some(StopReason::Cancelled);
+                break;
+            };
+            merge(&mut map, &mut stats, &result);
+            batch += 1;
+            stats.stop = stop_rule(params, &stats);
+            if stats.stop.is_some() {
+                break;
+            }
+        }
+        stats.cells_reached = map.reached();
+        stats.seconds = began.elapsed().as_secs_f64();
+        if stats.stop.is_none() {
+            if cancel.load(Ordering::Relaxed) {
+                stats.stop = Some(StopReason::Cancelled);
+            } else if params.time_limit.is_some_and(|t| began.elapsed() >= t) {
+                stats.stop = Some(StopReason::TimeBudget);
+            } else if jobs.is_empty() {
+                stats.stop = Some(StopReason::WalkBudget);
+            }
+        }
+        progress(&stats, &map);
+    }
+    Ok(MonteCarloOutcome { map, stats })
+}
+
+fn validate(p: &MonteCarloParams) -> Result<(), CostMapError> {
+    if p.patience == Some(0) {
+        return Err(CostMapError::invalid("patience", "must be at least 1 walk"));
+    }
+    if p.max_walks == Some(0) {
+        return Err(CostMapError::invalid(
+            "max_walks",
+            "must be at least 1 walk",
+        ));
+    }
+    if p.time_limit == Some(Duration::ZERO) {
+        return Err(CostMapError::invalid("time_limit", "must be positive"));
+    }
+    if p.patience.is_none() && p.max_walks.is_none() && p.time_limit.is_none() {
+        return Err(CostMapError::invalid(
+            "patience",
+            "give patience, max_walks or time_limit",
+        ));
+    }
+    Ok(())
+}
+
+/// Walks in batch `b`: full batches, the last one cut to the budget.
+fn batch_size(budget: Option<u64>, b: u64) -> u64 {
+    let start = b.saturating_mul(BATCH_WALKS);
+    budget.map_or(BATCH_WALKS, |n| n.saturating_sub(start).min(BATCH_WALKS))
+}
+
+fn stop_rule(p: &MonteCarloParams, s: &MonteCarloStats) -> Option<StopReason> {
+    let quiet = s.walks - s.last_improving_walk.map_or(0, |w| w + 1);
+    if p.patience.is_some_and(|n| quiet >= n) {
+        Some(StopReason::Converged)
+    } else if p.max_walks.is_some_and(|n| s.walks >= n) {
+        Some(StopReason::WalkBudget)
+    } else {
+        None
+    }
+}
+
+/// One batch's best costs, and for each cell the first walk (within the
+/// batch) that reached that best: the last walk to improve that cell had
+/// the whole batch run in order.
+struct Batch {
+    first_walk: u64,
+    walks: u64,
+    frames: u64,
+    cost: Vec<f64>,
+    walk: Vec<u32>,
+}
+
+fn run_batch(u: &Unroll, seed: u64, b: u64, walks: u64, cancel: &AtomicBool) -> Option<Batch> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(b);
+    let cells = u.grid().len();
+    let mut out = Batch {
+        first_walk: b * BATCH_WALKS,
+        walks,
+        frames: 0,
+        cost: vec![f64::INFINITY; cells],
+        walk: vec![0; cells],
+    };
+    let mut scratch = Vec::new();
+    for w in 0..walks {
+        if cancel.load(Ordering::Relaxed) {
+            return None;
+        }
+        let start = &u.starts[pick(&mut rng, u.starts.len())];
+        let (cost, walk) = (&mut out.cost, &mut out.walk);
+        out.frames += u64::from(random_walk(
+            u,
+            start,
+            &mut rng,
+            &mut scratch,
+            &mut |i, c| {
+                if c < cost[i] {
+                    cost[i] = c;
+                    walk[i] = w as u32;
+                }
+            },
+        ));
+    }
+    Some(out)
+}
+
+fn merge(map: &mut CostMap, stats: &mut MonteCarloStats, batch: &Batch) {
+    for (i, (&c, &w)) in batch.cost.iter().zip(&batch.walk).enumerate() {
+        if map.improve(i, c) {
+            let walk = batch.first_walk + u64::from(w);
+            stats.last_improving_walk =
+                Some(stats.last_improving_walk.map_or(walk, |l| l.max(walk)));
+        }
+    }
+    stats.walks += batch.walks;
+    stats.frames += batch.frames;
+}
+
+/// Uniform in `0..n` by multiply-shift; bias below `n / 2^64`.
+fn pick(rng: &mut ChaCha8Rng, n: usize) -> usize {
+    ((u128::from(rng.next_u64()) * n as u128) >> 64) as usize
+}
+
+/// One walk from `start`: the rest of its edge, then random usable
+/// out-edges until the depth bound, a dead end or an obstacle. Returns the
+/// frames played.
+fn random_walk<F: FnMut(usize, f64)>(
+    u: &Unroll,
+    start: &Start,
+    rng: &mut ChaCha8Rng,
+    scratch: &mut Vec<u32>,
+    mark: &mut F,
+) -> u32 {
+    let depth = u.depth_frames();
+    let mut edge = &u.edges[start.edge as usize];
+    let mut from = start.frame;
+    let mut pose = start.pose;
+    let mut t = 0;
+    loop {
+        let take = (edge.frames - from).min(depth - t);
+        if !u.trace(edge, from, from + take, &pose, t, mark) {
+            return t;
+        }
+        t += take;
+        if t >= depth {
+            return t;
+        }
+        pose = pose.then(edge);
+        let next = u.candidates(edge.to, &pose, scratch);
+        if next.is_empty() {
+            return t;
+        }
+        edge = &u.edges[next[pick(rng, next.len())] as usize];
+        from = 0;
+    }
+}

@@ -1,0 +1,341 @@
+//! Obstacles and terrain zones, and the geometry that prunes walks against
+//! them.
+//!
+//! They exist because an obstacle makes a cost map depend on where the
+//! agent stands: the map is then computed for one start pose in world
+//! coordinates, with the grid laid in the agent's local frame there. The
+//! polygons are moved into that frame once ([`LocalEnvironment::new`]) so
+//! the hot loops only ever test local points.
+//!
+//! Rules (DESIGN.md §3): a swept path that enters an obstacle stops there;
+//! a path that enters a terrain zone is allowed only on an edge carrying
+//! one of the zone's behaviors (a chasm only `jump` crosses). "Enters" is
+//! tested per frame on the segment between consecutive root samples, so a
+//! wall thinner than one frame's step still stops a walk.
+
+use super::grid::GridSpec;
+use super::unroll::CostMapError;
+use crate::graph::{GroundPose, MotionGraph};
+
+/// A simple polygon, vertices in order (either winding), meters.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Polygon {
+    pub vertices: Vec<[f64; 2]>,
+}
+
+/// Something no walk may enter.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Obstacle {
+    /// A polygon in world coordinates, meters.
+    Polygon(Polygon),
+    /// Grid cells `[col, row]` of the request's grid (local frame).
+    Cells(Vec<[usize; 2]>),
+}
+
+/// Ground that only some behaviors may cross: a polygon in world
+/// coordinates and the behaviors (by name) allowed inside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerrainZone {
+    pub polygon: Polygon,
+    pub behaviors: Vec<String>,
+}
+
+/// Where the agent starts, in world coordinates, and what surrounds it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Environment {
+    pub start: GroundPose,
+    pub obstacles: Vec<Obstacle>,
+    pub zones: Vec<TerrainZone>,
+}
+
+/// A polygon in the agent's local frame with its bounding box, for cheap
+/// rejection.
+#[derive(Debug, Clone)]
+struct LocalPolygon {
+    pts: Vec<[f64; 2]>,
+    min: [f64; 2],
+    max: [f64; 2],
+}
+
+/// An [`Environment`] validated and moved into the grid's local frame.
+#[derive(Debug, Clone)]
+pub(crate) struct LocalEnvironment {
+    obstacles: Vec<LocalPolygon>,
+    /// Per grid cell; empty when no cells are blocked.
+    blocked: Vec<bool>,
+    /// Each zone's polygon and the label bits that may enter it.
+    zones: Vec<(LocalPolygon, u64)>,
+}
+
+impl LocalEnvironment {
+    pub(crate) fn new(
+        env: &Environment,
+        grid: &GridSpec,
+        graph: &MotionGraph,
+    ) -> Result<Self, CostMapError> {
+        let s = env.start;
+        if !(s.x.is_finite() && s.y.is_finite() && s.heading.is_finite()) {
+            return Err(CostMapError::invalid("environment.start", "must be finite"));
+        }
+        if env.zones.len() > 64 {
+            return Err(CostMapError::invalid(
+                "environment.zones",
+                "at most 64 zones",
+            ));
+        }
+        let mut obstacles = Vec::new();
+        let mut blocked = Vec::new();
+        for (i, obstacle) in env.obstacles.iter().enumerate() {
+            let field = format!("environment.obstacles[{i}]");
+            match obstacle {
+                Obstacle::Polygon(p) => {
+                    let local = LocalPolygon::new(p, s, &field)?;
+                    if local.contains([0.0, 0.0]) {
+                        return Err(CostMapError::StartInsideObstacle { obstacle: i });
+                    }
+                    obstacles.push(local);
+                }
+                Obstacle::Cells(cells) => {
+                    blocked.resize(grid.len(), false);
+                    for &[col, row] in cells {
+                        if col >= grid.cells_x || row >= grid.cells_y {
+                            return Err(CostMapError::invalid(field, "cell outside the grid"));
+                        }
+                        if [col, row] == grid.origin {
+                            return Err(CostMapError::StartInsideObstacle { obstacle: i });
+                        }
+                        blocked[grid.index(col, row)] = true;
+                    }
+                }
+            }
+        }
+        let mut zones = Vec::new();
+        for (i, zone) in env.zones.iter().enumerate() {
+            let field = format!("environment.zones[{i}]");
+            if zone.behaviors.is_empty() {
+                return Err(CostMapError::invalid(
+                    field,
+                    "a zone needs at least one behavior",
+                ));
+            }
+            let mut mask = 0u64;
+            for name in &zone.behaviors {
+                let b = super::unroll::behavior_by_name(graph, name)?;
+                mask |= 1 << b;
+            }
+            zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
+        }
+        Ok(Self {
+            obstacles,
+            blocked,
+            zones,
+        })
+    }
+
+    pub(crate) fn has_zones(&self) -> bool {
+        !self.zones.is_empty()
+    }
+
+    /// Label bits of every behavior some zone admits.
+    pub(crate) fn zone_labels(&self) -> u64 {
+        self.zones.iter().fold(0, |m, z| m | z.1)
+    }
+
+    /// Zones (as bits by index) that an edge with these labels may enter.
+    pub(crate) fn licensed(&self, labels: u64) -> u64 {
+        self.zones
+            .iter()
+            .enumerate()
+            .filter(|(_, z)| z.1 & labels != 0)
+            .fold(0, |m, (i, _)| m | 1 << i)
+    }
+
+    /// Whether the step from `a` to `b` (local meters; `b` in grid cell
+    /// `cell`, if on the grid) enters an obstacle.
+    pub(crate) fn blocks(&self, a: [f64; 2], b: [f64; 2], cell: Option<usize>) -> bool {
+        if let Some(i) = cell
+            && self.blocked.get(i).copied().unwrap_or(false)
+        {
+            return true;
+        }
+        self.obstacles.iter().any(|p| p.hit_by(a, b))
+    }
+
+    /// The zones (bits by index) the step from `a` to `b` enters.
+    pub(crate) fn zones_entered(&self, a: [f64; 2], b: [f64; 2]) -> u64 {
+        self.zones
+            .iter()
+            .enumerate()
+            .filter(|(_, z)| z.0.hit_by(a, b))
+            .fold(0, |m, (i, _)| m | 1 << i)
+    }
+
+    /// Cells a grid-walking baseline may not use: blocked cells, cells an
+    /// obstacle polygon overlaps, and cells overlapping a zone that
+    /// `labels` may not enter.
+    pub(crate) fn blocked_cells(&self, grid: &GridSpec, labels: u64) -> Vec<bool> {
+        let half = grid.cell_size_m / 2.0;
+        let forbidden = self
+            .zones
+            .iter()
+            .filter(|z| z.1 & labels == 0)
+            .map(|z| &z.0);
+        let polygons: Vec<&LocalPolygon> = self.obstacles.iter().chain(forbidden).collect();
+        let mut out = vec![false; grid.len()];
+        for row in 0..grid.cells_y {
+            for col in 0..grid.cells_x {
+                let i = grid.index(col, row);
+                let (x, y) = grid.cell_center(col, row);
+                let (lo, hi) = ([x - half, y - half], [x + half, y + half]);
+                out[i] = self.blocked.get(i).copied().unwrap_or(false)
+                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi));
+            }
+        }
+        out
+    }
+}
+
+impl LocalPolygon {
+    fn new(p: &Polygon, start: GroundPose, field: &str) -> Result<Self, CostMapError> {
+        if p.vertices.len() < 3 {
+            return Err(CostMapError::invalid(
+                field,
+                "a polygon needs at least 3 vertices",
+            ));
+        }
+        if p.vertices.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(CostMapError::invalid(field, "vertices must be finite"));
+        }
+        let pts: Vec<[f64; 2]> = p
+            .vertices
+            .iter()
+            .map(|&[x, y]| {
+                let l = start.relative(GroundPose::new(x, y, 0.0));
+                [l.x, l.y]
+            })
+            .collect();
+        let mut min = [f64::INFINITY; 2];
+        let mut max = [f64::NEG_INFINITY; 2];
+        for q in &pts {
+            for k in 0..2 {
+                min[k] = min[k].min(q[k]);
+                max[k] = max[k].max(q[k]);
+            }
+        }
+        Ok(Self { pts, min, max })
+    }
+
+    fn edges(&self) -> impl Iterator<Item = ([f64; 2], [f64; 2])> + '_ {
+        let n = self.pts.len();
+        (0..n).map(move |i| (self.pts[i], self.pts[(i + 1) % n]))
+    }
+
+    /// Even-odd rule.
+    fn contains(&self, p: [f64; 2]) -> bool {
+        let mut inside = false;
+        for (a, b) in self.edges() {
+            if (a[1] > p[1]) != (b[1] > p[1]) {
+                let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+                if p[0] < x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+
+    /// Whether a step ending at `b` lands inside or crosses the boundary.
+    fn hit_by(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let outside = (0..2).any(|k| a[k].max(b[k]) < self.min[k] || a[k].min(b[k]) > self.max[k]);
+        !outside && (self.contains(b) || self.edges().any(|(p, q)| segments_meet(a, b, p, q)))
+    }
+
+    fn overlaps_rect(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        if (0..2).any(|k| hi[k] < self.min[k] || lo[k] > self.max[k]) {
+            return false;
+        }
+        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
+        let inside_rect = |p: &[f64; 2]| (0..2).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+        corners.iter().any(|&c| self.contains(c))
+            || self.pts.iter().any(inside_rect)
+            || self
+                .edges()
+                .any(|(p, q)| (0..4).any(|i| segments_meet(p, q, corners[i], corners[(i + 1) % 4])))
+    }
+}
+
+fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// Closed segments `ab` and `pq` share a point (touching counts).
+fn segments_meet(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2]) -> bool {
+    let (d1, d2) = (cross(p, q, a), cross(p, q, b));
+    let (d3, d4) = (cross(a, b, p), cross(a, b, q));
+    let on = |o: [f64; 2], e: [f64; 2], x: [f64; 2]| {
+        (0..2).all(|k| x[k] >= o[k].min(e[k]) && x[k] <= o[k].max(e[k]))
+    };
+    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+        return true;
+    }
+    (d1 == 0.0 && on(p, q, a))
+        || (d2 == 0.0 && on(p, q, b))
+        || (d3 == 0.0 && on(a, b, p))
+        || (d4 == 0.0 && on(a, b, q))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(lo: f64, hi: f64) -> LocalPolygon {
+        let p = Polygon {
+            vertices: vec![[lo, lo], [hi, lo], [hi, hi], [lo, hi]],
+        };
+        LocalPolygon::new(&p, GroundPose::default(), "p").expect("valid square")
+    }
+
+    #[test]
+    fn thin_wall_is_hit_by_a_step_over_it() {
+        let wall = LocalPolygon::new(
+            &Polygon {
+                vertices: vec![[1.0, -1.0], [1.01, -1.0], [1.01, 1.0], [1.0, 1.0]],
+            },
+            GroundPose::default(),
+            "w",
+        )
+        .expect("valid wall");
+        assert!(wall.hit_by([0.9, 0.0], [1.1, 0.0]));
+        assert!(!wall.hit_by([0.5, 0.0], [0.9, 0.0]));
+        assert!(!wall.hit_by([0.9, 1.5], [1.1, 1.5]));
+    }
+
+    #[test]
+    fn polygons_move_into_the_agent_frame() {
+        // Agent at (10, 5) facing +y: a world point 3 m north is 3 m ahead.
+        let start = GroundPose::new(10.0, 5.0, std::f64::consts::FRAC_PI_2);
+        let p = Polygon {
+            vertices: vec![[9.0, 7.5], [11.0, 7.5], [11.0, 8.5], [9.0, 8.5]],
+        };
+        let local = LocalPolygon::new(&p, start, "p").expect("valid");
+        assert!(local.contains([3.0, 0.0]));
+        assert!(!local.contains([0.0, 3.0]));
+        assert!(!local.contains([0.0, -3.0]));
+        // West of an agent facing north is on its left (+y).
+        let west = Polygon {
+            vertices: vec![[6.5, 4.5], [7.5, 4.5], [7.5, 5.5], [6.5, 5.5]],
+        };
+        let local = LocalPolygon::new(&west, start, "p").expect("valid");
+        assert!(local.contains([0.0, 3.0]));
+        assert!(!local.contains([0.0, -3.0]));
+    }
+
+    #[test]
+    fn rect_overlap_sees_containment_both_ways() {
+        let big = square(-5.0, 5.0);
+        assert!(big.overlaps_rect([0.0, 0.0], [1.0, 1.0]));
+        let small = square(0.4, 0.6);
+        assert!(small.overlaps_rect([0.0, 0.0], [1.0, 1.0]));
+        assert!(!small.overlaps_rect([2.0, 2.0], [3.0, 3.0]));
+    }
+}
