@@ -12,30 +12,35 @@
 //! # Discretization error
 //! Lattice cells are the grid's cells split `subdivision` times per side
 //! (side `h = cell_size / subdivision`); headings fall in `heading_bins`
-//! bins of width `Δ = 2π / heading_bins`. Two arrivals merged into one
-//! state differ by at most one lattice-cell diagonal `√2·h` in position and
-//! `Δ` in heading; the search continues only the cheaper. Playing the same
-//! edges from both, the poses `d` meters of path later differ by at most
-//! `√2·h + d·Δ` (a heading error `Δ` swings a point `d` away by
-//! `2d·sin(Δ/2) ≤ d·Δ`), with the same frame costs. So a cell some walk
-//! reaches at cost `T` is reached by the search at cost `≤ T` in a cell
-//! within `(√2·h + d·Δ) / cell_size` cells of it, `d` being at most the
-//! rest of the depth bound at top speed. Merges along one path can add up
-//! in the worst case; in practice a Monte Carlo map `M` and this map `E`
-//! satisfy `M(c) ≥ min E(c')` over `c'` in the 3×3 block around `c`, and
-//! where the map is smooth (cost growing about `cell_size · fps / speed`
-//! frames per cell) `E(c) − M(c)` is at most that much. More heading bins
-//! shrink the swing term, subdivision the offset term; states grow with
-//! both (`nodes × lattice cells × bins`).
+//! bins of width `Δ = 2π / heading_bins`. Two arrivals at the same node in
+//! the same lattice cell and heading bin differ by at most `√2·h` in
+//! position and `Δ` in heading, and the search continues only the cheaper.
+//! Playing the same edges from both, the poses `d` meters of path later
+//! differ by at most `√2·h + d·Δ` (a heading error `Δ` swings a point `d`
+//! away by `2d·sin(Δ/2) ≤ d·Δ`), at the same frame costs. So where some
+//! walk reaches a cell at cost `T`, the search reaches, at cost `≤ T`, a
+//! point within `√2·h + d·Δ` of that walk's, `d` at most the rest of the
+//! depth bound at top speed. Each merge along a walk can add its own
+//! offset (after `n` edges the heading error is at most `n·Δ`), so the
+//! guarantee is a neighbourhood, not a per-cell one: the exact map `E` and
+//! any Monte Carlo map `M` satisfy `M(c) ≥ min E(c')` over cells `c'` near
+//! `c`, while `M(c)` alone may sit below `E(c)` where `c` is thin on
+//! paths. Measured (40-node synthetic graph, 32 bins): on a 10×10 map of
+//! 1.5 m cells the 3×3 block around `c` always suffices and the mean difference
+//! is under one frame; on a 100×100 map of 0.15 m cells a radius of 3 cells
+//! (0.45 m) does, and 1 cell with `subdivision: 2` or 128 bins. More bins
+//! shrink the swing term `d·Δ`, subdivision the offset term `√2·h`; states
+//! grow with both (at most `nodes × lattice cells × bins`).
 //!
 //! # Complexity
-//! `O(S log S + S·F)` for `S` states reached within the depth bound and
-//! `F` frames per edge. It stops as soon as no pending state can lower any
+//! `O(S·F)` expected, for `S` states reached within the depth bound and
+//! `F` frames per edge (integer frame costs make the priority queue a
+//! ring of buckets, and states live in a hash map). It stops as soon as no pending state can lower any
 //! cell (every cell reached and the cheapest pending cost at least the
 //! map's maximum).
 
-use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
+use std::collections::hash_map::Entry;
 use std::f64::consts::TAU;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -43,7 +48,9 @@ use std::time::Instant;
 use foldhash::fast::FixedState;
 
 use super::grid::CostMap;
-use super::unroll::{CostMapError, Pose, Unroll};
+use super::place::{CompiledEdge, Pose};
+use super::unroll::{CostMapError, Unroll};
+use crate::graph::GroundPose;
 
 /// The search's discretization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,10 +95,52 @@ struct Key {
     bin: u32,
 }
 
+/// A state's cheapest arrival. Cosine and sine are recomputed on
+/// expansion: a smaller record means fewer cache misses, which is what
+/// the search spends its time on.
 struct State {
+    x: f64,
+    y: f64,
+    heading: f64,
     node: u32,
     cost: u32,
-    pose: Pose,
+}
+
+/// Dial's bucket queue on a ring: costs are whole frames and every push
+/// lies less than one edge's frames past the cost being popped, so a ring
+/// of `longest edge + 1` buckets replaces a heap.
+struct Buckets {
+    ring: Vec<Vec<u32>>,
+    cost: u32,
+    pending: usize,
+}
+
+impl Buckets {
+    fn new(longest_edge: u32) -> Self {
+        Self {
+            ring: vec![Vec::new(); longest_edge as usize + 1],
+            cost: 0,
+            pending: 0,
+        }
+    }
+
+    fn push(&mut self, cost: u32, id: u32) {
+        let n = self.ring.len();
+        self.ring[cost as usize % n].push(id);
+        self.pending += 1;
+    }
+
+    fn pop(&mut self) -> Option<(u32, u32)> {
+        let n = self.ring.len();
+        while self.pending > 0 {
+            if let Some(id) = self.ring[self.cost as usize % n].pop() {
+                self.pending -= 1;
+                return Some((self.cost, id));
+            }
+            self.cost += 1;
+        }
+        None
+    }
 }
 
 /// The search's mutable parts: the map it writes and the states it knows.
@@ -101,8 +150,10 @@ struct Search<'u> {
     map: CostMap,
     unreached: usize,
     states: Vec<State>,
-    index: HashMap<Key, u32, FixedState>,
-    heap: BinaryHeap<Reverse<(u32, u32)>>,
+    /// Each state's best cost (kept here too, so arrivals that lose touch
+    /// no state record) and its index in `states`.
+    index: HashMap<Key, (u32, u32), FixedState>,
+    queue: Buckets,
     extent: [f64; 4],
 }
 
@@ -131,7 +182,7 @@ pub fn exact(
         map,
         states: Vec::new(),
         index: HashMap::with_hasher(FixedState::default()),
-        heap: BinaryHeap::new(),
+        queue: Buckets::new(unroll.edges.iter().map(|e| e.frames).max().unwrap_or(0)),
         extent: unroll.extent(),
     };
     let depth = unroll.depth_frames();
@@ -148,15 +199,13 @@ pub fn exact(
     let mut expansions = 0u64;
     let mut max_cost = f64::INFINITY;
     let mut scratch = Vec::new();
-    while let Some(Reverse((cost, id))) = s.heap.pop() {
-        let State {
-            node,
-            pose,
-            cost: best,
-        } = s.states[id as usize];
-        if cost != best {
+    while let Some((cost, id)) = s.queue.pop() {
+        let state = &s.states[id as usize];
+        if state.cost != cost {
             continue;
         }
+        let node = state.node;
+        let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
         expansions += 1;
         let refresh = expansions.is_multiple_of(1024);
         if refresh && cancel.load(Ordering::Relaxed) {
@@ -190,14 +239,7 @@ pub fn exact(
 }
 
 impl Search<'_> {
-    fn play(
-        &mut self,
-        e: &super::unroll::CompiledEdge,
-        from: u32,
-        to: u32,
-        pose: &Pose,
-        t0: u32,
-    ) -> bool {
+    fn play(&mut self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
         let (map, unreached) = (&mut self.map, &mut self.unreached);
         self.u.trace(e, from, to, pose, t0, &mut |i, c| {
             let was = map.frames[i];
@@ -206,6 +248,25 @@ impl Search<'_> {
                 map.frames[i] = c;
             }
         })
+    }
+
+    /// The discretized state of a root pose at `node`.
+    fn key(&self, node: u32, x: f64, y: f64, heading: f64) -> Key {
+        let grid = self.u.grid();
+        let sub = f64::from(self.params.subdivision);
+        let per_m = sub / grid.cell_size_m;
+        // Saturating casts: a far-off pose lands on the lattice's rim,
+        // which the reach check in `arrive` has already excluded.
+        let lattice =
+            |v: f64, origin: usize| (v * per_m + (origin as f64 + 0.5) * sub).floor() as i32;
+        let bins = self.params.heading_bins;
+        let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
+        Key {
+            node,
+            lx: lattice(x, grid.origin[0]),
+            ly: lattice(y, grid.origin[1]),
+            bin,
+        }
     }
 
     /// Records an arrival at `node` with `pose` after `cost` frames, unless
@@ -224,41 +285,33 @@ impl Search<'_> {
         if gap > 0.0 && f64::from(depth - cost) * u.max_step() < gap {
             return;
         }
-        let grid = u.grid();
-        let per_m = f64::from(self.params.subdivision) / grid.cell_size_m;
-        let lattice = |v: f64, origin: usize| {
-            (v * per_m + (origin as f64 + 0.5) * f64::from(self.params.subdivision)).floor()
-        };
-        let (lx, ly) = (
-            lattice(pose.x, grid.origin[0]),
-            lattice(pose.y, grid.origin[1]),
-        );
-        if lx.abs() > f64::from(i32::MAX) || ly.abs() > f64::from(i32::MAX) {
-            return;
-        }
-        let bins = self.params.heading_bins;
-        let bin = ((pose.heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
-        let key = Key {
+        let key = self.key(node, pose.x, pose.y, pose.heading);
+        let state = State {
+            x: pose.x,
+            y: pose.y,
+            heading: pose.heading,
             node,
-            lx: lx as i32,
-            ly: ly as i32,
-            bin,
+            cost,
         };
-        let id = match self.index.get(&key) {
-            Some(&id) if self.states[id as usize].cost <= cost => return,
-            Some(&id) => {
-                self.states[id as usize] = State { node, cost, pose };
+        let id = match self.index.entry(key) {
+            Entry::Occupied(mut slot) => {
+                let (best, id) = *slot.get();
+                if best <= cost {
+                    return;
+                }
+                slot.insert((cost, id));
+                self.states[id as usize] = state;
                 id
             }
-            None => {
+            Entry::Vacant(slot) => {
                 let Ok(id) = u32::try_from(self.states.len()) else {
                     return;
                 };
-                self.states.push(State { node, cost, pose });
-                self.index.insert(key, id);
+                slot.insert((cost, id));
+                self.states.push(state);
                 id
             }
         };
-        self.heap.push(Reverse((cost, id)));
+        self.queue.push(cost, id);
     }
 }

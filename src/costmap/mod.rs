@@ -12,6 +12,7 @@ pub mod grassfire;
 pub mod grid;
 pub mod monte_carlo;
 pub mod obstacles;
+mod place;
 pub mod unroll;
 
 pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};

@@ -18,7 +18,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::grid::CostMap;
-use super::unroll::{CostMapError, Start, Unroll};
+use super::place::Start;
+use super::unroll::{CostMapError, Unroll};
 
 /// Walks per batch: the unit of parallel work, seeding and stop checks.
 pub const BATCH_WALKS: u64 = 1024;
