@@ -39,6 +39,7 @@
 //! cell (every cell reached and the cheapest pending cost at least the
 //! map's maximum).
 
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
 use std::f64::consts::TAU;
@@ -53,7 +54,7 @@ use super::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
 
 /// The search's discretization.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ExactParams {
     /// Heading bins per full turn, 1..=1024.
     pub heading_bins: u32,
@@ -70,7 +71,7 @@ impl Default for ExactParams {
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExactStats {
     /// Distinct states stored.
     pub states: usize,

@@ -10,6 +10,7 @@
 //! and the parameters, never on the number of threads (time budgets and
 //! cancellation excepted, by nature).
 
+use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -25,7 +26,7 @@ use super::unroll::{CostMapError, Unroll};
 pub const BATCH_WALKS: u64 = 1024;
 
 /// When to stop walking; at least one of the three limits must be set.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MonteCarloParams {
     pub seed: u64,
     /// Stop once this many consecutive walks improved no cell.
@@ -48,7 +49,7 @@ impl Default for MonteCarloParams {
 }
 
 /// Why a run stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum StopReason {
     /// `patience` walks in a row improved nothing.
     Converged,
@@ -57,11 +58,11 @@ pub enum StopReason {
     Cancelled,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MonteCarloStats {
     /// Walks merged into the map (whole batches only).
     pub walks: u64,
-    /// Frames those walks played.
+    /// Frames those walks played (an edge an obstacle cut counts as none).
     pub frames: u64,
     pub cells_reached: usize,
     /// Index (from 0) of the last walk that lowered some cell.

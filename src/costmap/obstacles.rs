@@ -16,15 +16,16 @@
 use super::grid::GridSpec;
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
+use serde::{Deserialize, Serialize};
 
 /// A simple polygon, vertices in order (either winding), meters.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Polygon {
     pub vertices: Vec<[f64; 2]>,
 }
 
 /// Something no walk may enter.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Obstacle {
     /// A polygon in world coordinates, meters.
     Polygon(Polygon),
@@ -34,14 +35,14 @@ pub enum Obstacle {
 
 /// Ground that only some behaviors may cross: a polygon in world
 /// coordinates and the behaviors (by name) allowed inside it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TerrainZone {
     pub polygon: Polygon,
     pub behaviors: Vec<String>,
 }
 
 /// Where the agent starts, in world coordinates, and what surrounds it.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Environment {
     pub start: GroundPose,
     pub obstacles: Vec<Obstacle>,

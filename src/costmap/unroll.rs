@@ -12,6 +12,7 @@
 //! minimum over all walks no longer than the depth bound. The origin cell
 //! costs 0.
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::grid::{CostMap, GridSpec};
@@ -67,7 +68,7 @@ pub fn behavior_by_name(graph: &MotionGraph, name: &str) -> Result<usize, CostMa
 }
 
 /// Knobs shared by every algorithm.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct UnrollParams {
     /// Weight of the squared root-to-cell-centre distance, frames per m².
     pub alpha: f64,
