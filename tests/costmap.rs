@@ -414,6 +414,31 @@ fn cancelling_before_the_start_returns_an_empty_valid_map() {
 }
 
 #[test]
+fn a_state_cap_truncates_exact_to_a_valid_upper_bound() {
+    let u = unroll(&turner(), GridSpec::square(10.0, 10));
+    let full = exact_map(&u);
+    let params = ExactParams {
+        max_states: 50,
+        ..ExactParams::default()
+    };
+    let capped = exact(&u, &params, &AtomicBool::new(false)).expect("valid");
+    assert!(capped.stats.truncated);
+    assert_eq!(capped.stats.states, 50);
+    assert!(capped.map.reached() < full.reached());
+    // Every value is a real walk's: no faster than top speed allows.
+    let step = u.top_speed() / FPS;
+    for map in [&capped.map, &full] {
+        for row in 0..10 {
+            for col in 0..10 {
+                let (x, y) = map.grid.cell_center(col, row);
+                let near = (x.abs() - 0.5).max(0.0).hypot((y.abs() - 0.5).max(0.0));
+                assert!(at(map, col, row) >= near / step - 1e-9, "({col}, {row})");
+            }
+        }
+    }
+}
+
+#[test]
 fn time_budget_and_progress_stop_and_report() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
     let params = MonteCarloParams {
@@ -548,19 +573,27 @@ fn each_bad_parameter_names_its_field() {
     );
     assert_eq!(mc(none), "patience");
     let ex = |p: ExactParams| field_of(exact(&u, &p, &AtomicBool::new(false)));
+    let default = ExactParams::default();
     assert_eq!(
         ex(ExactParams {
             heading_bins: 0,
-            subdivision: 1
+            ..default
         }),
         "heading_bins"
     );
     assert_eq!(
         ex(ExactParams {
-            heading_bins: 16,
-            subdivision: 0
+            subdivision: 0,
+            ..default
         }),
         "subdivision"
+    );
+    assert_eq!(
+        ex(ExactParams {
+            max_states: 0,
+            ..default
+        }),
+        "max_states"
     );
 
     let mut broken = g.clone();

@@ -60,6 +60,9 @@ pub struct ExactParams {
     pub heading_bins: u32,
     /// Lattice cells per grid cell side, 1..=8.
     pub subdivision: u32,
+    /// Most states to store (about 60 bytes each); arrivals at new states
+    /// beyond it are dropped and the map stays a valid upper bound.
+    pub max_states: usize,
 }
 
 impl Default for ExactParams {
@@ -67,6 +70,7 @@ impl Default for ExactParams {
         Self {
             heading_bins: 32,
             subdivision: 1,
+            max_states: 20_000_000,
         }
     }
 }
@@ -79,6 +83,8 @@ pub struct ExactStats {
     pub expansions: u64,
     pub cells_reached: usize,
     pub cancelled: bool,
+    /// `max_states` was hit, so some arrivals were dropped.
+    pub truncated: bool,
     pub seconds: f64,
 }
 
@@ -156,6 +162,7 @@ struct Search<'u> {
     index: HashMap<Key, (u32, u32), FixedState>,
     queue: Buckets,
     extent: [f64; 4],
+    truncated: bool,
 }
 
 /// Runs the search to completion (or until `cancel` is set, returning the
@@ -174,6 +181,9 @@ pub fn exact(
     if !(1..=8).contains(&params.subdivision) {
         return Err(CostMapError::invalid("subdivision", "must be 1..=8"));
     }
+    if params.max_states == 0 {
+        return Err(CostMapError::invalid("max_states", "must be at least 1"));
+    }
     let began = Instant::now();
     let map = unroll.initial_map();
     let mut s = Search {
@@ -185,6 +195,7 @@ pub fn exact(
         index: HashMap::with_hasher(FixedState::default()),
         queue: Buckets::new(unroll.edges.iter().map(|e| e.frames).max().unwrap_or(0)),
         extent: unroll.extent(),
+        truncated: false,
     };
     let depth = unroll.depth_frames();
     let mut cancelled = cancel.load(Ordering::Relaxed);
@@ -234,6 +245,7 @@ pub fn exact(
         expansions,
         cells_reached: s.map.reached(),
         cancelled,
+        truncated: s.truncated,
         seconds: began.elapsed().as_secs_f64(),
     };
     Ok(ExactOutcome { map: s.map, stats })
@@ -308,6 +320,10 @@ impl Search<'_> {
                 let Ok(id) = u32::try_from(self.states.len()) else {
                     return;
                 };
+                if self.states.len() >= self.params.max_states {
+                    self.truncated = true;
+                    return;
+                }
                 slot.insert((cost, id));
                 self.states.push(state);
                 id
