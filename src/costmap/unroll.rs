@@ -1,0 +1,394 @@
+//! What every unrolling algorithm shares: the validated request, the
+//! behavior's edges compiled for fast placement, its start states, and
+//! placing one edge's swept path on the grid.
+//!
+//! Conventions (Sukthankar et al. 2004 §3, DESIGN.md §3): the grid lies in
+//! the agent's local frame (agent at the origin cell's centre facing +x,
+//! +y to its left, meters). A start state is any frame `k` of any edge
+//! carrying the behavior, re-expressed so that frame's pose is the origin;
+//! the walk plays the rest of that edge, then continues through the graph.
+//! A cell's cost is the frame count at which a swept root path first
+//! passes through it, plus `α·‖r − g‖²` (root `r`, cell centre `g`), the
+//! minimum over all walks no longer than the depth bound. The origin cell
+//! costs 0.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::grid::{CostMap, GridSpec};
+use super::obstacles::{Environment, LocalEnvironment};
+use super::place::{CompiledEdge, Pose, Start};
+use crate::graph::{GroundPose, MotionGraph};
+
+/// Most cells per grid side a request may ask for.
+pub const MAX_CELLS_PER_SIDE: usize = 1024;
+/// Longest walk or search depth, frames.
+pub const MAX_DEPTH_FRAMES: u32 = 1 << 20;
+/// Default depth = this × frames to reach the grid's farthest corner in a
+/// straight line at the behavior's top speed. Two leaves room to turn
+/// around (a half turn costs about π·radius) and to curve around corners.
+pub const DEPTH_SAFETY: f64 = 2.0;
+
+/// Why a cost map could not be computed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CostMapError {
+    #[error("invalid parameter `{field}`: {reason}")]
+    InvalidParameter { field: String, reason: String },
+    #[error("unknown behavior `{requested}`; the graph has: {}", known.join(", "))]
+    UnknownBehavior {
+        requested: String,
+        known: Vec<String>,
+    },
+    #[error("behavior `{0}` has no edges in this graph")]
+    EmptyBehavior(String),
+    #[error("invalid graph: edge {edge}: {reason}")]
+    InvalidGraph { edge: usize, reason: String },
+    #[error("the start pose is inside obstacle {obstacle}")]
+    StartInsideObstacle { obstacle: usize },
+}
+
+impl CostMapError {
+    pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::InvalidParameter {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Index of a behavior by name, or an error listing the graph's behaviors.
+pub fn behavior_by_name(graph: &MotionGraph, name: &str) -> Result<usize, CostMapError> {
+    graph
+        .behavior_index(name)
+        .filter(|&b| b < 64)
+        .ok_or_else(|| CostMapError::UnknownBehavior {
+            requested: name.to_owned(),
+            known: graph.behaviors.clone(),
+        })
+}
+
+/// Knobs shared by every algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UnrollParams {
+    /// Weight of the squared root-to-cell-centre distance, frames per m².
+    pub alpha: f64,
+    /// Most frames per walk or search path; `None` estimates it (see
+    /// [`DEPTH_SAFETY`]).
+    pub max_depth_frames: Option<u32>,
+}
+
+impl Default for UnrollParams {
+    fn default() -> Self {
+        Self {
+            alpha: 0.0,
+            max_depth_frames: None,
+        }
+    }
+}
+
+/// Everything that determines a cost map except the algorithm.
+#[derive(Debug, Clone, Copy)]
+pub struct UnrollRequest<'a> {
+    /// The behavior's subgraph (largest SCC); with terrain zones, it must
+    /// also hold the edges of the zones' behaviors.
+    pub graph: &'a MotionGraph,
+    pub behavior: usize,
+    pub grid: GridSpec,
+    pub params: UnrollParams,
+    /// Obstacles and terrain around a world start pose; `None` for an
+    /// obstacle-free map valid at any pose.
+    pub environment: Option<&'a Environment>,
+}
+
+impl<'a> UnrollRequest<'a> {
+    /// An obstacle-free request with default parameters.
+    #[must_use]
+    pub fn new(graph: &'a MotionGraph, behavior: usize, grid: GridSpec) -> Self {
+        Self {
+            graph,
+            behavior,
+            grid,
+            params: UnrollParams::default(),
+            environment: None,
+        }
+    }
+}
+
+/// A validated request compiled for unrolling; shareable across threads
+/// and reusable for any number of runs (which is what a benchmark times).
+#[derive(Debug, Clone)]
+pub struct Unroll {
+    pub(super) grid: GridSpec,
+    fps: f64,
+    pub(super) alpha: f64,
+    depth: u32,
+    behavior: String,
+    top_speed: f64,
+    nominal_speed: f64,
+    max_step: f64,
+    pub(crate) edges: Vec<CompiledEdge>,
+    pub(super) points: Vec<[f64; 2]>,
+    pub(super) out_offsets: Vec<usize>,
+    pub(super) out_edges: Vec<u32>,
+    pub(crate) starts: Vec<Start>,
+    pub(crate) env: Option<LocalEnvironment>,
+    primary_labels: u64,
+}
+
+impl Unroll {
+    /// Validates and compiles a request.
+    ///
+    /// # Errors
+    /// Any invalid grid, parameter, behavior, graph edge or environment.
+    pub fn new(req: &UnrollRequest) -> Result<Self, CostMapError> {
+        let (graph, grid, params) = (req.graph, req.grid, req.params);
+        validate_grid(&grid)?;
+        if !(graph.fps.is_finite() && graph.fps > 0.0) {
+            return Err(CostMapError::invalid(
+                "graph.fps",
+                "must be finite and positive",
+            ));
+        }
+        if !(params.alpha.is_finite() && params.alpha >= 0.0) {
+            return Err(CostMapError::invalid(
+                "alpha",
+                "must be finite and non-negative",
+            ));
+        }
+        let Some(name) = graph
+            .behaviors
+            .get(req.behavior)
+            .filter(|_| req.behavior < 64)
+        else {
+            return Err(CostMapError::UnknownBehavior {
+                requested: format!("#{}", req.behavior),
+                known: graph.behaviors.clone(),
+            });
+        };
+        let env = req
+            .environment
+            .map(|e| LocalEnvironment::new(e, &grid, graph))
+            .transpose()?;
+        let zone_labels = env.as_ref().map_or(0, LocalEnvironment::zone_labels);
+        let primary_labels = 1u64 << req.behavior;
+
+        let mut u = Self {
+            grid,
+            fps: graph.fps,
+            alpha: params.alpha,
+            depth: 0,
+            behavior: name.clone(),
+            top_speed: 0.0,
+            nominal_speed: 0.0,
+            max_step: 0.0,
+            edges: Vec::new(),
+            points: Vec::new(),
+            out_offsets: Vec::new(),
+            out_edges: Vec::new(),
+            starts: Vec::new(),
+            env,
+            primary_labels,
+        };
+        let mut out: Vec<Vec<u32>> = vec![Vec::new(); graph.nodes.len()];
+        let (mut length, mut frames) = (0.0, 0u64);
+        for (i, e) in graph.edges.iter().enumerate() {
+            let primary = e.labels & primary_labels != 0;
+            if !primary && e.labels & zone_labels == 0 {
+                continue;
+            }
+            validate_edge(graph, i)?;
+            let ce = u32::try_from(u.edges.len()).map_err(|_| CostMapError::InvalidGraph {
+                edge: i,
+                reason: "too many edges".into(),
+            })?;
+            let (mut edge_len, mut edge_step) = (0.0, 0.0f64);
+            for w in e.path.windows(2) {
+                let step = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+                edge_len += step;
+                edge_step = edge_step.max(step);
+            }
+            u.max_step = u.max_step.max(edge_step);
+            if primary {
+                length += edge_len;
+                frames += u64::from(e.frames);
+                // The path's own steps guard against an understated field.
+                u.top_speed = u.top_speed.max(e.max_speed).max(edge_step * graph.fps);
+                for k in 0..e.frames {
+                    let pose =
+                        Pose::from_ground(e.path[k as usize].relative(GroundPose::default()));
+                    u.starts.push(Start {
+                        edge: ce,
+                        frame: k,
+                        pose,
+                    });
+                }
+            }
+            // Placement follows the path, so the end pose comes from it too.
+            let last = e.path[e.frames as usize];
+            let (ds, dc) = last.heading.sin_cos();
+            u.edges.push(CompiledEdge {
+                to: e.to,
+                frames: e.frames,
+                start: u.points.len(),
+                end: [last.x, last.y],
+                turn: [dc, ds],
+                dheading: last.heading,
+                primary,
+                licensed: u.env.as_ref().map_or(0, |z| z.licensed(e.labels)),
+            });
+            u.points.extend(e.path.iter().map(|p| [p.x, p.y]));
+            out[e.from as usize].push(ce);
+        }
+        if frames == 0 {
+            return Err(CostMapError::EmptyBehavior(name.clone()));
+        }
+        u.nominal_speed = length / frames as f64 * graph.fps;
+        u.out_offsets.push(0);
+        for list in out {
+            u.out_edges.extend(list);
+            u.out_offsets.push(u.out_edges.len());
+        }
+        u.depth = u.depth_bound(params.max_depth_frames)?;
+        Ok(u)
+    }
+
+    fn depth_bound(&self, requested: Option<u32>) -> Result<u32, CostMapError> {
+        if let Some(d) = requested {
+            return if (1..=MAX_DEPTH_FRAMES).contains(&d) {
+                Ok(d)
+            } else {
+                Err(CostMapError::invalid(
+                    "max_depth_frames",
+                    format!("must be 1..={MAX_DEPTH_FRAMES}"),
+                ))
+            };
+        }
+        if self.top_speed <= 0.0 || !self.top_speed.is_finite() {
+            return Err(CostMapError::invalid(
+                "max_depth_frames",
+                format!("behavior `{}` does not move: give a depth", self.behavior),
+            ));
+        }
+        let [x0, x1, y0, y1] = self.extent();
+        let corner = x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs()));
+        let frames = (DEPTH_SAFETY * corner / self.top_speed * self.fps).ceil();
+        Ok(frames.clamp(1.0, f64::from(MAX_DEPTH_FRAMES)) as u32)
+    }
+
+    #[must_use]
+    pub fn grid(&self) -> GridSpec {
+        self.grid
+    }
+
+    #[must_use]
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    #[must_use]
+    pub fn behavior(&self) -> &str {
+        &self.behavior
+    }
+
+    /// Most frames any walk or search path plays.
+    #[must_use]
+    pub fn depth_frames(&self) -> u32 {
+        self.depth
+    }
+
+    /// Highest root ground speed over the behavior's edges, m/s.
+    #[must_use]
+    pub fn top_speed(&self) -> f64 {
+        self.top_speed
+    }
+
+    /// Mean root ground speed over the behavior's frames, m/s.
+    #[must_use]
+    pub fn nominal_speed(&self) -> f64 {
+        self.nominal_speed
+    }
+
+    /// Number of start states (frames of the behavior's edges).
+    #[must_use]
+    pub fn start_states(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// Longest root step between two frames of any usable edge, meters.
+    pub(crate) fn max_step(&self) -> f64 {
+        self.max_step
+    }
+
+    pub(crate) fn primary_labels(&self) -> u64 {
+        self.primary_labels
+    }
+
+    /// The grid's covered area in the local frame: `[x_min, x_max, y_min,
+    /// y_max]`, meters.
+    pub(crate) fn extent(&self) -> [f64; 4] {
+        let g = &self.grid;
+        let h = g.cell_size_m;
+        let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
+        [
+            -ox * h,
+            (g.cells_x as f64 - ox) * h,
+            -oy * h,
+            (g.cells_y as f64 - oy) * h,
+        ]
+    }
+
+    /// The map before any walk: only the origin cell, at cost 0.
+    pub(crate) fn initial_map(&self) -> CostMap {
+        let mut map = CostMap::unreachable(self.grid, self.fps);
+        map.frames[self.grid.index(self.grid.origin[0], self.grid.origin[1])] = 0.0;
+        map
+    }
+}
+
+fn validate_grid(g: &GridSpec) -> Result<(), CostMapError> {
+    if !(g.cell_size_m.is_finite() && g.cell_size_m > 0.0) {
+        return Err(CostMapError::invalid(
+            "grid.cell_size_m",
+            "must be finite and positive",
+        ));
+    }
+    for (field, n) in [("grid.cells_x", g.cells_x), ("grid.cells_y", g.cells_y)] {
+        if !(1..=MAX_CELLS_PER_SIDE).contains(&n) {
+            return Err(CostMapError::invalid(
+                field,
+                format!("must be 1..={MAX_CELLS_PER_SIDE}"),
+            ));
+        }
+    }
+    if g.origin[0] >= g.cells_x || g.origin[1] >= g.cells_y {
+        return Err(CostMapError::invalid(
+            "grid.origin",
+            "must be a cell of the grid",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_edge(graph: &MotionGraph, i: usize) -> Result<(), CostMapError> {
+    let e = &graph.edges[i];
+    let bad = |reason: &str| {
+        Err(CostMapError::InvalidGraph {
+            edge: i,
+            reason: reason.into(),
+        })
+    };
+    if e.from as usize >= graph.nodes.len() || e.to as usize >= graph.nodes.len() {
+        return bad("node index out of range");
+    }
+    if e.frames == 0 {
+        return bad("an edge must play at least one frame");
+    }
+    if e.path.len() != e.frames as usize + 1 {
+        return bad("path must hold frames + 1 poses");
+    }
+    let finite = |p: &GroundPose| p.x.is_finite() && p.y.is_finite() && p.heading.is_finite();
+    if !e.path.iter().all(finite) || !finite(&e.delta) || !e.max_speed.is_finite() {
+        return bad("path, delta and max_speed must be finite");
+    }
+    Ok(())
+}
