@@ -43,7 +43,8 @@ fn bench_clips(windows: usize) -> Clips {
     let clips: Vec<_> = paths
         .iter()
         .map(|p| {
-            let clip = load_clip(p, None, LengthUnit::Auto, &Limits::default()).expect("sample loads");
+            let clip =
+                load_clip(p, None, LengthUnit::Auto, &Limits::default()).expect("sample loads");
             resample(&clip.poses, 30.0)
         })
         .collect();

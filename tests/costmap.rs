@@ -18,13 +18,10 @@ const FPS: f64 = 30.0;
 /// A one-node edge (a clip looping on itself) sampled per frame from
 /// `pose(u)`, `u` running 0 → 1.
 fn clip(frames: u32, labels: u64, pose: impl Fn(f64) -> GroundPose) -> Edge {
-    let path: Vec<GroundPose> = (0..=frames)
-        .map(|i| pose(f64::from(i) / f64::from(frames)))
-        .collect();
-    let step = path
-        .windows(2)
-        .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
-        .fold(0.0, f64::max);
+    let path: Vec<GroundPose> =
+        (0..=frames).map(|i| pose(f64::from(i) / f64::from(frames))).collect();
+    let step =
+        path.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).fold(0.0, f64::max);
     Edge {
         id: 0,
         from: 0,
@@ -40,20 +37,14 @@ fn clip(frames: u32, labels: u64, pose: impl Fn(f64) -> GroundPose) -> Edge {
 }
 
 fn straight(frames: u32, meters: f64, labels: u64) -> Edge {
-    clip(frames, labels, move |u| {
-        GroundPose::new(u * meters, 0.0, 0.0)
-    })
+    clip(frames, labels, move |u| GroundPose::new(u * meters, 0.0, 0.0))
 }
 
 /// A turn through `angle` (counter-clockwise positive) on a circle.
 fn arc(frames: u32, radius: f64, angle: f64, labels: u64) -> Edge {
     clip(frames, labels, move |u| {
         let phi = u * angle;
-        GroundPose::new(
-            radius * phi.abs().sin(),
-            radius * (1.0 - phi.cos()) * angle.signum(),
-            phi,
-        )
+        GroundPose::new(radius * phi.abs().sin(), radius * (1.0 - phi.cos()) * angle.signum(), phi)
     })
 }
 
@@ -66,10 +57,7 @@ fn graph(behaviors: &[&str], mut edges: Vec<Edge>) -> MotionGraph {
         fps: FPS,
         window: 10,
         behaviors: behaviors.iter().map(|b| (*b).to_owned()).collect(),
-        clips: vec![ClipInfo {
-            name: "synthetic".into(),
-            frames: 1000,
-        }],
+        clips: vec![ClipInfo { name: "synthetic".into(), frames: 1000 }],
         nodes: vec![Node { clip: 0, frame: 0 }],
         edges,
     }
@@ -80,10 +68,7 @@ fn walker() -> MotionGraph {
 }
 
 fn left_walker() -> MotionGraph {
-    graph(
-        &["walk"],
-        vec![straight(30, 1.5, 1), arc(30, 1.0, FRAC_PI_2, 1)],
-    )
+    graph(&["walk"], vec![straight(30, 1.5, 1), arc(30, 1.0, FRAC_PI_2, 1)])
 }
 
 fn turner() -> MotionGraph {
@@ -98,21 +83,12 @@ fn unroll(g: &MotionGraph, grid: GridSpec) -> Unroll {
 }
 
 fn exact_map(u: &Unroll) -> CostMap {
-    exact(u, &ExactParams::default(), &AtomicBool::new(false))
-        .expect("valid")
-        .map
+    exact(u, &ExactParams::default(), &AtomicBool::new(false)).expect("valid").map
 }
 
 fn walks(u: &Unroll, n: u64, seed: u64) -> CostMap {
-    let params = MonteCarloParams {
-        seed,
-        patience: None,
-        max_walks: Some(n),
-        time_limit: None,
-    };
-    monte_carlo(u, &params, &AtomicBool::new(false))
-        .expect("valid")
-        .map
+    let params = MonteCarloParams { seed, patience: None, max_walks: Some(n), time_limit: None };
+    monte_carlo(u, &params, &AtomicBool::new(false)).expect("valid").map
 }
 
 fn at(map: &CostMap, col: usize, row: usize) -> f64 {
@@ -129,10 +105,7 @@ fn straight_walker_costs_distance_over_speed() {
             // Entered half a cell before its centre, at 20 frames per meter.
             let cost = at(&map, 10 + d, 10);
             let ideal = 20.0 * d as f64;
-            assert!(
-                cost <= ideal && cost >= ideal - 10.0 - 1.0,
-                "cell {d} m ahead: {cost}"
-            );
+            assert!(cost <= ideal && cost >= ideal - 10.0 - 1.0, "cell {d} m ahead: {cost}");
             assert!((map.seconds(10 + d, 10).expect("reached") - cost / FPS).abs() < 1e-12);
         }
         for row in 0..21 {
@@ -174,12 +147,7 @@ fn left_turns_only_reach_the_left_half_sooner() {
         }
     }
     assert!(pairs > 100, "only {pairs} mirrored pairs reached");
-    assert!(
-        left < right,
-        "left mean {} vs right {}",
-        left / pairs as f64,
-        right / pairs as f64
-    );
+    assert!(left < right, "left mean {} vs right {}", left / pairs as f64, right / pairs as f64);
     assert!(at(&map, 10, 13) < at(&map, 10, 7));
     assert!(at(&map, 12, 12) < at(&map, 12, 8));
 }
@@ -212,41 +180,25 @@ fn monte_carlo_converges_to_exact_from_above() {
                     .flat_map(|r| (col.saturating_sub(1)..=(col + 1).min(9)).map(move |c| (c, r)))
                     .map(|(c, r)| at(&ex, c, r))
                     .fold(f64::INFINITY, f64::min);
-                assert!(
-                    m >= near,
-                    "({col}, {row}): walks {m} below exact's block {near}"
-                );
+                assert!(m >= near, "({col}, {row}): walks {m} below exact's block {near}");
             }
         }
     }
     let (g_few, g_many) = (mean_gap(&few, &ex), mean_gap(&many, &ex));
     assert!(many.reached() >= few.reached());
-    assert!(
-        g_many < g_few,
-        "gap at 100k walks {g_many} not below 1k {g_few}"
-    );
-    assert!(
-        g_many.abs() < 3.0,
-        "100k walks still {g_many} frames off exact"
-    );
+    assert!(g_many < g_few, "gap at 100k walks {g_many} not below 1k {g_few}");
+    assert!(g_many.abs() < 3.0, "100k walks still {g_many} frames off exact");
 }
 
 #[test]
 fn same_seed_gives_the_same_map_on_any_thread_count() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
     let run = |threads: usize, params: MonteCarloParams| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool");
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
         pool.install(|| monte_carlo(&u, &params, &AtomicBool::new(false)).expect("valid"))
     };
-    let budget = MonteCarloParams {
-        seed: 7,
-        patience: None,
-        max_walks: Some(5_000),
-        time_limit: None,
-    };
+    let budget =
+        MonteCarloParams { seed: 7, patience: None, max_walks: Some(5_000), time_limit: None };
     let converge = MonteCarloParams {
         seed: 7,
         patience: Some(3_000),
@@ -275,10 +227,7 @@ fn grassfire_is_the_eight_connected_distance_at_nominal_speed() {
         for col in 0..5 {
             let (dx, dy) = ((col as f64 - 2.0).abs(), (row as f64 - 2.0).abs());
             let cells = dx.max(dy) - dx.min(dy) + SQRT_2 * dx.min(dy);
-            assert!(
-                (at(&map, col, row) - 20.0 * cells).abs() < 1e-9,
-                "({col}, {row})"
-            );
+            assert!((at(&map, col, row) - 20.0 * cells).abs() < 1e-9, "({col}, {row})");
         }
     }
     // Nominal speed is per frame: 30 frames at 1.5 m/s and 30 at 3 m/s.
@@ -290,24 +239,15 @@ fn grassfire_is_the_eight_connected_distance_at_nominal_speed() {
 
 /// The agent at world (10, 5) facing north; local +x is world +y.
 fn facing_north(obstacles: Vec<Obstacle>, zones: Vec<TerrainZone>) -> Environment {
-    Environment {
-        start: GroundPose::new(10.0, 5.0, FRAC_PI_2),
-        obstacles,
-        zones,
-    }
+    Environment { start: GroundPose::new(10.0, 5.0, FRAC_PI_2), obstacles, zones }
 }
 
 fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
-    Polygon {
-        vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
-    }
+    Polygon { vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] }
 }
 
 fn with_env(g: &MotionGraph, grid: GridSpec, env: &Environment) -> Result<Unroll, CostMapError> {
-    Unroll::new(&UnrollRequest {
-        environment: Some(env),
-        ..UnrollRequest::new(g, 0, grid)
-    })
+    Unroll::new(&UnrollRequest { environment: Some(env), ..UnrollRequest::new(g, 0, grid) })
 }
 
 #[test]
@@ -325,10 +265,7 @@ fn a_wall_makes_cells_behind_it_cost_more() {
     let behind = (6 + 5, 6);
     assert!(at(&blocked, behind.0, behind.1) > at(&free, behind.0, behind.1));
     assert_eq!(at(&side, behind.0, behind.1), at(&free, behind.0, behind.1));
-    assert!(
-        at(&side, 6, 6 - 5) > at(&free, 6, 6 - 5),
-        "right side not blocked"
-    );
+    assert!(at(&side, 6, 6 - 5) > at(&free, 6, 6 - 5), "right side not blocked");
     let mc = walks(&walled, 20_000, 4);
     assert!(at(&mc, behind.0, behind.1) > at(&free, behind.0, behind.1));
     // Blocked cells and the grassfire baseline honour walls too.
@@ -353,20 +290,15 @@ fn a_chasm_is_crossed_only_by_jump_edges() {
     let grid = GridSpec::square(16.0, 16);
     // Local x from 4.6 to 5.0 m, across the whole grid.
     let chasm = |behavior: &str| {
-        let zone = TerrainZone {
-            polygon: rect(-10.0, 9.6, 30.0, 10.0),
-            behaviors: vec![behavior.into()],
-        };
+        let zone =
+            TerrainZone { polygon: rect(-10.0, 9.6, 30.0, 10.0), behaviors: vec![behavior.into()] };
         facing_north(vec![], vec![zone])
     };
     let (before, beyond) = ((8 + 2, 8), (8 + 6, 8));
     let jumpable = with_env(&g, grid, &chasm("jump")).expect("valid");
     let crawl_only = with_env(&g, grid, &chasm("crawl")).expect("valid");
     for map in [exact_map(&jumpable), walks(&jumpable, 50_000, 5)] {
-        assert!(
-            at(&map, beyond.0, beyond.1).is_finite(),
-            "no jump over the chasm"
-        );
+        assert!(at(&map, beyond.0, beyond.1).is_finite(), "no jump over the chasm");
         // A jump outside the chasm would reach 1.5 m in about 16 frames.
         let c = at(&map, before.0, before.1);
         assert!((29.0..=30.0).contains(&c), "jumped where no chasm is: {c}");
@@ -388,10 +320,7 @@ fn alpha_charges_the_distance_from_the_cell_centre() {
     let mut raised = 0;
     for (p, w) in plain.frames.iter().zip(&weighted.frames) {
         let both_unreached = w.is_infinite() && p.is_infinite();
-        assert!(
-            (w >= p && w - p <= 4.0 * 0.5 + 1e-9) || both_unreached,
-            "{p} -> {w}"
-        );
+        assert!((w >= p && w - p <= 4.0 * 0.5 + 1e-9) || both_unreached, "{p} -> {w}");
         raised += usize::from(w > p);
     }
     assert!(raised > 10, "alpha raised only {raised} cells");
@@ -417,10 +346,7 @@ fn cancelling_before_the_start_returns_an_empty_valid_map() {
 fn a_state_cap_truncates_exact_to_a_valid_upper_bound() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
     let full = exact_map(&u);
-    let params = ExactParams {
-        max_states: 50,
-        ..ExactParams::default()
-    };
+    let params = ExactParams { max_states: 50, ..ExactParams::default() };
     let capped = exact(&u, &params, &AtomicBool::new(false)).expect("valid");
     assert!(capped.stats.truncated);
     assert_eq!(capped.stats.states, 50);
@@ -499,102 +425,37 @@ fn each_bad_parameter_names_its_field() {
     assert!(matches!(&by_name, Err(e) if e.to_string().contains("walk")));
 
     let env = |e: Environment| field_of(with_env(&g, good, &e));
-    let nan = Environment {
-        start: GroundPose::new(f64::NAN, 0.0, 0.0),
-        ..Environment::default()
-    };
+    let nan = Environment { start: GroundPose::new(f64::NAN, 0.0, 0.0), ..Environment::default() };
     assert_eq!(env(nan), "environment.start");
-    let thin = Obstacle::Polygon(Polygon {
-        vertices: vec![[0.0, 0.0], [1.0, 1.0]],
-    });
+    let thin = Obstacle::Polygon(Polygon { vertices: vec![[0.0, 0.0], [1.0, 1.0]] });
     assert_eq!(
-        env(Environment {
-            obstacles: vec![thin],
-            ..Environment::default()
-        }),
+        env(Environment { obstacles: vec![thin], ..Environment::default() }),
         "environment.obstacles[0]"
     );
     let off = Obstacle::Cells(vec![[10, 0]]);
     assert_eq!(
-        env(Environment {
-            obstacles: vec![off],
-            ..Environment::default()
-        }),
+        env(Environment { obstacles: vec![off], ..Environment::default() }),
         "environment.obstacles[0]"
     );
     let around = Obstacle::Polygon(rect(9.0, 4.0, 11.0, 6.0));
-    let inside = with_env(
-        &g,
-        good,
-        &facing_north(vec![Obstacle::Cells(vec![]), around], vec![]),
-    );
-    assert!(matches!(
-        inside,
-        Err(CostMapError::StartInsideObstacle { obstacle: 1 })
-    ));
-    let zone = TerrainZone {
-        polygon: rect(0.0, 0.0, 1.0, 1.0),
-        behaviors: vec!["fly".into()],
-    };
+    let inside = with_env(&g, good, &facing_north(vec![Obstacle::Cells(vec![]), around], vec![]));
+    assert!(matches!(inside, Err(CostMapError::StartInsideObstacle { obstacle: 1 })));
+    let zone = TerrainZone { polygon: rect(0.0, 0.0, 1.0, 1.0), behaviors: vec!["fly".into()] };
     let bad_zone = with_env(&g, good, &facing_north(vec![], vec![zone]));
-    assert!(matches!(
-        bad_zone,
-        Err(CostMapError::UnknownBehavior { .. })
-    ));
+    assert!(matches!(bad_zone, Err(CostMapError::UnknownBehavior { .. })));
 
     let u = unroll(&g, good);
     let mc = |p: MonteCarloParams| field_of(monte_carlo(&u, &p, &AtomicBool::new(false)));
-    let none = MonteCarloParams {
-        patience: None,
-        max_walks: None,
-        time_limit: None,
-        seed: 0,
-    };
-    assert_eq!(
-        mc(MonteCarloParams {
-            max_walks: Some(0),
-            ..none
-        }),
-        "max_walks"
-    );
-    assert_eq!(
-        mc(MonteCarloParams {
-            patience: Some(0),
-            ..none
-        }),
-        "patience"
-    );
-    assert_eq!(
-        mc(MonteCarloParams {
-            time_limit: Some(Duration::ZERO),
-            ..none
-        }),
-        "time_limit"
-    );
+    let none = MonteCarloParams { patience: None, max_walks: None, time_limit: None, seed: 0 };
+    assert_eq!(mc(MonteCarloParams { max_walks: Some(0), ..none }), "max_walks");
+    assert_eq!(mc(MonteCarloParams { patience: Some(0), ..none }), "patience");
+    assert_eq!(mc(MonteCarloParams { time_limit: Some(Duration::ZERO), ..none }), "time_limit");
     assert_eq!(mc(none), "patience");
     let ex = |p: ExactParams| field_of(exact(&u, &p, &AtomicBool::new(false)));
     let default = ExactParams::default();
-    assert_eq!(
-        ex(ExactParams {
-            heading_bins: 0,
-            ..default
-        }),
-        "heading_bins"
-    );
-    assert_eq!(
-        ex(ExactParams {
-            subdivision: 0,
-            ..default
-        }),
-        "subdivision"
-    );
-    assert_eq!(
-        ex(ExactParams {
-            max_states: 0,
-            ..default
-        }),
-        "max_states"
-    );
+    assert_eq!(ex(ExactParams { heading_bins: 0, ..default }), "heading_bins");
+    assert_eq!(ex(ExactParams { subdivision: 0, ..default }), "subdivision");
+    assert_eq!(ex(ExactParams { max_states: 0, ..default }), "max_states");
 
     let mut broken = g.clone();
     broken.edges[1].path.pop();

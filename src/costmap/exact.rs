@@ -67,11 +67,7 @@ pub struct ExactParams {
 
 impl Default for ExactParams {
     fn default() -> Self {
-        Self {
-            heading_bins: 32,
-            subdivision: 1,
-            max_states: 20_000_000,
-        }
+        Self { heading_bins: 32, subdivision: 1, max_states: 20_000_000 }
     }
 }
 
@@ -124,11 +120,7 @@ struct Buckets {
 
 impl Buckets {
     fn new(longest_edge: u32) -> Self {
-        Self {
-            ring: vec![Vec::new(); longest_edge as usize + 1],
-            cost: 0,
-            pending: 0,
-        }
+        Self { ring: vec![Vec::new(); longest_edge as usize + 1], cost: 0, pending: 0 }
     }
 
     fn push(&mut self, cost: u32, id: u32) {
@@ -274,12 +266,7 @@ impl Search<'_> {
             |v: f64, origin: usize| (v * per_m + (origin as f64 + 0.5) * sub).floor() as i32;
         let bins = self.params.heading_bins;
         let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
-        Key {
-            node,
-            lx: lattice(x, grid.origin[0]),
-            ly: lattice(y, grid.origin[1]),
-            bin,
-        }
+        Key { node, lx: lattice(x, grid.origin[0]), ly: lattice(y, grid.origin[1]), bin }
     }
 
     /// Records an arrival at `node` with `pose` after `cost` frames, unless
@@ -291,21 +278,13 @@ impl Search<'_> {
             return;
         }
         let [x0, x1, y0, y1] = self.extent;
-        let gap = (x0 - pose.x)
-            .max(pose.x - x1)
-            .max(0.0)
-            .hypot((y0 - pose.y).max(pose.y - y1).max(0.0));
+        let gap =
+            (x0 - pose.x).max(pose.x - x1).max(0.0).hypot((y0 - pose.y).max(pose.y - y1).max(0.0));
         if gap > 0.0 && f64::from(depth - cost) * u.max_step() < gap {
             return;
         }
         let key = self.key(node, pose.x, pose.y, pose.heading);
-        let state = State {
-            x: pose.x,
-            y: pose.y,
-            heading: pose.heading,
-            node,
-            cost,
-        };
+        let state = State { x: pose.x, y: pose.y, heading: pose.heading, node, cost };
         let id = match self.index.entry(key) {
             Entry::Occupied(mut slot) => {
                 let (best, id) = *slot.get();

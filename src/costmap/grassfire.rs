@@ -65,26 +65,13 @@ pub fn grassfire(unroll: &Unroll) -> CostMap {
             continue;
         }
         let (c, r) = ((i % grid.cells_x) as isize, (i / grid.cells_x) as isize);
-        for (dc, dr) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
+        for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
             let (nc, nr) = (c + dc, r + dr);
             let diagonal = dc != 0 && dr != 0;
             if !free(nc, nr) || (diagonal && !(free(nc, r) && free(c, nr))) {
                 continue;
             }
-            let next = d + if diagonal {
-                std::f64::consts::SQRT_2
-            } else {
-                1.0
-            };
+            let next = d + if diagonal { std::f64::consts::SQRT_2 } else { 1.0 };
             let j = (nr * nx + nc) as usize;
             if next < cells[j] {
                 cells[j] = next;

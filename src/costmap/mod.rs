@@ -10,6 +10,7 @@
 //! [`reach`] (reach first), [`select`] (cheapest behavior) and [`render`]
 //! (PNG heat maps).
 
+pub mod compute;
 pub mod exact;
 pub mod grassfire;
 pub mod grid;
@@ -18,6 +19,7 @@ pub mod obstacles;
 mod place;
 pub mod unroll;
 
+pub use compute::{Algorithm, MapOutcome, MapRequest, MapStats, compute_map, planning_graph};
 pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
 pub use grassfire::grassfire;
 pub use grid::{CostMap, GridSpec};

@@ -39,12 +39,7 @@ pub struct MonteCarloParams {
 
 impl Default for MonteCarloParams {
     fn default() -> Self {
-        Self {
-            seed: 0,
-            patience: Some(100_000),
-            max_walks: Some(100_000_000),
-            time_limit: None,
-        }
+        Self { seed: 0, patience: Some(100_000), max_walks: Some(100_000_000), time_limit: None }
     }
 }
 
@@ -124,10 +119,8 @@ pub fn monte_carlo_with_progress(
             .map(|i| (first + i, batch_size(params.max_walks, first + i)))
             .take_while(|&(_, n)| n > 0)
             .collect();
-        let results: Vec<Option<Batch>> = jobs
-            .par_iter()
-            .map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel))
-            .collect();
+        let results: Vec<Option<Batch>> =
+            jobs.par_iter().map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel)).collect();
         for result in results {
             let Some(result) = result else {
                 stats.stop = Some(StopReason::Cancelled);
@@ -161,19 +154,13 @@ fn validate(p: &MonteCarloParams) -> Result<(), CostMapError> {
         return Err(CostMapError::invalid("patience", "must be at least 1 walk"));
     }
     if p.max_walks == Some(0) {
-        return Err(CostMapError::invalid(
-            "max_walks",
-            "must be at least 1 walk",
-        ));
+        return Err(CostMapError::invalid("max_walks", "must be at least 1 walk"));
     }
     if p.time_limit == Some(Duration::ZERO) {
         return Err(CostMapError::invalid("time_limit", "must be positive"));
     }
     if p.patience.is_none() && p.max_walks.is_none() && p.time_limit.is_none() {
-        return Err(CostMapError::invalid(
-            "patience",
-            "give patience, max_walks or time_limit",
-        ));
+        return Err(CostMapError::invalid("patience", "give patience, max_walks or time_limit"));
     }
     Ok(())
 }
@@ -224,18 +211,12 @@ fn run_batch(u: &Unroll, seed: u64, b: u64, walks: u64, cancel: &AtomicBool) -> 
         }
         let start = &u.starts[pick(&mut rng, u.starts.len())];
         let (cost, walk) = (&mut out.cost, &mut out.walk);
-        out.frames += u64::from(random_walk(
-            u,
-            start,
-            &mut rng,
-            &mut scratch,
-            &mut |i, c| {
-                if c < cost[i] {
-                    cost[i] = c;
-                    walk[i] = w as u32;
-                }
-            },
-        ));
+        out.frames += u64::from(random_walk(u, start, &mut rng, &mut scratch, &mut |i, c| {
+            if c < cost[i] {
+                cost[i] = c;
+                walk[i] = w as u32;
+            }
+        }));
     }
     Some(out)
 }

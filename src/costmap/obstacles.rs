@@ -79,10 +79,7 @@ impl LocalEnvironment {
             return Err(CostMapError::invalid("environment.start", "must be finite"));
         }
         if env.zones.len() > 64 {
-            return Err(CostMapError::invalid(
-                "environment.zones",
-                "at most 64 zones",
-            ));
+            return Err(CostMapError::invalid("environment.zones", "at most 64 zones"));
         }
         let mut obstacles = Vec::new();
         let mut blocked = Vec::new();
@@ -114,10 +111,7 @@ impl LocalEnvironment {
         for (i, zone) in env.zones.iter().enumerate() {
             let field = format!("environment.zones[{i}]");
             if zone.behaviors.is_empty() {
-                return Err(CostMapError::invalid(
-                    field,
-                    "a zone needs at least one behavior",
-                ));
+                return Err(CostMapError::invalid(field, "a zone needs at least one behavior"));
             }
             let mut mask = 0u64;
             for name in &zone.behaviors {
@@ -126,11 +120,7 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self {
-            obstacles,
-            blocked,
-            zones,
-        })
+        Ok(Self { obstacles, blocked, zones })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -176,11 +166,7 @@ impl LocalEnvironment {
     /// `labels` may not enter.
     pub(crate) fn blocked_cells(&self, grid: &GridSpec, labels: u64) -> Vec<bool> {
         let half = grid.cell_size_m / 2.0;
-        let forbidden = self
-            .zones
-            .iter()
-            .filter(|z| z.1 & labels == 0)
-            .map(|z| &z.0);
+        let forbidden = self.zones.iter().filter(|z| z.1 & labels == 0).map(|z| &z.0);
         let polygons: Vec<&LocalPolygon> = self.obstacles.iter().chain(forbidden).collect();
         let mut out = vec![false; grid.len()];
         for row in 0..grid.cells_y {
@@ -199,10 +185,7 @@ impl LocalEnvironment {
 impl LocalPolygon {
     fn new(p: &Polygon, start: GroundPose, field: &str) -> Result<Self, CostMapError> {
         if p.vertices.len() < 3 {
-            return Err(CostMapError::invalid(
-                field,
-                "a polygon needs at least 3 vertices",
-            ));
+            return Err(CostMapError::invalid(field, "a polygon needs at least 3 vertices"));
         }
         if p.vertices.iter().flatten().any(|v| !v.is_finite()) {
             return Err(CostMapError::invalid(field, "vertices must be finite"));
@@ -290,18 +273,14 @@ mod tests {
     use super::*;
 
     fn square(lo: f64, hi: f64) -> LocalPolygon {
-        let p = Polygon {
-            vertices: vec![[lo, lo], [hi, lo], [hi, hi], [lo, hi]],
-        };
+        let p = Polygon { vertices: vec![[lo, lo], [hi, lo], [hi, hi], [lo, hi]] };
         LocalPolygon::new(&p, GroundPose::default(), "p").expect("valid square")
     }
 
     #[test]
     fn thin_wall_is_hit_by_a_step_over_it() {
         let wall = LocalPolygon::new(
-            &Polygon {
-                vertices: vec![[1.0, -1.0], [1.01, -1.0], [1.01, 1.0], [1.0, 1.0]],
-            },
+            &Polygon { vertices: vec![[1.0, -1.0], [1.01, -1.0], [1.01, 1.0], [1.0, 1.0]] },
             GroundPose::default(),
             "w",
         )
@@ -315,17 +294,13 @@ mod tests {
     fn polygons_move_into_the_agent_frame() {
         // Agent at (10, 5) facing +y: a world point 3 m north is 3 m ahead.
         let start = GroundPose::new(10.0, 5.0, std::f64::consts::FRAC_PI_2);
-        let p = Polygon {
-            vertices: vec![[9.0, 7.5], [11.0, 7.5], [11.0, 8.5], [9.0, 8.5]],
-        };
+        let p = Polygon { vertices: vec![[9.0, 7.5], [11.0, 7.5], [11.0, 8.5], [9.0, 8.5]] };
         let local = LocalPolygon::new(&p, start, "p").expect("valid");
         assert!(local.contains([3.0, 0.0]));
         assert!(!local.contains([0.0, 3.0]));
         assert!(!local.contains([0.0, -3.0]));
         // West of an agent facing north is on its left (+y).
-        let west = Polygon {
-            vertices: vec![[6.5, 4.5], [7.5, 4.5], [7.5, 5.5], [6.5, 5.5]],
-        };
+        let west = Polygon { vertices: vec![[6.5, 4.5], [7.5, 4.5], [7.5, 5.5], [6.5, 5.5]] };
         let local = LocalPolygon::new(&west, start, "p").expect("valid");
         assert!(local.contains([0.0, 3.0]));
         assert!(!local.contains([0.0, -3.0]));

@@ -21,13 +21,7 @@ pub(crate) struct Pose {
 impl Pose {
     pub(crate) fn from_ground(p: GroundPose) -> Self {
         let (s, c) = p.heading.sin_cos();
-        Self {
-            x: p.x,
-            y: p.y,
-            c,
-            s,
-            heading: p.heading,
-        }
+        Self { x: p.x, y: p.y, c, s, heading: p.heading }
     }
 
     /// Where the root is after playing all of `e` from this pose.
@@ -46,10 +40,7 @@ impl Pose {
 
     #[inline]
     pub(crate) fn place(&self, q: [f64; 2]) -> [f64; 2] {
-        [
-            self.x + self.c * q[0] - self.s * q[1],
-            self.y + self.s * q[0] + self.c * q[1],
-        ]
+        [self.x + self.c * q[0] - self.s * q[1], self.y + self.s * q[0] + self.c * q[1]]
     }
 }
 
@@ -159,11 +150,7 @@ impl Unroll {
             for (cell, q) in cells.iter_mut().zip(chunk) {
                 let col = ((bx + c * q[0] - s * q[1]) as i32).wrapping_sub(1) as u32;
                 let row = ((by + s * q[0] + c * q[1]) as i32).wrapping_sub(1) as u32;
-                *cell = if col < nx && row < ny {
-                    row * nx + col
-                } else {
-                    u32::MAX
-                };
+                *cell = if col < nx && row < ny { row * nx + col } else { u32::MAX };
             }
             for &cell in &cells[..chunk.len()] {
                 t += 1;

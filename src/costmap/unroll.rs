@@ -35,10 +35,7 @@ pub enum CostMapError {
     #[error("invalid parameter `{field}`: {reason}")]
     InvalidParameter { field: String, reason: String },
     #[error("unknown behavior `{requested}`; the graph has: {}", known.join(", "))]
-    UnknownBehavior {
-        requested: String,
-        known: Vec<String>,
-    },
+    UnknownBehavior { requested: String, known: Vec<String> },
     #[error("behavior `{0}` has no edges in this graph")]
     EmptyBehavior(String),
     #[error("invalid graph: edge {edge}: {reason}")]
@@ -49,22 +46,16 @@ pub enum CostMapError {
 
 impl CostMapError {
     pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self::InvalidParameter {
-            field: field.into(),
-            reason: reason.into(),
-        }
+        Self::InvalidParameter { field: field.into(), reason: reason.into() }
     }
 }
 
 /// Index of a behavior by name, or an error listing the graph's behaviors.
 pub fn behavior_by_name(graph: &MotionGraph, name: &str) -> Result<usize, CostMapError> {
-    graph
-        .behavior_index(name)
-        .filter(|&b| b < 64)
-        .ok_or_else(|| CostMapError::UnknownBehavior {
-            requested: name.to_owned(),
-            known: graph.behaviors.clone(),
-        })
+    graph.behavior_index(name).filter(|&b| b < 64).ok_or_else(|| CostMapError::UnknownBehavior {
+        requested: name.to_owned(),
+        known: graph.behaviors.clone(),
+    })
 }
 
 /// Knobs shared by every algorithm.
@@ -79,10 +70,7 @@ pub struct UnrollParams {
 
 impl Default for UnrollParams {
     fn default() -> Self {
-        Self {
-            alpha: 0.0,
-            max_depth_frames: None,
-        }
+        Self { alpha: 0.0, max_depth_frames: None }
     }
 }
 
@@ -104,13 +92,7 @@ impl<'a> UnrollRequest<'a> {
     /// An obstacle-free request with default parameters.
     #[must_use]
     pub fn new(graph: &'a MotionGraph, behavior: usize, grid: GridSpec) -> Self {
-        Self {
-            graph,
-            behavior,
-            grid,
-            params: UnrollParams::default(),
-            environment: None,
-        }
+        Self { graph, behavior, grid, params: UnrollParams::default(), environment: None }
     }
 }
 
@@ -144,31 +126,18 @@ impl Unroll {
         let (graph, grid, params) = (req.graph, req.grid, req.params);
         validate_grid(&grid)?;
         if !(graph.fps.is_finite() && graph.fps > 0.0) {
-            return Err(CostMapError::invalid(
-                "graph.fps",
-                "must be finite and positive",
-            ));
+            return Err(CostMapError::invalid("graph.fps", "must be finite and positive"));
         }
         if !(params.alpha.is_finite() && params.alpha >= 0.0) {
-            return Err(CostMapError::invalid(
-                "alpha",
-                "must be finite and non-negative",
-            ));
+            return Err(CostMapError::invalid("alpha", "must be finite and non-negative"));
         }
-        let Some(name) = graph
-            .behaviors
-            .get(req.behavior)
-            .filter(|_| req.behavior < 64)
-        else {
+        let Some(name) = graph.behaviors.get(req.behavior).filter(|_| req.behavior < 64) else {
             return Err(CostMapError::UnknownBehavior {
                 requested: format!("#{}", req.behavior),
                 known: graph.behaviors.clone(),
             });
         };
-        let env = req
-            .environment
-            .map(|e| LocalEnvironment::new(e, &grid, graph))
-            .transpose()?;
+        let env = req.environment.map(|e| LocalEnvironment::new(e, &grid, graph)).transpose()?;
         let zone_labels = env.as_ref().map_or(0, LocalEnvironment::zone_labels);
         let primary_labels = 1u64 << req.behavior;
 
@@ -216,11 +185,7 @@ impl Unroll {
                 for k in 0..e.frames {
                     let pose =
                         Pose::from_ground(e.path[k as usize].relative(GroundPose::default()));
-                    u.starts.push(Start {
-                        edge: ce,
-                        frame: k,
-                        pose,
-                    });
+                    u.starts.push(Start { edge: ce, frame: k, pose });
                 }
             }
             // Placement follows the path, so the end pose comes from it too.
@@ -329,12 +294,7 @@ impl Unroll {
         let g = &self.grid;
         let h = g.cell_size_m;
         let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
-        [
-            -ox * h,
-            (g.cells_x as f64 - ox) * h,
-            -oy * h,
-            (g.cells_y as f64 - oy) * h,
-        ]
+        [-ox * h, (g.cells_x as f64 - ox) * h, -oy * h, (g.cells_y as f64 - oy) * h]
     }
 
     /// The map before any walk: only the origin cell, at cost 0.
@@ -347,36 +307,22 @@ impl Unroll {
 
 fn validate_grid(g: &GridSpec) -> Result<(), CostMapError> {
     if !(g.cell_size_m.is_finite() && g.cell_size_m > 0.0) {
-        return Err(CostMapError::invalid(
-            "grid.cell_size_m",
-            "must be finite and positive",
-        ));
+        return Err(CostMapError::invalid("grid.cell_size_m", "must be finite and positive"));
     }
     for (field, n) in [("grid.cells_x", g.cells_x), ("grid.cells_y", g.cells_y)] {
         if !(1..=MAX_CELLS_PER_SIDE).contains(&n) {
-            return Err(CostMapError::invalid(
-                field,
-                format!("must be 1..={MAX_CELLS_PER_SIDE}"),
-            ));
+            return Err(CostMapError::invalid(field, format!("must be 1..={MAX_CELLS_PER_SIDE}")));
         }
     }
     if g.origin[0] >= g.cells_x || g.origin[1] >= g.cells_y {
-        return Err(CostMapError::invalid(
-            "grid.origin",
-            "must be a cell of the grid",
-        ));
+        return Err(CostMapError::invalid("grid.origin", "must be a cell of the grid"));
     }
     Ok(())
 }
 
 fn validate_edge(graph: &MotionGraph, i: usize) -> Result<(), CostMapError> {
     let e = &graph.edges[i];
-    let bad = |reason: &str| {
-        Err(CostMapError::InvalidGraph {
-            edge: i,
-            reason: reason.into(),
-        })
-    };
+    let bad = |reason: &str| Err(CostMapError::InvalidGraph { edge: i, reason: reason.into() });
     if e.from as usize >= graph.nodes.len() || e.to as usize >= graph.nodes.len() {
         return bad("node index out of range");
     }
