@@ -1,11 +1,14 @@
 //! The command-line subcommands: argument parsing, then calls into the
 //! library and printing. `main.rs` only calls [`run`].
 
+mod args;
 mod clips;
+mod costmap;
 mod demo;
 mod graph;
 mod inspect;
 mod output;
+mod query;
 
 use std::path::PathBuf;
 
@@ -28,6 +31,12 @@ pub enum Command {
     /// Build and show motion graphs.
     #[command(subcommand)]
     Graph(graph::GraphCommand),
+    /// One behavior's cost map: seconds to reach every cell.
+    Costmap(costmap::CostmapArgs),
+    /// Where the agent gets before every opponent (the paper's eq. 3).
+    Reach(query::ReachArgs),
+    /// The cheapest behavior from a pose to a goal.
+    Select(query::SelectArgs),
     /// The main job on the bundled samples.
     Demo(demo::DemoArgs),
 }
@@ -37,6 +46,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(args) => inspect::run(&args),
         Command::Graph(cmd) => graph::run(cmd),
+        Command::Costmap(args) => costmap::run(&args),
+        Command::Reach(args) => query::run_reach(&args),
+        Command::Select(args) => query::run_select(&args),
         Command::Demo(args) => demo::run(&args),
     }
 }

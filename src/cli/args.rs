@@ -1,0 +1,98 @@
+//! Parsing the small value syntaxes the map commands share: poses,
+//! points, rectangles and `GRAPH:BEHAVIOR:POSE` actors.
+
+use anyhow::{Context, bail};
+
+use crate::costmap::{Obstacle, Polygon};
+use crate::graph::GroundPose;
+
+/// Parses `x,y` (meters).
+pub fn parse_point(text: &str) -> anyhow::Result<(f64, f64)> {
+    let [x, y] = numbers(text)?;
+    Ok((x, y))
+}
+
+/// Parses `x,y,heading`: meters and degrees counter-clockwise from +x
+/// (`…,1.57rad` for radians).
+pub fn parse_pose(text: &str) -> anyhow::Result<GroundPose> {
+    let (body, radians) = match text.strip_suffix("rad") {
+        Some(body) => (body, true),
+        None => (text.strip_suffix("deg").unwrap_or(text), false),
+    };
+    let [x, y, h] = numbers(body)?;
+    Ok(GroundPose::new(x, y, if radians { h } else { h.to_radians() }))
+}
+
+/// Parses `x0,y0,x1,y1`: an axis-aligned rectangle in world meters.
+pub fn parse_rectangle(text: &str) -> anyhow::Result<Obstacle> {
+    let [x0, y0, x1, y1] = numbers(text)?;
+    if x0 == x1 || y0 == y1 {
+        bail!("obstacle {text:?} has no area");
+    }
+    let vertices = vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
+    Ok(Obstacle::Polygon(Polygon { vertices }))
+}
+
+/// An agent on the field: `GRAPH:BEHAVIOR:x,y,heading`.
+#[derive(Debug, Clone)]
+pub struct ActorArg {
+    pub graph: std::path::PathBuf,
+    pub behavior: String,
+    pub pose: GroundPose,
+}
+
+impl ActorArg {
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        // Split from the right: the graph path may itself hold colons.
+        let mut parts = text.rsplitn(3, ':');
+        let (Some(pose), Some(behavior), Some(graph)) = (parts.next(), parts.next(), parts.next())
+        else {
+            bail!("{text:?}: expected GRAPH:BEHAVIOR:x,y,heading");
+        };
+        let pose = parse_pose(pose).with_context(|| format!("in {text:?}"))?;
+        Ok(Self { graph: graph.into(), behavior: behavior.to_string(), pose })
+    }
+}
+
+/// Exactly `N` finite comma-separated numbers.
+fn numbers<const N: usize>(text: &str) -> anyhow::Result<[f64; N]> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|part| {
+            let v: f64 = part
+                .trim()
+                .parse()
+                .with_context(|| format!("{text:?}: {part:?} is not a number"))?;
+            if !v.is_finite() {
+                bail!("{text:?}: {part:?} is not finite");
+            }
+            Ok(v)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let found = values.len();
+    values
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("{text:?}: expected {N} comma-separated numbers, got {found}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_points_rectangles_and_actors() {
+        let p = parse_pose("1,-2.5,90").unwrap();
+        assert_eq!((p.x, p.y), (1.0, -2.5));
+        assert!((p.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((parse_pose("0,0,1.5rad").unwrap().heading - 1.5).abs() < 1e-12);
+        assert_eq!(parse_point("3,4").unwrap(), (3.0, 4.0));
+        assert!(parse_pose("1,2").is_err());
+        assert!(parse_pose("1,2,nan").is_err());
+        assert!(parse_point("a,b").is_err());
+        assert!(parse_rectangle("0,0,0,5").is_err());
+        let a = ActorArg::parse("dir/x:y.mcgraph:run:1,2,180").unwrap();
+        assert_eq!(a.graph, std::path::PathBuf::from("dir/x:y.mcgraph"));
+        assert_eq!(a.behavior, "run");
+        assert!(ActorArg::parse("g.mcgraph:1,2,3").is_err());
+    }
+}

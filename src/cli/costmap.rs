@@ -1,0 +1,256 @@
+//! `motioncost costmap`: one behavior's cost map, as JSON or text and an
+//! optional PNG heat map.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
+
+use super::args::{parse_pose, parse_rectangle};
+use super::graph::read_graph;
+use super::output::{Output, round};
+use crate::costmap::embed::local_point;
+use crate::costmap::render::{Panel, render_panels};
+use crate::costmap::{
+    Algorithm, CostMap, Environment, ExactParams, GridSpec, MapOutcome, MapRequest, MapStats,
+    MonteCarloParams, Obstacle, UnrollParams, compute_map,
+};
+use crate::graph::MotionGraph;
+
+/// The paper's map: 50 ft square.
+pub const PAPER_SIZE_M: f64 = 15.24;
+/// The paper's resolution: 10 × 10 cells.
+pub const PAPER_CELLS: usize = 10;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AlgorithmName {
+    MonteCarlo,
+    Exact,
+    Grassfire,
+}
+
+/// Grid and algorithm options shared by the map commands.
+#[derive(Debug, Clone, Args)]
+pub struct MapOptions {
+    /// Side of the square map, meters.
+    #[arg(long, default_value_t = PAPER_SIZE_M)]
+    pub size_m: f64,
+    /// Cells per side.
+    #[arg(long, default_value_t = PAPER_CELLS)]
+    pub cells: usize,
+    /// How to unroll: exact (best-first, deterministic), monte-carlo (the
+    /// paper's random walks) or grassfire (the constant-speed baseline).
+    #[arg(long, value_enum, default_value_t = AlgorithmName::Exact)]
+    pub algorithm: AlgorithmName,
+    /// Monte Carlo: most walks.
+    #[arg(long)]
+    pub iterations: Option<u64>,
+    /// Monte Carlo: stop after this many walks in a row improve nothing.
+    #[arg(long, default_value_t = 100_000)]
+    pub patience: u64,
+    /// Monte Carlo: stop after this many seconds.
+    #[arg(long)]
+    pub time_limit_s: Option<f64>,
+    /// Monte Carlo seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Exact: heading bins per turn.
+    #[arg(long, default_value_t = 32)]
+    pub heading_bins: u32,
+    /// Longest walk or search path, frames (default: from map size and top speed).
+    #[arg(long)]
+    pub max_depth_frames: Option<u32>,
+    /// Cost weight of the squared root-to-cell-centre distance, frames/m².
+    #[arg(long, default_value_t = 0.0)]
+    pub alpha: f64,
+}
+
+impl MapOptions {
+    /// The map request these options describe for `behavior`.
+    pub fn request(
+        &self,
+        behavior: &str,
+        environment: Option<Environment>,
+    ) -> anyhow::Result<MapRequest> {
+        if !(self.size_m.is_finite() && self.size_m > 0.0) {
+            bail!("--size-m {}: the map needs a positive size in meters", self.size_m);
+        }
+        if self.cells == 0 {
+            bail!("--cells 0: the map needs at least one cell per side");
+        }
+        let algorithm = match self.algorithm {
+            AlgorithmName::Grassfire => Algorithm::Grassfire,
+            AlgorithmName::Exact => Algorithm::Exact(ExactParams {
+                heading_bins: self.heading_bins,
+                ..ExactParams::default()
+            }),
+            AlgorithmName::MonteCarlo => {
+                let time_limit = match self.time_limit_s {
+                    Some(s) if !(s.is_finite() && s > 0.0) => {
+                        bail!("--time-limit-s {s}: must be positive")
+                    }
+                    Some(s) => Some(Duration::from_secs_f64(s)),
+                    None => None,
+                };
+                Algorithm::MonteCarlo(MonteCarloParams {
+                    seed: self.seed,
+                    patience: Some(self.patience),
+                    max_walks: Some(
+                        self.iterations
+                            .unwrap_or(MonteCarloParams::default().max_walks.unwrap_or(u64::MAX)),
+                    ),
+                    time_limit,
+                })
+            }
+        };
+        Ok(MapRequest {
+            behavior: behavior.to_string(),
+            grid: GridSpec::square(self.size_m, self.cells),
+            params: UnrollParams { alpha: self.alpha, max_depth_frames: self.max_depth_frames },
+            algorithm,
+            environment,
+        })
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct CostmapArgs {
+    /// A graph file from `graph build`.
+    pub graph: PathBuf,
+    /// The behavior to unroll.
+    #[arg(long)]
+    pub behavior: String,
+    #[command(flatten)]
+    pub map: MapOptions,
+    /// World start pose `x,y,heading` (meters, degrees); matters with obstacles.
+    #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
+    pub from: String,
+    /// An obstacle rectangle `x0,y0,x1,y1` in world meters (repeatable).
+    #[arg(long, allow_hyphen_values = true)]
+    pub obstacle: Vec<String>,
+    /// Write a PNG heat map.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
+    let graph = read_graph(&args.graph)?;
+    let start = parse_pose(&args.from).context("--from")?;
+    let obstacles =
+        args.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
+    let environment =
+        (!obstacles.is_empty()).then(|| Environment { start, obstacles, zones: Vec::new() });
+    let request = args.map.request(&args.behavior, environment)?;
+    let outcome = compute(&graph, &request)?;
+    if let Some(png) = &args.png {
+        let outlines = outlines(request.environment.as_ref());
+        let title = format!("{} {}", args.behavior, request.algorithm.name());
+        write_png(png, &[Panel { title: &title, map: &outcome.map, obstacles: &outlines }])?;
+    }
+    let output = Output::from_flag(args.json);
+    let summary = map_json(&outcome);
+    match output {
+        Output::Json => output.print(&summary),
+        Output::Text => {
+            output.print(
+                &json!({ "cell_size_m": summary["cell_size_m"], "stats": summary["stats"] }),
+            );
+            print_grid(&outcome.map);
+        }
+    }
+    Ok(())
+}
+
+/// The map as a table of seconds, +y (the agent's left) at the top, the
+/// agent's cell in brackets, `--` where unreachable.
+pub fn print_grid(map: &CostMap) {
+    for row in (0..map.grid.cells_y).rev() {
+        let line: Vec<String> = (0..map.grid.cells_x)
+            .map(|col| {
+                let text = map.seconds(col, row).map_or("--".to_string(), |s| format!("{s:.1}"));
+                if [col, row] == map.grid.origin {
+                    format!("[{text:>4}]")
+                } else {
+                    format!(" {text:>4} ")
+                }
+            })
+            .collect();
+        println!("{}", line.join(""));
+    }
+}
+
+/// Computes a map, with the graph's name in any error.
+pub fn compute(graph: &MotionGraph, request: &MapRequest) -> anyhow::Result<MapOutcome> {
+    compute_map(graph, request, &AtomicBool::new(false))
+        .with_context(|| format!("cost map of {:?} for graph {:?}", request.behavior, graph.class))
+}
+
+/// Obstacle outlines in the agent's local frame, for pictures.
+#[must_use]
+pub fn outlines(environment: Option<&Environment>) -> Vec<Vec<(f64, f64)>> {
+    let Some(env) = environment else { return Vec::new() };
+    let local = |p: &[f64; 2]| local_point(env.start, (p[0], p[1]));
+    env.obstacles
+        .iter()
+        .filter_map(|o| match o {
+            Obstacle::Polygon(poly) => Some(poly.vertices.iter().map(local).collect()),
+            Obstacle::Cells(_) => None,
+        })
+        .collect()
+}
+
+/// Writes panels side by side to a PNG file.
+pub fn write_png(path: &std::path::Path, panels: &[Panel<'_>]) -> anyhow::Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    render_panels(panels, std::io::BufWriter::new(file))
+        .with_context(|| format!("rendering {}", path.display()))
+}
+
+/// What `costmap` prints.
+#[must_use]
+pub fn map_json(outcome: &MapOutcome) -> Value {
+    let map = &outcome.map;
+    let seconds: Vec<Vec<Value>> = map
+        .seconds_rows()
+        .into_iter()
+        .map(|row| row.into_iter().map(|s| s.map_or(Value::Null, |s| json!(round(s, 4)))).collect())
+        .collect();
+    let mut stats = match &outcome.stats {
+        MapStats::MonteCarlo(s) => json!({
+            "algorithm": "monte-carlo",
+            "iterations": s.walks,
+            "frames_walked": s.frames,
+            "last_improvement": s.last_improving_walk,
+            "stop": s.stop.map(|r| format!("{r:?}").to_lowercase()),
+            "seconds": round(s.seconds, 4),
+        }),
+        MapStats::Exact(s) => json!({
+            "algorithm": "exact",
+            "states": s.states,
+            "expansions": s.expansions,
+            "cancelled": s.cancelled,
+            "truncated": s.truncated,
+            "seconds": round(s.seconds, 4),
+        }),
+        MapStats::Grassfire { .. } => json!({ "algorithm": "grassfire" }),
+    };
+    stats["cells_reached"] = json!(map.reached());
+    stats["depth_frames"] = json!(outcome.depth_frames);
+    stats["start_states"] = json!(outcome.start_states);
+    stats["top_speed_mps"] = json!(round(outcome.top_speed_mps, 3));
+    stats["nominal_speed_mps"] = json!(round(outcome.nominal_speed_mps, 3));
+    json!({
+        "cell_size_m": map.grid.cell_size_m,
+        "cells_x": map.grid.cells_x,
+        "cells_y": map.grid.cells_y,
+        "origin": map.grid.origin,
+        "seconds": seconds,
+        "stats": stats,
+    })
+}

@@ -1,0 +1,213 @@
+//! `motioncost reach` and `motioncost select`: the planning queries a
+//! simulator asks, answered from cost maps.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use serde_json::{Value, json};
+
+use super::args::{ActorArg, parse_point, parse_pose};
+use super::costmap::{MapOptions, compute};
+use super::graph::read_graph;
+use super::output::{Output, round};
+use crate::costmap::reach::{Actor, ReachFirst, ReachParams, Scoring, difference_map, reach_first};
+use crate::costmap::render::{DifferencePanel, render_difference};
+use crate::costmap::select::select_behavior;
+use crate::costmap::{CostMap, GridSpec, MapRequest};
+use crate::graph::MotionGraph;
+
+#[derive(Debug, Args)]
+pub struct ReachArgs {
+    /// The agent: GRAPH:BEHAVIOR:x,y,heading (meters, degrees).
+    #[arg(long = "self", allow_hyphen_values = true)]
+    pub agent: String,
+    /// An opponent: GRAPH:BEHAVIOR:x,y,heading (repeatable; the fastest counts).
+    #[arg(long, required = true, allow_hyphen_values = true)]
+    pub opponent: Vec<String>,
+    /// Seconds the agent needs at the spot to act (T_action).
+    #[arg(long, default_value_t = 0.0)]
+    pub action_time: f64,
+    /// Seconds the agent must beat every opponent by (ε).
+    #[arg(long, default_value_t = 0.0)]
+    pub margin: f64,
+    /// Score cells by closeness to this world point (e.g. the basket).
+    #[arg(long, allow_hyphen_values = true)]
+    pub target: Option<String>,
+    #[command(flatten)]
+    pub map: MapOptions,
+    /// Write the difference map (agent vs fastest opponent) as a PNG.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SelectArgs {
+    /// A graph file from `graph build`.
+    pub graph: PathBuf,
+    /// Start pose x,y,heading (meters, degrees).
+    #[arg(long, allow_hyphen_values = true)]
+    pub from: String,
+    /// Goal point x,y (meters).
+    #[arg(long, allow_hyphen_values = true)]
+    pub to: String,
+    /// Candidate behaviors, comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub behaviors: Vec<String>,
+    #[command(flatten)]
+    pub map: MapOptions,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Graph files read once each.
+#[derive(Default)]
+struct Graphs(HashMap<PathBuf, MotionGraph>);
+
+impl Graphs {
+    fn get(&mut self, path: &PathBuf) -> anyhow::Result<&MotionGraph> {
+        if !self.0.contains_key(path) {
+            let graph = read_graph(path)?;
+            self.0.insert(path.clone(), graph);
+        }
+        Ok(&self.0[path])
+    }
+}
+
+pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
+    let agent = ActorArg::parse(&args.agent).context("--self")?;
+    let opponents = args
+        .opponent
+        .iter()
+        .map(|o| ActorArg::parse(o).context("--opponent"))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let scoring = match &args.target {
+        Some(t) => {
+            let (x, y) = parse_point(t).context("--target")?;
+            Scoring::NearTarget { x, y }
+        }
+        None => Scoring::Uniform,
+    };
+    let params = ReachParams { action_s: args.action_time, margin_s: args.margin, scoring };
+    let (result, maps) = reach(&agent, &opponents, &args.map, &params)?;
+    if let Some(png) = &args.png {
+        let actors: Vec<Actor<'_>> =
+            opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
+        let me = Actor { map: &maps[0], pose: agent.pose };
+        let diff = difference_map(me, &actors)?;
+        let qualifying: Vec<(usize, usize)> = result.cells.iter().map(|c| (c.col, c.row)).collect();
+        let title = format!("{} vs {} opponent(s)", agent.behavior, opponents.len());
+        let file =
+            std::fs::File::create(png).with_context(|| format!("creating {}", png.display()))?;
+        render_difference(
+            &DifferencePanel {
+                title: &title,
+                diff: &diff,
+                qualifying: &qualifying,
+                obstacles: &[],
+            },
+            std::io::BufWriter::new(file),
+        )
+        .with_context(|| format!("rendering {}", png.display()))?;
+    }
+    Output::from_flag(args.json).print(&reach_json(&result));
+    Ok(())
+}
+
+/// Maps for the agent (on the requested grid) and for each opponent (on a
+/// grid with the same cells, grown to cover the agent's whole grid from
+/// where the opponent stands, so no cell counts as out of its reach merely
+/// for lying off its map), then reach first over the agent's cells.
+pub fn reach(
+    agent: &ActorArg,
+    opponents: &[ActorArg],
+    options: &MapOptions,
+    params: &ReachParams,
+) -> anyhow::Result<(ReachFirst, Vec<CostMap>)> {
+    let mut graphs = Graphs::default();
+    let mine = options.request(&agent.behavior, None)?;
+    let mut maps = vec![compute(graphs.get(&agent.graph)?, &mine)?.map];
+    for o in opponents {
+        let mut request = options.request(&o.behavior, None)?;
+        let offset = (o.pose.x - agent.pose.x).hypot(o.pose.y - agent.pose.y);
+        let half_diagonal = (mine.grid.cells_x as f64).hypot(mine.grid.cells_y as f64)
+            * mine.grid.cell_size_m
+            / 2.0;
+        request.grid = reaching_grid(&mine.grid, offset + half_diagonal);
+        maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
+    }
+    let actors: Vec<Actor<'_>> =
+        opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
+    let result = reach_first(Actor { map: &maps[0], pose: agent.pose }, &actors, params)?;
+    Ok((result, maps))
+}
+
+/// `grid` if every point within `reach_m` of its agent lies on it, else a
+/// square grid of the same cell size, agent at the centre, that holds them.
+fn reaching_grid(grid: &GridSpec, reach_m: f64) -> GridSpec {
+    let half_cells = (reach_m / grid.cell_size_m + 0.5).ceil() as usize;
+    let [col, row] = grid.origin;
+    let covered = col >= half_cells
+        && row >= half_cells
+        && grid.cells_x - col > half_cells
+        && grid.cells_y - row > half_cells;
+    if covered {
+        return *grid;
+    }
+    let cells = 2 * half_cells + 1;
+    GridSpec {
+        cell_size_m: grid.cell_size_m,
+        cells_x: cells,
+        cells_y: cells,
+        origin: [half_cells, half_cells],
+    }
+}
+
+/// What `reach` prints.
+#[must_use]
+pub fn reach_json(result: &ReachFirst) -> Value {
+    let cell = |c: &crate::costmap::reach::ReachCell| {
+        json!({
+            "x": round(c.x, 4),
+            "y": round(c.y, 4),
+            "self_s": round(c.self_s, 4),
+            "opponent_s": c.opponent_s.map(|s| round(s, 4)),
+            "margin_s": c.margin_s.is_finite().then(|| round(c.margin_s, 4)),
+            "score": round(c.score, 6),
+        })
+    };
+    json!({
+        "cells": result.cells.iter().map(cell).collect::<Vec<_>>(),
+        "best": result.best().map(cell),
+    })
+}
+
+pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
+    let graph = read_graph(&args.graph)?;
+    let from = parse_pose(&args.from).context("--from")?;
+    let to = parse_point(&args.to).context("--to")?;
+    if args.behaviors.is_empty() {
+        bail!("--behaviors: name at least one behavior");
+    }
+    let distance = (to.0 - from.x).hypot(to.1 - from.y);
+    let mut maps = Vec::with_capacity(args.behaviors.len());
+    for behavior in &args.behaviors {
+        let mut request: MapRequest = args.map.request(behavior, None)?;
+        request.grid = reaching_grid(&request.grid, distance);
+        maps.push(compute(&graph, &request)?.map);
+    }
+    let named: Vec<(&str, &CostMap)> =
+        args.behaviors.iter().map(String::as_str).zip(&maps).collect();
+    let selection = select_behavior(&named, from, to)?;
+    let behaviors: Vec<Value> = selection
+        .costs
+        .iter()
+        .map(|c| json!({ "behavior": c.behavior, "seconds": c.seconds.map(|s| round(s, 4)), "reachable": c.reachable }))
+        .collect();
+    let best = selection.best.map(|i| selection.costs[i].behavior.clone());
+    Output::from_flag(args.json).print(&json!({ "behaviors": behaviors, "best": best }));
+    Ok(())
+}
