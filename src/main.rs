@@ -1,13 +1,22 @@
-//! The `motioncost` binary: parse the command line, run it.
+//! The `motioncost` binary: parse the command line, run it, report errors
+//! as one readable chain.
+
+use std::process::ExitCode;
 
 use clap::Parser;
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
         )
         .with_writer(std::io::stderr)
         .init();
-    motioncost::cli::run(motioncost::cli::Cli::parse())
+    match motioncost::cli::run(motioncost::cli::Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

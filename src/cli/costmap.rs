@@ -36,7 +36,7 @@ pub enum AlgorithmName {
 #[derive(Debug, Clone, Args)]
 pub struct MapOptions {
     /// Side of the square map, meters.
-    #[arg(long, default_value_t = PAPER_SIZE_M)]
+    #[arg(long, default_value_t = PAPER_SIZE_M, allow_hyphen_values = true)]
     pub size_m: f64,
     /// Cells per side.
     #[arg(long, default_value_t = PAPER_CELLS)]
@@ -52,7 +52,7 @@ pub struct MapOptions {
     #[arg(long, default_value_t = 100_000)]
     pub patience: u64,
     /// Monte Carlo: stop after this many seconds.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub time_limit_s: Option<f64>,
     /// Monte Carlo seed.
     #[arg(long, default_value_t = 0)]
@@ -64,7 +64,7 @@ pub struct MapOptions {
     #[arg(long)]
     pub max_depth_frames: Option<u32>,
     /// Cost weight of the squared root-to-cell-centre distance, frames/m².
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub alpha: f64,
 }
 

@@ -1,0 +1,264 @@
+//! The command line as outside checks call it: subcommands, JSON keys,
+//! geometry of the answers, and clear errors for bad parameters.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use serde_json::Value;
+use support::sample;
+
+fn motioncost(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_motioncost")).args(args).output().expect("motioncost runs")
+}
+
+/// Runs a command that must succeed and print JSON.
+fn json(args: &[&str]) -> Value {
+    let out = motioncost(args);
+    assert!(out.status.success(), "{args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e})"))
+}
+
+/// Runs a command that must fail; returns its error text.
+fn fails(args: &[&str]) -> String {
+    let out = motioncost(args);
+    assert!(!out.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    err
+}
+
+fn scratch() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("motioncost-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A soldier graph of walks and runs, built once through the CLI.
+fn soldier() -> &'static PathBuf {
+    static GRAPH: OnceLock<PathBuf> = OnceLock::new();
+    GRAPH.get_or_init(|| {
+        let out = scratch().join("soldier.mcgraph");
+        let mut args = vec!["graph", "build", "--class", "soldier", "--out", s(&out), "--json"]
+            .iter()
+            .map(|a| a.to_string())
+            .collect::<Vec<_>>();
+        for t in ["15", "16", "17", "18", "29"] {
+            args.push(format!("{}=walk", s(&sample(&format!("cmu-16/16_{t}.amc")))));
+        }
+        for t in ["35", "36", "41", "43", "51", "53", "55"] {
+            args.push(format!("{}=run", s(&sample(&format!("cmu-16/16_{t}.amc")))));
+        }
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let built = json(&refs);
+        for key in
+            ["frames", "nodes", "edges", "transitions", "scc_fraction", "behaviors", "seconds"]
+        {
+            assert!(built.get(key).is_some(), "graph build prints {key}");
+        }
+        assert!(built["behaviors"]["walk"]["edges"].as_u64().unwrap() > 0);
+        out
+    })
+}
+
+#[test]
+fn inspect_prints_the_documented_keys_in_meters() {
+    let v = json(&["inspect", s(&sample("cmu-16/16_17.amc")), "--json"]);
+    for key in [
+        "frames",
+        "fps",
+        "duration_s",
+        "joints",
+        "height_m",
+        "root_path_m",
+        "mean_speed_mps",
+        "heading_change_deg",
+    ] {
+        assert!(v.get(key).is_some(), "inspect prints {key}");
+    }
+    assert_eq!(v["frames"], 518);
+    assert_eq!(v["fps"], 120.0);
+    let turn = v["heading_change_deg"].as_f64().unwrap();
+    assert!((80.0..=110.0).contains(&turn), "16_17 turns left: {turn}");
+    let csv = scratch().join("positions.csv");
+    json(&["inspect", s(&sample("cmu-16/16_35.amc")), "--positions", s(&csv), "--json"]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().next(), Some("frame,joint,x,y,z"));
+    assert_eq!(text.lines().count(), 1 + 162 * 31);
+    // The root starts about 0.95 m above the floor in meters.
+    let root: Vec<f64> =
+        text.lines().nth(1).unwrap().split(',').skip(2).map(|v| v.parse().unwrap()).collect();
+    assert!((0.7..1.2).contains(&root[1]), "root height {root:?}");
+}
+
+#[test]
+fn graph_show_and_costmap_answer_in_the_local_frame() {
+    let graph = soldier();
+    let shown = json(&["graph", "show", s(graph), "--json"]);
+    assert_eq!(shown["class"], "soldier");
+    let map = json(&["costmap", s(graph), "--behavior", "run", "--json"]);
+    assert_eq!(map["cells_x"], 10);
+    assert_eq!(map["cells_y"], 10);
+    assert_eq!(map["origin"], serde_json::json!([5, 5]));
+    assert!((map["cell_size_m"].as_f64().unwrap() - 1.524).abs() < 1e-9);
+    let rows = map["seconds"].as_array().unwrap();
+    assert_eq!(rows.len(), 10);
+    assert_eq!(rows[5][5], 0.0);
+    // Three cells (4.6 m) ahead costs less than three cells behind.
+    let ahead = rows[5][8].as_f64().unwrap();
+    let behind = rows[5][2].as_f64();
+    assert!(behind.is_none_or(|b| b > ahead), "ahead {ahead} behind {behind:?}");
+    let fire =
+        json(&["costmap", s(graph), "--behavior", "run", "--algorithm", "grassfire", "--json"]);
+    let f = fire["seconds"].as_array().unwrap();
+    assert_eq!(f[5][7], f[5][3], "grassfire is symmetric");
+    let png = scratch().join("run.png");
+    json(&[
+        "costmap",
+        s(graph),
+        "--behavior",
+        "walk",
+        "--algorithm",
+        "monte-carlo",
+        "--iterations",
+        "20000",
+        "--seed",
+        "3",
+        "--png",
+        s(&png),
+        "--json",
+    ]);
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+}
+
+#[test]
+fn an_obstacle_makes_the_cells_behind_it_cost_more() {
+    let graph = soldier();
+    let read = |args: &[&str]| json(args)["seconds"][5][8].as_f64();
+    let open = read(&["costmap", s(graph), "--behavior", "run", "--json"]);
+    let walled =
+        read(&["costmap", s(graph), "--behavior", "run", "--obstacle", "2.5,-3,3.2,3", "--json"]);
+    assert!(walled.is_none_or(|w| w > open.unwrap()), "open {open:?} walled {walled:?}");
+}
+
+#[test]
+fn select_and_reach_answer_the_planning_questions() {
+    let graph = soldier();
+    let picked = json(&[
+        "select",
+        s(graph),
+        "--from",
+        "0,0,0",
+        "--to",
+        "6,0",
+        "--behaviors",
+        "walk,run",
+        "--json",
+    ]);
+    assert_eq!(picked["best"], "run");
+    let costs = picked["behaviors"].as_array().unwrap();
+    assert_eq!(costs.len(), 2);
+    assert!(costs.iter().all(|c| c["reachable"] == true && c["seconds"].as_f64().unwrap() > 0.0));
+    // The goal off the paper's grid still gets an answer.
+    let far = json(&[
+        "select",
+        s(graph),
+        "--from",
+        "1,1,90",
+        "--to",
+        "1,15",
+        "--behaviors",
+        "walk",
+        "--json",
+    ]);
+    assert_eq!(far["best"], "walk");
+
+    let me = format!("{}:run:0,0,0", s(graph));
+    let them = format!("{}:walk:0,0,0", s(graph));
+    let answer = json(&[
+        "reach",
+        "--self",
+        &me,
+        "--opponent",
+        &them,
+        "--action-time",
+        "0.3",
+        "--margin",
+        "0.1",
+        "--target",
+        "5,0",
+        "--json",
+    ]);
+    let cells = answer["cells"].as_array().unwrap();
+    assert!(!cells.is_empty(), "a runner beats a walker somewhere");
+    for c in cells {
+        let (mine, theirs) = (c["self_s"].as_f64().unwrap(), c["opponent_s"].as_f64());
+        assert!(theirs.is_none_or(|t| t > mine + 0.4 - 1e-9), "{c}");
+        for key in ["x", "y", "margin_s", "score"] {
+            assert!(c.get(key).is_some(), "reach cell has {key}");
+        }
+    }
+    assert_eq!(answer["best"], cells[0]);
+}
+
+#[test]
+fn bad_parameters_say_what_is_wrong() {
+    let graph = soldier();
+    let g = s(graph);
+    assert!(
+        fails(&["costmap", g, "--behavior", "crawl"]).contains("walk"),
+        "lists the behaviors it has"
+    );
+    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "0"]).contains("size"));
+    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "-3"]).contains("size"));
+    assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "0"]).contains("cells"));
+    assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "100000"]).contains("cells"));
+    assert!(
+        fails(&["costmap", g, "--behavior", "run", "--from", "nan,0,0", "--obstacle", "1,1,2,2"])
+            .contains("finite")
+    );
+    assert!(
+        fails(&["costmap", g, "--behavior", "run", "--obstacle", "-1,-1,1,1"]).contains("inside")
+    );
+    assert!(
+        fails(&[
+            "costmap",
+            g,
+            "--behavior",
+            "run",
+            "--algorithm",
+            "monte-carlo",
+            "--iterations",
+            "0"
+        ])
+        .contains("walks")
+    );
+    assert!(
+        fails(&["costmap", g, "--behavior", "run", "--max-depth-frames", "0"])
+            .contains("max_depth_frames")
+    );
+    assert!(
+        fails(&["select", g, "--from", "0,0", "--to", "1,1", "--behaviors", "run"])
+            .contains("expected 3")
+    );
+    assert!(
+        fails(&[
+            "reach",
+            "--self",
+            "nope.mcgraph:run:0,0,0",
+            "--opponent",
+            &format!("{g}:run:1,1,0")
+        ])
+        .contains("nope.mcgraph")
+    );
+    assert!(fails(&["inspect", s(&sample("cmu-16/16.asf"))]).contains("16.asf"));
+    let garbage = scratch().join("garbage.mcgraph");
+    std::fs::write(&garbage, b"not a graph at all").unwrap();
+    assert!(fails(&["graph", "show", s(&garbage)]).contains("not a motioncost graph"));
+}
