@@ -45,7 +45,7 @@ fn soldier() -> &'static PathBuf {
     static GRAPH: OnceLock<PathBuf> = OnceLock::new();
     GRAPH.get_or_init(|| {
         let out = scratch().join("soldier.mcgraph");
-        let mut args = vec!["graph", "build", "--class", "soldier", "--out", s(&out), "--json"]
+        let mut args = ["graph", "build", "--class", "soldier", "--out", s(&out), "--json"]
             .iter()
             .map(|a| a.to_string())
             .collect::<Vec<_>>();
