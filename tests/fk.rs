@@ -127,3 +127,74 @@ fn resampling_interpolates_any_rate() {
         }
     }
 }
+
+#[test]
+fn trajectory_follows_the_moving_hips_under_a_static_root() {
+    use Channel::*;
+    // An exporter's static "world" root (6 channels, all constant) above
+    // the hips that actually carry the translation.
+    let mut take = walker(1.2, 2.0, 60.0, 30.0);
+    let (c, frames) = (take.skeleton.channel_count(), take.frame_count());
+    let world = joint(
+        "world",
+        None,
+        DVec3::ZERO,
+        vec![
+            Translation(Axis::X),
+            Translation(Axis::Y),
+            Translation(Axis::Z),
+            Rotation(Axis::Z),
+            Rotation(Axis::X),
+            Rotation(Axis::Y),
+        ],
+    );
+    let mut joints = vec![world];
+    for mut j in take.skeleton.joints.drain(..) {
+        j.parent = Some(j.parent.map_or(0, |p| p + 1));
+        joints.push(j);
+    }
+    take.skeleton.joints = joints;
+    let mut values = Vec::with_capacity(take.values.len() + frames * 6);
+    for f in 0..frames {
+        values.extend([0.0; 6]);
+        values.extend(&take.values[f * c..(f + 1) * c]);
+    }
+    take.values = values;
+    let poses = forward_kinematics(&take, 1.0);
+    assert_eq!(poses.frame_count(), frames);
+    assert_eq!(poses.trajectory.pelvis, 1, "the hips carry the motion");
+    assert_close!(poses.trajectory.heading_change().to_degrees(), 30.0, 0.5);
+    assert!(poses.trajectory.path_length(6) > 2.0);
+}
+
+#[test]
+fn bvh_unit_is_inferred_from_height_or_given() {
+    use motioncost::mocap::Limits;
+    use motioncost::mocap::bvh;
+    use motioncost::mocap::load::{LengthUnit, load_clip};
+    let dir = std::env::temp_dir().join(format!("motioncost-units-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (unit, scale) in [
+        (LengthUnit::Meters, 1.0),
+        (LengthUnit::Centimeters, 100.0),
+        (LengthUnit::Inches, 1.0 / 0.0254),
+    ] {
+        let mut take = walker(1.4, 2.0, 120.0, 0.0);
+        for j in &mut take.skeleton.joints {
+            j.offset *= scale;
+        }
+        let c = take.skeleton.channel_count();
+        for f in 0..take.frame_count() {
+            for k in 0..3 {
+                take.values[f * c + k] *= scale;
+            }
+        }
+        let path = dir.join(format!("walker-{scale}.bvh"));
+        bvh::write(&take, std::fs::File::create(&path).unwrap()).unwrap();
+        let auto = load_clip(&path, None, LengthUnit::Auto, &Limits::default()).unwrap();
+        assert_close!(auto.meters_per_unit, unit.meters().unwrap(), 1e-12);
+        assert_close!(auto.height_m(), 1.7, 1e-9);
+        let given = load_clip(&path, None, unit, &Limits::default()).unwrap();
+        assert_close!(given.poses.trajectory.path_length(12), 2.8, 0.01);
+    }
+}
