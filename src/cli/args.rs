@@ -3,7 +3,7 @@
 
 use anyhow::{Context, bail};
 
-use crate::costmap::{Obstacle, Polygon};
+use crate::costmap::{Obstacle, Polygon, TerrainZone};
 use crate::graph::GroundPose;
 
 /// Parses `x,y` (meters).
@@ -31,6 +31,22 @@ pub fn parse_rectangle(text: &str) -> anyhow::Result<Obstacle> {
     }
     let vertices = vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
     Ok(Obstacle::Polygon(Polygon { vertices }))
+}
+
+/// Parses `x0,y0,x1,y1=BEHAVIOR[,BEHAVIOR…]`: a rectangle of terrain only
+/// those behaviors may cross (a chasm only `jump` crosses).
+pub fn parse_zone(text: &str) -> anyhow::Result<TerrainZone> {
+    let Some((rect, behaviors)) = text.split_once('=') else {
+        bail!("{text:?}: expected x0,y0,x1,y1=BEHAVIOR[,BEHAVIOR…]");
+    };
+    let Obstacle::Polygon(polygon) = parse_rectangle(rect)? else {
+        bail!("{text:?}: not a rectangle");
+    };
+    let behaviors: Vec<String> = behaviors.split(',').map(str::to_string).collect();
+    if behaviors.iter().any(String::is_empty) {
+        bail!("{text:?}: empty behavior name");
+    }
+    Ok(TerrainZone { polygon, behaviors })
 }
 
 /// An agent on the field: `GRAPH:BEHAVIOR:x,y,heading`.

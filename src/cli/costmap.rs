@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
 
-use super::args::{parse_pose, parse_rectangle};
+use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
 use super::output::{Output, round};
 use crate::costmap::embed::local_point;
@@ -131,6 +131,10 @@ pub struct CostmapArgs {
     /// An obstacle rectangle `x0,y0,x1,y1` in world meters (repeatable).
     #[arg(long, allow_hyphen_values = true)]
     pub obstacle: Vec<String>,
+    /// Terrain only some behaviors cross, `x0,y0,x1,y1=BEHAVIOR[,…]` in
+    /// world meters (repeatable; the graph must hold those behaviors).
+    #[arg(long, allow_hyphen_values = true)]
+    pub zone: Vec<String>,
     /// Write a PNG heat map.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -143,8 +147,12 @@ pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
     let start = parse_pose(&args.from).context("--from")?;
     let obstacles =
         args.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
-    let environment =
-        (!obstacles.is_empty()).then(|| Environment { start, obstacles, zones: Vec::new() });
+    let zones = args.zone.iter().map(|z| parse_zone(z)).collect::<anyhow::Result<Vec<_>>>()?;
+    let environment = (!obstacles.is_empty() || !zones.is_empty()).then(|| Environment {
+        start,
+        obstacles,
+        zones,
+    });
     let request = args.map.request(&args.behavior, environment)?;
     let outcome = compute(&graph, &request)?;
     if let Some(png) = &args.png {
@@ -190,17 +198,19 @@ pub fn compute(graph: &MotionGraph, request: &MapRequest) -> anyhow::Result<MapO
         .with_context(|| format!("cost map of {:?} for graph {:?}", request.behavior, graph.class))
 }
 
-/// Obstacle outlines in the agent's local frame, for pictures.
+/// Obstacle and terrain-zone outlines in the agent's local frame, for
+/// pictures.
 #[must_use]
 pub fn outlines(environment: Option<&Environment>) -> Vec<Vec<(f64, f64)>> {
     let Some(env) = environment else { return Vec::new() };
     let local = |p: &[f64; 2]| local_point(env.start, (p[0], p[1]));
-    env.obstacles
-        .iter()
-        .filter_map(|o| match o {
-            Obstacle::Polygon(poly) => Some(poly.vertices.iter().map(local).collect()),
-            Obstacle::Cells(_) => None,
-        })
+    let obstacles = env.obstacles.iter().filter_map(|o| match o {
+        Obstacle::Polygon(poly) => Some(poly),
+        Obstacle::Cells(_) => None,
+    });
+    obstacles
+        .chain(env.zones.iter().map(|z| &z.polygon))
+        .map(|poly| poly.vertices.iter().map(local).collect())
         .collect()
 }
 
