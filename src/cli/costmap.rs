@@ -58,8 +58,12 @@ pub struct MapOptions {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Exact: heading bins per turn.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = ExactParams::default().heading_bins)]
     pub heading_bins: u32,
+    /// Exact: search lattice cells per map cell side (finer = closer to the
+    /// true minimum, slower).
+    #[arg(long, default_value_t = ExactParams::default().subdivision)]
+    pub subdivision: u32,
     /// Longest walk or search path, frames (default: from map size and top speed).
     #[arg(long)]
     pub max_depth_frames: Option<u32>,
@@ -85,6 +89,7 @@ impl MapOptions {
             AlgorithmName::Grassfire => Algorithm::Grassfire,
             AlgorithmName::Exact => Algorithm::Exact(ExactParams {
                 heading_bins: self.heading_bins,
+                subdivision: self.subdivision,
                 ..ExactParams::default()
             }),
             AlgorithmName::MonteCarlo => {

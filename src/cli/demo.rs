@@ -20,7 +20,7 @@ use super::query::{reach, reach_json};
 use super::samples_dir;
 use crate::costmap::reach::{Actor, ReachParams, Scoring, difference_map};
 use crate::costmap::render::{DifferencePanel, Panel, render_difference};
-use crate::costmap::{CostMap, MapRequest};
+use crate::costmap::{CostMap, ExactParams, MapRequest};
 use crate::graph::build::BuildParams;
 use crate::graph::{GroundPose, MotionGraph, format};
 use crate::mocap::Limits;
@@ -80,7 +80,8 @@ fn options(algorithm: super::costmap::AlgorithmName) -> MapOptions {
         patience: 100_000,
         time_limit_s: None,
         seed: 0,
-        heading_bins: 32,
+        heading_bins: ExactParams::default().heading_bins,
+        subdivision: ExactParams::default().subdivision,
         max_depth_frames: None,
         alpha: 0.0,
     }
