@@ -153,7 +153,7 @@ pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
     let obstacles =
         args.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
     let zones = args.zone.iter().map(|z| parse_zone(z)).collect::<anyhow::Result<Vec<_>>>()?;
-    let environment = (!obstacles.is_empty() || !zones.is_empty()).then(|| Environment {
+    let environment = (!obstacles.is_empty() || !zones.is_empty()).then_some(Environment {
         start,
         obstacles,
         zones,
