@@ -2,9 +2,12 @@
 //! a straight walker at 1.5 m/s (20 frames per meter at 30 fps), quarter
 //! circle turns, walls, a chasm only a jump crosses.
 
+mod support;
+
 use std::f64::consts::{FRAC_PI_2, PI, SQRT_2};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
+use support::mean_gap;
 
 use motioncost::costmap::{
     CostMap, CostMapError, Environment, ExactParams, GridSpec, MonteCarloParams, Obstacle, Polygon,
@@ -150,18 +153,6 @@ fn left_turns_only_reach_the_left_half_sooner() {
     assert!(left < right, "left mean {} vs right {}", left / pairs as f64, right / pairs as f64);
     assert!(at(&map, 10, 13) < at(&map, 10, 7));
     assert!(at(&map, 12, 12) < at(&map, 12, 8));
-}
-
-/// Cells' mean excess of `mc` over `ex`, over cells both reach.
-fn mean_gap(mc: &CostMap, ex: &CostMap) -> f64 {
-    let gaps: Vec<f64> = mc
-        .frames
-        .iter()
-        .zip(&ex.frames)
-        .filter(|(m, e)| m.is_finite() && e.is_finite())
-        .map(|(m, e)| m - e)
-        .collect();
-    gaps.iter().sum::<f64>() / gaps.len() as f64
 }
 
 #[test]

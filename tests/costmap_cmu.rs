@@ -24,7 +24,7 @@ use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
 use motioncost::mocap::Limits;
 use motioncost::mocap::load::{LengthUnit, load_clip};
-use support::sample;
+use support::{mean_gap, sample};
 
 /// Straight, left (≈100°) and right (≈88°) walks.
 const WALKS: [&str; 5] = ["16_15", "16_16", "16_17", "16_18", "16_29"];
@@ -225,18 +225,6 @@ fn best_near(map: &CostMap, col: usize, row: usize, radius: usize) -> f64 {
     })
     .map(|(c, r)| frames(map, c, r))
     .fold(f64::INFINITY, f64::min)
-}
-
-/// Mean excess of `mc` over `ex`, in frames, over cells both reach.
-fn mean_gap(mc: &CostMap, ex: &CostMap) -> f64 {
-    let gaps: Vec<f64> = mc
-        .frames
-        .iter()
-        .zip(&ex.frames)
-        .filter(|(m, e)| m.is_finite() && e.is_finite())
-        .map(|(m, e)| m - e)
-        .collect();
-    gaps.iter().sum::<f64>() / gaps.len() as f64
 }
 
 #[test]

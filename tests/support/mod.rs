@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use glam::{DMat3, DVec3};
+use motioncost::costmap::CostMap;
 use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
 
 /// Asserts `|a - b| <= tol`, printing both and the difference.
@@ -99,4 +100,16 @@ pub fn walker(speed: f64, seconds: f64, fps: f64, turn_deg: f64) -> Motion {
         z += c * speed / fps;
     }
     Motion { skeleton, fps, values }
+}
+
+/// Mean excess of `mc` over `ex`, in frames, over cells both reach.
+pub fn mean_gap(mc: &CostMap, ex: &CostMap) -> f64 {
+    let gaps: Vec<f64> = mc
+        .frames
+        .iter()
+        .zip(&ex.frames)
+        .filter(|(m, e)| m.is_finite() && e.is_finite())
+        .map(|(m, e)| m - e)
+        .collect();
+    gaps.iter().sum::<f64>() / gaps.len() as f64
 }
