@@ -7,7 +7,6 @@ mod support;
 use std::f64::consts::{FRAC_PI_2, PI, SQRT_2};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use support::mean_gap;
 
 use motioncost::costmap::{
     CostMap, CostMapError, Environment, ExactParams, GridSpec, MonteCarloParams, Obstacle, Polygon,
@@ -15,6 +14,7 @@ use motioncost::costmap::{
     monte_carlo, monte_carlo_with_progress,
 };
 use motioncost::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+use support::mean_gap;
 
 const FPS: f64 = 30.0;
 
