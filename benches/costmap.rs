@@ -1,0 +1,303 @@
+//! Cost-map throughput on the soldier graph built from the bundled CMU
+//! subject-16 walks and runs (DESIGN.md §3-4): Monte Carlo walks/s, exact
+//! and grassfire seconds, Monte Carlo's time to the exact map, reach-first
+//! cells/s and path-cost lookups/s, next to the reference figures of a
+//! numpy version of the paper's Monte Carlo measured on this machine.
+//!
+//! Run: `cargo bench --bench costmap` (release profile, the default rayon
+//! pool). It takes about two minutes.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use motioncost::costmap::embed::Embedding;
+use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
+use motioncost::costmap::{
+    CostMap, ExactParams, GridSpec, MonteCarloParams, MonteCarloStats, Unroll, UnrollParams,
+    UnrollRequest, exact, grassfire, monte_carlo, planning_graph,
+};
+use motioncost::graph::build::{BuildParams, build, prepare};
+use motioncost::graph::{GroundPose, MotionGraph};
+use motioncost::mocap::Limits;
+use motioncost::mocap::load::{LengthUnit, load_clip};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// The paper's map: 50 ft on a side.
+const MAP_M: f64 = 15.24;
+const BEHAVIORS: [&str; 2] = ["walk", "run"];
+/// A numpy version of the paper's Monte Carlo on a graph of the same
+/// walking clips, 50-frame walks/s on this machine; plain Python loops.
+const NUMPY_WALKS_PER_S: f64 = 200_000.0;
+const PYTHON_WALKS_PER_S: f64 = 28_000.0;
+const TARGET_WALKS_PER_S: f64 = 20.0 * NUMPY_WALKS_PER_S;
+/// Walks in a row without improvement that count as converged.
+const PATIENCE: u64 = 100_000;
+/// Cap on one 100×100 Monte Carlo run, which would not converge in
+/// minutes; it keeps the whole bench near two minutes.
+const MC_100_LIMIT: Duration = Duration::from_secs(15);
+/// A finer discretization than the default, to show what exact needs to
+/// reach Monte Carlo's converged map on the real graph. Only run: walk
+/// needs over 20M states (the default cap) at this setting.
+const FINE: ExactParams = ExactParams { heading_bins: 128, subdivision: 4, max_states: 20_000_000 };
+
+/// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
+fn soldier() -> MotionGraph {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/cmu-16");
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .expect("samples/cmu-16")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "amc"))
+        .collect();
+    paths.sort();
+    let limits = Limits::default();
+    let clips: Vec<_> = paths
+        .iter()
+        .map(|p| (load_clip(p, None, LengthUnit::Auto, &limits).expect("sample loads"), Vec::new()))
+        .collect();
+    let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
+    let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
+    build(&prepared, behaviors, &params).expect("build").0
+}
+
+fn unroll(graph: &MotionGraph, behavior: usize, cells: usize, depth: Option<u32>) -> Unroll {
+    let planning = planning_graph(graph, behavior, None);
+    let params = UnrollParams { max_depth_frames: depth, ..UnrollParams::default() };
+    let grid = GridSpec::square(MAP_M, cells);
+    Unroll::new(&UnrollRequest { params, ..UnrollRequest::new(&planning, behavior, grid) })
+        .expect("valid request")
+}
+
+fn never() -> AtomicBool {
+    AtomicBool::new(false)
+}
+
+/// Monte Carlo with a walk budget, doubled until a run lasts at least 1 s.
+fn walk_rate(u: &Unroll) -> MonteCarloStats {
+    let mut walks = 1 << 16;
+    loop {
+        let params =
+            MonteCarloParams { max_walks: Some(walks), patience: None, ..Default::default() };
+        let stats = monte_carlo(u, &params, &never()).expect("monte carlo").stats;
+        if stats.seconds >= 1.0 || walks >= 1 << 32 {
+            return stats;
+        }
+        walks *= 2;
+    }
+}
+
+/// A map, how long it took, and what the algorithm reports.
+struct Run {
+    name: String,
+    map: CostMap,
+    seconds: f64,
+    detail: String,
+}
+
+fn exact_run(u: &Unroll, name: &str, params: &ExactParams) -> Run {
+    let out = exact(u, params, &never()).expect("exact");
+    let s = out.stats;
+    let truncated = if s.truncated { ", TRUNCATED at max_states" } else { "" };
+    Run {
+        name: name.into(),
+        map: out.map,
+        seconds: s.seconds,
+        detail: format!("{} states, {} expansions{truncated}", s.states, s.expansions),
+    }
+}
+
+/// Monte Carlo until `PATIENCE` walks improve nothing (or `limit` passes).
+fn converged_run(u: &Unroll, limit: Option<Duration>) -> Run {
+    let params = MonteCarloParams {
+        patience: Some(PATIENCE),
+        max_walks: None,
+        time_limit: limit,
+        ..Default::default()
+    };
+    let out = monte_carlo(u, &params, &never()).expect("monte carlo");
+    let s = out.stats;
+    let stop = s.stop.map_or_else(|| "?".to_owned(), |r| format!("{r:?}"));
+    Run {
+        name: "monte carlo".into(),
+        map: out.map,
+        seconds: s.seconds,
+        detail: format!("{stop} after {} walks", s.walks),
+    }
+}
+
+/// `map` against `reference` over the reference's reached cells: cells
+/// within one frame, mean gap `map − reference` in frames over cells both
+/// reached, and reference cells `map` never reached.
+fn agreement(map: &CostMap, reference: &CostMap) -> String {
+    let (mut within, mut gap, mut both, mut missed, mut total) = (0, 0.0, 0, 0, 0);
+    for (&m, &r) in map.frames.iter().zip(&reference.frames).filter(|(_, r)| r.is_finite()) {
+        total += 1;
+        if m.is_finite() {
+            both += 1;
+            gap += m - r;
+            within += usize::from((m - r).abs() <= 1.0);
+        } else {
+            missed += 1;
+        }
+    }
+    let missed = if missed > 0 { format!(", {missed} missed") } else { String::new() };
+    format!("{within}/{total} <=1 fr, gap {:+.2} fr{missed}", gap / both.max(1) as f64)
+}
+
+/// Every map value is the cost of a real walk, so the cell-wise minimum
+/// over all runs is the best map known.
+fn best_known(runs: &[Run]) -> CostMap {
+    let mut best = runs[0].map.clone();
+    for run in &runs[1..] {
+        for (b, &f) in best.frames.iter_mut().zip(&run.map.frames) {
+            *b = b.min(f);
+        }
+    }
+    best
+}
+
+/// Runs `f` until at least `min_s` seconds have passed; returns (runs, s).
+fn repeat(min_s: f64, mut f: impl FnMut()) -> (u64, f64) {
+    let started = Instant::now();
+    let mut runs = 0u64;
+    while started.elapsed().as_secs_f64() < min_s {
+        f();
+        runs += 1;
+    }
+    (runs, started.elapsed().as_secs_f64())
+}
+
+fn row(what: &str, case: &str, value: String, unit: &str, notes: &str) {
+    println!("{what:<22} {case:<14} {value:>13} {unit:<9} {notes}");
+}
+
+fn main() {
+    let started = Instant::now();
+    let graph = soldier();
+    let index = |name: &str| graph.behavior_index(name).expect("behavior in graph");
+    println!(
+        "soldier graph (samples/cmu-16, default BuildParams): {} nodes, {} edges, behaviors \
+         {:?}; rayon {} threads; map side {MAP_M} m",
+        graph.nodes.len(),
+        graph.edges.len(),
+        graph.behaviors,
+        rayon::current_num_threads(),
+    );
+    println!(
+        "reference: numpy Monte Carlo {NUMPY_WALKS_PER_S:.0} 50-frame walks/s, plain Python \
+         {PYTHON_WALKS_PER_S:.0}; target >= 20x numpy = {TARGET_WALKS_PER_S:.0} walks/s\n"
+    );
+    row("what", "case", "value".into(), "unit", "notes");
+    println!("{}", "-".repeat(110));
+
+    for name in BEHAVIORS {
+        for depth in [Some(50), None] {
+            let u = unroll(&graph, index(name), 10, depth);
+            let s = walk_rate(&u);
+            let rate = s.walks as f64 / s.seconds;
+            let what = if depth.is_some() { "MC walks, 50 frames" } else { "MC walks, fill map" };
+            let notes = format!(
+                "depth {}, {:.1}M frames/s, {:.1}x numpy, {} walks",
+                u.depth_frames(),
+                s.frames as f64 / s.seconds / 1e6,
+                rate / NUMPY_WALKS_PER_S,
+                s.walks
+            );
+            row(what, &format!("{name} 10x10"), format!("{rate:.0}"), "walks/s", &notes);
+        }
+    }
+
+    let mut maps100 = Vec::new();
+    for name in BEHAVIORS {
+        for cells in [10, 100] {
+            let u = unroll(&graph, index(name), cells, None);
+            let case = format!("{name} {cells}x{cells}");
+            let mut runs = vec![exact_run(&u, "exact 32 bins x1", &ExactParams::default())];
+            if name == "run" && cells == 10 {
+                runs.push(exact_run(&u, "exact 128 bins x4", &FINE));
+            }
+            runs.push(converged_run(&u, (cells > 10).then_some(MC_100_LIMIT)));
+            let best = best_known(&runs);
+            for run in &runs {
+                let notes = format!(
+                    "{}; {} cells; vs exact: {}; vs best known: {}",
+                    run.detail,
+                    run.map.reached(),
+                    agreement(&run.map, &runs[0].map),
+                    agreement(&run.map, &best)
+                );
+                row(&run.name, &case, format!("{:.3}", run.seconds), "s", &notes);
+            }
+            let (n, secs) = repeat(0.3, || {
+                black_box(grassfire(&u));
+            });
+            row("grassfire", &case, format!("{:.6}", secs / n as f64), "s", "");
+            if cells == 100 {
+                maps100.push(runs.swap_remove(0).map);
+            }
+        }
+    }
+
+    let [walk_map, run_map] = &maps100[..] else { unreachable!("two behaviors") };
+    let agent = Actor { map: run_map, pose: GroundPose::default() };
+    let poses = [
+        GroundPose::new(4.0, 1.0, std::f64::consts::PI),
+        GroundPose::new(-3.0, 3.0, -1.0),
+        GroundPose::new(2.0, -5.0, 2.0),
+    ];
+    let opponents: Vec<Actor> = poses.iter().map(|&pose| Actor { map: walk_map, pose }).collect();
+    let params = ReachParams {
+        action_s: 0.5,
+        margin_s: 0.2,
+        scoring: Scoring::NearTarget { x: 5.0, y: 0.0 },
+    };
+    for n in [1, 3] {
+        let mut qualifying = 0;
+        let (runs, secs) = repeat(1.0, || {
+            qualifying = reach_first(agent, &opponents[..n], &params).expect("reach").cells.len();
+        });
+        let cells = (runs as usize * run_map.frames.len()) as f64;
+        let notes = format!("run 100x100 exact map vs walk maps; {qualifying} qualifying cells");
+        let what = format!("reach first, {n} opp");
+        row(&what, "run 100x100", format!("{:.0}", cells / secs), "cells/s", &notes);
+    }
+
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let targets: Vec<(f64, f64)> = (0..1 << 20)
+        .map(|_| (rng.random_range(-10.0..10.0), rng.random_range(-10.0..10.0)))
+        .collect();
+    let embeddings: Vec<Embedding> =
+        poses.iter().chain([&GroundPose::default()]).map(|&p| Embedding::new(p)).collect();
+    let lookups = (embeddings.len() * targets.len()) as f64;
+    let sweep = |targets: &[(f64, f64)]| -> usize {
+        let reached =
+            |e: &Embedding| targets.iter().filter(|&&t| e.path_cost(run_map, t).is_some()).count();
+        embeddings.iter().map(reached).sum()
+    };
+    let mut reached = 0;
+    let (runs, secs) = repeat(1.0, || reached = black_box(sweep(&targets)));
+    let notes = format!(
+        "Embedding::path_cost, 4 poses x 2^20 targets in +-10 m, {:.0}% reachable",
+        reached as f64 / lookups * 100.0
+    );
+    let rate = format!("{:.0}", runs as f64 * lookups / secs);
+    row("path cost, 1 thread", "run 100x100", rate, "lookups/s", &notes);
+    let (runs, secs) = repeat(1.0, || {
+        black_box(targets.par_chunks(1 << 14).map(sweep).sum::<usize>());
+    });
+    let what = format!("path cost, {} threads", rayon::current_num_threads());
+    let rate = format!("{:.0}", runs as f64 * lookups / secs);
+    row(&what, "run 100x100", rate, "lookups/s", "rayon par_chunks of 16384 targets");
+
+    println!(
+        "\nMC: seed 0, patience {PATIENCE} walks, 100x100 capped at {} s (it does not converge in \
+         minutes). exact: default ExactParams (32 heading bins, subdivision 1, 20M states) unless \
+         named. <=1 fr: cells within one frame of the reference; gap: mean (map - reference), \
+         frames; best known: cell-wise minimum of the maps in the block.\ntotal {:.1} s",
+        MC_100_LIMIT.as_secs(),
+        started.elapsed().as_secs_f64()
+    );
+}
