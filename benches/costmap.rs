@@ -36,8 +36,8 @@ const PYTHON_WALKS_PER_S: f64 = 28_000.0;
 const TARGET_WALKS_PER_S: f64 = 20.0 * NUMPY_WALKS_PER_S;
 /// Walks in a row without improvement that count as converged.
 const PATIENCE: u64 = 100_000;
-/// Cap on one 100×100 Monte Carlo run, which would not converge in
-/// minutes; it keeps the whole bench near two minutes.
+/// Cap on one 100×100 Monte Carlo run (walk does not converge within
+/// minutes); it keeps the whole bench under two minutes.
 const MC_100_LIMIT: Duration = Duration::from_secs(15);
 /// A finer discretization than the default, to show what exact needs to
 /// reach Monte Carlo's converged map on the real graph. Only run: walk
@@ -293,8 +293,8 @@ fn main() {
     row(&what, "run 100x100", rate, "lookups/s", "rayon par_chunks of 16384 targets");
 
     println!(
-        "\nMC: seed 0, patience {PATIENCE} walks, 100x100 capped at {} s (it does not converge in \
-         minutes). exact: default ExactParams (32 heading bins, subdivision 1, 20M states) unless \
+        "\nMC: seed 0, patience {PATIENCE} walks, 100x100 capped at {} s (TimeBudget = hit the \
+         cap). exact: default ExactParams (32 heading bins, subdivision 1, 20M states) unless \
          named. <=1 fr: cells within one frame of the reference; gap: mean (map - reference), \
          frames; best known: cell-wise minimum of the maps in the block.\ntotal {:.1} s",
         MC_100_LIMIT.as_secs(),
