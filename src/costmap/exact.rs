@@ -32,10 +32,18 @@
 //! shrink the swing term `d·Δ`, subdivision the offset term `√2·h`; states
 //! grow with both (at most `nodes × lattice cells × bins`).
 //!
+//! On real capture the defaults are coarser than that suggests: on the
+//! bundled CMU-16 run graph (paper grid, 10×10 of 1.524 m), Monte Carlo
+//! beats the default search by more than a frame on 60 of 100 cells (mean
+//! 3 frames); 128 bins bring that to 15 cells, 128 bins × subdivision 4 to
+//! none (at 1.2 s instead of 0.02 s). Both maps are costs of real walks,
+//! so both bound the true minimum from above; neither is a lower bound.
+//!
 //! # Complexity
 //! `O(S·F)` expected, for `S` states reached within the depth bound and
 //! `F` frames per edge (integer frame costs make the priority queue a
-//! ring of buckets, and states live in a hash map). It stops as soon as no pending state can lower any
+//! ring of buckets, and states live in a hash map). It stops as soon as
+//! no pending state can lower any
 //! cell (every cell reached and the cheapest pending cost at least the
 //! map's maximum).
 

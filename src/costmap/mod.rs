@@ -2,7 +2,8 @@
 //! every cell (Sukthankar et al. 2004, §3), and the planning queries on
 //! top of them.
 //!
-//! Flow: [`grid`] (the map and its geometry) → [`obstacles`] (environment
+//! [`compute`] is the one entry point (request in, map out). Inside it:
+//! [`grid`] (the map and its geometry) → [`obstacles`] (environment
 //! in the agent's frame) → [`unroll`] (validated request, start states,
 //! edge placement) → one algorithm: [`monte_carlo`] (the paper's random
 //! walks), [`exact`] (best-first search) or [`grassfire`] (the baseline)
