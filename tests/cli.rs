@@ -208,6 +208,26 @@ fn select_and_reach_answer_the_planning_questions() {
 }
 
 #[test]
+fn monte_carlo_returns_its_partial_map_at_the_time_budget() {
+    let graph = soldier();
+    let map = json(&[
+        "costmap",
+        s(graph),
+        "--behavior",
+        "run",
+        "--algorithm",
+        "monte-carlo",
+        "--max-depth-frames",
+        "1000000",
+        "--time-limit-s",
+        "0.5",
+        "--json",
+    ]);
+    assert_eq!(map["stats"]["stop"], "timebudget");
+    assert!(map["stats"]["cells_reached"].as_u64().unwrap() >= 1);
+}
+
+#[test]
 fn bad_parameters_say_what_is_wrong() {
     let graph = soldier();
     let g = s(graph);
@@ -218,6 +238,8 @@ fn bad_parameters_say_what_is_wrong() {
     assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "0"]).contains("size"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "-3"]).contains("size"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "0"]).contains("cells"));
+    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "1e300"]).contains("at most"));
+    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "1e-3"]).contains("at least"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "100000"]).contains("cells"));
     assert!(
         fails(&["costmap", g, "--behavior", "run", "--from", "nan,0,0", "--obstacle", "1,1,2,2"])

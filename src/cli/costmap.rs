@@ -51,9 +51,10 @@ pub struct MapOptions {
     /// Monte Carlo: stop after this many walks in a row improve nothing.
     #[arg(long, default_value_t = 100_000)]
     pub patience: u64,
-    /// Monte Carlo: stop after this many seconds.
-    #[arg(long, allow_hyphen_values = true)]
-    pub time_limit_s: Option<f64>,
+    /// Monte Carlo: stop after this many seconds (the map so far is the
+    /// answer).
+    #[arg(long, default_value_t = 60.0, allow_hyphen_values = true)]
+    pub time_limit_s: f64,
     /// Monte Carlo seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -93,13 +94,11 @@ impl MapOptions {
                 ..ExactParams::default()
             }),
             AlgorithmName::MonteCarlo => {
-                let time_limit = match self.time_limit_s {
-                    Some(s) if !(s.is_finite() && s > 0.0) => {
-                        bail!("--time-limit-s {s}: must be positive")
-                    }
-                    Some(s) => Some(Duration::from_secs_f64(s)),
-                    None => None,
-                };
+                let s = self.time_limit_s;
+                if !(s.is_finite() && s > 0.0 && s <= 1e6) {
+                    bail!("--time-limit-s {s}: must be a positive number of seconds");
+                }
+                let time_limit = Some(Duration::from_secs_f64(s));
                 Algorithm::MonteCarlo(MonteCarloParams {
                     seed: self.seed,
                     patience: Some(self.patience),

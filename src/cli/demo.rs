@@ -78,7 +78,7 @@ fn options(algorithm: super::costmap::AlgorithmName) -> MapOptions {
         algorithm,
         iterations: None,
         patience: 100_000,
-        time_limit_s: None,
+        time_limit_s: 60.0,
         seed: 0,
         heading_bins: ExactParams::default().heading_bins,
         subdivision: ExactParams::default().subdivision,

@@ -161,7 +161,6 @@ struct Search<'u> {
     /// no state record) and its index in `states`.
     index: HashMap<Key, (u32, u32), FixedState>,
     queue: Buckets,
-    extent: [f64; 4],
     truncated: bool,
 }
 
@@ -194,7 +193,6 @@ pub fn exact(
         states: Vec::new(),
         index: HashMap::with_hasher(FixedState::default()),
         queue: Buckets::new(unroll.edges.iter().map(|e| e.frames).max().unwrap_or(0)),
-        extent: unroll.extent(),
         truncated: false,
     };
     let depth = unroll.depth_frames();
@@ -285,10 +283,7 @@ impl Search<'_> {
         if cost >= depth {
             return;
         }
-        let [x0, x1, y0, y1] = self.extent;
-        let gap =
-            (x0 - pose.x).max(pose.x - x1).max(0.0).hypot((y0 - pose.y).max(pose.y - y1).max(0.0));
-        if gap > 0.0 && f64::from(depth - cost) * u.max_step() < gap {
+        if u.out_of_reach(pose.x, pose.y, depth - cost) {
             return;
         }
         let key = self.key(node, pose.x, pose.y, pose.heading);

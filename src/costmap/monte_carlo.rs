@@ -98,6 +98,7 @@ pub fn monte_carlo_with_progress(
 ) -> Result<MonteCarloOutcome, CostMapError> {
     validate(params)?;
     let began = Instant::now();
+    let deadline = params.time_limit.map(|t| began + t);
     let mut map = unroll.initial_map();
     let mut stats = MonteCarloStats {
         walks: 0,
@@ -119,15 +120,23 @@ pub fn monte_carlo_with_progress(
             .map(|i| (first + i, batch_size(params.max_walks, first + i)))
             .take_while(|&(_, n)| n > 0)
             .collect();
-        let results: Vec<Option<Batch>> =
-            jobs.par_iter().map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel)).collect();
-        for result in results {
+        let results: Vec<Option<Batch>> = jobs
+            .par_iter()
+            .map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel, deadline))
+            .collect();
+        for (result, &(_, requested)) in results.iter().zip(&jobs) {
             let Some(result) = result else {
                 stats.stop = Some(StopReason::Cancelled);
                 break;
             };
-            merge(&mut map, &mut stats, &result);
+            merge(&mut map, &mut stats, result);
             batch += 1;
+            // A batch cut short by the deadline ends the run: walk numbers
+            // past it would no longer follow from batch indices.
+            if result.walks < requested {
+                stats.stop = Some(StopReason::TimeBudget);
+                break;
+            }
             stats.stop = stop_rule(params, &stats);
             if stats.stop.is_some() {
                 break;
@@ -172,7 +181,7 @@ fn batch_size(budget: Option<u64>, b: u64) -> u64 {
 }
 
 fn stop_rule(p: &MonteCarloParams, s: &MonteCarloStats) -> Option<StopReason> {
-    let quiet = s.walks - s.last_improving_walk.map_or(0, |w| w + 1);
+    let quiet = s.walks.saturating_sub(s.last_improving_walk.map_or(0, |w| w + 1));
     if p.patience.is_some_and(|n| quiet >= n) {
         Some(StopReason::Converged)
     } else if p.max_walks.is_some_and(|n| s.walks >= n) {
@@ -193,7 +202,16 @@ struct Batch {
     walk: Vec<u32>,
 }
 
-fn run_batch(u: &Unroll, seed: u64, b: u64, walks: u64, cancel: &AtomicBool) -> Option<Batch> {
+/// Runs one batch; `None` if cancelled. Past `deadline` the batch ends
+/// early with the walks done so far (time budgets are not reproducible).
+fn run_batch(
+    u: &Unroll,
+    seed: u64,
+    b: u64,
+    walks: u64,
+    cancel: &AtomicBool,
+    deadline: Option<Instant>,
+) -> Option<Batch> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(b);
     let cells = u.grid().len();
@@ -208,6 +226,10 @@ fn run_batch(u: &Unroll, seed: u64, b: u64, walks: u64, cancel: &AtomicBool) -> 
     for w in 0..walks {
         if cancel.load(Ordering::Relaxed) {
             return None;
+        }
+        if w % 64 == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+            out.walks = w;
+            break;
         }
         let start = &u.starts[pick(&mut rng, u.starts.len())];
         let (cost, walk) = (&mut out.cost, &mut out.walk);
@@ -263,6 +285,10 @@ fn random_walk<F: FnMut(usize, f64)>(
             return t;
         }
         pose = pose.then(edge);
+        // A walk that cannot get back onto the grid has nothing left to mark.
+        if u.out_of_reach(pose.x, pose.y, depth - t) {
+            return t;
+        }
         let next = u.candidates(edge.to, &pose, scratch);
         if next.is_empty() {
             return t;

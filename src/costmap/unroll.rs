@@ -22,6 +22,12 @@ use crate::graph::{GroundPose, MotionGraph};
 
 /// Most cells per grid side a request may ask for.
 pub const MAX_CELLS_PER_SIDE: usize = 1024;
+/// Smallest cell side, meters: finer than a foot's length says nothing
+/// about where a body is.
+pub const MIN_CELL_M: f64 = 0.01;
+/// Widest map, meters: motion capture clips last seconds, so farther
+/// costs would be extrapolation (and walks to fill them would never end).
+pub const MAX_SIDE_M: f64 = 1000.0;
 /// Longest walk or search depth, frames.
 pub const MAX_DEPTH_FRAMES: u32 = 1 << 20;
 /// Default depth = this × frames to reach the grid's farthest corner in a
@@ -280,10 +286,6 @@ impl Unroll {
     }
 
     /// Longest root step between two frames of any usable edge, meters.
-    pub(crate) fn max_step(&self) -> f64 {
-        self.max_step
-    }
-
     pub(crate) fn primary_labels(&self) -> u64 {
         self.primary_labels
     }
@@ -297,6 +299,15 @@ impl Unroll {
         [-ox * h, (g.cells_x as f64 - ox) * h, -oy * h, (g.cells_y as f64 - oy) * h]
     }
 
+    /// Whether a root at local `(x, y)` is too far off the grid to come back
+    /// onto it within `frames_left` frames at the largest per-frame step.
+    #[inline]
+    pub(crate) fn out_of_reach(&self, x: f64, y: f64, frames_left: u32) -> bool {
+        let [x0, x1, y0, y1] = self.extent();
+        let gap = (x0 - x).max(x - x1).max(0.0).hypot((y0 - y).max(y - y1).max(0.0));
+        gap > 0.0 && f64::from(frames_left) * self.max_step < gap
+    }
+
     /// The map before any walk: only the origin cell, at cost 0.
     pub(crate) fn initial_map(&self) -> CostMap {
         let mut map = CostMap::unreachable(self.grid, self.fps);
@@ -306,13 +317,23 @@ impl Unroll {
 }
 
 fn validate_grid(g: &GridSpec) -> Result<(), CostMapError> {
-    if !(g.cell_size_m.is_finite() && g.cell_size_m > 0.0) {
-        return Err(CostMapError::invalid("grid.cell_size_m", "must be finite and positive"));
-    }
     for (field, n) in [("grid.cells_x", g.cells_x), ("grid.cells_y", g.cells_y)] {
         if !(1..=MAX_CELLS_PER_SIDE).contains(&n) {
             return Err(CostMapError::invalid(field, format!("must be 1..={MAX_CELLS_PER_SIDE}")));
         }
+    }
+    if !(g.cell_size_m.is_finite() && g.cell_size_m >= MIN_CELL_M) {
+        return Err(CostMapError::invalid(
+            "grid.cell_size_m",
+            format!("must be finite and at least {MIN_CELL_M} m"),
+        ));
+    }
+    let side = g.cell_size_m * g.cells_x.max(g.cells_y) as f64;
+    if side > MAX_SIDE_M {
+        return Err(CostMapError::invalid(
+            "grid",
+            format!("spans {side:.3e} m; a cost map covers at most {MAX_SIDE_M} m"),
+        ));
     }
     if g.origin[0] >= g.cells_x || g.origin[1] >= g.cells_y {
         return Err(CostMapError::invalid("grid.origin", "must be a cell of the grid"));
