@@ -16,6 +16,7 @@ use super::obstacles::Environment;
 use super::unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 use crate::graph::MotionGraph;
 use crate::graph::prune::{largest_scc, retain_edges};
+use crate::graph::splice::splice_pass_through;
 
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -76,7 +77,8 @@ pub struct MapOutcome {
 }
 
 /// The edges a behavior's map may use: its own largest strongly connected
-/// component, plus every edge of a behavior some terrain zone requires.
+/// component, plus every edge of a behavior some terrain zone requires,
+/// with pass-through nodes spliced out (same walks, fewer search states).
 #[must_use]
 pub fn planning_graph(
     graph: &MotionGraph,
@@ -99,7 +101,7 @@ pub fn planning_graph(
                 || e.labels & zone_bits != 0
         })
         .collect();
-    retain_edges(graph.clone(), &keep)
+    splice_pass_through(retain_edges(graph.clone(), &keep))
 }
 
 /// Computes the cost map `request` describes on `graph`, checking `cancel`

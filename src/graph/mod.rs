@@ -13,6 +13,7 @@ pub mod edit;
 pub mod format;
 mod model;
 pub mod prune;
+pub mod splice;
 pub mod transitions;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
