@@ -42,7 +42,8 @@ const MC_100_LIMIT: Duration = Duration::from_secs(15);
 /// A finer discretization than the default, to show what exact needs to
 /// reach Monte Carlo's converged map on the real graph. Only run: walk
 /// needs over 20M states (the default cap) at this setting.
-const FINE: ExactParams = ExactParams { heading_bins: 128, subdivision: 4, max_states: 20_000_000 };
+const FINE: ExactParams =
+    ExactParams { heading_bins: 128, subdivision: 4, min_lattice_m: 0.0, max_states: 20_000_000 };
 
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
 fn soldier() -> MotionGraph {

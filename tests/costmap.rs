@@ -447,6 +447,7 @@ fn each_bad_parameter_names_its_field() {
     assert_eq!(ex(ExactParams { heading_bins: 0, ..default }), "heading_bins");
     assert_eq!(ex(ExactParams { subdivision: 0, ..default }), "subdivision");
     assert_eq!(ex(ExactParams { max_states: 0, ..default }), "max_states");
+    assert_eq!(ex(ExactParams { min_lattice_m: f64::NAN, ..default }), "min_lattice_m");
 
     let mut broken = g.clone();
     broken.edges[1].path.pop();

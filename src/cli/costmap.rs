@@ -65,6 +65,9 @@ pub struct MapOptions {
     /// true minimum, slower).
     #[arg(long, default_value_t = ExactParams::default().subdivision)]
     pub subdivision: u32,
+    /// Exact: smallest search lattice cell, meters (0 = as fine as the map).
+    #[arg(long, default_value_t = ExactParams::default().min_lattice_m)]
+    pub lattice_m: f64,
     /// Longest walk or search path, frames (default: from map size and top speed).
     #[arg(long)]
     pub max_depth_frames: Option<u32>,
@@ -91,6 +94,7 @@ impl MapOptions {
             AlgorithmName::Exact => Algorithm::Exact(ExactParams {
                 heading_bins: self.heading_bins,
                 subdivision: self.subdivision,
+                min_lattice_m: self.lattice_m,
                 ..ExactParams::default()
             }),
             AlgorithmName::MonteCarlo => {

@@ -82,6 +82,7 @@ fn options(algorithm: super::costmap::AlgorithmName) -> MapOptions {
         seed: 0,
         heading_bins: ExactParams::default().heading_bins,
         subdivision: ExactParams::default().subdivision,
+        lattice_m: ExactParams::default().min_lattice_m,
         max_depth_frames: None,
         alpha: 0.0,
     }

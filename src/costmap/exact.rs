@@ -10,8 +10,9 @@
 //! snapped and rounding does not drift along a path.
 //!
 //! # Discretization error
-//! Lattice cells are the grid's cells split `subdivision` times per side
-//! (side `h = cell_size / subdivision`); headings fall in `heading_bins`
+//! Lattice cells are the grid's cells split `subdivision` times per side,
+//! but no smaller than `min_lattice_m` (side
+//! `h = max(cell_size / subdivision, min_lattice_m)`); headings fall in `heading_bins`
 //! bins of width `Δ = 2π / heading_bins`. Two arrivals at the same node in
 //! the same lattice cell and heading bin differ by at most `√2·h` in
 //! position and `Δ` in heading, and the search continues only the cheaper.
@@ -39,6 +40,13 @@
 //! none (at 1.2 s instead of 0.02 s). Both maps are costs of real walks,
 //! so both bound the true minimum from above; neither is a lower bound.
 //!
+//! `min_lattice_m` (default 0.5 m) matters on fine maps only. On the
+//! CMU-16 graphs at 100×100 cells of 0.15 m, a lattice as fine as the
+//! cells took 9.7M states and 7 s for run and overran 20M states for walk
+//! (a quarter of the cells missed); a 0.5 m lattice takes 1.2M states and
+//! 0.6 s for run, 17M and 21 s for walk, all cells reached, at costs 3%
+//! higher on average than the fine lattice's for run.
+//!
 //! # Complexity
 //! `O(S·F)` expected, for `S` states reached within the depth bound and
 //! `F` frames per edge (integer frame costs make the priority queue a
@@ -62,12 +70,16 @@ use super::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
 
 /// The search's discretization.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ExactParams {
     /// Heading bins per full turn, 1..=1024.
     pub heading_bins: u32,
     /// Lattice cells per grid cell side, 1..=8.
     pub subdivision: u32,
+    /// Lattice cells are never smaller than this, meters: on fine maps a
+    /// lattice as fine as the cells multiplies states past any budget (see
+    /// the module docs for what it costs in accuracy).
+    pub min_lattice_m: f64,
     /// Most states to store (about 60 bytes each); arrivals at new states
     /// beyond it are dropped and the map stays a valid upper bound.
     pub max_states: usize,
@@ -75,7 +87,7 @@ pub struct ExactParams {
 
 impl Default for ExactParams {
     fn default() -> Self {
-        Self { heading_bins: 32, subdivision: 1, max_states: 20_000_000 }
+        Self { heading_bins: 32, subdivision: 1, min_lattice_m: 0.5, max_states: 20_000_000 }
     }
 }
 
@@ -177,6 +189,9 @@ pub fn exact(
     if !(1..=1024).contains(&params.heading_bins) {
         return Err(CostMapError::invalid("heading_bins", "must be 1..=1024"));
     }
+    if !(params.min_lattice_m.is_finite() && params.min_lattice_m >= 0.0) {
+        return Err(CostMapError::invalid("min_lattice_m", "must be finite and non-negative"));
+    }
     if !(1..=8).contains(&params.subdivision) {
         return Err(CostMapError::invalid("subdivision", "must be 1..=8"));
     }
@@ -264,12 +279,15 @@ impl Search<'_> {
     /// The discretized state of a root pose at `node`.
     fn key(&self, node: u32, x: f64, y: f64, heading: f64) -> Key {
         let grid = self.u.grid();
-        let sub = f64::from(self.params.subdivision);
-        let per_m = sub / grid.cell_size_m;
-        // Saturating casts: a far-off pose lands on the lattice's rim,
-        // which the reach check in `arrive` has already excluded.
-        let lattice =
-            |v: f64, origin: usize| (v * per_m + (origin as f64 + 0.5) * sub).floor() as i32;
+        let side =
+            (grid.cell_size_m / f64::from(self.params.subdivision)).max(self.params.min_lattice_m);
+        let per_m = 1.0 / side;
+        // Lattice lines through the grid's lower-left corner. Saturating
+        // casts: a far-off pose lands on the lattice's rim, which the reach
+        // check in `arrive` has already excluded.
+        let lattice = |v: f64, origin: usize| {
+            ((v + (origin as f64 + 0.5) * grid.cell_size_m) * per_m).floor() as i32
+        };
         let bins = self.params.heading_bins;
         let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
         Key { node, lx: lattice(x, grid.origin[0]), ly: lattice(y, grid.origin[1]), bin }
