@@ -8,10 +8,10 @@
 //! pool). It takes about two minutes.
 
 use std::hint::black_box;
-use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
+use motioncost::cli::sample_clips;
 use motioncost::costmap::embed::Embedding;
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::{
@@ -47,13 +47,7 @@ const FINE: ExactParams =
 
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
 fn soldier() -> MotionGraph {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/cmu-16");
-    let mut paths: Vec<_> = std::fs::read_dir(&dir)
-        .expect("samples/cmu-16")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "amc"))
-        .collect();
-    paths.sort();
+    let paths = sample_clips("cmu-16", None).expect("samples/cmu-16");
     let limits = Limits::default();
     let clips: Vec<_> = paths
         .iter()

@@ -11,6 +11,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use glam::{DMat3, DVec3};
+use motioncost::cli::sample_clips;
 use motioncost::graph::distance::{CandidateParams, Threshold, Windows};
 use motioncost::mocap::Limits;
 use motioncost::mocap::load::{LengthUnit, load_clip};
@@ -33,13 +34,7 @@ struct Clips {
 /// a rigid ground motion and 1 mm of noise per copy so copies are not
 /// bit-identical (which would make every copy a zero-distance match).
 fn bench_clips(windows: usize) -> Clips {
-    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/cmu-16");
-    let mut paths: Vec<_> = std::fs::read_dir(&dir)
-        .expect("samples/cmu-16")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "amc"))
-        .collect();
-    paths.sort();
+    let paths = sample_clips("cmu-16", None).expect("samples/cmu-16");
     let clips: Vec<_> = paths
         .iter()
         .map(|p| {

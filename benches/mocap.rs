@@ -4,17 +4,13 @@
 //! Run: `cargo bench --bench mocap`.
 
 use std::hint::black_box;
-use std::path::PathBuf;
 use std::time::Instant;
 
+use motioncost::cli::{sample_clips, samples_dir};
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::load::{LengthUnit, load_clip};
 use motioncost::mocap::{Limits, amc, asf, bvh};
-
-fn samples() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples")
-}
 
 /// Runs `f` until at least `min_s` seconds have passed; returns runs/s.
 fn rate(min_s: f64, mut f: impl FnMut()) -> f64 {
@@ -60,7 +56,7 @@ fn main() {
     });
     println!("parse BVH            {:>12.0} frames/s  (31 joints, 96 channels)", bvh_rate * 4000.0);
 
-    let dir = samples().join("cmu-16");
+    let dir = samples_dir().join("cmu-16");
     let asf_text = std::fs::read(dir.join("16.asf")).expect("samples/cmu-16/16.asf");
     let amc_text = std::fs::read(dir.join("16_17.amc")).expect("samples/cmu-16/16_17.amc");
     let skeleton = asf::parse(asf_text.as_slice(), &limits).expect("16.asf parses");
@@ -78,20 +74,13 @@ fn main() {
 
     for behavior in ["walk", "run"] {
         let started = Instant::now();
-        let mut clips = Vec::new();
-        let mut entries: Vec<_> = std::fs::read_dir(&dir)
-            .expect("samples")
-            .filter_map(|e| e.ok().map(|e| e.path()))
+        let clips: Vec<_> = sample_clips("cmu-16", Some(behavior))
+            .expect("samples/cmu-16")
+            .iter()
+            .map(|p| {
+                (load_clip(p, None, LengthUnit::Auto, &limits).expect("sample loads"), Vec::new())
+            })
             .collect();
-        entries.sort();
-        for path in entries.iter().filter(|p| p.extension().is_some_and(|e| e == "labels")) {
-            let label = std::fs::read_to_string(path).unwrap_or_default();
-            if label.trim() == behavior {
-                let clip = load_clip(&path.with_extension(""), None, LengthUnit::Auto, &limits)
-                    .expect("sample loads");
-                clips.push((clip, Vec::new()));
-            }
-        }
         let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
         let load_s = started.elapsed().as_secs_f64();
         let (graph, report) = build(&prepared, behaviors, &BuildParams::default()).expect("build");

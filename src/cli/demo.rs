@@ -37,21 +37,9 @@ pub struct DemoArgs {
 
 /// The sample clips of `folder` whose `.labels` sidecar names `behavior`.
 fn sample_clips(folder: &str, behavior: &str) -> anyhow::Result<Vec<ClipArg>> {
-    let dir = samples_dir().join(folder);
-    let mut clips = Vec::new();
-    for entry in
-        std::fs::read_dir(&dir).with_context(|| format!("reading samples in {}", dir.display()))?
-    {
-        let path = entry?.path();
-        if path.extension().is_some_and(|e| e == "labels") {
-            let labels = std::fs::read_to_string(&path)?;
-            if labels.lines().any(|l| l.trim() == behavior) {
-                clips.push(ClipArg { path: path.with_extension(""), labels: Vec::new() });
-            }
-        }
-    }
-    clips.sort_by(|a, b| a.path.cmp(&b.path));
-    Ok(clips)
+    let paths = super::sample_clips(folder, Some(behavior))
+        .with_context(|| format!("reading samples in {}", samples_dir().join(folder).display()))?;
+    Ok(paths.into_iter().map(|path| ClipArg { path, labels: Vec::new() }).collect())
 }
 
 /// Builds and saves a graph; returns it, its path and its summary.

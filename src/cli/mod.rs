@@ -53,6 +53,32 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// The clips of a bundled sample folder (e.g. `cmu-16`), sorted; with
+/// `behavior`, only those whose `.labels` sidecar names it.
+pub fn sample_clips(folder: &str, behavior: Option<&str>) -> std::io::Result<Vec<PathBuf>> {
+    let mut clips = Vec::new();
+    for entry in std::fs::read_dir(samples_dir().join(folder))? {
+        let path = entry?.path();
+        let is_clip = path.extension().is_some_and(|e| e == "amc" || e == "bvh");
+        if !is_clip {
+            continue;
+        }
+        let mut sidecar = path.clone().into_os_string();
+        sidecar.push(".labels");
+        let wanted = match behavior {
+            None => true,
+            Some(b) => {
+                std::fs::read_to_string(&sidecar).is_ok_and(|l| l.lines().any(|l| l.trim() == b))
+            }
+        };
+        if wanted {
+            clips.push(path);
+        }
+    }
+    clips.sort();
+    Ok(clips)
+}
+
 /// Where the bundled samples live: `MOTIONCOST_SAMPLES`, else `samples/`
 /// beside the crate (a source checkout), else `./samples`.
 #[must_use]
