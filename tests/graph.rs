@@ -254,4 +254,11 @@ fn build_rejects_bad_parameters() {
         assert!(build(&prepared, behaviors.clone(), &params).is_err(), "{params:?}");
     }
     assert!(build(&[], vec![], &BuildParams::default()).is_err());
+    // Another skeleton, whatever its joint count, cannot join the graph.
+    let bvh = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bvh/small.bvh");
+    let other = load_clip(&bvh, None, LengthUnit::Auto, &Limits::default()).unwrap();
+    let mixed = vec![(clip("16_15"), vec!["walk".to_string()]), (other, vec!["walk".to_string()])];
+    let (prepared, behaviors) = prepare(&mixed, 30.0).unwrap();
+    let err = build(&prepared, behaviors, &BuildParams::default()).unwrap_err();
+    assert!(err.to_string().contains("small.bvh"), "{err}");
 }

@@ -82,10 +82,8 @@ pub enum BuildError {
     NoClips,
     #[error("clip {clip:?} has {frames} frames at {fps} Hz; a graph needs at least {needed}")]
     ClipTooShort { clip: String, frames: usize, fps: f64, needed: usize },
-    #[error(
-        "clip {clip:?} has {joints} joints but the first clip has {expected}: one graph needs one skeleton"
-    )]
-    SkeletonMismatch { clip: String, joints: usize, expected: usize },
+    #[error("clip {clip:?} has other joints than {first:?}: one graph needs one skeleton")]
+    SkeletonMismatch { clip: String, first: String },
     #[error("more than {MAX_BEHAVIORS} behaviors")]
     TooManyBehaviors,
     #[error("invalid parameter {field}: {reason}")]
@@ -251,13 +249,14 @@ fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError>
         }
         _ => {}
     }
-    let joints = clips[0].poses.joints();
+    let first = &clips[0];
     for clip in clips {
-        if clip.poses.joints() != joints {
+        // Window distances compare joint j with joint j: the joints must be
+        // the same ones, not merely as many.
+        if clip.poses.joint_names != first.poses.joint_names {
             return Err(BuildError::SkeletonMismatch {
                 clip: clip.name.clone(),
-                joints: clip.poses.joints(),
-                expected: joints,
+                first: first.name.clone(),
             });
         }
         if clip.poses.frame_count() < params.window + 1 {
