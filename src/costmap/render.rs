@@ -7,8 +7,8 @@
 //! viridis-like ramp with *fast = bright yellow* and slow = dark purple,
 //! shared by all panels of one picture; unreachable cells are mid grey
 //! with a light diagonal hatch; the start cell carries a crimson dot in a
-//! white ring. Difference maps use a diverging ramp: blue where the agent
-//! gets there first, red where an opponent does, qualifying reach-first
+//! white ring and a tick toward +x, the way it faces. Difference maps use
+//! a diverging ramp: blue where the agent gets there first, red where an opponent does, qualifying reach-first
 //! cells boxed in black, opponents as black dots. Text is the public-domain
 //! 8×8 bitmap font of `font8x8`.
 
@@ -244,6 +244,10 @@ impl Sheet {
             let (x, y) = self.cell_corner(at, g, col, row);
             let half = self.cell as f64 / 2.0;
             let centre = (x as f64 + half, y as f64 + half);
+            // A tick toward +x: the way the agent faces.
+            let cell = self.cell as f64;
+            let rect = (x as f64, y as f64, x as f64 + cell, y as f64 + cell);
+            self.canvas.line(centre, (x as f64 + cell - 2.0, centre.1), rect, MARKER);
             self.canvas.disc(centre, (half / 2.0).max(2.0), MARKER, BACKGROUND);
         }
     }
