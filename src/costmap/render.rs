@@ -8,8 +8,9 @@
 //! shared by all panels of one picture; unreachable cells are mid grey
 //! with a light diagonal hatch; the start cell carries a crimson dot in a
 //! white ring and a tick toward +x, the way it faces. Difference maps use
-//! a diverging ramp: blue where the agent gets there first, red where an opponent does, qualifying reach-first
-//! cells boxed in black, opponents as black dots. Text is the public-domain
+//! a diverging ramp: blue where the agent gets there first, red where an
+//! opponent does, qualifying reach-first cells boxed in black, opponents
+//! as black dots. Text is the public-domain
 //! 8×8 bitmap font of `font8x8`.
 
 mod canvas;
