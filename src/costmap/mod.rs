@@ -5,8 +5,9 @@
 //! [`compute`] is the one entry point (request in, map out). Inside it:
 //! [`grid`] (the map and its geometry) → [`obstacles`] (environment
 //! in the agent's frame) → [`unroll`] (validated request, start states,
-//! edge placement) → one algorithm: [`monte_carlo`] (the paper's random
-//! walks), [`exact`] (best-first search) or [`grassfire`] (the baseline)
+//! edge placement) → one algorithm: [`monte_carlo`](mod@monte_carlo) (the paper's random
+//! walks), [`exact`](mod@exact) (best-first search) or
+//! [`grassfire`](mod@grassfire) (the baseline)
 //! → queries over finished maps: [`embed`] (path cost at any pose),
 //! [`reach`] (reach first), [`select`] (cheapest behavior) and [`render`]
 //! (PNG heat maps).

@@ -4,7 +4,7 @@
 //! They exist because an obstacle makes a cost map depend on where the
 //! agent stands: the map is then computed for one start pose in world
 //! coordinates, with the grid laid in the agent's local frame there. The
-//! polygons are moved into that frame once ([`LocalEnvironment::new`]) so
+//! polygons are moved into that frame once (`LocalEnvironment::new`) so
 //! the hot loops only ever test local points.
 //!
 //! Rules (DESIGN.md §3): a swept path that enters an obstacle stops there;

@@ -3,9 +3,11 @@
 //! nodes at transition points and edges that are runs of frames, each with
 //! its ground displacement and swept root path.
 //!
-//! Flow: [`distance`] (all-pairs window distances by blockwise GEMM) →
-//! [`transitions`] (thresholded local minima) → [`build`] (compact graph,
-//! blends, largest SCC) → [`edit`] (derived graphs) → [`format`] (bytes).
+//! Flow: [`distance`] (all-pairs window distances by blockwise GEMM, kept
+//! only where they are thresholded local minima: the transitions) →
+//! [`build`] (compact graph, blends) → [`prune`] (largest SCCs) →
+//! [`edit`] (derived graphs) → [`format`](mod@format) (bytes);
+//! [`splice`] shortens chains for unrolling.
 
 pub mod build;
 pub mod distance;
@@ -14,6 +16,5 @@ pub mod format;
 mod model;
 pub mod prune;
 pub mod splice;
-pub mod transitions;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
