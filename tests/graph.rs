@@ -262,3 +262,44 @@ fn build_rejects_bad_parameters() {
     let err = build(&prepared, behaviors, &BuildParams::default()).unwrap_err();
     assert!(err.to_string().contains("small.bvh"), "{err}");
 }
+
+#[test]
+fn a_mixed_class_models_each_behavior_as_its_own_graph_would() {
+    let params = BuildParams::default();
+    let (mixed, report) = soldier(&MIXED, &params);
+    let (runs_only, _) = soldier(&MIXED[3..], &params);
+    let names: Vec<&str> = report.thresholds.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, vec!["walk", "run"], "one threshold per behavior group");
+    let (walk_t, run_t) = (report.thresholds[0].1, report.thresholds[1].1);
+    assert!(run_t > walk_t, "runs vary more: {run_t} vs {walk_t}");
+    let summary = |g: &MotionGraph, b: usize| {
+        let sub = restrict_to_behavior(g, b);
+        let mut edges: Vec<(u32, bool, i64, i64)> = sub
+            .edges
+            .iter()
+            .map(|e| {
+                let transition = matches!(e.kind, EdgeKind::Transition { .. });
+                (
+                    e.frames,
+                    transition,
+                    (e.delta.x * 1e6).round() as i64,
+                    (e.delta.y * 1e6).round() as i64,
+                )
+            })
+            .collect();
+        edges.sort_unstable();
+        edges
+    };
+    let run = mixed.behavior_index("run").unwrap();
+    assert_eq!(summary(&mixed, run), summary(&runs_only, 0), "run subgraph as if built alone");
+    // Walk-to-run transitions (MIXED lists 3 walks, then runs) must beat
+    // the lower, walk threshold.
+    for e in &mixed.edges {
+        if let EdgeKind::Transition { distance } = e.kind {
+            let (a, b) = (mixed.nodes[e.from as usize].clip, mixed.nodes[e.to as usize].clip);
+            if (a < 3) != (b < 3) {
+                assert!(distance <= walk_t, "cross-behavior transition at {distance}");
+            }
+        }
+    }
+}

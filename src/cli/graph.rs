@@ -133,6 +133,11 @@ pub fn build_summary(graph: &MotionGraph, report: &BuildReport) -> Value {
     summary["transitions"] = json!(report.transitions_kept);
     summary["transitions_found"] = json!(report.transitions);
     summary["threshold"] = json!(round(report.threshold, 6));
+    if report.thresholds.len() > 1 {
+        let per_group: serde_json::Map<String, Value> =
+            report.thresholds.iter().map(|(g, t)| (g.clone(), json!(round(*t, 6)))).collect();
+        summary["thresholds"] = Value::Object(per_group);
+    }
     summary["scc_fraction"] = json!(round(report.scc_fraction, 4));
     let seconds: serde_json::Map<String, Value> =
         report.seconds.iter().map(|(stage, s)| (stage.to_string(), json!(round(*s, 4)))).collect();

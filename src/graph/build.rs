@@ -10,6 +10,7 @@ use glam::DVec3;
 use super::distance::{CandidateParams, DistanceError, Threshold, Windows};
 use super::model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 use super::prune::keep_connected;
+use super::threshold::group_thresholds;
 use crate::mocap::load::Clip;
 use crate::mocap::resample::{resample, source_position};
 use crate::mocap::{Poses, wrap_angle};
@@ -51,7 +52,8 @@ impl Default for BuildParams {
     }
 }
 
-/// Default transition threshold: this percentile of all window distances.
+/// Default transition threshold: this percentile of the window distances
+/// (of each behavior's own clips, in a mixed class: see [`super::threshold`]).
 pub const DEFAULT_PERCENTILE: f64 = 10.0;
 
 /// At most this many behaviors fit the edge label bits.
@@ -63,8 +65,12 @@ pub struct BuildReport {
     /// Frames at the graph rate over all clips.
     pub frames: usize,
     pub windows: usize,
-    /// The threshold applied, in squared meters (summed over the window).
+    /// The largest threshold applied, in squared meters (summed over the
+    /// window).
     pub threshold: f64,
+    /// Threshold of each group of clips, named by its behaviors (one
+    /// unnamed entry when all clips share one threshold).
+    pub thresholds: Vec<(String, f64)>,
     /// Transitions (both directions) found before pruning.
     pub transitions: usize,
     /// Transition edges left after pruning.
@@ -159,12 +165,23 @@ pub fn build(
     let weights = vec![1.0; joints];
     let windows = Windows::new(&positions, joints, &weights, params.window, &ranges)?;
     report.windows = windows.len();
+    let groups = match params.threshold {
+        Threshold::Percentile(p) => {
+            group_thresholds(clips, &weights, params.window, p, params.block)?
+        }
+        Threshold::Absolute(_) => None,
+    };
+    let threshold = groups.as_ref().map_or(params.threshold, |g| Threshold::Absolute(g.max()));
     let candidates = windows.candidates(&CandidateParams {
-        threshold: params.threshold,
+        threshold,
         block: params.block,
         max_candidates: params.max_candidates,
     })?;
     report.threshold = candidates.threshold;
+    report.thresholds = match &groups {
+        Some(g) => g.groups.iter().map(|&(bits, t)| (label_names(&behaviors, bits), t)).collect(),
+        None => vec![(String::new(), candidates.threshold)],
+    };
     lap(&mut report, "distance");
 
     // Global frame → (clip, local frame).
@@ -177,6 +194,9 @@ pub fn build(
     for candidate in &candidates.pairs {
         let (ca, fa) = locate(windows.starts()[candidate.a]);
         let (cb, fb) = locate(windows.starts()[candidate.b]);
+        if groups.as_ref().is_some_and(|g| candidate.alignment.distance > g.pair(ca, cb)) {
+            continue;
+        }
         let (alignment, t_ab) = (&candidate.alignment, candidate.alignment.ground_pose());
         transitions.push(Transition {
             from: (ca, fa),
@@ -372,6 +392,17 @@ fn assemble(
         nodes,
         edges,
     }
+}
+
+/// `a+b` names of the behaviors in `bits`.
+fn label_names(behaviors: &[String], bits: u64) -> String {
+    let names: Vec<&str> = behaviors
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| bits >> i & 1 == 1)
+        .map(|(_, b)| b.as_str())
+        .collect();
+    if names.is_empty() { "unlabelled".into() } else { names.join("+") }
 }
 
 /// Ease-in/ease-out blend weight (Kovar's C¹ blend): 2t³ − 3t² + 1 falling

@@ -16,5 +16,6 @@ pub mod format;
 mod model;
 pub mod prune;
 pub mod splice;
+pub mod threshold;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
