@@ -106,6 +106,11 @@ pub fn planning_graph(
 
 /// Computes the cost map `request` describes on `graph`, checking `cancel`
 /// as it goes (a cancelled run returns its partial map).
+#[tracing::instrument(skip_all, fields(
+    class = %graph.class,
+    behavior = %request.behavior,
+    algorithm = request.algorithm.name(),
+))]
 pub fn compute_map(
     graph: &MotionGraph,
     request: &MapRequest,
@@ -133,6 +138,7 @@ pub fn compute_map(
             (grassfire(&unroll), MapStats::Grassfire { nominal_speed_mps: unroll.nominal_speed() })
         }
     };
+    tracing::debug!(cells_reached = map.reached(), ?stats, "computed cost map");
     Ok(MapOutcome {
         map,
         stats,

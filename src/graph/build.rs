@@ -140,6 +140,7 @@ pub fn prepare(
 
 /// Builds the compact graph of `clips`, pruned to its strongly connected
 /// parts (see [`keep_connected`]).
+#[tracing::instrument(skip_all, fields(class = %params.class, clips = clips.len()))]
 pub fn build(
     clips: &[GraphClip],
     behaviors: Vec<String>,
@@ -229,6 +230,14 @@ pub fn build(
         if total_frames == 0 { 0.0 } else { kept_frames as f64 / total_frames as f64 };
     report.transitions_kept =
         graph.edges.iter().filter(|e| matches!(e.kind, EdgeKind::Transition { .. })).count();
+    tracing::debug!(
+        nodes = graph.nodes.len(),
+        edges = graph.edges.len(),
+        transitions = report.transitions_kept,
+        scc_fraction = report.scc_fraction,
+        seconds = ?report.seconds,
+        "built motion graph"
+    );
     Ok((graph, report))
 }
 
