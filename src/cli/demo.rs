@@ -16,10 +16,10 @@ use super::costmap::{MapOptions, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
 use super::output::{Output, round};
-use super::query::{reach, reach_json};
+use super::query::{reach, reach_json, write_difference_png};
 use super::samples_dir;
-use crate::costmap::reach::{Actor, ReachParams, Scoring, difference_map};
-use crate::costmap::render::{DifferencePanel, Panel, render_difference};
+use crate::costmap::reach::{ReachParams, Scoring};
+use crate::costmap::render::Panel;
 use crate::costmap::{CostMap, ExactParams, MapRequest};
 use crate::graph::build::BuildParams;
 use crate::graph::{GroundPose, MotionGraph, format};
@@ -175,23 +175,15 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     };
     let (reach_first, maps) =
         reach(&dribbler, std::slice::from_ref(&defender), &options(Exact), &params)?;
-    let diff = difference_map(
-        Actor { map: &maps[0], pose: dribbler.pose },
-        &[Actor { map: &maps[1], pose: defender.pose }],
-    )?;
-    let qualifying: Vec<(usize, usize)> =
-        reach_first.cells.iter().map(|c| (c.col, c.row)).collect();
     let reach_png = out.join("reach.png");
-    let file = std::fs::File::create(&reach_png)
-        .with_context(|| format!("creating {}", reach_png.display()))?;
-    render_difference(
-        &DifferencePanel {
-            title: "dribbler vs defender",
-            diff: &diff,
-            qualifying: &qualifying,
-            obstacles: &[],
-        },
-        std::io::BufWriter::new(file),
+    let defenders = std::slice::from_ref(&defender);
+    write_difference_png(
+        &reach_png,
+        "dribbler vs defender",
+        &dribbler,
+        defenders,
+        &maps,
+        &reach_first,
     )?;
 
     let mut reach_summary = reach_json(&reach_first);

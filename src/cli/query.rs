@@ -94,27 +94,32 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
     let params = ReachParams { action_s: args.action_time, margin_s: args.margin, scoring };
     let (result, maps) = reach(&agent, &opponents, &args.map, &params)?;
     if let Some(png) = &args.png {
-        let actors: Vec<Actor<'_>> =
-            opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
-        let me = Actor { map: &maps[0], pose: agent.pose };
-        let diff = difference_map(me, &actors)?;
-        let qualifying: Vec<(usize, usize)> = result.cells.iter().map(|c| (c.col, c.row)).collect();
         let title = format!("{} vs {} opponent(s)", agent.behavior, opponents.len());
-        let file =
-            std::fs::File::create(png).with_context(|| format!("creating {}", png.display()))?;
-        render_difference(
-            &DifferencePanel {
-                title: &title,
-                diff: &diff,
-                qualifying: &qualifying,
-                obstacles: &[],
-            },
-            std::io::BufWriter::new(file),
-        )
-        .with_context(|| format!("rendering {}", png.display()))?;
+        write_difference_png(png, &title, &agent, &opponents, &maps, &result)?;
     }
     Output::from_flag(args.json).print(&reach_json(&result));
     Ok(())
+}
+
+/// Writes the reach-first picture: who gets where first, qualifying cells
+/// boxed. `maps` are the agent's then each opponent's, as [`reach`] returns.
+pub fn write_difference_png(
+    path: &std::path::Path,
+    title: &str,
+    agent: &ActorArg,
+    opponents: &[ActorArg],
+    maps: &[CostMap],
+    result: &ReachFirst,
+) -> anyhow::Result<()> {
+    let actors: Vec<Actor<'_>> =
+        opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
+    let diff = difference_map(Actor { map: &maps[0], pose: agent.pose }, &actors)?;
+    let qualifying: Vec<(usize, usize)> = result.cells.iter().map(|c| (c.col, c.row)).collect();
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let panel = DifferencePanel { title, diff: &diff, qualifying: &qualifying, obstacles: &[] };
+    render_difference(&panel, std::io::BufWriter::new(file))
+        .with_context(|| format!("rendering {}", path.display()))
 }
 
 /// Maps for the agent (on the requested grid) and for each opponent (on a
