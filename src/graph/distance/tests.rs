@@ -295,10 +295,8 @@ fn no_candidate_within_a_window_of_its_own_clip() {
     }
 }
 
-#[test]
-fn percentile_is_exact_on_small_sets() {
-    let data = walker_data(&[90, 70], 8);
-    let set = data.windows(8);
+/// Every allowed pair's exact distance, ascending.
+fn sorted_pair_values(set: &Windows<'_>) -> Vec<f64> {
     let m = set.distance_matrix_f64();
     let n = set.len();
     let mut values: Vec<f64> = (0..n)
@@ -307,6 +305,14 @@ fn percentile_is_exact_on_small_sets() {
         .map(|(a, b)| m[a * n + b])
         .collect();
     values.sort_by(f64::total_cmp);
+    values
+}
+
+#[test]
+fn percentile_is_exact_on_small_sets() {
+    let data = walker_data(&[90, 70], 8);
+    let set = data.windows(8);
+    let values = sorted_pair_values(&set);
     for p in [0.0, 3.0, 50.0, 100.0] {
         let found = set.candidates(&params(Threshold::Percentile(p), 29)).unwrap();
         let rank = ((p / 100.0 * values.len() as f64).ceil() as usize).clamp(1, values.len());
@@ -389,14 +395,7 @@ fn sampled_percentile_is_close_to_the_exact_one() {
     let data = random_data(6, &[1500, 700], 2);
     let set = data.windows(2);
     assert!(set.allowed_pairs() > candidates::PERCENTILE_SAMPLE);
-    let m = set.distance_matrix_f64();
-    let n = set.len();
-    let mut values: Vec<f64> = (0..n)
-        .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
-        .filter(|&(a, b)| set.allowed(a, b))
-        .map(|(a, b)| m[a * n + b])
-        .collect();
-    values.sort_by(f64::total_cmp);
+    let values = sorted_pair_values(&set);
     let found = set.candidates(&params(Threshold::Percentile(10.0), 256)).unwrap();
     let rank = values.partition_point(|&v| v <= found.threshold);
     let share = rank as f64 / values.len() as f64;
