@@ -7,11 +7,13 @@
 //! Run: `cargo bench --bench costmap` (release profile, the default rayon
 //! pool). It takes about two minutes.
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use motioncost::cli::sample_clips;
 use motioncost::costmap::embed::Embedding;
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::{
@@ -47,7 +49,7 @@ const FINE: ExactParams =
 
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
 fn soldier() -> MotionGraph {
-    let paths = sample_clips("cmu-16", None).expect("samples/cmu-16");
+    let paths = support::sample_clips("cmu-16", None);
     let limits = Limits::default();
     let clips: Vec<_> = paths
         .iter()

@@ -6,12 +6,14 @@
 //! `cargo bench --bench distance`; set `DISTANCE_BENCH_SKIP_LARGE=1` to skip
 //! the 65536-window memory run.
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::ops::Range;
 use std::process::Command;
 use std::time::Instant;
 
 use glam::{DMat3, DVec3};
-use motioncost::cli::sample_clips;
 use motioncost::graph::distance::{CandidateParams, Threshold, Windows};
 use motioncost::mocap::Limits;
 use motioncost::mocap::load::{LengthUnit, load_clip};
@@ -34,7 +36,7 @@ struct Clips {
 /// a rigid ground motion and 1 mm of noise per copy so copies are not
 /// bit-identical (which would make every copy a zero-distance match).
 fn bench_clips(windows: usize) -> Clips {
-    let paths = sample_clips("cmu-16", None).expect("samples/cmu-16");
+    let paths = support::sample_clips("cmu-16", None);
     let clips: Vec<_> = paths
         .iter()
         .map(|p| {

@@ -3,10 +3,12 @@
 //!
 //! Run: `cargo bench --bench mocap`.
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::hint::black_box;
 use std::time::Instant;
 
-use motioncost::cli::{sample_clips, samples_dir};
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::load::{LengthUnit, load_clip};
@@ -56,7 +58,7 @@ fn main() {
     });
     println!("parse BVH            {:>12.0} frames/s  (31 joints, 96 channels)", bvh_rate * 4000.0);
 
-    let dir = samples_dir().join("cmu-16");
+    let dir = support::sample("cmu-16");
     let asf_text = std::fs::read(dir.join("16.asf")).expect("samples/cmu-16/16.asf");
     let amc_text = std::fs::read(dir.join("16_17.amc")).expect("samples/cmu-16/16_17.amc");
     let skeleton = asf::parse(asf_text.as_slice(), &limits).expect("16.asf parses");
@@ -74,8 +76,7 @@ fn main() {
 
     for behavior in ["walk", "run"] {
         let started = Instant::now();
-        let clips: Vec<_> = sample_clips("cmu-16", Some(behavior))
-            .expect("samples/cmu-16")
+        let clips: Vec<_> = support::sample_clips("cmu-16", Some(behavior))
             .iter()
             .map(|p| {
                 (load_clip(p, None, LengthUnit::Auto, &limits).expect("sample loads"), Vec::new())

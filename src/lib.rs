@@ -8,11 +8,9 @@
 //!   compact graph, edits, serialization.
 //! - [`costmap`]: unrolling graphs into cost maps, and the queries
 //!   (path cost, reach first, select behavior) with PNG pictures.
-//! - [`cli`]: the command-line subcommands.
 //!
 //! Data flows down this list, never back up.
 
-pub mod cli;
 pub mod costmap;
 pub mod graph;
 pub mod mocap;

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, bail};
 
-use crate::costmap::{Obstacle, Polygon, TerrainZone};
-use crate::graph::GroundPose;
+use motioncost::costmap::{Obstacle, Polygon, TerrainZone};
+use motioncost::graph::GroundPose;
 
 /// Parses `x,y` (meters).
 pub fn parse_point(text: &str) -> anyhow::Result<(f64, f64)> {

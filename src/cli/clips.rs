@@ -4,9 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
-use crate::mocap::Limits;
-use crate::mocap::labels::is_label;
-use crate::mocap::load::{Clip, LengthUnit, load_clip};
+use motioncost::mocap::Limits;
+use motioncost::mocap::labels::is_label;
+use motioncost::mocap::load::{Clip, LengthUnit, load_clip};
 
 /// A clip argument: a path and the labels given for the whole clip.
 #[derive(Debug, Clone)]

@@ -12,13 +12,13 @@ use serde_json::{Value, json};
 use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
 use super::output::{Output, round};
-use crate::costmap::embed::local_point;
-use crate::costmap::render::{Panel, render_panels};
-use crate::costmap::{
+use motioncost::costmap::embed::local_point;
+use motioncost::costmap::render::{Panel, render_panels};
+use motioncost::costmap::{
     Algorithm, CostMap, Environment, ExactParams, GridSpec, MapOutcome, MapRequest, MapStats,
     MonteCarloParams, Obstacle, UnrollParams, compute_map,
 };
-use crate::graph::MotionGraph;
+use motioncost::graph::MotionGraph;
 
 /// The paper's map: 50 ft square.
 pub const PAPER_SIZE_M: f64 = 15.24;

@@ -18,13 +18,13 @@ use super::inspect::summary;
 use super::output::{Output, round};
 use super::query::{reach, reach_json, write_difference_png};
 use super::samples_dir;
-use crate::costmap::reach::{ReachParams, Scoring};
-use crate::costmap::render::Panel;
-use crate::costmap::{CostMap, ExactParams, MapRequest};
-use crate::graph::build::BuildParams;
-use crate::graph::{GroundPose, MotionGraph, format};
-use crate::mocap::Limits;
-use crate::mocap::load::{LengthUnit, load_clip};
+use motioncost::costmap::reach::{ReachParams, Scoring};
+use motioncost::costmap::render::Panel;
+use motioncost::costmap::{CostMap, ExactParams, MapRequest};
+use motioncost::graph::build::BuildParams;
+use motioncost::graph::{GroundPose, MotionGraph, format};
+use motioncost::mocap::Limits;
+use motioncost::mocap::load::{LengthUnit, load_clip};
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {

@@ -10,9 +10,9 @@ use serde_json::{Value, json};
 
 use super::clips::{ClipArg, load_all, parse_unit};
 use super::output::{Output, round};
-use crate::graph::build::{BuildParams, BuildReport, build, prepare};
-use crate::graph::distance::Threshold;
-use crate::graph::{EdgeKind, MotionGraph, format};
+use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
+use motioncost::graph::distance::Threshold;
+use motioncost::graph::{EdgeKind, MotionGraph, format};
 
 #[derive(Debug, Subcommand)]
 pub enum GraphCommand {
@@ -106,7 +106,7 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
 pub fn build_from_files(
     clips: &[ClipArg],
     skeleton: Option<&Path>,
-    unit: crate::mocap::load::LengthUnit,
+    unit: motioncost::mocap::load::LengthUnit,
     params: &BuildParams,
 ) -> anyhow::Result<(MotionGraph, BuildReport)> {
     let started = Instant::now();

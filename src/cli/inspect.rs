@@ -9,8 +9,8 @@ use serde_json::{Value, json};
 
 use super::clips::parse_unit;
 use super::output::{Output, round};
-use crate::mocap::Limits;
-use crate::mocap::load::{Clip, load_clip};
+use motioncost::mocap::Limits;
+use motioncost::mocap::load::{Clip, load_clip};
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {

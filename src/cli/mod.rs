@@ -14,8 +14,6 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
-pub use output::Output;
-
 /// motioncost: physical-capability models from motion capture.
 #[derive(Debug, Parser)]
 #[command(name = "motioncost", version, about)]

@@ -12,11 +12,13 @@ use super::args::{ActorArg, parse_point, parse_pose};
 use super::costmap::{MapOptions, compute};
 use super::graph::read_graph;
 use super::output::{Output, round};
-use crate::costmap::reach::{Actor, ReachFirst, ReachParams, Scoring, difference_map, reach_first};
-use crate::costmap::render::{DifferencePanel, render_difference};
-use crate::costmap::select::select_behavior;
-use crate::costmap::{CostMap, GridSpec, MapRequest};
-use crate::graph::MotionGraph;
+use motioncost::costmap::reach::{
+    Actor, ReachFirst, ReachParams, Scoring, difference_map, reach_first,
+};
+use motioncost::costmap::render::{DifferencePanel, render_difference};
+use motioncost::costmap::select::select_behavior;
+use motioncost::costmap::{CostMap, GridSpec, MapRequest};
+use motioncost::graph::MotionGraph;
 
 #[derive(Debug, Args)]
 pub struct ReachArgs {
@@ -174,7 +176,7 @@ fn reaching_grid(grid: &GridSpec, reach_m: f64) -> GridSpec {
 /// What `reach` prints.
 #[must_use]
 pub fn reach_json(result: &ReachFirst) -> Value {
-    let cell = |c: &crate::costmap::reach::ReachCell| {
+    let cell = |c: &motioncost::costmap::reach::ReachCell| {
         json!({
             "x": round(c.x, 4),
             "y": round(c.y, 4),

@@ -28,6 +28,26 @@ pub fn sample(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples").join(rel)
 }
 
+/// The clips of a bundled sample folder (e.g. `cmu-16`), sorted; with
+/// `behavior`, only those whose `.labels` sidecar names it.
+pub fn sample_clips(folder: &str, behavior: Option<&str>) -> Vec<PathBuf> {
+    let dir = sample(folder);
+    let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let mut clips: Vec<PathBuf> = entries
+        .map(|entry| entry.expect("sample folder entry").path())
+        .filter(|path| path.extension().is_some_and(|e| e == "amc" || e == "bvh"))
+        .filter(|path| {
+            let mut sidecar = path.clone().into_os_string();
+            sidecar.push(".labels");
+            behavior.is_none_or(|b| {
+                std::fs::read_to_string(&sidecar).is_ok_and(|l| l.lines().any(|l| l.trim() == b))
+            })
+        })
+        .collect();
+    clips.sort();
+    clips
+}
+
 /// A BVH-style joint.
 pub fn joint(name: &str, parent: Option<usize>, offset: DVec3, channels: Vec<Channel>) -> Joint {
     let rotation_order = channels
