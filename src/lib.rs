@@ -9,8 +9,18 @@
 //! - [`costmap`]: unrolling graphs into cost maps, and the queries
 //!   (path cost, reach first, select behavior) with PNG pictures.
 //!
-//! Data flows down this list, never back up.
+//! Data flows down this list, never back up. Beside it, shared by all:
+//! - [`control`]: cancelling long work, deadlines, progress.
+//! - [`limit`]: the error every configured bound raises.
+//! - [`error`]: the crate's one [`Error`] and its [`ErrorKind`].
 
+pub mod control;
 pub mod costmap;
+pub mod error;
 pub mod graph;
+pub mod limit;
 pub mod mocap;
+
+pub use control::{Control, Interrupted, Phase, Progress};
+pub use error::{Error, ErrorKind, Result};
+pub use limit::LimitExceeded;

@@ -324,7 +324,7 @@ fn hierarchy_ten_thousand_deep_is_a_limit() {
         limits.max_depth + 2,
         Some(1),
     );
-    assert!(err.to_string().contains("deeper"), "{err}");
+    assert!(err.to_string().contains("max_depth = 128"), "{err}");
 }
 
 #[test]

@@ -48,6 +48,10 @@ pub enum CostMapError {
     InvalidGraph { edge: usize, reason: String },
     #[error("the start pose is inside obstacle {obstacle}")]
     StartInsideObstacle { obstacle: usize },
+    #[error(transparent)]
+    Limit(#[from] crate::limit::LimitExceeded),
+    #[error("cost map {0}")]
+    Interrupted(#[from] crate::control::Interrupted),
 }
 
 impl CostMapError {

@@ -98,6 +98,10 @@ pub enum BuildError {
     Empty,
     #[error(transparent)]
     Distance(#[from] DistanceError),
+    #[error(transparent)]
+    Limit(#[from] crate::limit::LimitExceeded),
+    #[error("graph build {0}")]
+    Interrupted(#[from] crate::control::Interrupted),
 }
 
 /// Prepares loaded clips for a build at `fps`: resamples them and turns

@@ -18,7 +18,7 @@ use std::collections::HashMap;
 use std::io::{self, Read, Write};
 
 use super::asf::{bail, is_token, next_line};
-use super::text::{Lines, Token, parse_count, parse_f64, tokens};
+use super::text::{Lines, Token, parse_bounded, parse_f64, tokens};
 use super::{AngleUnit, Limits, Motion, ParseError, ParseErrorKind as K, Skeleton};
 
 /// Frame rate of the CMU motion capture database.
@@ -113,7 +113,7 @@ impl Frames<'_> {
     fn start_frame(&mut self, tok: Token, n: usize) -> Result<(), ParseError> {
         self.check_complete(false)?;
         let expected = self.frame.map_or(1, |(f, _)| f + 1);
-        let number = parse_count(tok, n, "frame", self.max_frames)?;
+        let number = parse_bounded(tok, n, "max_frames", "the frame number", self.max_frames)?;
         if number != expected {
             bail!(Syntax, n, tok, "expected frame {expected}, found {number}");
         }

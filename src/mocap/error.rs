@@ -2,8 +2,10 @@
 
 use std::fmt;
 
+use crate::limit::LimitExceeded;
+
 /// What kind of problem a clip or skeleton file has.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ParseErrorKind {
     #[error("file is empty")]
@@ -24,8 +26,8 @@ pub enum ParseErrorKind {
     UnknownBone(String),
     #[error("missing skeleton: {0}")]
     MissingSkeleton(String),
-    #[error("limit exceeded: {0}")]
-    Limit(String),
+    #[error(transparent)]
+    Limit(LimitExceeded),
     #[error("invalid: {0}")]
     Invalid(String),
     #[error("i/o: {0}")]
@@ -33,7 +35,7 @@ pub enum ParseErrorKind {
 }
 
 /// A parse failure with its 1-based line and, where it applies, column.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub struct ParseError {
     pub kind: ParseErrorKind,
     /// 1-based line; 0 when the problem is not tied to a line.

@@ -93,8 +93,21 @@ pub fn parse(reader: impl Read, frames: usize, limits: &Limits) -> Result<Labels
                 labels.add_clip_labels([label.text]);
             }
             [start, end, label] => {
-                let s = parse_count(*start, number, "start frame", frames)?;
-                let e = parse_count(*end, number, "end frame", frames)?;
+                let past = |tok: super::text::Token<'_>, what: &str| {
+                    let value = parse_count(tok, number)?;
+                    match usize::try_from(value) {
+                        Ok(v) if v <= frames => Ok(v),
+                        _ => Err(ParseError::new(
+                            ParseErrorKind::Invalid(format!(
+                                "{what} {value} is past the clip's {frames} frames"
+                            )),
+                            number,
+                            Some(tok.column),
+                        )),
+                    }
+                };
+                let s = past(*start, "start frame")?;
+                let e = past(*end, "end frame")?;
                 if e <= s {
                     return Err(ParseError::new(
                         ParseErrorKind::Invalid(format!("empty frame range [{s}, {e})")),
@@ -140,7 +153,7 @@ mod tests {
         let err = parse("walk\n10 5 run\n".as_bytes(), 100, &limits).unwrap_err();
         assert_eq!((err.line, err.column), (2, Some(4)));
         let err = parse("0 500 run\n".as_bytes(), 100, &limits).unwrap_err();
-        assert!(matches!(err.kind, ParseErrorKind::Limit(_)));
+        assert!(matches!(err.kind, ParseErrorKind::Invalid(_)));
         assert_eq!((err.line, err.column), (1, Some(3)));
         let err = parse("1 2 3 4\n".as_bytes(), 100, &limits).unwrap_err();
         assert!(matches!(err.kind, ParseErrorKind::Syntax(_)));

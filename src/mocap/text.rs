@@ -5,6 +5,7 @@
 use std::io::{BufRead, BufReader, Read};
 
 use super::{Limits, ParseError, ParseErrorKind};
+use crate::limit::LimitExceeded;
 
 /// One token of a line with its 1-based byte column.
 #[derive(Debug, Clone, Copy)]
@@ -57,13 +58,9 @@ impl<R: Read> Lines<R> {
         self.number += 1;
         self.bytes += n as u64;
         if self.bytes > self.limits.max_bytes {
-            return Err(self.error(
-                ParseErrorKind::Limit(format!(
-                    "file is larger than {} bytes",
-                    self.limits.max_bytes
-                )),
-                None,
-            ));
+            let max = self.limits.max_bytes as f64;
+            let limit = LimitExceeded::new("max_bytes", "the file's size in bytes", max + 1.0, max);
+            return Err(self.error(ParseErrorKind::Limit(limit), None));
         }
         if self.buf.last() == Some(&b'\n') {
             self.buf.pop();
@@ -71,13 +68,10 @@ impl<R: Read> Lines<R> {
                 self.buf.pop();
             }
         } else if n as u64 == max_line {
-            return Err(self.error(
-                ParseErrorKind::Limit(format!(
-                    "line is longer than {} bytes",
-                    self.limits.max_line_bytes
-                )),
-                None,
-            ));
+            let max = self.limits.max_line_bytes as f64;
+            let limit =
+                LimitExceeded::new("max_line_bytes", "a line's length in bytes", n as f64, max);
+            return Err(self.error(ParseErrorKind::Limit(limit), None));
         }
         if let Some(pos) = self
             .buf
@@ -136,22 +130,28 @@ pub(crate) fn parse_f64(tok: Token<'_>, line: usize) -> Result<f64, ParseError> 
     Ok(value)
 }
 
-/// Parses a non-negative integer count, checked against `max`.
-pub(crate) fn parse_count(
+/// Parses a non-negative integer count (any size; callers bound it).
+pub(crate) fn parse_count(tok: Token<'_>, line: usize) -> Result<u64, ParseError> {
+    tok.text.parse().map_err(|_| {
+        ParseError::new(ParseErrorKind::BadNumber(tok.text.to_string()), line, Some(tok.column))
+    })
+}
+
+/// Parses a count that a configured limit bounds: `what` at `tok`, at most
+/// `max` (the value of limit `limit`).
+pub(crate) fn parse_bounded(
     tok: Token<'_>,
     line: usize,
+    limit: &'static str,
     what: &str,
     max: usize,
 ) -> Result<usize, ParseError> {
-    let value: u64 = tok.text.parse().map_err(|_| {
-        ParseError::new(ParseErrorKind::BadNumber(tok.text.to_string()), line, Some(tok.column))
-    })?;
-    if value > max as u64 {
-        return Err(ParseError::new(
-            ParseErrorKind::Limit(format!("{what} {value} exceeds the limit of {max}")),
-            line,
-            Some(tok.column),
-        ));
+    let value = parse_count(tok, line)?;
+    match usize::try_from(value) {
+        Ok(v) if v <= max => Ok(v),
+        _ => {
+            let e = LimitExceeded::new(limit, what, value as f64, max as f64);
+            Err(ParseError::new(ParseErrorKind::Limit(e), line, Some(tok.column)))
+        }
     }
-    Ok(value as usize)
 }

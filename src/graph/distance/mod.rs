@@ -78,6 +78,8 @@ pub enum DistanceError {
     NotFinite { frame: usize, joint: usize },
     #[error("invalid candidate parameter: {0}")]
     Params(String),
+    #[error("distance pass {0}")]
+    Interrupted(#[from] crate::control::Interrupted),
 }
 
 /// The rigid ground motion that best puts window b onto window a, and the

@@ -40,6 +40,7 @@ pub use write::write;
 use super::text::{Lines, Token, parse_f64, tokens};
 use super::{AngleUnit, Axis, Channel, Joint, Limits, OffsetFrame, ParseError};
 use super::{ParseErrorKind as K, Skeleton};
+use crate::limit::LimitExceeded;
 
 /// Meters per inch, Acclaim's base length unit.
 pub const INCH: f64 = 0.0254;
@@ -262,8 +263,10 @@ impl Parser {
                 bail!(Syntax, n, key, "expected `begin`, found {:?}", key.text);
             }
             exactly(key, rest, 0, n)?;
-            if self.bones.len() + 2 > self.limits.max_joints {
-                bail!(Limit, n, key, "more than {} joints", self.limits.max_joints);
+            let (joints, max) = (self.bones.len() + 2, self.limits.max_joints);
+            if joints > max {
+                let e = LimitExceeded::new("max_joints", "joints", joints as f64, max as f64);
+                return Err(ParseError::new(K::Limit(e), n, Some(key.column)));
             }
             self.open = Some(Bone { line: n, ..Bone::default() });
             return Ok(());
@@ -396,8 +399,9 @@ impl Parser {
         while let Some((node, parent, depth)) = stack.pop() {
             if depth > self.limits.max_depth {
                 let (line, column) = h.listed[node].unwrap_or_default();
-                let msg = format!("hierarchy deeper than {}", self.limits.max_depth);
-                return Err(ParseError::new(K::Limit(msg), line, Some(column)));
+                let max = self.limits.max_depth as f64;
+                let e = LimitExceeded::new("max_depth", "hierarchy depth", depth as f64, max);
+                return Err(ParseError::new(K::Limit(e), line, Some(column)));
             }
             reached[node] = true;
             let bone = &self.bones[node - 1];

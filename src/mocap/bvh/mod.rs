@@ -28,11 +28,12 @@ mod write;
 
 pub use write::write;
 
-use super::text::{Lines, Token, parse_count, parse_f64, tokens};
+use super::text::{Lines, Token, parse_bounded, parse_count, parse_f64, tokens};
 use super::{
     AngleUnit, Axis, Channel, Joint, Limits, Motion, OffsetFrame, ParseError, ParseErrorKind,
     Skeleton,
 };
+use crate::limit::LimitExceeded;
 
 /// Frames reserved up front: a short clip never reallocates, and a lying
 /// `Frames:` costs nothing; longer clips grow as their lines arrive.
@@ -70,7 +71,8 @@ pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
     }
     ts.keyword("Frames:")?;
     let count = ts.expect("the frame count")?;
-    let frames = parse_count(count.token(), count.line, "Frames:", limits.max_frames)?;
+    let frames =
+        parse_bounded(count.token(), count.line, "max_frames", "Frames:", limits.max_frames)?;
     ts.keyword("Frame")?;
     ts.keyword("Time:")?;
     let time = ts.expect("the frame time")?;
@@ -202,13 +204,17 @@ impl Builder<'_> {
         name: String,
         end_site: bool,
     ) -> Result<(), ParseError> {
-        if self.joints.len() >= self.limits.max_joints {
-            let why = format!("more than {} joints", self.limits.max_joints);
-            return Err(keyword.error(ParseErrorKind::Limit(why)));
+        let (joints, depth) = (self.joints.len() + 1, self.stack.len() + 1);
+        let max_joints = self.limits.max_joints;
+        let max_depth = self.limits.max_depth;
+        if joints > max_joints {
+            let e = LimitExceeded::new("max_joints", "joints", joints as f64, max_joints as f64);
+            return Err(keyword.error(ParseErrorKind::Limit(e)));
         }
-        if self.stack.len() >= self.limits.max_depth {
-            let why = format!("hierarchy deeper than {}", self.limits.max_depth);
-            return Err(keyword.error(ParseErrorKind::Limit(why)));
+        if depth > max_depth {
+            let e =
+                LimitExceeded::new("max_depth", "hierarchy depth", depth as f64, max_depth as f64);
+            return Err(keyword.error(ParseErrorKind::Limit(e)));
         }
         if !end_site && !self.names.insert(name.clone()) {
             let why = format!("a second joint named {name:?}");
@@ -241,7 +247,7 @@ impl Builder<'_> {
 /// Reads `n name...` after `CHANNELS` into `joint`.
 fn read_channels<R: Read>(ts: &mut TokenStream<R>, joint: &mut Joint) -> Result<(), ParseError> {
     let count = ts.expect("the channel count")?;
-    let n = parse_count(count.token(), count.line, "channels", usize::MAX)?;
+    let n = parse_count(count.token(), count.line)?;
     if n > 6 {
         let why = format!("a joint has at most 6 channels, found {n}");
         return Err(count.error(ParseErrorKind::Invalid(why)));

@@ -1,0 +1,127 @@
+//! The crate's one error type. Each layer has its own error enum (what a
+//! parser, a build or a cost map can get wrong); [`Error`] holds any of
+//! them, and [`Error::kind`] sorts them into the few kinds a caller acts
+//! on. A server maps kinds to statuses in one place; the CLI prints the
+//! message.
+
+use crate::control::Interrupted;
+use crate::costmap::embed::QueryError;
+use crate::costmap::render::RenderError;
+use crate::costmap::unroll::CostMapError;
+use crate::graph::build::BuildError;
+use crate::graph::distance::DistanceError;
+use crate::graph::edit::EditError;
+use crate::graph::format::FormatError;
+use crate::limit::LimitExceeded;
+use crate::mocap::{ParseError, ParseErrorKind};
+
+/// What a caller can do about an error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// The request or upload is wrong; [`Error::field`] says where.
+    InvalidArgument,
+    /// Something the request names does not exist.
+    NotFound,
+    /// The request is well formed but the data cannot answer it (a graph
+    /// with no transitions, a behavior with no cycle).
+    FailedPrecondition,
+    /// A configured limit was hit.
+    ResourceExhausted,
+    Cancelled,
+    DeadlineExceeded,
+    /// A bug or an environment failure, not the caller's doing.
+    Internal,
+}
+
+/// Any error of the crate.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    #[error(transparent)]
+    Parse(#[from] ParseError),
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    #[error(transparent)]
+    Format(#[from] FormatError),
+    #[error(transparent)]
+    Edit(#[from] EditError),
+    #[error(transparent)]
+    CostMap(#[from] CostMapError),
+    #[error(transparent)]
+    Query(#[from] QueryError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error(transparent)]
+    Limit(#[from] LimitExceeded),
+    #[error(transparent)]
+    Interrupted(#[from] Interrupted),
+}
+
+impl Error {
+    /// The kind of failure.
+    #[must_use]
+    pub fn kind(&self) -> ErrorKind {
+        use ErrorKind as K;
+        match self {
+            Error::Parse(e) => match &e.kind {
+                ParseErrorKind::Limit(_) => K::ResourceExhausted,
+                ParseErrorKind::Io(_) => K::Internal,
+                _ => K::InvalidArgument,
+            },
+            Error::Build(e) => match e {
+                BuildError::Limit(_) => K::ResourceExhausted,
+                BuildError::Interrupted(i) => interrupted(*i),
+                BuildError::Distance(d) => distance_kind(d),
+                BuildError::Empty => K::FailedPrecondition,
+                _ => K::InvalidArgument,
+            },
+            Error::Format(_) | Error::Edit(_) | Error::Query(_) => K::InvalidArgument,
+            Error::CostMap(e) => match e {
+                CostMapError::Limit(_) => K::ResourceExhausted,
+                CostMapError::Interrupted(i) => interrupted(*i),
+                CostMapError::EmptyBehavior(_) => K::FailedPrecondition,
+                CostMapError::InvalidGraph { .. } => K::Internal,
+                _ => K::InvalidArgument,
+            },
+            Error::Render(e) => match e {
+                RenderError::TooLarge { .. } => K::ResourceExhausted,
+                RenderError::Png(_) => K::Internal,
+                _ => K::InvalidArgument,
+            },
+            Error::Limit(_) => K::ResourceExhausted,
+            Error::Interrupted(i) => interrupted(*i),
+        }
+    }
+
+    /// The request field or upload part at fault, where there is one
+    /// (`grid.cells_x`, `fps`, `environment.obstacles[2]`).
+    #[must_use]
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Error::Build(BuildError::InvalidParameter { field, .. }) => Some(field),
+            Error::CostMap(CostMapError::InvalidParameter { field, .. }) => Some(field),
+            Error::CostMap(CostMapError::UnknownBehavior { .. })
+            | Error::CostMap(CostMapError::EmptyBehavior(_)) => Some("behavior"),
+            Error::Parse(e) => e.file.as_deref(),
+            _ => None,
+        }
+    }
+}
+
+fn interrupted(i: Interrupted) -> ErrorKind {
+    match i {
+        Interrupted::Cancelled => ErrorKind::Cancelled,
+        Interrupted::DeadlineExceeded => ErrorKind::DeadlineExceeded,
+    }
+}
+
+fn distance_kind(e: &DistanceError) -> ErrorKind {
+    match e {
+        DistanceError::Interrupted(i) => interrupted(*i),
+        DistanceError::NotFinite { .. } => ErrorKind::InvalidArgument,
+        _ => ErrorKind::Internal,
+    }
+}
+
+/// A `Result` with the crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
