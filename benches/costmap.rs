@@ -22,8 +22,7 @@ use motioncost::costmap::{
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
-use motioncost::mocap::Limits;
-use motioncost::mocap::load::{LengthUnit, load_clip};
+use motioncost::mocap::LengthUnit;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -50,12 +49,11 @@ const FINE: ExactParams =
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
 fn soldier() -> MotionGraph {
     let paths = support::sample_clips("cmu-16", None);
-    let limits = Limits::default();
     let clips: Vec<_> = paths
         .iter()
-        .map(|p| (load_clip(p, None, LengthUnit::Auto, &limits).expect("sample loads"), Vec::new()))
+        .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
         .collect();
-    let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
+    let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).expect("prepare");
     let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
     build(&prepared, behaviors, &params).expect("build").0
 }

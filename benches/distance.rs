@@ -15,8 +15,7 @@ use std::time::Instant;
 
 use glam::{DMat3, DVec3};
 use motioncost::graph::distance::{CandidateParams, Threshold, Windows};
-use motioncost::mocap::Limits;
-use motioncost::mocap::load::{LengthUnit, load_clip};
+use motioncost::mocap::LengthUnit;
 use motioncost::mocap::resample::resample;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,9 +39,8 @@ fn bench_clips(windows: usize) -> Clips {
     let clips: Vec<_> = paths
         .iter()
         .map(|p| {
-            let clip =
-                load_clip(p, None, LengthUnit::Auto, &Limits::default()).expect("sample loads");
-            resample(&clip.poses, 30.0)
+            let clip = support::load_clip(p, LengthUnit::Auto).expect("sample loads");
+            resample(&clip.poses, 30.0, usize::MAX).expect("resample")
         })
         .collect();
     assert_eq!(clips[0].joints(), JOINTS);

@@ -10,8 +10,8 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use motioncost::graph::build::{BuildParams, build, prepare};
+use motioncost::mocap::LengthUnit;
 use motioncost::mocap::fk::forward_kinematics;
-use motioncost::mocap::load::{LengthUnit, load_clip};
 use motioncost::mocap::{Limits, amc, asf, bvh};
 
 /// Runs `f` until at least `min_s` seconds have passed; returns runs/s.
@@ -78,11 +78,9 @@ fn main() {
         let started = Instant::now();
         let clips: Vec<_> = support::sample_clips("cmu-16", Some(behavior))
             .iter()
-            .map(|p| {
-                (load_clip(p, None, LengthUnit::Auto, &limits).expect("sample loads"), Vec::new())
-            })
+            .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
             .collect();
-        let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
+        let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).expect("prepare");
         let load_s = started.elapsed().as_secs_f64();
         let (graph, report) = build(&prepared, behaviors, &BuildParams::default()).expect("build");
         let total = started.elapsed().as_secs_f64();

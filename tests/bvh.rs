@@ -342,10 +342,37 @@ fn huge_frame_count_fails_fast() {
     assert!(err.to_string().contains("1000000000000"), "{err}");
     assert!(start.elapsed().as_secs() < 5, "took {:?}", start.elapsed());
     // At the limit itself a lying count only reports truncation.
-    let limits = Limits { max_frames: 10_000_000, ..Limits::default() };
+    let limits = Limits { max_frames: 10_000_000, max_samples: usize::MAX, ..Limits::default() };
     let text = clip("10000000", "0.1", &["1 2 3 4 5"]);
     let result = bvh::parse(text.as_bytes(), &limits);
     assert_err(result, |k| matches!(k, ParseErrorKind::Truncated(_)), 19, None);
+}
+
+#[test]
+fn frames_times_joints_is_bounded_before_any_frame_is_read() {
+    // Each factor is within its own limit; the product is not.
+    let limits = Limits { max_samples: 1000, ..Limits::default() };
+    let text = clip("500", "0.1", &["1 2 3 4 5"]);
+    let err = assert_err(
+        bvh::parse(text.as_bytes(), &limits),
+        |k| matches!(k, ParseErrorKind::Limit(_)),
+        17,
+        Some(9),
+    );
+    assert!(err.to_string().contains("max_samples = 1000"), "{err}");
+}
+
+#[test]
+fn frame_rates_outside_1_to_1000_hz_are_limits() {
+    for (time, limit) in [("10000000", "min_fps = 1"), ("0.0001", "max_fps = 1000")] {
+        let text = clip("1", time, &["1 2 3 4 5"]);
+        let err = assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Limit(_)), 18, Some(13));
+        assert!(err.to_string().contains(limit), "{err}");
+    }
+    for time in ["0", "-1"] {
+        let text = clip("1", time, &["1 2 3 4 5"]);
+        assert_err(parse(&text), |k| matches!(k, ParseErrorKind::Invalid(_)), 18, Some(13));
+    }
 }
 
 #[test]

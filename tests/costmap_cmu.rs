@@ -22,8 +22,7 @@ use motioncost::costmap::{
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
-use motioncost::mocap::Limits;
-use motioncost::mocap::load::{LengthUnit, load_clip};
+use motioncost::mocap::LengthUnit;
 use support::{mean_gap, sample};
 
 /// Straight, left (≈100°) and right (≈88°) walks.
@@ -49,13 +48,13 @@ fn graph(names: &[&str], label: &str) -> MotionGraph {
         .iter()
         .map(|n| {
             let path = sample(&format!("cmu-16/{n}.amc"));
-            let clip = load_clip(&path, None, LengthUnit::Auto, &Limits::default())
-                .unwrap_or_else(|e| panic!("{n}: {e}"));
+            let clip =
+                support::load_clip(&path, LengthUnit::Auto).unwrap_or_else(|e| panic!("{n}: {e}"));
             (clip, Vec::new())
         })
         .collect();
     let params = BuildParams::default();
-    let (prepared, behaviors) = prepare(&clips, params.fps).expect("clips prepare");
+    let (prepared, behaviors) = prepare(&clips, &params).expect("clips prepare");
     let (graph, _) = build(&prepared, behaviors, &params).expect("graph builds");
     assert_eq!(graph.behaviors, [label], "sidecar labels of {names:?}");
     graph

@@ -113,7 +113,7 @@ fn heading_is_facing_not_travel() {
 fn resampling_interpolates_any_rate() {
     for (source, target) in [(120.0, 30.0), (100.0, 30.0), (25.0, 30.0), (60.0, 30.0)] {
         let poses = forward_kinematics(&walker(1.5, 3.0, source, 45.0), 1.0);
-        let out = resample(&poses, target);
+        let out = resample(&poses, target, usize::MAX).unwrap();
         assert_eq!(out.frame_count(), 91, "{source} Hz → {target} Hz");
         assert_eq!(out.fps, target);
         // Straight-line speed along the arc is preserved at any rate.
@@ -169,15 +169,17 @@ fn trajectory_follows_the_moving_hips_under_a_static_root() {
 
 #[test]
 fn bvh_unit_is_inferred_from_height_or_given() {
-    use motioncost::mocap::Limits;
+    use motioncost::mocap::LengthUnit;
     use motioncost::mocap::bvh;
-    use motioncost::mocap::load::{LengthUnit, load_clip};
+    use support::load_clip;
     let dir = std::env::temp_dir().join(format!("motioncost-units-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (unit, scale) in [
         (LengthUnit::Meters, 1.0),
         (LengthUnit::Centimeters, 100.0),
         (LengthUnit::Inches, 1.0 / 0.0254),
+        (LengthUnit::Cmu, 0.45 / 0.0254),
+        (LengthUnit::Millimeters, 1000.0),
     ] {
         let mut take = walker(1.4, 2.0, 120.0, 0.0);
         for j in &mut take.skeleton.joints {
@@ -191,10 +193,12 @@ fn bvh_unit_is_inferred_from_height_or_given() {
         }
         let path = dir.join(format!("walker-{scale}.bvh"));
         bvh::write(&take, std::fs::File::create(&path).unwrap()).unwrap();
-        let auto = load_clip(&path, None, LengthUnit::Auto, &Limits::default()).unwrap();
+        let auto = load_clip(&path, LengthUnit::Auto).unwrap();
         assert_close!(auto.meters_per_unit, unit.meters().unwrap(), 1e-12);
-        assert_close!(auto.height_m(), 1.7, 1e-9);
-        let given = load_clip(&path, None, unit, &Limits::default()).unwrap();
+        assert!(auto.unit_inferred && auto.unit == unit, "{:?} for {unit:?}", auto.unit);
+        // Standing 1.7 m tall, legs swinging: a little less in the median frame.
+        assert_close!(auto.height_m(), 1.68, 0.02);
+        let given = load_clip(&path, unit).unwrap();
         assert_close!(given.poses.trajectory.path_length(12), 2.8, 0.01);
     }
 }

@@ -10,13 +10,12 @@ use motioncost::graph::distance::{Threshold, Windows};
 use motioncost::graph::edit::{Edit, derive};
 use motioncost::graph::prune::restrict_to_behavior;
 use motioncost::graph::{EdgeKind, MotionGraph, format};
-use motioncost::mocap::Limits;
-use motioncost::mocap::load::{Clip, LengthUnit, load_clip};
 use motioncost::mocap::resample::resample;
+use motioncost::mocap::{Clip, LengthUnit};
 use support::sample;
 
 fn clip(name: &str) -> Clip {
-    load_clip(&sample(&format!("cmu-16/{name}.amc")), None, LengthUnit::Auto, &Limits::default())
+    support::load_clip(&sample(&format!("cmu-16/{name}.amc")), LengthUnit::Auto)
         .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
@@ -56,7 +55,7 @@ fn cmu_turns_heights_and_speeds() {
 fn soldier(names: &[(&str, &str)], params: &BuildParams) -> (MotionGraph, BuildReport) {
     let clips: Vec<(Clip, Vec<String>)> =
         names.iter().map(|(n, l)| (clip(n), vec![l.to_string()])).collect();
-    let (prepared, behaviors) = prepare(&clips, params.fps).unwrap();
+    let (prepared, behaviors) = prepare(&clips, &params).unwrap();
     build(&prepared, behaviors, params).unwrap()
 }
 
@@ -99,7 +98,10 @@ fn transitions_are_exact_local_minima_under_threshold() {
     let (graph, report) = soldier(&WALKS, &params);
     assert!(report.transitions_kept > 10, "{report:?}");
     // Rebuild the windows the build used, from the same clips.
-    let clips: Vec<_> = WALKS.iter().map(|(n, _)| resample(&clip(n).poses, params.fps)).collect();
+    let clips: Vec<_> = WALKS
+        .iter()
+        .map(|(n, _)| resample(&clip(n).poses, params.fps, usize::MAX).unwrap())
+        .collect();
     let joints = clips[0].joints();
     let mut positions = Vec::new();
     let mut ranges = Vec::new();
@@ -243,7 +245,7 @@ fn format_round_trips_deterministically_and_rejects_damage() {
 #[test]
 fn build_rejects_bad_parameters() {
     let clips = vec![(clip("16_15"), vec!["walk".to_string()])];
-    let (prepared, behaviors) = prepare(&clips, 30.0).unwrap();
+    let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).unwrap();
     for params in [
         BuildParams { window: 0, ..BuildParams::default() },
         BuildParams { fps: f64::NAN, ..BuildParams::default() },
@@ -256,9 +258,9 @@ fn build_rejects_bad_parameters() {
     assert!(build(&[], vec![], &BuildParams::default()).is_err());
     // Another skeleton, whatever its joint count, cannot join the graph.
     let bvh = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bvh/small.bvh");
-    let other = load_clip(&bvh, None, LengthUnit::Auto, &Limits::default()).unwrap();
+    let other = support::load_clip(&bvh, LengthUnit::Auto).unwrap();
     let mixed = vec![(clip("16_15"), vec!["walk".to_string()]), (other, vec!["walk".to_string()])];
-    let (prepared, behaviors) = prepare(&mixed, 30.0).unwrap();
+    let (prepared, behaviors) = prepare(&mixed, &BuildParams::default()).unwrap();
     let err = build(&prepared, behaviors, &BuildParams::default()).unwrap_err();
     assert!(err.to_string().contains("small.bvh"), "{err}");
 }

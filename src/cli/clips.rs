@@ -1,12 +1,17 @@
-//! Loading the clips a command line names: `PATH` or `PATH=LABEL[,LABEL…]`.
+//! Loading the clips a command line names: `PATH` or
+//! `PATH=LABEL[,LABEL…]`. This is the only place that knows clips live in
+//! files: it picks the format by extension, finds the ASF beside an AMC,
+//! reads the `PATH.labels` sidecar, and hands bytes to the library.
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
-use motioncost::mocap::Limits;
-use motioncost::mocap::labels::is_label;
-use motioncost::mocap::load::{Clip, LengthUnit, load_clip};
+use motioncost::mocap::labels::{self, is_label};
+use motioncost::mocap::{
+    Clip, ClipFormat, ClipInfo, LengthUnit, Limits, ParseError, ParseErrorKind, asf, read_clip,
+};
 
 /// A clip argument: a path and the labels given for the whole clip.
 #[derive(Debug, Clone)]
@@ -34,11 +39,62 @@ impl ClipArg {
 /// Parses a `--unit` value.
 pub fn parse_unit(text: &str) -> anyhow::Result<LengthUnit> {
     LengthUnit::parse(text).with_context(|| {
-        format!("--unit {text:?}: expected meters, centimeters, millimeters, inches or auto")
+        format!(
+            "--unit {text:?}: expected meters, centimeters, millimeters, inches, cmu, auto \
+             or a number of meters per unit"
+        )
     })
 }
 
-/// Loads every clip, in order.
+/// Loads a `.bvh` or `.amc` clip; an AMC needs its ASF: `skeleton`, or the
+/// CMU sibling `SUBJECT.asf` (`16_35.amc` → `16.asf`), or the only `.asf`
+/// in the folder. A `PATH.labels` sidecar, if present, adds labels.
+pub fn load_clip(
+    path: &Path,
+    skeleton: Option<&Path>,
+    unit: LengthUnit,
+    limits: &Limits,
+) -> Result<Clip, ParseError> {
+    let at = |e: ParseError| e.in_file(path.display().to_string());
+    let format = path.extension().and_then(|e| e.to_str()).and_then(ClipFormat::from_extension);
+    let Some(format) = format else {
+        let why = "unknown clip format: expected a .bvh or .amc file".to_string();
+        return Err(at(ParseError::whole_file(ParseErrorKind::Invalid(why))));
+    };
+    let asf_skeleton = match format {
+        ClipFormat::Bvh => None,
+        ClipFormat::Amc => {
+            let asf_path = match skeleton {
+                Some(p) => p.to_path_buf(),
+                None => find_skeleton(path).ok_or_else(|| {
+                    at(ParseError::whole_file(ParseErrorKind::MissingSkeleton(
+                        "no --skeleton given and no matching .asf beside the clip".into(),
+                    )))
+                })?,
+            };
+            let parsed = asf::parse(open(&asf_path)?, limits)
+                .map_err(|e| e.in_file(asf_path.display().to_string()))?;
+            Some(parsed)
+        }
+    };
+    let name = path
+        .file_name()
+        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let info = ClipInfo { name, unit, skeleton: asf_skeleton.as_ref(), ..ClipInfo::default() };
+    let mut clip = read_clip(open(path)?, format, info, limits).map_err(at)?;
+    let mut sidecar = path.as_os_str().to_owned();
+    sidecar.push(".labels");
+    let sidecar = PathBuf::from(sidecar);
+    if sidecar.exists() {
+        let in_sidecar = |e: ParseError| e.in_file(sidecar.display().to_string());
+        let found = labels::parse(open(&sidecar)?, clip.motion.frame_count(), limits)
+            .map_err(in_sidecar)?;
+        clip.add_labels(found, limits).map_err(in_sidecar)?;
+    }
+    Ok(clip)
+}
+
+/// Loads every clip, in order, with its command-line labels.
 pub fn load_all(
     args: &[ClipArg],
     skeleton: Option<&Path>,
@@ -51,4 +107,27 @@ pub fn load_all(
             Ok((clip, arg.labels.clone()))
         })
         .collect()
+}
+
+fn open(path: &Path) -> Result<File, ParseError> {
+    File::open(path).map_err(|e| {
+        ParseError::whole_file(ParseErrorKind::Io(e.to_string()))
+            .in_file(path.display().to_string())
+    })
+}
+
+fn find_skeleton(amc: &Path) -> Option<PathBuf> {
+    let dir = amc.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let stem = amc.file_stem()?.to_str()?;
+    let subject = stem.split('_').next()?;
+    let sibling = dir.join(format!("{subject}.asf"));
+    if sibling.is_file() {
+        return Some(sibling);
+    }
+    let mut found =
+        std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("asf"))
+        });
+    let first = found.next()?;
+    found.next().is_none().then_some(first)
 }

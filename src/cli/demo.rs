@@ -12,6 +12,7 @@ use serde_json::{Value, json};
 
 use super::args::ActorArg;
 use super::clips::ClipArg;
+use super::clips::load_clip;
 use super::costmap::{MapOptions, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
@@ -23,8 +24,8 @@ use motioncost::costmap::render::Panel;
 use motioncost::costmap::{CostMap, ExactParams, MapRequest};
 use motioncost::graph::build::BuildParams;
 use motioncost::graph::{GroundPose, MotionGraph, format};
+use motioncost::mocap::LengthUnit;
 use motioncost::mocap::Limits;
-use motioncost::mocap::load::{LengthUnit, load_clip};
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {

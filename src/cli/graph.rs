@@ -30,7 +30,8 @@ pub struct BuildArgs {
     /// ASF skeleton for AMC clips (default: SUBJECT.asf beside each clip).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit of BVH clips.
+    /// Length unit: meters, centimeters, millimeters, inches, cmu, a number
+    /// of meters per unit, or auto (an ASF's own; for BVH, from height).
     #[arg(long, default_value = "auto")]
     pub unit: String,
     /// Clips: PATH or PATH=LABEL[,LABEL…]; a PATH.labels sidecar adds labels.
@@ -106,12 +107,12 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
 pub fn build_from_files(
     clips: &[ClipArg],
     skeleton: Option<&Path>,
-    unit: motioncost::mocap::load::LengthUnit,
+    unit: motioncost::mocap::LengthUnit,
     params: &BuildParams,
 ) -> anyhow::Result<(MotionGraph, BuildReport)> {
     let started = Instant::now();
     let loaded = load_all(clips, skeleton, unit)?;
-    let (prepared, behaviors) = prepare(&loaded, params.fps)?;
+    let (prepared, behaviors) = prepare(&loaded, params)?;
     let load_s = started.elapsed().as_secs_f64();
     let (graph, mut report) = build(&prepared, behaviors, params)?;
     report.seconds.insert(0, ("load", load_s));

@@ -7,10 +7,11 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::{Value, json};
 
+use super::clips::load_clip;
 use super::clips::parse_unit;
 use super::output::{Output, round};
+use motioncost::mocap::Clip;
 use motioncost::mocap::Limits;
-use motioncost::mocap::load::{Clip, load_clip};
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
@@ -19,7 +20,9 @@ pub struct InspectArgs {
     /// The ASF skeleton of an AMC clip (default: SUBJECT.asf beside it).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit of a BVH file: meters, centimeters, millimeters, inches, auto.
+    /// Length unit: meters, centimeters, millimeters, inches, cmu (1/0.45
+    /// inch, the public CMU BVH conversions), a number of meters per unit,
+    /// or auto (an ASF's own; for BVH, from the standing height).
     #[arg(long, default_value = "auto")]
     pub unit: String,
     /// Write `frame,joint,x,y,z` global positions (meters, mocap y-up axes).
@@ -55,6 +58,8 @@ pub fn summary(clip: &Clip) -> Value {
         "duration_s": round(duration, 4),
         "joints": joints,
         "height_m": round(clip.height_m(), 4),
+        "unit": clip.unit.name(),
+        "unit_inferred": clip.unit_inferred,
         "meters_per_unit": clip.meters_per_unit,
         "root_path_m": round(path, 4),
         "mean_speed_mps": round(if duration > 0.0 { path / duration } else { 0.0 }, 4),

@@ -11,7 +11,8 @@ use super::distance::{CandidateParams, DistanceError, Threshold, Windows};
 use super::model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 use super::prune::keep_connected;
 use super::threshold::group_thresholds;
-use crate::mocap::load::Clip;
+use crate::limit::LimitExceeded;
+use crate::mocap::Clip;
 use crate::mocap::resample::{resample, source_position};
 use crate::mocap::{Poses, wrap_angle};
 
@@ -29,14 +30,18 @@ pub struct GraphClip {
 #[derive(Debug, Clone)]
 pub struct BuildParams {
     pub class: String,
+    /// Graph frame rate, Hz, in `1..=1000`.
     pub fps: f64,
     /// Transition window, frames at `fps`.
     pub window: usize,
     pub threshold: Threshold,
-    /// Tile side of the distance pass.
+    /// Tile side of the distance pass, windows, in `1..=MAX_BLOCK`.
     pub block: usize,
     /// Upper bound on candidate transitions kept in memory.
     pub max_candidates: usize,
+    /// Frames × joints over all clips once resampled to `fps`: what the
+    /// build holds in memory (24 bytes each) before any distance.
+    pub max_samples: usize,
 }
 
 impl Default for BuildParams {
@@ -48,6 +53,52 @@ impl Default for BuildParams {
             threshold: Threshold::Percentile(DEFAULT_PERCENTILE),
             block: 256,
             max_candidates: 1 << 22,
+            // Ten hours of a 31-joint rig at 30 Hz.
+            max_samples: 1 << 25,
+        }
+    }
+}
+
+/// Graph frame rates a build accepts, Hz.
+pub const FPS_RANGE: std::ops::RangeInclusive<f64> = 1.0..=1000.0;
+
+/// Largest tile side: three tiles of this side in f32 are 200 MB a worker.
+pub const MAX_BLOCK: usize = 4096;
+
+/// Most candidates a build may keep: each costs about 50 bytes twice over
+/// while the pass runs.
+pub const MAX_CANDIDATES: usize = 1 << 26;
+
+impl BuildParams {
+    /// Checks every parameter, before any clip is touched.
+    ///
+    /// # Errors
+    /// [`BuildError::InvalidParameter`] naming the field.
+    pub fn validate(&self) -> Result<(), BuildError> {
+        let invalid = |field: &'static str, reason: String| {
+            Err(BuildError::InvalidParameter { field, reason })
+        };
+        if !FPS_RANGE.contains(&self.fps) {
+            return invalid("fps", format!("{} Hz is not in 1..=1000 Hz", self.fps));
+        }
+        if !(2..=1000).contains(&self.window) {
+            return invalid("window", format!("{} is not in [2, 1000] frames", self.window));
+        }
+        if !(1..=MAX_BLOCK).contains(&self.block) {
+            return invalid("block", format!("{} is not in 1..={MAX_BLOCK} windows", self.block));
+        }
+        if !(1..=MAX_CANDIDATES).contains(&self.max_candidates) {
+            let reason = format!("{} is not in 1..={MAX_CANDIDATES}", self.max_candidates);
+            return invalid("max_candidates", reason);
+        }
+        match self.threshold {
+            Threshold::Absolute(d) if !(d.is_finite() && d >= 0.0) => {
+                invalid("threshold", format!("{d} is not a finite distance ≥ 0"))
+            }
+            Threshold::Percentile(p) if !(p.is_finite() && p > 0.0 && p <= 100.0) => {
+                invalid("threshold_percentile", format!("{p} is not in (0, 100]"))
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -104,13 +155,19 @@ pub enum BuildError {
     Interrupted(#[from] crate::control::Interrupted),
 }
 
-/// Prepares loaded clips for a build at `fps`: resamples them and turns
-/// their labels (plus `extra[i]` for clip `i`) into bits. Returns the clips
-/// and the behavior names the bits refer to.
+/// Prepares loaded clips for a build with `params`: checks the parameters,
+/// resamples the clips to `params.fps` (within `params.max_samples` over
+/// all clips) and turns their labels (plus `extra[i]` for clip `i`) into
+/// bits. Returns the clips and the behavior names the bits refer to.
+///
+/// # Errors
+/// An invalid parameter, too many behaviors, or the resampled clips over
+/// `max_samples`.
 pub fn prepare(
     clips: &[(Clip, Vec<String>)],
-    fps: f64,
+    params: &BuildParams,
 ) -> Result<(Vec<GraphClip>, Vec<String>), BuildError> {
+    params.validate()?;
     let mut behaviors: BTreeSet<String> = BTreeSet::new();
     for (clip, extra) in clips {
         behaviors.extend(clip.labels.names().into_iter().map(str::to_string));
@@ -121,24 +178,22 @@ pub fn prepare(
     }
     let behaviors: Vec<String> = behaviors.into_iter().collect();
     let bit = |name: &str| behaviors.iter().position(|b| b == name).map_or(0, |i| 1u64 << i);
-    let prepared = clips
-        .iter()
-        .map(|(clip, extra)| {
-            let poses = resample(&clip.poses, fps);
-            let clip_bits = extra.iter().fold(0, |acc, l| acc | bit(l));
-            let last = clip.poses.frame_count().saturating_sub(1);
-            let labels = (0..poses.frame_count())
-                .map(|k| {
-                    let source = source_position(k, clip.poses.fps, fps).round() as usize;
-                    clip.labels
-                        .at(source.min(last))
-                        .into_iter()
-                        .fold(clip_bits, |acc, l| acc | bit(l))
-                })
-                .collect();
-            GraphClip { name: clip.name.clone(), poses, labels }
-        })
-        .collect();
+    let mut budget = params.max_samples;
+    let mut prepared = Vec::with_capacity(clips.len());
+    for (clip, extra) in clips {
+        let poses = resample(&clip.poses, params.fps, budget)?;
+        budget -= poses.positions.len();
+        let source = clip.labels.frame_bits(clip.poses.frame_count(), bit);
+        let clip_bits = extra.iter().fold(0, |acc, l| acc | bit(l));
+        let last = source.len().saturating_sub(1);
+        let labels = (0..poses.frame_count())
+            .map(|k| {
+                let at = source_position(k, clip.poses.fps, params.fps).round() as usize;
+                clip_bits | source.get(at.min(last)).copied().unwrap_or(0)
+            })
+            .collect();
+        prepared.push(GraphClip { name: clip.name.clone(), poses, labels });
+    }
     Ok((prepared, behaviors))
 }
 
@@ -246,43 +301,10 @@ pub fn build(
 }
 
 fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError> {
-    if clips.is_empty() {
+    params.validate()?;
+    let Some(first) = clips.first() else {
         return Err(BuildError::NoClips);
-    }
-    if !(params.fps.is_finite() && params.fps > 0.0 && params.fps <= 1000.0) {
-        return Err(BuildError::InvalidParameter {
-            field: "fps",
-            reason: format!("{} is not in (0, 1000]", params.fps),
-        });
-    }
-    if !(2..=1000).contains(&params.window) {
-        return Err(BuildError::InvalidParameter {
-            field: "window",
-            reason: format!("{} is not in [2, 1000] frames", params.window),
-        });
-    }
-    if params.block == 0 {
-        return Err(BuildError::InvalidParameter {
-            field: "block",
-            reason: "must be positive".into(),
-        });
-    }
-    match params.threshold {
-        Threshold::Absolute(d) if !(d.is_finite() && d >= 0.0) => {
-            return Err(BuildError::InvalidParameter {
-                field: "threshold",
-                reason: format!("{d} is not a finite distance ≥ 0"),
-            });
-        }
-        Threshold::Percentile(p) if !(p.is_finite() && p > 0.0 && p <= 100.0) => {
-            return Err(BuildError::InvalidParameter {
-                field: "threshold_percentile",
-                reason: format!("{p} is not in (0, 100]"),
-            });
-        }
-        _ => {}
-    }
-    let first = &clips[0];
+    };
     for clip in clips {
         // Window distances compare joint j with joint j: the joints must be
         // the same ones, not merely as many.
@@ -300,7 +322,20 @@ fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError>
                 needed: params.window + 1,
             });
         }
+        if clip.labels.len() != clip.poses.frame_count() {
+            return Err(BuildError::InvalidParameter {
+                field: "clips",
+                reason: format!("clip {:?} has labels for other frames than it holds", clip.name),
+            });
+        }
     }
+    let samples: usize = clips.iter().map(|c| c.poses.positions.len()).sum();
+    LimitExceeded::check(
+        "max_samples",
+        "frames × joints",
+        samples as f64,
+        params.max_samples as f64,
+    )?;
     Ok(())
 }
 

@@ -31,10 +31,7 @@ pub fn parse(
     fps: f64,
     limits: &Limits,
 ) -> Result<Motion, ParseError> {
-    if !(fps.is_finite() && fps > 0.0) {
-        let msg = format!("frame rate {fps} is not positive");
-        return Err(ParseError::whole_file(K::Invalid(msg)));
-    }
+    limits.check_fps(fps).map_err(|e| ParseError::whole_file(K::Limit(e)))?;
     let width = skeleton.channel_count();
     let rooted = skeleton.joints.first().is_some_and(|j| j.parent.is_none());
     if !rooted || width == 0 {
@@ -51,7 +48,7 @@ pub fn parse(
         frame: None,
         seen: vec![false; skeleton.joints.len()],
         angle_unit: skeleton.angle_unit,
-        max_frames: limits.max_frames,
+        limits: *limits,
         content: false,
     };
     let mut lines = Lines::new(reader, limits);
@@ -75,7 +72,7 @@ struct Frames<'s> {
     /// Joints given a line in the current frame.
     seen: Vec<bool>,
     angle_unit: AngleUnit,
-    max_frames: usize,
+    limits: Limits,
     content: bool,
 }
 
@@ -113,13 +110,19 @@ impl Frames<'_> {
     fn start_frame(&mut self, tok: Token, n: usize) -> Result<(), ParseError> {
         self.check_complete(false)?;
         let expected = self.frame.map_or(1, |(f, _)| f + 1);
-        let number = parse_bounded(tok, n, "max_frames", "the frame number", self.max_frames)?;
+        let number =
+            parse_bounded(tok, n, "max_frames", "the frame number", self.limits.max_frames)?;
         if number != expected {
             bail!(Syntax, n, tok, "expected frame {expected}, found {number}");
         }
+        let joints = self.skeleton.joints.len();
+        self.limits
+            .check_samples(number, joints)
+            .map_err(|e| ParseError::new(K::Limit(e), n, Some(tok.column)))?;
         self.frame = Some((number, n));
         self.seen.fill(false);
-        // Bounded: at most `max_frames` frames, each announced by a line.
+        // Bounded: at most `max_samples / joints` frames, each announced by
+        // a line, of at most 6 channels per joint.
         self.values.resize(self.values.len() + self.width, 0.0);
         Ok(())
     }

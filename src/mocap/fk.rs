@@ -4,9 +4,15 @@
 //! The trajectory follows the joint that carries the character's
 //! translation (usually the root; some exporters put a static root above a
 //! moving hips joint). Heading is where the pelvis *faces*: the skeleton's
-//! forward axis, found once from the rest pose (perpendicular to the hip
-//! line, toward the toes), turned by the pelvis's global rotation and
-//! projected on the ground. Walking backward keeps the heading.
+//! forward axis in the pelvis's own frame, turned by the pelvis's global
+//! rotation and projected on the ground. Walking backward keeps the heading.
+//!
+//! Nothing here trusts the zero pose. Exporters with joint orients lay
+//! every bone along a local axis and carry the real orientation in the
+//! channels, so their zero pose is no standing figure. The forward axis and
+//! the height come from *posed* frames instead (see [`facing_axis`] and
+//! [`posed_height`]), which makes them the same for any two rigs of one
+//! global motion.
 
 use glam::{DMat3, DVec3};
 
@@ -84,17 +90,18 @@ impl Trajectory {
 /// by `meters_per_unit`.
 ///
 /// # Complexity
-/// O(frames × joints).
+/// O(frames × joints); it stores frames × joints positions, which callers
+/// bound first ([`Limits::check_samples`](super::Limits::check_samples)).
 #[must_use]
 pub fn forward_kinematics(motion: &Motion, meters_per_unit: f64) -> Poses {
     let skeleton = &motion.skeleton;
     let frames = motion.frame_count();
     let joints = skeleton.joints.len();
     let plan = JointPlan::new(skeleton);
+    let pelvis = pelvis_joint(motion);
+    let forward = facing_axis(motion, &plan, pelvis);
     let mut positions = Vec::with_capacity(frames * joints);
     let mut rotations = vec![DMat3::IDENTITY; joints];
-    let pelvis = pelvis_joint(motion);
-    let forward = rest_forward(skeleton, pelvis);
     let mut poses = Vec::with_capacity(frames);
     let mut previous_heading: Option<f64> = None;
     for f in 0..frames {
@@ -124,6 +131,75 @@ pub fn forward_kinematics(motion: &Motion, meters_per_unit: f64) -> Poses {
         positions,
         trajectory: Trajectory { poses, pelvis },
     }
+}
+
+/// Most frames the posed estimates look at: spread over the clip, enough
+/// for a robust median, few enough to cost nothing next to the full FK.
+const POSED_SAMPLES: usize = 64;
+
+/// Frames `0..frames` spread evenly, at most [`POSED_SAMPLES`] of them.
+fn sample_frames(frames: usize) -> impl Iterator<Item = usize> {
+    let n = frames.min(POSED_SAMPLES);
+    (0..n).map(move |i| if n > 1 { i * (frames - 1) / (n - 1) } else { 0 })
+}
+
+/// The sampled frames posed in file units: positions and global rotations
+/// of every joint, frame after frame.
+struct Posed {
+    joints: usize,
+    positions: Vec<DVec3>,
+    rotations: Vec<DMat3>,
+}
+
+impl Posed {
+    fn new(motion: &Motion, plan: &JointPlan) -> Self {
+        let joints = motion.skeleton.joints.len();
+        let mut positions = Vec::new();
+        let mut rotations = Vec::new();
+        let mut frame_rotations = vec![DMat3::IDENTITY; joints];
+        for f in sample_frames(motion.frame_count()) {
+            let values = motion.frame(f);
+            pose_frame(&motion.skeleton, plan, values, 1.0, &mut frame_rotations, &mut positions);
+            rotations.extend_from_slice(&frame_rotations);
+        }
+        Self { joints, positions, rotations }
+    }
+
+    fn frames(&self) -> usize {
+        self.positions.len().checked_div(self.joints).unwrap_or(0)
+    }
+
+    fn position(&self, frame: usize, joint: usize) -> DVec3 {
+        self.positions[frame * self.joints + joint]
+    }
+
+    fn rotation(&self, frame: usize, joint: usize) -> DMat3 {
+        self.rotations[frame * self.joints + joint]
+    }
+}
+
+/// The character's standing height in the file's units: the median over
+/// posed frames of the vertical extent of its joints (end sites included,
+/// so the head's tip counts). Zero for a clip without frames.
+///
+/// For a clip that never stands (crawling, lying), this is its posture's
+/// height, not its stature: such uploads should name their unit.
+#[must_use]
+pub fn posed_height(motion: &Motion) -> f64 {
+    let posed = Posed::new(motion, &JointPlan::new(&motion.skeleton));
+    let mut extents: Vec<f64> = (0..posed.frames())
+        .map(|f| {
+            let ys = (0..posed.joints).map(|j| posed.position(f, j).y);
+            let (lo, hi) =
+                ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
+            if hi >= lo { hi - lo } else { 0.0 }
+        })
+        .collect();
+    if extents.is_empty() {
+        return 0.0;
+    }
+    let mid = extents.len() / 2;
+    *extents.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// Global positions of the rest pose (every channel zero), in file units.
@@ -246,39 +322,64 @@ fn pelvis_joint(motion: &Motion) -> usize {
     first_translated.unwrap_or(0)
 }
 
-/// The character's forward direction in the rest pose (global rest axes):
-/// horizontal, perpendicular to the hip line, toward the toes. Falls back
-/// to the toes' direction alone, then to +z (the BVH and CMU convention).
-fn rest_forward(skeleton: &Skeleton, pelvis: usize) -> DVec3 {
-    let rest = rest_positions(skeleton);
+/// The character's forward axis in the pelvis's own frame, from posed
+/// frames: in each sampled frame, the horizontal direction perpendicular to
+/// the hip line, toward the toes, carried back into the pelvis's frame by
+/// the pelvis's global rotation; averaged. Falls back to the toes'
+/// direction alone, then to local +z (the BVH and CMU convention).
+fn facing_axis(motion: &Motion, plan: &JointPlan, pelvis: usize) -> DVec3 {
+    let skeleton = &motion.skeleton;
+    let posed = Posed::new(motion, plan);
     let flat = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
-    let legs = leg_chains(skeleton, &rest, pelvis);
-    let toe_direction: DVec3 = legs
-        .iter()
-        .map(|chain| {
-            let toe = chain[0];
-            skeleton.joints[toe].parent.map_or(DVec3::ZERO, |p| flat(rest[toe] - rest[p]))
-        })
-        .sum();
-    if let [a, b] = legs.as_slice() {
-        let hip = |chain: &[usize]| {
-            chain.iter().rev().copied().find(|&j| flat(rest[j] - rest[pelvis]).length() > 1e-3)
-        };
-        if let (Some(ha), Some(hb)) = (hip(a), hip(b)) {
-            let line = flat(rest[ha] - rest[hb]);
-            if let Some(perpendicular) = line.cross(DVec3::Y).try_normalize() {
-                let sign = if perpendicular.dot(toe_direction) < 0.0 { -1.0 } else { 1.0 };
-                return perpendicular * sign;
+    let legs = leg_chains(skeleton, &posed, pelvis);
+    let mut sum = DVec3::ZERO;
+    for f in 0..posed.frames() {
+        let at = |j: usize| posed.position(f, j);
+        let toes: DVec3 = legs
+            .iter()
+            .map(|chain| {
+                skeleton.joints[chain[0]].parent.map_or(DVec3::ZERO, |p| flat(at(chain[0]) - at(p)))
+            })
+            .sum();
+        let facing =
+            match legs.as_slice() {
+                [a, b] => hip_line(&posed, f, a, b, pelvis)
+                    .and_then(|line| line.cross(DVec3::Y).try_normalize())
+                    .map(|perpendicular| {
+                        if perpendicular.dot(toes) < 0.0 { -perpendicular } else { perpendicular }
+                    }),
+                _ => None,
             }
+            .or_else(|| toes.try_normalize());
+        if let Some(facing) = facing {
+            sum += posed.rotation(f, pelvis).transpose() * facing;
         }
     }
-    toe_direction.try_normalize().unwrap_or(DVec3::Z)
+    sum.try_normalize().unwrap_or(DVec3::Z)
+}
+
+/// The horizontal line from one hip to the other in frame `f`: each hip is
+/// the joint of its leg nearest the pelvis that sits clearly beside it
+/// (more than 5% of the leg's height away on the ground).
+fn hip_line(posed: &Posed, f: usize, a: &[usize], b: &[usize], pelvis: usize) -> Option<DVec3> {
+    let flat = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
+    let root = posed.position(f, pelvis);
+    let hip = |chain: &[usize]| {
+        let leg = (root.y - posed.position(f, chain[0]).y).abs();
+        chain
+            .iter()
+            .rev()
+            .copied()
+            .find(|&j| flat(posed.position(f, j) - root).length() > 0.05 * leg)
+    };
+    let (ha, hb) = (hip(a)?, hip(b)?);
+    Some(flat(posed.position(f, ha) - posed.position(f, hb)))
 }
 
 /// The two leg chains below the pelvis, each from its lowest leaf (the toe)
-/// up to the pelvis's child: the two lowest rest-pose leaves that descend
-/// from different children of the pelvis.
-fn leg_chains(skeleton: &Skeleton, rest: &[DVec3], pelvis: usize) -> Vec<Vec<usize>> {
+/// up to the pelvis's child: the two leaves lowest in the median posed
+/// frame that descend from different children of the pelvis.
+fn leg_chains(skeleton: &Skeleton, posed: &Posed, pelvis: usize) -> Vec<Vec<usize>> {
     let n = skeleton.joints.len();
     let mut has_child = vec![false; n];
     for joint in &skeleton.joints {
@@ -298,10 +399,19 @@ fn leg_chains(skeleton: &Skeleton, rest: &[DVec3], pelvis: usize) -> Vec<Vec<usi
         }
         None
     };
-    let mut leaves: Vec<usize> = (0..n).filter(|&j| !has_child[j] && j != pelvis).collect();
-    leaves.sort_by(|&a, &b| rest[a].y.total_cmp(&rest[b].y));
+    let height = |j: usize| {
+        let mut ys: Vec<f64> = (0..posed.frames()).map(|f| posed.position(f, j).y).collect();
+        if ys.is_empty() {
+            return 0.0;
+        }
+        let mid = ys.len() / 2;
+        *ys.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    let mut leaves: Vec<(f64, usize)> =
+        (0..n).filter(|&j| !has_child[j] && j != pelvis).map(|j| (height(j), j)).collect();
+    leaves.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut chains: Vec<Vec<usize>> = Vec::new();
-    for leaf in leaves {
+    for (_, leaf) in leaves {
         let Some(chain) = chain_to_pelvis(leaf) else { continue };
         let branch = chain.last().copied();
         if chains.iter().all(|c| c.last().copied() != branch) {

@@ -1,7 +1,8 @@
 //! Motion capture in: parsers for BVH and Acclaim ASF/AMC, one skeleton
 //! model both map onto, forward kinematics to global joint positions in
 //! meters, the root's ground trajectory, resampling to the graph rate and
-//! behavior labels.
+//! behavior labels. [`ingest`] is the entry point: bytes in, a clip in
+//! meters out; nothing here opens a file.
 //!
 //! # Conventions
 //! - Mocap space is y-up, as both formats are. Positions from [`fk`] are in
@@ -17,9 +18,9 @@ pub mod bvh;
 mod error;
 pub mod fk;
 mod ground;
+pub mod ingest;
 pub mod labels;
 mod limits;
-pub mod load;
 pub mod resample;
 mod skeleton;
 mod text;
@@ -27,6 +28,7 @@ mod text;
 pub use error::{ParseError, ParseErrorKind};
 pub use fk::{Poses, Trajectory};
 pub use ground::{GroundPose, wrap_angle};
+pub use ingest::{Clip, ClipFormat, ClipInfo, LengthUnit, infer_unit, read_clip};
 pub use labels::Labels;
 pub use limits::Limits;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};

@@ -2,11 +2,14 @@
 //! procedural walker whose motion is known exactly.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DVec3};
 use motioncost::costmap::CostMap;
-use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
+use motioncost::mocap::{
+    AngleUnit, Axis, Channel, Clip, ClipFormat, ClipInfo, Joint, LengthUnit, Limits, Motion,
+    OffsetFrame, ParseError, Skeleton, asf, labels, read_clip,
+};
 
 /// Asserts `|a - b| <= tol`, printing both and the difference.
 #[macro_export]
@@ -26,6 +29,37 @@ macro_rules! assert_close {
 /// A bundled sample file.
 pub fn sample(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples").join(rel)
+}
+
+/// Reads a clip file as the bundled samples are laid out: an AMC moves the
+/// `SUBJECT.asf` beside it; a `PATH.labels` sidecar, if any, adds labels.
+pub fn load_clip(path: &Path, unit: LengthUnit) -> Result<Clip, ParseError> {
+    let limits = Limits::default();
+    let read = |p: &Path| std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let format = ClipFormat::from_extension(extension).expect("a .bvh or .amc clip");
+    let skeleton = (format == ClipFormat::Amc).then(|| {
+        let stem = path.file_stem().and_then(|s| s.to_str()).expect("clip name");
+        let subject = stem.split('_').next().expect("SUBJECT_TAKE");
+        let asf_path = path.with_file_name(format!("{subject}.asf"));
+        asf::parse(read(&asf_path).as_slice(), &limits).expect("sample skeleton parses")
+    });
+    let name = path.file_name().expect("file name").to_string_lossy().into_owned();
+    let info = ClipInfo { name, unit, skeleton: skeleton.as_ref(), ..ClipInfo::default() };
+    let mut clip = read_clip(read(path).as_slice(), format, info, &limits)?;
+    let mut sidecar = path.as_os_str().to_owned();
+    sidecar.push(".labels");
+    if let Ok(text) = std::fs::read(&sidecar) {
+        let found = labels::parse(text.as_slice(), clip.motion.frame_count(), &limits)?;
+        clip.add_labels(found, &limits)?;
+    }
+    Ok(clip)
+}
+
+/// A bundled sample clip (`cmu-16/16_35.amc`), unit from its file or
+/// inferred.
+pub fn sample_clip(rel: &str) -> Clip {
+    load_clip(&sample(rel), LengthUnit::Auto).unwrap_or_else(|e| panic!("{rel}: {e}"))
 }
 
 /// The clips of a bundled sample folder (e.g. `cmu-16`), sorted; with

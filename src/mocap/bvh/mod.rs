@@ -50,7 +50,8 @@ const RESERVE_FRAMES: usize = 1024;
 /// A [`ParseError`] with 1-based line and, where a token is at fault, its
 /// column: `Empty`, `Truncated`, `Binary`, `Syntax` (unknown or misplaced
 /// keyword), `BadNumber`, `NotFinite`, `ChannelCount`, `Limit` (from
-/// `limits`, including `Frames:` above `max_frames`) and `Invalid`
+/// `limits`: `Frames:` above `max_frames`, frames × joints above
+/// `max_samples`, a frame rate outside `min_fps..=max_fps`) and `Invalid`
 /// (second root, duplicate name or channel, no channels at all, frame time
 /// not positive, too many frame lines).
 pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
@@ -73,16 +74,19 @@ pub fn parse(reader: impl Read, limits: &Limits) -> Result<Motion, ParseError> {
     let count = ts.expect("the frame count")?;
     let frames =
         parse_bounded(count.token(), count.line, "max_frames", "Frames:", limits.max_frames)?;
+    limits
+        .check_samples(frames, skeleton.joints.len())
+        .map_err(|e| count.error(ParseErrorKind::Limit(e)))?;
     ts.keyword("Frame")?;
     ts.keyword("Time:")?;
     let time = ts.expect("the frame time")?;
     let dt = parse_f64(time.token(), time.line)?;
-    let fps = 1.0 / dt;
-    if dt <= 0.0 || !fps.is_finite() {
-        let why =
-            format!("frame time must be positive and give a finite rate, found {}", time.text);
+    if dt <= 0.0 {
+        let why = format!("frame time must be positive, found {}", time.text);
         return Err(time.error(ParseErrorKind::Invalid(why)));
     }
+    let fps = 1.0 / dt;
+    limits.check_fps(fps).map_err(|e| time.error(ParseErrorKind::Limit(e)))?;
     if let Some(extra) = ts.pending.pop_front() {
         return Err(extra.error(ParseErrorKind::Syntax(format!(
             "unexpected {:?} after the frame time; frames start on the next line",
