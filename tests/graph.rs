@@ -55,7 +55,7 @@ fn cmu_turns_heights_and_speeds() {
 fn soldier(names: &[(&str, &str)], params: &BuildParams) -> (MotionGraph, BuildReport) {
     let clips: Vec<(Clip, Vec<String>)> =
         names.iter().map(|(n, l)| (clip(n), vec![l.to_string()])).collect();
-    let (prepared, behaviors) = prepare(&clips, &params).unwrap();
+    let (prepared, behaviors) = prepare(&clips, params).unwrap();
     build(&prepared, behaviors, params).unwrap()
 }
 
