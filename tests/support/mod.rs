@@ -2,6 +2,8 @@
 //! procedural walker whose motion is known exactly.
 #![allow(dead_code)]
 
+pub mod rig;
+
 use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DVec3};
