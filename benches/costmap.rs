@@ -11,9 +11,9 @@
 mod support;
 
 use std::hint::black_box;
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
+use motioncost::Control;
 use motioncost::costmap::embed::Embedding;
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::{
@@ -42,9 +42,8 @@ const PATIENCE: u64 = 100_000;
 const MC_100_LIMIT: Duration = Duration::from_secs(15);
 /// A finer discretization than the default, to show what exact needs to
 /// reach Monte Carlo's converged map on the real graph. Only run: walk
-/// needs over 20M states (the default cap) at this setting.
-const FINE: ExactParams =
-    ExactParams { heading_bins: 128, subdivision: 4, min_lattice_m: 0.0, max_states: 20_000_000 };
+/// needs over 21M states (the default 2 GiB budget) at this setting.
+const FINE: ExactParams = ExactParams { heading_bins: 128, subdivision: 4, min_lattice_m: 0.0 };
 
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.
 fn soldier() -> MotionGraph {
@@ -66,8 +65,8 @@ fn unroll(graph: &MotionGraph, behavior: usize, cells: usize, depth: Option<u32>
         .expect("valid request")
 }
 
-fn never() -> AtomicBool {
-    AtomicBool::new(false)
+fn never() -> Control {
+    Control::new()
 }
 
 /// Monte Carlo with a walk budget, doubled until a run lasts at least 1 s.
@@ -95,7 +94,7 @@ struct Run {
 fn exact_run(u: &Unroll, name: &str, params: &ExactParams) -> Run {
     let out = exact(u, params, &never()).expect("exact");
     let s = out.stats;
-    let truncated = if s.truncated { ", TRUNCATED at max_states" } else { "" };
+    let truncated = if s.truncated { ", TRUNCATED at the state budget" } else { "" };
     Run {
         name: name.into(),
         map: out.map,
@@ -268,8 +267,9 @@ fn main() {
         poses.iter().chain([&GroundPose::default()]).map(|&p| Embedding::new(p)).collect();
     let lookups = (embeddings.len() * targets.len()) as f64;
     let sweep = |targets: &[(f64, f64)]| -> usize {
-        let reached =
-            |e: &Embedding| targets.iter().filter(|&&t| e.path_cost(run_map, t).is_some()).count();
+        let reached = |e: &Embedding| {
+            targets.iter().filter(|&&t| e.path_cost(run_map, t).is_ok_and(|s| s.is_some())).count()
+        };
         embeddings.iter().map(reached).sum()
     };
     let mut reached = 0;

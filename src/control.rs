@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Why work stopped before it finished.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, thiserror::Error)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, thiserror::Error, serde::Serialize, serde::Deserialize,
+)]
 pub enum Interrupted {
     #[error("cancelled")]
     Cancelled,
@@ -143,6 +145,35 @@ impl Control {
             sink(Progress { phase, fraction });
         }
     }
+
+    /// A reporter for one phase that passes on only steps of at least 1%
+    /// (and the end), so a hot loop can call it freely.
+    #[must_use]
+    pub fn phase(&self, phase: Phase) -> PhaseProgress<'_> {
+        PhaseProgress { control: self, phase, last: f64::NEG_INFINITY }
+    }
+}
+
+/// Progress of one phase, thinned to whole percent steps.
+#[derive(Debug)]
+pub struct PhaseProgress<'c> {
+    control: &'c Control,
+    phase: Phase,
+    last: f64,
+}
+
+impl PhaseProgress<'_> {
+    /// `fraction` of the phase is done; reported if it moved on by 1% or
+    /// reached the end. Fractions never go back.
+    pub fn update(&mut self, fraction: f64) {
+        if self.control.progress.is_none() || !(fraction >= self.last + 0.01 || fraction >= 1.0) {
+            return;
+        }
+        if fraction > self.last {
+            self.last = fraction;
+            self.control.report(self.phase, fraction);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -174,5 +205,18 @@ mod tests {
         control.report(Phase::Walk, f64::NAN);
         let fractions: Vec<f64> = seen.lock().expect("seen").iter().map(|p| p.fraction).collect();
         assert_eq!(fractions, vec![0.5, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn phase_progress_reports_percent_steps_forward_only() {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&seen);
+        let control = Control::new().with_progress(move |p| sink.lock().expect("sink").push(p));
+        let mut search = control.phase(Phase::Search);
+        for f in [0.0, 0.001, 0.005, 0.02, 0.015, 0.5, 0.505, 1.0, 1.0] {
+            search.update(f);
+        }
+        let fractions: Vec<f64> = seen.lock().expect("seen").iter().map(|p| p.fraction).collect();
+        assert_eq!(fractions, vec![0.0, 0.02, 0.5, 1.0]);
     }
 }

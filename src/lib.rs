@@ -12,15 +12,18 @@
 //! Data flows down this list, never back up. Beside it, shared by all:
 //! - [`control`]: cancelling long work, deadlines, progress.
 //! - [`limit`]: the error every configured bound raises.
+//! - [`digest`]: content names for graphs, requests and uploads.
 //! - [`error`]: the crate's one [`Error`] and its [`ErrorKind`].
 
 pub mod control;
 pub mod costmap;
+pub mod digest;
 pub mod error;
 pub mod graph;
 pub mod limit;
 pub mod mocap;
 
 pub use control::{Control, Interrupted, Phase, Progress};
+pub use digest::Digest;
 pub use error::{Error, ErrorKind, Result};
 pub use limit::LimitExceeded;

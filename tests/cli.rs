@@ -238,8 +238,10 @@ fn bad_parameters_say_what_is_wrong() {
     assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "0"]).contains("size"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "-3"]).contains("size"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "0"]).contains("cells"));
-    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "1e300"]).contains("at most"));
-    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "1e-3"]).contains("at least"));
+    assert!(
+        fails(&["costmap", g, "--behavior", "run", "--size-m", "1e300"]).contains("max_side_m")
+    );
+    assert!(fails(&["costmap", g, "--behavior", "run", "--size-m", "1e-3"]).contains("min_cell_m"));
     assert!(fails(&["costmap", g, "--behavior", "run", "--cells", "100000"]).contains("cells"));
     assert!(
         fails(&["costmap", g, "--behavior", "run", "--from", "nan,0,0", "--obstacle", "1,1,2,2"])

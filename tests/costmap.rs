@@ -5,15 +5,19 @@
 mod support;
 
 use std::f64::consts::{FRAC_PI_2, PI, SQRT_2};
-use std::sync::atomic::AtomicBool;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use motioncost::costmap::embed::{QueryError, path_cost};
+use motioncost::costmap::limits::STATE_BYTES;
+use motioncost::costmap::reach::{Actor, ReachParams, reach_first};
 use motioncost::costmap::{
-    CostMap, CostMapError, Environment, ExactParams, GridSpec, MonteCarloParams, Obstacle, Polygon,
-    StopReason, TerrainZone, Unroll, UnrollRequest, behavior_by_name, exact, grassfire,
-    monte_carlo, monte_carlo_with_progress,
+    Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
+    MonteCarloParams, Obstacle, Polygon, StopReason, TerrainZone, Unroll, UnrollParams,
+    UnrollRequest, behavior_by_name, compute_map, exact, grassfire, monte_carlo,
+    monte_carlo_with_progress,
 };
 use motioncost::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+use motioncost::{Control, Interrupted};
 use support::mean_gap;
 
 const FPS: f64 = 30.0;
@@ -86,12 +90,12 @@ fn unroll(g: &MotionGraph, grid: GridSpec) -> Unroll {
 }
 
 fn exact_map(u: &Unroll) -> CostMap {
-    exact(u, &ExactParams::default(), &AtomicBool::new(false)).expect("valid").map
+    exact(u, &ExactParams::default(), &Control::new()).expect("valid").map
 }
 
 fn walks(u: &Unroll, n: u64, seed: u64) -> CostMap {
     let params = MonteCarloParams { seed, patience: None, max_walks: Some(n), time_limit: None };
-    monte_carlo(u, &params, &AtomicBool::new(false)).expect("valid").map
+    monte_carlo(u, &params, &Control::new()).expect("valid").map
 }
 
 fn at(map: &CostMap, col: usize, row: usize) -> f64 {
@@ -186,7 +190,7 @@ fn same_seed_gives_the_same_map_on_any_thread_count() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
     let run = |threads: usize, params: MonteCarloParams| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-        pool.install(|| monte_carlo(&u, &params, &AtomicBool::new(false)).expect("valid"))
+        pool.install(|| monte_carlo(&u, &params, &Control::new()).expect("valid"))
     };
     let budget =
         MonteCarloParams { seed: 7, patience: None, max_walks: Some(5_000), time_limit: None };
@@ -320,16 +324,57 @@ fn alpha_charges_the_distance_from_the_cell_centre() {
 #[test]
 fn cancelling_before_the_start_returns_an_empty_valid_map() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
-    let cancel = AtomicBool::new(true);
-    let mc = monte_carlo(&u, &MonteCarloParams::default(), &cancel).expect("valid");
-    assert_eq!(mc.stats.walks, 0);
-    assert_eq!(mc.stats.stop, Some(StopReason::Cancelled));
-    let ex = exact(&u, &ExactParams::default(), &cancel).expect("valid");
-    assert!(ex.stats.cancelled);
-    for map in [mc.map, ex.map] {
-        assert_eq!(map.frames.len(), 100);
-        assert_eq!(map.reached(), 1);
-        assert_eq!(at(&map, 5, 5), 0.0);
+    let cancelled = Control::new();
+    cancelled.cancel();
+    let past = Control::new().with_deadline(Instant::now() - Duration::from_millis(1));
+    for (control, why) in
+        [(cancelled, Interrupted::Cancelled), (past, Interrupted::DeadlineExceeded)]
+    {
+        let mc = monte_carlo(&u, &MonteCarloParams::default(), &control).expect("valid");
+        assert_eq!(mc.stats.walks, 0);
+        assert_eq!(mc.stats.stop, Some(StopReason::Interrupted(why)));
+        let ex = exact(&u, &ExactParams::default(), &control).expect("valid");
+        assert_eq!(ex.stats.interrupted, Some(why));
+        for map in [mc.map, ex.map] {
+            assert_eq!(map.frames.len(), 100);
+            assert_eq!(map.reached(), 1);
+            assert_eq!(at(&map, 5, 5), 0.0);
+        }
+    }
+}
+
+#[test]
+fn cancelling_from_another_thread_stops_long_runs_at_once() {
+    // A fine map with a deep bound: minutes of walking or searching.
+    let grid = GridSpec::square(1000.0, 1000);
+    let u = Unroll::new(&UnrollRequest {
+        params: UnrollParams { max_depth_frames: Some(100_000), ..UnrollParams::default() },
+        ..UnrollRequest::new(&turner(), 0, grid)
+    })
+    .expect("valid request");
+    let mc = MonteCarloParams { patience: None, max_walks: Some(u64::MAX), ..Default::default() };
+    for algorithm in ["monte-carlo", "exact"] {
+        let control = Control::new();
+        let remote = control.clone();
+        let began = Instant::now();
+        let canceller = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(100));
+            remote.cancel();
+        });
+        let interrupted = match algorithm {
+            "exact" => {
+                exact(&u, &ExactParams::default(), &control).expect("valid").stats.interrupted
+            }
+            _ => match monte_carlo(&u, &mc, &control).expect("valid").stats.stop {
+                Some(StopReason::Interrupted(why)) => Some(why),
+                _ => None,
+            },
+        };
+        canceller.join().expect("canceller");
+        assert_eq!(interrupted, Some(Interrupted::Cancelled), "{algorithm}");
+        // No timing assertion (CI machines vary); a stuck run would hang the
+        // suite, which is the failure this guards against.
+        eprintln!("{algorithm} stopped {:?} after the start", began.elapsed());
     }
 }
 
@@ -337,8 +382,13 @@ fn cancelling_before_the_start_returns_an_empty_valid_map() {
 fn a_state_cap_truncates_exact_to_a_valid_upper_bound() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
     let full = exact_map(&u);
-    let params = ExactParams { max_states: 50, ..ExactParams::default() };
-    let capped = exact(&u, &params, &AtomicBool::new(false)).expect("valid");
+    let limits = MapLimits { memory_bytes: 50 * STATE_BYTES, ..MapLimits::default() };
+    let tight = Unroll::new(&UnrollRequest {
+        limits,
+        ..UnrollRequest::new(&turner(), 0, GridSpec::square(10.0, 10))
+    })
+    .expect("valid request");
+    let capped = exact(&tight, &ExactParams::default(), &Control::new()).expect("valid");
     assert!(capped.stats.truncated);
     assert_eq!(capped.stats.states, 50);
     assert!(capped.map.reached() < full.reached());
@@ -365,19 +415,24 @@ fn time_budget_and_progress_stop_and_report() {
         ..MonteCarloParams::default()
     };
     let mut seen = Vec::new();
-    let out = monte_carlo_with_progress(&u, &params, &AtomicBool::new(false), |s, m| {
+    let out = monte_carlo_with_progress(&u, &params, &Control::new(), |s, m| {
         seen.push((s.walks, m.reached()));
     })
     .expect("valid");
     assert_eq!(out.stats.stop, Some(StopReason::TimeBudget));
+    assert!(!StopReason::TimeBudget.reproducible());
     assert!(out.stats.seconds >= 0.03);
-    assert!(seen.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 <= w[1].1));
+    // A round the clock cuts before its first walk adds none, so counts may
+    // repeat; they never fall.
+    assert!(seen.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1));
     assert_eq!(seen.last().map(|s| s.0), Some(out.stats.walks));
 }
 
+/// The field an error names, or `limit NAME` for a limit.
 fn field_of(r: Result<impl Sized, CostMapError>) -> String {
     match r {
         Err(CostMapError::InvalidParameter { field, .. }) => field,
+        Err(CostMapError::Limit(l)) => format!("limit {}", l.limit),
         Err(e) => format!("other error: {e}"),
         Ok(_) => "accepted".into(),
     }
@@ -396,7 +451,9 @@ fn each_bad_parameter_names_its_field() {
     assert_eq!(grid(|s| s.cell_size_m = -1.0), "grid.cell_size_m");
     assert_eq!(grid(|s| s.cell_size_m = f64::NAN), "grid.cell_size_m");
     assert_eq!(grid(|s| s.cells_x = 0), "grid.cells_x");
-    assert_eq!(grid(|s| s.cells_y = 5000), "grid.cells_y");
+    assert_eq!(grid(|s| s.cells_y = 5000), "limit max_cells_per_side");
+    assert_eq!(grid(|s| s.cell_size_m = 0.001), "limit min_cell_m");
+    assert_eq!(grid(|s| s.cell_size_m = 200.0), "limit max_side_m");
     assert_eq!(grid(|s| s.origin = [10, 0]), "grid.origin");
     let params = |alpha: f64, depth: Option<u32>| {
         let mut req = UnrollRequest::new(&g, 0, good);
@@ -407,6 +464,7 @@ fn each_bad_parameter_names_its_field() {
     assert_eq!(params(f64::NAN, None), "alpha");
     assert_eq!(params(-1.0, None), "alpha");
     assert_eq!(params(0.0, Some(0)), "max_depth_frames");
+    assert_eq!(params(0.0, Some(u32::MAX)), "limit max_depth_frames");
 
     let unknown = Unroll::new(&UnrollRequest::new(&g, 3, good)).map(|_| ());
     assert!(
@@ -436,17 +494,16 @@ fn each_bad_parameter_names_its_field() {
     assert!(matches!(bad_zone, Err(CostMapError::UnknownBehavior { .. })));
 
     let u = unroll(&g, good);
-    let mc = |p: MonteCarloParams| field_of(monte_carlo(&u, &p, &AtomicBool::new(false)));
+    let mc = |p: MonteCarloParams| field_of(monte_carlo(&u, &p, &Control::new()));
     let none = MonteCarloParams { patience: None, max_walks: None, time_limit: None, seed: 0 };
     assert_eq!(mc(MonteCarloParams { max_walks: Some(0), ..none }), "max_walks");
     assert_eq!(mc(MonteCarloParams { patience: Some(0), ..none }), "patience");
     assert_eq!(mc(MonteCarloParams { time_limit: Some(Duration::ZERO), ..none }), "time_limit");
     assert_eq!(mc(none), "patience");
-    let ex = |p: ExactParams| field_of(exact(&u, &p, &AtomicBool::new(false)));
+    let ex = |p: ExactParams| field_of(exact(&u, &p, &Control::new()));
     let default = ExactParams::default();
     assert_eq!(ex(ExactParams { heading_bins: 0, ..default }), "heading_bins");
     assert_eq!(ex(ExactParams { subdivision: 0, ..default }), "subdivision");
-    assert_eq!(ex(ExactParams { max_states: 0, ..default }), "max_states");
     assert_eq!(ex(ExactParams { min_lattice_m: f64::NAN, ..default }), "min_lattice_m");
 
     let mut broken = g.clone();
@@ -457,4 +514,142 @@ fn each_bad_parameter_names_its_field() {
     still.edges.iter_mut().for_each(|e| e.labels = 0);
     let r = Unroll::new(&UnrollRequest::new(&still, 0, good)).map(|_| ());
     assert!(matches!(r, Err(CostMapError::EmptyBehavior(b)) if b == "walk"));
+}
+
+fn request(algorithm: Algorithm) -> MapRequest {
+    MapRequest {
+        behavior: "walk".into(),
+        grid: GridSpec::square(10.0, 10),
+        params: UnrollParams::default(),
+        algorithm,
+        environment: None,
+    }
+}
+
+#[test]
+fn a_validated_request_keys_everything_that_determines_its_map() {
+    let g = turner();
+    let limits = MapLimits::default();
+    let key = |r: &MapRequest| r.validate(&g, g.digest(), &limits).expect("valid").key();
+    let exact = request(Algorithm::Exact(ExactParams::default()));
+    let mc = MonteCarloParams { seed: 3, ..MonteCarloParams::default() };
+    let walks = request(Algorithm::MonteCarlo(mc));
+    assert_eq!(key(&exact), key(&exact.clone()), "equal requests, equal keys");
+    let mut negative_zero = exact.clone();
+    negative_zero.params.alpha = -0.0;
+    assert_eq!(key(&negative_zero), key(&exact), "-0 is 0");
+    let open_ended = request(Algorithm::MonteCarlo(MonteCarloParams { max_walks: None, ..mc }));
+    let capped = MonteCarloParams { max_walks: Some(limits.max_walks), ..mc };
+    assert_eq!(key(&open_ended), key(&request(Algorithm::MonteCarlo(capped))));
+    // Each of these changes the map, so each changes the key.
+    let mut changed: Vec<MapRequest> = Vec::new();
+    let mut with = |f: &dyn Fn(&mut MapRequest)| {
+        let mut r = exact.clone();
+        f(&mut r);
+        changed.push(r);
+    };
+    with(&|r| r.grid.cells_x = 11);
+    with(&|r| r.grid.cell_size_m = 1.5);
+    with(&|r| r.grid.origin = [0, 0]);
+    with(&|r| r.params.alpha = 0.5);
+    with(&|r| r.params.max_depth_frames = Some(90));
+    with(&|r| r.algorithm = Algorithm::Grassfire);
+    with(&|r| {
+        r.algorithm = Algorithm::Exact(ExactParams { heading_bins: 64, ..Default::default() })
+    });
+    with(&|r| r.environment = Some(facing_north(vec![Obstacle::Cells(vec![[0, 0]])], vec![])));
+    changed.push(walks.clone());
+    let other_seed = MonteCarloParams { seed: 4, ..mc };
+    changed.push(request(Algorithm::MonteCarlo(other_seed)));
+    let mut keys: Vec<_> = changed.iter().map(&key).collect();
+    keys.push(key(&exact));
+    let distinct: std::collections::HashSet<_> = keys.iter().collect();
+    assert_eq!(distinct.len(), keys.len(), "every change gives its own key");
+    // The graph and the state budget determine the map too.
+    let mut other = g.clone();
+    other.edges.pop();
+    assert_ne!(exact.validate(&other, other.digest(), &limits).expect("valid").key(), key(&exact));
+    let small = MapLimits { memory_bytes: 1 << 20, ..limits };
+    assert_ne!(exact.validate(&g, g.digest(), &small).expect("valid").key(), key(&exact));
+}
+
+#[test]
+fn validation_refuses_what_a_run_would_refuse_and_names_limits() {
+    let g = turner();
+    let limits = MapLimits::default();
+    let check = |r: &MapRequest| field_of(r.validate(&g, g.digest(), &limits));
+    let mut bad = request(Algorithm::Exact(ExactParams { subdivision: 9, ..Default::default() }));
+    assert_eq!(check(&bad), "subdivision");
+    bad.algorithm =
+        Algorithm::MonteCarlo(MonteCarloParams { max_walks: Some(u64::MAX), ..Default::default() });
+    assert_eq!(check(&bad), "limit max_walks");
+    bad.algorithm = Algorithm::Grassfire;
+    bad.grid.cells_x = 100_000;
+    assert_eq!(check(&bad), "limit max_cells_per_side");
+    let mut sprint = request(Algorithm::Grassfire);
+    sprint.behavior = "sprint".into();
+    assert!(matches!(
+        sprint.validate(&g, g.digest(), &limits),
+        Err(CostMapError::UnknownBehavior { .. })
+    ));
+    let env = |e: Environment| {
+        let mut r = request(Algorithm::Grassfire);
+        r.environment = Some(e);
+        check(&r)
+    };
+    let far = Obstacle::Polygon(rect(100.0, 100.0, 101.0, 101.0));
+    assert_eq!(env(facing_north(vec![far.clone(); 1025], vec![])), "limit max_obstacles");
+    let many = Polygon { vertices: (0..70_000).map(|i| [100.0 + i as f64, 100.0]).collect() };
+    assert_eq!(env(facing_north(vec![Obstacle::Polygon(many)], vec![])), "limit max_vertices");
+    let zone =
+        TerrainZone { polygon: rect(100.0, 100.0, 101.0, 101.0), behaviors: vec!["walk".into()] };
+    assert_eq!(env(facing_north(vec![], vec![zone; 65])), "limit max_zones");
+    let cells = Obstacle::Cells(vec![[0, 0]; 2_000_000]);
+    assert_eq!(env(facing_north(vec![cells], vec![])), "limit max_blocked_cells");
+    let around = Obstacle::Polygon(rect(9.0, 4.0, 11.0, 6.0));
+    let mut inside = request(Algorithm::Grassfire);
+    inside.environment = Some(facing_north(vec![around], vec![]));
+    assert!(matches!(
+        inside.validate(&g, g.digest(), &limits),
+        Err(CostMapError::StartInsideObstacle { obstacle: 0 })
+    ));
+}
+
+#[test]
+fn a_map_with_obstacles_is_read_only_where_it_was_computed() {
+    let g = turner();
+    let env = facing_north(vec![Obstacle::Polygon(rect(8.0, 7.0, 12.0, 7.5))], vec![]);
+    let mut walled = request(Algorithm::Exact(ExactParams::default()));
+    walled.environment = Some(env.clone());
+    let valid = walled.validate(&g, g.digest(), &MapLimits::default()).expect("valid");
+    let map = compute_map(&g, &valid, &Control::new()).expect("map").map;
+    assert_eq!(map.anchor, Some(env.start));
+    let ahead = (10.0, 9.0);
+    assert!(path_cost(&map, env.start, ahead).expect("at its anchor").is_some());
+    let elsewhere = GroundPose::new(0.0, 0.0, 0.0);
+    assert!(matches!(path_cost(&map, elsewhere, ahead), Err(QueryError::Anchored { .. })));
+    let me = Actor { map: &map, pose: elsewhere };
+    let err = reach_first(me, &[], &ReachParams::default()).expect_err("moved map");
+    assert!(err.to_string().contains("holds only there"), "{err}");
+    // An environment with nothing in it leaves the map open.
+    let mut empty = request(Algorithm::Grassfire);
+    empty.environment = Some(facing_north(vec![], vec![]));
+    let valid = empty.validate(&g, g.digest(), &MapLimits::default()).expect("valid");
+    assert_eq!(compute_map(&g, &valid, &Control::new()).expect("map").map.anchor, None);
+}
+
+#[test]
+fn compute_map_answers_an_interrupted_run_with_an_error_not_a_partial_map() {
+    let g = turner();
+    let valid = request(Algorithm::Exact(ExactParams::default()))
+        .validate(&g, g.digest(), &MapLimits::default())
+        .expect("valid");
+    let control = Control::new();
+    control.cancel();
+    let err = compute_map(&g, &valid, &control).expect_err("cancelled");
+    assert!(matches!(err, CostMapError::Interrupted(Interrupted::Cancelled)));
+    assert_eq!(motioncost::Error::from(err).kind(), motioncost::ErrorKind::Cancelled);
+    let late = Control::new().with_deadline(Instant::now());
+    let err = compute_map(&g, &valid, &late).expect_err("late");
+    assert_eq!(motioncost::Error::from(err).kind(), motioncost::ErrorKind::DeadlineExceeded);
 }

@@ -9,15 +9,15 @@
 
 mod support;
 
+use motioncost::Control;
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::OnceLock;
-use std::sync::atomic::AtomicBool;
 
 use motioncost::costmap::embed::{cell_world_center, path_cost, world_point};
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::select::select_behavior;
 use motioncost::costmap::{
-    Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapRequest,
+    Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
     MonteCarloParams, Obstacle, Polygon, UnrollParams, compute_map,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
@@ -81,7 +81,8 @@ fn request(behavior: &str, grid: GridSpec, algorithm: Algorithm) -> MapRequest {
 }
 
 fn compute(graph: &MotionGraph, request: &MapRequest) -> Result<CostMap, CostMapError> {
-    compute_map(graph, request, &AtomicBool::new(false)).map(|o| o.map)
+    let valid = request.validate(graph, graph.digest(), &MapLimits::default())?;
+    compute_map(graph, &valid, &Control::new()).map(|o| o.map)
 }
 
 fn exact_map(graph: &MotionGraph, behavior: &str, grid: GridSpec) -> CostMap {
@@ -295,7 +296,7 @@ fn an_open_map_read_at_a_pose_is_the_map_computed_there() {
         for row in 0..grid.cells_y {
             for col in 0..grid.cells_x {
                 let world = cell_world_center(&grid, pose, col, row);
-                let read = path_cost(open, pose, world);
+                let read = path_cost(open, pose, world).expect("open map");
                 assert_eq!(read, placed.seconds(col, row), "{pose:?} cell ({col}, {row})");
             }
         }
@@ -412,7 +413,7 @@ fn a_runner_beats_a_walker_to_cells_ahead_by_the_action_time() {
         let self_s = run.seconds(c.col, c.row).expect("the runner reaches its cells");
         let world = cell_world_center(&run.grid, pose, c.col, c.row);
         assert!((world.0 - c.x).abs() < 1e-9 && (world.1 - c.y).abs() < 1e-9);
-        let opponent = path_cost(walk, pose, world);
+        let opponent = path_cost(walk, pose, world).expect("open map");
         assert_eq!((c.self_s, c.opponent_s), (self_s, opponent), "({}, {})", c.col, c.row);
         let opp = opponent.unwrap_or(f64::INFINITY);
         assert!(opp > self_s + params.action_s + params.margin_s, "{c:?}");
@@ -423,7 +424,8 @@ fn a_runner_beats_a_walker_to_cells_ahead_by_the_action_time() {
         .flat_map(|row| (0..g.cells_x).map(move |col| (col, row)))
         .filter(|&(col, row)| {
             let Some(me) = run.seconds(col, row) else { return false };
-            let opp = path_cost(walk, pose, cell_world_center(&g, pose, col, row));
+            let opp =
+                path_cost(walk, pose, cell_world_center(&g, pose, col, row)).expect("open map");
             opp.unwrap_or(f64::INFINITY) > me + params.action_s + params.margin_s
         })
         .count();

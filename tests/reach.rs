@@ -29,7 +29,7 @@ macro_rules! assert_close {
 /// A 1 m grid with costs given in seconds (fps 1), rows by increasing y.
 fn map(origin: [usize; 2], rows: &[&[f64]]) -> CostMap {
     let grid = GridSpec { cell_size_m: 1.0, cells_x: rows[0].len(), cells_y: rows.len(), origin };
-    CostMap { grid, fps: 1.0, frames: rows.concat() }
+    CostMap { grid, fps: 1.0, frames: rows.concat(), anchor: None }
 }
 
 /// A 1×n strip whose costs are given by the *world* x they land on for an
@@ -62,16 +62,16 @@ fn path_cost_reads_the_rotated_frame() {
     let m = map([1, 1], &[&[0.0, 1.0, 2.0], &[10.0, 11.0, 12.0], &[20.0, 21.0, INF]]);
     let facing_up = GroundPose::new(5.0, 5.0, FRAC_PI_2);
     // Facing world +y, the agent's left is world −x: the local +y cell.
-    assert_eq!(path_cost(&m, facing_up, (4.0, 5.0)), Some(21.0));
-    assert_eq!(path_cost(&m, facing_up, (5.0, 6.0)), Some(12.0), "ahead is local +x");
-    assert_eq!(path_cost(&m, facing_up, (6.0, 5.0)), Some(1.0), "right is local −y");
-    assert_eq!(path_cost(&m, facing_up, (5.0, 5.0)), Some(11.0));
-    assert_eq!(path_cost(&m, facing_up, (4.0, 6.0)), None, "unreachable cell");
-    assert_eq!(path_cost(&m, facing_up, (5.0, 7.0)), None, "off the grid");
+    assert_eq!(path_cost(&m, facing_up, (4.0, 5.0)), Ok(Some(21.0)));
+    assert_eq!(path_cost(&m, facing_up, (5.0, 6.0)), Ok(Some(12.0)), "ahead is local +x");
+    assert_eq!(path_cost(&m, facing_up, (6.0, 5.0)), Ok(Some(1.0)), "right is local −y");
+    assert_eq!(path_cost(&m, facing_up, (5.0, 5.0)), Ok(Some(11.0)));
+    assert_eq!(path_cost(&m, facing_up, (4.0, 6.0)), Ok(None), "unreachable cell");
+    assert_eq!(path_cost(&m, facing_up, (5.0, 7.0)), Ok(None), "off the grid");
     let facing_back = GroundPose::new(0.0, 0.0, PI);
-    assert_eq!(path_cost(&m, facing_back, (-1.0, 0.0)), Some(12.0));
-    assert_eq!(path_cost(&m, facing_back, (0.0, -1.0)), Some(21.0));
-    assert_eq!(path_cost(&m, GroundPose::default(), (0.0, 1.0)), Some(21.0));
+    assert_eq!(path_cost(&m, facing_back, (-1.0, 0.0)), Ok(Some(12.0)));
+    assert_eq!(path_cost(&m, facing_back, (0.0, -1.0)), Ok(Some(21.0)));
+    assert_eq!(path_cost(&m, GroundPose::default(), (0.0, 1.0)), Ok(Some(21.0)));
 }
 
 #[test]
@@ -81,7 +81,7 @@ fn cell_world_centres_read_their_own_cell() {
     for row in 0..3 {
         for col in 0..3 {
             let world = cell_world_center(&m.grid, pose, col, row);
-            assert_eq!(path_cost(&m, pose, world), m.seconds(col, row), "cell {col},{row}");
+            assert_eq!(path_cost(&m, pose, world), Ok(m.seconds(col, row)), "cell {col},{row}");
         }
     }
 }

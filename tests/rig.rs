@@ -9,7 +9,10 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use motioncost::costmap::{Algorithm, CostMap, ExactParams, GridSpec, MapRequest, compute_map};
+use motioncost::Control;
+use motioncost::costmap::{
+    Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, compute_map,
+};
 use motioncost::graph::MotionGraph;
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::mocap::fk::rest_positions;
@@ -127,7 +130,8 @@ fn run_map(graph: &MotionGraph) -> CostMap {
         algorithm: Algorithm::Exact(ExactParams::default()),
         environment: None,
     };
-    compute_map(graph, &request, &std::sync::atomic::AtomicBool::new(false)).expect("map").map
+    let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
+    compute_map(graph, &valid, &Control::new()).expect("map").map
 }
 
 #[test]

@@ -2,7 +2,6 @@
 //! optional PNG heat map.
 
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
@@ -12,11 +11,12 @@ use serde_json::{Value, json};
 use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
 use super::output::{Output, round};
+use motioncost::Control;
 use motioncost::costmap::embed::local_point;
 use motioncost::costmap::render::{Panel, render_panels};
 use motioncost::costmap::{
-    Algorithm, CostMap, Environment, ExactParams, GridSpec, MapOutcome, MapRequest, MapStats,
-    MonteCarloParams, Obstacle, UnrollParams, compute_map,
+    Algorithm, CostMap, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest,
+    MapStats, MonteCarloParams, Obstacle, UnrollParams, compute_map,
 };
 use motioncost::graph::MotionGraph;
 
@@ -95,7 +95,6 @@ impl MapOptions {
                 heading_bins: self.heading_bins,
                 subdivision: self.subdivision,
                 min_lattice_m: self.lattice_m,
-                ..ExactParams::default()
             }),
             AlgorithmName::MonteCarlo => {
                 let s = self.time_limit_s;
@@ -200,10 +199,12 @@ pub fn print_grid(map: &CostMap) {
     }
 }
 
-/// Computes a map, with the graph's name in any error.
+/// Validates and computes a map, with the graph's name in any error.
 pub fn compute(graph: &MotionGraph, request: &MapRequest) -> anyhow::Result<MapOutcome> {
-    compute_map(graph, request, &AtomicBool::new(false))
-        .with_context(|| format!("cost map of {:?} for graph {:?}", request.behavior, graph.class))
+    let context = || format!("cost map of {:?} for graph {:?}", request.behavior, graph.class);
+    let valid =
+        request.validate(graph, graph.digest(), &MapLimits::default()).with_context(context)?;
+    compute_map(graph, &valid, &Control::new()).with_context(context)
 }
 
 /// Obstacle and terrain-zone outlines in the agent's local frame, for
@@ -252,7 +253,6 @@ pub fn map_json(outcome: &MapOutcome) -> Value {
             "algorithm": "exact",
             "states": s.states,
             "expansions": s.expansions,
-            "cancelled": s.cancelled,
             "truncated": s.truncated,
             "seconds": round(s.seconds, 4),
         }),
@@ -263,6 +263,7 @@ pub fn map_json(outcome: &MapOutcome) -> Value {
     stats["start_states"] = json!(outcome.start_states);
     stats["top_speed_mps"] = json!(round(outcome.top_speed_mps, 3));
     stats["nominal_speed_mps"] = json!(round(outcome.nominal_speed_mps, 3));
+    stats["reproducible"] = json!(outcome.reproducible);
     json!({
         "cell_size_m": map.grid.cell_size_m,
         "cells_x": map.grid.cells_x,

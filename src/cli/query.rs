@@ -17,7 +17,7 @@ use motioncost::costmap::reach::{
 };
 use motioncost::costmap::render::{DifferencePanel, render_difference};
 use motioncost::costmap::select::select_behavior;
-use motioncost::costmap::{CostMap, GridSpec, MapRequest};
+use motioncost::costmap::{CostMap, MapLimits, MapRequest};
 use motioncost::graph::MotionGraph;
 
 #[derive(Debug, Args)]
@@ -143,7 +143,7 @@ pub fn reach(
         let half_diagonal = (mine.grid.cells_x as f64).hypot(mine.grid.cells_y as f64)
             * mine.grid.cell_size_m
             / 2.0;
-        request.grid = reaching_grid(&mine.grid, offset + half_diagonal);
+        request.grid = mine.grid.covering(offset + half_diagonal, max_cells())?;
         maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
     }
     let actors: Vec<Actor<'_>> =
@@ -152,25 +152,9 @@ pub fn reach(
     Ok((result, maps))
 }
 
-/// `grid` if every point within `reach_m` of its agent lies on it, else a
-/// square grid of the same cell size, agent at the centre, that holds them.
-fn reaching_grid(grid: &GridSpec, reach_m: f64) -> GridSpec {
-    let half_cells = (reach_m / grid.cell_size_m + 0.5).ceil() as usize;
-    let [col, row] = grid.origin;
-    let covered = col >= half_cells
-        && row >= half_cells
-        && grid.cells_x - col > half_cells
-        && grid.cells_y - row > half_cells;
-    if covered {
-        return *grid;
-    }
-    let cells = 2 * half_cells + 1;
-    GridSpec {
-        cell_size_m: grid.cell_size_m,
-        cells_x: cells,
-        cells_y: cells,
-        origin: [half_cells, half_cells],
-    }
+/// Cells a side a grown grid may have.
+fn max_cells() -> usize {
+    MapLimits::default().max_cells_per_side
 }
 
 /// What `reach` prints.
@@ -203,7 +187,7 @@ pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
     let mut maps = Vec::with_capacity(args.behaviors.len());
     for behavior in &args.behaviors {
         let mut request: MapRequest = args.map.request(behavior, None)?;
-        request.grid = reaching_grid(&request.grid, distance);
+        request.grid = request.grid.covering(distance, max_cells())?;
         maps.push(compute(&graph, &request)?.map);
     }
     let named: Vec<(&str, &CostMap)> =

@@ -1,22 +1,29 @@
 //! The one entry point that turns (graph, behavior, grid, environment,
-//! algorithm) into a cost map: it cuts the graph down to what the behavior
-//! can play forever (plus the edges terrain zones license), compiles the
-//! request and runs the chosen algorithm. The CLI and the service call
-//! this, so both answer the same question the same way.
-
-use std::sync::atomic::AtomicBool;
+//! algorithm) into a cost map. A [`MapRequest`] is validated once against
+//! the graph and the [`MapLimits`] into a [`ValidMapRequest`] carrying the
+//! key a cache files the map under; [`compute_map`] then cuts the graph
+//! down to what the behavior can play forever (plus the edges terrain
+//! zones license), compiles the request and runs the chosen algorithm. The
+//! CLI and the service call this, so both answer the same question the
+//! same way.
 
 use serde::{Deserialize, Serialize};
 
 use super::exact::{ExactParams, ExactStats, exact};
 use super::grassfire::grassfire;
 use super::grid::{CostMap, GridSpec};
-use super::monte_carlo::{MonteCarloParams, MonteCarloStats, monte_carlo};
-use super::obstacles::Environment;
-use super::unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
+use super::limits::MapLimits;
+use super::monte_carlo::{MonteCarloParams, MonteCarloStats, StopReason, monte_carlo};
+use super::obstacles::{Environment, LocalEnvironment};
+use super::unroll::{
+    CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name, validate_grid,
+};
+use crate::control::Control;
+use crate::digest::Digest;
 use crate::graph::MotionGraph;
 use crate::graph::prune::{largest_scc, retain_edges};
 use crate::graph::splice::splice_pass_through;
+use crate::limit::LimitExceeded;
 
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -62,7 +69,7 @@ pub enum MapStats {
     Grassfire { nominal_speed_mps: f64 },
 }
 
-/// A finished (or, when cancelled, partial) map.
+/// A finished map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapOutcome {
     pub map: CostMap,
@@ -74,6 +81,128 @@ pub struct MapOutcome {
     pub nominal_speed_mps: f64,
     /// Start states the unrolling began from.
     pub start_states: usize,
+    /// Whether the same request on the same graph always gives this map:
+    /// false for a Monte Carlo run cut by its time budget, whose map
+    /// depends on the machine's speed.
+    pub reproducible: bool,
+}
+
+/// A [`MapRequest`] checked once, against one graph and the limits, in
+/// canonical form, with the key of everything that determines its map.
+#[derive(Debug, Clone)]
+pub struct ValidMapRequest {
+    request: MapRequest,
+    behavior: usize,
+    limits: MapLimits,
+    key: Digest,
+}
+
+impl ValidMapRequest {
+    /// What the map is computed from, canonical: `-0.0` is `0.0` and an
+    /// open-ended Monte Carlo run is capped at the walk limit.
+    #[must_use]
+    pub fn request(&self) -> &MapRequest {
+        &self.request
+    }
+
+    /// The behavior's index in the graph.
+    #[must_use]
+    pub fn behavior(&self) -> usize {
+        self.behavior
+    }
+
+    /// The digest of the graph's digest, the canonical request and the
+    /// state budget: equal keys, equal maps (for reproducible runs).
+    #[must_use]
+    pub fn key(&self) -> Digest {
+        self.key
+    }
+}
+
+impl MapRequest {
+    /// Checks every parameter against `graph` (whose digest is
+    /// `graph_digest`, e.g. [`MotionGraph::digest`]) and `limits`, before any
+    /// work: behavior, grid, depth, α, algorithm, environment.
+    ///
+    /// # Errors
+    /// The first parameter at fault, by field, or the limit it exceeds.
+    pub fn validate(
+        &self,
+        graph: &MotionGraph,
+        graph_digest: Digest,
+        limits: &MapLimits,
+    ) -> Result<ValidMapRequest, CostMapError> {
+        let behavior = behavior_by_name(graph, &self.behavior)?;
+        if !graph.edges.iter().any(|e| e.has_label(behavior)) {
+            return Err(CostMapError::EmptyBehavior(self.behavior.clone()));
+        }
+        let mut request = self.clone();
+        canonicalize(&mut request, limits);
+        validate_grid(&request.grid, limits)?;
+        let p = &request.params;
+        if !(p.alpha.is_finite() && p.alpha >= 0.0) {
+            return Err(CostMapError::invalid("alpha", "must be finite and non-negative"));
+        }
+        if let Some(d) = p.max_depth_frames {
+            if d == 0 {
+                return Err(CostMapError::invalid("max_depth_frames", "must be at least 1"));
+            }
+            let max = f64::from(limits.max_depth_frames);
+            LimitExceeded::check("max_depth_frames", "max_depth_frames", f64::from(d), max)?;
+        }
+        match &request.algorithm {
+            Algorithm::MonteCarlo(mc) => {
+                mc.validate()?;
+                if let Some(n) = mc.max_walks {
+                    LimitExceeded::check(
+                        "max_walks",
+                        "max_walks",
+                        n as f64,
+                        limits.max_walks as f64,
+                    )?;
+                }
+            }
+            Algorithm::Exact(ex) => ex.validate()?,
+            Algorithm::Grassfire => {}
+        }
+        if let Some(env) = &request.environment {
+            // Builds the local environment once to check it, then drops it:
+            // cheap next to any run, and it catches a start inside a wall.
+            LocalEnvironment::new(env, &request.grid, graph, limits)?;
+        }
+        let body = postcard::to_allocvec(&request)
+            .map_err(|e| CostMapError::invalid("request", e.to_string()))?;
+        let budget = (limits.max_states() as u64).to_le_bytes();
+        let key = Digest::of_parts(&[&graph_digest.0, &body, &budget]);
+        Ok(ValidMapRequest { request, behavior, limits: *limits, key })
+    }
+}
+
+/// One spelling for equal requests: `-0.0` as `0.0` (they would hash
+/// apart), and a Monte Carlo run with no walk cap capped at the limit.
+fn canonicalize(request: &mut MapRequest, limits: &MapLimits) {
+    let zero = |v: &mut f64| *v += 0.0;
+    zero(&mut request.grid.cell_size_m);
+    zero(&mut request.params.alpha);
+    match &mut request.algorithm {
+        Algorithm::MonteCarlo(mc) => {
+            mc.max_walks.get_or_insert(limits.max_walks);
+        }
+        Algorithm::Exact(ex) => zero(&mut ex.min_lattice_m),
+        Algorithm::Grassfire => {}
+    }
+    if let Some(env) = &mut request.environment {
+        zero(&mut env.start.x);
+        zero(&mut env.start.y);
+        zero(&mut env.start.heading);
+        let polygons = env.obstacles.iter_mut().filter_map(|o| match o {
+            super::obstacles::Obstacle::Polygon(p) => Some(p),
+            super::obstacles::Obstacle::Cells(_) => None,
+        });
+        for polygon in polygons.chain(env.zones.iter_mut().map(|z| &mut z.polygon)) {
+            polygon.vertices.iter_mut().flatten().for_each(zero);
+        }
+    }
 }
 
 /// The edges a behavior's map may use: its own largest strongly connected
@@ -104,40 +233,64 @@ pub fn planning_graph(
     splice_pass_through(retain_edges(graph.clone(), &keep))
 }
 
-/// Computes the cost map `request` describes on `graph`, checking `cancel`
-/// as it goes (a cancelled run returns its partial map).
+/// Computes the map of a request validated against `graph`, checking
+/// `control` as it goes. A map with obstacles or zones records its start
+/// pose, and can only be read from there.
+///
+/// # Errors
+/// [`CostMapError::Interrupted`] when `control` stops the run (a partial
+/// map is never an answer here); a graph other than the one the request
+/// was validated against; a behavior with no cycle.
 #[tracing::instrument(skip_all, fields(
     class = %graph.class,
-    behavior = %request.behavior,
-    algorithm = request.algorithm.name(),
+    behavior = %request.request.behavior,
+    algorithm = request.request.algorithm.name(),
 ))]
 pub fn compute_map(
     graph: &MotionGraph,
-    request: &MapRequest,
-    cancel: &AtomicBool,
+    request: &ValidMapRequest,
+    control: &Control,
 ) -> Result<MapOutcome, CostMapError> {
-    let behavior = behavior_by_name(graph, &request.behavior)?;
-    let planning = planning_graph(graph, behavior, request.environment.as_ref());
+    let (behavior, req) = (request.behavior, &request.request);
+    if graph.behaviors.get(behavior) != Some(&req.behavior) {
+        return Err(CostMapError::invalid(
+            "behavior",
+            "the request was validated on another graph",
+        ));
+    }
+    let planning = planning_graph(graph, behavior, req.environment.as_ref());
     let unroll = Unroll::new(&UnrollRequest {
         graph: &planning,
         behavior,
-        grid: request.grid,
-        params: request.params,
-        environment: request.environment.as_ref(),
+        grid: req.grid,
+        params: req.params,
+        environment: req.environment.as_ref(),
+        limits: request.limits,
     })?;
-    let (map, stats) = match &request.algorithm {
+    let (mut map, stats, reproducible) = match &req.algorithm {
         Algorithm::MonteCarlo(params) => {
-            let outcome = monte_carlo(&unroll, params, cancel)?;
-            (outcome.map, MapStats::MonteCarlo(outcome.stats))
+            let outcome = monte_carlo(&unroll, params, control)?;
+            let stop = outcome.stats.stop.unwrap_or(StopReason::WalkBudget);
+            if let StopReason::Interrupted(why) = stop {
+                return Err(why.into());
+            }
+            (outcome.map, MapStats::MonteCarlo(outcome.stats), stop.reproducible())
         }
         Algorithm::Exact(params) => {
-            let outcome = exact(&unroll, params, cancel)?;
-            (outcome.map, MapStats::Exact(outcome.stats))
+            let outcome = exact(&unroll, params, control)?;
+            if let Some(why) = outcome.stats.interrupted {
+                return Err(why.into());
+            }
+            (outcome.map, MapStats::Exact(outcome.stats), true)
         }
         Algorithm::Grassfire => {
-            (grassfire(&unroll), MapStats::Grassfire { nominal_speed_mps: unroll.nominal_speed() })
+            control.check()?;
+            let speed = unroll.nominal_speed();
+            (grassfire(&unroll), MapStats::Grassfire { nominal_speed_mps: speed }, true)
         }
     };
+    let surrounded = |env: &&Environment| !(env.obstacles.is_empty() && env.zones.is_empty());
+    map.anchor = req.environment.as_ref().filter(surrounded).map(|env| env.start);
     tracing::debug!(cells_reached = map.reached(), ?stats, "computed cost map");
     Ok(MapOutcome {
         map,
@@ -146,5 +299,6 @@ pub fn compute_map(
         top_speed_mps: unroll.top_speed(),
         nominal_speed_mps: unroll.nominal_speed(),
         start_states: unroll.start_states(),
+        reproducible,
     })
 }

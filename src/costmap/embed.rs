@@ -1,6 +1,8 @@
 //! Embedding a cost map in the world (DESIGN.md §3): an obstacle-free map is
 //! invariant to position and heading, so one cached map answers a query
-//! from any world pose by moving the target into the map's local frame.
+//! from any world pose by moving the target into the map's local frame. A
+//! map computed with obstacles or terrain holds only at the pose it was
+//! computed at (its anchor), and every reader here refuses it elsewhere.
 //!
 //! Frames: world and local are both right-handed ground frames in meters;
 //! a pose's local frame has the agent at its origin facing +x with +y to its
@@ -45,9 +47,20 @@ impl Embedding {
 
     /// Seconds for an agent at this pose to reach a world point on `map`:
     /// `None` if the point is off the grid or unreachable.
+    ///
+    /// # Errors
+    /// [`QueryError::Anchored`] for a map with obstacles computed at another
+    /// pose.
     #[inline]
-    #[must_use]
-    pub fn path_cost(&self, map: &CostMap, target: (f64, f64)) -> Option<f64> {
+    pub fn path_cost(&self, map: &CostMap, target: (f64, f64)) -> Result<Option<f64>, QueryError> {
+        check_anchor("the map", map, self.pose)?;
+        Ok(self.lookup(map, target))
+    }
+
+    /// [`path_cost`](Self::path_cost) for a map whose anchor the caller has
+    /// checked once for many targets.
+    #[inline]
+    pub(crate) fn lookup(&self, map: &CostMap, target: (f64, f64)) -> Option<f64> {
         let (x, y) = self.to_local(target);
         seconds_at_local(map, x, y)
     }
@@ -74,17 +87,44 @@ pub fn cell_world_center(grid: &GridSpec, pose: GroundPose, col: usize, row: usi
     world_point(pose, grid.cell_center(col, row))
 }
 
-/// Seconds for an agent at world `pose` to reach world point `target` on an
-/// obstacle-free `map`: `None` if the target is off the grid, unreachable,
-/// or not a number.
+/// Seconds for an agent at world `pose` to reach world point `target` on
+/// `map`: `None` if the target is off the grid, unreachable, or not a
+/// number.
+///
+/// # Errors
+/// [`QueryError::Anchored`] for a map with obstacles computed at another
+/// pose.
 ///
 /// # Complexity
 /// O(1); one `sin_cos`. For many targets from one pose, use
 /// [`Embedding::path_cost`].
 #[inline]
-#[must_use]
-pub fn path_cost(map: &CostMap, pose: GroundPose, target: (f64, f64)) -> Option<f64> {
+pub fn path_cost(
+    map: &CostMap,
+    pose: GroundPose,
+    target: (f64, f64),
+) -> Result<Option<f64>, QueryError> {
     Embedding::new(pose).path_cost(map, target)
+}
+
+/// How far a pose may be from a map's anchor and still count as it:
+/// a micrometre, a microradian.
+const ANCHOR_TOLERANCE: f64 = 1e-6;
+
+/// Refuses to read a map with obstacles from anywhere but the pose it was
+/// computed at: around an obstacle the costs depend on where you stand.
+///
+/// # Errors
+/// [`QueryError::Anchored`] naming `what`.
+pub fn check_anchor(what: &str, map: &CostMap, pose: GroundPose) -> Result<(), QueryError> {
+    let Some(anchor) = map.anchor else { return Ok(()) };
+    let moved = (anchor.x - pose.x).abs().max((anchor.y - pose.y).abs());
+    let turned = crate::mocap::wrap_angle(anchor.heading - pose.heading).abs();
+    if moved <= ANCHOR_TOLERANCE && turned <= ANCHOR_TOLERANCE {
+        Ok(())
+    } else {
+        Err(QueryError::Anchored { what: what.to_owned(), anchor, pose })
+    }
 }
 
 /// Seconds to reach local point `(x, y)`, like [`CostMap::seconds_at`] but
@@ -113,6 +153,12 @@ pub enum QueryError {
     BadFps { what: String, fps: f64 },
     #[error("map of {what}: cell size must be positive and finite, got {size} m")]
     BadCellSize { what: String, size: f64 },
+    #[error(
+        "{what} was computed with obstacles at ({}, {}, {:.4} rad) and holds only there, \
+         not at ({}, {}, {:.4} rad)",
+        anchor.x, anchor.y, anchor.heading, pose.x, pose.y, pose.heading
+    )]
+    Anchored { what: String, anchor: GroundPose, pose: GroundPose },
 }
 
 /// Refuses a non-finite number.
@@ -170,7 +216,24 @@ mod tests {
             frames: vec![0.0; 9],
             ..CostMap::unreachable(GridSpec::square(3.0, 3), 30.0)
         };
-        assert_eq!(path_cost(&map, GroundPose::default(), (f64::NAN, 0.0)), None);
-        assert_eq!(path_cost(&map, GroundPose::default(), (0.0, 0.0)), Some(0.0));
+        assert_eq!(path_cost(&map, GroundPose::default(), (f64::NAN, 0.0)), Ok(None));
+        assert_eq!(path_cost(&map, GroundPose::default(), (0.0, 0.0)), Ok(Some(0.0)));
+    }
+
+    #[test]
+    fn an_anchored_map_reads_only_at_its_anchor() {
+        let at = GroundPose::new(2.0, -1.0, 0.5);
+        let map = CostMap {
+            frames: vec![0.0; 9],
+            anchor: Some(at),
+            ..CostMap::unreachable(GridSpec::square(3.0, 3), 30.0)
+        };
+        assert_eq!(path_cost(&map, at, (2.0, -1.0)), Ok(Some(0.0)));
+        let turned = GroundPose { heading: 0.5 + std::f64::consts::TAU, ..at };
+        assert_eq!(path_cost(&map, turned, (2.0, -1.0)), Ok(Some(0.0)));
+        let moved = GroundPose { x: 2.1, ..at };
+        assert!(matches!(path_cost(&map, moved, (2.0, -1.0)), Err(QueryError::Anchored { .. })));
+        let other = GroundPose { heading: 0.6, ..at };
+        assert!(path_cost(&map, other, (2.0, -1.0)).is_err());
     }
 }

@@ -59,7 +59,6 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
 use std::f64::consts::TAU;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use foldhash::fast::FixedState;
@@ -67,7 +66,12 @@ use foldhash::fast::FixedState;
 use super::grid::CostMap;
 use super::place::{CompiledEdge, Pose};
 use super::unroll::{CostMapError, Unroll};
+use crate::control::{Control, Interrupted, Phase};
 use crate::graph::GroundPose;
+
+/// Starts seeded or states expanded between checks of the control: a
+/// thousand of either take well under a millisecond.
+const CHECK_EVERY: usize = 1024;
 
 /// The search's discretization.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -80,14 +84,11 @@ pub struct ExactParams {
     /// lattice as fine as the cells multiplies states past any budget (see
     /// the module docs for what it costs in accuracy).
     pub min_lattice_m: f64,
-    /// Most states to store (about 60 bytes each); arrivals at new states
-    /// beyond it are dropped and the map stays a valid upper bound.
-    pub max_states: usize,
 }
 
 impl Default for ExactParams {
     fn default() -> Self {
-        Self { heading_bins: 32, subdivision: 1, min_lattice_m: 0.5, max_states: 20_000_000 }
+        Self { heading_bins: 32, subdivision: 1, min_lattice_m: 0.5 }
     }
 }
 
@@ -98,8 +99,10 @@ pub struct ExactStats {
     /// States expanded (popped and their out-edges played).
     pub expansions: u64,
     pub cells_reached: usize,
-    pub cancelled: bool,
-    /// `max_states` was hit, so some arrivals were dropped.
+    /// Why the search stopped early, if it did: the map is then partial.
+    pub interrupted: Option<Interrupted>,
+    /// The state budget (from the request's memory budget) was hit, so
+    /// some arrivals were dropped; the map is still a valid upper bound.
     pub truncated: bool,
     pub seconds: f64,
 }
@@ -176,28 +179,37 @@ struct Search<'u> {
     truncated: bool,
 }
 
-/// Runs the search to completion (or until `cancel` is set, returning the
-/// map so far, a valid upper bound).
+impl ExactParams {
+    /// Checks the discretization.
+    ///
+    /// # Errors
+    /// The first parameter out of range, by name.
+    pub fn validate(&self) -> Result<(), CostMapError> {
+        if !(1..=1024).contains(&self.heading_bins) {
+            return Err(CostMapError::invalid("heading_bins", "must be 1..=1024"));
+        }
+        if !(self.min_lattice_m.is_finite() && self.min_lattice_m >= 0.0) {
+            return Err(CostMapError::invalid("min_lattice_m", "must be finite and non-negative"));
+        }
+        if !(1..=8).contains(&self.subdivision) {
+            return Err(CostMapError::invalid("subdivision", "must be 1..=8"));
+        }
+        Ok(())
+    }
+}
+
+/// Runs the search to completion, or until `control` stops it (the map so
+/// far is returned, a valid upper bound, with the reason in its stats).
+/// At most the unroll's state budget of states is stored.
 ///
 /// # Errors
 /// Discretization parameters out of range.
 pub fn exact(
     unroll: &Unroll,
     params: &ExactParams,
-    cancel: &AtomicBool,
+    control: &Control,
 ) -> Result<ExactOutcome, CostMapError> {
-    if !(1..=1024).contains(&params.heading_bins) {
-        return Err(CostMapError::invalid("heading_bins", "must be 1..=1024"));
-    }
-    if !(params.min_lattice_m.is_finite() && params.min_lattice_m >= 0.0) {
-        return Err(CostMapError::invalid("min_lattice_m", "must be finite and non-negative"));
-    }
-    if !(1..=8).contains(&params.subdivision) {
-        return Err(CostMapError::invalid("subdivision", "must be 1..=8"));
-    }
-    if params.max_states == 0 {
-        return Err(CostMapError::invalid("max_states", "must be at least 1"));
-    }
+    params.validate()?;
     let began = Instant::now();
     let map = unroll.initial_map();
     let mut s = Search {
@@ -211,8 +223,17 @@ pub fn exact(
         truncated: false,
     };
     let depth = unroll.depth_frames();
-    let mut cancelled = cancel.load(Ordering::Relaxed);
-    for start in unroll.starts.iter().filter(|_| !cancelled) {
+    let mut interrupted = control.check().err();
+    let mut seeding = control.phase(Phase::Seed);
+    let starts = unroll.starts.len().max(1) as f64;
+    for (i, start) in unroll.starts.iter().enumerate() {
+        if i % CHECK_EVERY == 0 {
+            interrupted = interrupted.or(control.check().err());
+            if interrupted.is_some() {
+                break;
+            }
+            seeding.update(i as f64 / starts);
+        }
         let e = &unroll.edges[start.edge as usize];
         let take = (e.frames - start.frame).min(depth);
         if s.play(e, start.frame, start.frame + take, &start.pose, 0)
@@ -221,10 +242,14 @@ pub fn exact(
             s.arrive(e.to, start.pose.then(e), take);
         }
     }
+    seeding.update(1.0);
+    let mut searching = control.phase(Phase::Search);
     let mut expansions = 0u64;
     let mut max_cost = f64::INFINITY;
     let mut scratch = Vec::new();
-    while let Some((cost, id)) = s.queue.pop() {
+    while interrupted.is_none()
+        && let Some((cost, id)) = s.queue.pop()
+    {
         let state = &s.states[id as usize];
         if state.cost != cost {
             continue;
@@ -232,10 +257,13 @@ pub fn exact(
         let node = state.node;
         let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
         expansions += 1;
-        let refresh = expansions.is_multiple_of(1024);
-        if refresh && cancel.load(Ordering::Relaxed) {
-            cancelled = true;
-            break;
+        let refresh = expansions.is_multiple_of(CHECK_EVERY as u64);
+        if refresh {
+            interrupted = control.check().err();
+            if interrupted.is_some() {
+                break;
+            }
+            searching.update(f64::from(cost) / f64::from(depth.max(1)));
         }
         if s.unreached == 0 && (refresh || max_cost.is_infinite()) {
             max_cost = s.map.frames.iter().fold(0.0, |m: f64, &f| m.max(f));
@@ -253,11 +281,14 @@ pub fn exact(
             }
         }
     }
+    if interrupted.is_none() {
+        searching.update(1.0);
+    }
     let stats = ExactStats {
         states: s.states.len(),
         expansions,
         cells_reached: s.map.reached(),
-        cancelled,
+        interrupted,
         truncated: s.truncated,
         seconds: began.elapsed().as_secs_f64(),
     };
@@ -320,7 +351,7 @@ impl Search<'_> {
                 let Ok(id) = u32::try_from(self.states.len()) else {
                     return;
                 };
-                if self.states.len() >= self.params.max_states {
+                if self.states.len() >= self.u.max_states {
                     self.truncated = true;
                     return;
                 }

@@ -7,6 +7,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::graph::GroundPose;
+use crate::limit::LimitExceeded;
+
 /// Geometry of a square-celled grid around the agent.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GridSpec {
@@ -56,6 +59,37 @@ impl GridSpec {
         )
     }
 
+    /// This grid if every point within `reach_m` of the agent lies on it,
+    /// else the square grid of the same cells, agent at the centre, that
+    /// holds them all.
+    ///
+    /// # Errors
+    /// `max_cells_per_side`, when that grid would be wider than `max_cells`
+    /// cells (computed without overflow for any reach).
+    pub fn covering(&self, reach_m: f64, max_cells: usize) -> Result<GridSpec, LimitExceeded> {
+        let half = (reach_m.max(0.0) / self.cell_size_m + 0.5).ceil();
+        let side = 2.0 * half + 1.0;
+        // A NaN reach or cell size lands here too: NaN is never in range.
+        if side.is_nan() || side > max_cells as f64 {
+            let what = "cells a side to cover the reach";
+            return Err(LimitExceeded::new("max_cells_per_side", what, side, max_cells as f64));
+        }
+        let half = half as usize;
+        let [col, row] = self.origin;
+        let covered =
+            col >= half && row >= half && self.cells_x - col > half && self.cells_y - row > half;
+        if covered {
+            return Ok(*self);
+        }
+        let cells = 2 * half + 1;
+        Ok(GridSpec {
+            cell_size_m: self.cell_size_m,
+            cells_x: cells,
+            cells_y: cells,
+            origin: [half, half],
+        })
+    }
+
     /// The cell holding local point `(x, y)`, if it is on the grid.
     #[must_use]
     pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
@@ -76,13 +110,17 @@ pub struct CostMap {
     pub fps: f64,
     /// Cost per cell in frames (plus any α end-distance term), row-major.
     pub frames: Vec<f64>,
+    /// The world pose the map was computed at, for a map with obstacles or
+    /// terrain: it holds only there. `None` for an open map, which holds
+    /// at any pose.
+    pub anchor: Option<GroundPose>,
 }
 
 impl CostMap {
     /// A map with every cell unreachable.
     #[must_use]
     pub fn unreachable(grid: GridSpec, fps: f64) -> Self {
-        Self { grid, fps, frames: vec![f64::INFINITY; grid.len()] }
+        Self { grid, fps, frames: vec![f64::INFINITY; grid.len()], anchor: None }
     }
 
     /// Seconds to reach a cell, `None` if unreachable.

@@ -16,15 +16,19 @@ pub mod compute;
 pub mod exact;
 pub mod grassfire;
 pub mod grid;
+pub mod limits;
 pub mod monte_carlo;
 pub mod obstacles;
 mod place;
 pub mod unroll;
 
-pub use compute::{Algorithm, MapOutcome, MapRequest, MapStats, compute_map, planning_graph};
+pub use compute::{
+    Algorithm, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map, planning_graph,
+};
 pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
 pub use grassfire::grassfire;
 pub use grid::{CostMap, GridSpec};
+pub use limits::MapLimits;
 pub use monte_carlo::{
     MonteCarloOutcome, MonteCarloParams, MonteCarloStats, StopReason, monte_carlo,
     monte_carlo_with_progress,

@@ -11,7 +11,6 @@
 //! cancellation excepted, by nature).
 
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
@@ -21,6 +20,7 @@ use rayon::prelude::*;
 use super::grid::CostMap;
 use super::place::Start;
 use super::unroll::{CostMapError, Unroll};
+use crate::control::{Control, Interrupted, Phase};
 
 /// Walks per batch: the unit of parallel work, seeding and stop checks.
 pub const BATCH_WALKS: u64 = 1024;
@@ -49,8 +49,19 @@ pub enum StopReason {
     /// `patience` walks in a row improved nothing.
     Converged,
     WalkBudget,
+    /// The run's own time budget: the map is valid but depends on the
+    /// machine's speed, so it is not reproducible.
     TimeBudget,
-    Cancelled,
+    /// The caller stopped the run: the map is partial.
+    Interrupted(Interrupted),
+}
+
+impl StopReason {
+    /// Whether the same request always gives this map.
+    #[must_use]
+    pub fn reproducible(self) -> bool {
+        matches!(self, StopReason::Converged | StopReason::WalkBudget)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -73,16 +84,17 @@ pub struct MonteCarloOutcome {
     pub stats: MonteCarloStats,
 }
 
-/// Runs random walks until a stop rule fires; see [`MonteCarloParams`].
+/// Runs random walks until a stop rule fires (see [`MonteCarloParams`]) or
+/// `control` stops them, reporting [`Phase::Walk`] progress to it.
 ///
 /// # Errors
 /// A zero budget, or no stop rule at all.
 pub fn monte_carlo(
     unroll: &Unroll,
     params: &MonteCarloParams,
-    cancel: &AtomicBool,
+    control: &Control,
 ) -> Result<MonteCarloOutcome, CostMapError> {
-    monte_carlo_with_progress(unroll, params, cancel, |_, _| {})
+    monte_carlo_with_progress(unroll, params, control, |_, _| {})
 }
 
 /// [`monte_carlo`], calling `progress` with the stats and partial map after
@@ -93,12 +105,19 @@ pub fn monte_carlo(
 pub fn monte_carlo_with_progress(
     unroll: &Unroll,
     params: &MonteCarloParams,
-    cancel: &AtomicBool,
+    control: &Control,
     mut progress: impl FnMut(&MonteCarloStats, &CostMap),
 ) -> Result<MonteCarloOutcome, CostMapError> {
-    validate(params)?;
+    params.validate()?;
     let began = Instant::now();
-    let deadline = params.time_limit.map(|t| began + t);
+    let budget_end = params.time_limit.map(|t| began + t);
+    // Batches stop at the earlier of the run's budget and the caller's
+    // deadline; which one it was is sorted out after.
+    let deadline = match (budget_end, control.deadline()) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    let mut walking = control.phase(Phase::Walk);
     let mut map = unroll.initial_map();
     let mut stats = MonteCarloStats {
         walks: 0,
@@ -122,19 +141,19 @@ pub fn monte_carlo_with_progress(
             .collect();
         let results: Vec<Option<Batch>> = jobs
             .par_iter()
-            .map(|&(b, n)| run_batch(unroll, params.seed, b, n, cancel, deadline))
+            .map(|&(b, n)| run_batch(unroll, params.seed, b, n, control, deadline))
             .collect();
         for (result, &(_, requested)) in results.iter().zip(&jobs) {
             let Some(result) = result else {
-                stats.stop = Some(StopReason::Cancelled);
+                stats.stop = Some(StopReason::Interrupted(Interrupted::Cancelled));
                 break;
             };
             merge(&mut map, &mut stats, result);
             batch += 1;
-            // A batch cut short by the deadline ends the run: walk numbers
+            // A batch cut short by a deadline ends the run: walk numbers
             // past it would no longer follow from batch indices.
             if result.walks < requested {
-                stats.stop = Some(StopReason::TimeBudget);
+                stats.stop = Some(time_stop(control));
                 break;
             }
             stats.stop = stop_rule(params, &stats);
@@ -145,33 +164,64 @@ pub fn monte_carlo_with_progress(
         stats.cells_reached = map.reached();
         stats.seconds = began.elapsed().as_secs_f64();
         if stats.stop.is_none() {
-            if cancel.load(Ordering::Relaxed) {
-                stats.stop = Some(StopReason::Cancelled);
+            if let Err(why) = control.check() {
+                stats.stop = Some(StopReason::Interrupted(why));
             } else if params.time_limit.is_some_and(|t| began.elapsed() >= t) {
                 stats.stop = Some(StopReason::TimeBudget);
             } else if jobs.is_empty() {
                 stats.stop = Some(StopReason::WalkBudget);
             }
         }
+        walking.update(params.fraction_done(&stats, began.elapsed()));
         progress(&stats, &map);
     }
     Ok(MonteCarloOutcome { map, stats })
 }
 
-fn validate(p: &MonteCarloParams) -> Result<(), CostMapError> {
-    if p.patience == Some(0) {
-        return Err(CostMapError::invalid("patience", "must be at least 1 walk"));
+/// Why batches were cut short by the clock: the caller's deadline, else
+/// the run's own time budget.
+fn time_stop(control: &Control) -> StopReason {
+    match control.check() {
+        Err(why) => StopReason::Interrupted(why),
+        Ok(()) => StopReason::TimeBudget,
     }
-    if p.max_walks == Some(0) {
-        return Err(CostMapError::invalid("max_walks", "must be at least 1 walk"));
+}
+
+impl MonteCarloParams {
+    /// Checks the stop rules.
+    ///
+    /// # Errors
+    /// A zero budget or patience, or no stop rule at all.
+    pub fn validate(&self) -> Result<(), CostMapError> {
+        if self.patience == Some(0) {
+            return Err(CostMapError::invalid("patience", "must be at least 1 walk"));
+        }
+        if self.max_walks == Some(0) {
+            return Err(CostMapError::invalid("max_walks", "must be at least 1 walk"));
+        }
+        if self.time_limit == Some(Duration::ZERO) {
+            return Err(CostMapError::invalid("time_limit", "must be positive"));
+        }
+        if self.patience.is_none() && self.max_walks.is_none() && self.time_limit.is_none() {
+            return Err(CostMapError::invalid(
+                "patience",
+                "give patience, max_walks or time_limit",
+            ));
+        }
+        Ok(())
     }
-    if p.time_limit == Some(Duration::ZERO) {
-        return Err(CostMapError::invalid("time_limit", "must be positive"));
+
+    /// How far a run is towards its nearest stop rule.
+    fn fraction_done(&self, stats: &MonteCarloStats, elapsed: Duration) -> f64 {
+        if stats.stop.is_some() {
+            return 1.0;
+        }
+        let quiet = stats.walks.saturating_sub(stats.last_improving_walk.map_or(0, |w| w + 1));
+        let by_walks =
+            |limit: Option<u64>, done: u64| limit.map_or(0.0, |n| done as f64 / n as f64);
+        let by_time = self.time_limit.map_or(0.0, |t| elapsed.as_secs_f64() / t.as_secs_f64());
+        by_walks(self.max_walks, stats.walks).max(by_walks(self.patience, quiet)).max(by_time)
     }
-    if p.patience.is_none() && p.max_walks.is_none() && p.time_limit.is_none() {
-        return Err(CostMapError::invalid("patience", "give patience, max_walks or time_limit"));
-    }
-    Ok(())
 }
 
 /// Walks in batch `b`: full batches, the last one cut to the budget.
@@ -209,7 +259,7 @@ fn run_batch(
     seed: u64,
     b: u64,
     walks: u64,
-    cancel: &AtomicBool,
+    control: &Control,
     deadline: Option<Instant>,
 ) -> Option<Batch> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -224,7 +274,7 @@ fn run_batch(
     };
     let mut scratch = Vec::new();
     for w in 0..walks {
-        if cancel.load(Ordering::Relaxed) {
+        if control.is_cancelled() {
             return None;
         }
         if w % 64 == 0 && deadline.is_some_and(|d| Instant::now() >= d) {

@@ -14,6 +14,7 @@
 //! wall thinner than one frame's step still stops a walk.
 
 use super::grid::GridSpec;
+use super::limits::MapLimits;
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,46 @@ pub struct Environment {
     pub zones: Vec<TerrainZone>,
 }
 
+/// Most zones any request may hold: a zone is one bit of a `u64`.
+const ZONE_BITS: usize = 64;
+
+impl Environment {
+    /// The environment's size within `limits`, counted before anything is
+    /// built from it.
+    ///
+    /// # Errors
+    /// The limit on obstacles, vertices, blocked cells or zones it exceeds,
+    /// or a zone naming more behaviors than a graph can hold.
+    pub fn check_size(&self, limits: &MapLimits) -> Result<(), CostMapError> {
+        let obstacles = self.obstacles.len();
+        MapLimits::check(
+            "max_obstacles",
+            "environment.obstacles",
+            obstacles,
+            limits.max_obstacles,
+        )?;
+        let max_zones = limits.max_zones.min(ZONE_BITS);
+        MapLimits::check("max_zones", "environment.zones", self.zones.len(), max_zones)?;
+        let (mut vertices, mut cells) = (0usize, 0usize);
+        for obstacle in &self.obstacles {
+            match obstacle {
+                Obstacle::Polygon(p) => vertices = vertices.saturating_add(p.vertices.len()),
+                Obstacle::Cells(c) => cells = cells.saturating_add(c.len()),
+            }
+        }
+        for (i, zone) in self.zones.iter().enumerate() {
+            vertices = vertices.saturating_add(zone.polygon.vertices.len());
+            if zone.behaviors.len() > ZONE_BITS {
+                let field = format!("environment.zones[{i}].behaviors");
+                return Err(CostMapError::invalid(field, "a zone names at most 64 behaviors"));
+            }
+        }
+        MapLimits::check("max_vertices", "polygon vertices", vertices, limits.max_vertices)?;
+        MapLimits::check("max_blocked_cells", "blocked cells", cells, limits.max_blocked_cells)?;
+        Ok(())
+    }
+}
+
 /// A polygon in the agent's local frame with its bounding box, for cheap
 /// rejection.
 #[derive(Debug, Clone)]
@@ -73,14 +114,13 @@ impl LocalEnvironment {
         env: &Environment,
         grid: &GridSpec,
         graph: &MotionGraph,
+        limits: &MapLimits,
     ) -> Result<Self, CostMapError> {
         let s = env.start;
         if !(s.x.is_finite() && s.y.is_finite() && s.heading.is_finite()) {
             return Err(CostMapError::invalid("environment.start", "must be finite"));
         }
-        if env.zones.len() > 64 {
-            return Err(CostMapError::invalid("environment.zones", "at most 64 zones"));
-        }
+        env.check_size(limits)?;
         let mut obstacles = Vec::new();
         let mut blocked = Vec::new();
         for (i, obstacle) in env.obstacles.iter().enumerate() {

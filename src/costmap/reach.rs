@@ -15,7 +15,9 @@ use std::cmp::Ordering;
 
 use serde::{Deserialize, Serialize};
 
-use super::embed::{Embedding, QueryError, check_finite, check_map, check_pose, seconds_at_local};
+use super::embed::{
+    Embedding, QueryError, check_anchor, check_finite, check_map, check_pose, seconds_at_local,
+};
 use super::grid::{CostMap, GridSpec};
 use crate::graph::GroundPose;
 
@@ -178,9 +180,11 @@ fn for_each_contest(
 ) -> Result<(), QueryError> {
     check_map("agent", agent.map)?;
     check_pose("agent pose", agent.pose)?;
+    check_anchor("the agent's map", agent.map, agent.pose)?;
     for (i, o) in opponents.iter().enumerate() {
         check_map(&format!("opponent {i}"), o.map)?;
         check_pose(&format!("opponent {i} pose"), o.pose)?;
+        check_anchor(&format!("the map of opponent {i}"), o.map, o.pose)?;
     }
     let me = Embedding::new(agent.pose);
     let them: Vec<(Embedding, &CostMap)> =
@@ -193,7 +197,7 @@ fn for_each_contest(
             let self_s = seconds_at_local(agent.map, local.0, local.1);
             let opp_s = them
                 .iter()
-                .filter_map(|(pose, map)| pose.path_cost(map, world))
+                .filter_map(|(pose, map)| pose.lookup(map, world))
                 .min_by(f64::total_cmp);
             visit(col, row, world, self_s, opp_s);
         }

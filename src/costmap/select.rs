@@ -36,10 +36,11 @@ impl Selection {
 }
 
 /// Costs of reaching world point `goal` from world pose `start` with each
-/// behavior's obstacle-free map, and the cheapest.
+/// behavior's map, and the cheapest.
 ///
 /// # Errors
-/// A non-finite start or goal, or a malformed map.
+/// A non-finite start or goal, a malformed map, or a map with obstacles
+/// computed at another pose.
 ///
 /// # Complexity
 /// O(behaviors).
@@ -56,7 +57,7 @@ pub fn select_behavior(
     let mut best: Option<(usize, f64)> = None;
     for (i, &(name, map)) in behaviors.iter().enumerate() {
         check_map(name, map)?;
-        let seconds = from.path_cost(map, goal);
+        let seconds = from.path_cost(map, goal)?;
         if let Some(s) = seconds
             && best.is_none_or(|(_, b)| s < b)
         {

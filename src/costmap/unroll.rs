@@ -16,20 +16,12 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::grid::{CostMap, GridSpec};
+use super::limits::MapLimits;
 use super::obstacles::{Environment, LocalEnvironment};
 use super::place::{CompiledEdge, Pose, Start};
 use crate::graph::{GroundPose, MotionGraph};
+use crate::limit::LimitExceeded;
 
-/// Most cells per grid side a request may ask for.
-pub const MAX_CELLS_PER_SIDE: usize = 1024;
-/// Smallest cell side, meters: finer than a foot's length says nothing
-/// about where a body is.
-pub const MIN_CELL_M: f64 = 0.01;
-/// Widest map, meters: motion capture clips last seconds, so farther
-/// costs would be extrapolation (and walks to fill them would never end).
-pub const MAX_SIDE_M: f64 = 1000.0;
-/// Longest walk or search depth, frames.
-pub const MAX_DEPTH_FRAMES: u32 = 1 << 20;
 /// Default depth = this × frames to reach the grid's farthest corner in a
 /// straight line at the behavior's top speed. Two leaves room to turn
 /// around (a half turn costs about π·radius) and to curve around corners.
@@ -96,13 +88,21 @@ pub struct UnrollRequest<'a> {
     /// Obstacles and terrain around a world start pose; `None` for an
     /// obstacle-free map valid at any pose.
     pub environment: Option<&'a Environment>,
+    pub limits: MapLimits,
 }
 
 impl<'a> UnrollRequest<'a> {
-    /// An obstacle-free request with default parameters.
+    /// An obstacle-free request with default parameters and limits.
     #[must_use]
     pub fn new(graph: &'a MotionGraph, behavior: usize, grid: GridSpec) -> Self {
-        Self { graph, behavior, grid, params: UnrollParams::default(), environment: None }
+        Self {
+            graph,
+            behavior,
+            grid,
+            params: UnrollParams::default(),
+            environment: None,
+            limits: MapLimits::default(),
+        }
     }
 }
 
@@ -125,6 +125,8 @@ pub struct Unroll {
     pub(crate) starts: Vec<Start>,
     pub(crate) env: Option<LocalEnvironment>,
     primary_labels: u64,
+    /// Most states the exact search may store, from the memory budget.
+    pub(crate) max_states: usize,
 }
 
 impl Unroll {
@@ -133,8 +135,8 @@ impl Unroll {
     /// # Errors
     /// Any invalid grid, parameter, behavior, graph edge or environment.
     pub fn new(req: &UnrollRequest) -> Result<Self, CostMapError> {
-        let (graph, grid, params) = (req.graph, req.grid, req.params);
-        validate_grid(&grid)?;
+        let (graph, grid, params, limits) = (req.graph, req.grid, req.params, &req.limits);
+        validate_grid(&grid, limits)?;
         if !(graph.fps.is_finite() && graph.fps > 0.0) {
             return Err(CostMapError::invalid("graph.fps", "must be finite and positive"));
         }
@@ -147,7 +149,8 @@ impl Unroll {
                 known: graph.behaviors.clone(),
             });
         };
-        let env = req.environment.map(|e| LocalEnvironment::new(e, &grid, graph)).transpose()?;
+        let env =
+            req.environment.map(|e| LocalEnvironment::new(e, &grid, graph, limits)).transpose()?;
         let zone_labels = env.as_ref().map_or(0, LocalEnvironment::zone_labels);
         let primary_labels = 1u64 << req.behavior;
 
@@ -167,6 +170,7 @@ impl Unroll {
             starts: Vec::new(),
             env,
             primary_labels,
+            max_states: limits.max_states(),
         };
         let mut out: Vec<Vec<u32>> = vec![Vec::new(); graph.nodes.len()];
         let (mut length, mut frames) = (0.0, 0u64);
@@ -223,20 +227,18 @@ impl Unroll {
             u.out_edges.extend(list);
             u.out_offsets.push(u.out_edges.len());
         }
-        u.depth = u.depth_bound(params.max_depth_frames)?;
+        u.depth = u.depth_bound(params.max_depth_frames, limits.max_depth_frames)?;
         Ok(u)
     }
 
-    fn depth_bound(&self, requested: Option<u32>) -> Result<u32, CostMapError> {
+    fn depth_bound(&self, requested: Option<u32>, max: u32) -> Result<u32, CostMapError> {
         if let Some(d) = requested {
-            return if (1..=MAX_DEPTH_FRAMES).contains(&d) {
-                Ok(d)
-            } else {
-                Err(CostMapError::invalid(
-                    "max_depth_frames",
-                    format!("must be 1..={MAX_DEPTH_FRAMES}"),
-                ))
-            };
+            if d == 0 {
+                return Err(CostMapError::invalid("max_depth_frames", "must be at least 1"));
+            }
+            let what = "max_depth_frames";
+            LimitExceeded::check("max_depth_frames", what, f64::from(d), f64::from(max))?;
+            return Ok(d);
         }
         if self.top_speed <= 0.0 || !self.top_speed.is_finite() {
             return Err(CostMapError::invalid(
@@ -247,7 +249,7 @@ impl Unroll {
         let [x0, x1, y0, y1] = self.extent();
         let corner = x0.abs().max(x1.abs()).hypot(y0.abs().max(y1.abs()));
         let frames = (DEPTH_SAFETY * corner / self.top_speed * self.fps).ceil();
-        Ok(frames.clamp(1.0, f64::from(MAX_DEPTH_FRAMES)) as u32)
+        Ok(frames.clamp(1.0, f64::from(max)) as u32)
     }
 
     #[must_use]
@@ -320,25 +322,21 @@ impl Unroll {
     }
 }
 
-fn validate_grid(g: &GridSpec) -> Result<(), CostMapError> {
+/// A grid within the limits: 1 to `max_cells_per_side` cells a side, cells
+/// of at least `min_cell_m`, at most `max_side_m` across, the agent on it.
+pub(crate) fn validate_grid(g: &GridSpec, limits: &MapLimits) -> Result<(), CostMapError> {
     for (field, n) in [("grid.cells_x", g.cells_x), ("grid.cells_y", g.cells_y)] {
-        if !(1..=MAX_CELLS_PER_SIDE).contains(&n) {
-            return Err(CostMapError::invalid(field, format!("must be 1..={MAX_CELLS_PER_SIDE}")));
+        if n == 0 {
+            return Err(CostMapError::invalid(field, "must be at least 1"));
         }
+        MapLimits::check("max_cells_per_side", field, n, limits.max_cells_per_side)?;
     }
-    if !(g.cell_size_m.is_finite() && g.cell_size_m >= MIN_CELL_M) {
-        return Err(CostMapError::invalid(
-            "grid.cell_size_m",
-            format!("must be finite and at least {MIN_CELL_M} m"),
-        ));
+    if !(g.cell_size_m.is_finite() && g.cell_size_m > 0.0) {
+        return Err(CostMapError::invalid("grid.cell_size_m", "must be finite and positive"));
     }
+    LimitExceeded::check_min("min_cell_m", "grid.cell_size_m", g.cell_size_m, limits.min_cell_m)?;
     let side = g.cell_size_m * g.cells_x.max(g.cells_y) as f64;
-    if side > MAX_SIDE_M {
-        return Err(CostMapError::invalid(
-            "grid",
-            format!("spans {side:.3e} m; a cost map covers at most {MAX_SIDE_M} m"),
-        ));
-    }
+    LimitExceeded::check("max_side_m", "the grid's side (m)", side, limits.max_side_m)?;
     if g.origin[0] >= g.cells_x || g.origin[1] >= g.cells_y {
         return Err(CostMapError::invalid("grid.origin", "must be a cell of the grid"));
     }

@@ -5,6 +5,7 @@
 //! is an error, never a panic downstream.
 
 use super::model::MotionGraph;
+use crate::digest::Digest;
 
 const MAGIC: &[u8; 8] = b"MCGRAPH\0";
 
@@ -30,6 +31,14 @@ pub fn to_bytes(graph: &MotionGraph) -> Vec<u8> {
     // Serializing plain structs of numbers, strings and vecs cannot fail.
     out.extend(postcard::to_allocvec(graph).unwrap_or_default());
     out
+}
+
+impl MotionGraph {
+    /// The digest of the graph's bytes: equal graphs, equal digests.
+    #[must_use]
+    pub fn digest(&self) -> Digest {
+        Digest::of(&to_bytes(self))
+    }
 }
 
 /// Reads a graph and checks it is well formed.
