@@ -286,3 +286,42 @@ fn bad_parameters_say_what_is_wrong() {
     std::fs::write(&garbage, b"not a graph at all").unwrap();
     assert!(fails(&["graph", "show", s(&garbage)]).contains("not a motioncost graph"));
 }
+
+/// The three small inputs that once aborted the process (an allocation
+/// failure no task boundary can catch) now fail with the limit they hit.
+#[test]
+fn inputs_that_once_aborted_are_clear_errors() {
+    let dir = scratch();
+    let walk = sample("cmu-16/16_15.amc");
+    let build = |clip: &str, extra: &[&str]| {
+        let out = dir.join("never.mcgraph");
+        let mut args = vec!["graph", "build", "--class", "x", "--out", s(&out), clip];
+        args.extend_from_slice(extra);
+        fails(&args)
+    };
+    // One frame every 10^7 seconds: resampling to 30 Hz asked for terabytes.
+    let slow = dir.join("slow.bvh");
+    let head = "HIERARCHY\nROOT hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n\
+                End Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 2\n";
+    std::fs::write(&slow, format!("{head}Frame Time: 10000000\n0 0 0\n1 0 0\n")).unwrap();
+    let err = build(s(&slow), &[]);
+    assert!(err.contains("min_fps = 1") && err.contains("slow.bvh:"), "{err}");
+    // Absurd graph rates, the second once escaping through a wrapping cast.
+    for fps in ["1e9", "1e20", "0", "NaN"] {
+        let err = build(s(&walk), &["--fps", fps]);
+        assert!(err.contains("fps"), "--fps {fps}: {err}");
+    }
+    // 2 MB: a thousand joints, a million one-value frames. Each factor is
+    // within its limit; frames × joints (24 GB of positions) is not.
+    let wide = dir.join("wide.bvh");
+    let mut text = String::from("HIERARCHY\nROOT hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Xposition\n");
+    for k in 0..999 {
+        text.push_str(&format!("JOINT j{k}\n{{\nOFFSET 0 1 0\n}}\n"));
+    }
+    text.push_str("}\nMOTION\nFrames: 1000000\nFrame Time: 0.01\n");
+    text.push_str(&"0\n".repeat(1_000_000));
+    std::fs::write(&wide, &text).unwrap();
+    assert!(text.len() > 2_000_000);
+    let err = build(s(&wide), &[]);
+    assert!(err.contains("max_samples"), "{err}");
+}
