@@ -10,7 +10,7 @@ use anyhow::{Context, bail};
 
 use motioncost::mocap::labels::{self, is_label};
 use motioncost::mocap::{
-    Clip, ClipFormat, ClipInfo, LengthUnit, Limits, ParseError, ParseErrorKind, asf, read_clip,
+    Clip, ClipFormat, ClipHeader, LengthUnit, Limits, ParseError, ParseErrorKind, asf, read_clip,
 };
 
 /// A clip argument: a path and the labels given for the whole clip.
@@ -80,8 +80,9 @@ pub fn load_clip(
     let name = path
         .file_name()
         .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-    let info = ClipInfo { name, unit, skeleton: asf_skeleton.as_ref(), ..ClipInfo::default() };
-    let mut clip = read_clip(open(path)?, format, info, limits).map_err(at)?;
+    let header =
+        ClipHeader { name, unit, skeleton: asf_skeleton.as_ref(), ..ClipHeader::default() };
+    let mut clip = read_clip(open(path)?, format, header, limits).map_err(at)?;
     let mut sidecar = path.as_os_str().to_owned();
     sidecar.push(".labels");
     let sidecar = PathBuf::from(sidecar);

@@ -147,7 +147,7 @@ pub fn infer_unit(motion: &Motion) -> LengthUnit {
 
 /// What an uploader says about a clip besides its bytes.
 #[derive(Debug, Clone, Default)]
-pub struct ClipInfo<'a> {
+pub struct ClipHeader<'a> {
     /// A name for people and reports, e.g. `16_35.amc`.
     pub name: String,
     /// The length unit; [`LengthUnit::Auto`] takes an ASF's own or infers
@@ -208,25 +208,25 @@ impl Clip {
 pub fn read_clip(
     reader: impl Read,
     format: ClipFormat,
-    info: ClipInfo<'_>,
+    header: ClipHeader<'_>,
     limits: &Limits,
 ) -> Result<Clip, ParseError> {
     let (motion, file_unit) = match format {
         ClipFormat::Bvh => (bvh::parse(reader, limits)?, None),
         ClipFormat::Amc => {
-            let Some(skeleton) = info.skeleton else {
+            let Some(skeleton) = header.skeleton else {
                 let why = "an AMC clip needs its ASF skeleton".to_string();
                 return Err(ParseError::whole_file(ParseErrorKind::MissingSkeleton(why)));
             };
-            let fps = info.amc_fps.unwrap_or(amc::CMU_FPS);
+            let fps = header.amc_fps.unwrap_or(amc::CMU_FPS);
             let motion = amc::parse(reader, skeleton, fps, limits)?;
             (motion, skeleton.meters_per_unit)
         }
     };
     let whole = |e: LimitExceeded| ParseError::whole_file(ParseErrorKind::Limit(e));
     limits.check_samples(motion.frame_count(), motion.skeleton.joints.len()).map_err(whole)?;
-    info.labels.check(motion.frame_count(), limits)?;
-    let (unit, unit_inferred) = match (info.unit, file_unit) {
+    header.labels.check(motion.frame_count(), limits)?;
+    let (unit, unit_inferred) = match (header.unit, file_unit) {
         (LengthUnit::Auto, Some(m)) => (LengthUnit::from_meters(m), false),
         (LengthUnit::Auto, None) => (infer_unit(&motion), true),
         (given, _) => (given, false),
@@ -239,13 +239,13 @@ pub fn read_clip(
     let poses = forward_kinematics(&motion, meters_per_unit);
     check_coordinates(&poses, limits)?;
     Ok(Clip {
-        name: info.name,
+        name: header.name,
         motion,
         unit,
         unit_inferred,
         meters_per_unit,
         poses,
-        labels: info.labels,
+        labels: header.labels,
     })
 }
 

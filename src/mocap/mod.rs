@@ -28,7 +28,7 @@ mod text;
 pub use error::{ParseError, ParseErrorKind};
 pub use fk::{Poses, Trajectory};
 pub use ground::{GroundPose, wrap_angle};
-pub use ingest::{Clip, ClipFormat, ClipInfo, LengthUnit, infer_unit, read_clip};
+pub use ingest::{Clip, ClipFormat, ClipHeader, LengthUnit, infer_unit, read_clip};
 pub use labels::Labels;
 pub use limits::Limits;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use glam::{DMat3, DVec3};
 use motioncost::costmap::CostMap;
 use motioncost::mocap::{
-    AngleUnit, Axis, Channel, Clip, ClipFormat, ClipInfo, Joint, LengthUnit, Limits, Motion,
+    AngleUnit, Axis, Channel, Clip, ClipFormat, ClipHeader, Joint, LengthUnit, Limits, Motion,
     OffsetFrame, ParseError, Skeleton, asf, labels, read_clip,
 };
 
@@ -47,8 +47,8 @@ pub fn load_clip(path: &Path, unit: LengthUnit) -> Result<Clip, ParseError> {
         asf::parse(read(&asf_path).as_slice(), &limits).expect("sample skeleton parses")
     });
     let name = path.file_name().expect("file name").to_string_lossy().into_owned();
-    let info = ClipInfo { name, unit, skeleton: skeleton.as_ref(), ..ClipInfo::default() };
-    let mut clip = read_clip(read(path).as_slice(), format, info, &limits)?;
+    let header = ClipHeader { name, unit, skeleton: skeleton.as_ref(), ..ClipHeader::default() };
+    let mut clip = read_clip(read(path).as_slice(), format, header, &limits)?;
     let mut sidecar = path.as_os_str().to_owned();
     sidecar.push(".labels");
     if let Ok(text) = std::fs::read(&sidecar) {
