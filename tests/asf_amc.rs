@@ -296,6 +296,19 @@ fn write_then_parse_gives_back_the_data() {
     round_trip(&synthetic, None);
 }
 
+/// Found by the `asf` fuzz target: a bone longer than 1e154 units was
+/// written as `length inf` (its squared length overflowed), which the
+/// parser rightly refuses.
+#[test]
+fn bones_too_long_to_square_still_read_back() {
+    let mut s = cmu16();
+    s.joints[1].offset = DVec3::new(3e300, -4e300, 0.0);
+    let mut out = Vec::new();
+    asf::write(&s, &mut out).unwrap();
+    let back = skeleton(&out).joints[1].offset;
+    assert!((back - s.joints[1].offset).abs().max_element() < 1e-12 * 5e300, "{back}");
+}
+
 #[test]
 fn writers_refuse_what_would_not_read_back() {
     let s = cmu16();

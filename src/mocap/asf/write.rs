@@ -37,8 +37,11 @@ pub fn write(skeleton: &Skeleton, mut w: impl Write) -> io::Result<()> {
         xyz_angles(&root.axis, unit),
     )?;
     for (id, joint) in skeleton.joints.iter().enumerate().skip(1) {
-        let length = joint.offset.length();
-        let [x, y, z] = joint.offset.try_normalize().unwrap_or(DVec3::Z).to_array();
+        // Scaled first: past 1e154 the plain length's square overflows.
+        let scale = joint.offset.abs().max_element();
+        let scaled = joint.offset / scale;
+        let length = if scale > 0.0 { scale * scaled.length() } else { 0.0 };
+        let [x, y, z] = scaled.try_normalize().unwrap_or(DVec3::Z).to_array();
         write!(
             w,
             "  begin\n    id {id}\n    name {}\n    direction {x} {y} {z}\n    length {length}\n    \
