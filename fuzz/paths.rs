@@ -15,7 +15,11 @@
 
 use std::sync::OnceLock;
 
-use motioncost::costmap::{GridSpec, Unroll, UnrollRequest, grassfire, planning_graph};
+use motioncost::Control;
+use motioncost::costmap::{
+    ExactParams, GridSpec, MapLimits, MonteCarloParams, Unroll, UnrollRequest, exact, grassfire,
+    monte_carlo, planning_graph,
+};
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::format;
 use motioncost::mocap::resample::resample;
@@ -259,9 +263,17 @@ fn labeled_clip() -> Clip {
     read_clip(text.as_bytes(), ClipFormat::Bvh, info, &Limits::default()).expect("synthetic clip")
 }
 
+/// Cost-map bounds for the graph path: walks and searches of at most
+/// 3000 frames (100 s at 30 Hz) and 8 MiB of exact-search states (~80k),
+/// so a graph whose behavior barely moves still maps in milliseconds.
+fn map_limits() -> MapLimits {
+    MapLimits { max_depth_frames: 3000, memory_bytes: 8 << 20, ..MapLimits::default() }
+}
+
 /// A graph file: load (structure checks), then for every behavior its
-/// planning graph, a compiled 5 m × 5 cell unroll and its grassfire map;
-/// planning graphs must themselves be well-formed graphs.
+/// planning graph (which must itself save and load), a compiled 5 m,
+/// 5 × 5 cell unroll, and its grassfire, exact and 64-walk Monte Carlo
+/// maps.
 pub fn graph(data: &[u8]) {
     let Ok(graph) = format::from_bytes(data) else {
         return;
@@ -273,9 +285,16 @@ pub fn graph(data: &[u8]) {
         if let Err(e) = format::from_bytes(&format::to_bytes(&planning)) {
             panic!("planning graph of behavior {b} is not well formed: {e}");
         }
-        let request = UnrollRequest::new(&planning, b, GridSpec::square(5.0, 5));
+        let request = UnrollRequest {
+            limits: map_limits(),
+            ..UnrollRequest::new(&planning, b, GridSpec::square(5.0, 5))
+        };
         if let Ok(unroll) = Unroll::new(&request) {
             let _ = grassfire(&unroll);
+            let _ = exact(&unroll, &ExactParams::default(), &Control::new());
+            let walks =
+                MonteCarloParams { max_walks: Some(64), patience: None, ..Default::default() };
+            let _ = monte_carlo(&unroll, &walks, &Control::new());
         }
     }
 }

@@ -1,4 +1,4 @@
-//! A graph file: load, planning graph per behavior, unroll, grassfire.
+//! A graph file: load, planning graph per behavior, unroll, grassfire, exact, Monte Carlo.
 //! The path itself is [`paths::graph`], shared with `tests/fuzz_corpus.rs`.
 
 #![no_main]
