@@ -1,47 +1,65 @@
 //! Pruning dead ends: keeping the largest strongly connected component
-//! (Tarjan, via petgraph), of the whole graph and of each behavior's
-//! subgraph, so that a character can keep moving from anywhere it can be.
+//! of the whole graph and of each behavior's subgraph, so that a character
+//! can keep moving from anywhere it can be. Each is `O(V + E)`, so pruning
+//! is `O(B · (V + E))` for `B` behaviors.
+//!
+//! Components come from petgraph's Kosaraju, not its Tarjan: that one
+//! recurses once per node along a path, and a long capture is a chain of
+//! hundreds of thousands of nodes, which overflows a thread's stack.
 
-use petgraph::algo::tarjan_scc;
+use petgraph::algo::kosaraju_scc;
 use petgraph::graph::DiGraph;
 
 use super::model::{Edge, MotionGraph};
 
 /// Nodes of the largest strongly connected component of the subgraph made of
-/// the edges `keep` selects (by node count; ties by lowest node index).
+/// the edges `keep` selects: the one whose edges hold the most frames, then
+/// the one with the most nodes, then the one with the lowest node index. A
+/// lone node is a component only with a self-loop (else there is nothing
+/// to play).
+///
+/// Why frames and not nodes: node counts depend on where clips are cut,
+/// and other behaviors' transitions cut a behavior's clips too; frames of
+/// motion do not, so a behavior's choice is the one it would make alone.
+///
+/// # Complexity
+/// `O(V + E)`: `keep` runs once per edge.
 #[must_use]
 pub fn largest_scc(graph: &MotionGraph, keep: impl Fn(&Edge) -> bool) -> Vec<bool> {
+    let kept: Vec<bool> = graph.edges.iter().map(&keep).collect();
     let mut g = DiGraph::<(), ()>::with_capacity(graph.nodes.len(), graph.edges.len());
     for _ in &graph.nodes {
         g.add_node(());
     }
-    for e in graph.edges.iter().filter(|e| keep(e)) {
+    for (e, _) in graph.edges.iter().zip(&kept).filter(|(_, k)| **k) {
         g.add_edge(e.from.into(), e.to.into(), ());
     }
-    let mut best: Option<Vec<petgraph::graph::NodeIndex>> = None;
-    for component in tarjan_scc(&g) {
-        // A lone node without a self-loop is not a cycle: nothing to play.
-        let cyclic = component.len() > 1
-            || graph
-                .edges
-                .iter()
-                .any(|e| keep(e) && e.from == e.to && e.from as usize == component[0].index());
-        if !cyclic {
-            continue;
-        }
-        let better = match &best {
-            None => true,
-            Some(b) => {
-                component.len() > b.len()
-                    || (component.len() == b.len() && component.iter().min() < b.iter().min())
-            }
-        };
-        if better {
-            best = Some(component);
+    let components = kosaraju_scc(&g);
+    let mut component_of = vec![usize::MAX; graph.nodes.len()];
+    for (c, nodes) in components.iter().enumerate() {
+        for n in nodes {
+            component_of[n.index()] = c;
         }
     }
+    // Frames inside each component, and which have a self-loop.
+    let mut frames = vec![0u64; components.len()];
+    let mut looped = vec![false; components.len()];
+    for (e, _) in graph.edges.iter().zip(&kept).filter(|(_, k)| **k) {
+        let c = component_of[e.from as usize];
+        if c == component_of[e.to as usize] {
+            frames[c] += u64::from(e.frames);
+            looped[c] |= e.from == e.to;
+        }
+    }
+    let best = components
+        .iter()
+        .enumerate()
+        .filter(|(c, nodes)| nodes.len() > 1 || looped[*c])
+        .max_by_key(|(c, nodes)| {
+            (frames[*c], nodes.len(), std::cmp::Reverse(nodes.iter().min().map(|n| n.index())))
+        });
     let mut inside = vec![false; graph.nodes.len()];
-    for n in best.into_iter().flatten() {
+    for n in best.into_iter().flat_map(|(_, nodes)| nodes) {
         inside[n.index()] = true;
     }
     inside
@@ -108,4 +126,84 @@ pub fn retain_edges(mut graph: MotionGraph, keep: &[bool]) -> MotionGraph {
     }
     graph.nodes = nodes;
     graph
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::{ClipInfo, EdgeKind, GroundPose, Node};
+
+    fn edge(from: u32, to: u32, frames: u32) -> Edge {
+        let path = vec![GroundPose::default(); frames as usize + 1];
+        Edge {
+            id: 0,
+            from,
+            to,
+            kind: EdgeKind::Clip,
+            frames,
+            delta: GroundPose::default(),
+            path,
+            max_speed: 0.0,
+            turn_rate: 0.0,
+            labels: 1,
+        }
+    }
+
+    fn graph(nodes: usize, edges: Vec<Edge>) -> MotionGraph {
+        let mut edges = edges;
+        for (i, e) in edges.iter_mut().enumerate() {
+            e.id = i as u32;
+        }
+        MotionGraph {
+            class: "t".into(),
+            fps: 30.0,
+            window: 2,
+            behaviors: vec!["walk".into()],
+            clips: vec![ClipInfo { name: "c".into(), frames: nodes }],
+            nodes: (0..nodes as u32).map(|frame| Node { clip: 0, frame }).collect(),
+            edges,
+        }
+    }
+
+    /// A chain of 100k nodes is 100k single-node components; only the
+    /// two-node cycle at its end survives. Quadratic pruning would not
+    /// finish this in any reasonable time (#issue: O(V·E) self-loop scan).
+    #[test]
+    fn a_hundred_thousand_lone_nodes_prune_in_linear_time() {
+        let n = 100_000u32;
+        let mut edges: Vec<Edge> = (0..n - 1).map(|k| edge(k, k + 1, 1)).collect();
+        edges.push(edge(n - 1, n - 2, 1));
+        let g = graph(n as usize, edges);
+        let inside = largest_scc(&g, |_| true);
+        let kept: Vec<usize> = (0..n as usize).filter(|&k| inside[k]).collect();
+        assert_eq!(kept, vec![n as usize - 2, n as usize - 1]);
+        let pruned = keep_connected(g);
+        assert_eq!(pruned.nodes.len(), 2);
+        assert_eq!(pruned.edges.len(), 2);
+    }
+
+    #[test]
+    fn the_component_with_most_frames_wins_and_lone_nodes_need_a_self_loop() {
+        // 0 → 1 → 2 → 0 holds 3 frames in 3 nodes; 3 ⇄ 4 holds 20 in 2;
+        // 5 has a self-loop of 1 frame, 6 none.
+        let edges = vec![
+            edge(0, 1, 1),
+            edge(1, 2, 1),
+            edge(2, 0, 1),
+            edge(3, 4, 10),
+            edge(4, 3, 10),
+            edge(5, 5, 1),
+            edge(6, 0, 50),
+        ];
+        let g = graph(7, edges);
+        let inside = largest_scc(&g, |_| true);
+        assert_eq!(inside, vec![false, false, false, true, true, false, false]);
+        // Without the long cycle, the 3-frame cycle beats the self-loop.
+        let inside = largest_scc(&g, |e| e.frames < 10);
+        assert_eq!(inside, vec![true, true, true, false, false, false, false]);
+        // Only the self-loop: a lone node with a cycle of its own.
+        let inside = largest_scc(&g, |e| e.from == 5);
+        assert_eq!(inside, vec![false, false, false, false, false, true, false]);
+        assert!(largest_scc(&g, |e| e.from == 6).iter().all(|k| !k));
+    }
 }
