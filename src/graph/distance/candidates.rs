@@ -1,23 +1,31 @@
-//! The all-pairs pass: every window pair's distance is computed once (upper
-//! triangle of tiles, in parallel), but only transition candidates are
-//! kept: local minima of `D` over the 3×3 neighbourhood `(a ± 1, b ± 1)`,
-//! at or below the threshold. Memory stays `O(N·WS·J + tiles·block² +
-//! candidates)`; the N×N matrix never exists.
+//! The all-pairs pass: every window pair of a [`Region`] gets its
+//! distance computed once (tiles, in parallel), but only transition
+//! candidates are kept: local minima of `D` over the 3×3 neighbourhood
+//! `(a ± 1, b ± 1)`, at or below the threshold. Memory stays `O(N·WS·J +
+//! tiles·block² + candidates)`; the N×N matrix never exists.
 //!
 //! The pass screens in f32 with a per-pair error bound, so that no true
 //! candidate can be lost; every survivor is then recomputed, re-checked and
 //! thresholded in f64 with [`Windows::pair`].
 
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::region::Region;
 use super::screen::Screen;
 use super::tile::{Packed, Scratch};
 use super::{Alignment, DistanceError, NEIGHBOURS, Windows};
+use crate::control::{Control, Interrupted, Phase};
 
-/// Largest number of pair values a percentile is estimated from.
-pub const PERCENTILE_SAMPLE: u64 = 1 << 21;
+/// Largest number of pair values a percentile is taken from. Each is an
+/// exact f64 distance (`O(WS·J)`); 2¹⁷ of them place a 10th percentile
+/// within about ±0.1 percentage points (one standard error).
+pub const PERCENTILE_SAMPLE: u64 = 1 << 17;
+
+/// Screened pairs re-checked in f64 between two checks of the control.
+const REFINE_CHUNK: usize = 4096;
 
 /// Default tile side, in windows: its three frame products and outputs fit
 /// in a core's L2.
@@ -29,10 +37,12 @@ pub enum Threshold {
     /// `D ≤ value`, in m² (summed over the weighted window points).
     Absolute(f64),
     /// `D ≤` the nearest-rank `p`-th percentile (`0 ≤ p ≤ 100`) of `D` over
-    /// all allowed pairs `a < b`: exact when there are at most
-    /// [`PERCENTILE_SAMPLE`] pairs, else the exact percentile of a
-    /// deterministic uniform sample of about that many (every `step`-th
-    /// allowed pair of each row, from a hashed per-row offset).
+    /// all allowed pairs `a < b` of the window set (not only of the region
+    /// a pass covers): exact when there are at most [`PERCENTILE_SAMPLE`]
+    /// pairs, else the exact percentile of a deterministic uniform sample
+    /// of about that many (every `step`-th allowed pair of each row, from
+    /// a hashed per-row offset). See [`Windows::percentile`], which
+    /// computes it before the pass.
     Percentile(f64),
 }
 
@@ -42,9 +52,11 @@ pub struct CandidateParams {
     pub threshold: Threshold,
     /// Tile side in windows.
     pub block: usize,
-    /// At most this many candidates are returned: the lowest ones. The cap
-    /// is applied to the f32 screen values during the pass, so it bounds
-    /// memory as well.
+    /// At most this many candidates per pass (one [`Region`]): the
+    /// lowest ones. The cap is applied to the f32 screen values during the
+    /// pass, so it bounds memory as well; [`Candidates::capped`] says
+    /// whether it cut anything. A motion graph runs one pass per block of
+    /// behavior groups, so the cap is per block there.
     pub max_candidates: usize,
 }
 
@@ -70,7 +82,7 @@ pub struct PhaseSeconds {
     pub prepare: f64,
     /// The tiled GEMM pass and the f32 screen.
     pub pass: f64,
-    /// Turning the percentile sample into an exact threshold.
+    /// The percentile, from its exact sample (0 for an absolute threshold).
     pub threshold: f64,
     /// f64 recomputation and re-checks of the survivors.
     pub refine: f64,
@@ -88,6 +100,9 @@ pub struct Candidates {
     pub pairs_evaluated: u64,
     /// Flops of the GEMMs the pass ran.
     pub gemm_flops: u64,
+    /// Whether [`CandidateParams::max_candidates`] cut off screened pairs
+    /// (some true candidates above the cut may then be missing).
+    pub capped: bool,
     pub seconds: PhaseSeconds,
 }
 
@@ -134,11 +149,12 @@ pub(super) struct Acc {
     pub across: Vec<f32>,
     pub bound: Vec<f32>,
     pub kept: Vec<Kept>,
-    pub sample: Vec<Screened>,
     pub evaluated: u64,
     pub flops: u64,
     /// Once `kept` is full: pairs above this cannot make the final cut.
     pub cutoff: f32,
+    /// Whether the cap dropped any screened pair.
+    pub capped: bool,
 }
 
 impl Acc {
@@ -151,48 +167,43 @@ impl Acc {
             across: Vec::new(),
             bound: Vec::new(),
             kept: Vec::new(),
-            sample: Vec::new(),
             evaluated: 0,
             flops: 0,
             cutoff: f32::INFINITY,
+            capped: false,
         }
     }
 
     fn bound(&mut self, cap: usize) {
         if self.kept.len() > 2 * cap.max(1) {
-            shrink(&mut self.kept, cap);
+            self.capped |= shrink(&mut self.kept, cap);
             self.cutoff = self.kept.last().map_or(f32::NEG_INFINITY, |k| k.pair.d);
         }
     }
 
     fn merge(mut self, other: Acc, cap: usize) -> Acc {
         self.kept.extend(other.kept);
-        self.sample.extend(other.sample);
         self.evaluated += other.evaluated;
         self.flops += other.flops;
         self.cutoff = self.cutoff.min(other.cutoff);
+        // A worker's cutoff drops pairs too, but only once it has cut.
+        self.capped |= other.capped;
         self.bound(cap);
         self
     }
 }
 
-/// Keeps the `cap` lowest by key, sorted.
-fn shrink(v: &mut Vec<Kept>, cap: usize) {
-    if v.len() > cap {
+/// Keeps the `cap` lowest by key, sorted; returns whether it dropped any.
+fn shrink(v: &mut Vec<Kept>, cap: usize) -> bool {
+    let dropped = v.len() > cap;
+    if dropped {
         if cap > 0 {
             v.select_nth_unstable_by(cap - 1, kept_by_key);
         }
         v.truncate(cap);
     }
     v.sort_unstable_by(kept_by_key);
-}
-
-/// A fixed pseudo-random hash of a pair, for the uniform sample.
-pub(super) fn pair_hash(a: usize, b: usize) -> u64 {
-    let mut z = ((a as u64) << 32 ^ b as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    dropped
 }
 
 impl Windows<'_> {
@@ -218,79 +229,152 @@ impl Windows<'_> {
     /// adjacent windows of the same clip; a neighbour pair counts even if
     /// it is itself not allowed).
     ///
-    /// # Complexity
-    /// `O(N² (WS + J) )` time, in parallel over tiles; memory
-    /// `O(N·WS·J + threads·block² + max_candidates)`.
+    /// [`candidates_in`](Self::candidates_in) over every pair, without a
+    /// way to stop it.
     ///
     /// # Errors
-    /// [`DistanceError::Params`] for a zero block, a non-finite threshold
-    /// or a percentile outside `0..=100`.
+    /// As [`candidates_in`](Self::candidates_in), except
+    /// [`DistanceError::Interrupted`].
     pub fn candidates(&self, params: &CandidateParams) -> Result<Candidates, DistanceError> {
+        self.candidates_in(&Region::triangle(0..self.len()), params, &Control::new())
+    }
+
+    /// The transition candidates among the pairs of `region` (as
+    /// [`candidates`](Self::candidates) defines them; the neighbourhood of
+    /// a pair may reach outside the region). Progress goes to `control` as
+    /// [`Phase::Thresholds`] (a percentile), [`Phase::Distances`] (once
+    /// per row of tiles, the fraction of the region's tiles done) and
+    /// [`Phase::Refine`]; the pass checks `control` before every tile and
+    /// every few thousand re-checks.
+    ///
+    /// # Complexity
+    /// `O(P (WS + J))` time for the region's `P` pairs, in parallel over
+    /// tiles; memory `O(N·WS·J + threads·block² + max_candidates)`.
+    ///
+    /// # Errors
+    /// [`DistanceError::Params`] for a zero block, a non-finite threshold,
+    /// a percentile outside `0..=100` or a region that is not one (see
+    /// [`Region`]); [`DistanceError::Interrupted`] when `control` says stop.
+    pub fn candidates_in(
+        &self,
+        region: &Region,
+        params: &CandidateParams,
+        control: &Control,
+    ) -> Result<Candidates, DistanceError> {
         let bad = |what: &str| Err(DistanceError::Params(what.to_string()));
         if params.block == 0 {
             return bad("block must be at least one window");
         }
-        let (absolute, percentile) = match params.threshold {
-            Threshold::Absolute(t) if t.is_finite() => (Some(t), None),
-            Threshold::Percentile(p) if (0.0..=100.0).contains(&p) => (None, Some(p)),
+        region.check(self.len())?;
+        let mut seconds = PhaseSeconds::default();
+        let clock = Instant::now();
+        let threshold = match params.threshold {
+            Threshold::Absolute(t) if t.is_finite() => t,
+            Threshold::Percentile(p) if (0.0..=100.0).contains(&p) => {
+                control.report(Phase::Thresholds, 0.0);
+                let t = self.percentile(p, control)?;
+                control.report(Phase::Thresholds, 1.0);
+                t
+            }
             _ => return bad("threshold must be finite, percentiles within 0..=100"),
         };
-        let mut seconds = PhaseSeconds::default();
+        seconds.threshold = clock.elapsed().as_secs_f64();
+
         let clock = Instant::now();
         let packed = Packed::new(self);
         seconds.prepare = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let total = self.allowed_pairs();
-        // Every step-th allowed pair of each row: about PERCENTILE_SAMPLE.
-        let sample_step = percentile.map(|_| total.div_ceil(PERCENTILE_SAMPLE).max(1) as usize);
-        let tiles = self.len().div_ceil(params.block);
-        let jobs: Vec<(usize, usize)> =
-            (0..tiles).flat_map(|i| (i..tiles).map(move |j| (i, j))).collect();
+        let kept = self.screen_region(region, params, threshold, &packed, control)?;
+        let Acc { mut kept, evaluated, flops, mut capped, .. } = kept;
         let cap = params.max_candidates;
-        let screen = Screen {
-            set: self,
-            packed: &packed,
-            limit: absolute.unwrap_or(f64::INFINITY),
-            sample_step,
-        };
-        let acc = jobs
-            .par_iter()
-            .fold(Acc::new, |mut acc, &(i, j)| {
-                let block = params.block;
-                let rows = i * block..((i + 1) * block).min(self.len());
-                let cols = j * block..((j + 1) * block).min(self.len());
-                screen.tile(rows, cols, &mut acc);
-                acc.bound(cap);
-                acc
-            })
-            .reduce(Acc::new, |x, y| x.merge(y, cap));
-        let Acc { mut kept, sample, evaluated, flops, .. } = acc;
-        shrink(&mut kept, cap);
+        capped |= shrink(&mut kept, cap);
         seconds.pass = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        let threshold = match (absolute, percentile) {
-            (Some(t), _) => t,
-            (None, Some(p)) => self.percentile(&packed, sample, p),
-            (None, None) => f64::INFINITY,
-        };
-        seconds.threshold = clock.elapsed().as_secs_f64();
-
-        let clock = Instant::now();
-        let slack = |s: &Screened| packed.slack[s.a as usize] + packed.slack[s.b as usize];
-        let mut pairs: Vec<Candidate> = kept
-            .par_iter()
-            .filter(|k| f64::from(k.pair.d - slack(&k.pair)) <= threshold)
-            .filter_map(|k| self.confirm(k, threshold))
-            .collect();
+        let mut pairs = self.refine(&kept, &packed, threshold, control)?;
+        drop(kept);
         pairs.sort_by(|x, y| {
             x.alignment.distance.total_cmp(&y.alignment.distance).then((x.a, x.b).cmp(&(y.a, y.b)))
         });
+        capped |= pairs.len() > cap;
         pairs.truncate(cap);
         pairs.sort_by_key(|c| (c.a, c.b));
         seconds.refine = clock.elapsed().as_secs_f64();
-        Ok(Candidates { pairs, threshold, pairs_evaluated: evaluated, gemm_flops: flops, seconds })
+        Ok(Candidates {
+            pairs,
+            threshold,
+            pairs_evaluated: evaluated,
+            gemm_flops: flops,
+            capped,
+            seconds,
+        })
+    }
+
+    /// The tiled pass over `region`: every pair that survives the f32
+    /// screen against `threshold`, capped.
+    fn screen_region(
+        &self,
+        region: &Region,
+        params: &CandidateParams,
+        threshold: f64,
+        packed: &Packed,
+        control: &Control,
+    ) -> Result<Acc, Interrupted> {
+        let tiles = region.tiling(params.block);
+        // Tiles left in each tile row: the one that finishes a row reports.
+        let left: Vec<AtomicUsize> =
+            (0..region.tile_rows(params.block)).map(|_| AtomicUsize::new(0)).collect();
+        for tile in &tiles {
+            left[tile.row].fetch_add(1, Ordering::Relaxed);
+        }
+        let done = AtomicU64::new(0);
+        let total = tiles.len().max(1) as f64;
+        let cap = params.max_candidates;
+        let screen = Screen { set: self, packed, limit: threshold };
+        control.report(Phase::Distances, 0.0);
+        tiles
+            .par_iter()
+            .try_fold(Acc::new, |mut acc, tile| {
+                control.check()?;
+                screen.tile(tile.rows.clone(), tile.cols.clone(), &mut acc);
+                acc.bound(cap);
+                let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if left[tile.row].fetch_sub(1, Ordering::Relaxed) == 1 {
+                    control.report(Phase::Distances, finished as f64 / total);
+                }
+                Ok(acc)
+            })
+            .try_reduce(Acc::new, |x, y| Ok(x.merge(y, cap)))
+    }
+
+    /// The f64 verdict on every screened pair, in parallel chunks.
+    fn refine(
+        &self,
+        kept: &[Kept],
+        packed: &Packed,
+        threshold: f64,
+        control: &Control,
+    ) -> Result<Vec<Candidate>, Interrupted> {
+        let slack = |s: &Screened| packed.slack[s.a as usize] + packed.slack[s.b as usize];
+        let chunks = kept.len().div_ceil(REFINE_CHUNK).max(1) as f64;
+        let done = AtomicUsize::new(0);
+        control.report(Phase::Refine, 0.0);
+        let found: Vec<Vec<Candidate>> = kept
+            .par_chunks(REFINE_CHUNK)
+            .map(|chunk| {
+                control.check()?;
+                let out = chunk
+                    .iter()
+                    .filter(|k| f64::from(k.pair.d - slack(&k.pair)) <= threshold)
+                    .filter_map(|k| self.confirm(k, threshold))
+                    .collect();
+                let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+                control.report(Phase::Refine, finished as f64 / chunks);
+                Ok(out)
+            })
+            .collect::<Result<_, Interrupted>>()?;
+        Ok(found.into_iter().flatten().collect())
     }
 
     /// The f64 verdict on a screened pair: within the threshold and a
@@ -307,34 +391,5 @@ impl Windows<'_> {
         };
         let minimum = !NEIGHBOURS.iter().zip(&kept.floors).any(lower);
         (d <= threshold && minimum).then_some(Candidate { a, b, alignment })
-    }
-
-    /// The exact nearest-rank percentile of the sampled pairs' f64
-    /// distances. Each true value is within `spread` (the largest pair
-    /// slack) of its f32 value, and so is the rank's order statistic; only
-    /// the items whose f32 value lies within `2·spread` of the rank's f32
-    /// value can be it, and only those are recomputed in f64.
-    fn percentile(&self, packed: &Packed, mut sample: Vec<Screened>, p: f64) -> f64 {
-        let n = sample.len();
-        if n == 0 {
-            return 0.0;
-        }
-        let rank = ((p / 100.0 * n as f64).ceil() as usize).clamp(1, n);
-        let spread = 2.0 * f64::from(packed.slack.iter().fold(0.0f32, |m, &s| m.max(s)));
-        let at_rank = f64::from(sample.select_nth_unstable_by(rank - 1, by_key).1.d);
-        let (lo, hi) = (at_rank - 2.0 * spread, at_rank + 2.0 * spread);
-        let below = sample.iter().filter(|s| f64::from(s.d) < lo).count();
-        let exact = |s: &Screened| self.pair(s.a as usize, s.b as usize).distance;
-        let mut band: Vec<f64> =
-            sample.par_iter().filter(|s| (lo..=hi).contains(&f64::from(s.d))).map(exact).collect();
-        band.sort_by(f64::total_cmp);
-        match rank.checked_sub(below + 1).and_then(|k| band.get(k)) {
-            Some(&d) => d,
-            // Only if the f32 bound failed: fall back to every value.
-            None => {
-                let mut all: Vec<f64> = sample.par_iter().map(exact).collect();
-                *all.select_nth_unstable_by(rank - 1, f64::total_cmp).1
-            }
-        }
     }
 }

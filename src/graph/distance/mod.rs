@@ -29,9 +29,16 @@
 //!   matrices summed along diagonals; see there for why).
 //! - `candidates`: [`Windows::candidates`], the pass itself, keeping only
 //!   transition candidates, and their exact f64 re-check.
+//! - `region`: [`Region`], the part of the pair matrix one pass covers
+//!   (a triangle within one range of windows, or a rectangle between two),
+//!   and its tiles.
+//! - `percentile`: [`Windows::percentile`], thresholds from an exact
+//!   sample of pairs.
 //! - `screen`: the vectorised f32 screen of one tile.
 
 mod candidates;
+mod percentile;
+mod region;
 mod screen;
 mod tile;
 
@@ -48,6 +55,7 @@ pub use candidates::{
     Candidate, CandidateParams, Candidates, DEFAULT_BLOCK, PERCENTILE_SAMPLE, PhaseSeconds,
     Threshold,
 };
+pub use region::Region;
 
 /// The 3×3 neighbourhood of a pair, without the pair itself, in the
 /// order both the pass and the f64 re-check use.
@@ -274,6 +282,15 @@ impl<'a> Windows<'a> {
 
     fn has_next(&self, k: usize) -> bool {
         k + 1 < self.len() && self.clip_of[k + 1] == self.clip_of[k]
+    }
+
+    /// Per window: one past the last window of its clip.
+    fn clip_ends(&self) -> Vec<usize> {
+        let mut clip_end = vec![0; self.len()];
+        for k in (0..self.len()).rev() {
+            clip_end[k] = if self.has_next(k) { clip_end[k + 1] } else { k + 1 };
+        }
+        clip_end
     }
 
     /// The neighbour of `(a, b)` at `step` (from [`NEIGHBOURS`]), when

@@ -4,7 +4,7 @@
 
 use std::ops::Range;
 
-use super::candidates::{Acc, Kept, Screened, pair_hash};
+use super::candidates::{Acc, Kept, Screened};
 use super::tile::{self, Packed};
 use super::{NEIGHBOURS, Windows};
 
@@ -12,11 +12,8 @@ use super::{NEIGHBOURS, Windows};
 pub(super) struct Screen<'s, 'a> {
     pub set: &'s Windows<'a>,
     pub packed: &'s Packed,
-    /// Absolute threshold, or infinity when it is a percentile.
+    /// The threshold, in m².
     pub limit: f64,
-    /// Percentile sampling: pair `(a, b)` is in the sample when
-    /// `(b + offset(a)) % step == 0`, `offset` a fixed hash of the row.
-    pub sample_step: Option<usize>,
 }
 
 impl Screen<'_, '_> {
@@ -93,13 +90,6 @@ impl Screen<'_, '_> {
                 *o = min(lowest + (slack_a + slack_b), acc.cutoff);
             }
             let row = &d[r * nc + skip..r * nc + skip + width];
-            if let Some(step) = self.sample_step {
-                let offset = (pair_hash(a, 0) % step as u64) as usize;
-                let from = start + (step - (start + offset) % step) % step;
-                for b in (from..cols.end).step_by(step) {
-                    acc.sample.push(Screened { d: row[b - cols.start], a: a as u32, b: b as u32 });
-                }
-            }
             let first = start - cols.start;
             let chunks = row[first..].chunks(16).zip(acc.bound[first..].chunks(16));
             for (i, (values, bounds)) in chunks.enumerate() {

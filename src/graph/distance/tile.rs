@@ -92,10 +92,7 @@ impl Packed {
         let slack = set.moments.iter().map(|&s| (factor * s) as f32 + f32::MIN_POSITIVE).collect();
         let prev = (0..set.len()).map(|k| set.has_prev(k)).collect();
         let next = (0..set.len()).map(|k| set.has_next(k)).collect();
-        let mut clip_end = vec![0; set.len()];
-        for k in (0..set.len()).rev() {
-            clip_end[k] = if set.has_next(k) { clip_end[k + 1] } else { k + 1 };
-        }
+        let clip_end = set.clip_ends();
         Packed { xz, y, u, uq, moment, slack, prev, next, clip_end }
     }
 }
