@@ -18,9 +18,13 @@
 //! window centroids `c_a, c_b` and centred coordinates,
 //! `B = Σw(x x' + z z')`, `A = Σw(x z' − x' z)`, `θ = atan2(A, B)`,
 //! `t = c_a − R_y(θ) c_b` and `D = S_a + S_b − 2Σw y y' − 2√(A² + B²)`,
-//! `S` being each window's centred second moment (y is centred on one
-//! global mean only: the alignment does not move vertically). `W` is
-//! folded into the centring. D is symmetric; `D(a, a) = 0`.
+//! `S` being each window's centred second moment (x and z about the
+//! window's centroid; y about each joint's mean height over the set: the
+//! alignment does not move vertically, so a per-joint constant cancels in
+//! D, and it keeps S, and with it the f32 error bound, small: a person
+//! standing still has a second moment of a few m² about that, not the tens
+//! their height spread gives). `W` is folded into the centring. D is
+//! symmetric; `D(a, a) = 0`.
 //!
 //! # Layout
 //! - this file: [`Windows`] (the window set, clip-aware), the exact f64
@@ -141,11 +145,12 @@ pub struct Windows<'a> {
     /// Weighted ground centroid `(x, z)` of each window, mocap meters.
     centroids: Vec<(f64, f64)>,
     /// Centred second moment `S` of each window (x, z about its centroid,
-    /// y about `mean_y`).
+    /// y about each joint's entry in `heights`).
     moments: Vec<f64>,
-    /// Weighted mean height of all frames: subtracting it is exact (D only
-    /// sees height differences) and keeps the f32 pass small-valued.
-    mean_y: f64,
+    /// Mean height of each joint over all frames: subtracting it is exact
+    /// (D only sees height differences of the same joint) and keeps the
+    /// moments, and so the f32 error bound, small.
+    heights: Vec<f64>,
     /// `Σ_j w_j`.
     weight_sum: f64,
 }
@@ -208,14 +213,17 @@ impl<'a> Windows<'a> {
                 clip_of.resize(starts.len(), clip as u32);
             }
         }
-        let (mut wy, mut count) = (0.0, 0.0);
+        let mut heights = vec![0.0; joints];
+        let mut count = 0usize;
         for r in clips {
             for frame in positions[r.start * joints..r.end * joints].chunks_exact(joints) {
-                wy += frame.iter().zip(weights).map(|(p, w)| w * p.y).sum::<f64>();
-                count += weight_sum;
+                heights.iter_mut().zip(frame).for_each(|(h, p)| *h += p.y);
+                count += 1;
             }
         }
-        let mean_y = if count > 0.0 { wy / count } else { 0.0 };
+        if count > 0 {
+            heights.iter_mut().for_each(|h| *h /= count as f64);
+        }
         let mut set = Windows {
             positions,
             joints,
@@ -225,7 +233,7 @@ impl<'a> Windows<'a> {
             clip_of,
             centroids: Vec::new(),
             moments: Vec::new(),
-            mean_y,
+            heights,
             weight_sum,
         };
         (set.centroids, set.moments) = (0..set.len()).map(|k| set.centroid_and_moment(k)).unzip();
@@ -321,9 +329,11 @@ impl<'a> Windows<'a> {
         let (sx, sz) = self.points(k).fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
         let (cx, cz) = (sx / total, sz / total);
         let moment = self
-            .points(k)
-            .map(|(w, p)| {
-                let (x, y, z) = (p.x - cx, p.y - self.mean_y, p.z - cz);
+            .span(k)
+            .chunks_exact(self.joints)
+            .flat_map(|frame| frame.iter().zip(self.weights).zip(&self.heights))
+            .map(|((p, w), h)| {
+                let (x, y, z) = (p.x - cx, p.y - h, p.z - cz);
                 w * (x * x + y * y + z * z)
             })
             .sum();
@@ -345,11 +355,11 @@ impl<'a> Windows<'a> {
         let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
         let frames = |k: usize| self.span(k).chunks_exact(self.joints);
         for (fa, fb) in frames(a).zip(frames(b)) {
-            for ((p, q), &w) in fa.iter().zip(fb).zip(self.weights) {
+            for (((p, q), &w), h) in fa.iter().zip(fb).zip(self.weights).zip(&self.heights) {
                 let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
                 cross_b += w * (px * qx + pz * qz);
                 cross_a += w * (px * qz - qx * pz);
-                cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+                cross_y += w * ((p.y - h) * (q.y - h));
             }
         }
         let rotation = cross_a.hypot(cross_b);

@@ -24,7 +24,7 @@ use super::Windows;
 pub(super) struct Packed {
     /// Per frame: `√w_j (x − c_x)` then `√w_j (z − c_z)`, `2J` values.
     xz: Vec<f32>,
-    /// Per frame: `√w_j (y − ȳ)`, `J` values.
+    /// Per frame: `√w_j (y − h_j)`, `h_j` joint j's mean height; `J` values.
     y: Vec<f32>,
     /// Per window: `√Σw (c_x(f+i) − c̄_x)` then the same for z, `2·WS`.
     u: Vec<f32>,
@@ -58,10 +58,10 @@ impl Packed {
                 .fold((0.0, 0.0), |(x, z), (p, w)| (x + w * p.x, z + w * p.z));
             let (cx, cz) = (cx / set.weight_sum, cz / set.weight_sum);
             centre.push((cx, cz));
-            for (k, (p, r)) in frame.iter().zip(&roots).enumerate() {
+            for (k, ((p, r), h)) in frame.iter().zip(&roots).zip(&set.heights).enumerate() {
                 xz_row[k] = (r * (p.x - cx)) as f32;
                 xz_row[j + k] = (r * (p.z - cz)) as f32;
-                y_row[k] = (r * (p.y - set.mean_y)) as f32;
+                y_row[k] = (r * (p.y - h)) as f32;
             }
         }
         let ws = set.window;
@@ -265,22 +265,17 @@ pub(super) fn distances(
 }
 
 /// `out[k] = Σ_{i < terms} g[base + i·step + k]`: one diagonal window sum
-/// per output, summed in registers a chunk at a time.
+/// per output, added one shifted row at a time in `i` order (the order the
+/// error bound of [`Packed::slack`] counts). Whole rows of slices keep the
+/// additions vectorised at any optimisation level, tails included.
 #[inline(always)]
 fn shifted_sum(out: &mut [f32], g: &[f32], base: usize, step: usize, terms: usize) {
-    const LANES: usize = 16;
-    let mut chunks = out.chunks_exact_mut(LANES);
-    let mut k = base;
-    for chunk in &mut chunks {
-        let mut acc = [0.0f32; LANES];
-        for i in 0..terms {
-            let src = &g[k + i * step..][..LANES];
-            acc.iter_mut().zip(src).for_each(|(a, s)| *a += s);
+    let width = out.len();
+    out.fill(0.0);
+    for i in 0..terms {
+        let start = base + i * step;
+        for (o, s) in out.iter_mut().zip(&g[start..start + width]) {
+            *o += s;
         }
-        chunk.copy_from_slice(&acc);
-        k += LANES;
-    }
-    for (j, o) in chunks.into_remainder().iter_mut().enumerate() {
-        *o = (0..terms).fold(0.0, |acc, i| acc + g[k + j + i * step]);
     }
 }
