@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::bound::Span;
 use super::region::Region;
 use super::screen::Screen;
 use super::tile::{Packed, Scratch};
@@ -96,10 +97,15 @@ pub struct Candidates {
     pub pairs: Vec<Candidate>,
     /// The threshold applied, in m².
     pub threshold: f64,
-    /// Allowed pairs `a < b` whose distance the pass computed.
+    /// Allowed pairs `a < b` of the region the pass decided on.
     pub pairs_evaluated: u64,
+    /// Of those, pairs in tiles where the moment bound (`bound`) ruled
+    /// out every pair, so the pass did not compute them.
+    pub pairs_skipped: u64,
     /// Flops of the GEMMs the pass ran.
     pub gemm_flops: u64,
+    /// Pairs the f32 screen passed on to the f64 re-check (after the cap).
+    pub screened: usize,
     /// Whether [`CandidateParams::max_candidates`] cut off screened pairs
     /// (some true candidates above the cut may then be missing).
     pub capped: bool,
@@ -150,6 +156,7 @@ pub(super) struct Acc {
     pub bound: Vec<f32>,
     pub kept: Vec<Kept>,
     pub evaluated: u64,
+    pub skipped: u64,
     pub flops: u64,
     /// Once `kept` is full: pairs above this cannot make the final cut.
     pub cutoff: f32,
@@ -168,6 +175,7 @@ impl Acc {
             bound: Vec::new(),
             kept: Vec::new(),
             evaluated: 0,
+            skipped: 0,
             flops: 0,
             cutoff: f32::INFINITY,
             capped: false,
@@ -184,6 +192,7 @@ impl Acc {
     fn merge(mut self, other: Acc, cap: usize) -> Acc {
         self.kept.extend(other.kept);
         self.evaluated += other.evaluated;
+        self.skipped += other.skipped;
         self.flops += other.flops;
         self.cutoff = self.cutoff.min(other.cutoff);
         // A worker's cutoff drops pairs too, but only once it has cut.
@@ -286,12 +295,16 @@ impl Windows<'_> {
 
         let clock = Instant::now();
         let kept = self.screen_region(region, params, threshold, &packed, control)?;
-        let Acc { mut kept, evaluated, flops, mut capped, .. } = kept;
+        let Acc { mut kept, evaluated, skipped, flops, mut capped, .. } = kept;
         let cap = params.max_candidates;
         capped |= shrink(&mut kept, cap);
         seconds.pass = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
+        let screened = kept.len();
+        // Row by row, columns in order: consecutive re-checks then share
+        // most of their frames in cache (in key order they would not).
+        kept.sort_unstable_by_key(|k| (k.pair.a, k.pair.b));
         let mut pairs = self.refine(&kept, &packed, threshold, control)?;
         drop(kept);
         pairs.sort_by(|x, y| {
@@ -305,14 +318,17 @@ impl Windows<'_> {
             pairs,
             threshold,
             pairs_evaluated: evaluated,
+            pairs_skipped: skipped,
             gemm_flops: flops,
+            screened,
             capped,
             seconds,
         })
     }
 
     /// The tiled pass over `region`: every pair that survives the f32
-    /// screen against `threshold`, capped.
+    /// screen against `threshold`, capped. Tiles the moment bound rules
+    /// out are counted, not computed.
     fn screen_region(
         &self,
         region: &Region,
@@ -332,13 +348,23 @@ impl Windows<'_> {
         let total = tiles.len().max(1) as f64;
         let cap = params.max_candidates;
         let screen = Screen { set: self, packed, limit: threshold };
+        let row_spans: Vec<Span> =
+            region.row_tiles(params.block).map(|r| self.span_of(r)).collect();
+        let col_spans: Vec<Span> =
+            region.col_tiles(params.block).map(|c| self.span_of(c)).collect();
         control.report(Phase::Distances, 0.0);
         tiles
             .par_iter()
             .try_fold(Acc::new, |mut acc, tile| {
                 control.check()?;
-                screen.tile(tile.rows.clone(), tile.cols.clone(), &mut acc);
-                acc.bound(cap);
+                if row_spans[tile.row].may_reach(&col_spans[tile.col], threshold) {
+                    screen.tile(tile.rows.clone(), tile.cols.clone(), &mut acc);
+                    acc.bound(cap);
+                } else {
+                    let pairs = screen.allowed(tile.rows.clone(), &tile.cols);
+                    acc.evaluated += pairs;
+                    acc.skipped += pairs;
+                }
                 let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if left[tile.row].fetch_sub(1, Ordering::Relaxed) == 1 {
                     control.report(Phase::Distances, finished as f64 / total);
@@ -378,18 +404,27 @@ impl Windows<'_> {
     }
 
     /// The f64 verdict on a screened pair: within the threshold and a
-    /// local minimum among its exact neighbours.
+    /// local minimum among its exact neighbours. Neighbours go lowest f32
+    /// bound first: for a pair that is no minimum, that one is almost
+    /// always lower, and one exact neighbour settles it. The alignment is
+    /// computed for the pairs that pass only.
     fn confirm(&self, kept: &Kept, threshold: f64) -> Option<Candidate> {
         let (a, b) = (kept.pair.a as usize, kept.pair.b as usize);
-        let alignment = self.pair(a, b);
-        let d = alignment.distance;
-        let lower = |(&step, &floor): (&(i8, i8), &f32)| {
-            f64::from(floor) < d
+        let d = self.distance(a, b);
+        if d > threshold {
+            return None;
+        }
+        let mut order: [usize; 8] = std::array::from_fn(|i| i);
+        order.sort_unstable_by(|&i, &j| kept.floors[i].total_cmp(&kept.floors[j]));
+        let lower = |&i: &usize| {
+            f64::from(kept.floors[i]) < d
                 && self
-                    .neighbour(a, b, step)
-                    .is_some_and(|(x, y)| self.pair(x.min(y), x.max(y)).distance < d)
+                    .neighbour(a, b, NEIGHBOURS[i])
+                    .is_some_and(|(x, y)| self.distance(x.min(y), x.max(y)) < d)
         };
-        let minimum = !NEIGHBOURS.iter().zip(&kept.floors).any(lower);
-        (d <= threshold && minimum).then_some(Candidate { a, b, alignment })
+        if order.iter().any(lower) {
+            return None;
+        }
+        Some(Candidate { a, b, alignment: self.pair(a, b) })
     }
 }

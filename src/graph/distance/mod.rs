@@ -38,8 +38,11 @@
 //!   and its tiles.
 //! - `percentile`: [`Windows::percentile`], thresholds from an exact
 //!   sample of pairs.
+//! - `bound`: a lower bound on `D` from each window's moments, which lets
+//!   the pass skip tiles no pair of which can be under the threshold.
 //! - `screen`: the vectorised f32 screen of one tile.
 
+mod bound;
 mod candidates;
 mod percentile;
 mod region;
@@ -60,6 +63,9 @@ pub use candidates::{
     Threshold,
 };
 pub use region::Region;
+
+/// Interleaved partial sums of the exact cross sums.
+const LANES: usize = 4;
 
 /// The 3×3 neighbourhood of a pair, without the pair itself, in the
 /// order both the pass and the f64 re-check use.
@@ -147,10 +153,16 @@ pub struct Windows<'a> {
     /// Centred second moment `S` of each window (x, z about its centroid,
     /// y about each joint's entry in `heights`).
     moments: Vec<f64>,
+    /// Per window, `2J` norms: of each joint's centred ground coordinates
+    /// over the window, then of its centred heights (`Σ` of their squares
+    /// is `S`), for the lower bound of `bound`.
+    norms: Vec<f64>,
     /// Mean height of each joint over all frames: subtracting it is exact
     /// (D only sees height differences of the same joint) and keeps the
     /// moments, and so the f32 error bound, small.
     heights: Vec<f64>,
+    /// `(w_j, heights[j])` of every point of a window, frame by frame.
+    point_weights: Vec<(f64, f64)>,
     /// `Σ_j w_j`.
     weight_sum: f64,
 }
@@ -224,6 +236,11 @@ impl<'a> Windows<'a> {
         if count > 0 {
             heights.iter_mut().for_each(|h| *h /= count as f64);
         }
+        // Sized by the window only when a window fits in some clip, so
+        // never by more than the frames given.
+        let point_weights = (0..if starts.is_empty() { 0 } else { window })
+            .flat_map(|_| weights.iter().copied().zip(heights.iter().copied()))
+            .collect();
         let mut set = Windows {
             positions,
             joints,
@@ -233,10 +250,18 @@ impl<'a> Windows<'a> {
             clip_of,
             centroids: Vec::new(),
             moments: Vec::new(),
+            norms: Vec::new(),
+            point_weights,
             heights,
             weight_sum,
         };
-        (set.centroids, set.moments) = (0..set.len()).map(|k| set.centroid_and_moment(k)).unzip();
+        let mut norms = Vec::with_capacity(set.len() * 2 * joints);
+        for k in 0..set.len() {
+            let centroid = set.centroid(k);
+            set.centroids.push(centroid);
+            set.moments.push(set.moment_and_norms(k, centroid, &mut norms));
+        }
+        set.norms = norms;
         Ok(set)
     }
 
@@ -324,20 +349,30 @@ impl<'a> Windows<'a> {
         frames.flat_map(|f| self.weights.iter().zip(f).map(|(&w, &p)| (w, p)))
     }
 
-    fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
+    /// The weighted ground centroid of window `k`.
+    fn centroid(&self, k: usize) -> (f64, f64) {
         let total = self.weight_sum * self.window as f64;
         let (sx, sz) = self.points(k).fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
-        let (cx, cz) = (sx / total, sz / total);
-        let moment = self
-            .span(k)
-            .chunks_exact(self.joints)
-            .flat_map(|frame| frame.iter().zip(self.weights).zip(&self.heights))
-            .map(|((p, w), h)| {
+        (sx / total, sz / total)
+    }
+
+    /// The centred second moment `S` of window `k`; appends its `2J`
+    /// norms (see `norms`) to `out`.
+    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), out: &mut Vec<f64>) -> f64 {
+        let j = self.joints;
+        let start = out.len();
+        out.resize(start + 2 * j, 0.0);
+        let parts = &mut out[start..];
+        for frame in self.span(k).chunks_exact(j) {
+            for (i, ((p, w), h)) in frame.iter().zip(self.weights).zip(&self.heights).enumerate() {
                 let (x, y, z) = (p.x - cx, p.y - h, p.z - cz);
-                w * (x * x + y * y + z * z)
-            })
-            .sum();
-        ((cx, cz), moment)
+                parts[i] += w * (x * x + z * z);
+                parts[j + i] += w * y * y;
+            }
+        }
+        let moment = parts.iter().sum();
+        parts.iter_mut().for_each(|v| *v = v.sqrt());
+        moment
     }
 
     /// The exact f64 distance and alignment of windows `a` and `b` (b moved
@@ -351,23 +386,74 @@ impl<'a> Windows<'a> {
     /// If `a` or `b` is not below [`len`](Self::len).
     #[must_use]
     pub fn pair(&self, a: usize, b: usize) -> Alignment {
+        let sums = self.cross_sums(a, b);
+        let distance = self.distance_from(a, b, sums);
+        let (cross_b, cross_a, _) = sums;
         let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
-        let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
-        let frames = |k: usize| self.span(k).chunks_exact(self.joints);
-        for (fa, fb) in frames(a).zip(frames(b)) {
-            for (((p, q), &w), h) in fa.iter().zip(fb).zip(self.weights).zip(&self.heights) {
-                let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
-                cross_b += w * (px * qx + pz * qz);
-                cross_a += w * (px * qz - qx * pz);
-                cross_y += w * ((p.y - h) * (q.y - h));
-            }
-        }
-        let rotation = cross_a.hypot(cross_b);
-        let distance = (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0);
         let theta = cross_a.atan2(cross_b);
         let (s, c) = theta.sin_cos();
         let translation = (ax - (c * bx + s * bz), az - (-s * bx + c * bz));
         Alignment { distance, theta, translation }
+    }
+
+    /// `pair(a, b).distance` (bitwise), without the alignment: what
+    /// thresholds and neighbour checks need.
+    ///
+    /// # Complexity
+    /// `O(WS · J)`.
+    ///
+    /// # Panics
+    /// If `a` or `b` is not below [`len`](Self::len).
+    #[must_use]
+    pub fn distance(&self, a: usize, b: usize) -> f64 {
+        self.distance_from(a, b, self.cross_sums(a, b))
+    }
+
+    /// The cross sums `B`, `A` and `Σw y y'` of windows `a` and `b`, each
+    /// summed in [`LANES`] interleaved partial sums (point `k` into lane
+    /// `k % LANES`), which keeps independent additions in flight: this is
+    /// the inner loop of every exact re-check and percentile sample.
+    fn cross_sums(&self, a: usize, b: usize) -> (f64, f64, f64) {
+        let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
+        let mut sums = [[0.0f64; LANES]; 3];
+        let mut add = |lane: usize, p: &DVec3, q: &DVec3, &(w, h): &(f64, f64)| {
+            let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
+            sums[0][lane] += w * (px * qx + pz * qz);
+            sums[1][lane] += w * (px * qz - qx * pz);
+            sums[2][lane] += w * ((p.y - h) * (q.y - h));
+        };
+        let (pa, pb, wh) = (self.span(a), self.span(b), &self.point_weights);
+        let (ca, cb, cw) = (pa.chunks_exact(LANES), pb.chunks_exact(LANES), wh.chunks_exact(LANES));
+        let tail = (ca.remainder(), cb.remainder(), cw.remainder());
+        for ((p, q), w) in ca.zip(cb).zip(cw) {
+            for lane in 0..LANES {
+                add(lane, &p[lane], &q[lane], &w[lane]);
+            }
+        }
+        for (lane, ((p, q), w)) in tail.0.iter().zip(tail.1).zip(tail.2).enumerate() {
+            add(lane, p, q, w);
+        }
+        let total = |lanes: &[f64; LANES]| lanes.iter().sum::<f64>();
+        (total(&sums[0]), total(&sums[1]), total(&sums[2]))
+    }
+
+    fn distance_from(
+        &self,
+        a: usize,
+        b: usize,
+        (cross_b, cross_a, cross_y): (f64, f64, f64),
+    ) -> f64 {
+        let rotation = cross_a.hypot(cross_b);
+        (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0)
+    }
+
+    /// Window `k`'s second moment in its ground and height parts
+    /// (`S_xz + S_y = S`, up to rounding).
+    fn moment_parts(&self, k: usize) -> (f64, f64) {
+        let norms = &self.norms[2 * self.joints * k..2 * self.joints * (k + 1)];
+        let (ground, height) = norms.split_at(self.joints);
+        let squares = |v: &[f64]| v.iter().map(|n| n * n).sum();
+        (squares(ground), squares(height))
     }
 
     /// The full `len × len` matrix of [`pair`](Self::pair) distances,

@@ -49,7 +49,7 @@ impl Windows<'_> {
                     let start = (a + self.window).min(clip_end[a]);
                     let offset = (pair_hash(a, 0) % step as u64) as usize;
                     let from = start + (step - (start + offset) % step) % step;
-                    values.extend((from..n).step_by(step).map(|b| self.pair(a, b).distance));
+                    values.extend((from..n).step_by(step).map(|b| self.distance(a, b)));
                 }
                 Ok(values)
             })

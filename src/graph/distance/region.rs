@@ -17,12 +17,20 @@ pub struct Region {
     pub cols: Range<usize>,
 }
 
-/// One tile of a pass: `rows × cols`, in tile row `row`.
+/// One tile of a pass: `rows × cols`, the `col`-th tile of tile row `row`
+/// (counting from the region's first column tile).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct Tile {
     pub row: usize,
+    pub col: usize,
     pub rows: Range<usize>,
     pub cols: Range<usize>,
+}
+
+/// `r` cut into runs of `block`.
+fn cut(r: &Range<usize>, block: usize) -> impl Iterator<Item = Range<usize>> + use<> {
+    let (end, block) = (r.end, block.max(1));
+    r.clone().step_by(block).map(move |s| s..(s + block).min(end))
 }
 
 impl Region {
@@ -74,22 +82,30 @@ impl Region {
         if self.is_triangle() { r * (r + 1) / 2 } else { r * c }
     }
 
+    /// The row ranges of the tiles, in tile-row order.
+    pub(super) fn row_tiles(&self, block: usize) -> impl Iterator<Item = Range<usize>> + use<> {
+        cut(&self.rows, block)
+    }
+
+    /// The column ranges of the tiles, in tile-column order.
+    pub(super) fn col_tiles(&self, block: usize) -> impl Iterator<Item = Range<usize>> + use<> {
+        cut(&self.cols, block)
+    }
+
     /// The tiles, row by row: a triangle keeps the tiles on and above its
     /// diagonal, a rectangle all of them.
     pub(super) fn tiling(&self, block: usize) -> Vec<Tile> {
-        let cut = |r: &Range<usize>| {
-            let end = r.end;
-            r.clone().step_by(block.max(1)).map(move |s| s..(s + block).min(end))
-        };
         let triangle = self.is_triangle();
-        cut(&self.rows)
+        let cols: Vec<Range<usize>> = self.col_tiles(block).collect();
+        self.row_tiles(block)
             .enumerate()
             .flat_map(|(i, rows)| {
                 let skip = if triangle { i } else { 0 };
-                cut(&self.cols).skip(skip).map(move |cols| Tile {
+                cols.iter().enumerate().skip(skip).map(move |(j, c)| Tile {
                     row: i,
+                    col: j,
                     rows: rows.clone(),
-                    cols,
+                    cols: c.clone(),
                 })
             })
             .collect()

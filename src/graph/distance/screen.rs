@@ -17,6 +17,18 @@ pub(super) struct Screen<'s, 'a> {
 }
 
 impl Screen<'_, '_> {
+    /// The first column of `cols` row `a` may pair with: `b > a`, and not
+    /// within one window of `a` in its clip (that run comes right after
+    /// `a`).
+    fn first_col(&self, a: usize, cols: &Range<usize>) -> usize {
+        cols.start.max((a + self.set.window).min(self.packed.clip_end[a]))
+    }
+
+    /// Allowed pairs `a < b` of the tile `rows × cols`.
+    pub fn allowed(&self, rows: Range<usize>, cols: &Range<usize>) -> u64 {
+        rows.map(|a| cols.end.saturating_sub(self.first_col(a, cols)) as u64).sum()
+    }
+
     /// Computes the tile `rows × cols` with a one-window halo and screens
     /// its allowed pairs `a < b`.
     pub fn tile(&self, rows: Range<usize>, cols: Range<usize>, acc: &mut Acc) {
@@ -70,8 +82,7 @@ impl Screen<'_, '_> {
         acc.bound.resize(width, 0.0);
         let limit = (self.limit as f32).next_up();
         for a in rows {
-            // Same-clip windows closer than WS are the run right after a.
-            let start = cols.start.max((a + set.window).min(p.clip_end[a]));
+            let start = self.first_col(a, &cols);
             if start >= cols.end {
                 continue;
             }

@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::tile::{self, Packed, Scratch};
 use super::*;
+use crate::control::Control;
 use crate::graph::GroundPose;
 
 /// Frames of `clips` clips, frame-major, plus weights and clip ranges.
@@ -401,4 +402,51 @@ fn sampled_percentile_is_close_to_the_exact_one() {
     let share = rank as f64 / values.len() as f64;
     assert!((share - 0.10).abs() < 0.005, "threshold sits at {share}");
     assert_eq!(found.pairs_evaluated, values.len() as u64);
+}
+
+#[test]
+fn moment_bound_is_below_every_distance() {
+    let data = walker_data(&[80, 60], 7);
+    let set = data.windows(6);
+    let n = set.len();
+    for a in (0..n).step_by(7) {
+        for b in (0..n).step_by(5) {
+            let dims = 2 * set.joints();
+            let (na, nb) = (&set.norms[a * dims..][..dims], &set.norms[b * dims..][..dims]);
+            let bound: f64 = na.iter().zip(nb).map(|(x, y)| (x - y).powi(2)).sum();
+            let d = set.pair(a, b).distance;
+            assert!(
+                bound <= d + 1e-12 * (set.moments[a] + set.moments[b]),
+                "({a},{b}): {bound} > {d}"
+            );
+            let (one_a, one_b) = (set.span_of(a..a + 1), set.span_of(b..b + 1));
+            assert!(one_a.may_reach(&one_b, d));
+            if bound > 1e-6 {
+                assert!(!one_a.may_reach(&one_b, 0.5 * bound));
+            }
+        }
+    }
+}
+
+#[test]
+fn tiles_the_moment_bound_rules_out_are_skipped_and_nothing_is_lost() {
+    // A walker and the same walker three times as large: no pair across
+    // the two is anywhere near a small threshold.
+    let mut data = walker_data(&[120, 100], 8);
+    let big: Vec<DVec3> = data.positions.iter().map(|p| 3.0 * *p).collect();
+    data.positions.extend(big);
+    data.clips = ranges(&[120, 100, 120, 100]);
+    let set = data.windows(8);
+    let threshold = 5.0;
+    let found = set.candidates(&params(Threshold::Absolute(threshold), 32)).unwrap();
+    assert!(found.pairs_skipped > 0, "no tile was skipped");
+    assert_eq!(found.pairs_evaluated, set.allowed_pairs());
+    let got: Vec<_> = found.pairs.iter().map(|c| (c.a, c.b)).collect();
+    assert_eq!(got, brute_candidates(&set, threshold));
+    let region = Region::rectangle(0..set.len() / 2, set.len() / 2..set.len());
+    let across =
+        set.candidates_in(&region, &params(Threshold::Absolute(threshold), 32), &Control::new());
+    let across = across.unwrap();
+    assert_eq!(across.pairs_skipped, across.pairs_evaluated, "every cross tile is ruled out");
+    assert!(across.pairs.is_empty());
 }

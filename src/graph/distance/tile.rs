@@ -79,17 +79,29 @@ impl Packed {
                 (uq_row[i], uq_row[ws + i]) = (dz as f32, -dx as f32);
             }
         }
-        // A rigorous f32 error bound. Each of the three cross terms (B, A
-        // and the y term) is a sum of products whose absolute values add up
-        // to at most (S_a + S_b)/2 (Cauchy–Schwarz on the centred
-        // coordinates), through at most `depth` roundings: the inputs (2),
-        // the frame GEMM (2J), the window sum (WS), the window GEMM
-        // (2·WS + 1). D takes 2·(|ΔB| + |ΔA| + |Δy|), plus a few roundings of
-        // the moments and of the final combination.
-        let depth = 2 * j + 2 + 3 * ws + 1;
-        let factor = (3 * depth + 8) as f64 * f64::from(f32::EPSILON);
+        // A rigorous f32 error bound. B and A are sums of products of
+        // ground coordinates (frame-centred, then the centroid tracks)
+        // whose absolute values add up to at most (X_a + X_b)/2, X = S_xz
+        // the ground part of the moment (Cauchy–Schwarz on the centred
+        // coordinates); the height term's add up to (Y_a + Y_b)/2, Y = S_y.
+        // Each goes through at most `depth` roundings: the inputs (2), the
+        // frame GEMM (2J), the window sum (WS), the window GEMM (2·WS + 1).
+        // D takes 2·(|Δ√(A² + B²)| + |Δy|) ≤ 2·(√(ΔA² + ΔB²) + |Δy|), so
+        // γ·(√2·(X_a + X_b) + Y_a + Y_b), plus a few roundings of the
+        // moments and of the final combination (8·ε·(S_a + S_b)). The
+        // slack of window k is its half: γ·(√2·X_k + Y_k) + 8·ε·S_k.
+        let eps = f64::from(f32::EPSILON);
+        let gamma = (2 * j + 2 + 3 * ws + 1) as f64 * eps;
         let moment = set.moments.iter().map(|&s| s as f32).collect();
-        let slack = set.moments.iter().map(|&s| (factor * s) as f32 + f32::MIN_POSITIVE).collect();
+        let slack = (0..set.len())
+            .map(|k| {
+                let (ground, height) = set.moment_parts(k);
+                let bound = gamma * (std::f64::consts::SQRT_2 * ground + height)
+                    + 8.0 * eps * set.moments[k];
+                // Rounding of the parts and of this sum: well inside 1e-9.
+                (bound * (1.0 + 1e-9)) as f32 + f32::MIN_POSITIVE
+            })
+            .collect();
         let prev = (0..set.len()).map(|k| set.has_prev(k)).collect();
         let next = (0..set.len()).map(|k| set.has_next(k)).collect();
         let clip_end = set.clip_ends();
