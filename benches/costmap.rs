@@ -14,6 +14,7 @@ use std::hint::black_box;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
+use motioncost::Control;
 use motioncost::costmap::embed::Embedding;
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::{
@@ -57,7 +58,7 @@ fn soldier() -> MotionGraph {
         .collect();
     let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
     let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
-    build(&prepared, behaviors, &params).expect("build").0
+    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
 }
 
 fn unroll(graph: &MotionGraph, behavior: usize, cells: usize, depth: Option<u32>) -> Unroll {

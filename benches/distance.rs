@@ -150,18 +150,10 @@ fn machine_gflops(n: usize) -> f64 {
     2.0 * (n * n * n) as f64 / best / 1e9
 }
 
-/// Peak resident memory of this process, from `/proc/self/status`.
-fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
 fn main() {
     if let Some(n) = std::env::var(CHILD).ok().and_then(|v| v.parse().ok()) {
         let (pass, _, _, total) = run(n, 1);
-        let rss = peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
+        let rss = support::peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
         println!("  N = {n:6}: peak RSS {rss} (pass {pass:.2} s, total {total:.2} s)");
         return;
     }

@@ -1,7 +1,11 @@
-//! Mocap and graph benchmark: parse frames/s (BVH, AMC), FK frames/s and
-//! graph-build seconds end to end for the bundled sample set.
+//! Mocap and graph benchmark: parse frames/s (BVH, AMC), FK frames/s,
+//! graph-build seconds end to end for the bundled sample set, and a build
+//! of one hour of capture at 30 Hz in a mixed class of ten behaviors (the
+//! subject-16 walks and runs, copied with rigid motions and ~1 mm of
+//! noise, among many near-static clips): seconds per phase, peak memory
+//! and the frames each behavior kept.
 //!
-//! Run: `cargo bench --bench mocap`.
+//! Run: `cargo bench --bench mocap` (about two minutes on two cores).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -9,10 +13,69 @@ mod support;
 use std::hint::black_box;
 use std::time::Instant;
 
-use motioncost::graph::build::{BuildParams, build, prepare};
+use motioncost::Control;
+use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::load::{LengthUnit, load_clip};
 use motioncost::mocap::{Limits, amc, asf, bvh};
+use support::library::{Spec, library};
+
+/// One hour of capture at 30 Hz: 108k windows, over half of them in
+/// short near-static clips, as in a studio's library.
+const HOUR: Spec = Spec {
+    windows: 108_000,
+    standing_share: 0.55,
+    standing_seconds: 4.0,
+    joints: None,
+    seed: 2004,
+};
+
+/// Builds the one-hour class and prints what it took and what it kept.
+fn hour_build() {
+    let started = Instant::now();
+    let lib = library(&HOUR);
+    let make_s = started.elapsed().as_secs_f64();
+    let params = BuildParams { class: "studio".into(), ..BuildParams::default() };
+    let started = Instant::now();
+    let (graph, report) =
+        build(&lib.clips, lib.behaviors.clone(), &params, &Control::new()).expect("build");
+    let total = started.elapsed().as_secs_f64();
+    let peak = support::peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
+    println!(
+        "graph build 1 h       {total:>9.3} s end to end  ({} clips, {} behaviors, {} windows, {} nodes, {} edges, {} transitions; made in {make_s:.1} s); peak RSS {peak}",
+        lib.clips.len(),
+        lib.behaviors.len(),
+        report.windows,
+        graph.nodes.len(),
+        graph.edges.len(),
+        report.transitions_kept,
+    );
+    println!("    phases: {}", stages(&report));
+    let capped: Vec<String> = report
+        .blocks
+        .iter()
+        .filter(|b| b.capped)
+        .map(|b| format!("{}×{}", report.groups[b.groups.0], report.groups[b.groups.1]))
+        .collect();
+    println!(
+        "    {} blocks, {} hit the per-block cap of {} candidates: {}",
+        report.blocks.len(),
+        capped.len(),
+        params.max_candidates,
+        if capped.is_empty() { "none".into() } else { capped.join(", ") }
+    );
+    println!("    frames kept per behavior:");
+    for b in &report.coverage.behaviors {
+        let share = if b.frames == 0 { 0.0 } else { 100.0 * b.kept as f64 / b.frames as f64 };
+        println!("      {:<11} {:>7} of {:>7} ({share:.0}%)", b.name, b.kept, b.frames);
+    }
+    println!("    clips dropped entirely: {}", report.coverage.dropped_clips.len());
+}
+
+fn stages(report: &BuildReport) -> String {
+    let stages: Vec<String> = report.seconds.iter().map(|(s, t)| format!("{s} {t:.3}")).collect();
+    stages.join(", ")
+}
 
 /// Runs `f` until at least `min_s` seconds have passed; returns runs/s.
 fn rate(min_s: f64, mut f: impl FnMut()) -> f64 {
@@ -84,17 +147,17 @@ fn main() {
             .collect();
         let (prepared, behaviors) = prepare(&clips, 30.0).expect("prepare");
         let load_s = started.elapsed().as_secs_f64();
-        let (graph, report) = build(&prepared, behaviors, &BuildParams::default()).expect("build");
+        let (graph, report) =
+            build(&prepared, behaviors, &BuildParams::default(), &Control::new()).expect("build");
         let total = started.elapsed().as_secs_f64();
-        let stages: Vec<String> =
-            report.seconds.iter().map(|(s, t)| format!("{s} {t:.3}")).collect();
         println!(
             "graph build {behavior:<5}    {total:>9.3} s end to end  ({} clips, {} frames, {} nodes, {} edges; load {load_s:.3}, {})",
             clips.len(),
             report.frames,
             graph.nodes.len(),
             graph.edges.len(),
-            stages.join(", ")
+            stages(&report)
         );
     }
+    hour_build();
 }

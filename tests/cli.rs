@@ -63,6 +63,13 @@ fn soldier() -> &'static PathBuf {
             assert!(built.get(key).is_some(), "graph build prints {key}");
         }
         assert!(built["behaviors"]["walk"]["edges"].as_u64().unwrap() > 0);
+        let coverage = &built["coverage"];
+        let run = &coverage["behaviors"]["run"];
+        assert!(run["kept"].as_u64().unwrap() <= run["frames"].as_u64().unwrap());
+        let clips = coverage["clips"].as_array().unwrap();
+        assert_eq!(clips.len(), 12);
+        assert!(clips.iter().any(|c| c["clip"] == "16_35.amc" && c["frames"].as_u64() > Some(0)));
+        assert!(coverage["dropped_clips"].is_array());
         out
     })
 }

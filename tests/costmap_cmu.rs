@@ -13,6 +13,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
 
+use motioncost::Control;
 use motioncost::costmap::embed::{cell_world_center, path_cost, world_point};
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::select::select_behavior;
@@ -56,7 +57,7 @@ fn graph(names: &[&str], label: &str) -> MotionGraph {
         .collect();
     let params = BuildParams::default();
     let (prepared, behaviors) = prepare(&clips, params.fps).expect("clips prepare");
-    let (graph, _) = build(&prepared, behaviors, &params).expect("graph builds");
+    let (graph, _) = build(&prepared, behaviors, &params, &Control::new()).expect("graph builds");
     assert_eq!(graph.behaviors, [label], "sidecar labels of {names:?}");
     graph
 }

@@ -5,6 +5,8 @@ mod support;
 
 use std::collections::VecDeque;
 
+use std::sync::{Arc, Mutex};
+
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
 use motioncost::graph::distance::{Threshold, Windows};
 use motioncost::graph::edit::{Edit, derive};
@@ -13,7 +15,9 @@ use motioncost::graph::{EdgeKind, MotionGraph, format};
 use motioncost::mocap::Limits;
 use motioncost::mocap::load::{Clip, LengthUnit, load_clip};
 use motioncost::mocap::resample::resample;
-use support::sample;
+use motioncost::{Control, Phase, Progress};
+use support::library::{LOCOMOTION, Spec, library};
+use support::{FrameLevel, sample};
 
 fn clip(name: &str) -> Clip {
     load_clip(&sample(&format!("cmu-16/{name}.amc")), None, LengthUnit::Auto, &Limits::default())
@@ -57,7 +61,7 @@ fn soldier(names: &[(&str, &str)], params: &BuildParams) -> (MotionGraph, BuildR
     let clips: Vec<(Clip, Vec<String>)> =
         names.iter().map(|(n, l)| (clip(n), vec![l.to_string()])).collect();
     let (prepared, behaviors) = prepare(&clips, params.fps).unwrap();
-    build(&prepared, behaviors, params).unwrap()
+    build(&prepared, behaviors, params, &Control::new()).unwrap()
 }
 
 const WALKS: [(&str, &str); 5] =
@@ -251,15 +255,18 @@ fn build_rejects_bad_parameters() {
         BuildParams { threshold: Threshold::Absolute(-1.0), ..BuildParams::default() },
         BuildParams { window: 500, ..BuildParams::default() },
     ] {
-        assert!(build(&prepared, behaviors.clone(), &params).is_err(), "{params:?}");
+        assert!(
+            build(&prepared, behaviors.clone(), &params, &Control::new()).is_err(),
+            "{params:?}"
+        );
     }
-    assert!(build(&[], vec![], &BuildParams::default()).is_err());
+    assert!(build(&[], vec![], &BuildParams::default(), &Control::new()).is_err());
     // Another skeleton, whatever its joint count, cannot join the graph.
     let bvh = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bvh/small.bvh");
     let other = load_clip(&bvh, None, LengthUnit::Auto, &Limits::default()).unwrap();
     let mixed = vec![(clip("16_15"), vec!["walk".to_string()]), (other, vec!["walk".to_string()])];
     let (prepared, behaviors) = prepare(&mixed, 30.0).unwrap();
-    let err = build(&prepared, behaviors, &BuildParams::default()).unwrap_err();
+    let err = build(&prepared, behaviors, &BuildParams::default(), &Control::new()).unwrap_err();
     assert!(err.to_string().contains("small.bvh"), "{err}");
 }
 
@@ -302,4 +309,83 @@ fn a_mixed_class_models_each_behavior_as_its_own_graph_would() {
             }
         }
     }
+}
+
+/// Many near-static clips (people standing, waving: tiny distances the f32
+/// screen barely rejects) beside a few walks and runs, under a small
+/// candidate cap. The cap is per block of behavior groups, so the standing
+/// clips fill only their own blocks and each locomotion behavior keeps
+/// what it keeps alone (a one-hour library once kept no locomotion at all:
+/// one cap for all pairs, filled by standing pairs).
+#[test]
+fn near_static_clips_cannot_starve_locomotion() {
+    let lib = library(&Spec {
+        windows: 6000,
+        standing_share: 0.7,
+        standing_seconds: 4.0,
+        joints: None,
+        seed: 3,
+    });
+    let params = BuildParams { max_candidates: 2000, ..BuildParams::default() };
+    let seen: Arc<Mutex<Vec<Progress>>> = Arc::default();
+    let sink = Arc::clone(&seen);
+    let control = Control::new().with_progress(move |p| sink.lock().expect("sink").push(p));
+    let (mixed, report) = build(&lib.clips, lib.behaviors.clone(), &params, &control).unwrap();
+    let capped: Vec<&str> = report
+        .blocks
+        .iter()
+        .filter(|b| b.capped)
+        .map(|b| report.groups[b.groups.0].as_str())
+        .collect();
+    assert!(!capped.is_empty(), "standing clips fill their blocks' caps");
+    for (behavior, _) in LOCOMOTION {
+        let (alone, _) =
+            build(&lib.only(behavior), lib.behaviors.clone(), &params, &Control::new()).unwrap();
+        assert!(FrameLevel::of(&mixed, behavior) == FrameLevel::of(&alone, behavior), "{behavior}");
+        let kept = report.coverage.behavior(behavior).unwrap();
+        let inner = lib.inner_frames(behavior);
+        assert!(3 * kept.kept > 2 * inner, "{behavior} keeps {kept:?} of {inner} inner frames");
+    }
+    // Progress: each phase in order, the distance pass to the end.
+    let seen = seen.lock().unwrap();
+    let mut phases: Vec<Phase> = seen.iter().map(|p| p.phase).collect();
+    phases.dedup();
+    assert_eq!(phases.first(), Some(&Phase::Thresholds));
+    assert_eq!(phases.last(), Some(&Phase::Assemble));
+    assert!(phases.contains(&Phase::Distances) && phases.contains(&Phase::Refine));
+    let distances = seen.iter().filter(|p| p.phase == Phase::Distances).map(|p| p.fraction);
+    assert_eq!(distances.fold(0.0, f64::max), 1.0);
+}
+
+#[test]
+fn the_report_says_what_pruning_kept_per_behavior_and_clip() {
+    let (graph, report) = soldier(&MIXED, &BuildParams::default());
+    let coverage = &report.coverage;
+    let names: Vec<&str> = coverage.behaviors.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(names, graph.behaviors.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(coverage.clips.len(), MIXED.len());
+    for (c, (name, _)) in coverage.clips.iter().zip(MIXED) {
+        assert_eq!(c.name, format!("{name}.amc"));
+        assert!(c.kept <= c.frames && c.frames > 0, "{c:?}");
+        // A clip's frames are its clip edges': one fewer than its frames.
+        let frames = graph.clips.iter().find(|i| i.name == c.name).unwrap().frames;
+        assert_eq!(c.frames, frames as u64 - 1);
+    }
+    let kept: u64 = coverage.clips.iter().map(|c| c.kept).sum();
+    let in_graph: u64 =
+        graph.edges.iter().filter(|e| e.kind == EdgeKind::Clip).map(|e| u64::from(e.frames)).sum();
+    assert_eq!(kept, in_graph);
+    for b in &coverage.behaviors {
+        let i = graph.behavior_index(&b.name).unwrap();
+        let clip_frames: u64 = graph
+            .edges
+            .iter()
+            .filter(|e| e.kind == EdgeKind::Clip && e.has_label(i))
+            .map(|e| u64::from(e.frames))
+            .sum();
+        assert_eq!(b.kept, clip_frames, "{}", b.name);
+    }
+    let dropped: Vec<&str> =
+        coverage.clips.iter().filter(|c| c.kept == 0).map(|c| c.name.as_str()).collect();
+    assert_eq!(coverage.dropped_clips, dropped);
 }

@@ -10,7 +10,9 @@ use serde_json::{Value, json};
 
 use super::clips::{ClipArg, load_all, parse_unit};
 use super::output::{Output, round};
+use motioncost::Control;
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
+use motioncost::graph::coverage::Coverage;
 use motioncost::graph::distance::Threshold;
 use motioncost::graph::{EdgeKind, MotionGraph, format};
 
@@ -113,7 +115,7 @@ pub fn build_from_files(
     let loaded = load_all(clips, skeleton, unit)?;
     let (prepared, behaviors) = prepare(&loaded, params.fps)?;
     let load_s = started.elapsed().as_secs_f64();
-    let (graph, mut report) = build(&prepared, behaviors, params)?;
+    let (graph, mut report) = build(&prepared, behaviors, params, &Control::new())?;
     report.seconds.insert(0, ("load", load_s));
     Ok((graph, report))
 }
@@ -139,10 +141,26 @@ pub fn build_summary(graph: &MotionGraph, report: &BuildReport) -> Value {
         summary["thresholds"] = Value::Object(per_group);
     }
     summary["scc_fraction"] = json!(round(report.scc_fraction, 4));
+    summary["coverage"] = coverage(&report.coverage);
     let seconds: serde_json::Map<String, Value> =
         report.seconds.iter().map(|(stage, s)| (stage.to_string(), json!(round(*s, 4)))).collect();
     summary["seconds"] = Value::Object(seconds);
     summary
+}
+
+/// Frames kept per behavior and per clip, and the clips pruning dropped.
+fn coverage(coverage: &Coverage) -> Value {
+    let behaviors: serde_json::Map<String, Value> = coverage
+        .behaviors
+        .iter()
+        .map(|b| (b.name.clone(), json!({ "frames": b.frames, "kept": b.kept })))
+        .collect();
+    let clips: Vec<Value> = coverage
+        .clips
+        .iter()
+        .map(|c| json!({ "clip": c.name, "frames": c.frames, "kept": c.kept }))
+        .collect();
+    json!({ "behaviors": behaviors, "clips": clips, "dropped_clips": coverage.dropped_clips })
 }
 
 /// What `graph show` prints: sizes and per-behavior counts.

@@ -1,16 +1,19 @@
 //! Building a compact motion graph from clips: transitions from the window
-//! distances, cut points, clip and blended transition edges with their
-//! ground motion, then pruning to strongly connected parts.
+//! distances (per block of behavior groups, [`super::blocks`]), cut
+//! points, clip and blended transition edges with their ground motion,
+//! then pruning to strongly connected parts.
 
 use std::collections::BTreeSet;
 use std::time::Instant;
 
-use glam::DVec3;
-
-use super::distance::{CandidateParams, DistanceError, Threshold, Windows};
+use super::blocks::{BlockStats, block_candidates};
+use super::coverage::Coverage;
+use super::distance::{DistanceError, Threshold};
+use super::groups::Groups;
 use super::model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 use super::prune::keep_connected;
 use super::threshold::group_thresholds;
+use crate::control::{Control, Phase};
 use crate::mocap::load::Clip;
 use crate::mocap::resample::{resample, source_position};
 use crate::mocap::{Poses, wrap_angle};
@@ -33,9 +36,13 @@ pub struct BuildParams {
     /// Transition window, frames at `fps`.
     pub window: usize,
     pub threshold: Threshold,
-    /// Tile side of the distance pass.
+    /// Tile side of the distance pass, in windows.
     pub block: usize,
-    /// Upper bound on candidate transitions kept in memory.
+    /// Upper bound on candidate transitions per block of the pair matrix
+    /// (each pair of behavior groups, see [`super::blocks`]): the lowest
+    /// ones are kept. Per block, so that a group whose pairs are all
+    /// close (people standing still) can only fill its own blocks; the
+    /// report's [`BuildReport::blocks`] says which blocks hit it.
     pub max_candidates: usize,
 }
 
@@ -47,7 +54,7 @@ impl Default for BuildParams {
             window: 10,
             threshold: Threshold::Percentile(DEFAULT_PERCENTILE),
             block: 256,
-            max_candidates: 1 << 22,
+            max_candidates: 1 << 20,
         }
     }
 }
@@ -77,7 +84,15 @@ pub struct BuildReport {
     pub transitions_kept: usize,
     /// Fraction of clip frames that survive pruning.
     pub scc_fraction: f64,
-    /// (stage, seconds) in order.
+    /// Frames kept per behavior and per clip, and the clips pruning
+    /// dropped.
+    pub coverage: Coverage,
+    /// One entry per block of the pair matrix, in the order run.
+    pub blocks: Vec<BlockStats>,
+    /// Group names, as [`BlockStats::groups`] numbers them.
+    pub groups: Vec<String>,
+    /// (stage, seconds) in order: `thresholds`, `distances` (the f32
+    /// passes), `refine` (their f64 re-checks), `assemble`, `prune`.
     pub seconds: Vec<(&'static str, f64)>,
 }
 
@@ -97,11 +112,21 @@ pub enum BuildError {
     #[error("the graph has no strongly connected part: no transitions under the threshold")]
     Empty,
     #[error(transparent)]
-    Distance(#[from] DistanceError),
+    Distance(DistanceError),
     #[error(transparent)]
     Limit(#[from] crate::limit::LimitExceeded),
     #[error("graph build {0}")]
     Interrupted(#[from] crate::control::Interrupted),
+}
+
+impl From<DistanceError> for BuildError {
+    /// A distance pass that was stopped is a build that was stopped.
+    fn from(e: DistanceError) -> Self {
+        match e {
+            DistanceError::Interrupted(i) => BuildError::Interrupted(i),
+            e => BuildError::Distance(e),
+        }
+    }
 }
 
 /// Prepares loaded clips for a build at `fps`: resamples them and turns
@@ -143,14 +168,27 @@ pub fn prepare(
 }
 
 /// Builds the compact graph of `clips`, pruned to its strongly connected
-/// parts (see [`keep_connected`]).
+/// parts (see [`keep_connected`]). Clips are grouped by behavior
+/// ([`Groups`]); each group gets its own threshold and each pair of groups
+/// its own block of the pair matrix, so a behavior's subgraph is the one
+/// it would get built alone.
+///
+/// `control` is checked throughout (inside the distance passes, between
+/// tiles) and hears [`Phase::Thresholds`], [`Phase::Distances`],
+/// [`Phase::Refine`] and [`Phase::Assemble`].
+///
+/// # Errors
+/// Invalid clips or parameters (see [`BuildError`]), no strongly
+/// connected part, or [`BuildError::Interrupted`].
 #[tracing::instrument(skip_all, fields(class = %params.class, clips = clips.len()))]
 pub fn build(
     clips: &[GraphClip],
     behaviors: Vec<String>,
     params: &BuildParams,
+    control: &Control,
 ) -> Result<(MotionGraph, BuildReport), BuildError> {
     validate(clips, params)?;
+    control.check()?;
     let mut report = BuildReport::default();
     let mut clock = Instant::now();
     let mut lap = |report: &mut BuildReport, stage: &'static str| {
@@ -159,81 +197,74 @@ pub fn build(
     };
 
     let joints = clips[0].poses.joints();
-    let mut positions: Vec<DVec3> = Vec::new();
-    let mut ranges = Vec::with_capacity(clips.len());
-    for clip in clips {
-        let start = positions.len() / joints;
-        positions.extend_from_slice(&clip.poses.positions);
-        ranges.push(start..start + clip.poses.frame_count());
-    }
-    report.frames = positions.len() / joints;
+    report.frames = clips.iter().map(|c| c.poses.frame_count()).sum();
+    report.windows = clips.iter().map(|c| c.poses.frame_count() + 1 - params.window).sum();
     let weights = vec![1.0; joints];
-    let windows = Windows::new(&positions, joints, &weights, params.window, &ranges)?;
-    report.windows = windows.len();
-    let groups = match params.threshold {
-        Threshold::Percentile(p) => {
-            group_thresholds(clips, &weights, params.window, p, params.block)?
+    let groups = Groups::of(clips, &behaviors);
+    let thresholds =
+        group_thresholds(clips, &groups, &weights, params.window, params.threshold, control)?;
+    report.threshold = thresholds.iter().copied().fold(0.0, f64::max);
+    report.thresholds = match params.threshold {
+        Threshold::Percentile(_) if groups.len() > 1 => {
+            groups.names.iter().cloned().zip(thresholds.iter().copied()).collect()
         }
-        Threshold::Absolute(_) => None,
+        _ => vec![(String::new(), report.threshold)],
     };
-    let threshold = groups.as_ref().map_or(params.threshold, |g| Threshold::Absolute(g.max()));
-    let candidates = windows.candidates(&CandidateParams {
-        threshold,
-        block: params.block,
-        max_candidates: params.max_candidates,
-    })?;
-    report.threshold = candidates.threshold;
-    report.thresholds = match &groups {
-        Some(g) => g.groups.iter().map(|&(bits, t)| (label_names(&behaviors, bits), t)).collect(),
-        None => vec![(String::new(), candidates.threshold)],
-    };
-    lap(&mut report, "distance");
+    lap(&mut report, "thresholds");
 
-    // Global frame → (clip, local frame).
-    let locate = |global: usize| {
-        let c = ranges.partition_point(|r| r.end <= global);
-        (c, global - ranges[c].start)
-    };
+    let (candidates, blocks) =
+        block_candidates(clips, &groups, &thresholds, &weights, params, control)?;
+    lap(&mut report, "distances");
+    // The re-checks ran inside the blocks: report them as their own stage.
+    let refine_s: f64 = blocks.iter().map(|b| b.refine_s).sum();
+    if let Some((_, distances)) = report.seconds.last_mut() {
+        *distances = (*distances - refine_s).max(0.0);
+    }
+    report.seconds.push(("refine", refine_s));
+    report.blocks = blocks;
+    report.groups = groups.names;
+
     let last_blend = params.window - 1;
-    let mut transitions = Vec::with_capacity(candidates.pairs.len() * 2);
-    for candidate in &candidates.pairs {
-        let (ca, fa) = locate(windows.starts()[candidate.a]);
-        let (cb, fb) = locate(windows.starts()[candidate.b]);
-        if groups.as_ref().is_some_and(|g| candidate.alignment.distance > g.pair(ca, cb)) {
-            continue;
-        }
+    let mut transitions = Vec::with_capacity(candidates.len() * 2);
+    for candidate in &candidates {
         let (alignment, t_ab) = (&candidate.alignment, candidate.alignment.ground_pose());
         transitions.push(Transition {
-            from: (ca, fa),
-            to: (cb, fb),
+            from: candidate.from,
+            to: candidate.to,
             align: t_ab,
             distance: alignment.distance,
         });
         let t_ba = t_ab.relative(GroundPose::default());
         transitions.push(Transition {
-            from: (cb, fb),
-            to: (ca, fa),
+            from: candidate.to,
+            to: candidate.from,
             align: t_ba,
             distance: alignment.distance,
         });
     }
+    drop(candidates);
     report.transitions = transitions.len();
 
+    control.check()?;
+    control.report(Phase::Assemble, 0.0);
     let graph = assemble(clips, behaviors, params, &transitions, last_blend);
+    drop(transitions);
     lap(&mut report, "assemble");
-    let total_frames: u64 =
-        graph.edges.iter().filter(|e| e.kind == EdgeKind::Clip).map(|e| u64::from(e.frames)).sum();
+    control.check()?;
+    control.report(Phase::Assemble, 0.5);
+    let coverage = Coverage::of(&graph);
     let graph = keep_connected(graph);
     lap(&mut report, "prune");
+    report.coverage = coverage.kept_in(&graph);
     if graph.edges.is_empty() {
         return Err(BuildError::Empty);
     }
-    let kept_frames: u64 =
-        graph.edges.iter().filter(|e| e.kind == EdgeKind::Clip).map(|e| u64::from(e.frames)).sum();
+    let (total_frames, kept_frames) = report.coverage.total();
     report.scc_fraction =
         if total_frames == 0 { 0.0 } else { kept_frames as f64 / total_frames as f64 };
     report.transitions_kept =
         graph.edges.iter().filter(|e| matches!(e.kind, EdgeKind::Transition { .. })).count();
+    control.report(Phase::Assemble, 1.0);
     tracing::debug!(
         nodes = graph.nodes.len(),
         edges = graph.edges.len(),
@@ -405,17 +436,6 @@ fn assemble(
         nodes,
         edges,
     }
-}
-
-/// `a+b` names of the behaviors in `bits`.
-fn label_names(behaviors: &[String], bits: u64) -> String {
-    let names: Vec<&str> = behaviors
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| bits >> i & 1 == 1)
-        .map(|(_, b)| b.as_str())
-        .collect();
-    if names.is_empty() { "unlabelled".into() } else { names.join("+") }
 }
 
 /// Ease-in/ease-out blend weight (Kovar's C¹ blend): 2t³ − 3t² + 1 falling

@@ -3,16 +3,22 @@
 //! nodes at transition points and edges that are runs of frames, each with
 //! its ground displacement and swept root path.
 //!
-//! Flow: [`distance`] (all-pairs window distances by blockwise GEMM, kept
+//! Flow: [`groups`] (clips by behavior) → [`threshold`] (each group's
+//! own) → [`blocks`] (the pair matrix one block per pair of groups, each
+//! a [`distance`] pass: all-pairs window distances by blockwise GEMM, kept
 //! only where they are thresholded local minima: the transitions) →
-//! [`build`] (compact graph, blends) → [`prune`] (largest SCCs) →
-//! [`edit`] (derived graphs) → [`format`](mod@format) (bytes);
-//! [`splice`] shortens chains for unrolling.
+//! [`build`] (compact graph, blends) → [`prune`] (largest SCCs, with
+//! [`coverage`] saying what they kept) → [`edit`] (derived graphs) →
+//! [`format`](mod@format) (bytes); [`splice`] shortens chains for
+//! unrolling.
 
+pub mod blocks;
 pub mod build;
+pub mod coverage;
 pub mod distance;
 pub mod edit;
 pub mod format;
+pub mod groups;
 mod model;
 pub mod prune;
 pub mod splice;

@@ -1,95 +1,63 @@
-//! Transition thresholds per behavior. A percentile over all pairs of a
-//! mixed class is dominated by its most self-similar clips (steady walks),
-//! which starves the rest (runs vary more from stride to stride, so few of
-//! their pairs fall under the walks' percentile). So each group of clips
-//! that show the same behavior gets the percentile of its own pairs, and a
-//! pair of windows must beat the lower threshold of its two groups.
-
-use std::ops::Range;
-
-use glam::DVec3;
+//! Transition thresholds per behavior group. A percentile over all pairs
+//! of a mixed class is dominated by its most self-similar clips (steady
+//! walks, people standing), which starves the rest (runs vary more from
+//! stride to stride, so few of their pairs fall under the walks'
+//! percentile). So each group of clips that show the same behavior
+//! ([`Groups`]) gets the percentile of its own pairs, and a pair of windows
+//! from two groups must beat the lower threshold of the two.
+//!
+//! A group's percentile comes from an exact sample of its own window pairs
+//! ([`Windows::percentile`]) over the same window set the group's block of
+//! the pair matrix uses, so it is bitwise the threshold the group would get
+//! built alone.
 
 use super::build::GraphClip;
-use super::distance::{CandidateParams, DistanceError, Threshold, Windows};
+use super::distance::{DistanceError, Threshold, Windows};
+use super::groups::{Groups, Stack};
+use crate::control::{Control, Phase};
 
-/// Which threshold applies to which pair of clips.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GroupThresholds {
-    /// Group of each clip.
-    pub group_of_clip: Vec<usize>,
-    /// Behavior bits and threshold of each group.
-    pub groups: Vec<(u64, f64)>,
-}
-
-impl GroupThresholds {
-    /// The largest threshold: what the all-pairs pass must screen with.
-    #[must_use]
-    pub fn max(&self) -> f64 {
-        self.groups.iter().map(|g| g.1).fold(0.0, f64::max)
-    }
-
-    /// The threshold a transition between these clips must beat.
-    #[must_use]
-    pub fn pair(&self, clip_a: usize, clip_b: usize) -> f64 {
-        let of = |c: usize| self.groups[self.group_of_clip[c]].1;
-        of(clip_a).min(of(clip_b))
-    }
-}
-
-/// A clip's behavior: the label bits most of its frames carry.
-fn dominant_labels(clip: &GraphClip) -> u64 {
-    let mut counts: Vec<(u64, usize)> = Vec::new();
-    for &bits in &clip.labels {
-        match counts.iter_mut().find(|(b, _)| *b == bits) {
-            Some((_, n)) => *n += 1,
-            None => counts.push((bits, 1)),
-        }
-    }
-    counts.into_iter().max_by_key(|&(bits, n)| (n, std::cmp::Reverse(bits))).map_or(0, |(b, _)| b)
-}
-
-/// Per-group thresholds for a percentile, or `None` when all clips form one
-/// group (then the all-pairs percentile is already the group's).
+/// The threshold of each group, in m² (summed over the window): the
+/// absolute one for all, or each group's own percentile. Reports
+/// [`Phase::Thresholds`] once per group.
 ///
 /// # Complexity
-/// One extra distance pass per group, over that group's clips only.
+/// `O(G · min(pairs, PERCENTILE_SAMPLE) · WS · J)` for a percentile.
+///
+/// # Errors
+/// Invalid window data or weights, a percentile outside `0..=100`, or
+/// [`DistanceError::Interrupted`].
 pub fn group_thresholds(
     clips: &[GraphClip],
+    groups: &Groups,
     weights: &[f64],
     window: usize,
-    percentile: f64,
-    block: usize,
-) -> Result<Option<GroupThresholds>, DistanceError> {
-    let mut groups: Vec<(u64, f64)> = Vec::new();
-    let group_of_clip: Vec<usize> = clips
-        .iter()
-        .map(|clip| {
-            let bits = dominant_labels(clip);
-            groups.iter().position(|g| g.0 == bits).unwrap_or_else(|| {
-                groups.push((bits, 0.0));
-                groups.len() - 1
-            })
-        })
-        .collect();
-    if groups.len() < 2 {
-        return Ok(None);
-    }
-    let joints = weights.len();
-    for (g, group) in groups.iter_mut().enumerate() {
-        let mut positions: Vec<DVec3> = Vec::new();
-        let mut ranges: Vec<Range<usize>> = Vec::new();
-        for (clip, _) in clips.iter().zip(&group_of_clip).filter(|(_, c)| **c == g) {
-            let start = positions.len() / joints;
-            positions.extend_from_slice(&clip.poses.positions);
-            ranges.push(start..start + clip.poses.frame_count());
+    threshold: Threshold,
+    control: &Control,
+) -> Result<Vec<f64>, DistanceError> {
+    let p = match threshold {
+        Threshold::Absolute(t) => return Ok(vec![t; groups.len()]),
+        Threshold::Percentile(p) if (0.0..=100.0).contains(&p) => p,
+        Threshold::Percentile(p) => {
+            return Err(DistanceError::Params(format!("percentile {p} is not within 0..=100")));
         }
-        let windows = Windows::new(&positions, joints, weights, window, &ranges)?;
-        let params = CandidateParams {
-            threshold: Threshold::Percentile(percentile),
-            block,
-            max_candidates: 1,
-        };
-        group.1 = windows.candidates(&params)?.threshold;
+    };
+    control.report(Phase::Thresholds, 0.0);
+    let mut out = Vec::with_capacity(groups.len());
+    for g in 0..groups.len() {
+        control.check()?;
+        let stack = Stack::of(clips, groups.members(g));
+        let joints = weights.len();
+        let windows = Windows::new(&stack.positions, joints, weights, window, &stack.ranges)?;
+        out.push(windows.percentile(p, control)?);
+        control.report(Phase::Thresholds, (g + 1) as f64 / groups.len() as f64);
     }
-    Ok(Some(GroupThresholds { group_of_clip, groups }))
+    Ok(out)
+}
+
+/// The threshold of the block between groups `g` and `h`: the lower of
+/// their two (a transition between behaviors must be as good as either
+/// behavior asks of its own).
+#[must_use]
+pub fn block_threshold(thresholds: &[f64], g: usize, h: usize) -> f64 {
+    thresholds[g].min(thresholds[h])
 }

@@ -1,11 +1,17 @@
-//! Shared test helpers: tolerant float asserts, sample paths and a
-//! procedural walker whose motion is known exactly.
+//! Shared test helpers: tolerant float asserts, sample paths, a
+//! procedural walker whose motion is known exactly, a studio-sized mixed
+//! library ([`library`]) and the process's peak memory.
 #![allow(dead_code)]
 
+pub mod library;
+
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
 use glam::{DMat3, DVec3};
 use motioncost::costmap::CostMap;
+use motioncost::graph::prune::restrict_to_behavior;
+use motioncost::graph::{EdgeKind, MotionGraph};
 use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
 
 /// Asserts `|a - b| <= tol`, printing both and the difference.
@@ -132,4 +138,63 @@ pub fn mean_gap(mc: &CostMap, ex: &CostMap) -> f64 {
         .map(|(m, e)| m - e)
         .collect();
     gaps.iter().sum::<f64>() / gaps.len() as f64
+}
+
+/// Peak resident memory of this process in MiB (`VmHWM` of
+/// `/proc/self/status`; `None` where there is no such file).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// A behavior's subgraph as frames: per clip (by name) the runs of frames
+/// its clip edges play, and its transitions (clip, frame, clip, frame,
+/// exact distance bits). Other behaviors' transitions cut a behavior's
+/// clips into more edges without changing this.
+#[derive(Debug, PartialEq, Eq)]
+pub struct FrameLevel {
+    pub runs: BTreeMap<String, Vec<(u32, u32)>>,
+    pub transitions: BTreeSet<(String, u32, String, u32, u64)>,
+}
+
+impl FrameLevel {
+    /// Frames of `graph`'s clips in `behavior`'s subgraph.
+    pub fn of(graph: &MotionGraph, behavior: &str) -> FrameLevel {
+        let b = graph.behavior_index(behavior).expect("the graph has the behavior");
+        let sub = restrict_to_behavior(graph, b);
+        let at = |node: u32| {
+            let n = sub.nodes[node as usize];
+            (sub.clips[n.clip as usize].name.clone(), n.frame)
+        };
+        let mut runs: BTreeMap<String, Vec<(u32, u32)>> = BTreeMap::new();
+        let mut transitions = BTreeSet::new();
+        for e in &sub.edges {
+            let ((from_clip, from), (to_clip, to)) = (at(e.from), at(e.to));
+            match e.kind {
+                EdgeKind::Clip => runs.entry(from_clip).or_default().push((from, to)),
+                EdgeKind::Transition { distance } => {
+                    transitions.insert((from_clip, from, to_clip, to, distance.to_bits()));
+                }
+            }
+        }
+        for spans in runs.values_mut() {
+            spans.sort_unstable();
+            let mut merged: Vec<(u32, u32)> = Vec::with_capacity(spans.len());
+            for &(s, e) in spans.iter() {
+                match merged.last_mut() {
+                    Some(last) if last.1 == s => last.1 = e,
+                    _ => merged.push((s, e)),
+                }
+            }
+            *spans = merged;
+        }
+        FrameLevel { runs, transitions }
+    }
+
+    /// Frames of all runs.
+    pub fn frames(&self) -> u64 {
+        self.runs.values().flatten().map(|(s, e)| u64::from(e - s)).sum()
+    }
 }
