@@ -36,13 +36,15 @@ fn hour_build() {
     let lib = library(&HOUR);
     let make_s = started.elapsed().as_secs_f64();
     let params = BuildParams { class: "studio".into(), ..BuildParams::default() };
-    let started = Instant::now();
+    let (started, cpu) = (Instant::now(), support::cpu_seconds());
     let (graph, report) =
         build(&lib.clips, lib.behaviors.clone(), &params, &Control::new()).expect("build");
     let total = started.elapsed().as_secs_f64();
+    let cpu =
+        support::cpu_seconds().zip(cpu).map_or("unknown".into(), |(b, a)| format!("{:.1}", b - a));
     let peak = support::peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
     println!(
-        "graph build 1 h       {total:>9.3} s end to end  ({} clips, {} behaviors, {} windows, {} nodes, {} edges, {} transitions; made in {make_s:.1} s); peak RSS {peak}",
+        "graph build 1 h       {total:>9.3} s end to end, {cpu} s CPU  ({} clips, {} behaviors, {} windows, {} nodes, {} edges, {} transitions; made in {make_s:.1} s); peak RSS {peak}",
         lib.clips.len(),
         lib.behaviors.len(),
         report.windows,

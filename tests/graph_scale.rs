@@ -67,12 +67,12 @@ fn every_behavior_of_a_hundred_thousand_windows_is_its_graph_alone() {
 #[test]
 fn a_cancelled_build_stops_inside_the_distance_pass() {
     let library = studio();
-    // Cancel from another thread once a fifth of the distance pass is done.
+    // Cancel from another thread once a tenth of the distance pass is done.
     let (tx, rx) = mpsc::channel();
     let once = Mutex::new(Some(tx));
     let control = Control::new().with_progress(move |p| {
         if p.phase == Phase::Distances
-            && p.fraction >= 0.2
+            && p.fraction >= 0.1
             && let Some(tx) = once.lock().expect("sender").take()
         {
             let _ = tx.send(());

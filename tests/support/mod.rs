@@ -140,6 +140,20 @@ pub fn mean_gap(mc: &CostMap, ex: &CostMap) -> f64 {
     gaps.iter().sum::<f64>() / gaps.len() as f64
 }
 
+/// CPU seconds (user + system) this process has used, from
+/// `/proc/self/stat` (in USER_HZ = 100 ticks per second); `None` where
+/// there is no such file. On a shared machine, CPU seconds next to wall
+/// seconds say how much of the machine a run had.
+pub fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name, which is in parentheses and may hold
+    // spaces: state is field 3, utime 14 and stime 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i - 3)?.parse::<f64>().ok();
+    Some((ticks(14)? + ticks(15)?) / 100.0)
+}
+
 /// Peak resident memory of this process in MiB (`VmHWM` of
 /// `/proc/self/status`; `None` where there is no such file).
 pub fn peak_rss_mib() -> Option<f64> {
