@@ -8,7 +8,7 @@
 //! candidate can be lost; every survivor is then recomputed, re-checked and
 //! thresholded in f64 with [`Windows::pair`].
 
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -334,15 +334,12 @@ impl Windows<'_> {
         packed: &Packed,
         control: &Control,
     ) -> Result<Acc, Interrupted> {
-        let tiles = region.tiling(params.block);
+        let tiling = region.tiling(params.block);
         // Tiles left in each tile row: the one that finishes a row reports.
-        let left: Vec<AtomicUsize> =
-            (0..region.tile_rows(params.block)).map(|_| AtomicUsize::new(0)).collect();
-        for tile in &tiles {
-            left[tile.row].fetch_add(1, Ordering::Relaxed);
-        }
+        let left: Vec<AtomicU64> =
+            (0..tiling.rows()).map(|r| AtomicU64::new(tiling.in_row(r))).collect();
         let done = AtomicU64::new(0);
-        let total = tiles.len().max(1) as f64;
+        let total = tiling.len().max(1) as f64;
         let cap = params.max_candidates;
         let screen = Screen { set: self, packed, limit: threshold };
         let row_spans: Vec<Span> =
@@ -350,8 +347,9 @@ impl Windows<'_> {
         let col_spans: Vec<Span> =
             region.col_tiles(params.block).map(|c| self.span_of(c)).collect();
         control.report(Phase::Distances, 0.0);
-        tiles
-            .par_iter()
+        (0..tiling.len())
+            .into_par_iter()
+            .map(|t| tiling.get(t))
             .try_fold(Acc::new, |mut acc, tile| {
                 control.check()?;
                 if row_spans[tile.row].may_reach(&col_spans[tile.col], threshold) {

@@ -94,21 +94,55 @@ impl Region {
 
     /// The tiles, row by row: a triangle keeps the tiles on and above its
     /// diagonal, a rectangle all of them.
-    pub(super) fn tiling(&self, block: usize) -> Vec<Tile> {
-        let triangle = self.is_triangle();
-        let cols: Vec<Range<usize>> = self.col_tiles(block).collect();
-        self.row_tiles(block)
-            .enumerate()
-            .flat_map(|(i, rows)| {
-                let skip = if triangle { i } else { 0 };
-                cols.iter().enumerate().skip(skip).map(move |(j, c)| Tile {
-                    row: i,
-                    col: j,
-                    rows: rows.clone(),
-                    cols: c.clone(),
-                })
-            })
-            .collect()
+    pub(super) fn tiling(&self, block: usize) -> Tiling {
+        let (block, triangle) = (block.max(1), self.is_triangle());
+        let (rows, cols) = (self.tile_rows(block), self.cols.len().div_ceil(block));
+        let mut starts = Vec::with_capacity(rows + 1);
+        let mut total = 0u64;
+        for i in 0..rows {
+            starts.push(total);
+            total += (if triangle { cols.saturating_sub(i) } else { cols }) as u64;
+        }
+        starts.push(total);
+        Tiling { region: self.clone(), block, triangle, starts }
+    }
+}
+
+/// The tiles of a region, numbered row by row and each made from its
+/// number, so that a pass of many small tiles holds no list of them.
+pub(super) struct Tiling {
+    region: Region,
+    block: usize,
+    triangle: bool,
+    /// The number of the first tile of each tile row, then the total.
+    starts: Vec<u64>,
+}
+
+impl Tiling {
+    /// Number of tiles.
+    pub fn len(&self) -> u64 {
+        self.starts.last().copied().unwrap_or(0)
+    }
+
+    /// Number of tile rows.
+    pub fn rows(&self) -> usize {
+        self.starts.len().saturating_sub(1)
+    }
+
+    /// Tiles in tile row `row`.
+    pub fn in_row(&self, row: usize) -> u64 {
+        self.starts[row + 1] - self.starts[row]
+    }
+
+    /// Tile number `t` (below [`len`](Self::len)).
+    pub fn get(&self, t: u64) -> Tile {
+        let row = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
+        let col = (t - self.starts[row]) as usize + if self.triangle { row } else { 0 };
+        let part = |r: &Range<usize>, i: usize| {
+            let start = r.start + i * self.block;
+            start..(start + self.block).min(r.end)
+        };
+        Tile { row, col, rows: part(&self.region.rows, row), cols: part(&self.region.cols, col) }
     }
 }
 
@@ -120,7 +154,10 @@ mod tests {
     fn tilings_cover_each_pair_once() {
         for region in [Region::triangle(3..40), Region::rectangle(0..13, 13..50)] {
             let mut seen = std::collections::BTreeSet::new();
-            for tile in region.tiling(8) {
+            let tiling = region.tiling(8);
+            for tile in (0..tiling.len()).map(|t| tiling.get(t)) {
+                assert_eq!(Some(&tile.rows), region.row_tiles(8).nth(tile.row).as_ref());
+                assert_eq!(Some(&tile.cols), region.col_tiles(8).nth(tile.col).as_ref());
                 for a in tile.rows.clone() {
                     for b in tile.cols.clone().filter(|&b| b > a) {
                         assert!(seen.insert((a, b)), "({a}, {b}) twice");
@@ -130,7 +167,9 @@ mod tests {
             let expected: usize =
                 region.rows.clone().map(|a| region.cols.clone().filter(|&b| b > a).count()).sum();
             assert_eq!(seen.len(), expected);
-            assert_eq!(region.tiling(8).len() as u64, region.tiles(8));
+            assert_eq!(tiling.len(), region.tiles(8));
+            let per_row: u64 = (0..tiling.rows()).map(|r| tiling.in_row(r)).sum();
+            assert_eq!(per_row, tiling.len());
         }
         assert!(Region::rectangle(0..10, 5..20).check(20).is_err());
         assert!(Region::triangle(0..21).check(20).is_err());
