@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 
 use std::sync::{Arc, Mutex};
 
-use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
+use motioncost::graph::build::{BuildError, BuildParams, BuildReport, build, prepare};
 use motioncost::graph::distance::{Threshold, Windows};
 use motioncost::graph::edit::{Edit, derive};
 use motioncost::graph::prune::restrict_to_behavior;
@@ -268,6 +268,21 @@ fn build_rejects_bad_parameters() {
     let (prepared, behaviors) = prepare(&mixed, 30.0).unwrap();
     let err = build(&prepared, behaviors, &BuildParams::default(), &Control::new()).unwrap_err();
     assert!(err.to_string().contains("small.bvh"), "{err}");
+    // Clips whose parts disagree, or with a position that is not finite,
+    // are named, not panicked over.
+    let (prepared, behaviors) = prepare(&clips, 30.0).unwrap();
+    let mut short_labels = prepared.clone();
+    short_labels[0].labels.pop();
+    let mut not_finite = prepared.clone();
+    not_finite[0].poses.positions[40].y = f64::NAN;
+    for broken in [short_labels, not_finite] {
+        let err = build(&broken, behaviors.clone(), &BuildParams::default(), &Control::new());
+        let err = err.unwrap_err();
+        assert!(
+            matches!(err, BuildError::BadClip { .. }) && err.to_string().contains("16_15"),
+            "{err}"
+        );
+    }
 }
 
 #[test]

@@ -105,6 +105,8 @@ pub enum BuildError {
     ClipTooShort { clip: String, frames: usize, fps: f64, needed: usize },
     #[error("clip {clip:?} has other joints than {first:?}: one graph needs one skeleton")]
     SkeletonMismatch { clip: String, first: String },
+    #[error("clip {clip:?}: {reason}")]
+    BadClip { clip: String, reason: String },
     #[error("more than {MAX_BEHAVIORS} behaviors")]
     TooManyBehaviors,
     #[error("invalid parameter {field}: {reason}")]
@@ -331,6 +333,26 @@ fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError>
                 needed: params.window + 1,
             });
         }
+        check_clip(clip)?;
+    }
+    Ok(())
+}
+
+/// A clip's parts agree (positions and labels for every frame) and its
+/// positions are finite, so errors name the clip, frame and joint.
+fn check_clip(clip: &GraphClip) -> Result<(), BuildError> {
+    let bad = |reason: String| Err(BuildError::BadClip { clip: clip.name.clone(), reason });
+    let (poses, frames) = (&clip.poses, clip.poses.frame_count());
+    if poses.positions.len() != frames * poses.joints() {
+        let (positions, joints) = (poses.positions.len(), poses.joints());
+        return bad(format!("{positions} positions for {frames} frames of {joints} joints"));
+    }
+    if clip.labels.len() != frames {
+        return bad(format!("{} label sets for {frames} frames", clip.labels.len()));
+    }
+    if let Some(k) = poses.positions.iter().position(|p| !p.is_finite()) {
+        let (frame, joint) = (k / poses.joints(), &poses.joint_names[k % poses.joints()]);
+        return bad(format!("joint {joint} is not finite in frame {frame}"));
     }
     Ok(())
 }
