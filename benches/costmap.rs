@@ -54,7 +54,7 @@ fn soldier() -> MotionGraph {
         .collect();
     let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).expect("prepare");
     let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
-    build(&prepared, behaviors, &params).expect("build").0
+    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
 }
 
 fn unroll(graph: &MotionGraph, behavior: usize, cells: usize, depth: Option<u32>) -> Unroll {

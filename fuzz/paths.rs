@@ -99,7 +99,7 @@ fn build_graph(clip: Clip) {
     let Ok((prepared, behaviors)) = prepare(&clips, &params) else {
         return;
     };
-    if let Ok((g, _)) = build(&prepared, behaviors, &params) {
+    if let Ok((g, _)) = build(&prepared, behaviors, &params, &motioncost::Control::new()) {
         graph(&format::to_bytes(&g));
     }
 }

@@ -55,7 +55,7 @@ fn graph(names: &[&str], label: &str) -> MotionGraph {
         .collect();
     let params = BuildParams::default();
     let (prepared, behaviors) = prepare(&clips, &params).expect("clips prepare");
-    let (graph, _) = build(&prepared, behaviors, &params).expect("graph builds");
+    let (graph, _) = build(&prepared, behaviors, &params, &Control::new()).expect("graph builds");
     assert_eq!(graph.behaviors, [label], "sidecar labels of {names:?}");
     graph
 }

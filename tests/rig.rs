@@ -119,7 +119,7 @@ fn run_graph(paths: &[PathBuf]) -> MotionGraph {
         .collect();
     let params = BuildParams { class: "runner".into(), ..BuildParams::default() };
     let (prepared, behaviors) = prepare(&clips, &params).expect("prepare");
-    build(&prepared, behaviors, &params).expect("build").0
+    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
 }
 
 fn run_map(graph: &MotionGraph) -> CostMap {

@@ -18,20 +18,39 @@
 //! window centroids `c_a, c_b` and centred coordinates,
 //! `B = Σw(x x' + z z')`, `A = Σw(x z' − x' z)`, `θ = atan2(A, B)`,
 //! `t = c_a − R_y(θ) c_b` and `D = S_a + S_b − 2Σw y y' − 2√(A² + B²)`,
-//! `S` being each window's centred second moment (y is centred on one
-//! global mean only: the alignment does not move vertically). `W` is
-//! folded into the centring. D is symmetric; `D(a, a) = 0`.
+//! `S` being each window's centred second moment (x and z about the
+//! window's centroid; y about each joint's mean height over the set: the
+//! alignment does not move vertically, so a per-joint constant cancels in
+//! D, and it keeps S, and with it the f32 error bound, small: a person
+//! standing still has a second moment of a few m² about that, not the tens
+//! their height spread gives). `W` is folded into the centring. D is
+//! symmetric; `D(a, a) = 0`.
 //!
 //! # Layout
-//! - this file: [`Windows`] (the window set, clip-aware), the exact f64
-//!   per-pair [`Windows::pair`] and [`Alignment`].
+//! - this file: [`Windows`] (the window set, clip-aware) and
+//!   [`Alignment`].
+//! - `exact`: the exact f64 per-pair [`Windows::pair`] and
+//!   [`Windows::distance`], the definition every faster path answers to.
 //! - `tile`: the f32 GEMM tiles of the all-pairs pass (frame-level Gram
 //!   matrices summed along diagonals; see there for why).
 //! - `candidates`: [`Windows::candidates`], the pass itself, keeping only
-//!   transition candidates, and their exact f64 re-check.
+//!   transition candidates.
+//! - `refine`: the exact f64 re-check of what the screen kept.
+//! - `region`: [`Region`], the part of the pair matrix one pass covers
+//!   (a triangle within one range of windows, or a rectangle between two),
+//!   and its tiles.
+//! - `percentile`: [`Windows::percentile`], thresholds from an exact
+//!   sample of pairs.
+//! - `bound`: a lower bound on `D` from each window's moments, which lets
+//!   the pass skip tiles no pair of which can be under the threshold.
 //! - `screen`: the vectorised f32 screen of one tile.
 
+mod bound;
 mod candidates;
+mod exact;
+mod percentile;
+mod refine;
+mod region;
 mod screen;
 mod tile;
 
@@ -48,6 +67,7 @@ pub use candidates::{
     Candidate, CandidateParams, Candidates, DEFAULT_BLOCK, PERCENTILE_SAMPLE, PhaseSeconds,
     Threshold,
 };
+pub use region::Region;
 
 /// The 3×3 neighbourhood of a pair, without the pair itself, in the
 /// order both the pass and the f64 re-check use.
@@ -133,11 +153,18 @@ pub struct Windows<'a> {
     /// Weighted ground centroid `(x, z)` of each window, mocap meters.
     centroids: Vec<(f64, f64)>,
     /// Centred second moment `S` of each window (x, z about its centroid,
-    /// y about `mean_y`).
+    /// y about each joint's entry in `heights`).
     moments: Vec<f64>,
-    /// Weighted mean height of all frames: subtracting it is exact (D only
-    /// sees height differences) and keeps the f32 pass small-valued.
-    mean_y: f64,
+    /// Per window, `2J` norms: of each joint's centred ground coordinates
+    /// over the window, then of its centred heights (`Σ` of their squares
+    /// is `S`), for the lower bound of `bound`.
+    norms: Vec<f64>,
+    /// Mean height of each joint over all frames: subtracting it is exact
+    /// (D only sees height differences of the same joint) and keeps the
+    /// moments, and so the f32 error bound, small.
+    heights: Vec<f64>,
+    /// `(w_j, heights[j])` of every point of a window, frame by frame.
+    point_weights: Vec<(f64, f64)>,
     /// `Σ_j w_j`.
     weight_sum: f64,
 }
@@ -200,14 +227,22 @@ impl<'a> Windows<'a> {
                 clip_of.resize(starts.len(), clip as u32);
             }
         }
-        let (mut wy, mut count) = (0.0, 0.0);
+        let mut heights = vec![0.0; joints];
+        let mut count = 0usize;
         for r in clips {
             for frame in positions[r.start * joints..r.end * joints].chunks_exact(joints) {
-                wy += frame.iter().zip(weights).map(|(p, w)| w * p.y).sum::<f64>();
-                count += weight_sum;
+                heights.iter_mut().zip(frame).for_each(|(h, p)| *h += p.y);
+                count += 1;
             }
         }
-        let mean_y = if count > 0.0 { wy / count } else { 0.0 };
+        if count > 0 {
+            heights.iter_mut().for_each(|h| *h /= count as f64);
+        }
+        // Sized by the window only when a window fits in some clip, so
+        // never by more than the frames given.
+        let point_weights = (0..if starts.is_empty() { 0 } else { window })
+            .flat_map(|_| weights.iter().copied().zip(heights.iter().copied()))
+            .collect();
         let mut set = Windows {
             positions,
             joints,
@@ -217,10 +252,18 @@ impl<'a> Windows<'a> {
             clip_of,
             centroids: Vec::new(),
             moments: Vec::new(),
-            mean_y,
+            norms: Vec::new(),
+            point_weights,
+            heights,
             weight_sum,
         };
-        (set.centroids, set.moments) = (0..set.len()).map(|k| set.centroid_and_moment(k)).unzip();
+        let mut norms = Vec::with_capacity(set.len() * 2 * joints);
+        for k in 0..set.len() {
+            let centroid = set.centroid(k);
+            set.centroids.push(centroid);
+            set.moments.push(set.moment_and_norms(k, centroid, &mut norms));
+        }
+        set.norms = norms;
         Ok(set)
     }
 
@@ -276,6 +319,15 @@ impl<'a> Windows<'a> {
         k + 1 < self.len() && self.clip_of[k + 1] == self.clip_of[k]
     }
 
+    /// Per window: one past the last window of its clip.
+    fn clip_ends(&self) -> Vec<usize> {
+        let mut clip_end = vec![0; self.len()];
+        for k in (0..self.len()).rev() {
+            clip_end[k] = if self.has_next(k) { clip_end[k + 1] } else { k + 1 };
+        }
+        clip_end
+    }
+
     /// The neighbour of `(a, b)` at `step` (from [`NEIGHBOURS`]), when
     /// both moved windows stay in their clips.
     fn neighbour(&self, a: usize, b: usize, (da, db): (i8, i8)) -> Option<(usize, usize)> {
@@ -299,66 +351,38 @@ impl<'a> Windows<'a> {
         frames.flat_map(|f| self.weights.iter().zip(f).map(|(&w, &p)| (w, p)))
     }
 
-    fn centroid_and_moment(&self, k: usize) -> ((f64, f64), f64) {
+    /// The weighted ground centroid of window `k`.
+    fn centroid(&self, k: usize) -> (f64, f64) {
         let total = self.weight_sum * self.window as f64;
         let (sx, sz) = self.points(k).fold((0.0, 0.0), |(x, z), (w, p)| (x + w * p.x, z + w * p.z));
-        let (cx, cz) = (sx / total, sz / total);
-        let moment = self
-            .points(k)
-            .map(|(w, p)| {
-                let (x, y, z) = (p.x - cx, p.y - self.mean_y, p.z - cz);
-                w * (x * x + y * y + z * z)
-            })
-            .sum();
-        ((cx, cz), moment)
+        (sx / total, sz / total)
     }
 
-    /// The exact f64 distance and alignment of windows `a` and `b` (b moved
-    /// onto a), from direct sums over the points. Bitwise symmetric in the
-    /// distance; `pair(b, a)` is the inverse motion.
-    ///
-    /// # Complexity
-    /// `O(WS · J)`.
-    ///
-    /// # Panics
-    /// If `a` or `b` is not below [`len`](Self::len).
-    #[must_use]
-    pub fn pair(&self, a: usize, b: usize) -> Alignment {
-        let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
-        let (mut cross_b, mut cross_a, mut cross_y) = (0.0, 0.0, 0.0);
-        let frames = |k: usize| self.span(k).chunks_exact(self.joints);
-        for (fa, fb) in frames(a).zip(frames(b)) {
-            for ((p, q), &w) in fa.iter().zip(fb).zip(self.weights) {
-                let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
-                cross_b += w * (px * qx + pz * qz);
-                cross_a += w * (px * qz - qx * pz);
-                cross_y += w * ((p.y - self.mean_y) * (q.y - self.mean_y));
+    /// The centred second moment `S` of window `k`; appends its `2J`
+    /// norms (see `norms`) to `out`.
+    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), out: &mut Vec<f64>) -> f64 {
+        let j = self.joints;
+        let start = out.len();
+        out.resize(start + 2 * j, 0.0);
+        let parts = &mut out[start..];
+        for frame in self.span(k).chunks_exact(j) {
+            for (i, ((p, w), h)) in frame.iter().zip(self.weights).zip(&self.heights).enumerate() {
+                let (x, y, z) = (p.x - cx, p.y - h, p.z - cz);
+                parts[i] += w * (x * x + z * z);
+                parts[j + i] += w * y * y;
             }
         }
-        let rotation = cross_a.hypot(cross_b);
-        let distance = (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0);
-        let theta = cross_a.atan2(cross_b);
-        let (s, c) = theta.sin_cos();
-        let translation = (ax - (c * bx + s * bz), az - (-s * bx + c * bz));
-        Alignment { distance, theta, translation }
+        let moment = parts.iter().sum();
+        parts.iter_mut().for_each(|v| *v = v.sqrt());
+        moment
     }
 
-    /// The full `len × len` matrix of [`pair`](Self::pair) distances,
-    /// row-major. For tests and small sets only.
-    ///
-    /// # Complexity
-    /// `O(N² · WS · J)` time and `O(N²)` memory.
-    #[must_use]
-    pub fn distance_matrix_f64(&self) -> Vec<f64> {
-        let n = self.len();
-        let mut m = vec![0.0; n * n];
-        for a in 0..n {
-            for b in a..n {
-                let d = self.pair(a, b).distance;
-                m[a * n + b] = d;
-                m[b * n + a] = d;
-            }
-        }
-        m
+    /// Window `k`'s second moment in its ground and height parts
+    /// (`S_xz + S_y = S`, up to rounding).
+    fn moment_parts(&self, k: usize) -> (f64, f64) {
+        let norms = &self.norms[2 * self.joints * k..2 * self.joints * (k + 1)];
+        let (ground, height) = norms.split_at(self.joints);
+        let squares = |v: &[f64]| v.iter().map(|n| n * n).sum();
+        (squares(ground), squares(height))
     }
 }

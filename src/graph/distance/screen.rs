@@ -4,7 +4,7 @@
 
 use std::ops::Range;
 
-use super::candidates::{Acc, Kept, Screened, pair_hash};
+use super::candidates::{Acc, Kept, Screened};
 use super::tile::{self, Packed};
 use super::{NEIGHBOURS, Windows};
 
@@ -12,14 +12,23 @@ use super::{NEIGHBOURS, Windows};
 pub(super) struct Screen<'s, 'a> {
     pub set: &'s Windows<'a>,
     pub packed: &'s Packed,
-    /// Absolute threshold, or infinity when it is a percentile.
+    /// The threshold, in m².
     pub limit: f64,
-    /// Percentile sampling: pair `(a, b)` is in the sample when
-    /// `(b + offset(a)) % step == 0`, `offset` a fixed hash of the row.
-    pub sample_step: Option<usize>,
 }
 
 impl Screen<'_, '_> {
+    /// The first column of `cols` row `a` may pair with: `b > a`, and not
+    /// within one window of `a` in its clip (that run comes right after
+    /// `a`).
+    fn first_col(&self, a: usize, cols: &Range<usize>) -> usize {
+        cols.start.max((a + self.set.window).min(self.packed.clip_end[a]))
+    }
+
+    /// Allowed pairs `a < b` of the tile `rows × cols`.
+    pub fn allowed(&self, rows: Range<usize>, cols: &Range<usize>) -> u64 {
+        rows.map(|a| cols.end.saturating_sub(self.first_col(a, cols)) as u64).sum()
+    }
+
     /// Computes the tile `rows × cols` with a one-window halo and screens
     /// its allowed pairs `a < b`.
     pub fn tile(&self, rows: Range<usize>, cols: Range<usize>, acc: &mut Acc) {
@@ -73,8 +82,7 @@ impl Screen<'_, '_> {
         acc.bound.resize(width, 0.0);
         let limit = (self.limit as f32).next_up();
         for a in rows {
-            // Same-clip windows closer than WS are the run right after a.
-            let start = cols.start.max((a + set.window).min(p.clip_end[a]));
+            let start = self.first_col(a, &cols);
             if start >= cols.end {
                 continue;
             }
@@ -93,13 +101,6 @@ impl Screen<'_, '_> {
                 *o = min(lowest + (slack_a + slack_b), acc.cutoff);
             }
             let row = &d[r * nc + skip..r * nc + skip + width];
-            if let Some(step) = self.sample_step {
-                let offset = (pair_hash(a, 0) % step as u64) as usize;
-                let from = start + (step - (start + offset) % step) % step;
-                for b in (from..cols.end).step_by(step) {
-                    acc.sample.push(Screened { d: row[b - cols.start], a: a as u32, b: b as u32 });
-                }
-            }
             let first = start - cols.start;
             let chunks = row[first..].chunks(16).zip(acc.bound[first..].chunks(16));
             for (i, (values, bounds)) in chunks.enumerate() {

@@ -24,7 +24,7 @@ use super::Windows;
 pub(super) struct Packed {
     /// Per frame: `√w_j (x − c_x)` then `√w_j (z − c_z)`, `2J` values.
     xz: Vec<f32>,
-    /// Per frame: `√w_j (y − ȳ)`, `J` values.
+    /// Per frame: `√w_j (y − h_j)`, `h_j` joint j's mean height; `J` values.
     y: Vec<f32>,
     /// Per window: `√Σw (c_x(f+i) − c̄_x)` then the same for z, `2·WS`.
     u: Vec<f32>,
@@ -58,10 +58,10 @@ impl Packed {
                 .fold((0.0, 0.0), |(x, z), (p, w)| (x + w * p.x, z + w * p.z));
             let (cx, cz) = (cx / set.weight_sum, cz / set.weight_sum);
             centre.push((cx, cz));
-            for (k, (p, r)) in frame.iter().zip(&roots).enumerate() {
+            for (k, ((p, r), h)) in frame.iter().zip(&roots).zip(&set.heights).enumerate() {
                 xz_row[k] = (r * (p.x - cx)) as f32;
                 xz_row[j + k] = (r * (p.z - cz)) as f32;
-                y_row[k] = (r * (p.y - set.mean_y)) as f32;
+                y_row[k] = (r * (p.y - h)) as f32;
             }
         }
         let ws = set.window;
@@ -79,23 +79,32 @@ impl Packed {
                 (uq_row[i], uq_row[ws + i]) = (dz as f32, -dx as f32);
             }
         }
-        // A rigorous f32 error bound. Each of the three cross terms (B, A
-        // and the y term) is a sum of products whose absolute values add up
-        // to at most (S_a + S_b)/2 (Cauchy–Schwarz on the centred
-        // coordinates), through at most `depth` roundings: the inputs (2),
-        // the frame GEMM (2J), the window sum (WS), the window GEMM
-        // (2·WS + 1). D takes 2·(|ΔB| + |ΔA| + |Δy|), plus a few roundings of
-        // the moments and of the final combination.
-        let depth = 2 * j + 2 + 3 * ws + 1;
-        let factor = (3 * depth + 8) as f64 * f64::from(f32::EPSILON);
+        // A rigorous f32 error bound. B and A are sums of products of
+        // ground coordinates (frame-centred, then the centroid tracks)
+        // whose absolute values add up to at most (X_a + X_b)/2, X = S_xz
+        // the ground part of the moment (Cauchy–Schwarz on the centred
+        // coordinates); the height term's add up to (Y_a + Y_b)/2, Y = S_y.
+        // Each goes through at most `depth` roundings: the inputs (2), the
+        // frame GEMM (2J), the window sum (WS), the window GEMM (2·WS + 1).
+        // D takes 2·(|Δ√(A² + B²)| + |Δy|) ≤ 2·(√(ΔA² + ΔB²) + |Δy|), so
+        // γ·(√2·(X_a + X_b) + Y_a + Y_b), plus a few roundings of the
+        // moments and of the final combination (8·ε·(S_a + S_b)). The
+        // slack of window k is its half: γ·(√2·X_k + Y_k) + 8·ε·S_k.
+        let eps = f64::from(f32::EPSILON);
+        let gamma = (2 * j + 2 + 3 * ws + 1) as f64 * eps;
         let moment = set.moments.iter().map(|&s| s as f32).collect();
-        let slack = set.moments.iter().map(|&s| (factor * s) as f32 + f32::MIN_POSITIVE).collect();
+        let slack = (0..set.len())
+            .map(|k| {
+                let (ground, height) = set.moment_parts(k);
+                let bound = gamma * (std::f64::consts::SQRT_2 * ground + height)
+                    + 8.0 * eps * set.moments[k];
+                // Rounding of the parts and of this sum: well inside 1e-9.
+                (bound * (1.0 + 1e-9)) as f32 + f32::MIN_POSITIVE
+            })
+            .collect();
         let prev = (0..set.len()).map(|k| set.has_prev(k)).collect();
         let next = (0..set.len()).map(|k| set.has_next(k)).collect();
-        let mut clip_end = vec![0; set.len()];
-        for k in (0..set.len()).rev() {
-            clip_end[k] = if set.has_next(k) { clip_end[k + 1] } else { k + 1 };
-        }
+        let clip_end = set.clip_ends();
         Packed { xz, y, u, uq, moment, slack, prev, next, clip_end }
     }
 }
@@ -268,22 +277,17 @@ pub(super) fn distances(
 }
 
 /// `out[k] = Σ_{i < terms} g[base + i·step + k]`: one diagonal window sum
-/// per output, summed in registers a chunk at a time.
+/// per output, added one shifted row at a time in `i` order (the order the
+/// error bound of [`Packed::slack`] counts). Whole rows of slices keep the
+/// additions vectorised at any optimisation level, tails included.
 #[inline(always)]
 fn shifted_sum(out: &mut [f32], g: &[f32], base: usize, step: usize, terms: usize) {
-    const LANES: usize = 16;
-    let mut chunks = out.chunks_exact_mut(LANES);
-    let mut k = base;
-    for chunk in &mut chunks {
-        let mut acc = [0.0f32; LANES];
-        for i in 0..terms {
-            let src = &g[k + i * step..][..LANES];
-            acc.iter_mut().zip(src).for_each(|(a, s)| *a += s);
+    let width = out.len();
+    out.fill(0.0);
+    for i in 0..terms {
+        let start = base + i * step;
+        for (o, s) in out.iter_mut().zip(&g[start..start + width]) {
+            *o += s;
         }
-        chunk.copy_from_slice(&acc);
-        k += LANES;
-    }
-    for (j, o) in chunks.into_remainder().iter_mut().enumerate() {
-        *o = (0..terms).fold(0.0, |acc, i| acc + g[k + j + i * step]);
     }
 }
