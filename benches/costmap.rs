@@ -5,7 +5,9 @@
 //! numpy version of the paper's Monte Carlo measured on this machine.
 //!
 //! Run: `cargo bench --bench costmap` (release profile, the default rayon
-//! pool). It takes about two minutes.
+//! pool). It takes about two minutes. `COSTMAP_BENCH=walk-rate` prints only
+//! the Monte Carlo walks/s rows (a few seconds), for iterating on the walk
+//! loop.
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -205,6 +207,9 @@ fn main() {
             );
             row(what, &format!("{name} 10x10"), format!("{rate:.0}"), "walks/s", &notes);
         }
+    }
+    if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "walk-rate") {
+        return;
     }
 
     let mut maps100 = Vec::new();
