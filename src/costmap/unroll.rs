@@ -308,7 +308,13 @@ impl Unroll {
     #[inline]
     pub(crate) fn out_of_reach(&self, x: f64, y: f64, frames_left: u32) -> bool {
         let [x0, x1, y0, y1] = self.extent();
-        let gap = (x0 - x).max(x - x1).max(0.0).hypot((y0 - y).max(y - y1).max(0.0));
+        let (dx, dy) = ((x0 - x).max(x - x1).max(0.0), (y0 - y).max(y - y1).max(0.0));
+        // On the grid (the common case in a walk) the gap is 0: skip `hypot`,
+        // a libm call, for the same answer.
+        if dx == 0.0 && dy == 0.0 {
+            return false;
+        }
+        let gap = dx.hypot(dy);
         gap > 0.0 && f64::from(frames_left) * self.max_step < gap
     }
 
