@@ -271,7 +271,8 @@ fn random_walk<F: FnMut(usize, f64)>(
     mark: &mut F,
 ) -> u32 {
     let depth = u.depth_frames();
-    let mut edge = &u.edges[start.edge as usize];
+    let mut index = start.edge;
+    let mut edge = &u.edges[index as usize];
     let mut from = start.frame;
     let mut pose = start.pose;
     let mut t = 0;
@@ -289,11 +290,12 @@ fn random_walk<F: FnMut(usize, f64)>(
         if u.out_of_reach(pose.x, pose.y, depth - t) {
             return t;
         }
-        let next = u.candidates(edge.to, &pose, scratch);
+        let next = u.candidates_after(index, &pose, scratch);
         if next.is_empty() {
             return t;
         }
-        edge = &u.edges[next[pick(rng, next.len())] as usize];
+        index = next[pick(rng, next.len())];
+        edge = &u.edges[index as usize];
         from = 0;
     }
 }

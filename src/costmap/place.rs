@@ -94,6 +94,21 @@ impl Unroll {
         scratch
     }
 
+    /// [`candidates`](Self::candidates) after playing all of edge `edge`.
+    #[inline(always)]
+    pub(crate) fn candidates_after<'s>(
+        &'s self,
+        edge: u32,
+        pose: &Pose,
+        scratch: &'s mut Vec<u32>,
+    ) -> &'s [u32] {
+        if self.env.as_ref().is_some_and(LocalEnvironment::has_zones) {
+            return self.candidates(self.edges[edge as usize].to, pose, scratch);
+        }
+        let [first, end] = self.successors[edge as usize];
+        &self.out_edges[first as usize..end as usize]
+    }
+
     fn enters_licensed_zone(&self, env: &LocalEnvironment, e: &CompiledEdge, pose: &Pose) -> bool {
         let pts = &self.points[e.start..=e.start + e.frames as usize];
         pts.windows(2)

@@ -122,6 +122,9 @@ pub struct Unroll {
     pub(super) points: Vec<[f64; 2]>,
     pub(super) out_offsets: Vec<usize>,
     pub(super) out_edges: Vec<u32>,
+    /// Per edge, the range of `out_edges` leaving its end node: a walk's
+    /// next edge is one small lookup away, not two.
+    pub(super) successors: Vec<[u32; 2]>,
     pub(crate) starts: Vec<Start>,
     pub(crate) env: Option<LocalEnvironment>,
     primary_labels: u64,
@@ -164,6 +167,7 @@ impl Unroll {
             points: Vec::new(),
             out_offsets: Vec::new(),
             out_edges: Vec::new(),
+            successors: Vec::new(),
             starts: Vec::new(),
             env,
             primary_labels,
@@ -223,6 +227,10 @@ impl Unroll {
             u.out_edges.extend(list);
             u.out_offsets.push(u.out_edges.len());
         }
+        // Fits: `out_edges` holds each compiled edge (u32-indexed) once.
+        u.successors = (u.edges.iter())
+            .map(|e| [e.to as usize, e.to as usize + 1].map(|n| u.out_offsets[n] as u32))
+            .collect();
         u.depth = u.depth_bound(params.max_depth_frames)?;
         Ok(u)
     }
