@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::grid::CostMap;
-use super::place::Start;
+use super::place::{CompiledEdge, OFF_GRID, OVERRUN, Pose, Start, mark_changes};
 use super::unroll::{CostMapError, Unroll};
 
 /// Walks per batch: the unit of parallel work, seeding and stop checks.
@@ -212,6 +212,36 @@ fn run_batch(
     cancel: &AtomicBool,
     deadline: Option<Instant>,
 ) -> Option<Batch> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, all `run_batch_avx2` is compiled for.
+        return unsafe { run_batch_avx2(u, seed, b, walks, cancel, deadline) };
+    }
+    run_batch_body(u, seed, b, walks, cancel, deadline)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn run_batch_avx2(
+    u: &Unroll,
+    seed: u64,
+    b: u64,
+    walks: u64,
+    cancel: &AtomicBool,
+    deadline: Option<Instant>,
+) -> Option<Batch> {
+    run_batch_body(u, seed, b, walks, cancel, deadline)
+}
+
+#[inline(always)]
+fn run_batch_body(
+    u: &Unroll,
+    seed: u64,
+    b: u64,
+    walks: u64,
+    cancel: &AtomicBool,
+    deadline: Option<Instant>,
+) -> Option<Batch> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(b);
     let cells = u.grid().len();
@@ -223,6 +253,10 @@ fn run_batch(
         walk: vec![0; cells],
     };
     let mut scratch = Vec::new();
+    // Open maps: each walk writes its frames' cells here, then marks them
+    // in one pass (room for a kernel pass past the depth bound).
+    let mut cells =
+        if u.is_open() { vec![OFF_GRID; u.depth_frames() as usize + OVERRUN] } else { Vec::new() };
     for w in 0..walks {
         if cancel.load(Ordering::Relaxed) {
             return None;
@@ -233,12 +267,20 @@ fn run_batch(
         }
         let start = &u.starts[pick(&mut rng, u.starts.len())];
         let (cost, walk) = (&mut out.cost, &mut out.walk);
-        out.frames += u64::from(random_walk(u, start, &mut rng, &mut scratch, &mut |i, c| {
+        let mut mark = |i: usize, c: f64| {
             if c < cost[i] {
                 cost[i] = c;
                 walk[i] = w as u32;
             }
-        }));
+        };
+        let frames = if u.is_open() {
+            let frames = random_walk(u, start, &mut rng, &mut scratch, &mut Cells(&mut cells));
+            mark_changes(&cells[..frames as usize], 0, &mut mark);
+            frames
+        } else {
+            random_walk(u, start, &mut rng, &mut scratch, &mut Marks(&mut mark))
+        };
+        out.frames += u64::from(frames);
     }
     Some(out)
 }
@@ -260,15 +302,68 @@ fn pick(rng: &mut ChaCha8Rng, n: usize) -> usize {
     ((u128::from(rng.next_u64()) * n as u128) >> 64) as usize
 }
 
+/// What a walk does with each stretch of an edge it plays.
+trait Place {
+    /// Plays frames `from + 1 ..= to` of `e` at `pose`, `t0` frames into
+    /// the walk; false if an obstacle cut the edge.
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool;
+}
+
+/// Open maps: the frames' cells, indexed by frame, marked after the walk.
+struct Cells<'a>(&'a mut [u32]);
+
+impl Place for Cells<'_> {
+    #[inline(always)]
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool {
+        u.open_cells(e, from, to, pose, &mut self.0[t0 as usize..]);
+        true
+    }
+}
+
+/// Any map: [`Unroll::trace`] marks as it goes.
+struct Marks<'a, F>(&'a mut F);
+
+impl<F: FnMut(usize, f64)> Place for Marks<'_, F> {
+    #[inline(always)]
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool {
+        u.trace(e, from, to, pose, t0, self.0)
+    }
+}
+
 /// One walk from `start`: the rest of its edge, then random usable
 /// out-edges until the depth bound, a dead end or an obstacle. Returns the
 /// frames played.
-fn random_walk<F: FnMut(usize, f64)>(
+#[inline(always)]
+fn random_walk(
     u: &Unroll,
     start: &Start,
     rng: &mut ChaCha8Rng,
     scratch: &mut Vec<u32>,
-    mark: &mut F,
+    place: &mut impl Place,
 ) -> u32 {
     let depth = u.depth_frames();
     let mut index = start.edge;
@@ -278,7 +373,7 @@ fn random_walk<F: FnMut(usize, f64)>(
     let mut t = 0;
     loop {
         let take = (edge.frames - from).min(depth - t);
-        if !u.trace(edge, from, from + take, &pose, t, mark) {
+        if !place.place(u, edge, from, from + take, &pose, t) {
             return t;
         }
         t += take;

@@ -7,6 +7,15 @@ use super::obstacles::LocalEnvironment;
 use super::unroll::Unroll;
 use crate::graph::GroundPose;
 
+/// Frames per pass of the open-map cell kernel.
+const LANES: usize = 4;
+/// How far the kernel may read and write past an edge's frames; the
+/// compiled points end with this much padding.
+pub(crate) const OVERRUN: usize = LANES - 1;
+
+/// A frame's cell when it is off the grid.
+pub(crate) const OFF_GRID: u32 = u32::MAX;
+
 /// A root pose in the grid's local frame, with its heading's cosine and
 /// sine kept so placing a frame is two multiply-adds per axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,7 +128,7 @@ impl Unroll {
     /// timed `t0 + i − from`, and calls `mark(cell, cost)` for each frame
     /// on the grid. Returns false if the path entered an obstacle or a zone
     /// the edge may not enter: the frames before that still count.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn trace<F: FnMut(usize, f64)>(
         &self,
         e: &CompiledEdge,
@@ -129,7 +138,7 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) -> bool {
-        if self.env.is_none() && self.alpha == 0.0 {
+        if self.is_open() {
             self.trace_open(e, from, to, pose, t0, mark);
             true
         } else {
@@ -137,9 +146,15 @@ impl Unroll {
         }
     }
 
-    /// The common case, nothing to stop at: cells for a chunk of frames in
-    /// one branch-free (vectorizable) pass, then the marks.
-    #[inline]
+    /// Whether [`trace`](Self::trace) can never stop a path or add `α`
+    /// terms, so that cells alone decide the marks.
+    pub(crate) fn is_open(&self) -> bool {
+        self.env.is_none() && self.alpha == 0.0
+    }
+
+    /// The common case, nothing to stop at: cells for up to `CHUNK`
+    /// frames in one branch-free pass, then marks where the cell changed.
+    #[inline(always)]
     fn trace_open<F: FnMut(usize, f64)>(
         &self,
         e: &CompiledEdge,
@@ -149,7 +164,33 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) {
-        const CHUNK: usize = 64;
+        const CHUNK: u32 = 64;
+        let mut cells = [OFF_GRID; CHUNK as usize + OVERRUN];
+        let mut first = from;
+        while first < to {
+            let last = to.min(first + CHUNK);
+            self.open_cells(e, first, last, pose, &mut cells);
+            mark_changes(&cells[..(last - first) as usize], t0 + first - from, mark);
+            first = last;
+        }
+    }
+
+    /// The cells of frames `from + 1 ..= to` of `e` placed at `pose`, into
+    /// `out[..to - from]` ([`OFF_GRID`] off the grid), [`LANES`] frames at
+    /// a time in one branch-free (vectorizable) pass. Up to `LANES − 1`
+    /// values past those are garbage.
+    ///
+    /// # Panics
+    /// If `out` is shorter than `to − from` rounded up to `LANES`.
+    #[inline(always)]
+    pub(crate) fn open_cells(
+        &self,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        out: &mut [u32],
+    ) {
         let g = &self.grid;
         let inv = 1.0 / g.cell_size_m;
         // Shifted one cell up so that truncating toward zero is floor on
@@ -158,21 +199,14 @@ impl Unroll {
         let (bx, by) = (pose.x * inv + ox, pose.y * inv + oy);
         let (c, s) = (pose.c * inv, pose.s * inv);
         let (nx, ny) = (g.cells_x as u32, g.cells_y as u32);
-        let pts = &self.points[e.start + from as usize + 1..=e.start + to as usize];
-        let mut cells = [0u32; CHUNK];
-        let mut t = t0;
-        for chunk in pts.chunks(CHUNK) {
-            for (cell, q) in cells.iter_mut().zip(chunk) {
-                let col = ((bx + c * q[0] - s * q[1]) as i32).wrapping_sub(1) as u32;
-                let row = ((by + s * q[0] + c * q[1]) as i32).wrapping_sub(1) as u32;
-                *cell = if col < nx && row < ny { row * nx + col } else { u32::MAX };
-            }
-            for &cell in &cells[..chunk.len()] {
-                t += 1;
-                if cell != u32::MAX {
-                    mark(cell as usize, f64::from(t));
-                }
-            }
+        let first = e.start + from as usize + 1;
+        let n = ((to - from) as usize).next_multiple_of(LANES);
+        // The padding at the end of `points` keeps this in bounds.
+        let pts = &self.points[first..first + n];
+        for (cell, q) in out[..n].iter_mut().zip(pts) {
+            let col = shifted_index(bx + c * q[0] - s * q[1]).wrapping_sub(1);
+            let row = shifted_index(by + s * q[0] + c * q[1]).wrapping_sub(1);
+            *cell = if col < nx && row < ny { row * nx + col } else { OFF_GRID };
         }
     }
 
@@ -223,5 +257,56 @@ impl Unroll {
             }
         }
         true
+    }
+}
+
+/// `v as i32 as u32` for shifted cell coordinates, without the NaN and
+/// saturation branches `as` needs: NaN and negatives become 0 (which the
+/// caller rejects like any negative), and huge values saturate as `as`
+/// would.
+#[inline(always)]
+fn shifted_index(v: f64) -> u32 {
+    let v = if v > 0.0 { v } else { 0.0 };
+    let v = if v < 2147483647.0 { v } else { 2147483647.0 };
+    // SAFETY: `v` is in `[0, i32::MAX]` (NaN failed the first test).
+    unsafe { v.to_int_unchecked::<i32>() as u32 }
+}
+
+/// Calls `mark(cell, t0 + i + 1)` for each frame `i` on the grid whose
+/// cell differs from frame `i − 1`'s (and for frame 0). Costs rise by a
+/// frame per frame, so a frame in the cell its predecessor marked could
+/// never lower that cell; most frames are such, so the comparison runs
+/// [`BLOCK`] frames at a time and only changes reach `mark`.
+#[inline(always)]
+pub(crate) fn mark_changes<F: FnMut(usize, f64)>(cells: &[u32], t0: u32, mark: &mut F) {
+    const BLOCK: usize = 8;
+    let Some(&first) = cells.first() else {
+        return;
+    };
+    let mut mark_at = |i: usize, cell: u32| {
+        if cell != OFF_GRID {
+            mark(cell as usize, f64::from(t0 + i as u32 + 1));
+        }
+    };
+    mark_at(0, first);
+    // Frame `i + 1` against frame `i`.
+    let (now, before) = (&cells[1..], &cells[..cells.len() - 1]);
+    let blocks = now.chunks_exact(BLOCK).zip(before.chunks_exact(BLOCK));
+    let mut done = 0;
+    for (a, b) in blocks {
+        // One vector test for the whole block, the usual answer being none.
+        if a.iter().zip(b).fold(0, |d, (x, y)| d | (x ^ y)) != 0 {
+            for i in 0..BLOCK {
+                if a[i] != b[i] {
+                    mark_at(done + i + 1, a[i]);
+                }
+            }
+        }
+        done += BLOCK;
+    }
+    for i in done..now.len() {
+        if now[i] != before[i] {
+            mark_at(i + 1, now[i]);
+        }
     }
 }

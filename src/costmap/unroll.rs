@@ -17,7 +17,7 @@ use thiserror::Error;
 
 use super::grid::{CostMap, GridSpec};
 use super::obstacles::{Environment, LocalEnvironment};
-use super::place::{CompiledEdge, Pose, Start};
+use super::place::{CompiledEdge, OVERRUN, Pose, Start};
 use crate::graph::{GroundPose, MotionGraph};
 
 /// Most cells per grid side a request may ask for.
@@ -221,6 +221,7 @@ impl Unroll {
         if frames == 0 {
             return Err(CostMapError::EmptyBehavior(name.clone()));
         }
+        u.points.extend([[0.0; 2]; OVERRUN]);
         u.nominal_speed = length / frames as f64 * graph.fps;
         u.out_offsets.push(0);
         for list in out {
