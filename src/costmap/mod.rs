@@ -12,6 +12,7 @@
 //! [`reach`] (reach first), [`select`] (cheapest behavior) and [`render`]
 //! (PNG heat maps).
 
+mod cells;
 pub mod compute;
 pub mod exact;
 pub mod grassfire;

@@ -18,8 +18,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+use super::cells::Avx2;
+use super::cells::{CellGrid, Kernel, OFF_GRID, OVERRUN, Portable, mark_changes};
 use super::grid::CostMap;
-use super::place::{CompiledEdge, OFF_GRID, OVERRUN, Pose, Start, mark_changes};
+use super::place::{CompiledEdge, Pose, Start};
 use super::unroll::{CostMapError, Unroll};
 
 /// Walks per batch: the unit of parallel work, seeding and stop checks.
@@ -213,16 +216,19 @@ fn run_batch(
     deadline: Option<Instant>,
 ) -> Option<Batch> {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, all `run_batch_avx2` is compiled for.
-        return unsafe { run_batch_avx2(u, seed, b, walks, cancel, deadline) };
+    if let Some(avx2) = Avx2::detect() {
+        // SAFETY: `avx2` proves the CPU has AVX2, all `run_batch_avx2` is
+        // compiled for.
+        return unsafe { run_batch_avx2(avx2, u, seed, b, walks, cancel, deadline) };
     }
-    run_batch_body(u, seed, b, walks, cancel, deadline)
+    run_batch_with(Portable, u, seed, b, walks, cancel, deadline)
 }
 
+/// [`run_batch_with`] compiled for AVX2, with its kernel.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn run_batch_avx2(
+    avx2: Avx2,
     u: &Unroll,
     seed: u64,
     b: u64,
@@ -230,11 +236,12 @@ fn run_batch_avx2(
     cancel: &AtomicBool,
     deadline: Option<Instant>,
 ) -> Option<Batch> {
-    run_batch_body(u, seed, b, walks, cancel, deadline)
+    run_batch_with(avx2, u, seed, b, walks, cancel, deadline)
 }
 
 #[inline(always)]
-fn run_batch_body(
+fn run_batch_with(
+    kernel: impl Kernel,
     u: &Unroll,
     seed: u64,
     b: u64,
@@ -257,6 +264,7 @@ fn run_batch_body(
     // in one pass (room for a kernel pass past the depth bound).
     let mut cells =
         if u.is_open() { vec![OFF_GRID; u.depth_frames() as usize + OVERRUN] } else { Vec::new() };
+    let grid = CellGrid::new(&u.grid());
     for w in 0..walks {
         if cancel.load(Ordering::Relaxed) {
             return None;
@@ -274,7 +282,8 @@ fn run_batch_body(
             }
         };
         let frames = if u.is_open() {
-            let frames = random_walk(u, start, &mut rng, &mut scratch, &mut Cells(&mut cells));
+            let mut open = Cells { kernel, grid: &grid, out: &mut cells };
+            let frames = random_walk(u, start, &mut rng, &mut scratch, &mut open);
             mark_changes(&cells[..frames as usize], 0, &mut mark);
             frames
         } else {
@@ -318,9 +327,13 @@ trait Place {
 }
 
 /// Open maps: the frames' cells, indexed by frame, marked after the walk.
-struct Cells<'a>(&'a mut [u32]);
+struct Cells<'a, K> {
+    kernel: K,
+    grid: &'a CellGrid,
+    out: &'a mut [u32],
+}
 
-impl Place for Cells<'_> {
+impl<K: Kernel> Place for Cells<'_, K> {
     #[inline(always)]
     fn place(
         &mut self,
@@ -331,7 +344,11 @@ impl Place for Cells<'_> {
         pose: &Pose,
         t0: u32,
     ) -> bool {
-        u.open_cells(e, from, to, pose, &mut self.0[t0 as usize..]);
+        let pts = u.frame_points(e, from, to);
+        // In bounds: the walk ends by the depth bound, `out` has room for
+        // a pass past it.
+        let out = &mut self.out[t0 as usize..t0 as usize + pts.len()];
+        self.kernel.cells(self.grid, pose, pts, out);
         true
     }
 }

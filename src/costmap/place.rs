@@ -3,18 +3,10 @@
 //! root path frame by frame into cells. Every algorithm's inner loop is
 //! here, so it is written for speed: no allocation, no trig per frame.
 
+use super::cells::{CellGrid, Kernel, LANES, OFF_GRID, OVERRUN, Portable, mark_changes};
 use super::obstacles::LocalEnvironment;
 use super::unroll::Unroll;
 use crate::graph::GroundPose;
-
-/// Frames per pass of the open-map cell kernel.
-const LANES: usize = 4;
-/// How far the kernel may read and write past an edge's frames; the
-/// compiled points end with this much padding.
-pub(crate) const OVERRUN: usize = LANES - 1;
-
-/// A frame's cell when it is off the grid.
-pub(crate) const OFF_GRID: u32 = u32::MAX;
 
 /// A root pose in the grid's local frame, with its heading's cosine and
 /// sine kept so placing a frame is two multiply-adds per axis.
@@ -165,49 +157,25 @@ impl Unroll {
         mark: &mut F,
     ) {
         const CHUNK: u32 = 64;
+        let grid = CellGrid::new(&self.grid);
         let mut cells = [OFF_GRID; CHUNK as usize + OVERRUN];
         let mut first = from;
         while first < to {
             let last = to.min(first + CHUNK);
-            self.open_cells(e, first, last, pose, &mut cells);
+            let pts = self.frame_points(e, first, last);
+            Portable.cells(&grid, pose, pts, &mut cells[..pts.len()]);
             mark_changes(&cells[..(last - first) as usize], t0 + first - from, mark);
             first = last;
         }
     }
 
-    /// The cells of frames `from + 1 ..= to` of `e` placed at `pose`, into
-    /// `out[..to - from]` ([`OFF_GRID`] off the grid), [`LANES`] frames at
-    /// a time in one branch-free (vectorizable) pass. Up to `LANES − 1`
-    /// values past those are garbage.
-    ///
-    /// # Panics
-    /// If `out` is shorter than `to − from` rounded up to `LANES`.
+    /// The local points of frames `from + 1 ..= to` of `e`, and as many
+    /// after them as round the count up to whole kernel passes (padding
+    /// past the last edge keeps that in bounds).
     #[inline(always)]
-    pub(crate) fn open_cells(
-        &self,
-        e: &CompiledEdge,
-        from: u32,
-        to: u32,
-        pose: &Pose,
-        out: &mut [u32],
-    ) {
-        let g = &self.grid;
-        let inv = 1.0 / g.cell_size_m;
-        // Shifted one cell up so that truncating toward zero is floor on
-        // the grid and everything left of or below it lands at index -1.
-        let (ox, oy) = (g.origin[0] as f64 + 1.5, g.origin[1] as f64 + 1.5);
-        let (bx, by) = (pose.x * inv + ox, pose.y * inv + oy);
-        let (c, s) = (pose.c * inv, pose.s * inv);
-        let (nx, ny) = (g.cells_x as u32, g.cells_y as u32);
+    pub(crate) fn frame_points(&self, e: &CompiledEdge, from: u32, to: u32) -> &[[f64; 2]] {
         let first = e.start + from as usize + 1;
-        let n = ((to - from) as usize).next_multiple_of(LANES);
-        // The padding at the end of `points` keeps this in bounds.
-        let pts = &self.points[first..first + n];
-        for (cell, q) in out[..n].iter_mut().zip(pts) {
-            let col = shifted_index(bx + c * q[0] - s * q[1]).wrapping_sub(1);
-            let row = shifted_index(by + s * q[0] + c * q[1]).wrapping_sub(1);
-            *cell = if col < nx && row < ny { row * nx + col } else { OFF_GRID };
-        }
+        &self.points[first..first + ((to - from) as usize).next_multiple_of(LANES)]
     }
 
     /// [`trace`](Self::trace) with obstacle, zone and `α` handling.
@@ -257,56 +225,5 @@ impl Unroll {
             }
         }
         true
-    }
-}
-
-/// `v as i32 as u32` for shifted cell coordinates, without the NaN and
-/// saturation branches `as` needs: NaN and negatives become 0 (which the
-/// caller rejects like any negative), and huge values saturate as `as`
-/// would.
-#[inline(always)]
-fn shifted_index(v: f64) -> u32 {
-    let v = if v > 0.0 { v } else { 0.0 };
-    let v = if v < 2147483647.0 { v } else { 2147483647.0 };
-    // SAFETY: `v` is in `[0, i32::MAX]` (NaN failed the first test).
-    unsafe { v.to_int_unchecked::<i32>() as u32 }
-}
-
-/// Calls `mark(cell, t0 + i + 1)` for each frame `i` on the grid whose
-/// cell differs from frame `i − 1`'s (and for frame 0). Costs rise by a
-/// frame per frame, so a frame in the cell its predecessor marked could
-/// never lower that cell; most frames are such, so the comparison runs
-/// [`BLOCK`] frames at a time and only changes reach `mark`.
-#[inline(always)]
-pub(crate) fn mark_changes<F: FnMut(usize, f64)>(cells: &[u32], t0: u32, mark: &mut F) {
-    const BLOCK: usize = 8;
-    let Some(&first) = cells.first() else {
-        return;
-    };
-    let mut mark_at = |i: usize, cell: u32| {
-        if cell != OFF_GRID {
-            mark(cell as usize, f64::from(t0 + i as u32 + 1));
-        }
-    };
-    mark_at(0, first);
-    // Frame `i + 1` against frame `i`.
-    let (now, before) = (&cells[1..], &cells[..cells.len() - 1]);
-    let blocks = now.chunks_exact(BLOCK).zip(before.chunks_exact(BLOCK));
-    let mut done = 0;
-    for (a, b) in blocks {
-        // One vector test for the whole block, the usual answer being none.
-        if a.iter().zip(b).fold(0, |d, (x, y)| d | (x ^ y)) != 0 {
-            for i in 0..BLOCK {
-                if a[i] != b[i] {
-                    mark_at(done + i + 1, a[i]);
-                }
-            }
-        }
-        done += BLOCK;
-    }
-    for i in done..now.len() {
-        if now[i] != before[i] {
-            mark_at(i + 1, now[i]);
-        }
     }
 }

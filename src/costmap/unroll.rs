@@ -15,9 +15,10 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::cells::OVERRUN;
 use super::grid::{CostMap, GridSpec};
 use super::obstacles::{Environment, LocalEnvironment};
-use super::place::{CompiledEdge, OVERRUN, Pose, Start};
+use super::place::{CompiledEdge, Pose, Start};
 use crate::graph::{GroundPose, MotionGraph};
 
 /// Most cells per grid side a request may ask for.
