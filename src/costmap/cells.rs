@@ -133,9 +133,10 @@ fn cells_avx2(grid: &CellGrid, pose: &Pose, pts: &[[f64; 2]], out: &mut [u32]) {
     let [bx, by, c, s] = grid.placement(pose);
     // Lane by lane `base + a·x + b·y` is `bx + c·x − s·y` and
     // `by + s·x + c·y` to the bit: adding `(−s)·y` is subtracting `s·y`.
-    let base = _mm256_setr_pd(bx, by, bx, by);
-    let a = _mm256_setr_pd(c, s, c, s);
-    let b = _mm256_setr_pd(-s, c, -s, c);
+    let twice = |v: __m128d| _mm256_set_m128d(v, v);
+    let base = twice(_mm_setr_pd(bx, by));
+    let a = twice(_mm_setr_pd(c, s));
+    let b = twice(_mm_setr_pd(-s, c));
     // Exact: `Avx2::cells` takes wider grids elsewhere.
     let [nx, ny] = grid.n.map(|n| n as i16);
     let one = _mm_set1_epi16(1);

@@ -175,7 +175,9 @@ impl Unroll {
     #[inline(always)]
     pub(crate) fn frame_points(&self, e: &CompiledEdge, from: u32, to: u32) -> &[[f64; 2]] {
         let first = e.start + from as usize + 1;
-        &self.points[first..first + ((to - from) as usize).next_multiple_of(LANES)]
+        // Rounded up to LANES (a power of two); `to - from` is a frame count.
+        let n = ((to - from) as usize + LANES - 1) & !(LANES - 1);
+        &self.points[first..first + n]
     }
 
     /// [`trace`](Self::trace) with obstacle, zone and `α` handling.
