@@ -31,6 +31,8 @@ pub(crate) const OFF_GRID: u32 = u32::MAX;
 pub(crate) const LANES: usize = 4;
 /// How far a pass may read and write past an edge's frames.
 pub(crate) const OVERRUN: usize = LANES - 1;
+/// Frames per test in [`mark_changes`].
+pub(crate) const BLOCK: usize = 8;
 
 /// The grid as the kernels see it. A point's shifted cell coordinates
 /// are its meters times `inv` plus `shift`: the origin cell's centre,
@@ -68,6 +70,9 @@ pub(crate) trait Kernel: Copy {
     /// [`OFF_GRID`]; lengths are whole multiples of [`LANES`] (a partial
     /// pass at the end is skipped).
     fn cells(self, grid: &CellGrid, pose: &Pose, pts: &[[f64; 2]], out: &mut [u32]);
+
+    /// Bit `i` set where `now[i] != before[i]`.
+    fn changes(self, now: &[u32; BLOCK], before: &[u32; BLOCK]) -> u32;
 }
 
 /// Plain Rust; the compiler vectorizes it for the target's baseline.
@@ -85,6 +90,14 @@ impl Kernel for Portable {
             let row = shifted_index(by + s * q[0] + c * q[1]).wrapping_sub(1);
             *cell = if col < nx && row < ny { row * nx + col } else { OFF_GRID };
         }
+    }
+
+    #[inline(always)]
+    fn changes(self, now: &[u32; BLOCK], before: &[u32; BLOCK]) -> u32 {
+        if now == before {
+            return 0;
+        }
+        (0..BLOCK).fold(0, |m, i| m | u32::from(now[i] != before[i]) << i)
     }
 }
 
@@ -122,6 +135,26 @@ impl Kernel for Avx2 {
         // SAFETY: an `Avx2` exists only where the CPU has AVX2.
         unsafe { cells_avx2(grid, pose, pts, out) }
     }
+
+    #[inline(always)]
+    fn changes(self, now: &[u32; BLOCK], before: &[u32; BLOCK]) -> u32 {
+        // SAFETY: as in `cells`.
+        unsafe { changes_avx2(now, before) }
+    }
+}
+
+/// [`Portable::changes`] in one compare.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn changes_avx2(now: &[u32; BLOCK], before: &[u32; BLOCK]) -> u32 {
+    use std::arch::x86_64::*;
+    // SAFETY: each array is 8 u32s, 32 bytes, what each load reads.
+    let (a, b) = unsafe {
+        (_mm256_loadu_si256(now.as_ptr().cast()), _mm256_loadu_si256(before.as_ptr().cast()))
+    };
+    let same = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(a, b)));
+    !(same as u32) & 0xff
 }
 
 /// [`Portable`]'s cells, two points per vector, both axes side by side.
@@ -170,10 +203,15 @@ fn cells_avx2(grid: &CellGrid, pose: &Pose, pts: &[[f64; 2]], out: &mut [u32]) {
 
 /// Calls `mark(cell, t0 + i + 1)` for each frame `i` on the grid whose
 /// cell differs from frame `i − 1`'s (and for frame 0). Most frames stay
-/// in their predecessor's cell, so the test runs 8 frames at a time.
+/// in their predecessor's cell, so the test runs [`BLOCK`] frames at a
+/// time and yields a bit mask of the changes.
 #[inline(always)]
-pub(crate) fn mark_changes<F: FnMut(usize, f64)>(cells: &[u32], t0: u32, mark: &mut F) {
-    const BLOCK: usize = 8;
+pub(crate) fn mark_changes<F: FnMut(usize, f64)>(
+    kernel: impl Kernel,
+    cells: &[u32],
+    t0: u32,
+    mark: &mut F,
+) {
     let Some(&first) = cells.first() else {
         return;
     };
@@ -184,21 +222,20 @@ pub(crate) fn mark_changes<F: FnMut(usize, f64)>(cells: &[u32], t0: u32, mark: &
     };
     mark_at(0, first);
     // Frame `i + 1` against frame `i`.
-    let (now, before) = (&cells[1..], &cells[..cells.len() - 1]);
-    let mut done = 0;
-    for (a, b) in now.chunks_exact(BLOCK).zip(before.chunks_exact(BLOCK)) {
-        if a.iter().zip(b).fold(0, |d, (x, y)| d | (x ^ y)) != 0 {
-            for i in 0..BLOCK {
-                if a[i] != b[i] {
-                    mark_at(done + i + 1, a[i]);
-                }
-            }
+    let (now, now_rest) = cells[1..].as_chunks::<BLOCK>();
+    let (before, before_rest) = cells[..cells.len() - 1].as_chunks::<BLOCK>();
+    for (k, (a, b)) in now.iter().zip(before).enumerate() {
+        let mut changed = kernel.changes(a, b);
+        while changed != 0 {
+            let i = changed.trailing_zeros() as usize;
+            changed &= changed - 1;
+            mark_at(k * BLOCK + i + 1, a[i]);
         }
-        done += BLOCK;
     }
-    for i in done..now.len() {
-        if now[i] != before[i] {
-            mark_at(i + 1, now[i]);
+    let done = now.len() * BLOCK;
+    for (i, (&a, &b)) in now_rest.iter().zip(before_rest).enumerate() {
+        if a != b {
+            mark_at(done + i + 1, a);
         }
     }
 }
@@ -266,7 +303,14 @@ mod tests {
     fn only_cell_changes_are_marked() {
         let cells = [3, 3, OFF_GRID, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 6, 6];
         let mut marks = Vec::new();
-        mark_changes(&cells, 10, &mut |i, c| marks.push((i, c)));
-        assert_eq!(marks, [(3, 11.0), (3, 14.0), (4, 15.0), (5, 25.0), (6, 27.0)]);
+        let expected = [(3, 11.0), (3, 14.0), (4, 15.0), (5, 25.0), (6, 27.0)];
+        mark_changes(Portable, &cells, 10, &mut |i, c| marks.push((i, c)));
+        assert_eq!(marks, expected);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = Avx2::detect() {
+            marks.clear();
+            mark_changes(avx2, &cells, 10, &mut |i, c| marks.push((i, c)));
+            assert_eq!(marks, expected);
+        }
     }
 }

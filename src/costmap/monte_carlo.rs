@@ -284,7 +284,7 @@ fn run_batch_with(
         let frames = if u.is_open() {
             let mut open = Cells { kernel, grid: &grid, out: &mut cells };
             let frames = random_walk(u, start, &mut rng, &mut scratch, &mut open);
-            mark_changes(&cells[..frames as usize], 0, &mut mark);
+            mark_changes(kernel, &cells[..frames as usize], 0, &mut mark);
             frames
         } else {
             random_walk(u, start, &mut rng, &mut scratch, &mut Marks(&mut mark))

@@ -164,7 +164,7 @@ impl Unroll {
             let last = to.min(first + CHUNK);
             let pts = self.frame_points(e, first, last);
             Portable.cells(&grid, pose, pts, &mut cells[..pts.len()]);
-            mark_changes(&cells[..(last - first) as usize], t0 + first - from, mark);
+            mark_changes(Portable, &cells[..(last - first) as usize], t0 + first - from, mark);
             first = last;
         }
     }
