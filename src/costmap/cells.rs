@@ -10,12 +10,12 @@
 //!   from one multiply-add of 16-bit coordinates.
 //! - A pass may run past an edge's last frame: the compiled points end
 //!   with [`OVERRUN`] padding points, and callers ignore or overwrite the
-//!   cells past the end. Edges are short (the CMU graphs' are mostly 9
-//!   frames or 1), so a tail loop would cost more than the extra lanes.
+//!   cells past the end, so there is no scalar tail loop. Edges are short
+//!   (the CMU graphs' are mostly 9 frames or 1): a pass or three each.
 //! - Only frames that change cell are marked ([`mark_changes`]): costs
 //!   rise by one frame per frame, so a frame in its predecessor's cell
 //!   can never lower that cell's cost. On the paper's 1.5 m cells a walk
-//!   changes cell every 20 to 30 frames.
+//!   changes cell every 10 (running) to 35 (walking) frames.
 //!
 //! Both kernels give exactly the cells of the plain formula
 //! `(x as i32).wrapping_sub(1) as u32 < n` on shifted cell coordinates,

@@ -9,6 +9,13 @@
 //! So the map, the walk count and the stop point depend only on the seed
 //! and the parameters, never on the number of threads (time budgets and
 //! cancellation excepted, by nature).
+//!
+//! Speed: on open maps (nothing to stop a walk, see `cells`) a walk first
+//! writes the cell of each frame it plays into one buffer, a vector pass
+//! per edge, and then marks only the frames that changed cell. The batch
+//! loop is compiled twice, for the target's baseline and for AVX2, and the
+//! CPU picks once per batch. Neither changes a map: the kernels agree to
+//! the bit, and a skipped mark could never have lowered its cell.
 
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,7 +1,8 @@
 //! Placing the behavior's edges on the grid: the compiled edge and pose
 //! types, which edges a walk may take next, and tracing one edge's swept
 //! root path frame by frame into cells. Every algorithm's inner loop is
-//! here, so it is written for speed: no allocation, no trig per frame.
+//! here (on open maps, with the kernels of `cells`), so it is written for
+//! speed: no allocation, no trig per frame.
 
 use super::cells::{CellGrid, Kernel, LANES, OFF_GRID, OVERRUN, Portable, mark_changes};
 use super::obstacles::LocalEnvironment;
