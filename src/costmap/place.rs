@@ -157,7 +157,7 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) {
-        const CHUNK: u32 = 64;
+        const CHUNK: u32 = 16;
         let grid = CellGrid::new(&self.grid);
         let mut cells = [OFF_GRID; CHUNK as usize + OVERRUN];
         let mut first = from;
