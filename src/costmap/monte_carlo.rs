@@ -9,6 +9,13 @@
 //! So the map, the walk count and the stop point depend only on the seed
 //! and the parameters, never on the number of threads (time budgets and
 //! cancellation excepted, by nature).
+//!
+//! Speed: on open maps (nothing to stop a walk, see `cells`) a walk first
+//! writes the cell of each frame it plays into one buffer, a vector pass
+//! per edge, and then marks only the frames that changed cell. The batch
+//! loop is compiled twice, for the target's baseline and for AVX2, and the
+//! CPU picks once per batch. Neither changes a map: the kernels agree to
+//! the bit, and a skipped mark could never have lowered its cell.
 
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -17,8 +24,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+use super::cells::Avx2;
+use super::cells::{CellGrid, Kernel, OFF_GRID, OVERRUN, Portable, mark_changes};
 use super::grid::CostMap;
-use super::place::Start;
+use super::place::{CompiledEdge, Pose, Start};
 use super::unroll::{CostMapError, Unroll};
 use crate::control::{Control, Interrupted, Phase};
 
@@ -262,6 +272,40 @@ fn run_batch(
     control: &Control,
     deadline: Option<Instant>,
 ) -> Option<Batch> {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(avx2) = Avx2::detect() {
+        // SAFETY: `avx2` proves the CPU has AVX2, all `run_batch_avx2` is
+        // compiled for.
+        return unsafe { run_batch_avx2(avx2, u, seed, b, walks, control, deadline) };
+    }
+    run_batch_with(Portable, u, seed, b, walks, control, deadline)
+}
+
+/// [`run_batch_with`] compiled for AVX2, with its kernel.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn run_batch_avx2(
+    avx2: Avx2,
+    u: &Unroll,
+    seed: u64,
+    b: u64,
+    walks: u64,
+    control: &Control,
+    deadline: Option<Instant>,
+) -> Option<Batch> {
+    run_batch_with(avx2, u, seed, b, walks, control, deadline)
+}
+
+#[inline(always)]
+fn run_batch_with(
+    kernel: impl Kernel,
+    u: &Unroll,
+    seed: u64,
+    b: u64,
+    walks: u64,
+    control: &Control,
+    deadline: Option<Instant>,
+) -> Option<Batch> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(b);
     let cells = u.grid().len();
@@ -273,6 +317,11 @@ fn run_batch(
         walk: vec![0; cells],
     };
     let mut scratch = Vec::new();
+    // Open maps: each walk writes its frames' cells here, then marks them
+    // in one pass (room for a kernel pass past the depth bound).
+    let mut cells =
+        if u.is_open() { vec![OFF_GRID; u.depth_frames() as usize + OVERRUN] } else { Vec::new() };
+    let grid = CellGrid::new(&u.grid());
     for w in 0..walks {
         if control.is_cancelled() {
             return None;
@@ -283,12 +332,21 @@ fn run_batch(
         }
         let start = &u.starts[pick(&mut rng, u.starts.len())];
         let (cost, walk) = (&mut out.cost, &mut out.walk);
-        out.frames += u64::from(random_walk(u, start, &mut rng, &mut scratch, &mut |i, c| {
+        let mut mark = |i: usize, c: f64| {
             if c < cost[i] {
                 cost[i] = c;
                 walk[i] = w as u32;
             }
-        }));
+        };
+        let frames = if u.is_open() {
+            let mut open = Cells { kernel, grid: &grid, out: &mut cells };
+            let frames = random_walk(u, start, &mut rng, &mut scratch, &mut open);
+            mark_changes(kernel, &cells[..frames as usize], 0, &mut mark);
+            frames
+        } else {
+            random_walk(u, start, &mut rng, &mut scratch, &mut Marks(&mut mark))
+        };
+        out.frames += u64::from(frames);
     }
     Some(out)
 }
@@ -310,24 +368,86 @@ fn pick(rng: &mut ChaCha8Rng, n: usize) -> usize {
     ((u128::from(rng.next_u64()) * n as u128) >> 64) as usize
 }
 
+/// What a walk does with each stretch of an edge it plays.
+trait Place {
+    /// Plays frames `from + 1 ..= to` of `e` at `pose`, `t0` frames into
+    /// the walk; false if an obstacle cut the edge.
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool;
+}
+
+/// Open maps: the frames' cells, indexed by frame, marked after the walk.
+struct Cells<'a, K> {
+    kernel: K,
+    grid: &'a CellGrid,
+    out: &'a mut [u32],
+}
+
+impl<K: Kernel> Place for Cells<'_, K> {
+    #[inline(always)]
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool {
+        let pts = u.frame_points(e, from, to);
+        // In bounds: the walk ends by the depth bound, `out` has room for
+        // a pass past it.
+        let out = &mut self.out[t0 as usize..t0 as usize + pts.len()];
+        self.kernel.cells(self.grid, pose, pts, out);
+        true
+    }
+}
+
+/// Any map: [`Unroll::trace`] marks as it goes.
+struct Marks<'a, F>(&'a mut F);
+
+impl<F: FnMut(usize, f64)> Place for Marks<'_, F> {
+    #[inline(always)]
+    fn place(
+        &mut self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+    ) -> bool {
+        u.trace(e, from, to, pose, t0, self.0)
+    }
+}
+
 /// One walk from `start`: the rest of its edge, then random usable
 /// out-edges until the depth bound, a dead end or an obstacle. Returns the
 /// frames played.
-fn random_walk<F: FnMut(usize, f64)>(
+#[inline(always)]
+fn random_walk(
     u: &Unroll,
     start: &Start,
     rng: &mut ChaCha8Rng,
     scratch: &mut Vec<u32>,
-    mark: &mut F,
+    place: &mut impl Place,
 ) -> u32 {
     let depth = u.depth_frames();
-    let mut edge = &u.edges[start.edge as usize];
+    let mut index = start.edge;
+    let mut edge = &u.edges[index as usize];
     let mut from = start.frame;
     let mut pose = start.pose;
     let mut t = 0;
     loop {
         let take = (edge.frames - from).min(depth - t);
-        if !u.trace(edge, from, from + take, &pose, t, mark) {
+        if !place.place(u, edge, from, from + take, &pose, t) {
             return t;
         }
         t += take;
@@ -339,11 +459,12 @@ fn random_walk<F: FnMut(usize, f64)>(
         if u.out_of_reach(pose.x, pose.y, depth - t) {
             return t;
         }
-        let next = u.candidates(edge.to, &pose, scratch);
+        let next = u.candidates_after(index, &pose, scratch);
         if next.is_empty() {
             return t;
         }
-        edge = &u.edges[next[pick(rng, next.len())] as usize];
+        index = next[pick(rng, next.len())];
+        edge = &u.edges[index as usize];
         from = 0;
     }
 }

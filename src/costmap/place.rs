@@ -1,8 +1,10 @@
 //! Placing the behavior's edges on the grid: the compiled edge and pose
 //! types, which edges a walk may take next, and tracing one edge's swept
 //! root path frame by frame into cells. Every algorithm's inner loop is
-//! here, so it is written for speed: no allocation, no trig per frame.
+//! here (on open maps, with the kernels of `cells`), so it is written for
+//! speed: no allocation, no trig per frame.
 
+use super::cells::{CellGrid, Kernel, LANES, OFF_GRID, OVERRUN, Portable, mark_changes};
 use super::obstacles::LocalEnvironment;
 use super::unroll::Unroll;
 use crate::graph::GroundPose;
@@ -94,6 +96,21 @@ impl Unroll {
         scratch
     }
 
+    /// [`candidates`](Self::candidates) after playing all of edge `edge`.
+    #[inline(always)]
+    pub(crate) fn candidates_after<'s>(
+        &'s self,
+        edge: u32,
+        pose: &Pose,
+        scratch: &'s mut Vec<u32>,
+    ) -> &'s [u32] {
+        if self.env.as_ref().is_some_and(LocalEnvironment::has_zones) {
+            return self.candidates(self.edges[edge as usize].to, pose, scratch);
+        }
+        let [first, end] = self.successors[edge as usize];
+        &self.out_edges[first as usize..end as usize]
+    }
+
     fn enters_licensed_zone(&self, env: &LocalEnvironment, e: &CompiledEdge, pose: &Pose) -> bool {
         let pts = &self.points[e.start..=e.start + e.frames as usize];
         pts.windows(2)
@@ -104,7 +121,7 @@ impl Unroll {
     /// timed `t0 + i − from`, and calls `mark(cell, cost)` for each frame
     /// on the grid. Returns false if the path entered an obstacle or a zone
     /// the edge may not enter: the frames before that still count.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn trace<F: FnMut(usize, f64)>(
         &self,
         e: &CompiledEdge,
@@ -114,7 +131,7 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) -> bool {
-        if self.env.is_none() && self.alpha == 0.0 {
+        if self.is_open() {
             self.trace_open(e, from, to, pose, t0, mark);
             true
         } else {
@@ -122,9 +139,15 @@ impl Unroll {
         }
     }
 
-    /// The common case, nothing to stop at: cells for a chunk of frames in
-    /// one branch-free (vectorizable) pass, then the marks.
-    #[inline]
+    /// Whether [`trace`](Self::trace) can never stop a path or add `α`
+    /// terms, so that cells alone decide the marks.
+    pub(crate) fn is_open(&self) -> bool {
+        self.env.is_none() && self.alpha == 0.0
+    }
+
+    /// The common case, nothing to stop at: cells for up to `CHUNK`
+    /// frames in one branch-free pass, then marks where the cell changed.
+    #[inline(always)]
     fn trace_open<F: FnMut(usize, f64)>(
         &self,
         e: &CompiledEdge,
@@ -134,31 +157,28 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) {
-        const CHUNK: usize = 64;
-        let g = &self.grid;
-        let inv = 1.0 / g.cell_size_m;
-        // Shifted one cell up so that truncating toward zero is floor on
-        // the grid and everything left of or below it lands at index -1.
-        let (ox, oy) = (g.origin[0] as f64 + 1.5, g.origin[1] as f64 + 1.5);
-        let (bx, by) = (pose.x * inv + ox, pose.y * inv + oy);
-        let (c, s) = (pose.c * inv, pose.s * inv);
-        let (nx, ny) = (g.cells_x as u32, g.cells_y as u32);
-        let pts = &self.points[e.start + from as usize + 1..=e.start + to as usize];
-        let mut cells = [0u32; CHUNK];
-        let mut t = t0;
-        for chunk in pts.chunks(CHUNK) {
-            for (cell, q) in cells.iter_mut().zip(chunk) {
-                let col = ((bx + c * q[0] - s * q[1]) as i32).wrapping_sub(1) as u32;
-                let row = ((by + s * q[0] + c * q[1]) as i32).wrapping_sub(1) as u32;
-                *cell = if col < nx && row < ny { row * nx + col } else { u32::MAX };
-            }
-            for &cell in &cells[..chunk.len()] {
-                t += 1;
-                if cell != u32::MAX {
-                    mark(cell as usize, f64::from(t));
-                }
-            }
+        const CHUNK: u32 = 16;
+        let grid = CellGrid::new(&self.grid);
+        let mut cells = [OFF_GRID; CHUNK as usize + OVERRUN];
+        let mut first = from;
+        while first < to {
+            let last = to.min(first + CHUNK);
+            let pts = self.frame_points(e, first, last);
+            Portable.cells(&grid, pose, pts, &mut cells[..pts.len()]);
+            mark_changes(Portable, &cells[..(last - first) as usize], t0 + first - from, mark);
+            first = last;
         }
+    }
+
+    /// The local points of frames `from + 1 ..= to` of `e`, and as many
+    /// after them as round the count up to whole kernel passes (padding
+    /// past the last edge keeps that in bounds).
+    #[inline(always)]
+    pub(crate) fn frame_points(&self, e: &CompiledEdge, from: u32, to: u32) -> &[[f64; 2]] {
+        let first = e.start + from as usize + 1;
+        // Rounded up to LANES (a power of two); `to - from` is a frame count.
+        let n = ((to - from) as usize + LANES - 1) & !(LANES - 1);
+        &self.points[first..first + n]
     }
 
     /// [`trace`](Self::trace) with obstacle, zone and `α` handling.

@@ -15,6 +15,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::cells::OVERRUN;
 use super::grid::{CostMap, GridSpec};
 use super::limits::MapLimits;
 use super::obstacles::{Environment, LocalEnvironment};
@@ -122,6 +123,9 @@ pub struct Unroll {
     pub(super) points: Vec<[f64; 2]>,
     pub(super) out_offsets: Vec<usize>,
     pub(super) out_edges: Vec<u32>,
+    /// Per edge, the range of `out_edges` leaving its end node: a walk's
+    /// next edge is one small lookup away, not two.
+    pub(super) successors: Vec<[u32; 2]>,
     pub(crate) starts: Vec<Start>,
     pub(crate) env: Option<LocalEnvironment>,
     primary_labels: u64,
@@ -167,6 +171,7 @@ impl Unroll {
             points: Vec::new(),
             out_offsets: Vec::new(),
             out_edges: Vec::new(),
+            successors: Vec::new(),
             starts: Vec::new(),
             env,
             primary_labels,
@@ -221,12 +226,17 @@ impl Unroll {
         if frames == 0 {
             return Err(CostMapError::EmptyBehavior(name.clone()));
         }
+        u.points.extend([[0.0; 2]; OVERRUN]);
         u.nominal_speed = length / frames as f64 * graph.fps;
         u.out_offsets.push(0);
         for list in out {
             u.out_edges.extend(list);
             u.out_offsets.push(u.out_edges.len());
         }
+        // Fits: `out_edges` holds each compiled edge (u32-indexed) once.
+        u.successors = (u.edges.iter())
+            .map(|e| [e.to as usize, e.to as usize + 1].map(|n| u.out_offsets[n] as u32))
+            .collect();
         u.depth = u.depth_bound(params.max_depth_frames, limits.max_depth_frames)?;
         Ok(u)
     }
@@ -310,7 +320,13 @@ impl Unroll {
     #[inline]
     pub(crate) fn out_of_reach(&self, x: f64, y: f64, frames_left: u32) -> bool {
         let [x0, x1, y0, y1] = self.extent();
-        let gap = (x0 - x).max(x - x1).max(0.0).hypot((y0 - y).max(y - y1).max(0.0));
+        let (dx, dy) = ((x0 - x).max(x - x1).max(0.0), (y0 - y).max(y - y1).max(0.0));
+        // On the grid (the common case in a walk) the gap is 0: skip `hypot`,
+        // a libm call, for the same answer.
+        if dx == 0.0 && dy == 0.0 {
+            return false;
+        }
+        let gap = dx.hypot(dy);
         gap > 0.0 && f64::from(frames_left) * self.max_step < gap
     }
 
