@@ -22,6 +22,7 @@ pub mod error;
 pub mod graph;
 pub mod limit;
 pub mod mocap;
+pub mod service;
 
 pub use control::{Control, Interrupted, Phase, Progress};
 pub use digest::Digest;

@@ -1,0 +1,25 @@
+//! Compiles `proto/motioncost/v1/*.proto` into the gRPC service and client
+//! code, with the protoc from `protoc-bin-vendored` (no system protoc), and
+//! writes the file descriptor set server reflection serves.
+
+use std::path::PathBuf;
+
+const PROTOS: [&str; 5] = [
+    "proto/motioncost/v1/common.proto",
+    "proto/motioncost/v1/clips.proto",
+    "proto/motioncost/v1/graphs.proto",
+    "proto/motioncost/v1/costmaps.proto",
+    "proto/motioncost/v1/queries.proto",
+];
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // SAFETY: build scripts are single-threaded; nothing else reads the
+    // environment while this runs.
+    unsafe { std::env::set_var("PROTOC", protoc_bin_vendored::protoc_bin_path()?) };
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("motioncost_descriptor.bin"))
+        .compile_protos(&PROTOS, &["proto"])?;
+    println!("cargo:rerun-if-changed=proto");
+    Ok(())
+}
