@@ -14,6 +14,7 @@ use crate::graph::edit::EditError;
 use crate::graph::format::FormatError;
 use crate::limit::LimitExceeded;
 use crate::mocap::{ParseError, ParseErrorKind};
+use crate::store::StoreError;
 
 /// What a caller can do about an error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -55,6 +56,8 @@ pub enum Error {
     Limit(#[from] LimitExceeded),
     #[error(transparent)]
     Interrupted(#[from] Interrupted),
+    #[error(transparent)]
+    Store(#[from] StoreError),
 }
 
 impl Error {
@@ -90,6 +93,11 @@ impl Error {
             },
             Error::Limit(_) => K::ResourceExhausted,
             Error::Interrupted(i) => interrupted(*i),
+            Error::Store(e) => match e {
+                StoreError::NotFound { .. } | StoreError::UnknownClip { .. } => K::NotFound,
+                StoreError::InUse { .. } => K::FailedPrecondition,
+                StoreError::Corrupt { .. } | StoreError::Database(_) => K::Internal,
+            },
         }
     }
 

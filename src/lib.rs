@@ -8,6 +8,7 @@
 //!   compact graph, edits, serialization.
 //! - [`costmap`]: unrolling graphs into cost maps, and the queries
 //!   (path cost, reach first, select behavior) with PNG pictures.
+//! - [`store`]: durable records of clips, classes, graphs and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
 //! - [`control`]: cancelling long work, deadlines, progress.
@@ -22,6 +23,7 @@ pub mod error;
 pub mod graph;
 pub mod limit;
 pub mod mocap;
+pub mod store;
 
 pub use control::{Control, Interrupted, Phase, Progress};
 pub use digest::Digest;

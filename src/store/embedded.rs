@@ -1,0 +1,272 @@
+//! The default [`Store`]: one redb file under the data directory.
+//!
+//! redb commits copy-on-write with checksummed roots, so a crash at any
+//! point leaves the last committed state. Its default durability,
+//! `Immediate`, is kept: `commit` returns only after the data is fsynced,
+//! which is what lets the service acknowledge a write once it returns.
+
+use std::ops::Bound;
+use std::path::Path;
+
+use redb::{
+    Database, Key, ReadTransaction, ReadableDatabase, ReadableTable, TableDefinition,
+    WriteTransaction,
+};
+
+use super::records::{decode, encode};
+use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, Store, StoreError};
+use crate::digest::Digest;
+
+/// The database file inside the data directory.
+const FILE: &str = "motioncost.redb";
+
+// Names apart from the definitions, because `Corrupt` names its table
+// with a `&'static str`.
+const CLIPS_NAME: &str = "clips";
+const CLIP_BYTES_NAME: &str = "clip_bytes";
+const CLASSES_NAME: &str = "classes";
+const GRAPHS_NAME: &str = "graphs";
+const MAPS_NAME: &str = "maps";
+
+/// Every table maps its key to encoded bytes.
+type Def<K> = TableDefinition<'static, K, &'static [u8]>;
+
+const CLIPS: Def<&str> = TableDefinition::new(CLIPS_NAME);
+const CLIP_BYTES: Def<&str> = TableDefinition::new(CLIP_BYTES_NAME);
+const CLASSES: Def<&str> = TableDefinition::new(CLASSES_NAME);
+/// Keyed by (class, version): tuples order by class, then version.
+const GRAPHS: Def<(&str, u64)> = TableDefinition::new(GRAPHS_NAME);
+const MAPS: Def<&[u8; 32]> = TableDefinition::new(MAPS_NAME);
+
+/// A [`Store`] in a redb file.
+pub struct RedbStore {
+    db: Database,
+}
+
+/// Turns any redb error into [`StoreError::Database`] naming the store
+/// operation and the table or step that failed.
+trait Context<T> {
+    fn ctx(self, op: &str, place: &str) -> Result<T, StoreError>;
+}
+
+impl<T, E: Into<redb::Error>> Context<T> for Result<T, E> {
+    fn ctx(self, op: &str, place: &str) -> Result<T, StoreError> {
+        self.map_err(|e| StoreError::Database(format!("{op} ({place}): {}", e.into())))
+    }
+}
+
+impl RedbStore {
+    /// Opens the store in `dir`, creating the directory and the database
+    /// file if they do not exist.
+    pub fn open(dir: &Path) -> Result<Self, StoreError> {
+        const OP: &str = "open";
+        std::fs::create_dir_all(dir).map_err(|e| {
+            StoreError::Database(format!("creating data directory {}: {e}", dir.display()))
+        })?;
+        let path = dir.join(FILE);
+        let db = Database::create(&path).ctx(OP, &path.display().to_string())?;
+        let store = Self { db };
+        // Create every table up front, so that reads never meet a missing
+        // one on a fresh file.
+        let txn = store.write(OP)?;
+        for (def, name) in
+            [(CLIPS, CLIPS_NAME), (CLIP_BYTES, CLIP_BYTES_NAME), (CLASSES, CLASSES_NAME)]
+        {
+            txn.open_table(def).ctx(OP, name)?;
+        }
+        txn.open_table(GRAPHS).ctx(OP, GRAPHS_NAME)?;
+        txn.open_table(MAPS).ctx(OP, MAPS_NAME)?;
+        commit(txn, OP)?;
+        Ok(store)
+    }
+
+    fn write(&self, op: &str) -> Result<WriteTransaction, StoreError> {
+        self.db.begin_write().ctx(op, "begin write")
+    }
+
+    fn read(&self, op: &str) -> Result<ReadTransaction, StoreError> {
+        self.db.begin_read().ctx(op, "begin read")
+    }
+
+    /// One value, copied out of its read transaction.
+    fn get<'k, K: Key + 'static>(
+        &self,
+        op: &str,
+        def: Def<K>,
+        name: &str,
+        key: impl std::borrow::Borrow<K::SelfType<'k>>,
+    ) -> Result<Option<Vec<u8>>, StoreError> {
+        let txn = self.read(op)?;
+        let table = txn.open_table(def).ctx(op, name)?;
+        let value = table.get(key).ctx(op, name)?;
+        Ok(value.map(|v| v.value().to_vec()))
+    }
+
+    fn put<'k, K: Key + 'static>(
+        &self,
+        op: &str,
+        def: Def<K>,
+        name: &str,
+        key: impl std::borrow::Borrow<K::SelfType<'k>>,
+        bytes: &[u8],
+    ) -> Result<(), StoreError> {
+        let txn = self.write(op)?;
+        txn.open_table(def).ctx(op, name)?.insert(key, bytes).ctx(op, name)?;
+        commit(txn, op)
+    }
+}
+
+fn commit(txn: WriteTransaction, op: &str) -> Result<(), StoreError> {
+    txn.commit().ctx(op, "commit")
+}
+
+impl Store for RedbStore {
+    fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
+        const OP: &str = "put_clip";
+        let txn = self.write(OP)?;
+        {
+            let mut clips = txn.open_table(CLIPS).ctx(OP, CLIPS_NAME)?;
+            if clips.get(clip.id.as_str()).ctx(OP, CLIPS_NAME)?.is_some() {
+                return Ok(false); // dropping the transaction aborts it
+            }
+            if let Some(skeleton) = &clip.skeleton
+                && clips.get(skeleton.as_str()).ctx(OP, CLIPS_NAME)?.is_none()
+            {
+                return Err(StoreError::UnknownClip { id: skeleton.clone() });
+            }
+            clips.insert(clip.id.as_str(), encode(clip)?.as_slice()).ctx(OP, CLIPS_NAME)?;
+            let mut raw = txn.open_table(CLIP_BYTES).ctx(OP, CLIP_BYTES_NAME)?;
+            raw.insert(clip.id.as_str(), bytes).ctx(OP, CLIP_BYTES_NAME)?;
+        }
+        commit(txn, OP)?;
+        Ok(true)
+    }
+
+    fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
+        let bytes = self.get("clip", CLIPS, CLIPS_NAME, id)?;
+        bytes.map(|b| decode(CLIPS_NAME, id, &b)).transpose()
+    }
+
+    fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.get("clip_bytes", CLIP_BYTES, CLIP_BYTES_NAME, id)
+    }
+
+    fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError> {
+        const OP: &str = "clips";
+        let txn = self.read(OP)?;
+        let table = txn.open_table(CLIPS).ctx(OP, CLIPS_NAME)?;
+        let lower = after.map_or(Bound::Unbounded, Bound::Excluded);
+        let range = table.range((lower, Bound::Unbounded)).ctx(OP, CLIPS_NAME)?;
+        range
+            .take(limit)
+            .map(|entry| {
+                let (key, value) = entry.ctx(OP, CLIPS_NAME)?;
+                decode(CLIPS_NAME, key.value(), value.value())
+            })
+            .collect()
+    }
+
+    fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
+        const OP: &str = "delete_clip";
+        let txn = self.write(OP)?;
+        {
+            let mut clips = txn.open_table(CLIPS).ctx(OP, CLIPS_NAME)?;
+            if clips.get(id).ctx(OP, CLIPS_NAME)?.is_none() {
+                return Err(StoreError::NotFound { what: "clip", id: id.to_owned() });
+            }
+            // Full scans: deletes are rare and tables hold hundreds of
+            // rows, not enough to pay for reverse-index tables.
+            let classes = txn.open_table(CLASSES).ctx(OP, CLASSES_NAME)?;
+            for entry in classes.iter().ctx(OP, CLASSES_NAME)? {
+                let (key, value) = entry.ctx(OP, CLASSES_NAME)?;
+                let class: ClassRecord = decode(CLASSES_NAME, key.value(), value.value())?;
+                if class.definition.clips.iter().any(|c| c.clip_id == id) {
+                    let by = format!("class {}", key.value());
+                    return Err(StoreError::InUse { id: id.to_owned(), by });
+                }
+            }
+            for entry in clips.iter().ctx(OP, CLIPS_NAME)? {
+                let (key, value) = entry.ctx(OP, CLIPS_NAME)?;
+                let clip: ClipRecord = decode(CLIPS_NAME, key.value(), value.value())?;
+                if clip.skeleton.as_deref() == Some(id) {
+                    let by = format!("clip {}", key.value());
+                    return Err(StoreError::InUse { id: id.to_owned(), by });
+                }
+            }
+            clips.remove(id).ctx(OP, CLIPS_NAME)?;
+            let mut raw = txn.open_table(CLIP_BYTES).ctx(OP, CLIP_BYTES_NAME)?;
+            raw.remove(id).ctx(OP, CLIP_BYTES_NAME)?;
+        }
+        commit(txn, OP)
+    }
+
+    fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
+        const OP: &str = "put_class";
+        let name = definition.name.as_str();
+        let txn = self.write(OP)?;
+        let record = {
+            let clips = txn.open_table(CLIPS).ctx(OP, CLIPS_NAME)?;
+            for clip in &definition.clips {
+                if clips.get(clip.clip_id.as_str()).ctx(OP, CLIPS_NAME)?.is_none() {
+                    return Err(StoreError::UnknownClip { id: clip.clip_id.clone() });
+                }
+            }
+            let mut classes = txn.open_table(CLASSES).ctx(OP, CLASSES_NAME)?;
+            let previous = classes.get(name).ctx(OP, CLASSES_NAME)?;
+            let previous: Option<ClassRecord> =
+                previous.map(|v| decode(CLASSES_NAME, name, v.value())).transpose()?;
+            let version = match previous {
+                // A retried request must not bump the version.
+                Some(p) if p.definition == *definition => return Ok(p),
+                Some(p) => p.version + 1,
+                None => 1,
+            };
+            let record = ClassRecord { definition: definition.clone(), version };
+            classes.insert(name, encode(&record)?.as_slice()).ctx(OP, CLASSES_NAME)?;
+            record
+        };
+        commit(txn, OP)?;
+        Ok(record)
+    }
+
+    fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
+        let bytes = self.get("class", CLASSES, CLASSES_NAME, name)?;
+        bytes.map(|b| decode(CLASSES_NAME, name, &b)).transpose()
+    }
+
+    fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
+        const OP: &str = "classes";
+        let txn = self.read(OP)?;
+        let table = txn.open_table(CLASSES).ctx(OP, CLASSES_NAME)?;
+        let range = table.iter().ctx(OP, CLASSES_NAME)?;
+        range
+            .map(|entry| {
+                let (key, value) = entry.ctx(OP, CLASSES_NAME)?;
+                decode(CLASSES_NAME, key.value(), value.value())
+            })
+            .collect()
+    }
+
+    fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
+        let key = (graph.class.as_str(), graph.version);
+        self.put("put_graph", GRAPHS, GRAPHS_NAME, key, &encode(graph)?)
+    }
+
+    fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError> {
+        let bytes = self.get("graph", GRAPHS, GRAPHS_NAME, (class, version))?;
+        let key = format!("{class} v{version}");
+        bytes.map(|b| decode(GRAPHS_NAME, &key, &b)).transpose()
+    }
+
+    fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
+        self.put("put_map", MAPS, MAPS_NAME, &key.0, bytes)
+    }
+
+    fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+        self.get("map", MAPS, MAPS_NAME, &key.0)
+    }
+}
+
+#[cfg(test)]
+#[path = "embedded_tests.rs"]
+mod tests;

@@ -1,0 +1,88 @@
+//! Durable records of clips, class definitions, built graphs and cost maps.
+//!
+//! One [`Store`] trait, so that the service never names an engine: the
+//! default is [`RedbStore`], an embedded `redb` file under a data
+//! directory, and issue 9 adds PostgreSQL behind the same trait for
+//! replicas. Every write returns only after its transaction is durably
+//! committed, so whatever the service acknowledges survives `kill -9`.
+//! Checks that guard a write (a clip still in use, a class naming an
+//! unknown clip) run in the write's own transaction, so no concurrent
+//! writer can slip between the check and the change.
+//!
+//! Methods are synchronous: callers on an async runtime run them in
+//! `spawn_blocking`, since a commit waits for the disk.
+
+mod embedded;
+pub mod records;
+
+pub use embedded::RedbStore;
+pub use records::{
+    BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
+    ThresholdSetting, VariantRecord,
+};
+
+use crate::digest::Digest;
+
+/// What a store operation can get wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{what} {id:?} not found")]
+    NotFound { what: &'static str, id: String },
+    #[error("clip {id:?} is in use by {by}")]
+    InUse { id: String, by: String },
+    #[error("unknown clip {id:?}")]
+    UnknownClip { id: String },
+    #[error("corrupt record in table {table}, key {key:?}: {reason}")]
+    Corrupt { table: &'static str, key: String, reason: String },
+    /// The engine failed (I/O, a full disk, a damaged file); the message
+    /// names the operation and table.
+    #[error("store: {0}")]
+    Database(String),
+}
+
+/// Durable storage of everything the service must not lose.
+///
+/// Ids and names are opaque keys here; validating them is the caller's
+/// job. Listing methods return records in ascending key order.
+pub trait Store: Send + Sync {
+    /// Stores a clip's record and its uploaded bytes. Returns `false`,
+    /// writing nothing, when a clip of that id is already stored, so that
+    /// a retried upload is harmless. An AMC's `skeleton` must name a
+    /// stored clip, else [`StoreError::UnknownClip`].
+    fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError>;
+
+    fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError>;
+
+    fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
+
+    /// At most `limit` clips with ids greater than `after`, in ascending
+    /// id order: pass the last id of one page to get the next.
+    fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError>;
+
+    /// Deletes a clip and its bytes. [`StoreError::NotFound`] if absent;
+    /// [`StoreError::InUse`] while a class lists it (`by` = `class NAME`)
+    /// or a stored AMC names it as its skeleton (`by` = `clip ID`).
+    fn delete_clip(&self, id: &str) -> Result<(), StoreError>;
+
+    /// Stores a class definition. Every clip it lists must be stored,
+    /// else [`StoreError::UnknownClip`] and nothing changes. An equal
+    /// definition returns the stored record unchanged; a new or changed
+    /// one gets the next version (the first is 1), so that a retried
+    /// request does not bump the version and orphan its graph.
+    fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError>;
+
+    fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError>;
+
+    /// All classes, by name.
+    fn classes(&self) -> Result<Vec<ClassRecord>, StoreError>;
+
+    /// Stores a built graph under its class and version, replacing any.
+    fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError>;
+
+    fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError>;
+
+    /// Stores an encoded cost map under the digest of what determines it.
+    fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError>;
+
+    fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError>;
+}
