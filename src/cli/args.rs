@@ -59,15 +59,26 @@ pub struct ActorArg {
 
 impl ActorArg {
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        // Split from the right: the graph path may itself hold colons.
-        let mut parts = text.rsplitn(3, ':');
-        let (Some(pose), Some(behavior), Some(graph)) = (parts.next(), parts.next(), parts.next())
-        else {
-            bail!("{text:?}: expected GRAPH:BEHAVIOR:x,y,heading");
-        };
-        let pose = parse_pose(pose).with_context(|| format!("in {text:?}"))?;
+        let (graph, behavior, pose) = split_actor(text, "GRAPH")?;
         Ok(Self { graph: graph.into(), behavior: behavior.to_string(), pose })
     }
+}
+
+/// Splits `MODEL:BEHAVIOR:x,y,heading` into its model (a graph file, or a
+/// server's `CLASS[/VARIANT]`), behavior and pose. `model` names the first
+/// part in errors.
+pub fn split_actor<'a>(
+    text: &'a str,
+    model: &str,
+) -> anyhow::Result<(&'a str, &'a str, GroundPose)> {
+    // Split from the right: a graph path may itself hold colons.
+    let mut parts = text.rsplitn(3, ':');
+    let (Some(pose), Some(behavior), Some(first)) = (parts.next(), parts.next(), parts.next())
+    else {
+        bail!("{text:?}: expected {model}:BEHAVIOR:x,y,heading");
+    };
+    let pose = parse_pose(pose).with_context(|| format!("in {text:?}"))?;
+    Ok((first, behavior, pose))
 }
 
 /// Exactly `N` finite comma-separated numbers.

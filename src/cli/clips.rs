@@ -83,9 +83,7 @@ pub fn load_clip(
     let header =
         ClipHeader { name, unit, skeleton: asf_skeleton.as_ref(), ..ClipHeader::default() };
     let mut clip = read_clip(open(path)?, format, header, limits).map_err(at)?;
-    let mut sidecar = path.as_os_str().to_owned();
-    sidecar.push(".labels");
-    let sidecar = PathBuf::from(sidecar);
+    let sidecar = sidecar_path(path);
     if sidecar.exists() {
         let in_sidecar = |e: ParseError| e.in_file(sidecar.display().to_string());
         let found = labels::parse(open(&sidecar)?, clip.motion.frame_count(), limits)
@@ -117,7 +115,17 @@ fn open(path: &Path) -> Result<File, ParseError> {
     })
 }
 
-fn find_skeleton(amc: &Path) -> Option<PathBuf> {
+/// Where a clip's labels sidecar would be: `PATH.labels`.
+#[must_use]
+pub fn sidecar_path(clip: &Path) -> PathBuf {
+    let mut sidecar = clip.as_os_str().to_owned();
+    sidecar.push(".labels");
+    PathBuf::from(sidecar)
+}
+
+/// The skeleton of an AMC clip when none is named: the CMU sibling
+/// `SUBJECT.asf` (`16_35.amc` → `16.asf`), or the only `.asf` in the folder.
+pub fn find_skeleton(amc: &Path) -> Option<PathBuf> {
     let dir = amc.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let stem = amc.file_stem()?.to_str()?;
     let subject = stem.split('_').next()?;

@@ -15,8 +15,8 @@ use motioncost::Control;
 use motioncost::costmap::embed::local_point;
 use motioncost::costmap::render::{Panel, render_panels};
 use motioncost::costmap::{
-    Algorithm, CostMap, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest,
-    MapStats, MonteCarloParams, Obstacle, UnrollParams, compute_map,
+    Algorithm, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest, MapStats,
+    MonteCarloParams, Obstacle, UnrollParams, compute_map,
 };
 use motioncost::graph::MotionGraph;
 
@@ -123,15 +123,10 @@ impl MapOptions {
     }
 }
 
-#[derive(Debug, Args)]
-pub struct CostmapArgs {
-    /// A graph file from `graph build`.
-    pub graph: PathBuf,
-    /// The behavior to unroll.
-    #[arg(long)]
-    pub behavior: String,
-    #[command(flatten)]
-    pub map: MapOptions,
+/// Where the agent starts and what stands around it, shared by the local
+/// and client `costmap`.
+#[derive(Debug, Clone, Args)]
+pub struct EnvironmentArgs {
     /// World start pose `x,y,heading` (meters, degrees); matters with obstacles.
     #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
     pub from: String,
@@ -142,6 +137,35 @@ pub struct CostmapArgs {
     /// world meters (repeatable; the graph must hold those behaviors).
     #[arg(long, allow_hyphen_values = true)]
     pub zone: Vec<String>,
+}
+
+impl EnvironmentArgs {
+    /// The environment these flags describe; `None` for an open map (no
+    /// obstacles and no zones), which holds at any pose.
+    pub fn environment(&self) -> anyhow::Result<Option<Environment>> {
+        let start = parse_pose(&self.from).context("--from")?;
+        let obstacles =
+            self.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
+        let zones = self.zone.iter().map(|z| parse_zone(z)).collect::<anyhow::Result<Vec<_>>>()?;
+        Ok((!obstacles.is_empty() || !zones.is_empty()).then_some(Environment {
+            start,
+            obstacles,
+            zones,
+        }))
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct CostmapArgs {
+    /// A graph file from `graph build`.
+    pub graph: PathBuf,
+    /// The behavior to unroll.
+    #[arg(long)]
+    pub behavior: String,
+    #[command(flatten)]
+    pub map: MapOptions,
+    #[command(flatten)]
+    pub environment: EnvironmentArgs,
     /// Write a PNG heat map.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -151,15 +175,7 @@ pub struct CostmapArgs {
 
 pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
     let graph = read_graph(&args.graph)?;
-    let start = parse_pose(&args.from).context("--from")?;
-    let obstacles =
-        args.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
-    let zones = args.zone.iter().map(|z| parse_zone(z)).collect::<anyhow::Result<Vec<_>>>()?;
-    let environment = (!obstacles.is_empty() || !zones.is_empty()).then_some(Environment {
-        start,
-        obstacles,
-        zones,
-    });
+    let environment = args.environment.environment()?;
     let request = args.map.request(&args.behavior, environment)?;
     let outcome = compute(&graph, &request)?;
     if let Some(png) = &args.png {
@@ -175,24 +191,23 @@ pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
             output.print(
                 &json!({ "cell_size_m": summary["cell_size_m"], "stats": summary["stats"] }),
             );
-            print_grid(&outcome.map);
+            print_seconds(&outcome.map.seconds_rows(), outcome.map.grid.origin);
         }
     }
     Ok(())
 }
 
-/// The map as a table of seconds, +y (the agent's left) at the top, the
-/// agent's cell in brackets, `--` where unreachable.
-pub fn print_grid(map: &CostMap) {
-    for row in (0..map.grid.cells_y).rev() {
-        let line: Vec<String> = (0..map.grid.cells_x)
-            .map(|col| {
-                let text = map.seconds(col, row).map_or("--".to_string(), |s| format!("{s:.1}"));
-                if [col, row] == map.grid.origin {
-                    format!("[{text:>4}]")
-                } else {
-                    format!(" {text:>4} ")
-                }
+/// A map as a table of seconds, +y (the agent's left) at the top, the
+/// agent's cell (`origin`, `[col, row]`) in brackets, `--` where
+/// unreachable. `rows` are by increasing y, each by increasing x.
+pub fn print_seconds(rows: &[Vec<Option<f64>>], origin: [usize; 2]) {
+    for (row, cells) in rows.iter().enumerate().rev() {
+        let line: Vec<String> = cells
+            .iter()
+            .enumerate()
+            .map(|(col, seconds)| {
+                let text = seconds.map_or("--".to_string(), |s| format!("{s:.1}"));
+                if [col, row] == origin { format!("[{text:>4}]") } else { format!(" {text:>4} ") }
             })
             .collect();
         println!("{}", line.join(""));
@@ -235,11 +250,7 @@ pub fn write_png(path: &std::path::Path, panels: &[Panel<'_>]) -> anyhow::Result
 #[must_use]
 pub fn map_json(outcome: &MapOutcome) -> Value {
     let map = &outcome.map;
-    let seconds: Vec<Vec<Value>> = map
-        .seconds_rows()
-        .into_iter()
-        .map(|row| row.into_iter().map(|s| s.map_or(Value::Null, |s| json!(round(s, 4)))).collect())
-        .collect();
+    let seconds = seconds_json(&map.seconds_rows());
     let mut stats = match &outcome.stats {
         MapStats::MonteCarlo(s) => json!({
             "algorithm": "monte-carlo",
@@ -272,4 +283,15 @@ pub fn map_json(outcome: &MapOutcome) -> Value {
         "seconds": seconds,
         "stats": stats,
     })
+}
+
+/// Seconds rows as `costmap` prints them: rounded, `null` where
+/// unreachable.
+#[must_use]
+pub fn seconds_json(rows: &[Vec<Option<f64>>]) -> Value {
+    rows.iter()
+        .map(|row| {
+            row.iter().map(|s| s.map_or(Value::Null, |s| json!(round(s, 4)))).collect::<Vec<_>>()
+        })
+        .collect()
 }
