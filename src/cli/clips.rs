@@ -23,17 +23,22 @@ pub struct ClipArg {
 impl ClipArg {
     /// Parses `PATH` or `PATH=LABEL[,LABEL…]`.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        let (path, labels) = match text.rsplit_once('=') {
-            Some((path, labels)) => {
-                (path, labels.split(',').map(str::to_string).collect::<Vec<_>>())
-            }
-            None => (text, Vec::new()),
-        };
-        if let Some(bad) = labels.iter().find(|l| !is_label(l)) {
-            bail!("clip argument {text:?}: {bad:?} is not a label (letters, digits, _ - /)");
-        }
+        let (path, labels) = split_labelled(text)?;
         Ok(Self { path: PathBuf::from(path), labels })
     }
+}
+
+/// Splits `CLIP` or `CLIP=LABEL[,LABEL…]` (a path here, a clip id for the
+/// client) and checks the labels.
+pub fn split_labelled(text: &str) -> anyhow::Result<(&str, Vec<String>)> {
+    let (clip, labels) = match text.rsplit_once('=') {
+        Some((clip, labels)) => (clip, labels.split(',').map(str::to_string).collect::<Vec<_>>()),
+        None => (text, Vec::new()),
+    };
+    if let Some(bad) = labels.iter().find(|l| !is_label(l)) {
+        bail!("clip argument {text:?}: {bad:?} is not a label (letters, digits, _ - /)");
+    }
+    Ok((clip, labels))
 }
 
 /// Parses a `--unit` value.

@@ -2,6 +2,7 @@
 //! library and printing. `main.rs` only calls [`run`].
 
 mod args;
+mod client;
 mod clips;
 mod costmap;
 mod demo;
@@ -37,6 +38,9 @@ pub enum Command {
     Select(query::SelectArgs),
     /// The main job on the bundled samples.
     Demo(demo::DemoArgs),
+    /// Talk to a `motioncost serve` server: upload, build, cost maps,
+    /// queries.
+    Client(client::ClientArgs),
 }
 
 /// Runs the parsed command line.
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reach(args) => query::run_reach(&args),
         Command::Select(args) => query::run_select(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Client(args) => client::run(args),
     }
 }
 

@@ -1,0 +1,164 @@
+//! Command-line options as request messages: the local map options, the
+//! environment flags, poses and model names become their `pb` messages
+//! here and nowhere else, so every client subcommand asks the server for
+//! exactly the map its local twin would compute.
+
+use anyhow::bail;
+use clap::Args;
+
+use crate::cli::costmap::{AlgorithmName, MapOptions};
+use motioncost::costmap::{Environment, Obstacle, Polygon};
+use motioncost::graph::GroundPose;
+use motioncost::service::pb;
+
+/// Which model answers a map command: a class, its variant and a behavior.
+#[derive(Debug, Clone, Args)]
+pub struct ModelArgs {
+    /// The agent class, e.g. soldier.
+    #[arg(value_name = "CLASS")]
+    pub class: String,
+    /// The behavior to unroll.
+    #[arg(long)]
+    pub behavior: String,
+    /// One of the class's variants (e.g. wounded); default the class's own
+    /// graph.
+    #[arg(long, default_value = "")]
+    pub variant: String,
+}
+
+impl ModelArgs {
+    #[must_use]
+    pub fn model(&self) -> pb::ModelRef {
+        model(&self.class, &self.variant, &self.behavior)
+    }
+}
+
+#[must_use]
+pub fn model(class: &str, variant: &str, behavior: &str) -> pb::ModelRef {
+    pb::ModelRef {
+        class_name: class.to_string(),
+        variant: variant.to_string(),
+        behavior: behavior.to_string(),
+    }
+}
+
+/// Splits `CLASS[/VARIANT]`.
+#[must_use]
+pub fn class_and_variant(text: &str) -> (&str, &str) {
+    text.split_once('/').unwrap_or((text, ""))
+}
+
+/// The request's map options: the same grid, algorithm and parameters the
+/// local commands would use, with `environment` (obstacles and zones
+/// around a start pose) if any. The server checks every value.
+pub fn map_options(
+    options: &MapOptions,
+    environment: Option<&Environment>,
+) -> anyhow::Result<pb::MapOptions> {
+    let Ok(cells) = u32::try_from(options.cells) else {
+        bail!("--cells {}: too many", options.cells);
+    };
+    let algorithm = match options.algorithm {
+        AlgorithmName::Exact => pb::map_options::Algorithm::Exact(pb::Exact {
+            heading_bins: Some(options.heading_bins),
+            subdivision: Some(options.subdivision),
+            min_lattice_m: Some(options.lattice_m),
+        }),
+        AlgorithmName::MonteCarlo => pb::map_options::Algorithm::MonteCarlo(pb::MonteCarlo {
+            seed: options.seed,
+            patience: Some(options.patience),
+            max_walks: options.iterations,
+            time_limit_s: Some(options.time_limit_s),
+        }),
+        AlgorithmName::Grassfire => pb::map_options::Algorithm::Grassfire(pb::Grassfire {}),
+    };
+    Ok(pb::MapOptions {
+        grid: Some(pb::Grid { size_m: options.size_m, cells }),
+        algorithm: Some(algorithm),
+        alpha: options.alpha,
+        max_depth_frames: options.max_depth_frames,
+        environment: environment.map(environment_message).transpose()?,
+    })
+}
+
+fn environment_message(environment: &Environment) -> anyhow::Result<pb::Environment> {
+    let obstacles = environment
+        .obstacles
+        .iter()
+        .map(|o| match o {
+            Obstacle::Polygon(p) => Ok(polygon(p)),
+            Obstacle::Cells(_) => bail!("cell obstacles cannot be sent; use polygons"),
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let zones = environment
+        .zones
+        .iter()
+        .map(|z| pb::TerrainZone {
+            polygon: Some(polygon(&z.polygon)),
+            behaviors: z.behaviors.clone(),
+        })
+        .collect();
+    Ok(pb::Environment { start: Some(pose(environment.start)), obstacles, zones })
+}
+
+fn polygon(polygon: &Polygon) -> pb::Polygon {
+    pb::Polygon { vertices: polygon.vertices.iter().map(|&[x, y]| point((x, y))).collect() }
+}
+
+#[must_use]
+pub fn pose(pose: GroundPose) -> pb::Pose {
+    pb::Pose { x_m: pose.x, y_m: pose.y, heading_rad: pose.heading }
+}
+
+#[must_use]
+pub fn point((x, y): (f64, f64)) -> pb::Point {
+    pb::Point { x_m: x, y_m: y }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::args::parse_rectangle;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        map: MapOptions,
+    }
+
+    fn options(args: &[&str]) -> MapOptions {
+        Wrap::parse_from(std::iter::once("x").chain(args.iter().copied())).map
+    }
+
+    #[test]
+    fn defaults_are_the_papers_grid_exact() {
+        let m = map_options(&options(&[]), None).unwrap();
+        let grid = m.grid.unwrap();
+        assert_eq!((grid.size_m, grid.cells), (15.24, 10));
+        assert!(matches!(m.algorithm, Some(pb::map_options::Algorithm::Exact(_))));
+        assert!(m.environment.is_none());
+    }
+
+    #[test]
+    fn monte_carlo_and_environment() {
+        let opts = options(&["--algorithm", "monte-carlo", "--seed", "7", "--iterations", "50"]);
+        let env = Environment {
+            start: GroundPose::new(1.0, 2.0, 0.5),
+            obstacles: vec![parse_rectangle("0,0,1,1").unwrap()],
+            zones: Vec::new(),
+        };
+        let m = map_options(&opts, Some(&env)).unwrap();
+        let Some(pb::map_options::Algorithm::MonteCarlo(mc)) = m.algorithm else { panic!() };
+        assert_eq!((mc.seed, mc.max_walks, mc.patience), (7, Some(50), Some(100_000)));
+        let env = m.environment.unwrap();
+        assert_eq!(env.start.unwrap().heading_rad, 0.5);
+        assert_eq!(env.obstacles[0].vertices.len(), 4);
+    }
+
+    #[test]
+    fn class_slash_variant() {
+        assert_eq!(class_and_variant("soldier/wounded"), ("soldier", "wounded"));
+        assert_eq!(class_and_variant("soldier"), ("soldier", ""));
+    }
+}
