@@ -12,11 +12,10 @@ use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
 use super::output::{Output, round};
 use motioncost::Control;
-use motioncost::costmap::embed::local_point;
-use motioncost::costmap::render::{Panel, render_panels};
+use motioncost::costmap::render::{Panel, outlines, render_panels};
 use motioncost::costmap::{
     Algorithm, CostMap, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest,
-    MapStats, MonteCarloParams, Obstacle, UnrollParams, compute_map,
+    MapStats, MonteCarloParams, UnrollParams, compute_map,
 };
 use motioncost::graph::MotionGraph;
 
@@ -205,22 +204,6 @@ pub fn compute(graph: &MotionGraph, request: &MapRequest) -> anyhow::Result<MapO
     let valid =
         request.validate(graph, graph.digest(), &MapLimits::default()).with_context(context)?;
     compute_map(graph, &valid, &Control::new()).with_context(context)
-}
-
-/// Obstacle and terrain-zone outlines in the agent's local frame, for
-/// pictures.
-#[must_use]
-pub fn outlines(environment: Option<&Environment>) -> Vec<Vec<(f64, f64)>> {
-    let Some(env) = environment else { return Vec::new() };
-    let local = |p: &[f64; 2]| local_point(env.start, (p[0], p[1]));
-    let obstacles = env.obstacles.iter().filter_map(|o| match o {
-        Obstacle::Polygon(poly) => Some(poly),
-        Obstacle::Cells(_) => None,
-    });
-    obstacles
-        .chain(env.zones.iter().map(|z| &z.polygon))
-        .map(|poly| poly.vertices.iter().map(local).collect())
-        .collect()
 }
 
 /// Writes panels side by side to a PNG file.

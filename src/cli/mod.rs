@@ -9,6 +9,7 @@ mod graph;
 mod inspect;
 mod output;
 mod query;
+mod serve;
 
 use std::path::PathBuf;
 
@@ -24,6 +25,9 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The gRPC service (the main job): clips, classes, graphs, cost maps
+    /// and queries, stored under --data.
+    Serve(serve::ServeArgs),
     /// Summarise one clip: frames, rate, height, path, speed, net turn.
     Inspect(inspect::InspectArgs),
     /// Build and show motion graphs.
@@ -42,6 +46,7 @@ pub enum Command {
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Serve(args) => serve::run(&args),
         Command::Inspect(args) => inspect::run(&args),
         Command::Graph(cmd) => graph::run(cmd),
         Command::Costmap(args) => costmap::run(&args),

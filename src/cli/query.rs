@@ -13,10 +13,10 @@ use super::costmap::{MapOptions, compute};
 use super::graph::read_graph;
 use super::output::{Output, round};
 use motioncost::costmap::reach::{
-    Actor, ReachFirst, ReachParams, Scoring, difference_map, reach_first,
+    Actor, ReachFirst, ReachParams, Scoring, difference_map, opponent_grid, reach_first,
 };
 use motioncost::costmap::render::{DifferencePanel, render_difference};
-use motioncost::costmap::select::select_behavior;
+use motioncost::costmap::select::{goal_grid, select_behavior};
 use motioncost::costmap::{CostMap, MapLimits, MapRequest};
 use motioncost::graph::MotionGraph;
 
@@ -139,11 +139,7 @@ pub fn reach(
     let mut maps = vec![compute(graphs.get(&agent.graph)?, &mine)?.map];
     for o in opponents {
         let mut request = options.request(&o.behavior, None)?;
-        let offset = (o.pose.x - agent.pose.x).hypot(o.pose.y - agent.pose.y);
-        let half_diagonal = (mine.grid.cells_x as f64).hypot(mine.grid.cells_y as f64)
-            * mine.grid.cell_size_m
-            / 2.0;
-        request.grid = mine.grid.covering(offset + half_diagonal, max_cells())?;
+        request.grid = opponent_grid(&mine.grid, agent.pose, o.pose, max_cells())?;
         maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
     }
     let actors: Vec<Actor<'_>> =
@@ -183,11 +179,10 @@ pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
     if args.behaviors.is_empty() {
         bail!("--behaviors: name at least one behavior");
     }
-    let distance = (to.0 - from.x).hypot(to.1 - from.y);
     let mut maps = Vec::with_capacity(args.behaviors.len());
     for behavior in &args.behaviors {
         let mut request: MapRequest = args.map.request(behavior, None)?;
-        request.grid = request.grid.covering(distance, max_cells())?;
+        request.grid = goal_grid(&request.grid, from, to, max_cells())?;
         maps.push(compute(&graph, &request)?.map);
     }
     let named: Vec<(&str, &CostMap)> =

@@ -70,7 +70,7 @@ pub enum MapStats {
 }
 
 /// A finished map.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapOutcome {
     pub map: CostMap,
     pub stats: MapStats,

@@ -20,6 +20,7 @@ use super::embed::{
 };
 use super::grid::{CostMap, GridSpec};
 use crate::graph::GroundPose;
+use crate::limit::LimitExceeded;
 
 /// Someone on the field: their cost map and where they stand in the world.
 #[derive(Debug, Clone, Copy)]
@@ -146,6 +147,25 @@ pub fn reach_first(
     })?;
     cells.sort_by(rank);
     Ok(ReachFirst { cells })
+}
+
+/// The grid an opponent's map needs: the agent's cells, grown to cover
+/// the agent's whole grid from where the opponent stands, so that no cell
+/// counts as out of the opponent's reach merely for lying off its map.
+///
+/// # Errors
+/// The grown grid would pass `max_cells` a side.
+pub fn opponent_grid(
+    agent_grid: &GridSpec,
+    agent: GroundPose,
+    opponent: GroundPose,
+    max_cells: usize,
+) -> Result<GridSpec, LimitExceeded> {
+    let offset = (opponent.x - agent.x).hypot(opponent.y - agent.y);
+    let half_diagonal = (agent_grid.cells_x as f64).hypot(agent_grid.cells_y as f64)
+        * agent_grid.cell_size_m
+        / 2.0;
+    agent_grid.covering(offset + half_diagonal, max_cells)
 }
 
 /// `C_opp − C_self` on the agent's grid (see [`DifferenceMap`]).

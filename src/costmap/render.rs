@@ -20,8 +20,9 @@ use std::io::Write;
 
 use thiserror::Error;
 
-use super::embed::{QueryError, check_map};
+use super::embed::{QueryError, check_map, local_point};
 use super::grid::{CostMap, GridSpec};
+use super::obstacles::{Environment, Obstacle};
 use super::reach::DifferenceMap;
 use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
@@ -298,4 +299,20 @@ impl Sheet {
         }
         self.canvas.text(x, MARGIN + (TITLE_H - 8) / 2 - 2, "sec", 1, INK);
     }
+}
+
+/// Obstacle and terrain-zone outlines in the agent's local frame, for
+/// pictures.
+#[must_use]
+pub fn outlines(environment: Option<&Environment>) -> Vec<Vec<(f64, f64)>> {
+    let Some(env) = environment else { return Vec::new() };
+    let local = |p: &[f64; 2]| local_point(env.start, (p[0], p[1]));
+    let obstacles = env.obstacles.iter().filter_map(|o| match o {
+        Obstacle::Polygon(poly) => Some(poly),
+        Obstacle::Cells(_) => None,
+    });
+    obstacles
+        .chain(env.zones.iter().map(|z| &z.polygon))
+        .map(|poly| poly.vertices.iter().map(local).collect())
+        .collect()
 }

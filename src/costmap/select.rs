@@ -6,7 +6,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::embed::{Embedding, QueryError, check_finite, check_map, check_pose};
-use super::grid::CostMap;
+use super::grid::{CostMap, GridSpec};
+use crate::limit::LimitExceeded;
 use crate::graph::GroundPose;
 
 /// One behavior's answer.
@@ -33,6 +34,20 @@ impl Selection {
     pub fn best_behavior(&self) -> Option<&BehaviorCost> {
         self.costs.get(self.best?)
     }
+}
+
+/// The grid a behavior's map needs to answer for `goal` from `start`: the
+/// requested cells, grown to cover the distance between them.
+///
+/// # Errors
+/// The grown grid would pass `max_cells` a side.
+pub fn goal_grid(
+    grid: &GridSpec,
+    start: GroundPose,
+    goal: (f64, f64),
+    max_cells: usize,
+) -> Result<GridSpec, LimitExceeded> {
+    grid.covering((goal.0 - start.x).hypot(goal.1 - start.y), max_cells)
 }
 
 /// Costs of reaching world point `goal` from world pose `start` with each

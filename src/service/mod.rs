@@ -1,4 +1,30 @@
-//! The gRPC service: ClipService, GraphService, CostMapService and
-//! QueryService over the library, with the store beneath.
+//! The gRPC service (DESIGN.md §5): ClipService, GraphService,
+//! CostMapService and QueryService over the library, with the store
+//! beneath.
+//!
+//! Data flows one way: [`server`] routes a call to its handler
+//! ([`clips`], [`graphs`], [`costmaps`], [`queries`]), which turns the
+//! request into library types ([`convert`]), asks the [`engine`] (store,
+//! built graphs, [`cache`], single [`flight`]s on the work [`pool`]) and
+//! answers through [`describe`] and [`stream`]. Errors become statuses in
+//! [`error`] only.
 
+pub mod cache;
+pub mod classes;
+pub mod clips;
+pub mod convert;
+pub mod costmaps;
+pub mod describe;
+pub mod engine;
+pub mod error;
+pub mod flight;
+pub mod graphs;
 pub mod pb;
+pub mod pool;
+pub mod queries;
+pub mod server;
+pub mod stream;
+pub mod upload;
+
+pub use engine::{Config, Engine};
+pub use server::{Running, start};

@@ -1,0 +1,185 @@
+//! `motioncost serve`: the service on a port, with the store under
+//! `--data`. On an empty store it first imports the bundled samples and
+//! builds the classes `soldier` (walk, run; variant `wounded`), `sneaker`
+//! and `forward`, so that a fresh server answers queries at once.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use clap::Args;
+
+use super::sample_clips;
+use motioncost::service::engine::Job;
+use motioncost::service::pb::{ClipFormat, UploadHeader};
+use motioncost::service::{Config, Engine};
+use motioncost::store::{
+    BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
+};
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Directory of the store (created if missing).
+    #[arg(long, default_value = "motioncost-data")]
+    pub data: PathBuf,
+    /// Address to listen on (port 0 picks a free one).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: SocketAddr,
+    /// Do not import the bundled samples into an empty store.
+    #[arg(long)]
+    pub no_samples: bool,
+    /// Memory for cached cost maps, MiB.
+    #[arg(long, default_value_t = 256)]
+    pub cache_mb: usize,
+    /// Heavy work (parsing, graph builds, cost maps) running at once
+    /// (default: one per core).
+    #[arg(long)]
+    pub work_threads: Option<usize>,
+}
+
+pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(serve(args))
+}
+
+async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .with_context(|| format!("listening on {}", args.listen))?;
+    let addr = listener.local_addr()?;
+    let (running, server) = motioncost::service::start(listener, shutdown_signal())
+        .await
+        .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
+    eprintln!("motioncost listening on {addr}");
+    tracing::info!(%addr, data = %args.data.display(), "listening");
+    let mut config = Config::new(&args.data);
+    config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
+    if let Some(threads) = args.work_threads {
+        config.work_threads = threads;
+    }
+    let engine = Arc::new(
+        Engine::open(&config)
+            .await
+            .map_err(|e| anyhow::anyhow!("opening the store in {}: {e}", args.data.display()))?,
+    );
+    if !args.no_samples && engine.classes().is_empty() {
+        import_samples(&engine).await.context("importing the bundled samples")?;
+    }
+    running.ready(engine).await;
+    tracing::info!("serving");
+    server.await?.context("serving")?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+    tracing::info!("shutting down");
+}
+
+/// The sample classes: name, sample folder, behaviors, variants.
+fn sample_classes() -> Vec<(&'static str, &'static str, Vec<VariantRecord>)> {
+    let wounded = VariantRecord {
+        name: "wounded".into(),
+        edits: vec![EditRecord::DisableBehavior("run".into()), EditRecord::MaxSpeed(1.6)],
+    };
+    vec![
+        ("soldier", "cmu-16", vec![wounded]),
+        ("sneaker", "cmu-17-sneak", Vec::new()),
+        ("forward", "cmu-06-dribble", Vec::new()),
+    ]
+}
+
+async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
+    for (class, folder, variants) in sample_classes() {
+        let mut clips = Vec::new();
+        for path in sample_clips(folder, None)? {
+            let id = upload_file(engine, &path).await?;
+            clips.push(ClassClip { clip_id: id, labels: Vec::new() });
+        }
+        let definition = ClassDefinition {
+            name: class.into(),
+            clips,
+            build: BuildSettings {
+                fps: 30.0,
+                window: 10,
+                threshold: ThresholdSetting::Percentile(
+                    motioncost::graph::build::DEFAULT_PERCENTILE,
+                ),
+            },
+            variants,
+        };
+        engine.put_class(definition).await.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
+        let built = match engine.build(class).await.map_err(|e| anyhow::anyhow!("{e}"))? {
+            Job::Ready(built) => built,
+            Job::Running(ticket) => {
+                ticket.result().await.map_err(|e| anyhow::anyhow!("building {class}: {e}"))?
+            }
+        };
+        tracing::info!(class, version = built.version, "sample class built");
+    }
+    Ok(())
+}
+
+/// Uploads a sample clip (and, for AMC, `SUBJECT.asf` beside it) with its
+/// `.labels` sidecar; returns the clip's id.
+async fn upload_file(engine: &Engine, path: &Path) -> anyhow::Result<String> {
+    let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let (format, skeleton_id) = match extension {
+        "bvh" => (ClipFormat::Bvh, String::new()),
+        "amc" => {
+            let subject = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.split('_').next())
+                .unwrap_or("");
+            let asf = path.with_file_name(format!("{subject}.asf"));
+            (ClipFormat::Amc, upload(engine, &asf, ClipFormat::Asf, String::new()).await?)
+        }
+        _ => bail!("{}: not a .bvh or .amc clip", path.display()),
+    };
+    upload(engine, path, format, skeleton_id).await
+}
+
+async fn upload(
+    engine: &Engine,
+    path: &Path,
+    format: ClipFormat,
+    skeleton_id: String,
+) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut sidecar = path.as_os_str().to_owned();
+    sidecar.push(".labels");
+    let label_ranges = std::fs::read_to_string(&sidecar).unwrap_or_default();
+    let header = UploadHeader {
+        name: path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        format: format as i32,
+        unit: "auto".into(),
+        skeleton_id,
+        labels: Vec::new(),
+        label_ranges,
+        amc_fps: None,
+    };
+    let (record, _) =
+        engine.upload(header, bytes).await.with_context(|| format!("uploading {}", path.display()))?;
+    Ok(record.id)
+}

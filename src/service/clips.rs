@@ -1,0 +1,87 @@
+//! `ClipService`: uploads in, clip records out.
+
+use tonic::{Request, Response, Status, Streaming};
+
+use super::describe;
+use super::server::EngineSlot;
+use super::error::ServiceError;
+use super::pb::clip_service_server::ClipService;
+use super::pb::{self, upload_request::Part};
+
+pub struct Clips {
+    pub engine: EngineSlot,
+    /// Largest upload, bytes.
+    pub max_upload_bytes: u64,
+}
+
+const DEFAULT_PAGE: usize = 100;
+const MAX_PAGE: usize = 1000;
+
+#[tonic::async_trait]
+impl ClipService for Clips {
+    async fn upload(
+        &self,
+        request: Request<Streaming<pb::UploadRequest>>,
+    ) -> Result<Response<pb::UploadResponse>, Status> {
+        let mut stream = request.into_inner();
+        let header = match stream.message().await? {
+            Some(pb::UploadRequest { part: Some(Part::Header(h)) }) => h,
+            _ => return Err(ServiceError::invalid("header", "the first message is the header").into()),
+        };
+        let mut bytes = Vec::new();
+        while let Some(message) = stream.message().await? {
+            match message.part {
+                Some(Part::Chunk(chunk)) => {
+                    if (bytes.len() + chunk.len()) as u64 > self.max_upload_bytes {
+                        let limit = crate::LimitExceeded::new(
+                            "max_upload_bytes",
+                            "upload bytes",
+                            (bytes.len() + chunk.len()) as f64,
+                            self.max_upload_bytes as f64,
+                        );
+                        return Err(ServiceError::from(limit).into());
+                    }
+                    bytes.extend_from_slice(&chunk);
+                }
+                _ => return Err(ServiceError::invalid("header", "sent twice").into()),
+            }
+        }
+        let (record, created) = self.engine.get()?.upload(header, bytes).await?;
+        tracing::info!(id = %record.id, name = %record.name, created, "clip uploaded");
+        Ok(Response::new(pb::UploadResponse { clip: Some(describe::clip(&record)), created }))
+    }
+
+    async fn get_clip(
+        &self,
+        request: Request<pb::GetClipRequest>,
+    ) -> Result<Response<pb::Clip>, Status> {
+        let record = self.engine.get()?.clip(request.into_inner().id).await?;
+        Ok(Response::new(describe::clip(&record)))
+    }
+
+    async fn list_clips(
+        &self,
+        request: Request<pb::ListClipsRequest>,
+    ) -> Result<Response<pb::ListClipsResponse>, Status> {
+        let request = request.into_inner();
+        let size = match request.page_size as usize {
+            0 => DEFAULT_PAGE,
+            n => n.min(MAX_PAGE),
+        };
+        let after = (!request.page_token.is_empty()).then_some(request.page_token);
+        let records = self.engine.get()?.clips(after, size + 1).await?;
+        let more = records.len() > size;
+        let clips: Vec<pb::Clip> = records.iter().take(size).map(describe::clip).collect();
+        let next_page_token =
+            if more { clips.last().map(|c| c.id.clone()).unwrap_or_default() } else { String::new() };
+        Ok(Response::new(pb::ListClipsResponse { clips, next_page_token }))
+    }
+
+    async fn delete_clip(
+        &self,
+        request: Request<pb::DeleteClipRequest>,
+    ) -> Result<Response<pb::DeleteClipResponse>, Status> {
+        self.engine.get()?.delete_clip(request.into_inner().id).await?;
+        Ok(Response::new(pb::DeleteClipResponse {}))
+    }
+}

@@ -1,0 +1,215 @@
+//! Requests in: protobuf messages into the library's types, checking what
+//! the library cannot (a missing message, a zero that means "default").
+//! Every error names the request field, as the client spelled it.
+
+use std::time::Duration;
+
+use super::error::{ServiceError, ServiceResult};
+use super::pb;
+use crate::costmap::{
+    Algorithm, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams, Obstacle,
+    Polygon, TerrainZone, UnrollParams,
+};
+use crate::graph::GroundPose;
+use crate::store::{
+    BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
+};
+
+/// The paper's map: 50 ft square, 10 × 10 cells.
+pub const DEFAULT_SIZE_M: f64 = 15.24;
+pub const DEFAULT_CELLS: u32 = 10;
+/// A Monte Carlo run's default time budget, as the CLI's.
+pub const DEFAULT_TIME_LIMIT_S: f64 = 60.0;
+
+/// A required message field.
+pub fn required<'a, T>(value: &'a Option<T>, field: &str) -> ServiceResult<&'a T> {
+    value.as_ref().ok_or_else(|| ServiceError::invalid(field, "is required"))
+}
+
+/// A required non-empty string.
+pub fn named<'a>(value: &'a str, field: &str) -> ServiceResult<&'a str> {
+    if value.is_empty() {
+        return Err(ServiceError::invalid(field, "is required"));
+    }
+    Ok(value)
+}
+
+/// A finite pose; a missing one is the origin facing +x.
+pub fn pose(pose: Option<&pb::Pose>, field: &str) -> ServiceResult<GroundPose> {
+    let p = pose.cloned().unwrap_or_default();
+    for (name, v) in [("x_m", p.x_m), ("y_m", p.y_m), ("heading_rad", p.heading_rad)] {
+        finite(v, &format!("{field}.{name}"))?;
+    }
+    Ok(GroundPose::new(p.x_m, p.y_m, p.heading_rad))
+}
+
+/// A finite point.
+pub fn point(point: Option<&pb::Point>, field: &str) -> ServiceResult<(f64, f64)> {
+    let p = point.ok_or_else(|| ServiceError::invalid(field, "is required"))?;
+    finite(p.x_m, &format!("{field}.x_m"))?;
+    finite(p.y_m, &format!("{field}.y_m"))?;
+    Ok((p.x_m, p.y_m))
+}
+
+fn finite(v: f64, field: &str) -> ServiceResult<f64> {
+    if v.is_finite() { Ok(v) } else { Err(ServiceError::invalid(field, format!("{v} is not finite"))) }
+}
+
+/// The map a request describes for `behavior`; absent options are the
+/// CLI's defaults (the paper's grid, exact search).
+pub fn map_request(
+    behavior: &str,
+    options: Option<&pb::MapOptions>,
+    field: &str,
+) -> ServiceResult<MapRequest> {
+    let options = options.cloned().unwrap_or_default();
+    let grid = options.grid.unwrap_or_default();
+    let size_m = if grid.size_m == 0.0 { DEFAULT_SIZE_M } else { grid.size_m };
+    if !(size_m.is_finite() && size_m > 0.0) {
+        return Err(ServiceError::invalid(
+            format!("{field}.grid.size_m"),
+            format!("{size_m} is not a positive size in meters"),
+        ));
+    }
+    let cells = if grid.cells == 0 { DEFAULT_CELLS } else { grid.cells };
+    let algorithm = match options.algorithm {
+        None => Algorithm::Exact(ExactParams::default()),
+        Some(pb::map_options::Algorithm::Exact(e)) => {
+            let default = ExactParams::default();
+            Algorithm::Exact(ExactParams {
+                heading_bins: e.heading_bins.unwrap_or(default.heading_bins),
+                subdivision: e.subdivision.unwrap_or(default.subdivision),
+                min_lattice_m: e.min_lattice_m.unwrap_or(default.min_lattice_m),
+            })
+        }
+        Some(pb::map_options::Algorithm::MonteCarlo(m)) => {
+            let default = MonteCarloParams::default();
+            let s = m.time_limit_s.unwrap_or(DEFAULT_TIME_LIMIT_S);
+            if !(s.is_finite() && s > 0.0 && s <= 1e6) {
+                return Err(ServiceError::invalid(
+                    format!("{field}.monte_carlo.time_limit_s"),
+                    format!("{s} is not a number of seconds in (0, 1e6]"),
+                ));
+            }
+            Algorithm::MonteCarlo(MonteCarloParams {
+                seed: m.seed,
+                patience: Some(m.patience.unwrap_or(default.patience.unwrap_or(u64::MAX))),
+                max_walks: Some(m.max_walks.unwrap_or(default.max_walks.unwrap_or(u64::MAX))),
+                time_limit: Some(Duration::from_secs_f64(s)),
+            })
+        }
+        Some(pb::map_options::Algorithm::Grassfire(_)) => Algorithm::Grassfire,
+    };
+    let environment =
+        options.environment.as_ref().map(|e| environment(e, &format!("{field}.environment")));
+    Ok(MapRequest {
+        behavior: behavior.to_string(),
+        grid: GridSpec::square(size_m, cells as usize),
+        params: UnrollParams { alpha: options.alpha, max_depth_frames: options.max_depth_frames },
+        algorithm,
+        environment: environment.transpose()?,
+    })
+}
+
+fn environment(env: &pb::Environment, field: &str) -> ServiceResult<Environment> {
+    let start = pose(env.start.as_ref(), &format!("{field}.start"))?;
+    let obstacles = env.obstacles.iter().map(|p| Obstacle::Polygon(polygon(p))).collect();
+    let zones = env
+        .zones
+        .iter()
+        .map(|z| TerrainZone {
+            polygon: z.polygon.as_ref().map(polygon).unwrap_or(Polygon { vertices: Vec::new() }),
+            behaviors: z.behaviors.clone(),
+        })
+        .collect();
+    Ok(Environment { start, obstacles, zones })
+}
+
+fn polygon(p: &pb::Polygon) -> Polygon {
+    Polygon { vertices: p.vertices.iter().map(|v| [v.x_m, v.y_m]).collect() }
+}
+
+/// A class definition as the store keeps it, checked: names, clip ids,
+/// finite settings, known edits.
+pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition> {
+    let name = named(&class.name, "class.name")?;
+    if name.len() > 128 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
+        return Err(ServiceError::invalid(
+            "class.name",
+            format!("{name:?} is not 1–128 letters, digits, '_', '-' or '.'"),
+        ));
+    }
+    if class.clips.is_empty() {
+        return Err(ServiceError::invalid("class.clips", "a class needs at least one clip"));
+    }
+    let clips = class
+        .clips
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            named(&c.clip_id, &format!("class.clips[{i}].clip_id"))?;
+            labels(&c.labels, &format!("class.clips[{i}].labels"))?;
+            Ok(ClassClip { clip_id: c.clip_id.clone(), labels: c.labels.clone() })
+        })
+        .collect::<ServiceResult<_>>()?;
+    let build = class.build.unwrap_or_default();
+    let threshold = match build.threshold {
+        None => ThresholdSetting::Percentile(crate::graph::build::DEFAULT_PERCENTILE),
+        Some(pb::build_settings::Threshold::ThresholdPercentile(p)) => {
+            ThresholdSetting::Percentile(finite(p, "class.build.threshold_percentile")?)
+        }
+        Some(pb::build_settings::Threshold::ThresholdM2(d)) => {
+            ThresholdSetting::Absolute(finite(d, "class.build.threshold_m2")?)
+        }
+    };
+    let fps = finite(build.fps.unwrap_or(crate::mocap::resample::GRAPH_FPS), "class.build.fps")?;
+    let build = BuildSettings { fps, window: build.window.unwrap_or(10), threshold };
+    let mut variants: Vec<VariantRecord> = Vec::with_capacity(class.variants.len());
+    for (i, v) in class.variants.iter().enumerate() {
+        let field = format!("class.variants[{i}]");
+        let vname = named(&v.name, &format!("{field}.name"))?;
+        if variants.iter().any(|other| other.name == vname) {
+            return Err(ServiceError::invalid(
+                format!("{field}.name"),
+                format!("variant {vname:?} is defined twice"),
+            ));
+        }
+        let edits = v
+            .edits
+            .iter()
+            .enumerate()
+            .map(|(j, e)| edit(e, &format!("{field}.edits[{j}]")))
+            .collect::<ServiceResult<_>>()?;
+        variants.push(VariantRecord { name: vname.to_string(), edits });
+    }
+    Ok(ClassDefinition { name: name.to_string(), clips, build, variants })
+}
+
+fn edit(edit: &pb::GraphEdit, field: &str) -> ServiceResult<EditRecord> {
+    use pb::graph_edit::Edit;
+    let positive = |v: f64, name: &str| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(ServiceError::invalid(format!("{field}.{name}"), format!("{v} is not positive")))
+        }
+    };
+    match &edit.edit {
+        None => Err(ServiceError::invalid(field, "names no edit")),
+        Some(Edit::DisableBehavior(b)) => {
+            Ok(EditRecord::DisableBehavior(named(b, &format!("{field}.disable_behavior"))?.into()))
+        }
+        Some(Edit::MaxSpeedMps(v)) => Ok(EditRecord::MaxSpeed(positive(*v, "max_speed_mps")?)),
+        Some(Edit::MaxTurnRateRadPerS(v)) => {
+            Ok(EditRecord::MaxTurnRate(positive(*v, "max_turn_rate_rad_per_s")?))
+        }
+    }
+}
+
+/// Labels must be names the label files accept.
+pub fn labels(labels: &[String], field: &str) -> ServiceResult<()> {
+    match labels.iter().find(|l| !crate::mocap::labels::is_label(l)) {
+        Some(bad) => Err(ServiceError::invalid(field, format!("{bad:?} is not a label name"))),
+        None => Ok(()),
+    }
+}

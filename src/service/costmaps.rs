@@ -1,0 +1,67 @@
+//! `CostMapService`: one behavior's map, streamed with its progress.
+
+use tonic::{Request, Response, Status};
+
+use super::convert::{map_request, named, required};
+use super::describe;
+use super::engine::{FoundMap, Job};
+use super::server::EngineSlot;
+use super::error::{ServiceError, ServiceResult};
+use super::pb::cost_map_service_server::CostMapService;
+use super::pb::{self, cost_map_event::Event};
+use super::stream::{EventStream, channel, deadline, follow};
+use crate::costmap::render::{Panel, outlines, render_panels};
+use crate::costmap::MapRequest;
+
+pub struct CostMaps {
+    pub engine: EngineSlot,
+}
+
+#[tonic::async_trait]
+impl CostMapService for CostMaps {
+    type ComputeCostMapStream = EventStream<pb::CostMapEvent>;
+
+    async fn compute_cost_map(
+        &self,
+        request: Request<pb::ComputeCostMapRequest>,
+    ) -> Result<Response<Self::ComputeCostMapStream>, Status> {
+        let deadline = deadline(request.metadata());
+        let request = request.into_inner();
+        let model = required(&request.model, "model")?.clone();
+        named(&model.class_name, "model.class_name")?;
+        let map = map_request(
+            named(&model.behavior, "model.behavior")?,
+            request.options.as_ref(),
+            "options",
+        )?;
+        let job = self.engine.get()?.map(&model, &map).await?;
+        let (tx, events) = channel();
+        tokio::spawn(async move {
+            let found = match job {
+                Job::Ready(found) => Ok(found),
+                Job::Running(ticket) => {
+                    let progress = |p| pb::CostMapEvent { event: Some(Event::Progress(p)) };
+                    follow(ticket, &tx, progress, deadline).await
+                }
+            };
+            let message = found.and_then(|found| {
+                let png = if request.png { png(&found, &map)? } else { Vec::new() };
+                let map = describe::cost_map(&found.map, found.key, found.cached, png);
+                Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
+            });
+            let _ = tx.send(message.map_err(Status::from)).await;
+        });
+        Ok(Response::new(events))
+    }
+}
+
+/// The CLI's picture of the map: one panel titled by behavior and
+/// algorithm, obstacles outlined.
+fn png(found: &FoundMap, request: &MapRequest) -> ServiceResult<Vec<u8>> {
+    let outlines = outlines(request.environment.as_ref());
+    let title = format!("{} {}", request.behavior, request.algorithm.name());
+    let mut bytes = Vec::new();
+    let panel = Panel { title: &title, map: &found.map.outcome.map, obstacles: &outlines };
+    render_panels(&[panel], &mut bytes).map_err(|e| ServiceError::from(crate::Error::from(e)))?;
+    Ok(bytes)
+}

@@ -1,0 +1,210 @@
+//! Responses out: records, graphs, reports and maps as protobuf messages.
+
+use super::cache::ServedMap;
+use super::pb;
+use crate::costmap::MapStats;
+use crate::digest::Digest;
+use crate::graph::build::BuildReport;
+use crate::graph::coverage::Coverage;
+use crate::graph::{EdgeKind, GroundPose, MotionGraph};
+use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting};
+
+pub fn clip(r: &ClipRecord) -> pb::Clip {
+    let format = match r.format.as_str() {
+        "asf" => pb::ClipFormat::Asf,
+        "amc" => pb::ClipFormat::Amc,
+        _ => pb::ClipFormat::Bvh,
+    };
+    pb::Clip {
+        id: r.id.clone(),
+        name: r.name.clone(),
+        format: format as i32,
+        unit: r.unit.clone(),
+        meters_per_unit: r.meters_per_unit,
+        unit_inferred: r.unit_inferred,
+        skeleton_id: r.skeleton.clone().unwrap_or_default(),
+        labels: r.labels.clone(),
+        label_ranges: r.label_ranges.clone(),
+        frames: r.frames,
+        fps: r.fps,
+        duration_s: r.duration_s,
+        joints: r.joints,
+        height_m: r.height_m,
+        size_bytes: r.size_bytes,
+    }
+}
+
+pub fn class(r: &ClassRecord, built_version: u64) -> pb::AgentClass {
+    let d = &r.definition;
+    let threshold = Some(match d.build.threshold {
+        ThresholdSetting::Percentile(p) => pb::build_settings::Threshold::ThresholdPercentile(p),
+        ThresholdSetting::Absolute(m2) => pb::build_settings::Threshold::ThresholdM2(m2),
+    });
+    let edit = |e: &EditRecord| {
+        use pb::graph_edit::Edit;
+        let edit = match e {
+            EditRecord::DisableBehavior(b) => Edit::DisableBehavior(b.clone()),
+            EditRecord::MaxSpeed(v) => Edit::MaxSpeedMps(*v),
+            EditRecord::MaxTurnRate(v) => Edit::MaxTurnRateRadPerS(*v),
+            // Not offered by the API; shown as what it keeps out.
+            EditRecord::DisableEdges(_) => return None,
+        };
+        Some(pb::GraphEdit { edit: Some(edit) })
+    };
+    pb::AgentClass {
+        name: d.name.clone(),
+        clips: d
+            .clips
+            .iter()
+            .map(|c| pb::ClassClip { clip_id: c.clip_id.clone(), labels: c.labels.clone() })
+            .collect(),
+        build: Some(pb::BuildSettings {
+            fps: Some(d.build.fps),
+            window: Some(d.build.window),
+            threshold,
+        }),
+        variants: d
+            .variants
+            .iter()
+            .map(|v| pb::Variant {
+                name: v.name.clone(),
+                edits: v.edits.iter().filter_map(edit).collect(),
+            })
+            .collect(),
+        version: r.version,
+        built_version,
+    }
+}
+
+pub fn report(r: &BuildReport) -> pb::BuildReport {
+    let Coverage { behaviors, clips, dropped_clips } = &r.coverage;
+    pb::BuildReport {
+        frames: r.frames as u64,
+        windows: r.windows as u64,
+        transitions_found: r.transitions as u64,
+        transitions_kept: r.transitions_kept as u64,
+        threshold_m2: r.threshold,
+        thresholds: r
+            .thresholds
+            .iter()
+            .map(|(group, t)| pb::GroupThreshold { group: group.clone(), threshold_m2: *t })
+            .collect(),
+        scc_fraction: r.scc_fraction,
+        clips: clips
+            .iter()
+            .map(|c| pb::ClipCoverage { clip: c.name.clone(), frames: c.frames, kept: c.kept })
+            .collect(),
+        dropped_clips: dropped_clips.clone(),
+        seconds: r
+            .seconds
+            .iter()
+            .map(|(stage, s)| pb::StageSeconds { stage: (*stage).to_string(), seconds: *s })
+            .collect(),
+        behaviors: behaviors
+            .iter()
+            .map(|b| pb::BehaviorCoverage { behavior: b.name.clone(), frames: b.frames, kept: b.kept })
+            .collect(),
+    }
+}
+
+/// A graph's sizes and behaviors; `coverage` (the build's, for the class's
+/// own graph; empty for a variant) adds the frames each behavior had in the clips and kept.
+pub fn graph_summary(
+    variant: &str,
+    graph: &MotionGraph,
+    digest: Digest,
+    coverage: &[pb::BehaviorCoverage],
+) -> pb::GraphSummary {
+    let transitions =
+        graph.edges.iter().filter(|e| matches!(e.kind, EdgeKind::Transition { .. })).count();
+    let behaviors = graph
+        .behaviors
+        .iter()
+        .enumerate()
+        .map(|(b, name)| {
+            let edges = graph.edges.iter().filter(|e| e.has_label(b));
+            let kept = coverage.iter().find(|k| &k.behavior == name);
+            let frames = graph.frames_with(b);
+            pb::BehaviorSummary {
+                name: name.clone(),
+                edges: edges.clone().count() as u64,
+                frames,
+                seconds: frames as f64 / graph.fps,
+                top_speed_mps: edges.map(|e| e.max_speed).fold(0.0, f64::max),
+                frames_in_clips: kept.map_or(0, |k| k.frames),
+                frames_kept: kept.map_or(0, |k| k.kept),
+            }
+        })
+        .collect();
+    pb::GraphSummary {
+        variant: variant.to_string(),
+        digest: digest.hex(),
+        fps: graph.fps,
+        window: graph.window,
+        clips: graph.clips.len() as u64,
+        nodes: graph.nodes.len() as u64,
+        edges: graph.edges.len() as u64,
+        transitions: transitions as u64,
+        behaviors,
+    }
+}
+
+pub fn pose(p: GroundPose) -> pb::Pose {
+    pb::Pose { x_m: p.x, y_m: p.y, heading_rad: p.heading }
+}
+
+/// A map as sent: f32 seconds (NaN where unreachable) and the reachable
+/// bits.
+pub fn cost_map(served: &ServedMap, key: Digest, cached: bool, png: Vec<u8>) -> pb::CostMap {
+    let outcome = &served.outcome;
+    let map = &outcome.map;
+    let mut seconds = Vec::with_capacity(map.frames.len() * 4);
+    let mut reachable = vec![0u8; map.frames.len().div_ceil(8)];
+    for (i, &frames) in map.frames.iter().enumerate() {
+        let s = if frames.is_finite() { (frames / map.fps) as f32 } else { f32::NAN };
+        seconds.extend_from_slice(&s.to_le_bytes());
+        if frames.is_finite() {
+            reachable[i / 8] |= 1 << (i % 8);
+        }
+    }
+    let mut stats = pb::MapStats {
+        algorithm: String::new(),
+        cells_reached: map.reached() as u64,
+        depth_frames: outcome.depth_frames,
+        start_states: outcome.start_states as u64,
+        top_speed_mps: outcome.top_speed_mps,
+        nominal_speed_mps: outcome.nominal_speed_mps,
+        reproducible: outcome.reproducible,
+        compute_s: served.compute_s,
+        ..Default::default()
+    };
+    match &outcome.stats {
+        MapStats::MonteCarlo(s) => {
+            stats.algorithm = "monte-carlo".into();
+            stats.walks = s.walks;
+            stats.frames_walked = s.frames;
+            stats.stop = s.stop.map(|r| format!("{r:?}").to_lowercase()).unwrap_or_default();
+        }
+        MapStats::Exact(s) => {
+            stats.algorithm = "exact".into();
+            stats.states = s.states as u64;
+            stats.expansions = s.expansions;
+            stats.truncated = s.truncated;
+        }
+        MapStats::Grassfire { .. } => stats.algorithm = "grassfire".into(),
+    }
+    pb::CostMap {
+        cells_x: map.grid.cells_x as u32,
+        cells_y: map.grid.cells_y as u32,
+        cell_size_m: map.grid.cell_size_m,
+        origin_col: map.grid.origin[0] as u32,
+        origin_row: map.grid.origin[1] as u32,
+        seconds_f32: seconds,
+        reachable,
+        stats: Some(stats),
+        cache_key: key.hex(),
+        cached,
+        anchor: map.anchor.map(pose),
+        png,
+    }
+}

@@ -1,0 +1,389 @@
+//! The service's state, shared by every handler: the store, the classes
+//! and their built graphs in memory, the map cache, and the work in the
+//! air. Handlers ask it for things by name; it decides whether they come
+//! from memory, from the store or from new work on the pool.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use dashmap::DashMap;
+
+use super::cache::{MapCache, ServedMap};
+use super::classes::{BuiltClass, LoadedGraph, build_class, load_class, params};
+use super::error::{ServiceError, ServiceResult};
+use super::flight::{Flights, Ticket};
+use super::pb;
+use super::pool::Pool;
+use super::upload::{self, Parsed};
+use crate::costmap::{MapLimits, MapRequest, ValidMapRequest, compute_map};
+use crate::digest::Digest;
+use crate::mocap::Limits;
+use crate::store::{ClassDefinition, ClassRecord, ClipRecord, EditRecord, RedbStore, Store};
+
+/// How a server runs.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Where the store lives.
+    pub data_dir: PathBuf,
+    /// The map cache's budget, bytes.
+    pub cache_bytes: usize,
+    /// Heavy work (parsing, builds, maps) running at once.
+    pub work_threads: usize,
+}
+
+impl Config {
+    pub fn new(data_dir: impl Into<PathBuf>) -> Self {
+        let threads = std::thread::available_parallelism().map_or(2, usize::from);
+        Self { data_dir: data_dir.into(), cache_bytes: 256 << 20, work_threads: threads }
+    }
+}
+
+/// Work done since the server started, for tests and logs.
+#[derive(Debug, Default)]
+pub struct Counts {
+    pub maps_computed: AtomicU64,
+    pub builds_run: AtomicU64,
+}
+
+pub struct Engine {
+    store: Arc<dyn Store>,
+    pool: Pool,
+    limits: Limits,
+    map_limits: MapLimits,
+    classes: DashMap<String, ClassRecord>,
+    built: Arc<DashMap<String, Arc<BuiltClass>>>,
+    builds: Flights<(String, u64), Arc<BuiltClass>>,
+    maps: Arc<MapCache>,
+    computing: Flights<Digest, FoundMap>,
+    counts: Arc<Counts>,
+}
+
+/// A build or a map: done already, or running.
+pub enum Job<T> {
+    Ready(T),
+    Running(Ticket<T>),
+}
+
+/// A map and where it came from.
+#[derive(Clone)]
+pub struct FoundMap {
+    pub map: Arc<ServedMap>,
+    pub key: Digest,
+    pub cached: bool,
+}
+
+impl Engine {
+    /// Opens the store under `config.data_dir` and loads the classes.
+    pub async fn open(config: &Config) -> ServiceResult<Self> {
+        let dir = config.data_dir.clone();
+        let store: Arc<dyn Store> =
+            Arc::new(blocking(move || Ok(RedbStore::open(&dir)?)).await?);
+        let records = {
+            let store = Arc::clone(&store);
+            blocking(move || Ok(store.classes()?)).await?
+        };
+        Ok(Self {
+            store,
+            pool: Pool::new(config.work_threads),
+            limits: Limits::default(),
+            map_limits: MapLimits::default(),
+            classes: records.into_iter().map(|r| (r.definition.name.clone(), r)).collect(),
+            built: Arc::default(),
+            builds: Flights::default(),
+            maps: Arc::new(MapCache::new(config.cache_bytes)),
+            computing: Flights::default(),
+            counts: Arc::default(),
+        })
+    }
+
+    pub fn counts(&self) -> &Counts {
+        &self.counts
+    }
+
+    pub fn pool(&self) -> &Pool {
+        &self.pool
+    }
+
+    pub fn map_limits(&self) -> &MapLimits {
+        &self.map_limits
+    }
+
+    async fn with_store<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&dyn Store) -> ServiceResult<T> + Send + 'static,
+    ) -> ServiceResult<T> {
+        let store = Arc::clone(&self.store);
+        blocking(move || f(store.as_ref())).await
+    }
+
+    // --- clips
+
+    /// Parses and stores an upload; a retried upload returns the stored
+    /// clip with `false`.
+    pub async fn upload(
+        &self,
+        header: pb::UploadHeader,
+        bytes: Vec<u8>,
+    ) -> ServiceResult<(ClipRecord, bool)> {
+        let id = upload::clip_id(&header, &bytes);
+        if let Some(existing) = self.with_store(move |s| Ok(s.clip(&id.hex())?)).await? {
+            return Ok((existing, false));
+        }
+        let skeleton = match header.skeleton_id.as_str() {
+            "" => None,
+            sid => {
+                let sid = sid.to_string();
+                let found = self.with_store(move |s| Ok(s.clip_bytes(&sid)?)).await?;
+                Some(found.ok_or_else(|| {
+                    ServiceError::invalid(
+                        "header.skeleton_id",
+                        format!("no uploaded skeleton {:?}", header.skeleton_id),
+                    )
+                })?)
+            }
+        };
+        let limits = self.limits;
+        let (record, bytes) = self
+            .pool
+            .run(move || {
+                let parsed = upload::parse(&header, &bytes, skeleton.as_deref(), &limits)?;
+                if let (Parsed::Skeleton(_), false) = (&parsed, header.skeleton_id.is_empty()) {
+                    return Err(ServiceError::invalid("header.skeleton_id", "an ASF has none"));
+                }
+                Ok((upload::record(&header, id, bytes.len(), &parsed), bytes))
+            })
+            .await?;
+        let stored = record.clone();
+        let created = self.with_store(move |s| Ok(s.put_clip(&stored, &bytes)?)).await?;
+        Ok((record, created))
+    }
+
+    pub async fn clip(&self, id: String) -> ServiceResult<ClipRecord> {
+        let found = self.with_store({
+            let id = id.clone();
+            move |s| Ok(s.clip(&id)?)
+        });
+        found.await?.ok_or(ServiceError::NotFound { what: "clip", name: id })
+    }
+
+    pub async fn clips(&self, after: Option<String>, limit: usize) -> ServiceResult<Vec<ClipRecord>> {
+        self.with_store(move |s| Ok(s.clips(after.as_deref(), limit)?)).await
+    }
+
+    pub async fn delete_clip(&self, id: String) -> ServiceResult<()> {
+        self.with_store(move |s| Ok(s.delete_clip(&id)?)).await
+    }
+
+    // --- classes
+
+    /// Stores a class definition after checking it against its clips: each
+    /// is motion (not a skeleton) and each disabled behavior is a label of
+    /// them.
+    pub async fn put_class(&self, definition: ClassDefinition) -> ServiceResult<ClassRecord> {
+        let probe = ClassRecord { definition, version: 0 };
+        params(&probe).validate().map_err(crate::Error::from)?;
+        let definition = probe.definition;
+        let record = self
+            .with_store(move |s| {
+                let mut labels: Vec<String> = Vec::new();
+                for (i, c) in definition.clips.iter().enumerate() {
+                    let field = || format!("class.clips[{i}].clip_id");
+                    let clip = s.clip(&c.clip_id)?.ok_or_else(|| {
+                        ServiceError::invalid(field(), format!("no uploaded clip {:?}", c.clip_id))
+                    })?;
+                    if clip.format == "asf" {
+                        return Err(ServiceError::invalid(field(), "is a skeleton, not motion"));
+                    }
+                    labels.extend(clip.labels);
+                    labels.extend(range_labels(&clip.label_ranges));
+                    labels.extend(c.labels.iter().cloned());
+                }
+                for (i, v) in definition.variants.iter().enumerate() {
+                    for (j, e) in v.edits.iter().enumerate() {
+                        if let EditRecord::DisableBehavior(b) = e
+                            && !labels.contains(b)
+                        {
+                            return Err(ServiceError::invalid(
+                                format!("class.variants[{i}].edits[{j}].disable_behavior"),
+                                format!("no clip of the class is labelled {b:?}"),
+                            ));
+                        }
+                    }
+                }
+                Ok(s.put_class(&definition)?)
+            })
+            .await?;
+        self.classes.insert(record.definition.name.clone(), record.clone());
+        Ok(record)
+    }
+
+    pub fn class(&self, name: &str) -> ServiceResult<ClassRecord> {
+        self.classes
+            .get(name)
+            .map(|r| r.clone())
+            .ok_or_else(|| ServiceError::NotFound { what: "class", name: name.to_string() })
+    }
+
+    pub fn classes(&self) -> Vec<ClassRecord> {
+        let mut all: Vec<ClassRecord> = self.classes.iter().map(|r| r.clone()).collect();
+        all.sort_by(|a, b| a.definition.name.cmp(&b.definition.name));
+        all
+    }
+
+    /// The version of `name` whose graph is in memory, 0 if none.
+    pub fn built_version(&self, name: &str) -> u64 {
+        self.built.get(name).map_or(0, |b| b.version)
+    }
+
+    /// The built graphs of the class's current version, from memory or the
+    /// store.
+    pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
+        let version = self.class_version(name)?;
+        if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
+            return Ok(Arc::clone(&b));
+        }
+        match self.load_built(name, version).await? {
+            Some(b) => Ok(b),
+            None => Err(ServiceError::NotBuilt { class: name.to_string(), version }),
+        }
+    }
+
+    fn class_version(&self, name: &str) -> ServiceResult<u64> {
+        self.classes
+            .get(name)
+            .map(|r| r.version)
+            .ok_or_else(|| ServiceError::NotFound { what: "class", name: name.to_string() })
+    }
+
+    async fn load_built(&self, name: &str, version: u64) -> ServiceResult<Option<Arc<BuiltClass>>> {
+        let record = self.class(name)?;
+        let key = name.to_string();
+        let Some(stored) = self.with_store(move |s| Ok(s.graph(&key, version)?)).await? else {
+            return Ok(None);
+        };
+        let built = Arc::new(self.pool.run(move || load_class(&record, &stored)).await?);
+        self.built.insert(name.to_string(), Arc::clone(&built));
+        Ok(Some(built))
+    }
+
+    /// Builds the class's current version, or finds it built.
+    pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
+        let record = self.class(name)?;
+        if let Ok(b) = self.built(name).await {
+            return Ok(Job::Ready(b));
+        }
+        let (store, limits, built, counts) = (
+            Arc::clone(&self.store),
+            self.limits,
+            Arc::clone(&self.built),
+            Arc::clone(&self.counts),
+        );
+        let key = (name.to_string(), record.version);
+        Ok(Job::Running(self.builds.join(key, &self.pool, move |control| {
+            counts.builds_run.fetch_add(1, Ordering::Relaxed);
+            let (class, stored) = build_class(store.as_ref(), &record, &limits, &control)?;
+            store.put_graph(&stored)?;
+            let class = Arc::new(class);
+            built.insert(record.definition.name.clone(), Arc::clone(&class));
+            Ok(class)
+        })))
+    }
+
+    // --- maps
+
+    /// The graph a model names.
+    pub async fn graph(&self, model: &pb::ModelRef) -> ServiceResult<(Arc<BuiltClass>, usize)> {
+        let class = self.built(&model.class_name).await?;
+        let index = class
+            .graphs
+            .iter()
+            .position(|g| g.variant == model.variant)
+            .ok_or_else(|| ServiceError::NotFound {
+                what: "variant",
+                name: format!("{}/{}", model.class_name, model.variant),
+            })?;
+        Ok((class, index))
+    }
+
+    /// The map of `request` on the model's graph: from the cache, the
+    /// store, or computed once however many ask at the same time.
+    pub async fn map(
+        &self,
+        model: &pb::ModelRef,
+        request: &MapRequest,
+    ) -> ServiceResult<Job<FoundMap>> {
+        let (class, index) = self.graph(model).await?;
+        let LoadedGraph { graph, digest, .. } = &class.graphs[index];
+        let valid = request.validate(graph, *digest, &self.map_limits).map_err(crate::Error::from)?;
+        let key = valid.key();
+        if let Some(map) = self.maps.get(&key) {
+            return Ok(Job::Ready(FoundMap { map, key, cached: true }));
+        }
+        if let Some(map) = self.stored_map(key).await? {
+            self.maps.insert(key, Arc::clone(&map));
+            return Ok(Job::Ready(FoundMap { map, key, cached: true }));
+        }
+        let ticket = self.compute(class, index, valid);
+        Ok(Job::Running(ticket))
+    }
+
+    /// The map, waiting for it if it is being computed.
+    pub async fn map_now(&self, model: &pb::ModelRef, request: &MapRequest) -> ServiceResult<FoundMap> {
+        match self.map(model, request).await? {
+            Job::Ready(found) => Ok(found),
+            Job::Running(ticket) => ticket.result().await,
+        }
+    }
+
+    fn compute(&self, class: Arc<BuiltClass>, index: usize, valid: ValidMapRequest) -> Ticket<FoundMap> {
+        let (store, cache, counts) =
+            (Arc::clone(&self.store), Arc::clone(&self.maps), Arc::clone(&self.counts));
+        let key = valid.key();
+        self.computing.join(key, &self.pool, move |control| {
+            counts.maps_computed.fetch_add(1, Ordering::Relaxed);
+            let started = Instant::now();
+            let outcome = compute_map(&class.graphs[index].graph, &valid, &control)
+                .map_err(crate::Error::from)?;
+            let map = Arc::new(ServedMap { outcome, compute_s: started.elapsed().as_secs_f64() });
+            let bytes = postcard::to_allocvec(map.as_ref())
+                .map_err(|e| ServiceError::Unavailable(format!("encoding a map: {e}")))?;
+            store.put_map(&key, &bytes)?;
+            cache.insert(key, Arc::clone(&map));
+            Ok(FoundMap { map, key, cached: false })
+        })
+    }
+
+    async fn stored_map(&self, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {
+        let Some(bytes) = self.with_store(move |s| Ok(s.map(&key)?)).await? else {
+            return Ok(None);
+        };
+        match postcard::from_bytes::<ServedMap>(&bytes) {
+            Ok(map) => Ok(Some(Arc::new(map))),
+            // A map is derived data: one that no longer decodes is computed again.
+            Err(e) => {
+                tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// Labels named in a sidecar-format text: `LABEL` or `START END LABEL`
+/// lines, `#` comments.
+fn range_labels(text: &str) -> impl Iterator<Item = String> + '_ {
+    text.lines().filter_map(|line| {
+        let words: Vec<&str> = line.split('#').next().unwrap_or("").split_whitespace().collect();
+        matches!(words.len(), 1 | 3).then(|| words[words.len() - 1].to_string())
+    })
+}
+
+/// Runs short blocking work (a store call) off the runtime's threads.
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> ServiceResult<T> + Send + 'static,
+) -> ServiceResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ServiceError::Unavailable(format!("store call failed: {e}")))?
+}

@@ -1,0 +1,102 @@
+//! The service's errors and the one place they become gRPC statuses.
+//!
+//! Handlers return [`ServiceError`]: a request that is wrong before the
+//! library sees it (a missing field, an unknown class), or any library
+//! error. Both sort into the crate's [`ErrorKind`], which maps to a status
+//! code here and nowhere else; INVALID_ARGUMENT carries the field at fault
+//! as a `google.rpc.BadRequest` violation.
+
+use tonic::{Code, Status};
+use tonic_types::{ErrorDetails, StatusExt};
+
+use crate::error::{Error, ErrorKind};
+use crate::limit::LimitExceeded;
+use crate::store::StoreError;
+
+/// Why a call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// A request field is missing or out of range.
+    #[error("{field}: {reason}")]
+    Invalid { field: String, reason: String },
+    #[error("{what} {name:?} not found")]
+    NotFound { what: &'static str, name: String },
+    /// The class exists but its current version has no built graph.
+    #[error("class {class:?} version {version} is not built; call BuildGraph")]
+    NotBuilt { class: String, version: u64 },
+    /// The server is shutting down or the work pool went away.
+    #[error("unavailable: {0}")]
+    Unavailable(String),
+    #[error(transparent)]
+    Core(#[from] Error),
+    /// The error of work several callers shared (single flight).
+    #[error(transparent)]
+    Shared(std::sync::Arc<ServiceError>),
+}
+
+pub type ServiceResult<T> = Result<T, ServiceError>;
+
+impl ServiceError {
+    pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid { field: field.into(), reason: reason.into() }
+    }
+
+    fn kind(&self) -> Option<ErrorKind> {
+        match self {
+            Self::Invalid { .. } => Some(ErrorKind::InvalidArgument),
+            Self::NotFound { .. } => Some(ErrorKind::NotFound),
+            Self::NotBuilt { .. } => Some(ErrorKind::FailedPrecondition),
+            Self::Unavailable(_) => None,
+            Self::Core(e) => Some(e.kind()),
+            Self::Shared(e) => e.kind(),
+        }
+    }
+
+    fn field(&self) -> Option<&str> {
+        match self {
+            Self::Invalid { field, .. } => Some(field),
+            Self::Core(e) => e.field(),
+            Self::Shared(e) => e.field(),
+            _ => None,
+        }
+    }
+}
+
+impl From<StoreError> for ServiceError {
+    fn from(e: StoreError) -> Self {
+        Self::Core(e.into())
+    }
+}
+
+impl From<LimitExceeded> for ServiceError {
+    fn from(e: LimitExceeded) -> Self {
+        Self::Core(e.into())
+    }
+}
+
+impl From<ServiceError> for Status {
+    fn from(e: ServiceError) -> Self {
+        let code = match e.kind() {
+            Some(ErrorKind::InvalidArgument) => Code::InvalidArgument,
+            Some(ErrorKind::NotFound) => Code::NotFound,
+            Some(ErrorKind::FailedPrecondition) => Code::FailedPrecondition,
+            Some(ErrorKind::ResourceExhausted) => Code::ResourceExhausted,
+            Some(ErrorKind::Cancelled) => Code::Cancelled,
+            Some(ErrorKind::DeadlineExceeded) => Code::DeadlineExceeded,
+            Some(ErrorKind::Internal) => Code::Internal,
+            None => Code::Unavailable,
+        };
+        let message = e.to_string();
+        if code == Code::Internal {
+            tracing::error!(error = %message, "internal error");
+        }
+        match (code, e.field()) {
+            (Code::InvalidArgument, field) => {
+                let details =
+                    ErrorDetails::with_bad_request_violation(field.unwrap_or("request"), &message);
+                Status::with_error_details(code, message, details)
+            }
+            _ => Status::new(code, message),
+        }
+    }
+}

@@ -1,0 +1,217 @@
+//! `QueryService`: path cost, reach first and behavior selection, answered
+//! from cached maps (a missing map is computed once, then cached).
+
+use std::sync::Arc;
+
+use tonic::{Request, Response, Status, Streaming};
+
+use super::convert::{map_request, named, point, pose, required};
+use super::engine::Engine;
+use super::server::EngineSlot;
+use super::error::{ServiceError, ServiceResult};
+use super::pb::query_service_server::QueryService;
+use super::pb;
+use super::stream::{EventStream, channel};
+use crate::costmap::embed::path_cost;
+use crate::costmap::reach::{Actor, ReachCell, ReachParams, Scoring, opponent_grid, reach_first};
+use crate::costmap::select::{goal_grid, select_behavior};
+use crate::costmap::{CostMap, MapRequest};
+
+pub struct Queries {
+    pub engine: EngineSlot,
+}
+
+#[tonic::async_trait]
+impl QueryService for Queries {
+    type PathCostStream = EventStream<pb::PathCostAnswers>;
+
+    async fn path_cost(
+        &self,
+        request: Request<Streaming<pb::PathCostBatch>>,
+    ) -> Result<Response<Self::PathCostStream>, Status> {
+        let mut batches = request.into_inner();
+        let engine = self.engine.get()?;
+        let (tx, answers) = channel();
+        tokio::spawn(async move {
+            loop {
+                let batch = match batches.message().await {
+                    Ok(Some(batch)) => batch,
+                    Ok(None) => break,
+                    Err(status) => {
+                        let _ = tx.send(Err(status)).await;
+                        break;
+                    }
+                };
+                let answer = answer_batch(&engine, &batch).await.map_err(Status::from);
+                let failed = answer.is_err();
+                if tx.send(answer).await.is_err() || failed {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(answers))
+    }
+
+    type ReachFirstStream = EventStream<pb::ReachFirstAnswer>;
+
+    async fn reach_first(
+        &self,
+        request: Request<Streaming<pb::ReachFirstRequest>>,
+    ) -> Result<Response<Self::ReachFirstStream>, Status> {
+        let mut situations = request.into_inner();
+        let engine = self.engine.get()?;
+        let (tx, answers) = channel();
+        tokio::spawn(async move {
+            loop {
+                let situation = match situations.message().await {
+                    Ok(Some(s)) => s,
+                    Ok(None) => break,
+                    Err(status) => {
+                        let _ = tx.send(Err(status)).await;
+                        break;
+                    }
+                };
+                let answer = answer_reach(&engine, &situation).await.map_err(Status::from);
+                let failed = answer.is_err();
+                if tx.send(answer).await.is_err() || failed {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(answers))
+    }
+
+    async fn select_behavior(
+        &self,
+        request: Request<pb::SelectBehaviorRequest>,
+    ) -> Result<Response<pb::SelectBehaviorResponse>, Status> {
+        let engine = self.engine.get()?;
+        let r = request.into_inner();
+        named(&r.class_name, "class_name")?;
+        if r.behaviors.is_empty() {
+            return Err(ServiceError::invalid("behaviors", "name at least one behavior").into());
+        }
+        open_only(r.options.as_ref())?;
+        let start = pose(r.start.as_ref(), "start")?;
+        let goal = point(r.goal.as_ref(), "goal")?;
+        let mut maps = Vec::with_capacity(r.behaviors.len());
+        for behavior in &r.behaviors {
+            let model = pb::ModelRef {
+                class_name: r.class_name.clone(),
+                variant: r.variant.clone(),
+                behavior: behavior.clone(),
+            };
+            let mut request = map_request(behavior, r.options.as_ref(), "options")?;
+            let max_cells = engine.map_limits().max_cells_per_side;
+            request.grid =
+                goal_grid(&request.grid, start, goal, max_cells).map_err(ServiceError::from)?;
+            maps.push(engine.map_now(&model, &request).await?.map);
+        }
+        let named_maps: Vec<(&str, &CostMap)> =
+            r.behaviors.iter().map(String::as_str).zip(maps.iter().map(|m| &m.outcome.map)).collect();
+        let selection = select_behavior(&named_maps, start, goal)
+            .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
+        let best = selection.best_behavior().map(|c| c.behavior.clone()).unwrap_or_default();
+        let costs = selection
+            .costs
+            .into_iter()
+            .map(|c| pb::BehaviorCost {
+                behavior: c.behavior,
+                seconds: c.seconds.unwrap_or(0.0),
+                reachable: c.reachable,
+            })
+            .collect();
+        Ok(Response::new(pb::SelectBehaviorResponse { costs, best }))
+    }
+}
+
+/// Reach first and select read maps at poses of their own, so their maps
+/// are open ones (a map with obstacles holds at one pose only).
+fn open_only(options: Option<&pb::MapOptions>) -> ServiceResult<()> {
+    match options.and_then(|o| o.environment.as_ref()) {
+        Some(_) => Err(ServiceError::invalid(
+            "options.environment",
+            "reach first and select answer on open maps; compute maps with obstacles by ComputeCostMap",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// One batch's answers, in order. Queries naming the same model share one
+/// map lookup.
+async fn answer_batch(engine: &Engine, batch: &pb::PathCostBatch) -> ServiceResult<pb::PathCostAnswers> {
+    let mut maps: Vec<(&pb::ModelRef, Arc<super::cache::ServedMap>)> = Vec::new();
+    let mut answers = Vec::with_capacity(batch.queries.len());
+    for (i, q) in batch.queries.iter().enumerate() {
+        let field = |name: &str| format!("queries[{i}].{name}");
+        let model = required(&q.model, &field("model"))?;
+        let known = maps.iter().position(|(m, _)| *m == model);
+        let index = match known {
+            Some(index) => index,
+            None => {
+                named(&model.class_name, &field("model.class_name"))?;
+                let behavior = named(&model.behavior, &field("model.behavior"))?;
+                let request: MapRequest = map_request(behavior, batch.options.as_ref(), "options")?;
+                maps.push((model, engine.map_now(model, &request).await?.map));
+                maps.len() - 1
+            }
+        };
+        let start = pose(q.start.as_ref(), &field("start"))?;
+        let target = point(q.target.as_ref(), &field("target"))?;
+        let seconds = path_cost(&maps[index].1.outcome.map, start, target)
+            .map_err(|e| ServiceError::invalid(field("start"), e.to_string()))?;
+        answers.push(pb::PathCostAnswer {
+            id: q.id,
+            seconds: seconds.unwrap_or(0.0),
+            reachable: seconds.is_some(),
+        });
+    }
+    Ok(pb::PathCostAnswers { answers })
+}
+
+async fn answer_reach(engine: &Engine, r: &pb::ReachFirstRequest) -> ServiceResult<pb::ReachFirstAnswer> {
+    open_only(r.options.as_ref())?;
+    let agent = required(&r.agent, "agent")?;
+    let agent_model = required(&agent.model, "agent.model")?;
+    let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
+    let mine = map_request(named(&agent_model.behavior, "agent.model.behavior")?, r.options.as_ref(), "options")?;
+    let max_cells = engine.map_limits().max_cells_per_side;
+    let agent_map = engine.map_now(agent_model, &mine).await?.map;
+    let mut opponents = Vec::with_capacity(r.opponents.len());
+    for (i, o) in r.opponents.iter().enumerate() {
+        let model = required(&o.model, &format!("opponents[{i}].model"))?;
+        let behavior = named(&model.behavior, &format!("opponents[{i}].model.behavior"))?;
+        let opponent_pose = pose(o.pose.as_ref(), &format!("opponents[{i}].pose"))?;
+        let mut request = map_request(behavior, r.options.as_ref(), "options")?;
+        request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
+        opponents.push((engine.map_now(model, &request).await?.map, opponent_pose));
+    }
+    let scoring = match &r.target {
+        Some(_) => {
+            let (x, y) = point(r.target.as_ref(), "target")?;
+            Scoring::NearTarget { x, y }
+        }
+        None => Scoring::Uniform,
+    };
+    let params = ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring };
+    let actors: Vec<Actor<'_>> =
+        opponents.iter().map(|(m, p)| Actor { map: &m.outcome.map, pose: *p }).collect();
+    let result = reach_first(Actor { map: &agent_map.outcome.map, pose: agent_pose }, &actors, &params)
+        .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
+    let cells: Vec<pb::ReachCell> = result.cells.iter().map(reach_cell).collect();
+    Ok(pb::ReachFirstAnswer { id: r.id, best: cells.first().cloned(), cells })
+}
+
+fn reach_cell(c: &ReachCell) -> pb::ReachCell {
+    pb::ReachCell {
+        col: c.col as u32,
+        row: c.row as u32,
+        x_m: c.x,
+        y_m: c.y,
+        self_s: c.self_s,
+        opponent_s: c.opponent_s.unwrap_or(0.0),
+        opponent_reachable: c.opponent_s.is_some(),
+        margin_s: if c.margin_s.is_finite() { c.margin_s } else { 0.0 },
+        score: c.score,
+    }
+}

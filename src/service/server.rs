@@ -1,0 +1,120 @@
+//! The server: the four motioncost services, standard health (per
+//! service, NOT_SERVING until the store is open) and reflection, a tracing
+//! span per call, on a listener the caller bound.
+
+use std::future::Future;
+use std::sync::{Arc, OnceLock};
+
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::Status;
+use tonic::transport::server::TcpConnectInfo;
+use tonic_health::ServingStatus;
+use tonic_health::server::HealthReporter;
+
+use super::clips::Clips;
+use super::costmaps::CostMaps;
+use super::engine::Engine;
+use super::graphs::Graphs;
+use super::pb;
+use super::queries::Queries;
+
+/// Where handlers find the engine once the store is open.
+#[derive(Clone, Default)]
+pub struct EngineSlot(Arc<OnceLock<Arc<Engine>>>);
+
+impl EngineSlot {
+    pub fn get(&self) -> Result<Arc<Engine>, Status> {
+        self.0.get().cloned().ok_or_else(|| Status::unavailable("the store is not open yet"))
+    }
+}
+
+/// The services health reports on, by their full proto names.
+pub const SERVICES: [&str; 4] = [
+    "motioncost.v1.ClipService",
+    "motioncost.v1.GraphService",
+    "motioncost.v1.CostMapService",
+    "motioncost.v1.QueryService",
+];
+
+/// Largest upload, bytes (also the largest gRPC message the server takes).
+pub const MAX_UPLOAD_BYTES: u64 = 256 << 20;
+const MAX_MESSAGE_BYTES: usize = 64 << 20;
+
+/// A running server: mark it ready once its engine is open.
+pub struct Running {
+    slot: EngineSlot,
+    health: HealthReporter,
+}
+
+impl Running {
+    /// Hands the engine to the handlers and reports every service SERVING.
+    pub async fn ready(&self, engine: Arc<Engine>) {
+        let _ = self.slot.0.set(engine);
+        for service in SERVICES.into_iter().chain([""]) {
+            self.health.set_service_status(service, ServingStatus::Serving).await;
+        }
+    }
+}
+
+/// Starts serving on `listener` until `shutdown` completes; every service
+/// answers UNAVAILABLE (and health NOT_SERVING) until [`Running::ready`].
+///
+/// # Errors
+/// The reflection descriptor does not load (a build problem).
+pub async fn start(
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(Running, tokio::task::JoinHandle<Result<(), tonic::transport::Error>>), Box<dyn std::error::Error + Send + Sync>>
+{
+    let (health, health_service) = tonic_health::server::health_reporter();
+    for service in SERVICES.into_iter().chain([""]) {
+        health.set_service_status(service, ServingStatus::NotServing).await;
+    }
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+    let slot = EngineSlot::default();
+    let clips = Clips { engine: slot.clone(), max_upload_bytes: MAX_UPLOAD_BYTES };
+    let router = tonic::transport::Server::builder()
+        .trace_fn(|request| {
+            let peer = request
+                .extensions()
+                .get::<TcpConnectInfo>()
+                .and_then(TcpConnectInfo::remote_addr)
+                .map(|a| a.to_string())
+                .unwrap_or_default();
+            tracing::info_span!("rpc", method = %request.uri().path(), peer = %peer)
+        })
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(
+            pb::clip_service_server::ClipServiceServer::new(clips)
+                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+        )
+        .add_service(
+            pb::graph_service_server::GraphServiceServer::new(Graphs { engine: slot.clone() })
+                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+        )
+        .add_service(
+            pb::cost_map_service_server::CostMapServiceServer::new(CostMaps {
+                engine: slot.clone(),
+            })
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        )
+        .add_service(
+            pb::query_service_server::QueryServiceServer::new(Queries { engine: slot.clone() })
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        );
+    let incoming = TcpListenerStream::new(listener);
+    let handle = tokio::spawn(router.serve_with_incoming_shutdown(incoming, shutdown));
+    Ok((Running { slot, health }, handle))
+}
