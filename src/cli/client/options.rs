@@ -55,6 +55,9 @@ pub fn map_options(
     options: &MapOptions,
     environment: Option<&Environment>,
 ) -> anyhow::Result<pb::MapOptions> {
+    // The local checks first (size, cells, time limit), so a bad value
+    // fails as it does locally instead of meaning the server's default.
+    options.request("", None)?;
     let Ok(cells) = u32::try_from(options.cells) else {
         bail!("--cells {}: too many", options.cells);
     };
@@ -138,6 +141,7 @@ mod tests {
         assert_eq!((grid.size_m, grid.cells), (15.24, 10));
         assert!(matches!(m.algorithm, Some(pb::map_options::Algorithm::Exact(_))));
         assert!(m.environment.is_none());
+        assert!(map_options(&options(&["--cells", "0"]), None).is_err());
     }
 
     #[test]
