@@ -179,7 +179,9 @@ async fn upload(
         label_ranges,
         amc_fps: None,
     };
-    let (record, _) =
-        engine.upload(header, bytes).await.with_context(|| format!("uploading {}", path.display()))?;
+    let (record, _) = engine
+        .upload(header, bytes)
+        .await
+        .with_context(|| format!("uploading {}", path.display()))?;
     Ok(record.id)
 }

@@ -162,9 +162,8 @@ pub fn opponent_grid(
     max_cells: usize,
 ) -> Result<GridSpec, LimitExceeded> {
     let offset = (opponent.x - agent.x).hypot(opponent.y - agent.y);
-    let half_diagonal = (agent_grid.cells_x as f64).hypot(agent_grid.cells_y as f64)
-        * agent_grid.cell_size_m
-        / 2.0;
+    let half_diagonal =
+        (agent_grid.cells_x as f64).hypot(agent_grid.cells_y as f64) * agent_grid.cell_size_m / 2.0;
     agent_grid.covering(offset + half_diagonal, max_cells)
 }
 

@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 
 use super::embed::{Embedding, QueryError, check_finite, check_map, check_pose};
 use super::grid::{CostMap, GridSpec};
-use crate::limit::LimitExceeded;
 use crate::graph::GroundPose;
+use crate::limit::LimitExceeded;
 
 /// One behavior's answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

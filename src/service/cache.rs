@@ -36,7 +36,10 @@ struct Lru {
 
 impl MapCache {
     pub fn new(budget_bytes: usize) -> Self {
-        Self { budget: budget_bytes, inner: Mutex::new(Lru { maps: LruCache::unbounded(), bytes: 0 }) }
+        Self {
+            budget: budget_bytes,
+            inner: Mutex::new(Lru { maps: LruCache::unbounded(), bytes: 0 }),
+        }
     }
 
     pub fn get(&self, key: &Digest) -> Option<Arc<ServedMap>> {
@@ -71,4 +74,3 @@ impl MapCache {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
-

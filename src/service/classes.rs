@@ -151,13 +151,14 @@ pub fn read_clip(store: &dyn Store, id: &str, limits: &Limits) -> ServiceResult<
     let missing = || ServiceError::NotFound { what: "clip", name: id.to_string() };
     let record = store.clip(id)?.ok_or_else(missing)?;
     let bytes = store.clip_bytes(id)?.ok_or_else(missing)?;
-    let skeleton = match &record.skeleton {
-        Some(sid) => Some(store.clip_bytes(sid)?.ok_or_else(|| ServiceError::NotFound {
-            what: "skeleton clip",
-            name: sid.clone(),
-        })?),
-        None => None,
-    };
+    let skeleton =
+        match &record.skeleton {
+            Some(sid) => Some(store.clip_bytes(sid)?.ok_or_else(|| ServiceError::NotFound {
+                what: "skeleton clip",
+                name: sid.clone(),
+            })?),
+            None => None,
+        };
     match upload::parse(&upload::header_of(&record), &bytes, skeleton.as_deref(), limits)? {
         Parsed::Clip(clip) => Ok(*clip),
         Parsed::Skeleton(_) => Err(ServiceError::invalid(

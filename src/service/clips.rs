@@ -3,10 +3,10 @@
 use tonic::{Request, Response, Status, Streaming};
 
 use super::describe;
-use super::server::EngineSlot;
 use super::error::ServiceError;
 use super::pb::clip_service_server::ClipService;
 use super::pb::{self, upload_request::Part};
+use super::server::EngineSlot;
 
 pub struct Clips {
     pub engine: EngineSlot,
@@ -26,7 +26,11 @@ impl ClipService for Clips {
         let mut stream = request.into_inner();
         let header = match stream.message().await? {
             Some(pb::UploadRequest { part: Some(Part::Header(h)) }) => h,
-            _ => return Err(ServiceError::invalid("header", "the first message is the header").into()),
+            _ => {
+                return Err(
+                    ServiceError::invalid("header", "the first message is the header").into()
+                );
+            }
         };
         let mut bytes = Vec::new();
         while let Some(message) = stream.message().await? {
@@ -72,8 +76,11 @@ impl ClipService for Clips {
         let records = self.engine.get()?.clips(after, size + 1).await?;
         let more = records.len() > size;
         let clips: Vec<pb::Clip> = records.iter().take(size).map(describe::clip).collect();
-        let next_page_token =
-            if more { clips.last().map(|c| c.id.clone()).unwrap_or_default() } else { String::new() };
+        let next_page_token = if more {
+            clips.last().map(|c| c.id.clone()).unwrap_or_default()
+        } else {
+            String::new()
+        };
         Ok(Response::new(pb::ListClipsResponse { clips, next_page_token }))
     }
 

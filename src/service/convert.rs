@@ -7,8 +7,8 @@ use std::time::Duration;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use crate::costmap::{
-    Algorithm, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams, Obstacle,
-    Polygon, TerrainZone, UnrollParams,
+    Algorithm, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams, Obstacle, Polygon,
+    TerrainZone, UnrollParams,
 };
 use crate::graph::GroundPose;
 use crate::store::{
@@ -52,7 +52,11 @@ pub fn point(point: Option<&pb::Point>, field: &str) -> ServiceResult<(f64, f64)
 }
 
 fn finite(v: f64, field: &str) -> ServiceResult<f64> {
-    if v.is_finite() { Ok(v) } else { Err(ServiceError::invalid(field, format!("{v} is not finite"))) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ServiceError::invalid(field, format!("{v} is not finite")))
+    }
 }
 
 /// The map a request describes for `behavior`; absent options are the

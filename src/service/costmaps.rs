@@ -5,13 +5,13 @@ use tonic::{Request, Response, Status};
 use super::convert::{map_request, named, required};
 use super::describe;
 use super::engine::{FoundMap, Job};
-use super::server::EngineSlot;
 use super::error::{ServiceError, ServiceResult};
 use super::pb::cost_map_service_server::CostMapService;
 use super::pb::{self, cost_map_event::Event};
+use super::server::EngineSlot;
 use super::stream::{EventStream, channel, deadline, follow};
-use crate::costmap::render::{Panel, outlines, render_panels};
 use crate::costmap::MapRequest;
+use crate::costmap::render::{Panel, outlines, render_panels};
 
 pub struct CostMaps {
     pub engine: EngineSlot,

@@ -102,7 +102,11 @@ pub fn report(r: &BuildReport) -> pb::BuildReport {
             .collect(),
         behaviors: behaviors
             .iter()
-            .map(|b| pb::BehaviorCoverage { behavior: b.name.clone(), frames: b.frames, kept: b.kept })
+            .map(|b| pb::BehaviorCoverage {
+                behavior: b.name.clone(),
+                frames: b.frames,
+                kept: b.kept,
+            })
             .collect(),
     }
 }

@@ -78,8 +78,7 @@ impl Engine {
     /// Opens the store under `config.data_dir` and loads the classes.
     pub async fn open(config: &Config) -> ServiceResult<Self> {
         let dir = config.data_dir.clone();
-        let store: Arc<dyn Store> =
-            Arc::new(blocking(move || Ok(RedbStore::open(&dir)?)).await?);
+        let store: Arc<dyn Store> = Arc::new(blocking(move || Ok(RedbStore::open(&dir)?)).await?);
         let records = {
             let store = Arc::clone(&store);
             blocking(move || Ok(store.classes()?)).await?
@@ -168,7 +167,11 @@ impl Engine {
         found.await?.ok_or(ServiceError::NotFound { what: "clip", name: id })
     }
 
-    pub async fn clips(&self, after: Option<String>, limit: usize) -> ServiceResult<Vec<ClipRecord>> {
+    pub async fn clips(
+        &self,
+        after: Option<String>,
+        limit: usize,
+    ) -> ServiceResult<Vec<ClipRecord>> {
         self.with_store(move |s| Ok(s.clips(after.as_deref(), limit)?)).await
     }
 
@@ -296,13 +299,12 @@ impl Engine {
     /// The graph a model names.
     pub async fn graph(&self, model: &pb::ModelRef) -> ServiceResult<(Arc<BuiltClass>, usize)> {
         let class = self.built(&model.class_name).await?;
-        let index = class
-            .graphs
-            .iter()
-            .position(|g| g.variant == model.variant)
-            .ok_or_else(|| ServiceError::NotFound {
-                what: "variant",
-                name: format!("{}/{}", model.class_name, model.variant),
+        let index =
+            class.graphs.iter().position(|g| g.variant == model.variant).ok_or_else(|| {
+                ServiceError::NotFound {
+                    what: "variant",
+                    name: format!("{}/{}", model.class_name, model.variant),
+                }
             })?;
         Ok((class, index))
     }
@@ -316,7 +318,8 @@ impl Engine {
     ) -> ServiceResult<Job<FoundMap>> {
         let (class, index) = self.graph(model).await?;
         let LoadedGraph { graph, digest, .. } = &class.graphs[index];
-        let valid = request.validate(graph, *digest, &self.map_limits).map_err(crate::Error::from)?;
+        let valid =
+            request.validate(graph, *digest, &self.map_limits).map_err(crate::Error::from)?;
         let key = valid.key();
         if let Some(map) = self.maps.get(&key) {
             return Ok(Job::Ready(FoundMap { map, key, cached: true }));
@@ -330,14 +333,23 @@ impl Engine {
     }
 
     /// The map, waiting for it if it is being computed.
-    pub async fn map_now(&self, model: &pb::ModelRef, request: &MapRequest) -> ServiceResult<FoundMap> {
+    pub async fn map_now(
+        &self,
+        model: &pb::ModelRef,
+        request: &MapRequest,
+    ) -> ServiceResult<FoundMap> {
         match self.map(model, request).await? {
             Job::Ready(found) => Ok(found),
             Job::Running(ticket) => ticket.result().await,
         }
     }
 
-    fn compute(&self, class: Arc<BuiltClass>, index: usize, valid: ValidMapRequest) -> Ticket<FoundMap> {
+    fn compute(
+        &self,
+        class: Arc<BuiltClass>,
+        index: usize,
+        valid: ValidMapRequest,
+    ) -> Ticket<FoundMap> {
         let (store, cache, counts) =
             (Arc::clone(&self.store), Arc::clone(&self.maps), Arc::clone(&self.counts));
         let key = valid.key();

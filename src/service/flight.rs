@@ -61,8 +61,12 @@ where
         let control = Control::new().with_progress(move |p| {
             progress_tx.send_replace(Some(p));
         });
-        let flight =
-            Arc::new(Flight { control: control.clone(), progress, outcome, tickets: Mutex::new(0) });
+        let flight = Arc::new(Flight {
+            control: control.clone(),
+            progress,
+            outcome,
+            tickets: Mutex::new(0),
+        });
         inflight.insert(key.clone(), Arc::clone(&flight));
         let ticket = Ticket::new(Arc::clone(&flight));
         let (pool, map, mine) = (pool.clone(), Arc::clone(&self.inflight), flight);

@@ -5,9 +5,9 @@ use tonic::{Request, Response, Status};
 use super::convert::{class_definition, named, required};
 use super::describe;
 use super::engine::Job;
-use super::server::EngineSlot;
 use super::pb::graph_service_server::GraphService;
 use super::pb::{self, build_graph_event::Event};
+use super::server::EngineSlot;
 use super::stream::{EventStream, channel, deadline, follow};
 
 pub struct Graphs {

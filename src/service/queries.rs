@@ -7,10 +7,10 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::convert::{map_request, named, point, pose, required};
 use super::engine::Engine;
-use super::server::EngineSlot;
 use super::error::{ServiceError, ServiceResult};
-use super::pb::query_service_server::QueryService;
 use super::pb;
+use super::pb::query_service_server::QueryService;
+use super::server::EngineSlot;
 use super::stream::{EventStream, channel};
 use crate::costmap::embed::path_cost;
 use crate::costmap::reach::{Actor, ReachCell, ReachParams, Scoring, opponent_grid, reach_first};
@@ -107,8 +107,12 @@ impl QueryService for Queries {
                 goal_grid(&request.grid, start, goal, max_cells).map_err(ServiceError::from)?;
             maps.push(engine.map_now(&model, &request).await?.map);
         }
-        let named_maps: Vec<(&str, &CostMap)> =
-            r.behaviors.iter().map(String::as_str).zip(maps.iter().map(|m| &m.outcome.map)).collect();
+        let named_maps: Vec<(&str, &CostMap)> = r
+            .behaviors
+            .iter()
+            .map(String::as_str)
+            .zip(maps.iter().map(|m| &m.outcome.map))
+            .collect();
         let selection = select_behavior(&named_maps, start, goal)
             .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
         let best = selection.best_behavior().map(|c| c.behavior.clone()).unwrap_or_default();
@@ -139,7 +143,10 @@ fn open_only(options: Option<&pb::MapOptions>) -> ServiceResult<()> {
 
 /// One batch's answers, in order. Queries naming the same model share one
 /// map lookup.
-async fn answer_batch(engine: &Engine, batch: &pb::PathCostBatch) -> ServiceResult<pb::PathCostAnswers> {
+async fn answer_batch(
+    engine: &Engine,
+    batch: &pb::PathCostBatch,
+) -> ServiceResult<pb::PathCostAnswers> {
     let mut maps: Vec<(&pb::ModelRef, Arc<super::cache::ServedMap>)> = Vec::new();
     let mut answers = Vec::with_capacity(batch.queries.len());
     for (i, q) in batch.queries.iter().enumerate() {
@@ -169,12 +176,19 @@ async fn answer_batch(engine: &Engine, batch: &pb::PathCostBatch) -> ServiceResu
     Ok(pb::PathCostAnswers { answers })
 }
 
-async fn answer_reach(engine: &Engine, r: &pb::ReachFirstRequest) -> ServiceResult<pb::ReachFirstAnswer> {
+async fn answer_reach(
+    engine: &Engine,
+    r: &pb::ReachFirstRequest,
+) -> ServiceResult<pb::ReachFirstAnswer> {
     open_only(r.options.as_ref())?;
     let agent = required(&r.agent, "agent")?;
     let agent_model = required(&agent.model, "agent.model")?;
     let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
-    let mine = map_request(named(&agent_model.behavior, "agent.model.behavior")?, r.options.as_ref(), "options")?;
+    let mine = map_request(
+        named(&agent_model.behavior, "agent.model.behavior")?,
+        r.options.as_ref(),
+        "options",
+    )?;
     let max_cells = engine.map_limits().max_cells_per_side;
     let agent_map = engine.map_now(agent_model, &mine).await?.map;
     let mut opponents = Vec::with_capacity(r.opponents.len());
@@ -196,8 +210,9 @@ async fn answer_reach(engine: &Engine, r: &pb::ReachFirstRequest) -> ServiceResu
     let params = ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring };
     let actors: Vec<Actor<'_>> =
         opponents.iter().map(|(m, p)| Actor { map: &m.outcome.map, pose: *p }).collect();
-    let result = reach_first(Actor { map: &agent_map.outcome.map, pose: agent_pose }, &actors, &params)
-        .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
+    let result =
+        reach_first(Actor { map: &agent_map.outcome.map, pose: agent_pose }, &actors, &params)
+            .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
     let cells: Vec<pb::ReachCell> = result.cells.iter().map(reach_cell).collect();
     Ok(pb::ReachFirstAnswer { id: r.id, best: cells.first().cloned(), cells })
 }

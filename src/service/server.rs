@@ -65,8 +65,10 @@ impl Running {
 pub async fn start(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(Running, tokio::task::JoinHandle<Result<(), tonic::transport::Error>>), Box<dyn std::error::Error + Send + Sync>>
-{
+) -> Result<
+    (Running, tokio::task::JoinHandle<Result<(), tonic::transport::Error>>),
+    Box<dyn std::error::Error + Send + Sync>,
+> {
     let (health, health_service) = tonic_health::server::health_reporter();
     for service in SERVICES.into_iter().chain([""]) {
         health.set_service_status(service, ServingStatus::NotServing).await;

@@ -95,8 +95,8 @@ pub fn parse(
             ServiceError::from(crate::Error::from(e.in_file("header.label_ranges")))
         };
         let frames = clip.motion.frame_count();
-        let ranges =
-            mocap::labels::parse(header.label_ranges.as_bytes(), frames, limits).map_err(in_ranges)?;
+        let ranges = mocap::labels::parse(header.label_ranges.as_bytes(), frames, limits)
+            .map_err(in_ranges)?;
         clip.add_labels(ranges, limits).map_err(in_ranges)?;
     }
     Ok(Parsed::Clip(Box::new(clip)))

@@ -5,6 +5,7 @@
 
 pub mod library;
 pub mod rig;
+pub mod server;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

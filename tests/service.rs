@@ -1,0 +1,455 @@
+//! The service end to end: the real server on a real port, talked to
+//! through the generated clients, checked against the library.
+
+mod support;
+
+use std::time::Duration;
+
+use motioncost::Control;
+use motioncost::costmap::embed::path_cost;
+use motioncost::costmap::reach::{Actor, ReachParams, Scoring, opponent_grid, reach_first};
+use motioncost::costmap::select::{goal_grid, select_behavior};
+use motioncost::costmap::{
+    Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
+    UnrollParams, compute_map,
+};
+use motioncost::graph::build::{BuildParams, build, prepare};
+use motioncost::graph::edit::{Edit, derive};
+use motioncost::graph::{GroundPose, MotionGraph};
+use motioncost::mocap::LengthUnit;
+use motioncost::service::Config;
+use motioncost::service::pb::{
+    self, cost_map_service_client::CostMapServiceClient, graph_service_client::GraphServiceClient,
+    query_service_client::QueryServiceClient,
+};
+use rand::{RngExt, SeedableRng};
+use support::server::{TestServer, build as build_class, put_class, upload_amcs, wounded};
+use support::{load_clip, sample, sample_clips};
+use tonic::Code;
+use tonic::transport::Channel;
+
+/// The soldier's clips (subject 16: walks and runs), uploaded.
+async fn upload_soldier(channel: &Channel) -> Vec<String> {
+    upload_amcs(channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await
+}
+
+/// A server with the soldier class (and its wounded variant) built.
+async fn soldier_server() -> (TestServer, Channel) {
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    let ids = upload_soldier(&channel).await;
+    put_class(&channel, "soldier", &ids, vec![wounded()]).await;
+    build_class(&channel, "soldier").await;
+    (server, channel)
+}
+
+/// The library's soldier graph and its wounded variant, from the files.
+fn library_soldier() -> (MotionGraph, MotionGraph) {
+    let clips: Vec<_> = sample_clips("cmu-16", None)
+        .iter()
+        .map(|p| (load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
+        .collect();
+    let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
+    let (prepared, behaviors) = prepare(&clips, &params).expect("prepare");
+    let (graph, _) = build(&prepared, behaviors, &params, &Control::new()).expect("build");
+    let edits = [Edit::DisableBehavior("run".into()), Edit::MaxSpeed(1.6)];
+    let hurt = derive(&graph, "soldier/wounded", &edits).expect("wounded");
+    (graph, hurt)
+}
+
+fn library_map(graph: &MotionGraph, request: &MapRequest) -> CostMap {
+    let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
+    compute_map(graph, &valid, &Control::new()).expect("map").map
+}
+
+fn paper_request(behavior: &str, algorithm: Algorithm) -> MapRequest {
+    MapRequest {
+        behavior: behavior.into(),
+        grid: GridSpec::square(15.24, 10),
+        params: UnrollParams { alpha: 0.0, max_depth_frames: None },
+        algorithm,
+        environment: None,
+    }
+}
+
+fn model(behavior: &str, variant: &str) -> pb::ModelRef {
+    pb::ModelRef {
+        class_name: "soldier".into(),
+        variant: variant.into(),
+        behavior: behavior.into(),
+    }
+}
+
+/// Computes a map over the service: progress events, then the map.
+async fn service_map(
+    channel: &Channel,
+    model: pb::ModelRef,
+    options: pb::MapOptions,
+) -> Result<(Vec<pb::Progress>, pb::CostMap), tonic::Status> {
+    use pb::cost_map_event::Event;
+    let mut client = CostMapServiceClient::new(channel.clone());
+    let request =
+        pb::ComputeCostMapRequest { model: Some(model), options: Some(options), png: false };
+    let mut events = client.compute_cost_map(request).await?.into_inner();
+    let mut progress = Vec::new();
+    while let Some(event) = events.message().await? {
+        match event.event {
+            Some(Event::Progress(p)) => progress.push(p),
+            Some(Event::Map(m)) => return Ok((progress, m)),
+            None => panic!("empty event"),
+        }
+    }
+    panic!("map stream ended without a map")
+}
+
+/// Seconds per cell as the service sent them: `None` where unreachable.
+fn seconds(map: &pb::CostMap) -> Vec<Option<f32>> {
+    map.seconds_f32
+        .chunks_exact(4)
+        .enumerate()
+        .map(|(i, b)| {
+            let reachable = map.reachable[i / 8] & (1 << (i % 8)) != 0;
+            reachable.then(|| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        })
+        .collect()
+}
+
+fn library_seconds(map: &CostMap) -> Vec<Option<f32>> {
+    map.frames.iter().map(|f| f.is_finite().then(|| (f / map.fps) as f32)).collect()
+}
+
+fn assert_same_map(service: &pb::CostMap, library: &CostMap) {
+    assert_eq!(
+        (service.cells_x as usize, service.cells_y as usize),
+        (library.grid.cells_x, library.grid.cells_y)
+    );
+    assert_eq!(service.cell_size_m, library.grid.cell_size_m);
+    let (s, l) = (seconds(service), library_seconds(library));
+    assert!(l.iter().filter(|c| c.is_some()).count() > 1, "the map reaches something");
+    for (i, (a, b)) in s.iter().zip(&l).enumerate() {
+        assert_eq!(
+            a.map(f32::to_bits),
+            b.map(f32::to_bits),
+            "cell {i}: service {a:?} vs library {b:?}"
+        );
+    }
+}
+
+fn exact() -> pb::MapOptions {
+    pb::MapOptions {
+        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
+        ..Default::default()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_define_build_with_progress_then_read_back() {
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    let ids = upload_soldier(&channel).await;
+    assert_eq!(ids.len(), 18);
+    let retried =
+        support::server::upload_file(&channel, &sample("cmu-16/16.asf"), pb::ClipFormat::Asf, "")
+            .await
+            .expect("retry");
+    assert!(!retried.created, "a retried upload is the same clip");
+
+    let mut clips = pb::clip_service_client::ClipServiceClient::new(channel.clone());
+    let (mut seen, mut token) = (Vec::new(), String::new());
+    loop {
+        let page = clips
+            .list_clips(pb::ListClipsRequest { page_size: 5, page_token: token.clone() })
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(page.clips.len() <= 5);
+        seen.extend(page.clips.into_iter().map(|c| c.id));
+        if page.next_page_token.is_empty() {
+            break;
+        }
+        token = page.next_page_token;
+    }
+    assert_eq!(seen.len(), 19, "18 clips and their skeleton, each once");
+    let run = clips.get_clip(pb::GetClipRequest { id: ids[9].clone() }).await.unwrap().into_inner();
+    assert_eq!(run.name, "16_35.amc");
+    assert_eq!(run.labels.len() + run.label_ranges.lines().count(), 1);
+    assert!((1.4..2.1).contains(&run.height_m), "{}", run.height_m);
+
+    let class = put_class(&channel, "soldier", &ids, vec![wounded()]).await;
+    assert_eq!(class.version, 1);
+    let again = put_class(&channel, "soldier", &ids, vec![wounded()]).await;
+    assert_eq!(again.version, 1, "an unchanged class keeps its version");
+    let (progress, graph) = build_class(&channel, "soldier").await;
+    assert!(!progress.is_empty(), "the build streams progress");
+    for pair in progress.windows(2) {
+        if pair[0].phase == pair[1].phase {
+            assert!(pair[1].fraction >= pair[0].fraction, "{pair:?}");
+        }
+    }
+    assert!(progress.iter().all(|p| (0.0..=1.0).contains(&p.fraction)));
+    assert_eq!(graph.version, 1);
+    assert_eq!(graph.graphs.len(), 2);
+    let (base, hurt) = library_soldier();
+    assert_eq!(
+        graph.graphs[0].digest,
+        base.digest().hex(),
+        "the service builds the library's graph"
+    );
+    assert_eq!(graph.graphs[1].digest, hurt.digest().hex());
+    assert_eq!(graph.graphs[1].variant, "wounded");
+    let report = graph.report.as_ref().unwrap();
+    assert!(report.transitions_kept > 0 && report.scc_fraction > 0.5, "{report:?}");
+    let walk = graph.graphs[0].behaviors.iter().find(|b| b.name == "walk").unwrap();
+    assert!(walk.frames_kept > 0 && walk.frames_kept <= walk.frames_in_clips);
+    assert!(graph.graphs[1].behaviors.iter().all(|b| b.name != "run" || b.edges == 0));
+
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    let got = graphs.get_graph(pb::GetGraphRequest { class_name: "soldier".into() }).await.unwrap();
+    assert_eq!(got.into_inner().graphs[0].digest, graph.graphs[0].digest);
+    let listed = graphs.list_classes(pb::ListClassesRequest {}).await.unwrap().into_inner();
+    assert_eq!(listed.classes.len(), 1);
+    assert_eq!(listed.classes[0].built_version, 1);
+
+    let in_use = clips.delete_clip(pb::DeleteClipRequest { id: ids[0].clone() }).await;
+    assert_eq!(in_use.unwrap_err().code(), Code::FailedPrecondition);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn maps_equal_the_library_bit_for_bit() {
+    let (server, channel) = soldier_server().await;
+    let (base, hurt) = library_soldier();
+
+    let (_, walk) = service_map(&channel, model("walk", ""), exact()).await.unwrap();
+    assert!(!walk.cached);
+    assert_same_map(
+        &walk,
+        &library_map(&base, &paper_request("walk", Algorithm::Exact(ExactParams::default()))),
+    );
+
+    let mc = pb::MonteCarlo {
+        seed: 7,
+        patience: Some(20_000),
+        max_walks: Some(100_000),
+        time_limit_s: Some(600.0),
+    };
+    let options = pb::MapOptions {
+        algorithm: Some(pb::map_options::Algorithm::MonteCarlo(mc)),
+        ..Default::default()
+    };
+    let (_, run) = service_map(&channel, model("run", ""), options).await.unwrap();
+    let params = MonteCarloParams {
+        seed: 7,
+        patience: Some(20_000),
+        max_walks: Some(100_000),
+        time_limit: Some(Duration::from_secs(600)),
+    };
+    assert_same_map(
+        &run,
+        &library_map(&base, &paper_request("run", Algorithm::MonteCarlo(params))),
+    );
+    assert!(run.stats.as_ref().unwrap().reproducible);
+
+    let fire = pb::MapOptions {
+        algorithm: Some(pb::map_options::Algorithm::Grassfire(pb::Grassfire {})),
+        ..Default::default()
+    };
+    let (_, grassfire) = service_map(&channel, model("run", ""), fire).await.unwrap();
+    assert_same_map(&grassfire, &library_map(&base, &paper_request("run", Algorithm::Grassfire)));
+
+    let (_, limping) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    assert_same_map(
+        &limping,
+        &library_map(&hurt, &paper_request("walk", Algorithm::Exact(ExactParams::default()))),
+    );
+    let no_run = service_map(&channel, model("run", "wounded"), exact()).await.unwrap_err();
+    assert_eq!(no_run.code(), Code::FailedPrecondition, "the wounded cannot run: {no_run:?}");
+
+    let (_, again) = service_map(&channel, model("walk", ""), exact()).await.unwrap();
+    assert!(again.cached, "the second request comes from the cache");
+    assert_eq!(again.seconds_f32, walk.seconds_f32);
+    assert_eq!(
+        server.engine().counts().maps_computed.load(std::sync::atomic::Ordering::Relaxed),
+        4
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn path_cost_answers_equal_embed() {
+    let (server, channel) = soldier_server().await;
+    let (base, _) = library_soldier();
+    let map = library_map(&base, &paper_request("run", Algorithm::Exact(ExactParams::default())));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let queries: Vec<pb::PathCostQuery> = (0..100_000u64)
+        .map(|id| {
+            let start = pb::Pose {
+                x_m: rng.random_range(-20.0..20.0),
+                y_m: rng.random_range(-20.0..20.0),
+                heading_rad: rng.random_range(-4.0..4.0),
+            };
+            let target = pb::Point {
+                x_m: rng.random_range(-25.0..25.0),
+                y_m: rng.random_range(-25.0..25.0),
+            };
+            pb::PathCostQuery {
+                id: id * 3 + 1,
+                model: Some(model("run", "")),
+                start: Some(start),
+                target: Some(target),
+            }
+        })
+        .collect();
+    let batches: Vec<pb::PathCostBatch> = queries
+        .chunks(1024)
+        .map(|c| pb::PathCostBatch { queries: c.to_vec(), options: Some(exact()) })
+        .collect();
+    let mut client = QueryServiceClient::new(channel.clone());
+    let mut answers = client.path_cost(tokio_stream::iter(batches)).await.unwrap().into_inner();
+    let (mut n, mut reachable) = (0usize, 0usize);
+    while let Some(batch) = answers.message().await.unwrap() {
+        for answer in batch.answers {
+            let q = &queries[n];
+            assert_eq!(answer.id, q.id, "answers come in order with their ids");
+            let (s, t) = (q.start.unwrap(), q.target.unwrap());
+            let expected =
+                path_cost(&map, GroundPose::new(s.x_m, s.y_m, s.heading_rad), (t.x_m, t.y_m))
+                    .unwrap();
+            assert_eq!(answer.reachable, expected.is_some(), "query {n}");
+            if let Some(e) = expected {
+                assert_eq!(answer.seconds, e, "query {n}");
+                reachable += 1;
+            }
+            n += 1;
+        }
+    }
+    assert_eq!(n, 100_000);
+    assert!(reachable > 1000 && reachable < n, "{reachable} of {n} reachable");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reach_first_and_select_equal_the_library() {
+    let (server, channel) = soldier_server().await;
+    let (base, hurt) = library_soldier();
+    let agent = GroundPose::new(0.0, 0.0, 0.0);
+    let opponent = GroundPose::new(6.0, 1.0, std::f64::consts::PI);
+    let mut client = QueryServiceClient::new(channel.clone());
+    let situation = pb::ReachFirstRequest {
+        id: 9,
+        agent: Some(pb::Actor { model: Some(model("walk", "")), pose: Some(pb::Pose::default()) }),
+        opponents: vec![pb::Actor {
+            model: Some(model("walk", "wounded")),
+            pose: Some(pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: std::f64::consts::PI }),
+        }],
+        action_time_s: 0.5,
+        margin_s: 0.2,
+        target: Some(pb::Point { x_m: 5.0, y_m: 0.0 }),
+        options: Some(exact()),
+    };
+    let mut answers =
+        client.reach_first(tokio_stream::iter(vec![situation])).await.unwrap().into_inner();
+    let answer = answers.message().await.unwrap().expect("one answer");
+    assert_eq!(answer.id, 9);
+
+    let exact_params = Algorithm::Exact(ExactParams::default());
+    let mine = paper_request("walk", exact_params);
+    let mine_map = library_map(&base, &mine);
+    let mut theirs = paper_request("walk", exact_params);
+    theirs.grid =
+        opponent_grid(&mine.grid, agent, opponent, MapLimits::default().max_cells_per_side)
+            .unwrap();
+    let their_map = library_map(&hurt, &theirs);
+    let params = ReachParams {
+        action_s: 0.5,
+        margin_s: 0.2,
+        scoring: Scoring::NearTarget { x: 5.0, y: 0.0 },
+    };
+    let expected = reach_first(
+        Actor { map: &mine_map, pose: agent },
+        &[Actor { map: &their_map, pose: opponent }],
+        &params,
+    )
+    .unwrap();
+    assert!(!expected.cells.is_empty(), "some cells qualify");
+    assert_eq!(answer.cells.len(), expected.cells.len());
+    for (a, e) in answer.cells.iter().zip(&expected.cells) {
+        assert_eq!((a.col as usize, a.row as usize), (e.col, e.row));
+        assert_eq!((a.x_m, a.y_m, a.self_s, a.score), (e.x, e.y, e.self_s, e.score));
+        assert_eq!(a.opponent_reachable, e.opponent_s.is_some());
+        assert_eq!(a.opponent_s, e.opponent_s.unwrap_or(0.0));
+    }
+    assert_eq!(
+        answer.best.as_ref().map(|b| (b.col, b.row)),
+        answer.cells.first().map(|b| (b.col, b.row))
+    );
+
+    let goal = (6.0, 0.0);
+    let response = client
+        .select_behavior(pb::SelectBehaviorRequest {
+            class_name: "soldier".into(),
+            variant: String::new(),
+            start: Some(pb::Pose::default()),
+            goal: Some(pb::Point { x_m: goal.0, y_m: goal.1 }),
+            behaviors: vec!["walk".into(), "run".into()],
+            options: Some(exact()),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let maps: Vec<CostMap> = ["walk", "run"]
+        .iter()
+        .map(|b| {
+            let mut r = paper_request(b, exact_params);
+            r.grid =
+                goal_grid(&r.grid, agent, goal, MapLimits::default().max_cells_per_side).unwrap();
+            library_map(&base, &r)
+        })
+        .collect();
+    let expected = select_behavior(&[("walk", &maps[0]), ("run", &maps[1])], agent, goal).unwrap();
+    assert_eq!(response.best, expected.best_behavior().unwrap().behavior);
+    assert_eq!(response.best, "run", "running gets there first");
+    for (a, e) in response.costs.iter().zip(&expected.costs) {
+        assert_eq!((a.behavior.as_str(), a.reachable), (e.behavior.as_str(), e.reachable));
+        assert_eq!(a.seconds, e.seconds.unwrap_or(0.0));
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_keeps_everything_and_maps_come_from_the_store() {
+    let temp = tempfile::tempdir().unwrap();
+    let server = TestServer::start_with(Config::new(temp.path())).await;
+    let channel = server.channel().await;
+    let ids = upload_soldier(&channel).await;
+    put_class(&channel, "soldier", &ids, vec![wounded()]).await;
+    let (_, graph) = build_class(&channel, "soldier").await;
+    let (_, first) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    drop(channel);
+    server.stop().await;
+
+    let server = TestServer::start_with(Config::new(temp.path())).await;
+    let channel = server.channel().await;
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    let got = graphs
+        .get_graph(pb::GetGraphRequest { class_name: "soldier".into() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(got.graphs[1].digest, graph.graphs[1].digest);
+    let (_, again) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    assert!(again.cached, "the map comes from the store");
+    assert_eq!(again.seconds_f32, first.seconds_f32);
+    assert_eq!(
+        server.engine().counts().maps_computed.load(std::sync::atomic::Ordering::Relaxed),
+        0
+    );
+    assert_eq!(server.engine().counts().builds_run.load(std::sync::atomic::Ordering::Relaxed), 0);
+    let clips = pb::clip_service_client::ClipServiceClient::new(channel.clone())
+        .list_clips(pb::ListClipsRequest { page_size: 100, page_token: String::new() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(clips.clips.len(), 19);
+    server.stop().await;
+}

@@ -1,0 +1,191 @@
+//! The real server on `127.0.0.1:0` with a temporary store, and helpers
+//! that talk to it through the generated clients.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use motioncost::service::pb::{
+    self, clip_service_client::ClipServiceClient, graph_service_client::GraphServiceClient,
+};
+use motioncost::service::{Config, Engine};
+use tokio::sync::oneshot;
+use tonic::transport::Channel;
+
+pub struct TestServer {
+    addr: SocketAddr,
+    engine: Arc<Engine>,
+    dir: PathBuf,
+    _temp: Option<tempfile::TempDir>,
+    shutdown: Option<oneshot::Sender<()>>,
+    handle: Option<tokio::task::JoinHandle<Result<(), tonic::transport::Error>>>,
+}
+
+impl TestServer {
+    /// A server on an empty store.
+    pub async fn start() -> Self {
+        let temp = tempfile::tempdir().expect("temporary data directory");
+        let dir = temp.path().to_path_buf();
+        let mut server = Self::start_with(Config::new(&dir)).await;
+        server._temp = Some(temp);
+        server
+    }
+
+    /// A server on the store in `config.data_dir` (which outlives it).
+    pub async fn start_with(config: Config) -> Self {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = listener.local_addr().expect("local address");
+        let (tx, rx) = oneshot::channel::<()>();
+        let (running, handle) = motioncost::service::start(listener, async {
+            let _ = rx.await;
+        })
+        .await
+        .expect("server starts");
+        let engine = Arc::new(Engine::open(&config).await.expect("store opens"));
+        running.ready(Arc::clone(&engine)).await;
+        Self {
+            addr,
+            engine,
+            dir: config.data_dir,
+            _temp: None,
+            shutdown: Some(tx),
+            handle: Some(handle),
+        }
+    }
+
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    pub fn data_dir(&self) -> &Path {
+        &self.dir
+    }
+
+    pub async fn channel(&self) -> Channel {
+        Channel::from_shared(self.url()).expect("url").connect().await.expect("connects")
+    }
+
+    /// Stops serving and waits until the server has let go of the port.
+    pub async fn stop(mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        if let Some(handle) = self.handle.take() {
+            let _ = handle.await;
+        }
+    }
+}
+
+/// Uploads one file as `format` with its `.labels` sidecar if any.
+pub async fn upload_file(
+    channel: &Channel,
+    path: &Path,
+    format: pb::ClipFormat,
+    skeleton_id: &str,
+) -> Result<pb::UploadResponse, tonic::Status> {
+    let bytes = std::fs::read(path).expect("sample readable");
+    let mut sidecar = path.as_os_str().to_owned();
+    sidecar.push(".labels");
+    let header = pb::UploadHeader {
+        name: path.file_name().unwrap().to_string_lossy().into_owned(),
+        format: format as i32,
+        unit: "auto".into(),
+        skeleton_id: skeleton_id.into(),
+        label_ranges: std::fs::read_to_string(&sidecar).unwrap_or_default(),
+        ..Default::default()
+    };
+    upload_bytes(channel, header, &bytes).await
+}
+
+/// Uploads `bytes` under `header`, in 64 KiB chunks.
+pub async fn upload_bytes(
+    channel: &Channel,
+    header: pb::UploadHeader,
+    bytes: &[u8],
+) -> Result<pb::UploadResponse, tonic::Status> {
+    use pb::upload_request::Part;
+    let mut messages = vec![pb::UploadRequest { part: Some(Part::Header(header)) }];
+    messages.extend(
+        bytes.chunks(64 << 10).map(|c| pb::UploadRequest { part: Some(Part::Chunk(c.to_vec())) }),
+    );
+    let mut client = ClipServiceClient::new(channel.clone());
+    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+}
+
+/// Uploads AMC clips of one subject (its ASF first); returns their ids.
+pub async fn upload_amcs(channel: &Channel, asf: &Path, amcs: &[PathBuf]) -> Vec<String> {
+    let skeleton = upload_file(channel, asf, pb::ClipFormat::Asf, "").await.expect("ASF uploads");
+    let skeleton_id = skeleton.clip.unwrap().id;
+    let mut ids = Vec::new();
+    for amc in amcs {
+        let clip = upload_file(channel, amc, pb::ClipFormat::Amc, &skeleton_id)
+            .await
+            .unwrap_or_else(|e| panic!("{} uploads: {e}", amc.display()));
+        ids.push(clip.clip.unwrap().id);
+    }
+    ids
+}
+
+/// Defines a class of `clip_ids` with default settings and `variants`.
+pub async fn put_class(
+    channel: &Channel,
+    name: &str,
+    clip_ids: &[String],
+    variants: Vec<pb::Variant>,
+) -> pb::AgentClass {
+    let class = pb::AgentClass {
+        name: name.into(),
+        clips: clip_ids
+            .iter()
+            .map(|id| pb::ClassClip { clip_id: id.clone(), labels: Vec::new() })
+            .collect(),
+        variants,
+        ..Default::default()
+    };
+    let mut client = GraphServiceClient::new(channel.clone());
+    client
+        .put_class(pb::PutClassRequest { class: Some(class) })
+        .await
+        .expect("class stored")
+        .into_inner()
+}
+
+/// Builds a class; returns its progress events and the graph.
+pub async fn build(channel: &Channel, name: &str) -> (Vec<pb::Progress>, pb::Graph) {
+    use pb::build_graph_event::Event;
+    let mut client = GraphServiceClient::new(channel.clone());
+    let mut events = client
+        .build_graph(pb::BuildGraphRequest { class_name: name.into() })
+        .await
+        .expect("build starts")
+        .into_inner();
+    let mut progress = Vec::new();
+    while let Some(event) = events.message().await.expect("build streams") {
+        match event.event {
+            Some(Event::Progress(p)) => progress.push(p),
+            Some(Event::Graph(g)) => return (progress, g),
+            None => panic!("empty build event"),
+        }
+    }
+    panic!("build stream ended without a graph")
+}
+
+/// The `wounded` variant of the samples: no run, at most 1.6 m/s.
+pub fn wounded() -> pb::Variant {
+    use pb::graph_edit::Edit;
+    pb::Variant {
+        name: "wounded".into(),
+        edits: vec![
+            pb::GraphEdit { edit: Some(Edit::DisableBehavior("run".into())) },
+            pb::GraphEdit { edit: Some(Edit::MaxSpeedMps(1.6)) },
+        ],
+    }
+}
