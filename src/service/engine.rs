@@ -105,6 +105,11 @@ impl Engine {
         &self.pool
     }
 
+    /// Maps in the memory cache, and their bytes.
+    pub fn cache_usage(&self) -> (usize, usize) {
+        self.maps.usage()
+    }
+
     pub fn map_limits(&self) -> &MapLimits {
         &self.map_limits
     }
