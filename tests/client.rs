@@ -1,10 +1,6 @@
 //! `motioncost client` against the real server: an in-process server on an
 //! ephemeral port, the real binary as a subprocess, and the local commands
 //! as the reference the answers must match.
-//!
-//! Off until `tests/support/server.rs` (the in-process server, on main)
-//! is merged into this branch: then delete the `cfg` line below.
-#![cfg(any())]
 
 mod support;
 
