@@ -79,14 +79,19 @@ def _upload_messages(header: clips_pb2.UploadHeader, data: bytes) -> Iterator:
 
 
 def upload(
-    stub: clips_pb2_grpc.ClipServiceStub, path: str | Path, format: int, **header
+    stub: clips_pb2_grpc.ClipServiceStub,
+    path: str | Path,
+    format: int,
+    timeout: float | None = None,
+    **header,
 ) -> clips_pb2.UploadResponse:
     """Streams a file to `ClipService.Upload`: the header, then chunks.
 
     `header` holds further `UploadHeader` fields (`skeleton_id`, `labels`,
-    `label_ranges`, `unit`, ...); the name defaults to the file's.
+    `label_ranges`, `unit`, ...); the name defaults to the file's. The
+    clip is parsed and stored before the answer comes.
     """
     path = Path(path)
     header.setdefault("name", path.name)
     head = clips_pb2.UploadHeader(format=format, **header)
-    return stub.Upload(_upload_messages(head, path.read_bytes()))
+    return stub.Upload(_upload_messages(head, path.read_bytes()), timeout=timeout)
