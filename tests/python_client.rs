@@ -147,6 +147,8 @@ async fn python_example_runs_against_a_live_server() {
         let addr = addr.clone();
         tokio::task::spawn_blocking(move || run_example(&addr)).await.expect("example thread")
     };
+    // Shown with `cargo test --test python_client -- --nocapture`.
+    println!("{}", first.stdout);
     check_run(&first, &addr);
     assert!(
         line(&first, "class python-example ").contains("version 1 (built version 0)"),
