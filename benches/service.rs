@@ -1,0 +1,414 @@
+//! The gRPC service under load, client and server on this machine: the
+//! real server on `127.0.0.1:0` (tests/support/server.rs) and the
+//! generated clients over a real TCP channel, both on one multi-threaded
+//! tokio runtime. Figures (DESIGN.md §4-5), each against its target:
+//!
+//! - path-cost answers/s over one bidirectional stream, batches of 1024
+//!   random queries, pipelined (a task sends while the bench receives),
+//!   best of 3 runs;
+//! - one query's round trip on an open stream (send one, await its
+//!   answer), 2000 samples after warm-up, p50 and p99;
+//! - a cached 100×100 map's ComputeCostMap round trip (200 calls, each
+//!   checked `cached`), p50 and mean;
+//! - upload throughput of a ~80 MB AMC (a subject-16 run repeated),
+//!   including parse and the durable commit, distinct bytes every run;
+//! - the round-trip p99 while a graph build of every bundled sample runs,
+//!   against the idle p99.
+//!
+//! Run: `cargo bench --bench service` (release profile). About a minute.
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime};
+
+use motioncost::service::pb::{
+    self, cost_map_service_client::CostMapServiceClient, graph_service_client::GraphServiceClient,
+    query_service_client::QueryServiceClient,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use support::server::{TestServer, build, put_class, upload_amcs, upload_bytes, upload_file};
+use support::{sample, sample_clips};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::Streaming;
+use tonic::transport::Channel;
+
+const BATCH: usize = 1024;
+const BATCHES: usize = 300;
+const RUNS: usize = 3;
+const WARMUP: usize = 200;
+const SAMPLES: usize = 2000;
+const MAP_CALLS: usize = 200;
+/// Size of the generated upload, about.
+const UPLOAD_BYTES: usize = 80 << 20;
+
+const TARGET_ANSWERS_PER_S: f64 = 1e6;
+const TARGET_P50_MS: f64 = 0.2;
+const TARGET_P99_MS: f64 = 1.0;
+const TARGET_MAP_MS: f64 = 2.0;
+const TARGET_UPLOAD_MB_S: f64 = 50.0;
+const TARGET_BUILD_RATIO: f64 = 2.0;
+
+fn main() {
+    let runtime =
+        tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("tokio runtime");
+    runtime.block_on(bench());
+}
+
+async fn bench() {
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    let started = Instant::now();
+    let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
+    put_class(&channel, "soldier", &ids, Vec::new()).await;
+    build(&channel, "soldier").await;
+    eprintln!("soldier uploaded and built in {:.1} s", started.elapsed().as_secs_f64());
+
+    let mut rows = Vec::new();
+
+    let rates = answer_rates(&channel).await;
+    let best = rates.iter().copied().fold(0.0, f64::max);
+    let runs: Vec<String> = rates.iter().map(|r| format!("{:.2}M", r / 1e6)).collect();
+    rows.push(Row {
+        figure: "path-cost answers/s, one stream, batches of 1024".into(),
+        value: format!("{:.2}M/s", best / 1e6),
+        target: "≥ 1M/s".into(),
+        met: best >= TARGET_ANSWERS_PER_S,
+        notes: format!("best of {RUNS}: {}; {BATCHES} batches each", runs.join(", ")),
+    });
+
+    let mut stream = OneByOne::open(&channel).await;
+    for _ in 0..WARMUP {
+        stream.round_trip().await;
+    }
+    let mut idle = Vec::with_capacity(SAMPLES);
+    for _ in 0..SAMPLES {
+        idle.push(stream.round_trip().await);
+    }
+    let (p50, p99) = (percentile_ms(&mut idle, 0.50), percentile_ms(&mut idle, 0.99));
+    rows.push(Row {
+        figure: "one query's round trip, open stream, p50 / p99".into(),
+        value: format!("{p50:.3} / {p99:.3} ms"),
+        target: "≤ 0.2 / ≤ 1 ms".into(),
+        met: p50 <= TARGET_P50_MS && p99 <= TARGET_P99_MS,
+        notes: format!("{SAMPLES} samples after {WARMUP} warm-up"),
+    });
+
+    let (map_p50, map_mean, first_s) = cached_map(&channel).await;
+    rows.push(Row {
+        figure: "cached 100×100 map, ComputeCostMap round trip".into(),
+        value: format!("{map_p50:.3} ms p50"),
+        target: "≤ 2 ms".into(),
+        met: map_p50 <= TARGET_MAP_MS,
+        notes: format!(
+            "mean {map_mean:.3} ms over {MAP_CALLS} cached calls; exact run 30 m, first call \
+             {first_s:.1} s"
+        ),
+    });
+
+    let (mb_s, all, mb) = upload_rate(&channel).await;
+    let runs: Vec<String> = all.iter().map(|r| format!("{r:.0}")).collect();
+    rows.push(Row {
+        figure: "upload throughput (parse + durable commit)".into(),
+        value: format!("{mb_s:.1} MB/s"),
+        target: "≥ 50 MB/s".into(),
+        met: mb_s >= TARGET_UPLOAD_MB_S,
+        notes: format!("best of {RUNS} ({} MB/s); {mb:.0} MB AMC", runs.join(", ")),
+    });
+
+    let (busy_p99, samples, build_s) = p99_under_build(&channel, &mut stream).await;
+    let ratio = busy_p99 / p99;
+    rows.push(Row {
+        figure: "path-cost p99 while a graph build runs".into(),
+        value: format!("{busy_p99:.3} ms ({ratio:.1}× idle)"),
+        target: "≤ 2× idle p99".into(),
+        met: ratio <= TARGET_BUILD_RATIO,
+        notes: format!("idle p99 {p99:.3} ms; {samples} samples over a {build_s:.1} s build"),
+    });
+
+    print_table(&rows);
+    drop(stream);
+    drop(channel);
+    server.stop().await;
+}
+
+struct Row {
+    figure: String,
+    value: String,
+    target: String,
+    met: bool,
+    notes: String,
+}
+
+fn print_table(rows: &[Row]) {
+    let cores = std::thread::available_parallelism().map_or(0, usize::from);
+    println!("\nmotioncost service, client and server in one process on {cores} cores\n");
+    println!("| figure | measured | target | met | notes |");
+    println!("| --- | --- | --- | --- | --- |");
+    for r in rows {
+        let met = if r.met { "yes" } else { "NO" };
+        println!("| {} | {} | {} | {met} | {} |", r.figure, r.value, r.target, r.notes);
+    }
+}
+
+fn run_model() -> pb::ModelRef {
+    pb::ModelRef { class_name: "soldier".into(), variant: String::new(), behavior: "run".into() }
+}
+
+/// Random queries on the paper's run map (exact, 15.24 m, 10 cells), as
+/// tests/service.rs asks them: starts within 20 m, targets within 25 m.
+fn queries(rng: &mut ChaCha8Rng, first_id: u64, n: usize) -> Vec<pb::PathCostQuery> {
+    (0..n as u64)
+        .map(|i| pb::PathCostQuery {
+            id: first_id + i,
+            model: Some(run_model()),
+            start: Some(pb::Pose {
+                x_m: rng.random_range(-20.0..20.0),
+                y_m: rng.random_range(-20.0..20.0),
+                heading_rad: rng.random_range(-4.0..4.0),
+            }),
+            target: Some(pb::Point {
+                x_m: rng.random_range(-25.0..25.0),
+                y_m: rng.random_range(-25.0..25.0),
+            }),
+        })
+        .collect()
+}
+
+fn batch(queries: Vec<pb::PathCostQuery>) -> pb::PathCostBatch {
+    pb::PathCostBatch { queries, options: None }
+}
+
+/// Answers/s of each run: batches made beforehand, sent from a task into
+/// the stream while this task receives; the clock runs from the first send
+/// to the last answer. A first stream computes (and caches) the map.
+async fn answer_rates(channel: &Channel) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut client = QueryServiceClient::new(channel.clone());
+    let warm = vec![batch(queries(&mut rng, 0, BATCH))];
+    let mut answers =
+        client.path_cost(tokio_stream::iter(warm)).await.expect("stream").into_inner();
+    while answers.message().await.expect("answers").is_some() {}
+
+    let mut rates = Vec::new();
+    for _ in 0..RUNS {
+        let batches: Vec<pb::PathCostBatch> =
+            (0..BATCHES).map(|b| batch(queries(&mut rng, (b * BATCH) as u64, BATCH))).collect();
+        let (tx, rx) = mpsc::channel(32);
+        let started = Instant::now();
+        let sender = tokio::spawn(async move {
+            for b in batches {
+                if tx.send(b).await.is_err() {
+                    break;
+                }
+            }
+        });
+        let mut answers =
+            client.path_cost(ReceiverStream::new(rx)).await.expect("stream").into_inner();
+        let mut n = 0usize;
+        while let Some(a) = answers.message().await.expect("answers") {
+            n += a.answers.len();
+        }
+        let seconds = started.elapsed().as_secs_f64();
+        sender.await.expect("sender");
+        assert_eq!(n, BATCHES * BATCH, "every query answered");
+        rates.push(n as f64 / seconds);
+    }
+    rates
+}
+
+/// An open PathCost stream asked one query at a time.
+struct OneByOne {
+    tx: mpsc::Sender<pb::PathCostBatch>,
+    answers: Streaming<pb::PathCostAnswers>,
+    queries: Vec<pb::PathCostQuery>,
+    next: usize,
+}
+
+impl OneByOne {
+    async fn open(channel: &Channel) -> Self {
+        let (tx, rx) = mpsc::channel(1);
+        let mut client = QueryServiceClient::new(channel.clone());
+        let answers = client.path_cost(ReceiverStream::new(rx)).await.expect("stream").into_inner();
+        let queries = queries(&mut ChaCha8Rng::seed_from_u64(2), 0, 4096);
+        Self { tx, answers, queries, next: 0 }
+    }
+
+    /// Sends one query and waits for its answer.
+    async fn round_trip(&mut self) -> Duration {
+        let query = self.queries[self.next % self.queries.len()].clone();
+        self.next += 1;
+        let id = query.id;
+        let started = Instant::now();
+        self.tx.send(batch(vec![query])).await.expect("send");
+        let answer = self.answers.message().await.expect("answer").expect("an answer");
+        let elapsed = started.elapsed();
+        assert_eq!(answer.answers.len(), 1);
+        assert_eq!(answer.answers[0].id, id);
+        elapsed
+    }
+}
+
+/// Milliseconds at quantile `q` (nearest rank).
+fn percentile_ms(samples: &mut [Duration], q: f64) -> f64 {
+    samples.sort_unstable();
+    let rank = ((samples.len() as f64 * q).ceil() as usize).clamp(1, samples.len());
+    samples[rank - 1].as_secs_f64() * 1e3
+}
+
+fn map_request() -> pb::ComputeCostMapRequest {
+    pb::ComputeCostMapRequest {
+        model: Some(run_model()),
+        options: Some(pb::MapOptions {
+            grid: Some(pb::Grid { size_m: 30.0, cells: 100 }),
+            algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
+            ..Default::default()
+        }),
+        png: false,
+    }
+}
+
+/// One ComputeCostMap call to its map event.
+async fn compute_map(client: &mut CostMapServiceClient<Channel>) -> pb::CostMap {
+    use pb::cost_map_event::Event;
+    let mut events = client.compute_cost_map(map_request()).await.expect("map").into_inner();
+    while let Some(event) = events.message().await.expect("events") {
+        if let Some(Event::Map(map)) = event.event {
+            return map;
+        }
+    }
+    panic!("the map stream ended without a map")
+}
+
+/// p50 and mean ms of cached calls, and the first call's seconds.
+async fn cached_map(channel: &Channel) -> (f64, f64, f64) {
+    let mut client = CostMapServiceClient::new(channel.clone());
+    let started = Instant::now();
+    let first = compute_map(&mut client).await;
+    let first_s = started.elapsed().as_secs_f64();
+    assert_eq!((first.cells_x, first.cells_y), (100, 100));
+    let mut times = Vec::with_capacity(MAP_CALLS);
+    for _ in 0..MAP_CALLS {
+        let started = Instant::now();
+        let map = compute_map(&mut client).await;
+        times.push(started.elapsed());
+        assert!(map.cached, "the map comes from the cache");
+        assert_eq!(map.seconds_f32.len(), 100 * 100 * 4);
+    }
+    let mean = times.iter().sum::<Duration>().as_secs_f64() * 1e3 / times.len() as f64;
+    (percentile_ms(&mut times, 0.5), mean, first_s)
+}
+
+/// A valid AMC of about `bytes`: the header of `source` (plus a comment
+/// line naming `nonce`, so every upload is new content) and its frames
+/// repeated, renumbered from 1.
+fn big_amc(source: &str, bytes: usize, nonce: &str) -> Vec<u8> {
+    let lines: Vec<&str> = source.lines().collect();
+    let is_frame = |l: &str| !l.is_empty() && l.trim().bytes().all(|b| b.is_ascii_digit());
+    let first = lines.iter().position(|l| is_frame(l)).expect("AMC frames");
+    let (header, body) = lines.split_at(first);
+    let frames: Vec<&[&str]> = {
+        let starts: Vec<usize> = (0..body.len()).filter(|&i| is_frame(body[i])).collect();
+        let ends = starts.iter().skip(1).copied().chain([body.len()]);
+        starts.iter().zip(ends).map(|(&s, e)| &body[s + 1..e]).collect()
+    };
+    let mut out = String::with_capacity(bytes + (1 << 20));
+    out.push_str(&format!("# motioncost service bench upload {nonce}\n"));
+    for l in header {
+        out.push_str(l);
+        out.push('\n');
+    }
+    let mut number = 0usize;
+    while out.len() < bytes {
+        for frame in &frames {
+            number += 1;
+            out.push_str(&number.to_string());
+            out.push('\n');
+            for l in *frame {
+                out.push_str(l);
+                out.push('\n');
+            }
+        }
+    }
+    out.into_bytes()
+}
+
+/// Best MB/s of the runs, every run's, and the upload's MB. Each upload
+/// is content the server has not seen (its id is a content hash).
+async fn upload_rate(channel: &Channel) -> (f64, Vec<f64>, f64) {
+    let asf = sample("cmu-16/16.asf");
+    let skeleton = upload_file(channel, &asf, pb::ClipFormat::Asf, "").await.expect("ASF");
+    let skeleton_id = skeleton.clip.expect("clip").id;
+    let source = std::fs::read_to_string(sample("cmu-16/16_35.amc")).expect("sample");
+    let epoch = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).unwrap_or_default();
+    let mut rates = Vec::new();
+    let mut mb = 0.0;
+    for run in 0..RUNS {
+        let bytes = big_amc(&source, UPLOAD_BYTES, &format!("{} {run}", epoch.as_nanos()));
+        mb = bytes.len() as f64 / 1e6;
+        let header = pb::UploadHeader {
+            name: format!("bench_{run}.amc"),
+            format: pb::ClipFormat::Amc as i32,
+            unit: "auto".into(),
+            skeleton_id: skeleton_id.clone(),
+            labels: vec!["run".into()],
+            ..Default::default()
+        };
+        let started = Instant::now();
+        let response = upload_bytes(channel, header, &bytes).await.expect("upload");
+        let seconds = started.elapsed().as_secs_f64();
+        assert!(response.created, "a new upload, parsed and stored");
+        rates.push(mb / seconds);
+    }
+    (rates.iter().copied().fold(0.0, f64::max), rates, mb)
+}
+
+/// Round-trip p99 (ms) while a class of every bundled sample builds, the
+/// samples taken, and the build's seconds.
+async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usize, f64) {
+    let mut ids =
+        upload_amcs(channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
+    for (asf, folder) in
+        [("cmu-06-dribble/06.asf", "cmu-06-dribble"), ("cmu-17-sneak/17.asf", "cmu-17-sneak")]
+    {
+        ids.extend(upload_amcs(channel, &sample(asf), &sample_clips(folder, None)).await);
+    }
+    let class = pb::AgentClass {
+        name: "everyone".into(),
+        clips: ids
+            .iter()
+            .map(|id| pb::ClassClip { clip_id: id.clone(), labels: Vec::new() })
+            .collect(),
+        build: Some(pb::BuildSettings {
+            threshold: Some(pb::build_settings::Threshold::ThresholdPercentile(2.0)),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    GraphServiceClient::new(channel.clone())
+        .put_class(pb::PutClassRequest { class: Some(class) })
+        .await
+        .expect("class stored");
+
+    let done = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
+    let builder = {
+        let (channel, done) = (channel.clone(), Arc::clone(&done));
+        tokio::spawn(async move {
+            build(&channel, "everyone").await;
+            done.store(true, Ordering::Release);
+        })
+    };
+    let mut busy = Vec::new();
+    while !done.load(Ordering::Acquire) {
+        busy.push(stream.round_trip().await);
+    }
+    let build_s = started.elapsed().as_secs_f64();
+    builder.await.expect("build");
+    let n = busy.len();
+    (percentile_ms(&mut busy, 0.99), n, build_s)
+}
