@@ -6,9 +6,8 @@ use std::future::Future;
 use std::sync::{Arc, OnceLock};
 
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::Status;
-use tonic::transport::server::TcpConnectInfo;
+use tonic::transport::server::{TcpConnectInfo, TcpIncoming};
 use tonic_health::ServingStatus;
 use tonic_health::server::HealthReporter;
 
@@ -116,7 +115,9 @@ pub async fn start(
                 .max_decoding_message_size(MAX_MESSAGE_BYTES)
                 .max_encoding_message_size(MAX_MESSAGE_BYTES),
         );
-    let incoming = TcpListenerStream::new(listener);
+    // Answers are small frames on long-lived streams: without TCP_NODELAY,
+    // Nagle holds a reply's last segment for the peer's delayed ACK (~40 ms).
+    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
     let handle = tokio::spawn(router.serve_with_incoming_shutdown(incoming, shutdown));
     Ok((Running { slot, health }, handle))
 }
