@@ -12,8 +12,8 @@
 //!   checked `cached`), p50 and mean;
 //! - upload throughput of a ~80 MB AMC (a subject-16 run repeated),
 //!   including parse and the durable commit, distinct bytes every run;
-//! - the round-trip p99 while a graph build of every bundled sample runs,
-//!   against the idle p99.
+//! - the round-trip p99 while a graph build runs (every bundled sample
+//!   and four more copies of each subject-16 clip), against the idle p99.
 //!
 //! Run: `cargo bench --bench service` (release profile). About a minute.
 
@@ -43,6 +43,8 @@ const RUNS: usize = 3;
 const WARMUP: usize = 200;
 const SAMPLES: usize = 2000;
 const MAP_CALLS: usize = 200;
+/// Extra copies of each subject-16 clip in the class built under load.
+const COPIES: usize = 4;
 /// Size of the generated upload, about.
 const UPLOAD_BYTES: usize = 80 << 20;
 
@@ -323,7 +325,7 @@ fn big_amc(source: &str, bytes: usize, nonce: &str) -> Vec<u8> {
         out.push('\n');
     }
     let mut number = 0usize;
-    while out.len() < bytes {
+    loop {
         for frame in &frames {
             number += 1;
             out.push_str(&number.to_string());
@@ -333,8 +335,10 @@ fn big_amc(source: &str, bytes: usize, nonce: &str) -> Vec<u8> {
                 out.push('\n');
             }
         }
+        if out.len() >= bytes {
+            return out.into_bytes();
+        }
     }
-    out.into_bytes()
 }
 
 /// Best MB/s of the runs, every run's, and the upload's MB. Each upload
@@ -367,7 +371,8 @@ async fn upload_rate(channel: &Channel) -> (f64, Vec<f64>, f64) {
     (rates.iter().copied().fold(0.0, f64::max), rates, mb)
 }
 
-/// Round-trip p99 (ms) while a class of every bundled sample builds, the
+/// Round-trip p99 (ms) while a class of every bundled sample and
+/// [`COPIES`] more of each subject-16 clip builds, the
 /// samples taken, and the build's seconds.
 async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usize, f64) {
     let mut ids =
@@ -376,6 +381,30 @@ async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usiz
         [("cmu-06-dribble/06.asf", "cmu-06-dribble"), ("cmu-17-sneak/17.asf", "cmu-17-sneak")]
     {
         ids.extend(upload_amcs(channel, &sample(asf), &sample_clips(folder, None)).await);
+    }
+    // More of the same capture, as distinct clips: every subject-16 clip
+    // again COPIES times (a comment line apart), with its labels.
+    let skeleton =
+        upload_file(channel, &sample("cmu-16/16.asf"), pb::ClipFormat::Asf, "").await.expect("ASF");
+    let skeleton_id = skeleton.clip.expect("clip").id;
+    for path in sample_clips("cmu-16", None) {
+        let text = std::fs::read_to_string(&path).expect("sample");
+        let mut sidecar = path.as_os_str().to_owned();
+        sidecar.push(".labels");
+        let label_ranges = std::fs::read_to_string(&sidecar).unwrap_or_default();
+        for copy in 0..COPIES {
+            let bytes = big_amc(&text, 0, &format!("copy {copy}"));
+            let header = pb::UploadHeader {
+                name: format!("copy{copy}_{}", path.file_name().unwrap().to_string_lossy()),
+                format: pb::ClipFormat::Amc as i32,
+                unit: "auto".into(),
+                skeleton_id: skeleton_id.clone(),
+                label_ranges: label_ranges.clone(),
+                ..Default::default()
+            };
+            let clip = upload_bytes(channel, header, &bytes).await.expect("copy uploads");
+            ids.push(clip.clip.expect("clip").id);
+        }
     }
     let class = pb::AgentClass {
         name: "everyone".into(),
