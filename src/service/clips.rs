@@ -32,24 +32,28 @@ impl ClipService for Clips {
                 );
             }
         };
-        let mut bytes = Vec::new();
+        // Chunks are kept as they come and joined once: one copy of the
+        // upload, into a buffer of exactly its size.
+        let (mut chunks, mut size) = (Vec::new(), 0u64);
         while let Some(message) = stream.message().await? {
             match message.part {
                 Some(Part::Chunk(chunk)) => {
-                    if (bytes.len() + chunk.len()) as u64 > self.max_upload_bytes {
+                    size += chunk.len() as u64;
+                    if size > self.max_upload_bytes {
                         let limit = crate::LimitExceeded::new(
                             "max_upload_bytes",
                             "upload bytes",
-                            (bytes.len() + chunk.len()) as f64,
+                            size as f64,
                             self.max_upload_bytes as f64,
                         );
                         return Err(ServiceError::from(limit).into());
                     }
-                    bytes.extend_from_slice(&chunk);
+                    chunks.push(chunk);
                 }
                 _ => return Err(ServiceError::invalid("header", "sent twice").into()),
             }
         }
+        let bytes = chunks.concat();
         let (record, created) = self.engine.get()?.upload(header, bytes).await?;
         tracing::info!(id = %record.id, name = %record.name, created, "clip uploaded");
         Ok(Response::new(pb::UploadResponse { clip: Some(describe::clip(&record)), created }))

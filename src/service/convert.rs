@@ -1,7 +1,10 @@
 //! Requests in: protobuf messages into the library's types, checking what
 //! the library cannot (a missing message, a zero that means "default").
-//! Every error names the request field, as the client spelled it.
+//! Every error names the request field, as the client spelled it; field
+//! names are `Display` values formatted only on error, since path-cost
+//! queries pass through here millions of times a second.
 
+use std::fmt::Display;
 use std::time::Duration;
 
 use super::error::{ServiceError, ServiceResult};
@@ -22,40 +25,55 @@ pub const DEFAULT_CELLS: u32 = 10;
 pub const DEFAULT_TIME_LIMIT_S: f64 = 60.0;
 
 /// A required message field.
-pub fn required<'a, T>(value: &'a Option<T>, field: &str) -> ServiceResult<&'a T> {
-    value.as_ref().ok_or_else(|| ServiceError::invalid(field, "is required"))
+pub fn required<T>(value: &Option<T>, field: impl Display) -> ServiceResult<&T> {
+    value.as_ref().ok_or_else(|| ServiceError::invalid(field.to_string(), "is required"))
 }
 
 /// A required non-empty string.
-pub fn named<'a>(value: &'a str, field: &str) -> ServiceResult<&'a str> {
+pub fn named(value: &str, field: impl Display) -> ServiceResult<&str> {
     if value.is_empty() {
-        return Err(ServiceError::invalid(field, "is required"));
+        return Err(ServiceError::invalid(field.to_string(), "is required"));
     }
     Ok(value)
 }
 
 /// A finite pose; a missing one is the origin facing +x.
-pub fn pose(pose: Option<&pb::Pose>, field: &str) -> ServiceResult<GroundPose> {
-    let p = pose.cloned().unwrap_or_default();
+pub fn pose(pose: Option<&pb::Pose>, field: impl Display) -> ServiceResult<GroundPose> {
+    let p = pose.copied().unwrap_or_default();
     for (name, v) in [("x_m", p.x_m), ("y_m", p.y_m), ("heading_rad", p.heading_rad)] {
-        finite(v, &format!("{field}.{name}"))?;
+        finite(v, || format!("{field}.{name}"))?;
     }
     Ok(GroundPose::new(p.x_m, p.y_m, p.heading_rad))
 }
 
 /// A finite point.
-pub fn point(point: Option<&pb::Point>, field: &str) -> ServiceResult<(f64, f64)> {
-    let p = point.ok_or_else(|| ServiceError::invalid(field, "is required"))?;
-    finite(p.x_m, &format!("{field}.x_m"))?;
-    finite(p.y_m, &format!("{field}.y_m"))?;
+pub fn point(point: Option<&pb::Point>, field: impl Display) -> ServiceResult<(f64, f64)> {
+    let p = point.ok_or_else(|| ServiceError::invalid(field.to_string(), "is required"))?;
+    finite(p.x_m, || format!("{field}.x_m"))?;
+    finite(p.y_m, || format!("{field}.y_m"))?;
     Ok((p.x_m, p.y_m))
 }
 
-fn finite(v: f64, field: &str) -> ServiceResult<f64> {
+/// `field` of the `index`th element of a repeated field, e.g.
+/// `queries[3].start`.
+#[derive(Clone, Copy)]
+pub struct Element<'a> {
+    pub list: &'a str,
+    pub index: usize,
+    pub field: &'a str,
+}
+
+impl Display for Element<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}[{}].{}", self.list, self.index, self.field)
+    }
+}
+
+fn finite(v: f64, field: impl FnOnce() -> String) -> ServiceResult<f64> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ServiceError::invalid(field, format!("{v} is not finite")))
+        Err(ServiceError::invalid(field(), format!("{v} is not finite")))
     }
 }
 
@@ -160,13 +178,15 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
     let threshold = match build.threshold {
         None => ThresholdSetting::Percentile(crate::graph::build::DEFAULT_PERCENTILE),
         Some(pb::build_settings::Threshold::ThresholdPercentile(p)) => {
-            ThresholdSetting::Percentile(finite(p, "class.build.threshold_percentile")?)
+            ThresholdSetting::Percentile(finite(p, || "class.build.threshold_percentile".into())?)
         }
         Some(pb::build_settings::Threshold::ThresholdM2(d)) => {
-            ThresholdSetting::Absolute(finite(d, "class.build.threshold_m2")?)
+            ThresholdSetting::Absolute(finite(d, || "class.build.threshold_m2".into())?)
         }
     };
-    let fps = finite(build.fps.unwrap_or(crate::mocap::resample::GRAPH_FPS), "class.build.fps")?;
+    let fps = finite(build.fps.unwrap_or(crate::mocap::resample::GRAPH_FPS), || {
+        "class.build.fps".into()
+    })?;
     let build = BuildSettings { fps, window: build.window.unwrap_or(10), threshold };
     let mut variants: Vec<VariantRecord> = Vec::with_capacity(class.variants.len());
     for (i, v) in class.variants.iter().enumerate() {

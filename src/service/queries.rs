@@ -5,7 +5,8 @@ use std::sync::Arc;
 
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{map_request, named, point, pose, required};
+use super::cache::ServedMap;
+use super::convert::{Element, map_request, named, point, pose, required};
 use super::engine::Engine;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
@@ -147,26 +148,25 @@ async fn answer_batch(
     engine: &Engine,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
-    let mut maps: Vec<(&pb::ModelRef, Arc<super::cache::ServedMap>)> = Vec::new();
+    let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
     let mut answers = Vec::with_capacity(batch.queries.len());
-    for (i, q) in batch.queries.iter().enumerate() {
-        let field = |name: &str| format!("queries[{i}].{name}");
-        let model = required(&q.model, &field("model"))?;
-        let known = maps.iter().position(|(m, _)| *m == model);
-        let index = match known {
-            Some(index) => index,
+    for (index, q) in batch.queries.iter().enumerate() {
+        let at = |field| Element { list: "queries", index, field };
+        let model = required(&q.model, at("model"))?;
+        let index_of_map = match maps.iter().position(|(m, _)| *m == model) {
+            Some(i) => i,
             None => {
-                named(&model.class_name, &field("model.class_name"))?;
-                let behavior = named(&model.behavior, &field("model.behavior"))?;
+                named(&model.class_name, at("model.class_name"))?;
+                let behavior = named(&model.behavior, at("model.behavior"))?;
                 let request: MapRequest = map_request(behavior, batch.options.as_ref(), "options")?;
                 maps.push((model, engine.map_now(model, &request).await?.map));
                 maps.len() - 1
             }
         };
-        let start = pose(q.start.as_ref(), &field("start"))?;
-        let target = point(q.target.as_ref(), &field("target"))?;
-        let seconds = path_cost(&maps[index].1.outcome.map, start, target)
-            .map_err(|e| ServiceError::invalid(field("start"), e.to_string()))?;
+        let start = pose(q.start.as_ref(), at("start"))?;
+        let target = point(q.target.as_ref(), at("target"))?;
+        let seconds = path_cost(&maps[index_of_map].1.outcome.map, start, target)
+            .map_err(|e| ServiceError::invalid(at("start").to_string(), e.to_string()))?;
         answers.push(pb::PathCostAnswer {
             id: q.id,
             seconds: seconds.unwrap_or(0.0),
@@ -193,9 +193,10 @@ async fn answer_reach(
     let agent_map = engine.map_now(agent_model, &mine).await?.map;
     let mut opponents = Vec::with_capacity(r.opponents.len());
     for (i, o) in r.opponents.iter().enumerate() {
-        let model = required(&o.model, &format!("opponents[{i}].model"))?;
-        let behavior = named(&model.behavior, &format!("opponents[{i}].model.behavior"))?;
-        let opponent_pose = pose(o.pose.as_ref(), &format!("opponents[{i}].pose"))?;
+        let at = |field| Element { list: "opponents", index: i, field };
+        let model = required(&o.model, at("model"))?;
+        let behavior = named(&model.behavior, at("model.behavior"))?;
+        let opponent_pose = pose(o.pose.as_ref(), at("pose"))?;
         let mut request = map_request(behavior, r.options.as_ref(), "options")?;
         request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
         opponents.push((engine.map_now(model, &request).await?.map, opponent_pose));
