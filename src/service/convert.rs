@@ -134,7 +134,7 @@ pub fn map_request(
 }
 
 fn environment(env: &pb::Environment, field: &str) -> ServiceResult<Environment> {
-    let start = pose(env.start.as_ref(), &format!("{field}.start"))?;
+    let start = pose(env.start.as_ref(), format!("{field}.start"))?;
     let obstacles = env.obstacles.iter().map(|p| Obstacle::Polygon(polygon(p))).collect();
     let zones = env
         .zones
@@ -169,7 +169,7 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
         .iter()
         .enumerate()
         .map(|(i, c)| {
-            named(&c.clip_id, &format!("class.clips[{i}].clip_id"))?;
+            named(&c.clip_id, format!("class.clips[{i}].clip_id"))?;
             labels(&c.labels, &format!("class.clips[{i}].labels"))?;
             Ok(ClassClip { clip_id: c.clip_id.clone(), labels: c.labels.clone() })
         })
@@ -191,7 +191,7 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
     let mut variants: Vec<VariantRecord> = Vec::with_capacity(class.variants.len());
     for (i, v) in class.variants.iter().enumerate() {
         let field = format!("class.variants[{i}]");
-        let vname = named(&v.name, &format!("{field}.name"))?;
+        let vname = named(&v.name, format!("{field}.name"))?;
         if variants.iter().any(|other| other.name == vname) {
             return Err(ServiceError::invalid(
                 format!("{field}.name"),
@@ -221,7 +221,7 @@ fn edit(edit: &pb::GraphEdit, field: &str) -> ServiceResult<EditRecord> {
     match &edit.edit {
         None => Err(ServiceError::invalid(field, "names no edit")),
         Some(Edit::DisableBehavior(b)) => {
-            Ok(EditRecord::DisableBehavior(named(b, &format!("{field}.disable_behavior"))?.into()))
+            Ok(EditRecord::DisableBehavior(named(b, format!("{field}.disable_behavior"))?.into()))
         }
         Some(Edit::MaxSpeedMps(v)) => Ok(EditRecord::MaxSpeed(positive(*v, "max_speed_mps")?)),
         Some(Edit::MaxTurnRateRadPerS(v)) => {
