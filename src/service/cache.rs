@@ -74,3 +74,42 @@ impl MapCache {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::costmap::{CostMap, GridSpec, MapStats};
+
+    fn map(cells: usize) -> Arc<ServedMap> {
+        let outcome = MapOutcome {
+            map: CostMap::unreachable(GridSpec::square(10.0, cells), 30.0),
+            stats: MapStats::Grassfire { nominal_speed_mps: 1.0 },
+            depth_frames: 0,
+            top_speed_mps: 1.0,
+            nominal_speed_mps: 1.0,
+            start_states: 1,
+            reproducible: true,
+        };
+        Arc::new(ServedMap { outcome, compute_s: 0.0 })
+    }
+
+    #[test]
+    fn least_recently_used_maps_go_first_under_the_byte_budget() {
+        let size = map(10).bytes();
+        let cache = MapCache::new(3 * size);
+        let key = |i: u8| Digest([i; 32]);
+        for i in 0..3 {
+            cache.insert(key(i), map(10));
+        }
+        assert!(cache.get(&key(0)).is_some(), "touch 0: 1 is now the oldest");
+        cache.insert(key(3), map(10));
+        assert!(cache.get(&key(1)).is_none());
+        assert!([0, 2, 3].iter().all(|&i| cache.get(&key(i)).is_some()));
+        assert_eq!(cache.usage(), (3, 3 * size));
+        cache.insert(key(9), map(100));
+        assert!(cache.get(&key(9)).is_none(), "a map bigger than the budget is not kept");
+        assert_eq!(cache.usage(), (3, 3 * size), "and evicts nothing");
+        cache.insert(key(3), map(10));
+        assert_eq!(cache.usage(), (3, 3 * size), "replacing a key counts its bytes once");
+    }
+}

@@ -245,6 +245,18 @@ impl Engine {
         self.built.get(name).map_or(0, |b| b.version)
     }
 
+    /// The built graphs of the class's current version or, when it changed
+    /// since, of the last version built while this server ran.
+    pub async fn latest_built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
+        match self.built(name).await {
+            Err(ServiceError::NotBuilt { class, version }) => match self.built.get(name) {
+                Some(older) => Ok(Arc::clone(&older)),
+                None => Err(ServiceError::NotBuilt { class, version }),
+            },
+            found => found,
+        }
+    }
+
     /// The built graphs of the class's current version, from memory or the
     /// store.
     pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
@@ -279,8 +291,10 @@ impl Engine {
     /// Builds the class's current version, or finds it built.
     pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
         let record = self.class(name)?;
-        if let Ok(b) = self.built(name).await {
-            return Ok(Job::Ready(b));
+        match self.built(name).await {
+            Ok(built) => return Ok(Job::Ready(built)),
+            Err(ServiceError::NotBuilt { .. }) => {}
+            Err(e) => return Err(e),
         }
         let (store, limits, built, counts) = (
             Arc::clone(&self.store),

@@ -51,10 +51,8 @@ where
         work: impl FnOnce(Control) -> ServiceResult<V> + Send + 'static,
     ) -> Ticket<V> {
         let mut inflight = self.inflight.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(flight) = inflight.get(&key)
-            && !flight.control.is_cancelled()
-        {
-            return Ticket::new(Arc::clone(flight));
+        if let Some(ticket) = inflight.get(&key).and_then(|f| Ticket::join(Arc::clone(f))) {
+            return ticket;
         }
         let (progress_tx, progress) = watch::channel(None);
         let (outcome_tx, outcome) = watch::channel(None);
@@ -68,7 +66,7 @@ where
             tickets: Mutex::new(0),
         });
         inflight.insert(key.clone(), Arc::clone(&flight));
-        let ticket = Ticket::new(Arc::clone(&flight));
+        let ticket = Ticket::first(Arc::clone(&flight));
         let (pool, map, mine) = (pool.clone(), Arc::clone(&self.inflight), flight);
         tokio::spawn(async move {
             let result = pool.run(move || work(control)).await.map_err(Arc::new);
@@ -88,12 +86,26 @@ pub struct Ticket<V> {
     flight: Arc<Flight<V>>,
 }
 
-impl<V: Clone> Ticket<V> {
-    fn new(flight: Arc<Flight<V>>) -> Self {
-        *flight.tickets.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+impl<V> Ticket<V> {
+    fn first(flight: Arc<Flight<V>>) -> Self {
+        *flight.tickets.lock().unwrap_or_else(|e| e.into_inner()) = 1;
         Self { flight }
     }
 
+    /// A share of `flight`, unless its last caller left and cancelled it
+    /// (checked under the same lock the leaving caller cancels under).
+    fn join(flight: Arc<Flight<V>>) -> Option<Self> {
+        let mut tickets = flight.tickets.lock().unwrap_or_else(|e| e.into_inner());
+        if *tickets == 0 || flight.control.is_cancelled() {
+            return None;
+        }
+        *tickets += 1;
+        drop(tickets);
+        Some(Self { flight })
+    }
+}
+
+impl<V: Clone> Ticket<V> {
     /// The latest progress of the work.
     pub fn progress(&self) -> watch::Receiver<Option<Progress>> {
         self.flight.progress.clone()
@@ -121,5 +133,55 @@ impl<V> Drop for Ticket<V> {
         if *tickets == 0 {
             self.flight.control.cancel();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::time::Duration;
+
+    use super::*;
+
+    /// Work that runs until cancelled or released, counting its starts.
+    fn work(
+        started: &Arc<AtomicUsize>,
+        release: &Arc<std::sync::atomic::AtomicBool>,
+    ) -> impl FnOnce(Control) -> ServiceResult<u32> + Send + 'static {
+        let (started, release) = (Arc::clone(started), Arc::clone(release));
+        move |control| {
+            started.fetch_add(1, Ordering::SeqCst);
+            while !release.load(Ordering::SeqCst) {
+                control.check().map_err(crate::Error::from)?;
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            Ok(7)
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn callers_share_one_run_and_the_last_to_leave_cancels_it() {
+        let (pool, flights) = (Pool::new(2), Flights::<u8, u32>::default());
+        let started = Arc::new(AtomicUsize::new(0));
+        let release = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let tickets: Vec<_> =
+            (0..5).map(|_| flights.join(1, &pool, work(&started, &release))).collect();
+        release.store(true, Ordering::SeqCst);
+        for t in &tickets {
+            assert_eq!(t.result().await.unwrap(), 7);
+        }
+        assert_eq!(started.load(Ordering::SeqCst), 1, "five callers, one run");
+
+        let release = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let a = flights.join(2, &pool, work(&started, &release));
+        let b = flights.join(2, &pool, work(&started, &release));
+        drop(a);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert!(!b.flight.control.is_cancelled(), "someone still waits");
+        drop(b);
+        let c = flights.join(2, &pool, work(&started, &release));
+        release.store(true, Ordering::SeqCst);
+        assert_eq!(c.result().await.unwrap(), 7, "a newcomer starts afresh");
+        assert_eq!(started.load(Ordering::SeqCst), 3);
     }
 }

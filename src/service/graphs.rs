@@ -86,7 +86,8 @@ impl GraphService for Graphs {
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::Graph>, Status> {
         let name = request.into_inner().class_name;
-        let built = self.engine.get()?.built(named(&name, "class_name")?).await?;
-        Ok(Response::new(built.describe(self.engine.get()?.class(&name)?.version)))
+        let engine = self.engine.get()?;
+        let built = engine.latest_built(named(&name, "class_name")?).await?;
+        Ok(Response::new(built.describe(engine.class(&name)?.version)))
     }
 }
