@@ -376,6 +376,33 @@ async fn futures_join<T: Send + 'static>(
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_says_not_serving_until_the_store_is_open() {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let url = format!("http://{}", listener.local_addr().unwrap());
+    let (running, _server) =
+        motioncost::service::start(listener, std::future::pending()).await.unwrap();
+    let channel = Channel::from_shared(url).unwrap().connect().await.unwrap();
+    let mut health = HealthClient::new(channel.clone());
+    let check = HealthCheckRequest { service: "motioncost.v1.ClipService".into() };
+    let status = health.check(check.clone()).await.unwrap().into_inner().status();
+    assert_eq!(status, ServingStatus::NotServing);
+    let e = ClipServiceClient::new(channel.clone())
+        .list_clips(pb::ListClipsRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::Unavailable, "{e:?}");
+    let data = tempfile::tempdir().unwrap();
+    let engine = motioncost::service::Engine::open(&motioncost::service::Config::new(data.path()))
+        .await
+        .unwrap();
+    running.ready(std::sync::Arc::new(engine)).await;
+    assert_eq!(health.check(check).await.unwrap().into_inner().status(), ServingStatus::Serving);
+    assert_eq!(clip_count(&channel).await, 0);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_and_reflection_answer() {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
