@@ -32,14 +32,21 @@ fn serve(data: &std::path::Path) -> (Child, String) {
     (child, format!("http://{addr}"))
 }
 
+/// Connects once the server reports SERVING (its store open).
 async fn connect(url: &str) -> Channel {
-    for _ in 0..100 {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    for _ in 0..400 {
         if let Ok(channel) = Channel::from_shared(url.to_string()).unwrap().connect().await {
-            return channel;
+            let mut health = HealthClient::new(channel.clone());
+            let check = health.check(HealthCheckRequest { service: String::new() }).await;
+            if check.is_ok_and(|r| r.into_inner().status() == ServingStatus::Serving) {
+                return channel;
+            }
         }
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
-    panic!("no server at {url}")
+    panic!("no server serving at {url}")
 }
 
 async fn walk_map(channel: &Channel) -> pb::CostMap {
@@ -50,16 +57,7 @@ async fn walk_map(channel: &Channel) -> pb::CostMap {
     };
     let request = pb::ComputeCostMapRequest { model: Some(model), options: None, png: false };
     let mut client = CostMapServiceClient::new(channel.clone());
-    // The store is open once a call gets past UNAVAILABLE.
-    let mut events = loop {
-        match client.compute_cost_map(request.clone()).await {
-            Ok(events) => break events.into_inner(),
-            Err(e) if e.code() == tonic::Code::Unavailable => {
-                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-            }
-            Err(e) => panic!("{e:?}"),
-        }
-    };
+    let mut events = client.compute_cost_map(request).await.expect("map starts").into_inner();
     while let Some(event) = events.message().await.expect("map streams") {
         if let Some(pb::cost_map_event::Event::Map(map)) = event.event {
             return map;
