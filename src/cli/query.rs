@@ -16,7 +16,7 @@ use motioncost::costmap::reach::{
     Actor, ReachFirst, ReachParams, Scoring, difference_map, opponent_grid, reach_first,
 };
 use motioncost::costmap::render::{DifferencePanel, render_difference};
-use motioncost::costmap::select::{goal_grid, select_behavior};
+use motioncost::costmap::select::{Selection, goal_grid, select_behavior};
 use motioncost::costmap::{CostMap, MapLimits, MapRequest};
 use motioncost::graph::MotionGraph;
 
@@ -28,6 +28,21 @@ pub struct ReachArgs {
     /// An opponent: GRAPH:BEHAVIOR:x,y,heading (repeatable; the fastest counts).
     #[arg(long, required = true, allow_hyphen_values = true)]
     pub opponent: Vec<String>,
+    #[command(flatten)]
+    pub terms: ReachTerms,
+    #[command(flatten)]
+    pub map: MapOptions,
+    /// Write the difference map (agent vs fastest opponent) as a PNG.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What counts as getting there first, shared by the local and client
+/// `reach`.
+#[derive(Debug, Clone, Args)]
+pub struct ReachTerms {
     /// Seconds the agent needs at the spot to act (T_action).
     #[arg(long, default_value_t = 0.0)]
     pub action_time: f64,
@@ -37,13 +52,13 @@ pub struct ReachArgs {
     /// Score cells by closeness to this world point (e.g. the basket).
     #[arg(long, allow_hyphen_values = true)]
     pub target: Option<String>,
-    #[command(flatten)]
-    pub map: MapOptions,
-    /// Write the difference map (agent vs fastest opponent) as a PNG.
-    #[arg(long)]
-    pub png: Option<PathBuf>,
-    #[arg(long)]
-    pub json: bool,
+}
+
+impl ReachTerms {
+    /// The `--target` point, if given.
+    pub fn target(&self) -> anyhow::Result<Option<(f64, f64)>> {
+        self.target.as_deref().map(|t| parse_point(t).context("--target")).transpose()
+    }
 }
 
 #[derive(Debug, Args)]
@@ -86,14 +101,12 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
         .iter()
         .map(|o| ActorArg::parse(o).context("--opponent"))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let scoring = match &args.target {
-        Some(t) => {
-            let (x, y) = parse_point(t).context("--target")?;
-            Scoring::NearTarget { x, y }
-        }
+    let scoring = match args.terms.target()? {
+        Some((x, y)) => Scoring::NearTarget { x, y },
         None => Scoring::Uniform,
     };
-    let params = ReachParams { action_s: args.action_time, margin_s: args.margin, scoring };
+    let params =
+        ReachParams { action_s: args.terms.action_time, margin_s: args.terms.margin, scoring };
     let (result, maps) = reach(&agent, &opponents, &args.map, &params)?;
     if let Some(png) = &args.png {
         let title = format!("{} vs {} opponent(s)", agent.behavior, opponents.len());
@@ -188,12 +201,18 @@ pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
     let named: Vec<(&str, &CostMap)> =
         args.behaviors.iter().map(String::as_str).zip(&maps).collect();
     let selection = select_behavior(&named, from, to)?;
+    Output::from_flag(args.json).print(&select_json(&selection));
+    Ok(())
+}
+
+/// What `select` prints.
+#[must_use]
+pub fn select_json(selection: &Selection) -> Value {
     let behaviors: Vec<Value> = selection
         .costs
         .iter()
         .map(|c| json!({ "behavior": c.behavior, "seconds": c.seconds.map(|s| round(s, 4)), "reachable": c.reachable }))
         .collect();
-    let best = selection.best.map(|i| selection.costs[i].behavior.clone());
-    Output::from_flag(args.json).print(&json!({ "behaviors": behaviors, "best": best }));
-    Ok(())
+    let best = selection.best_behavior().map(|c| c.behavior.clone());
+    json!({ "behaviors": behaviors, "best": best })
 }

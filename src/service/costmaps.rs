@@ -44,11 +44,19 @@ impl CostMapService for CostMaps {
                     follow(ticket, &tx, progress, deadline).await
                 }
             };
-            let message = found.and_then(|found| {
-                let png = if request.png { png(&found, &map)? } else { Vec::new() };
-                let map = describe::cost_map(&found.map, found.key, found.cached, png);
-                Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
-            });
+            // Rendering and packing are O(cells): off the runtime's threads.
+            let message = match found {
+                Ok(found) => tokio::task::spawn_blocking(move || {
+                    let png = if request.png { png(&found, &map)? } else { Vec::new() };
+                    let map = describe::cost_map(&found.map, found.key, found.cached, png);
+                    Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
+                })
+                .await
+                .unwrap_or_else(|e| {
+                    Err(ServiceError::Unavailable(format!("rendering failed: {e}")))
+                }),
+                Err(e) => Err(e),
+            };
             let _ = tx.send(message.map_err(Status::from)).await;
         });
         Ok(Response::new(events))

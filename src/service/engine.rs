@@ -387,17 +387,19 @@ impl Engine {
     }
 
     async fn stored_map(&self, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {
-        let Some(bytes) = self.with_store(move |s| Ok(s.map(&key)?)).await? else {
-            return Ok(None);
-        };
-        match postcard::from_bytes::<ServedMap>(&bytes) {
-            Ok(map) => Ok(Some(Arc::new(map))),
-            // A map is derived data: one that no longer decodes is computed again.
-            Err(e) => {
-                tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
-                Ok(None)
+        // Decoded off the runtime too: a map may be hundreds of megabytes.
+        self.with_store(move |s| {
+            let Some(bytes) = s.map(&key)? else { return Ok(None) };
+            match postcard::from_bytes::<ServedMap>(&bytes) {
+                Ok(map) => Ok(Some(Arc::new(map))),
+                // A map is derived data: one that no longer decodes is computed again.
+                Err(e) => {
+                    tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
+                    Ok(None)
+                }
             }
-        }
+        })
+        .await
     }
 }
 

@@ -22,6 +22,20 @@ pub struct Queries {
     pub engine: EngineSlot,
 }
 
+/// Most opponents in one reach-first situation, and behaviors in one
+/// selection: each is a map to find or compute.
+pub const MAX_MAPS_PER_QUERY: usize = 64;
+
+fn at_most(field: &str, count: usize) -> ServiceResult<()> {
+    crate::LimitExceeded::check(
+        "max_maps_per_query",
+        field,
+        count as f64,
+        MAX_MAPS_PER_QUERY as f64,
+    )
+    .map_err(ServiceError::from)
+}
+
 #[tonic::async_trait]
 impl QueryService for Queries {
     type PathCostStream = EventStream<pb::PathCostAnswers>;
@@ -92,6 +106,7 @@ impl QueryService for Queries {
         if r.behaviors.is_empty() {
             return Err(ServiceError::invalid("behaviors", "name at least one behavior").into());
         }
+        at_most("behaviors", r.behaviors.len())?;
         open_only(r.options.as_ref())?;
         let start = pose(r.start.as_ref(), "start")?;
         let goal = point(r.goal.as_ref(), "goal")?;
@@ -181,6 +196,7 @@ async fn answer_reach(
     r: &pb::ReachFirstRequest,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     open_only(r.options.as_ref())?;
+    at_most("opponents", r.opponents.len())?;
     let agent = required(&r.agent, "agent")?;
     let agent_model = required(&agent.model, "agent.model")?;
     let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;

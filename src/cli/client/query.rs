@@ -3,14 +3,16 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
-use serde_json::{Value, json};
 use tonic::transport::Channel;
 
 use super::options::{class_and_variant, map_options, model, point, pose};
 use super::status::status_error;
 use crate::cli::args::{parse_point, parse_pose, split_actor};
 use crate::cli::costmap::MapOptions;
-use crate::cli::output::{Output, round};
+use crate::cli::output::Output;
+use crate::cli::query::{ReachTerms, reach_json, select_json};
+use motioncost::costmap::reach::{ReachCell, ReachFirst};
+use motioncost::costmap::select::{BehaviorCost, Selection};
 use motioncost::service::pb;
 use pb::query_service_client::QueryServiceClient;
 
@@ -22,15 +24,8 @@ pub struct ReachArgs {
     /// An opponent, as --self (repeatable; the fastest counts).
     #[arg(long, required = true, allow_hyphen_values = true)]
     pub opponent: Vec<String>,
-    /// Seconds the agent needs at the spot to act (T_action).
-    #[arg(long, default_value_t = 0.0)]
-    pub action_time: f64,
-    /// Seconds the agent must beat every opponent by (ε).
-    #[arg(long, default_value_t = 0.0)]
-    pub margin: f64,
-    /// Score cells by closeness to this world point (e.g. the basket).
-    #[arg(long, allow_hyphen_values = true)]
-    pub target: Option<String>,
+    #[command(flatten)]
+    pub terms: ReachTerms,
     #[command(flatten)]
     pub map: MapOptions,
     #[arg(long)]
@@ -73,17 +68,13 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
         .iter()
         .map(|o| actor(o).context("--opponent"))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let target = match &args.target {
-        Some(t) => Some(point(parse_point(t).context("--target")?)),
-        None => None,
-    };
     let request = pb::ReachFirstRequest {
         id: 0,
         agent: Some(agent),
         opponents,
-        action_time_s: args.action_time,
-        margin_s: args.margin,
-        target,
+        action_time_s: args.terms.action_time,
+        margin_s: args.terms.margin,
+        target: args.terms.target()?.map(point),
         options: Some(map_options(&args.map, None)?),
     };
     let mut client = QueryServiceClient::new(channel);
@@ -92,27 +83,24 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
     let Some(answer) = answers.message().await.map_err(status_error)? else {
         bail!("the server ended the stream without an answer");
     };
-    Output::from_flag(args.json).print(&reach_json(&answer));
+    Output::from_flag(args.json).print(&reach_json(&reach_first(&answer)));
     Ok(())
 }
 
-/// The local `reach` JSON.
-fn reach_json(answer: &pb::ReachFirstAnswer) -> Value {
-    let cell = |c: &pb::ReachCell| {
-        let beaten = c.opponent_reachable;
-        json!({
-            "x": round(c.x_m, 4),
-            "y": round(c.y_m, 4),
-            "self_s": round(c.self_s, 4),
-            "opponent_s": beaten.then(|| round(c.opponent_s, 4)),
-            "margin_s": (beaten && c.margin_s.is_finite()).then(|| round(c.margin_s, 4)),
-            "score": round(c.score, 6),
-        })
+/// The server's answer as the library's, for the local `reach` JSON.
+fn reach_first(answer: &pb::ReachFirstAnswer) -> ReachFirst {
+    let cell = |c: &pb::ReachCell| ReachCell {
+        col: c.col as usize,
+        row: c.row as usize,
+        x: c.x_m,
+        y: c.y_m,
+        self_s: c.self_s,
+        opponent_s: c.opponent_reachable.then_some(c.opponent_s),
+        // The library's margin over an opponent who never arrives.
+        margin_s: if c.opponent_reachable { c.margin_s } else { f64::INFINITY },
+        score: c.score,
     };
-    json!({
-        "cells": answer.cells.iter().map(cell).collect::<Vec<_>>(),
-        "best": answer.best.as_ref().map(cell),
-    })
+    ReachFirst { cells: answer.cells.iter().map(cell).collect() }
 }
 
 pub async fn run_select(channel: Channel, args: &SelectArgs) -> anyhow::Result<()> {
@@ -128,29 +116,29 @@ pub async fn run_select(channel: Channel, args: &SelectArgs) -> anyhow::Result<(
     };
     let mut client = QueryServiceClient::new(channel);
     let response = client.select_behavior(request).await.map_err(status_error)?.into_inner();
-    Output::from_flag(args.json).print(&select_json(&response));
+    Output::from_flag(args.json).print(&select_json(&selection(&response)));
     Ok(())
 }
 
-/// The local `select` JSON.
-fn select_json(response: &pb::SelectBehaviorResponse) -> Value {
-    let behaviors: Vec<Value> = response
+/// The server's answer as the library's, for the local `select` JSON.
+fn selection(response: &pb::SelectBehaviorResponse) -> Selection {
+    let costs: Vec<BehaviorCost> = response
         .costs
         .iter()
-        .map(|c| {
-            json!({
-                "behavior": c.behavior,
-                "seconds": c.reachable.then(|| round(c.seconds, 4)),
-                "reachable": c.reachable,
-            })
+        .map(|c| BehaviorCost {
+            behavior: c.behavior.clone(),
+            seconds: c.reachable.then_some(c.seconds),
+            reachable: c.reachable,
         })
         .collect();
-    let best = (!response.best.is_empty()).then_some(&response.best);
-    json!({ "behaviors": behaviors, "best": best })
+    let best = costs.iter().position(|c| c.reachable && c.behavior == response.best);
+    Selection { costs, best }
 }
 
 #[cfg(test)]
 mod tests {
+    use serde_json::{Value, json};
+
     use super::*;
 
     #[test]
@@ -175,10 +163,10 @@ mod tests {
             ],
             best: "walk".into(),
         };
-        let v = select_json(&response);
+        let v = select_json(&selection(&response));
         assert_eq!(v["behaviors"][1]["seconds"], Value::Null);
         assert_eq!(v["best"], json!("walk"));
-        let none = select_json(&pb::SelectBehaviorResponse::default());
+        let none = select_json(&selection(&pb::SelectBehaviorResponse::default()));
         assert_eq!(none["best"], Value::Null);
     }
 }
