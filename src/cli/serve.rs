@@ -13,7 +13,7 @@ use clap::Args;
 use super::sample_clips;
 use motioncost::service::engine::Job;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
-use motioncost::service::{Config, Engine};
+use motioncost::service::{Config, Engine, Options};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
@@ -48,9 +48,10 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
     let addr = listener.local_addr()?;
-    let (running, server) = motioncost::service::start(listener, shutdown_signal())
-        .await
-        .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
+    let (running, server) =
+        motioncost::service::start(listener, &Options::default(), shutdown_signal())
+            .await
+            .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
     eprintln!("motioncost listening on {addr}");
     tracing::info!(%addr, data = %args.data.display(), "listening");
     let mut config = Config::new(&args.data);

@@ -36,9 +36,21 @@ pub const SERVICES: [&str; 4] = [
     "motioncost.v1.QueryService",
 ];
 
-/// Largest upload, bytes (also the largest gRPC message the server takes).
-pub const MAX_UPLOAD_BYTES: u64 = 256 << 20;
-const MAX_MESSAGE_BYTES: usize = 64 << 20;
+/// What a server accepts and how it is reached; [`Default`] is what
+/// `motioncost serve` uses without flags.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Largest gRPC message either way, bytes.
+    pub max_message_bytes: usize,
+    /// Largest clip upload, bytes.
+    pub max_upload_bytes: u64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { max_message_bytes: 64 << 20, max_upload_bytes: 256 << 20 }
+    }
+}
 
 /// A running server: mark it ready once its engine is open.
 pub struct Running {
@@ -63,6 +75,7 @@ impl Running {
 /// The reflection descriptor does not load (a build problem).
 pub async fn start(
     listener: TcpListener,
+    options: &Options,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<
     (Running, tokio::task::JoinHandle<Result<(), tonic::transport::Error>>),
@@ -81,7 +94,7 @@ pub async fn start(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
     let slot = EngineSlot::default();
-    let clips = Clips { engine: slot.clone(), max_upload_bytes: MAX_UPLOAD_BYTES };
+    let clips = Clips { engine: slot.clone(), max_upload_bytes: options.max_upload_bytes };
     let router = tonic::transport::Server::builder()
         .trace_fn(|request| {
             let peer = request
@@ -97,23 +110,25 @@ pub async fn start(
         .add_service(reflection_v1alpha)
         .add_service(
             pb::clip_service_server::ClipServiceServer::new(clips)
-                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+                .max_decoding_message_size(options.max_message_bytes)
+                .max_encoding_message_size(options.max_message_bytes),
         )
         .add_service(
             pb::graph_service_server::GraphServiceServer::new(Graphs { engine: slot.clone() })
-                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+                .max_decoding_message_size(options.max_message_bytes)
+                .max_encoding_message_size(options.max_message_bytes),
         )
         .add_service(
             pb::cost_map_service_server::CostMapServiceServer::new(CostMaps {
                 engine: slot.clone(),
             })
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+            .max_decoding_message_size(options.max_message_bytes)
+            .max_encoding_message_size(options.max_message_bytes),
         )
         .add_service(
             pb::query_service_server::QueryServiceServer::new(Queries { engine: slot.clone() })
-                .max_decoding_message_size(MAX_MESSAGE_BYTES)
-                .max_encoding_message_size(MAX_MESSAGE_BYTES),
+                .max_decoding_message_size(options.max_message_bytes)
+                .max_encoding_message_size(options.max_message_bytes),
         );
     // Answers are small frames on long-lived streams: without TCP_NODELAY,
     // Nagle holds a reply's last segment for the peer's delayed ACK (~40 ms).

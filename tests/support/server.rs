@@ -8,7 +8,7 @@ use std::sync::Arc;
 use motioncost::service::pb::{
     self, clip_service_client::ClipServiceClient, graph_service_client::GraphServiceClient,
 };
-use motioncost::service::{Config, Engine};
+use motioncost::service::{Config, Engine, Options};
 use tokio::sync::oneshot;
 use tonic::transport::Channel;
 
@@ -33,10 +33,15 @@ impl TestServer {
 
     /// A server on the store in `config.data_dir` (which outlives it).
     pub async fn start_with(config: Config) -> Self {
+        Self::start_with_options(config, &Options::default()).await
+    }
+
+    /// A server with `options` on the store in `config.data_dir`.
+    pub async fn start_with_options(config: Config, options: &Options) -> Self {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
         let addr = listener.local_addr().expect("local address");
         let (tx, rx) = oneshot::channel::<()>();
-        let (running, handle) = motioncost::service::start(listener, async {
+        let (running, handle) = motioncost::service::start(listener, options, async {
             let _ = rx.await;
         })
         .await
