@@ -1,5 +1,7 @@
 //! `ClipService`: uploads in, clip records out.
 
+use std::time::Duration;
+
 use tonic::{Request, Response, Status, Streaming};
 
 use super::describe;
@@ -7,24 +9,27 @@ use super::error::ServiceError;
 use super::pb::clip_service_server::ClipService;
 use super::pb::{self, upload_request::Part};
 use super::server::EngineSlot;
+use super::stream::{Inbound, StreamLimits, deadline};
 
 pub struct Clips {
     pub engine: EngineSlot,
     /// Largest upload, bytes.
     pub max_upload_bytes: u64,
+    /// How an upload's messages are read (no rate limit: chunks are not
+    /// work, and the byte limit bounds them).
+    pub stream: StreamLimits,
+    /// Longest an upload may take from its first message to its last.
+    pub upload_timeout: Duration,
 }
 
-const DEFAULT_PAGE: usize = 100;
-const MAX_PAGE: usize = 1000;
-
-#[tonic::async_trait]
-impl ClipService for Clips {
-    async fn upload(
+impl Clips {
+    /// The header, then the chunks, joined once: one copy of the upload,
+    /// into a buffer of exactly its size.
+    async fn receive(
         &self,
-        request: Request<Streaming<pb::UploadRequest>>,
-    ) -> Result<Response<pb::UploadResponse>, Status> {
-        let mut stream = request.into_inner();
-        let header = match stream.message().await? {
+        mut stream: Inbound<pb::UploadRequest>,
+    ) -> Result<(pb::UploadHeader, Vec<u8>), Status> {
+        let header = match stream.next().await? {
             Some(pb::UploadRequest { part: Some(Part::Header(h)) }) => h,
             _ => {
                 return Err(
@@ -32,10 +37,8 @@ impl ClipService for Clips {
                 );
             }
         };
-        // Chunks are kept as they come and joined once: one copy of the
-        // upload, into a buffer of exactly its size.
         let (mut chunks, mut size) = (Vec::new(), 0u64);
-        while let Some(message) = stream.message().await? {
+        while let Some(message) = stream.next().await? {
             match message.part {
                 Some(Part::Chunk(chunk)) => {
                     size += chunk.len() as u64;
@@ -53,7 +56,28 @@ impl ClipService for Clips {
                 _ => return Err(ServiceError::invalid("header", "sent twice").into()),
             }
         }
-        let bytes = chunks.concat();
+        Ok((header, chunks.concat()))
+    }
+}
+
+const DEFAULT_PAGE: usize = 100;
+const MAX_PAGE: usize = 1000;
+
+#[tonic::async_trait]
+impl ClipService for Clips {
+    async fn upload(
+        &self,
+        request: Request<Streaming<pb::UploadRequest>>,
+    ) -> Result<Response<pb::UploadResponse>, Status> {
+        let deadline = deadline(request.metadata());
+        let stream = Inbound::new(request.into_inner(), self.stream, deadline);
+        let received = tokio::time::timeout(self.upload_timeout, self.receive(stream)).await;
+        let (header, bytes) = received.map_err(|_| {
+            ServiceError::TimedOut(format!(
+                "the upload did not finish within {} s (the server's upload timeout)",
+                self.upload_timeout.as_secs_f64()
+            ))
+        })??;
         let (record, created) = self.engine.get()?.upload(header, bytes).await?;
         tracing::info!(id = %record.id, name = %record.name, created, "clip uploaded");
         Ok(Response::new(pb::UploadResponse { clip: Some(describe::clip(&record)), created }))

@@ -31,12 +31,25 @@ pub struct Config {
     pub cache_bytes: usize,
     /// Heavy work (parsing, builds, maps) running at once.
     pub work_threads: usize,
+    /// Heavy work waiting for a thread; more is refused at once.
+    pub queue_depth: usize,
+    /// Bounds on one map request, memory among them.
+    pub map_limits: MapLimits,
+    /// Largest sum of a class's clip sizes, bytes.
+    pub max_class_bytes: u64,
 }
 
 impl Config {
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         let threads = std::thread::available_parallelism().map_or(2, usize::from);
-        Self { data_dir: data_dir.into(), cache_bytes: 256 << 20, work_threads: threads }
+        Self {
+            data_dir: data_dir.into(),
+            cache_bytes: 256 << 20,
+            work_threads: threads,
+            queue_depth: 64,
+            map_limits: MapLimits { memory_bytes: 1 << 30, ..MapLimits::default() },
+            max_class_bytes: 2 << 30,
+        }
     }
 }
 
@@ -52,6 +65,7 @@ pub struct Engine {
     pool: Pool,
     limits: Limits,
     map_limits: MapLimits,
+    max_class_bytes: u64,
     classes: DashMap<String, ClassRecord>,
     built: Arc<DashMap<String, Arc<BuiltClass>>>,
     builds: Flights<(String, u64), Arc<BuiltClass>>,
@@ -85,9 +99,10 @@ impl Engine {
         };
         Ok(Self {
             store,
-            pool: Pool::new(config.work_threads),
+            pool: Pool::new(config.work_threads, config.queue_depth),
             limits: Limits::default(),
-            map_limits: MapLimits::default(),
+            map_limits: config.map_limits,
+            max_class_bytes: config.max_class_bytes,
             classes: records.into_iter().map(|r| (r.definition.name.clone(), r)).collect(),
             built: Arc::default(),
             builds: Flights::default(),
@@ -112,6 +127,13 @@ impl Engine {
 
     pub fn map_limits(&self) -> &MapLimits {
         &self.map_limits
+    }
+
+    /// Cancels every build and map in the air (at shutdown, once the
+    /// grace period is over).
+    pub fn cancel_work(&self) {
+        self.builds.cancel_all();
+        self.computing.cancel_all();
     }
 
     async fn with_store<T: Send + 'static>(
@@ -193,9 +215,11 @@ impl Engine {
         let probe = ClassRecord { definition, version: 0 };
         params(&probe).validate().map_err(crate::Error::from)?;
         let definition = probe.definition;
+        let max_class_bytes = self.max_class_bytes;
         let record = self
             .with_store(move |s| {
                 let mut labels: Vec<String> = Vec::new();
+                let mut class_bytes = 0u64;
                 for (i, c) in definition.clips.iter().enumerate() {
                     let field = || format!("class.clips[{i}].clip_id");
                     let clip = s.clip(&c.clip_id)?.ok_or_else(|| {
@@ -204,6 +228,13 @@ impl Engine {
                     if clip.format == "asf" {
                         return Err(ServiceError::invalid(field(), "is a skeleton, not motion"));
                     }
+                    class_bytes += clip.size_bytes;
+                    crate::LimitExceeded::check(
+                        "max_class_bytes",
+                        "the class's clip bytes",
+                        class_bytes as f64,
+                        max_class_bytes as f64,
+                    )?;
                     labels.extend(clip.labels);
                     labels.extend(range_labels(&clip.label_ranges));
                     labels.extend(c.labels.iter().cloned());
@@ -310,7 +341,7 @@ impl Engine {
             let class = Arc::new(class);
             built.insert(record.definition.name.clone(), Arc::clone(&class));
             Ok(class)
-        })))
+        })?))
     }
 
     // --- maps
@@ -347,8 +378,7 @@ impl Engine {
             self.maps.insert(key, Arc::clone(&map));
             return Ok(Job::Ready(FoundMap { map, key, cached: true }));
         }
-        let ticket = self.compute(class, index, valid);
-        Ok(Job::Running(ticket))
+        Ok(Job::Running(self.compute(class, index, valid)?))
     }
 
     /// The map, waiting for it if it is being computed.
@@ -368,7 +398,7 @@ impl Engine {
         class: Arc<BuiltClass>,
         index: usize,
         valid: ValidMapRequest,
-    ) -> Ticket<FoundMap> {
+    ) -> ServiceResult<Ticket<FoundMap>> {
         let (store, cache, counts) =
             (Arc::clone(&self.store), Arc::clone(&self.maps), Arc::clone(&self.counts));
         let key = valid.key();

@@ -24,6 +24,14 @@ pub enum ServiceError {
     /// The class exists but its current version has no built graph.
     #[error("class {class:?} version {version} is not built; call BuildGraph")]
     NotBuilt { class: String, version: u64 },
+    /// Every worker is busy and the queue behind them is full.
+    #[error(
+        "the server is at capacity ({threads} heavy jobs running and {queued} waiting); retry later"
+    )]
+    Overloaded { threads: usize, queued: usize },
+    /// The call's deadline, or one of the server's timeouts, passed.
+    #[error("{0}")]
+    TimedOut(String),
     /// The server is shutting down or the work pool went away.
     #[error("unavailable: {0}")]
     Unavailable(String),
@@ -46,6 +54,8 @@ impl ServiceError {
             Self::Invalid { .. } => Some(ErrorKind::InvalidArgument),
             Self::NotFound { .. } => Some(ErrorKind::NotFound),
             Self::NotBuilt { .. } => Some(ErrorKind::FailedPrecondition),
+            Self::Overloaded { .. } => Some(ErrorKind::ResourceExhausted),
+            Self::TimedOut(_) => Some(ErrorKind::DeadlineExceeded),
             Self::Unavailable(_) => None,
             Self::Core(e) => Some(e.kind()),
             Self::Shared(e) => e.kind(),

@@ -43,17 +43,19 @@ where
     V: Clone + Send + Sync + 'static,
 {
     /// Joins the work for `key`, starting `work` on `pool` when none is in
-    /// the air (or the one in the air was already cancelled).
+    /// the air (or the one in the air was already cancelled). Joining takes
+    /// no place in the pool; new work is refused when the pool is full.
     pub fn join(
         &self,
         key: K,
         pool: &Pool,
         work: impl FnOnce(Control) -> ServiceResult<V> + Send + 'static,
-    ) -> Ticket<V> {
+    ) -> ServiceResult<Ticket<V>> {
         let mut inflight = self.inflight.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(ticket) = inflight.get(&key).and_then(|f| Ticket::join(Arc::clone(f))) {
-            return ticket;
+            return Ok(ticket);
         }
+        let admission = pool.admit()?;
         let (progress_tx, progress) = watch::channel(None);
         let (outcome_tx, outcome) = watch::channel(None);
         let control = Control::new().with_progress(move |p| {
@@ -69,7 +71,8 @@ where
         let ticket = Ticket::first(Arc::clone(&flight));
         let (pool, map, mine) = (pool.clone(), Arc::clone(&self.inflight), flight);
         tokio::spawn(async move {
-            let result = pool.run(move || work(control)).await.map_err(Arc::new);
+            let result =
+                pool.run_admitted(admission, move || work(control)).await.map_err(Arc::new);
             let mut inflight = map.lock().unwrap_or_else(|e| e.into_inner());
             if inflight.get(&key).is_some_and(|f| Arc::ptr_eq(f, &mine)) {
                 inflight.remove(&key);
@@ -77,7 +80,20 @@ where
             drop(inflight);
             outcome_tx.send_replace(Some(result));
         });
-        ticket
+        Ok(ticket)
+    }
+
+    /// Cancels all work in the air (at shutdown).
+    pub fn cancel_all(&self) {
+        let inflight = self.inflight.lock().unwrap_or_else(|e| e.into_inner());
+        for flight in inflight.values() {
+            flight.control.cancel();
+        }
+    }
+
+    /// Pieces of work in the air.
+    pub fn len(&self) -> usize {
+        self.inflight.lock().unwrap_or_else(|e| e.into_inner()).len()
     }
 }
 
@@ -161,11 +177,11 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn callers_share_one_run_and_the_last_to_leave_cancels_it() {
-        let (pool, flights) = (Pool::new(2), Flights::<u8, u32>::default());
+        let (pool, flights) = (Pool::new(2, 8), Flights::<u8, u32>::default());
         let started = Arc::new(AtomicUsize::new(0));
         let release = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let tickets: Vec<_> =
-            (0..5).map(|_| flights.join(1, &pool, work(&started, &release))).collect();
+            (0..5).map(|_| flights.join(1, &pool, work(&started, &release)).unwrap()).collect();
         release.store(true, Ordering::SeqCst);
         for t in &tickets {
             assert_eq!(t.result().await.unwrap(), 7);
@@ -173,13 +189,13 @@ mod tests {
         assert_eq!(started.load(Ordering::SeqCst), 1, "five callers, one run");
 
         let release = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let a = flights.join(2, &pool, work(&started, &release));
-        let b = flights.join(2, &pool, work(&started, &release));
+        let a = flights.join(2, &pool, work(&started, &release)).unwrap();
+        let b = flights.join(2, &pool, work(&started, &release)).unwrap();
         drop(a);
         tokio::time::sleep(Duration::from_millis(20)).await;
         assert!(!b.flight.control.is_cancelled(), "someone still waits");
         drop(b);
-        let c = flights.join(2, &pool, work(&started, &release));
+        let c = flights.join(2, &pool, work(&started, &release)).unwrap();
         release.store(true, Ordering::SeqCst);
         assert_eq!(c.result().await.unwrap(), 7, "a newcomer starts afresh");
         assert_eq!(started.load(Ordering::SeqCst), 3);

@@ -12,7 +12,7 @@ use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::query_service_server::QueryService;
 use super::server::EngineSlot;
-use super::stream::{EventStream, channel};
+use super::stream::{EventStream, Inbound, StreamLimits, channel, deadline};
 use crate::costmap::embed::path_cost;
 use crate::costmap::reach::{Actor, ReachCell, ReachParams, Scoring, opponent_grid, reach_first};
 use crate::costmap::select::{goal_grid, select_behavior};
@@ -20,6 +20,7 @@ use crate::costmap::{CostMap, MapRequest};
 
 pub struct Queries {
     pub engine: EngineSlot,
+    pub limits: StreamLimits,
 }
 
 /// Most opponents in one reach-first situation, and behaviors in one
@@ -44,12 +45,13 @@ impl QueryService for Queries {
         &self,
         request: Request<Streaming<pb::PathCostBatch>>,
     ) -> Result<Response<Self::PathCostStream>, Status> {
-        let mut batches = request.into_inner();
+        let deadline = deadline(request.metadata());
+        let mut batches = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
-                let batch = match batches.message().await {
+                let batch = match batches.next().await {
                     Ok(Some(batch)) => batch,
                     Ok(None) => break,
                     Err(status) => {
@@ -57,7 +59,8 @@ impl QueryService for Queries {
                         break;
                     }
                 };
-                let answer = answer_batch(&engine, &batch).await.map_err(Status::from);
+                let answer = batches.within_deadline(answer_batch(&engine, &batch));
+                let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
                     break;
@@ -73,12 +76,13 @@ impl QueryService for Queries {
         &self,
         request: Request<Streaming<pb::ReachFirstRequest>>,
     ) -> Result<Response<Self::ReachFirstStream>, Status> {
-        let mut situations = request.into_inner();
+        let deadline = deadline(request.metadata());
+        let mut situations = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
-                let situation = match situations.message().await {
+                let situation = match situations.next().await {
                     Ok(Some(s)) => s,
                     Ok(None) => break,
                     Err(status) => {
@@ -86,7 +90,8 @@ impl QueryService for Queries {
                         break;
                     }
                 };
-                let answer = answer_reach(&engine, &situation).await.map_err(Status::from);
+                let answer = situations.within_deadline(answer_reach(&engine, &situation));
+                let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
                     break;

@@ -4,6 +4,7 @@
 
 use std::future::Future;
 use std::sync::{Arc, OnceLock};
+use std::time::Duration;
 
 use tokio::net::TcpListener;
 use tonic::Status;
@@ -17,6 +18,7 @@ use super::engine::Engine;
 use super::graphs::Graphs;
 use super::pb;
 use super::queries::Queries;
+use super::stream::StreamLimits;
 
 /// Where handlers find the engine once the store is open.
 #[derive(Clone, Default)]
@@ -44,11 +46,23 @@ pub struct Options {
     pub max_message_bytes: usize,
     /// Largest clip upload, bytes.
     pub max_upload_bytes: u64,
+    /// Longest an upload may take, first message to last.
+    pub upload_timeout: Duration,
+    /// Query streams: the longest silence and the most batches a second.
+    pub stream: StreamLimits,
+    /// Calls open at once on one HTTP/2 connection.
+    pub max_streams_per_connection: u32,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { max_message_bytes: 64 << 20, max_upload_bytes: 256 << 20 }
+        Self {
+            max_message_bytes: 64 << 20,
+            max_upload_bytes: 256 << 20,
+            upload_timeout: Duration::from_secs(600),
+            stream: StreamLimits { idle: Duration::from_secs(60), messages_per_s: 2000.0 },
+            max_streams_per_connection: 128,
+        }
     }
 }
 
@@ -94,8 +108,14 @@ pub async fn start(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
     let slot = EngineSlot::default();
-    let clips = Clips { engine: slot.clone(), max_upload_bytes: options.max_upload_bytes };
+    let clips = Clips {
+        engine: slot.clone(),
+        max_upload_bytes: options.max_upload_bytes,
+        stream: StreamLimits { messages_per_s: f64::INFINITY, ..options.stream },
+        upload_timeout: options.upload_timeout,
+    };
     let router = tonic::transport::Server::builder()
+        .max_concurrent_streams(options.max_streams_per_connection)
         .trace_fn(|request| {
             let peer = request
                 .extensions()
@@ -126,9 +146,12 @@ pub async fn start(
             .max_encoding_message_size(options.max_message_bytes),
         )
         .add_service(
-            pb::query_service_server::QueryServiceServer::new(Queries { engine: slot.clone() })
-                .max_decoding_message_size(options.max_message_bytes)
-                .max_encoding_message_size(options.max_message_bytes),
+            pb::query_service_server::QueryServiceServer::new(Queries {
+                engine: slot.clone(),
+                limits: options.stream,
+            })
+            .max_decoding_message_size(options.max_message_bytes)
+            .max_encoding_message_size(options.max_message_bytes),
         );
     // Answers are small frames on long-lived streams: without TCP_NODELAY,
     // Nagle holds a reply's last segment for the peer's delayed ACK (~40 ms).
