@@ -381,13 +381,9 @@ async fn health_says_not_serving_until_the_store_is_open() {
     use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let url = format!("http://{}", listener.local_addr().unwrap());
-    let (running, _server) = motioncost::service::start(
-        listener,
-        &motioncost::service::Options::default(),
-        std::future::pending(),
-    )
-    .await
-    .unwrap();
+    let running = motioncost::service::start(listener, &motioncost::service::Options::default())
+        .await
+        .unwrap();
     let channel = Channel::from_shared(url).unwrap().connect().await.unwrap();
     let mut health = HealthClient::new(channel.clone());
     let check = HealthCheckRequest { service: "motioncost.v1.ClipService".into() };

@@ -11,6 +11,7 @@ mod inspect;
 mod output;
 mod query;
 mod serve;
+mod serve_options;
 
 use std::path::PathBuf;
 

@@ -5,15 +5,17 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
+use std::time::Duration;
 
 use anyhow::{Context, bail};
 use clap::Args;
 
 use super::sample_clips;
+use super::serve_options::{self, LimitArgs, TlsArgs};
 use motioncost::service::engine::Job;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
-use motioncost::service::{Config, Engine, Options};
+use motioncost::service::{Config, Engine};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
@@ -26,6 +28,10 @@ pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free one).
     #[arg(long, default_value = "127.0.0.1:50051")]
     pub listen: SocketAddr,
+    /// Also serve gRPC health alone, in plaintext, here (for Kubernetes
+    /// probes when the main port speaks TLS).
+    #[arg(long)]
+    pub health_listen: Option<SocketAddr>,
     /// Do not import the bundled samples into an empty store.
     #[arg(long)]
     pub no_samples: bool,
@@ -36,42 +42,89 @@ pub struct ServeArgs {
     /// (default: one per core).
     #[arg(long)]
     pub work_threads: Option<usize>,
+    /// Seconds open calls get to finish after SIGTERM or ctrl-c, before
+    /// work still running is cancelled.
+    #[arg(long, default_value_t = 10.0)]
+    pub grace_s: f64,
+    #[command(flatten)]
+    pub tls: TlsArgs,
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    runtime.block_on(serve(args))
+    let engine = runtime.block_on(serve(args))?;
+    // Dropping the runtime drops the calls the grace period cut, and with
+    // them the last handles on the engine; blocking work was cancelled and
+    // stops within a check.
+    runtime.shutdown_timeout(Duration::from_millis(500));
+    if engine.upgrade().is_some() {
+        tracing::warn!("work still held the store at exit; it recovers on the next start");
+    } else {
+        tracing::info!("store closed");
+    }
+    Ok(())
 }
 
-async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
-    let listener = tokio::net::TcpListener::bind(args.listen)
-        .await
-        .with_context(|| format!("listening on {}", args.listen))?;
-    let addr = listener.local_addr()?;
-    let (running, server) =
-        motioncost::service::start(listener, &Options::default(), shutdown_signal())
-            .await
-            .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
-    eprintln!("motioncost listening on {addr}");
-    tracing::info!(%addr, data = %args.data.display(), "listening");
+/// Serves until SIGTERM or ctrl-c, then shuts down in order; returns a
+/// weak handle on the engine, to tell whether the store closed.
+async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
+    let grace = serve_options::seconds("--grace-s", args.grace_s)?;
+    let options = args.limits.options(&args.tls)?;
     let mut config = Config::new(&args.data);
     config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
     if let Some(threads) = args.work_threads {
         config.work_threads = threads;
     }
-    let engine = Arc::new(
-        Engine::open(&config)
+    args.limits.apply(&mut config)?;
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .with_context(|| format!("listening on {}", args.listen))?;
+    let addr = listener.local_addr()?;
+    let mut running =
+        motioncost::service::start(listener, &options).await.context("starting the server")?;
+    if let Some(health_addr) = args.health_listen {
+        let health = tokio::net::TcpListener::bind(health_addr)
             .await
-            .map_err(|e| anyhow::anyhow!("opening the store in {}: {e}", args.data.display()))?,
-    );
-    if !args.no_samples && engine.classes().is_empty() {
+            .with_context(|| format!("listening on {health_addr} for health"))?;
+        eprintln!("motioncost health on {}", health.local_addr()?);
+        running.serve_health(health);
+    }
+    let scheme = if args.tls.enabled() { "https" } else { "http" };
+    eprintln!("motioncost listening on {addr}");
+    tracing::info!(%addr, scheme, data = %args.data.display(), "listening");
+    let stop = shutdown_signal();
+    tokio::pin!(stop);
+    let engine = tokio::select! {
+        opened = open(&config, args.no_samples) => Arc::new(opened?),
+        () = &mut stop => {
+            running.shutdown(grace).await?;
+            return Ok(Weak::new());
+        }
+    };
+    running.ready(Arc::clone(&engine)).await;
+    tracing::info!("serving");
+    tokio::select! {
+        failed = running.failed() => failed?,
+        () = &mut stop => {
+            tracing::info!(grace_s = args.grace_s, "shutting down");
+            running.shutdown(grace).await?;
+        }
+    }
+    tracing::info!("stopped");
+    Ok(Arc::downgrade(&engine))
+}
+
+/// Opens the store, importing the samples into an empty one.
+async fn open(config: &Config, no_samples: bool) -> anyhow::Result<Engine> {
+    let engine = Engine::open(config)
+        .await
+        .map_err(|e| anyhow::anyhow!("opening the store in {}: {e}", config.data_dir.display()))?;
+    if !no_samples && engine.classes().is_empty() {
         import_samples(&engine).await.context("importing the bundled samples")?;
     }
-    running.ready(engine).await;
-    tracing::info!("serving");
-    server.await?.context("serving")?;
-    tracing::info!("stopped");
-    Ok(())
+    Ok(engine)
 }
 
 /// Ctrl-C or SIGTERM.
@@ -94,7 +147,6 @@ async fn shutdown_signal() {
         () = ctrl_c => {},
         () = term => {},
     }
-    tracing::info!("shutting down");
 }
 
 /// The sample classes: name, sample folder, behaviors, variants.

@@ -356,8 +356,15 @@ pub(crate) fn validate_grid(g: &GridSpec, limits: &MapLimits) -> Result<(), Cost
     if g.origin[0] >= g.cells_x || g.origin[1] >= g.cells_y {
         return Err(CostMapError::invalid("grid.origin", "must be a cell of the grid"));
     }
+    let bytes = g.cells_x.saturating_mul(g.cells_y).saturating_mul(CELL_BYTES);
+    MapLimits::check("memory_bytes", "the map's memory (bytes)", bytes, limits.memory_bytes)?;
     Ok(())
 }
+
+/// Memory a map takes per cell, bytes, as the service holds it: the map,
+/// the answer's copy and its reachable bits, a Monte Carlo worker's grid
+/// per thread (of two), and a PNG's pixels, rounded up.
+const CELL_BYTES: usize = 32;
 
 fn validate_edge(graph: &MotionGraph, i: usize) -> Result<(), CostMapError> {
     let e = &graph.edges[i];

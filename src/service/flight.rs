@@ -90,11 +90,6 @@ where
             flight.control.cancel();
         }
     }
-
-    /// Pieces of work in the air.
-    pub fn len(&self) -> usize {
-        self.inflight.lock().unwrap_or_else(|e| e.into_inner()).len()
-    }
 }
 
 /// One caller's share of a flight.

@@ -27,4 +27,4 @@ pub mod stream;
 pub mod upload;
 
 pub use engine::{Config, Engine};
-pub use server::{Options, Running, start};
+pub use server::{Options, Running, ServeError, start};

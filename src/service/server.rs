@@ -2,15 +2,18 @@
 //! service, NOT_SERVING until the store is open) and reflection, a tracing
 //! span per call, on a listener the caller bound.
 
-use std::future::Future;
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
 use tonic::Status;
+use tonic::transport::ServerTlsConfig;
 use tonic::transport::server::{TcpConnectInfo, TcpIncoming};
 use tonic_health::ServingStatus;
-use tonic_health::server::HealthReporter;
+use tonic_health::pb::health_server::HealthServer;
+use tonic_health::server::{HealthReporter, HealthService};
 
 use super::clips::Clips;
 use super::costmaps::CostMaps;
@@ -52,6 +55,8 @@ pub struct Options {
     pub stream: StreamLimits,
     /// Calls open at once on one HTTP/2 connection.
     pub max_streams_per_connection: u32,
+    /// TLS (and, with a client CA, mutual TLS) on the gRPC port.
+    pub tls: Option<ServerTlsConfig>,
 }
 
 impl Default for Options {
@@ -62,14 +67,33 @@ impl Default for Options {
             upload_timeout: Duration::from_secs(600),
             stream: StreamLimits { idle: Duration::from_secs(60), messages_per_s: 2000.0 },
             max_streams_per_connection: 128,
+            tls: None,
         }
     }
 }
 
-/// A running server: mark it ready once its engine is open.
+/// A running server: mark it ready once its engine is open, and shut it
+/// down in order.
 pub struct Running {
     slot: EngineSlot,
     health: HealthReporter,
+    health_service: HealthServer<HealthService>,
+    stop: watch::Sender<bool>,
+    /// The gRPC server first, then the plaintext health server if any.
+    servers: Vec<JoinHandle<Result<(), tonic::transport::Error>>>,
+}
+
+/// The server could not start or stopped on an error of its own.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("the reflection descriptors do not load: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+    #[error("TLS: {0}")]
+    Tls(tonic::transport::Error),
+    #[error("serving: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    #[error("the server task ended: {0}")]
+    Task(#[from] tokio::task::JoinError),
 }
 
 impl Running {
@@ -80,22 +104,69 @@ impl Running {
             self.health.set_service_status(service, ServingStatus::Serving).await;
         }
     }
+
+    /// Serves health alone, in plaintext, on `listener`: Kubernetes' gRPC
+    /// probes cannot speak TLS.
+    pub fn serve_health(&mut self, listener: TcpListener) {
+        let router = tonic::transport::Server::builder().add_service(self.health_service.clone());
+        let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
+        let stop = stopped(self.stop.subscribe());
+        self.servers.push(tokio::spawn(router.serve_with_incoming_shutdown(incoming, stop)));
+    }
+
+    /// Completes if the gRPC server stops by itself (it only does on an
+    /// error).
+    pub async fn failed(&mut self) -> Result<(), ServeError> {
+        match self.servers.first_mut() {
+            Some(server) => Ok(server.await??),
+            None => std::future::pending().await,
+        }
+    }
+
+    /// Shuts down in order: health says NOT_SERVING; the listeners close
+    /// (new calls are refused) and open calls get `grace` to finish; then
+    /// the builds and maps still running are cancelled and the calls left
+    /// are cut. The store closes when the last handler lets go of the
+    /// engine.
+    pub async fn shutdown(mut self, grace: Duration) -> Result<(), ServeError> {
+        for service in SERVICES.into_iter().chain([""]) {
+            self.health.set_service_status(service, ServingStatus::NotServing).await;
+        }
+        let _ = self.stop.send(true);
+        let until = tokio::time::Instant::now() + grace;
+        let mut result = Ok(());
+        for server in &mut self.servers {
+            match tokio::time::timeout_at(until, &mut *server).await {
+                Ok(ended) => {
+                    result = result.and(ended.map_err(ServeError::from)?.map_err(ServeError::from))
+                }
+                Err(_) => {
+                    if let Ok(engine) = self.slot.get() {
+                        engine.cancel_work();
+                    }
+                    tracing::warn!(
+                        grace_s = grace.as_secs_f64(),
+                        "grace period over: cancelling work and the calls still open"
+                    );
+                    break;
+                }
+            }
+        }
+        for server in &self.servers {
+            server.abort();
+        }
+        result
+    }
 }
 
-/// Starts serving on `listener` until `shutdown` completes; every service
-/// answers UNAVAILABLE (and health NOT_SERVING) until [`Running::ready`].
+/// Starts serving on `listener`; every service answers UNAVAILABLE (and
+/// health NOT_SERVING) until [`Running::ready`].
 ///
 /// # Errors
-/// The reflection descriptor does not load (a build problem).
-pub async fn start(
-    listener: TcpListener,
-    options: &Options,
-    shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<
-    (Running, tokio::task::JoinHandle<Result<(), tonic::transport::Error>>),
-    Box<dyn std::error::Error + Send + Sync>,
-> {
-    let (health, health_service) = tonic_health::server::health_reporter();
+/// The TLS configuration or the reflection descriptors do not load.
+pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, ServeError> {
+    let health = HealthReporter::new();
+    let health_service = HealthServer::new(HealthService::from_health_reporter(health.clone()));
     for service in SERVICES.into_iter().chain([""]) {
         health.set_service_status(service, ServingStatus::NotServing).await;
     }
@@ -107,6 +178,10 @@ pub async fn start(
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &options.tls {
+        builder = builder.tls_config(tls.clone()).map_err(ServeError::Tls)?;
+    }
     let slot = EngineSlot::default();
     let clips = Clips {
         engine: slot.clone(),
@@ -114,7 +189,11 @@ pub async fn start(
         stream: StreamLimits { messages_per_s: f64::INFINITY, ..options.stream },
         upload_timeout: options.upload_timeout,
     };
-    let router = tonic::transport::Server::builder()
+    let router = builder
+        // Finds peers that vanished without closing (a cable pulled, a VM
+        // frozen): their connections would otherwise hold calls forever.
+        .http2_keepalive_interval(Some(Duration::from_secs(30)))
+        .http2_keepalive_timeout(Some(Duration::from_secs(10)))
         .max_concurrent_streams(options.max_streams_per_connection)
         .trace_fn(|request| {
             let peer = request
@@ -125,7 +204,7 @@ pub async fn start(
                 .unwrap_or_default();
             tracing::info_span!("rpc", method = %request.uri().path(), peer = %peer)
         })
-        .add_service(health_service)
+        .add_service(health_service.clone())
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(
@@ -156,6 +235,11 @@ pub async fn start(
     // Answers are small frames on long-lived streams: without TCP_NODELAY,
     // Nagle holds a reply's last segment for the peer's delayed ACK (~40 ms).
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    let handle = tokio::spawn(router.serve_with_incoming_shutdown(incoming, shutdown));
-    Ok((Running { slot, health }, handle))
+    let (stop, stopping) = watch::channel(false);
+    let server = tokio::spawn(router.serve_with_incoming_shutdown(incoming, stopped(stopping)));
+    Ok(Running { slot, health, health_service, stop, servers: vec![server] })
+}
+
+async fn stopped(mut stop: watch::Receiver<bool>) {
+    let _ = stop.wait_for(|stop| *stop).await;
 }

@@ -4,12 +4,12 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 use motioncost::service::pb::{
     self, clip_service_client::ClipServiceClient, graph_service_client::GraphServiceClient,
 };
-use motioncost::service::{Config, Engine, Options};
-use tokio::sync::oneshot;
+use motioncost::service::{Config, Engine, Options, Running};
 use tonic::transport::Channel;
 
 pub struct TestServer {
@@ -17,8 +17,7 @@ pub struct TestServer {
     engine: Arc<Engine>,
     dir: PathBuf,
     _temp: Option<tempfile::TempDir>,
-    shutdown: Option<oneshot::Sender<()>>,
-    handle: Option<tokio::task::JoinHandle<Result<(), tonic::transport::Error>>>,
+    running: Option<Running>,
 }
 
 impl TestServer {
@@ -40,22 +39,18 @@ impl TestServer {
     pub async fn start_with_options(config: Config, options: &Options) -> Self {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
         let addr = listener.local_addr().expect("local address");
-        let (tx, rx) = oneshot::channel::<()>();
-        let (running, handle) = motioncost::service::start(listener, options, async {
-            let _ = rx.await;
-        })
-        .await
-        .expect("server starts");
+        let running = motioncost::service::start(listener, options).await.expect("server starts");
         let engine = Arc::new(Engine::open(&config).await.expect("store opens"));
         running.ready(Arc::clone(&engine)).await;
-        Self {
-            addr,
-            engine,
-            dir: config.data_dir,
-            _temp: None,
-            shutdown: Some(tx),
-            handle: Some(handle),
-        }
+        Self { addr, engine, dir: config.data_dir, _temp: None, running: Some(running) }
+    }
+
+    /// Serves health alone, in plaintext, on a free port; returns it.
+    pub async fn serve_health(&mut self) -> SocketAddr {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = listener.local_addr().expect("local address");
+        self.running.as_mut().expect("running").serve_health(listener);
+        addr
     }
 
     pub fn addr(&self) -> SocketAddr {
@@ -78,14 +73,16 @@ impl TestServer {
         Channel::from_shared(self.url()).expect("url").connect().await.expect("connects")
     }
 
+    /// Shuts down as `motioncost serve` does on SIGTERM, with `grace`.
+    pub async fn shutdown(mut self, grace: Duration) {
+        if let Some(running) = self.running.take() {
+            running.shutdown(grace).await.expect("the server stops cleanly");
+        }
+    }
+
     /// Stops serving and waits until the server has let go of the port.
-    pub async fn stop(mut self) {
-        if let Some(tx) = self.shutdown.take() {
-            let _ = tx.send(());
-        }
-        if let Some(handle) = self.handle.take() {
-            let _ = handle.await;
-        }
+    pub async fn stop(self) {
+        self.shutdown(Duration::from_secs(10)).await;
     }
 }
 
