@@ -4,11 +4,13 @@
 //! library sees it (a missing field, an unknown class), or any library
 //! error. Both sort into the crate's [`ErrorKind`], which maps to a status
 //! code here and nowhere else; INVALID_ARGUMENT carries the field at fault
-//! as a `google.rpc.BadRequest` violation.
+//! as a `google.rpc.BadRequest` violation. The auth layer's refusals
+//! become UNAUTHENTICATED or PERMISSION_DENIED here too.
 
 use tonic::{Code, Status};
 use tonic_types::{ErrorDetails, StatusExt};
 
+use super::auth::Refused;
 use crate::error::{Error, ErrorKind};
 use crate::limit::LimitExceeded;
 use crate::store::StoreError;
@@ -98,5 +100,15 @@ impl From<ServiceError> for Status {
             }
             _ => Status::new(code, message),
         }
+    }
+}
+
+impl From<Refused> for Status {
+    fn from(e: Refused) -> Self {
+        let code = match e {
+            Refused::NoToken { .. } | Refused::UnknownToken => Code::Unauthenticated,
+            Refused::Role { .. } => Code::PermissionDenied,
+        };
+        Status::new(code, e.to_string())
     }
 }

@@ -2,13 +2,14 @@
 //! CostMapService and QueryService over the library, with the store
 //! beneath.
 //!
-//! Data flows one way: [`server`] routes a call to its handler
-//! ([`clips`], [`graphs`], [`costmaps`], [`queries`]), which turns the
-//! request into library types ([`convert`]), asks the [`engine`] (store,
-//! built graphs, [`cache`], single [`flight`]s on the work [`pool`]) and
-//! answers through [`describe`] and [`stream`]. Errors become statuses in
-//! [`error`] only.
+//! Data flows one way: [`server`] checks the caller's token ([`auth`]),
+//! then routes the call to its handler ([`clips`], [`graphs`],
+//! [`costmaps`], [`queries`]), which turns the request into library types
+//! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
+//! single [`flight`]s on the work [`pool`]) and answers through
+//! [`describe`] and [`stream`]. Errors become statuses in [`error`] only.
 
+pub mod auth;
 pub mod cache;
 pub mod classes;
 pub mod clips;
@@ -26,5 +27,6 @@ pub mod server;
 pub mod stream;
 pub mod upload;
 
+pub use auth::Tokens;
 pub use engine::{Config, Engine};
 pub use server::{Options, Running, start};

@@ -1,6 +1,7 @@
 //! The server: the four motioncost services, standard health (per
-//! service, NOT_SERVING until the store is open) and reflection, a tracing
-//! span per call, on a listener the caller bound.
+//! service, NOT_SERVING until the store is open) and reflection, behind the
+//! token check of [`auth`](super::auth), a tracing span per call, on a
+//! listener the caller bound.
 
 use std::future::Future;
 use std::sync::{Arc, OnceLock};
@@ -11,6 +12,7 @@ use tonic::transport::server::{TcpConnectInfo, TcpIncoming};
 use tonic_health::ServingStatus;
 use tonic_health::server::HealthReporter;
 
+use super::auth::{AuthLayer, Tokens};
 use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
@@ -44,11 +46,13 @@ pub struct Options {
     pub max_message_bytes: usize,
     /// Largest clip upload, bytes.
     pub max_upload_bytes: u64,
+    /// Who may call what; `None` lets every caller do everything.
+    pub auth: Option<Tokens>,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { max_message_bytes: 64 << 20, max_upload_bytes: 256 << 20 }
+        Self { max_message_bytes: 64 << 20, max_upload_bytes: 256 << 20, auth: None }
     }
 }
 
@@ -103,8 +107,15 @@ pub async fn start(
                 .and_then(TcpConnectInfo::remote_addr)
                 .map(|a| a.to_string())
                 .unwrap_or_default();
-            tracing::info_span!("rpc", method = %request.uri().path(), peer = %peer)
+            tracing::info_span!(
+                "rpc",
+                method = %request.uri().path(),
+                peer = %peer,
+                role = tracing::field::Empty,
+                caller = tracing::field::Empty,
+            )
         })
+        .layer(AuthLayer::new(options.auth.clone()))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
