@@ -2,6 +2,9 @@
 //! `--data`. On an empty store it first imports the bundled samples and
 //! builds the classes `soldier` (walk, run; variant `wounded`), `sneaker`
 //! and `forward`, so that a fresh server answers queries at once.
+//!
+//! Without `--tokens` anyone who can connect may do anything, so the
+//! server then listens on loopback only; with it, SIGHUP re-reads the file.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -13,7 +16,7 @@ use clap::Args;
 use super::sample_clips;
 use motioncost::service::engine::Job;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
-use motioncost::service::{Config, Engine, Options};
+use motioncost::service::{Config, Engine, Options, Tokens};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
@@ -36,6 +39,10 @@ pub struct ServeArgs {
     /// (default: one per core).
     #[arg(long)]
     pub work_threads: Option<usize>,
+    /// Bearer tokens and their roles (`motioncost token add` writes it);
+    /// re-read on SIGHUP. Without it, only loopback addresses may listen.
+    #[arg(long, value_name = "FILE")]
+    pub tokens: Option<PathBuf>,
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
@@ -44,14 +51,14 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
 }
 
 async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let options = Options { auth: load_tokens(args)?, ..Options::default() };
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
     let addr = listener.local_addr()?;
-    let (running, server) =
-        motioncost::service::start(listener, &Options::default(), shutdown_signal())
-            .await
-            .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
+    let (running, server) = motioncost::service::start(listener, &options, shutdown_signal())
+        .await
+        .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
     eprintln!("motioncost listening on {addr}");
     tracing::info!(%addr, data = %args.data.display(), "listening");
     let mut config = Config::new(&args.data);
@@ -71,6 +78,58 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     tracing::info!("serving");
     server.await?.context("serving")?;
     tracing::info!("stopped");
+    Ok(())
+}
+
+/// The `--tokens` file, reloaded on SIGHUP from now on; without one, the
+/// refusal of a non-loopback `--listen`.
+fn load_tokens(args: &ServeArgs) -> anyhow::Result<Option<Tokens>> {
+    let Some(path) = &args.tokens else {
+        if !args.listen.ip().is_loopback() {
+            bail!(
+                "--listen {} is reachable from other machines, which needs --tokens FILE \
+                 (create one with `motioncost token add`)",
+                args.listen
+            );
+        }
+        eprintln!("auth is off (no --tokens): only this machine can connect");
+        tracing::warn!("auth is off (no --tokens): only this machine can connect");
+        return Ok(None);
+    };
+    let tokens = Tokens::load(path)?;
+    let counts = tokens.counts();
+    eprintln!("auth is on: {counts} tokens from {}", path.display());
+    tracing::info!(%counts, file = %path.display(), "tokens loaded");
+    if counts.total() == 0 {
+        tracing::warn!("no tokens: every call but health and reflection is refused");
+    }
+    reload_on_hangup(&tokens)?;
+    Ok(Some(tokens))
+}
+
+/// Re-reads the tokens on every SIGHUP; a bad file keeps the tokens in use.
+/// The handler is in place before the server starts, since SIGHUP's default
+/// action would end the process.
+#[cfg(unix)]
+fn reload_on_hangup(tokens: &Tokens) -> anyhow::Result<()> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut hangups = signal(SignalKind::hangup()).context("listening for SIGHUP")?;
+    let tokens = tokens.clone();
+    tokio::spawn(async move {
+        while hangups.recv().await.is_some() {
+            match tokens.reload() {
+                Ok(counts) => tracing::info!(%counts, "tokens reloaded"),
+                Err(e) => {
+                    tracing::error!(error = %e, "tokens not reloaded; the previous ones stay")
+                }
+            }
+        }
+    });
+    Ok(())
+}
+
+#[cfg(not(unix))]
+fn reload_on_hangup(_: &Tokens) -> anyhow::Result<()> {
     Ok(())
 }
 
