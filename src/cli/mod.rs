@@ -11,6 +11,7 @@ mod inspect;
 mod output;
 mod query;
 mod serve;
+mod token;
 
 use std::path::PathBuf;
 
@@ -45,6 +46,9 @@ pub enum Command {
     /// Talk to a `motioncost serve` server: upload, build, cost maps,
     /// queries.
     Client(client::ClientArgs),
+    /// Bearer tokens for `serve --tokens`.
+    #[command(subcommand)]
+    Token(token::TokenCommand),
 }
 
 /// Runs the parsed command line.
@@ -58,6 +62,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Select(args) => query::run_select(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Client(args) => client::run(args),
+        Command::Token(cmd) => token::run(&cmd),
     }
 }
 
