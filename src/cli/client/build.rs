@@ -2,10 +2,10 @@
 //! progress bar on a terminal, and prints what the local `graph build`
 //! prints (the same keys) plus the class version the graph was built from.
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
-use tonic::transport::Channel;
 
 use super::progress::Progress;
 use super::status::status_error;

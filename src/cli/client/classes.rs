@@ -8,10 +8,10 @@
 //! The first `=` ends the name; an edit with `no-` is a behavior name, so
 //! no behavior name can be mistaken for a limit.
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
-use tonic::transport::Channel;
 
 use super::status::status_error;
 use super::upload::print_clips;

@@ -5,10 +5,10 @@
 
 use std::path::PathBuf;
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
-use tonic::transport::Channel;
 
 use super::options::{ModelArgs, map_options};
 use super::progress::Progress;

@@ -11,11 +11,11 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::Channel;
 
 use super::options::{ModelArgs, map_options};
 use super::status::status_error;

@@ -1,9 +1,9 @@
 //! `client reach` and `client select`: the planning queries, asked of the
 //! server, printed with the local `reach` and `select` JSON.
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
-use tonic::transport::Channel;
 
 use super::options::{class_and_variant, map_options, model, point, pose};
 use super::status::status_error;

@@ -9,12 +9,12 @@ use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
 use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::Channel;
 
 use super::status::status_error;
 use crate::cli::clips::{find_skeleton, sidecar_path};
