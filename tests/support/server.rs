@@ -24,9 +24,14 @@ pub struct TestServer {
 impl TestServer {
     /// A server on an empty store.
     pub async fn start() -> Self {
+        Self::start_empty(&Options::default()).await
+    }
+
+    /// A server with `options` on an empty store.
+    pub async fn start_empty(options: &Options) -> Self {
         let temp = tempfile::tempdir().expect("temporary data directory");
         let dir = temp.path().to_path_buf();
-        let mut server = Self::start_with(Config::new(&dir)).await;
+        let mut server = Self::start_with_options(Config::new(&dir), options).await;
         server._temp = Some(temp);
         server
     }
@@ -96,6 +101,17 @@ pub async fn upload_file(
     format: pb::ClipFormat,
     skeleton_id: &str,
 ) -> Result<pb::UploadResponse, tonic::Status> {
+    let mut client = ClipServiceClient::new(channel.clone());
+    let messages = file_upload(path, format, skeleton_id);
+    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+}
+
+/// The upload of one file as `format` with its `.labels` sidecar if any.
+pub fn file_upload(
+    path: &Path,
+    format: pb::ClipFormat,
+    skeleton_id: &str,
+) -> Vec<pb::UploadRequest> {
     let bytes = std::fs::read(path).expect("sample readable");
     let mut sidecar = path.as_os_str().to_owned();
     sidecar.push(".labels");
@@ -107,7 +123,7 @@ pub async fn upload_file(
         label_ranges: std::fs::read_to_string(&sidecar).unwrap_or_default(),
         ..Default::default()
     };
-    upload_bytes(channel, header, &bytes).await
+    upload_messages(header, &bytes)
 }
 
 /// Uploads `bytes` under `header`, in 64 KiB chunks.
@@ -116,13 +132,19 @@ pub async fn upload_bytes(
     header: pb::UploadHeader,
     bytes: &[u8],
 ) -> Result<pb::UploadResponse, tonic::Status> {
+    let mut client = ClipServiceClient::new(channel.clone());
+    let messages = upload_messages(header, bytes);
+    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+}
+
+/// An upload's messages: `header`, then `bytes` in 64 KiB chunks.
+pub fn upload_messages(header: pb::UploadHeader, bytes: &[u8]) -> Vec<pb::UploadRequest> {
     use pb::upload_request::Part;
     let mut messages = vec![pb::UploadRequest { part: Some(Part::Header(header)) }];
     messages.extend(
         bytes.chunks(64 << 10).map(|c| pb::UploadRequest { part: Some(Part::Chunk(c.to_vec())) }),
     );
-    let mut client = ClipServiceClient::new(channel.clone());
-    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+    messages
 }
 
 /// Uploads AMC clips of one subject (its ASF first); returns their ids.
