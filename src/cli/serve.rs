@@ -117,6 +117,8 @@ fn reload_on_hangup(tokens: &Tokens) -> anyhow::Result<()> {
     let tokens = tokens.clone();
     tokio::spawn(async move {
         while hangups.recv().await.is_some() {
+            // A few lines of text: reading them here holds the runtime
+            // thread for microseconds, not worth a blocking task.
             match tokens.reload() {
                 Ok(counts) => tracing::info!(%counts, "tokens reloaded"),
                 Err(e) => {
