@@ -1,6 +1,7 @@
 //! The server: the four motioncost services, standard health (per
-//! service, NOT_SERVING until the store is open) and reflection, a tracing
-//! span per call, on a listener the caller bound.
+//! service, NOT_SERVING until the store is open) and reflection, behind the
+//! token check of [`auth`](super::auth), a tracing span per call, on a
+//! listener the caller bound.
 
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
@@ -15,6 +16,7 @@ use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
 
+use super::auth::{AuthLayer, Tokens};
 use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
@@ -57,6 +59,8 @@ pub struct Options {
     pub max_streams_per_connection: u32,
     /// TLS (and, with a client CA, mutual TLS) on the gRPC port.
     pub tls: Option<ServerTlsConfig>,
+    /// Who may call what; `None` lets every caller do everything.
+    pub auth: Option<Tokens>,
 }
 
 impl Default for Options {
@@ -68,6 +72,7 @@ impl Default for Options {
             stream: StreamLimits { idle: Duration::from_secs(60), messages_per_s: 2000.0 },
             max_streams_per_connection: 128,
             tls: None,
+            auth: None,
         }
     }
 }
@@ -202,8 +207,15 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
                 .and_then(TcpConnectInfo::remote_addr)
                 .map(|a| a.to_string())
                 .unwrap_or_default();
-            tracing::info_span!("rpc", method = %request.uri().path(), peer = %peer)
+            tracing::info_span!(
+                "rpc",
+                method = %request.uri().path(),
+                peer = %peer,
+                role = tracing::field::Empty,
+                caller = tracing::field::Empty,
+            )
         })
+        .layer(AuthLayer::new(options.auth.clone()))
         .add_service(health_service.clone())
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)

@@ -90,11 +90,7 @@ async fn sigterm_drains_then_cancels_then_exits_zero() {
             Ok(None) | Err(_) => break,
         }
     }
-    // The log lines may trail the exit by a moment.
-    while !served.logged("store closed") && signalled.elapsed() < grace + Duration::from_secs(10) {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    assert!(served.logged("store closed"), "{:?}", served.log.lock().unwrap());
+    served.wait_for("store closed");
     drop(served);
     let store = RedbStore::open(data.path()).expect("the store opens");
     use motioncost::store::Store;

@@ -1,70 +1,71 @@
 //! The real `motioncost serve` binary as a child process, for what only a
-//! process shows: signals, exit codes, `kill -9`.
+//! process shows: signals, exit codes, start-up messages, `kill -9`.
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::mpsc;
 use std::time::Duration;
 
 use tonic::transport::Channel;
-use tonic_health::pb::health_check_response::ServingStatus;
-use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
 
-/// A server process on a free loopback port.
+/// `motioncost …` with no token in its environment.
+pub fn motioncost(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_motioncost"));
+    command.args(args).env_remove("MOTIONCOST_TOKEN");
+    command
+}
+
+/// `motioncost serve` in its own process on a free loopback port, its
+/// stderr read line by line.
 pub struct Served {
     pub child: Child,
     pub url: String,
-    /// What it logged after saying where it listens.
-    pub log: Arc<Mutex<Vec<String>>>,
+    /// What it said so far, up to the last line waited for.
+    pub said: Vec<String>,
+    lines: mpsc::Receiver<String>,
 }
 
 impl Served {
     /// Starts `serve --no-samples --listen 127.0.0.1:0 --data DATA ARGS…`
-    /// and waits until it says where it listens.
+    /// and waits until it serves (its store open).
     pub fn start(data: &Path, args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_motioncost"))
-            .args(["serve", "--no-samples", "--listen", "127.0.0.1:0", "--data"])
-            .arg(data)
-            .args(args)
-            .env("RUST_LOG", "info")
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("serve starts");
-        let mut lines = BufReader::new(child.stderr.take().expect("stderr")).lines();
-        let addr = lines
-            .by_ref()
-            .map_while(Result::ok)
-            .find_map(|l| l.strip_prefix("motioncost listening on ").map(str::to_string))
-            .expect("the server says where it listens");
-        let log = Arc::new(Mutex::new(Vec::new()));
-        let keep = Arc::clone(&log);
+        let mut command = motioncost(&["serve", "--no-samples", "--listen", "127.0.0.1:0"]);
+        command.arg("--data").arg(data).args(args);
+        let mut child =
+            command.env("RUST_LOG", "info").stderr(Stdio::piped()).spawn().expect("serve starts");
+        let stderr = BufReader::new(child.stderr.take().expect("stderr"));
+        let (tx, lines) = mpsc::channel();
         std::thread::spawn(move || {
-            for line in lines.map_while(Result::ok) {
-                keep.lock().unwrap().push(line);
-            }
+            stderr.lines().map_while(Result::ok).try_for_each(|l| tx.send(l))
         });
-        Self { child, url: format!("http://{addr}"), log }
+        let mut served = Self { child, url: String::new(), said: Vec::new(), lines };
+        let listening = served.wait_for("motioncost listening on ");
+        served.url = listening.replace("motioncost listening on ", "http://");
+        served.wait_for(": serving");
+        served
     }
 
-    /// A channel, once the server reports SERVING (its store open).
-    pub async fn connect(&self) -> Channel {
-        for _ in 0..400 {
-            if let Ok(channel) = Channel::from_shared(self.url.clone()).unwrap().connect().await {
-                let mut health = HealthClient::new(channel.clone());
-                let check = health.check(HealthCheckRequest { service: String::new() }).await;
-                if check.is_ok_and(|r| r.into_inner().status() == ServingStatus::Serving) {
-                    return channel;
-                }
+    /// The next line that contains `text`, keeping the ones before it.
+    pub fn wait_for(&mut self, text: &str) -> String {
+        loop {
+            let line = self.lines.recv_timeout(Duration::from_secs(120)).unwrap_or_else(|e| {
+                panic!("the server never said {text:?} ({e}): {:?}", self.said)
+            });
+            self.said.push(line.clone());
+            if line.contains(text) {
+                return line;
             }
-            tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        panic!("no server serving at {}", self.url)
     }
 
-    /// Whether a logged line contains `text`.
-    pub fn logged(&self, text: &str) -> bool {
-        self.log.lock().unwrap().iter().any(|l| l.contains(text))
+    /// Whether a line said so far contains `text`.
+    pub fn said(&self, text: &str) -> bool {
+        self.said.iter().any(|l| l.contains(text))
+    }
+
+    pub async fn connect(&self) -> Channel {
+        Channel::from_shared(self.url.clone()).unwrap().connect().await.expect("connects")
     }
 
     /// Sends `signal` (a name `kill` knows, e.g. TERM).
