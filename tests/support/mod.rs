@@ -1,8 +1,11 @@
 //! Shared test helpers: tolerant float asserts, sample paths, a
 //! procedural walker whose motion is known exactly, a studio-sized mixed
-//! library ([`library`]) and the process's peak memory.
+//! library ([`library`]), the process's peak memory, the real binary as a
+//! child process ([`child`]) and mixed traffic against it ([`soak`]).
 #![allow(dead_code)]
 
+pub mod child;
+pub mod client;
 pub mod library;
 pub mod rig;
 pub mod server;
@@ -193,8 +196,14 @@ pub fn cpu_seconds() -> Option<f64> {
 /// Peak resident memory of this process in MiB (`VmHWM` of
 /// `/proc/self/status`; `None` where there is no such file).
 pub fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    status_mib("self", "VmHWM")
+}
+
+/// A memory figure (`VmRSS`, `VmHWM`, ...) of process `pid` (or `self`) in
+/// MiB, from `/proc/PID/status`; `None` where there is no such file.
+pub fn status_mib(pid: &str, field: &str) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.strip_prefix(field).is_some_and(|r| r.starts_with(':')))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
 }

@@ -97,17 +97,22 @@ pub async fn upload_file(
     skeleton_id: &str,
 ) -> Result<pb::UploadResponse, tonic::Status> {
     let bytes = std::fs::read(path).expect("sample readable");
+    upload_bytes(channel, file_header(path, format, skeleton_id), &bytes).await
+}
+
+/// The header that uploads a file as `format`: its name, and the labels
+/// of its `.labels` sidecar if any.
+pub fn file_header(path: &Path, format: pb::ClipFormat, skeleton_id: &str) -> pb::UploadHeader {
     let mut sidecar = path.as_os_str().to_owned();
     sidecar.push(".labels");
-    let header = pb::UploadHeader {
+    pb::UploadHeader {
         name: path.file_name().unwrap().to_string_lossy().into_owned(),
         format: format as i32,
         unit: "auto".into(),
         skeleton_id: skeleton_id.into(),
         label_ranges: std::fs::read_to_string(&sidecar).unwrap_or_default(),
         ..Default::default()
-    };
-    upload_bytes(channel, header, &bytes).await
+    }
 }
 
 /// Uploads `bytes` under `header`, in 64 KiB chunks.
@@ -116,13 +121,19 @@ pub async fn upload_bytes(
     header: pb::UploadHeader,
     bytes: &[u8],
 ) -> Result<pb::UploadResponse, tonic::Status> {
+    let mut client = ClipServiceClient::new(channel.clone());
+    let messages = upload_messages(header, bytes);
+    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+}
+
+/// An upload's messages: `header`, then `bytes` in 64 KiB chunks.
+pub fn upload_messages(header: pb::UploadHeader, bytes: &[u8]) -> Vec<pb::UploadRequest> {
     use pb::upload_request::Part;
     let mut messages = vec![pb::UploadRequest { part: Some(Part::Header(header)) }];
     messages.extend(
         bytes.chunks(64 << 10).map(|c| pb::UploadRequest { part: Some(Part::Chunk(c.to_vec())) }),
     );
-    let mut client = ClipServiceClient::new(channel.clone());
-    client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+    messages
 }
 
 /// Uploads AMC clips of one subject (its ASF first); returns their ids.
@@ -146,7 +157,18 @@ pub async fn put_class(
     clip_ids: &[String],
     variants: Vec<pb::Variant>,
 ) -> pb::AgentClass {
-    let class = pb::AgentClass {
+    let class = class(name, clip_ids, variants);
+    let mut client = GraphServiceClient::new(channel.clone());
+    client
+        .put_class(pb::PutClassRequest { class: Some(class) })
+        .await
+        .expect("class stored")
+        .into_inner()
+}
+
+/// A class of `clip_ids` with default settings and `variants`.
+pub fn class(name: &str, clip_ids: &[String], variants: Vec<pb::Variant>) -> pb::AgentClass {
+    pb::AgentClass {
         name: name.into(),
         clips: clip_ids
             .iter()
@@ -154,13 +176,7 @@ pub async fn put_class(
             .collect(),
         variants,
         ..Default::default()
-    };
-    let mut client = GraphServiceClient::new(channel.clone());
-    client
-        .put_class(pb::PutClassRequest { class: Some(class) })
-        .await
-        .expect("class stored")
-        .into_inner()
+    }
 }
 
 /// Builds a class; returns its progress events and the graph.
