@@ -9,6 +9,7 @@ pub mod client;
 pub mod library;
 pub mod rig;
 pub mod server;
+pub mod soak;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -203,7 +204,8 @@ pub fn peak_rss_mib() -> Option<f64> {
 /// MiB, from `/proc/PID/status`; `None` where there is no such file.
 pub fn status_mib(pid: &str, field: &str) -> Option<f64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.strip_prefix(field).is_some_and(|r| r.starts_with(':')))?;
+    let line =
+        status.lines().find(|l| l.strip_prefix(field).is_some_and(|r| r.starts_with(':')))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
 }
