@@ -8,7 +8,7 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use motioncost::service::pb::{self, cost_map_service_client::CostMapServiceClient};
+use motioncost::service::pb;
 use motioncost::store::{RedbStore, Store};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,7 +18,6 @@ use support::server::{build, class, file_header, put_class, upload_amcs, upload_
 use support::{sample, sample_clips};
 use tokio::sync::oneshot;
 use tonic::Status;
-use tonic::transport::Channel;
 
 fn map_request(class_name: &str, behavior: &str) -> pb::ComputeCostMapRequest {
     let model = pb::ModelRef {
@@ -27,18 +26,6 @@ fn map_request(class_name: &str, behavior: &str) -> pb::ComputeCostMapRequest {
         behavior: behavior.into(),
     };
     pb::ComputeCostMapRequest { model: Some(model), options: None, png: false }
-}
-
-async fn walk_map(channel: &Channel) -> pb::CostMap {
-    let mut client = CostMapServiceClient::new(channel.clone());
-    let request = map_request("walker", "walk");
-    let mut events = client.compute_cost_map(request).await.expect("map starts").into_inner();
-    while let Some(event) = events.message().await.expect("map streams") {
-        if let Some(pb::cost_map_event::Event::Map(map)) = event.event {
-            return map;
-        }
-    }
-    panic!("no map")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -51,20 +38,20 @@ async fn kill_9_loses_nothing_acknowledged() {
             .await;
     put_class(&channel, "walker", &ids, vec![]).await;
     let (_, graph) = build(&channel, "walker").await;
-    let map = walk_map(&channel).await;
+    let mut client = Client::new(channel, Metadata::default());
+    let map = client.map(map_request("walker", "walk")).await.expect("a map");
     assert!(!map.cached);
     first.kill();
 
     let second = ChildServer::spawn(data.path());
-    let channel = second.channel().await;
-    let again = walk_map(&channel).await;
+    let mut client = Client::new(second.channel().await, Metadata::default());
+    let again = client.map(map_request("walker", "walk")).await.expect("a map");
     assert!(again.cached, "the acknowledged map is in the store");
     assert_eq!(again.seconds_f32, map.seconds_f32);
-    let mut graphs = pb::graph_service_client::GraphServiceClient::new(channel.clone());
-    let got = graphs.get_graph(pb::GetGraphRequest { class_name: "walker".into() }).await.unwrap();
-    assert_eq!(got.into_inner().graphs[0].digest, graph.graphs[0].digest);
-    let mut clips = pb::clip_service_client::ClipServiceClient::new(channel.clone());
-    let listed = clips.list_clips(pb::ListClipsRequest::default()).await.unwrap().into_inner();
+    let got = client.graph("walker").await.expect("the graph");
+    assert_eq!(got.graphs[0].digest, graph.graphs[0].digest);
+    let listed = client.clips.list_clips(pb::ListClipsRequest::default()).await;
+    let listed = listed.expect("clips list").into_inner();
     assert_eq!(listed.clips.len(), ids.len() + 1, "every clip and the skeleton");
     second.kill();
 }

@@ -225,7 +225,7 @@ pub async fn run(server: &ChildServer, plan: &Plan) -> Report {
                 client: Client::new(channel.clone(), Metadata::default()),
                 rng: ChaCha8Rng::seed_from_u64(plan.seed ^ (index as u64 + 1) << 32),
                 skeleton_id: skeleton_id.clone(),
-                uploads: Vec::new(),
+                uploads: vec![None; UPLOADS.len()],
                 counter: 0,
                 tally: Tally::default(),
             };
@@ -357,7 +357,6 @@ impl Call {
 
 impl Worker {
     async fn run(mut self, deadline: Instant) -> Tally {
-        self.uploads = vec![None; UPLOADS.len()];
         // Every method once first, so that each is answered however slow
         // the machine; then a random mix until the deadline.
         for call in Call::FIRST_ROUND {
