@@ -41,6 +41,9 @@ pub struct ServeArgs {
     /// Memory for cached cost maps, MiB.
     #[arg(long, default_value_t = 256)]
     pub cache_mb: usize,
+    /// Memory for the store's page cache, MiB.
+    #[arg(long, default_value_t = 64)]
+    pub store_cache_mb: usize,
     /// Heavy work (parsing, graph builds, cost maps) running at once
     /// (default: one per core).
     #[arg(long)]
@@ -82,6 +85,7 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     options.auth = load_tokens(args)?;
     let mut config = Config::new(&args.data);
     config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
+    config.store_cache_bytes = args.store_cache_mb.saturating_mul(1 << 20);
     if let Some(threads) = args.work_threads {
         config.work_threads = threads;
     }

@@ -29,6 +29,8 @@ pub struct Config {
     pub data_dir: PathBuf,
     /// The map cache's budget, bytes.
     pub cache_bytes: usize,
+    /// The store's page cache, bytes.
+    pub store_cache_bytes: usize,
     /// Heavy work (parsing, builds, maps) running at once.
     pub work_threads: usize,
     /// Heavy work waiting for a thread; more is refused at once.
@@ -45,6 +47,7 @@ impl Config {
         Self {
             data_dir: data_dir.into(),
             cache_bytes: 256 << 20,
+            store_cache_bytes: crate::store::DEFAULT_CACHE_BYTES,
             work_threads: threads,
             queue_depth: 64,
             map_limits: MapLimits { memory_bytes: 1 << 30, ..MapLimits::default() },
@@ -91,8 +94,9 @@ pub struct FoundMap {
 impl Engine {
     /// Opens the store under `config.data_dir` and loads the classes.
     pub async fn open(config: &Config) -> ServiceResult<Self> {
-        let dir = config.data_dir.clone();
-        let store: Arc<dyn Store> = Arc::new(blocking(move || Ok(RedbStore::open(&dir)?)).await?);
+        let (dir, cache) = (config.data_dir.clone(), config.store_cache_bytes);
+        let store: Arc<dyn Store> =
+            Arc::new(blocking(move || Ok(RedbStore::open_with_cache(&dir, cache)?)).await?);
         let records = {
             let store = Arc::clone(&store);
             blocking(move || Ok(store.classes()?)).await?

@@ -55,16 +55,30 @@ impl<T, E: Into<redb::Error>> Context<T> for Result<T, E> {
     }
 }
 
+/// The page cache of a store opened without a size: enough for the
+/// records and recent graphs; clip bytes are read once per build.
+pub const DEFAULT_CACHE_BYTES: usize = 64 << 20;
+
 impl RedbStore {
     /// Opens the store in `dir`, creating the directory and the database
     /// file if they do not exist.
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
+        Self::open_with_cache(dir, DEFAULT_CACHE_BYTES)
+    }
+
+    /// Opens the store with `cache_bytes` of page cache: redb keeps pages
+    /// it read or wrote up to this, so it bounds the store's share of the
+    /// server's memory.
+    pub fn open_with_cache(dir: &Path, cache_bytes: usize) -> Result<Self, StoreError> {
         const OP: &str = "open";
         std::fs::create_dir_all(dir).map_err(|e| {
             StoreError::Database(format!("creating data directory {}: {e}", dir.display()))
         })?;
         let path = dir.join(FILE);
-        let db = Database::create(&path).ctx(OP, &path.display().to_string())?;
+        let db = Database::builder()
+            .set_cache_size(cache_bytes)
+            .create(&path)
+            .ctx(OP, &path.display().to_string())?;
         let store = Self { db };
         // Create every table up front, so that reads never meet a missing
         // one on a fresh file.

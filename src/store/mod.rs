@@ -15,7 +15,7 @@
 mod embedded;
 pub mod records;
 
-pub use embedded::RedbStore;
+pub use embedded::{DEFAULT_CACHE_BYTES, RedbStore};
 pub use records::{
     BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
     ThresholdSetting, VariantRecord,

@@ -1,11 +1,13 @@
 //! Issue 8's guarantees, proven on real servers on loopback ports: auth,
-//! limits and load shedding, TLS, graceful shutdown. One test binary, so
-//! CI links it once.
+//! limits and load shedding, TLS, graceful shutdown, hostile input, a
+//! short soak. One test binary, so CI links it once.
 
 #[path = "../support/mod.rs"]
 mod support;
 
 mod auth;
+mod hostile;
 mod limits;
 mod shutdown;
+mod soak;
 mod tls;

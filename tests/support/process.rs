@@ -1,5 +1,7 @@
-//! The real `motioncost serve` binary as a child process, for what only a
-//! process shows: signals, exit codes, start-up messages, `kill -9`.
+//! The real `motioncost serve` binary as a child process on
+//! `127.0.0.1:0`, for what only a process shows: signals, exit codes,
+//! start-up messages, surviving `kill -9`, and the server's own memory
+//! under load (`/proc/PID/status`).
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -66,6 +68,22 @@ impl Served {
 
     pub async fn connect(&self) -> Channel {
         Channel::from_shared(self.url.clone()).unwrap().connect().await.expect("connects")
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// `kill -9`, then reap the process.
+    pub fn kill(mut self) {
+        self.child.kill().expect("kill -9");
+        self.child.wait().expect("reaped");
+    }
+
+    /// Resident memory now and at its peak (`VmRSS`, `VmHWM`), MiB.
+    pub fn memory_mib(&self) -> Option<(f64, f64)> {
+        let pid = self.pid().to_string();
+        Some((super::status_mib(&pid, "VmRSS")?, super::status_mib(&pid, "VmHWM")?))
     }
 
     /// Sends `signal` (a name `kill` knows, e.g. TERM).

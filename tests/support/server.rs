@@ -110,17 +110,22 @@ pub fn file_upload(
     skeleton_id: &str,
 ) -> Vec<pb::UploadRequest> {
     let bytes = std::fs::read(path).expect("sample readable");
+    upload_messages(file_header(path, format, skeleton_id), &bytes)
+}
+
+/// The header that uploads a file as `format`: its name, and the labels
+/// of its `.labels` sidecar if any.
+pub fn file_header(path: &Path, format: pb::ClipFormat, skeleton_id: &str) -> pb::UploadHeader {
     let mut sidecar = path.as_os_str().to_owned();
     sidecar.push(".labels");
-    let header = pb::UploadHeader {
+    pb::UploadHeader {
         name: path.file_name().unwrap().to_string_lossy().into_owned(),
         format: format as i32,
         unit: "auto".into(),
         skeleton_id: skeleton_id.into(),
         label_ranges: std::fs::read_to_string(&sidecar).unwrap_or_default(),
         ..Default::default()
-    };
-    upload_messages(header, &bytes)
+    }
 }
 
 /// Uploads `bytes` under `header`, in 64 KiB chunks.
@@ -165,7 +170,18 @@ pub async fn put_class(
     clip_ids: &[String],
     variants: Vec<pb::Variant>,
 ) -> pb::AgentClass {
-    let class = pb::AgentClass {
+    let class = class(name, clip_ids, variants);
+    let mut client = GraphServiceClient::new(channel.clone());
+    client
+        .put_class(pb::PutClassRequest { class: Some(class) })
+        .await
+        .expect("class stored")
+        .into_inner()
+}
+
+/// A class of `clip_ids` with default settings and `variants`.
+pub fn class(name: &str, clip_ids: &[String], variants: Vec<pb::Variant>) -> pb::AgentClass {
+    pb::AgentClass {
         name: name.into(),
         clips: clip_ids
             .iter()
@@ -173,13 +189,7 @@ pub async fn put_class(
             .collect(),
         variants,
         ..Default::default()
-    };
-    let mut client = GraphServiceClient::new(channel.clone());
-    client
-        .put_class(pb::PutClassRequest { class: Some(class) })
-        .await
-        .expect("class stored")
-        .into_inner()
+    }
 }
 
 /// Builds a class; returns its progress events and the graph.
