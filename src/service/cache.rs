@@ -1,6 +1,7 @@
 //! Cost maps held in memory by their canonical key, least recently used
 //! out first, under a byte budget (`--cache-mb`).
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use lru::LruCache;
@@ -27,6 +28,20 @@ impl ServedMap {
 pub struct MapCache {
     budget: usize,
     inner: Mutex<Lru>,
+    hits: AtomicU64,
+    misses: AtomicU64,
+    evictions: AtomicU64,
+}
+
+/// What the cache holds now and what it has done since it was made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CacheStats {
+    pub maps: usize,
+    pub bytes: usize,
+    pub hits: u64,
+    pub misses: u64,
+    /// Maps pushed out to make room.
+    pub evictions: u64,
 }
 
 struct Lru {
@@ -39,11 +54,17 @@ impl MapCache {
         Self {
             budget: budget_bytes,
             inner: Mutex::new(Lru { maps: LruCache::unbounded(), bytes: 0 }),
+            hits: AtomicU64::new(0),
+            misses: AtomicU64::new(0),
+            evictions: AtomicU64::new(0),
         }
     }
 
     pub fn get(&self, key: &Digest) -> Option<Arc<ServedMap>> {
-        self.lock().maps.get(key).cloned()
+        let found = self.lock().maps.get(key).cloned();
+        let counter = if found.is_some() { &self.hits } else { &self.misses };
+        counter.fetch_add(1, Ordering::Relaxed);
+        found
     }
 
     /// Keeps `map`, evicting the least recently used maps until the budget
@@ -61,6 +82,7 @@ impl MapCache {
         while lru.bytes > self.budget {
             let Some((_, evicted)) = lru.maps.pop_lru() else { break };
             lru.bytes -= evicted.bytes();
+            self.evictions.fetch_add(1, Ordering::Relaxed);
         }
     }
 
@@ -68,6 +90,17 @@ impl MapCache {
     pub fn usage(&self) -> (usize, usize) {
         let lru = self.lock();
         (lru.maps.len(), lru.bytes)
+    }
+
+    pub fn stats(&self) -> CacheStats {
+        let (maps, bytes) = self.usage();
+        CacheStats {
+            maps,
+            bytes,
+            hits: self.hits.load(Ordering::Relaxed),
+            misses: self.misses.load(Ordering::Relaxed),
+            evictions: self.evictions.load(Ordering::Relaxed),
+        }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Lru> {
@@ -111,5 +144,7 @@ mod tests {
         assert_eq!(cache.usage(), (3, 3 * size), "and evicts nothing");
         cache.insert(key(3), map(10));
         assert_eq!(cache.usage(), (3, 3 * size), "replacing a key counts its bytes once");
+        let stats = cache.stats();
+        assert_eq!((stats.hits, stats.misses, stats.evictions), (4, 2, 1));
     }
 }

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use dashmap::DashMap;
 
-use super::cache::{MapCache, ServedMap};
+use super::cache::{CacheStats, MapCache, ServedMap};
 use super::classes::{BuiltClass, LoadedGraph, build_class, load_class, params};
 use super::error::{ServiceError, ServiceResult};
 use super::flight::{Flights, Ticket};
@@ -47,8 +47,24 @@ pub struct Counts {
     pub builds_run: AtomicU64,
 }
 
+/// A snapshot of what the engine holds and does, for metrics.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Stats {
+    pub cache: CacheStats,
+    /// Heavy work running on the pool, and waiting for it.
+    pub work_running: usize,
+    pub work_waiting: usize,
+    /// Heavy work the pool turned away, since the server started.
+    pub work_rejected: u64,
+    pub builds_in_flight: usize,
+    pub maps_in_flight: usize,
+    /// Size of the store's file on disk.
+    pub store_bytes: u64,
+}
+
 pub struct Engine {
     store: Arc<dyn Store>,
+    store_file: PathBuf,
     pool: Pool,
     limits: Limits,
     map_limits: MapLimits,
@@ -85,6 +101,7 @@ impl Engine {
         };
         Ok(Self {
             store,
+            store_file: RedbStore::file_in(&config.data_dir),
             pool: Pool::new(config.work_threads),
             limits: Limits::default(),
             map_limits: MapLimits::default(),
@@ -108,6 +125,19 @@ impl Engine {
     /// Maps in the memory cache, and their bytes.
     pub fn cache_usage(&self) -> (usize, usize) {
         self.maps.usage()
+    }
+
+    /// What the engine holds and does now (one `stat` of the store file).
+    pub fn stats(&self) -> Stats {
+        Stats {
+            cache: self.maps.stats(),
+            work_running: self.pool.running(),
+            work_waiting: self.pool.waiting(),
+            work_rejected: self.pool.rejected(),
+            builds_in_flight: self.builds.len(),
+            maps_in_flight: self.computing.len(),
+            store_bytes: std::fs::metadata(&self.store_file).map_or(0, |m| m.len()),
+        }
     }
 
     pub fn map_limits(&self) -> &MapLimits {
@@ -305,8 +335,10 @@ impl Engine {
         let key = (name.to_string(), record.version);
         Ok(Job::Running(self.builds.join(key, &self.pool, move |control| {
             counts.builds_run.fetch_add(1, Ordering::Relaxed);
+            let started = Instant::now();
             let (class, stored) = build_class(store.as_ref(), &record, &limits, &control)?;
             store.put_graph(&stored)?;
+            metrics::histogram!(super::observe::BUILD_SECONDS).record(started.elapsed());
             let class = Arc::new(class);
             built.insert(record.definition.name.clone(), Arc::clone(&class));
             Ok(class)
@@ -378,6 +410,7 @@ impl Engine {
             let outcome = compute_map(&class.graphs[index].graph, &valid, &control)
                 .map_err(crate::Error::from)?;
             let map = Arc::new(ServedMap { outcome, compute_s: started.elapsed().as_secs_f64() });
+            metrics::histogram!(super::observe::MAP_SECONDS).record(map.compute_s);
             let bytes = postcard::to_allocvec(map.as_ref())
                 .map_err(|e| ServiceError::Unavailable(format!("encoding a map: {e}")))?;
             store.put_map(&key, &bytes)?;

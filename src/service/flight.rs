@@ -42,6 +42,15 @@ where
     K: Eq + Hash + Clone + Send + 'static,
     V: Clone + Send + Sync + 'static,
 {
+    /// Pieces of work in the air now.
+    pub fn len(&self) -> usize {
+        self.inflight.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Joins the work for `key`, starting `work` on `pool` when none is in
     /// the air (or the one in the air was already cancelled).
     pub fn join(

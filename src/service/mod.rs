@@ -7,7 +7,7 @@
 //! request into library types ([`convert`]), asks the [`engine`] (store,
 //! built graphs, [`cache`], single [`flight`]s on the work [`pool`]) and
 //! answers through [`describe`] and [`stream`]. Errors become statuses in
-//! [`error`] only.
+//! [`error`] only; [`observe`] counts, logs and ids every call.
 
 pub mod cache;
 pub mod classes;
@@ -19,6 +19,7 @@ pub mod engine;
 pub mod error;
 pub mod flight;
 pub mod graphs;
+pub mod observe;
 pub mod pb;
 pub mod pool;
 pub mod queries;

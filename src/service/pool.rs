@@ -4,7 +4,7 @@
 //! turn without holding a thread).
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use tokio::sync::Semaphore;
 
@@ -12,13 +12,23 @@ use super::error::{ServiceError, ServiceResult};
 
 #[derive(Clone)]
 pub struct Pool {
+    threads: usize,
     permits: Arc<Semaphore>,
     started: Arc<AtomicU64>,
+    waiting: Arc<AtomicUsize>,
+    rejected: Arc<AtomicU64>,
 }
 
 impl Pool {
     pub fn new(threads: usize) -> Self {
-        Self { permits: Arc::new(Semaphore::new(threads.max(1))), started: Arc::default() }
+        let threads = threads.max(1);
+        Self {
+            threads,
+            permits: Arc::new(Semaphore::new(threads)),
+            started: Arc::default(),
+            waiting: Arc::default(),
+            rejected: Arc::default(),
+        }
     }
 
     /// Runs `work` on a blocking thread once a permit is free.
@@ -26,10 +36,12 @@ impl Pool {
         &self,
         work: impl FnOnce() -> ServiceResult<T> + Send + 'static,
     ) -> ServiceResult<T> {
+        let waiting = Waiting::new(&self.waiting);
         let permit = Arc::clone(&self.permits)
             .acquire_owned()
             .await
             .map_err(|_| ServiceError::Unavailable("the work pool is closed".into()))?;
+        drop(waiting);
         self.started.fetch_add(1, Ordering::Relaxed);
         tokio::task::spawn_blocking(move || {
             let _permit = permit;
@@ -47,5 +59,38 @@ impl Pool {
     /// Permits free now: `threads` when nothing runs.
     pub fn idle(&self) -> usize {
         self.permits.available_permits()
+    }
+
+    /// Pieces of work running now.
+    pub fn running(&self) -> usize {
+        self.threads - self.idle()
+    }
+
+    /// Pieces of work waiting for a thread.
+    pub fn waiting(&self) -> usize {
+        self.waiting.load(Ordering::Relaxed)
+    }
+
+    /// Pieces of work turned away since the pool started (none yet: the
+    /// pool queues without bound).
+    pub fn rejected(&self) -> u64 {
+        self.rejected.load(Ordering::Relaxed)
+    }
+}
+
+/// Counts one caller waiting for a permit, until it has one or gives up
+/// (its future dropped).
+struct Waiting<'a>(&'a AtomicUsize);
+
+impl<'a> Waiting<'a> {
+    fn new(count: &'a AtomicUsize) -> Self {
+        count.fetch_add(1, Ordering::Relaxed);
+        Self(count)
+    }
+}
+
+impl Drop for Waiting<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
     }
 }

@@ -1,13 +1,14 @@
 //! The server: the four motioncost services, standard health (per
-//! service, NOT_SERVING until the store is open) and reflection, a tracing
-//! span per call, on a listener the caller bound.
+//! service, NOT_SERVING until the store is open) and reflection, behind
+//! the observing layer (a tracing span, metrics and a request id per
+//! call), on a listener the caller bound.
 
 use std::future::Future;
 use std::sync::{Arc, OnceLock};
 
 use tokio::net::TcpListener;
 use tonic::Status;
-use tonic::transport::server::{TcpConnectInfo, TcpIncoming};
+use tonic::transport::server::TcpIncoming;
 use tonic_health::ServingStatus;
 use tonic_health::server::HealthReporter;
 
@@ -15,6 +16,7 @@ use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
 use super::graphs::Graphs;
+use super::observe::{Methods, ObserveLayer};
 use super::pb;
 use super::queries::Queries;
 
@@ -66,6 +68,11 @@ impl Running {
             self.health.set_service_status(service, ServingStatus::Serving).await;
         }
     }
+
+    /// Where the engine will be, for those who watch it (metrics).
+    pub fn engines(&self) -> EngineSlot {
+        self.slot.clone()
+    }
 }
 
 /// Starts serving on `listener` until `shutdown` completes; every service
@@ -96,15 +103,8 @@ pub async fn start(
     let slot = EngineSlot::default();
     let clips = Clips { engine: slot.clone(), max_upload_bytes: options.max_upload_bytes };
     let router = tonic::transport::Server::builder()
-        .trace_fn(|request| {
-            let peer = request
-                .extensions()
-                .get::<TcpConnectInfo>()
-                .and_then(TcpConnectInfo::remote_addr)
-                .map(|a| a.to_string())
-                .unwrap_or_default();
-            tracing::info_span!("rpc", method = %request.uri().path(), peer = %peer)
-        })
+        // First, so it sees every call as the caller does, refusals included.
+        .layer(ObserveLayer::new(Methods::served()?))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)

@@ -56,6 +56,11 @@ impl<T, E: Into<redb::Error>> Context<T> for Result<T, E> {
 }
 
 impl RedbStore {
+    /// The database file of the store in `dir`.
+    pub fn file_in(dir: &Path) -> std::path::PathBuf {
+        dir.join(FILE)
+    }
+
     /// Opens the store in `dir`, creating the directory and the database
     /// file if they do not exist.
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
@@ -63,7 +68,7 @@ impl RedbStore {
         std::fs::create_dir_all(dir).map_err(|e| {
             StoreError::Database(format!("creating data directory {}: {e}", dir.display()))
         })?;
-        let path = dir.join(FILE);
+        let path = Self::file_in(dir);
         let db = Database::create(&path).ctx(OP, &path.display().to_string())?;
         let store = Self { db };
         // Create every table up front, so that reads never meet a missing
