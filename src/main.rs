@@ -13,17 +13,22 @@ fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     // A server logs each call (its span closes with the call's duration);
     // the other commands speak only when something is wrong.
-    let serving = matches!(cli.command, cli::Command::Serve(_));
+    let (serving, format) = match &cli.command {
+        cli::Command::Serve(args) => (true, args.log_format),
+        _ => (false, cli::LogFormat::Text),
+    };
     let default = if serving { "info" } else { "warn" };
-    tracing_subscriber::fmt()
+    let logs = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| default.into()),
         )
         .with_span_events(if serving { FmtSpan::CLOSE } else { FmtSpan::NONE })
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr)
-        .init();
+        .with_writer(std::io::stderr);
+    match format {
+        cli::LogFormat::Text => logs.with_ansi(std::io::stderr().is_terminal()).init(),
+        cli::LogFormat::Json => logs.json().init(),
+    }
     match cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -15,6 +15,7 @@ mod serve;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+pub use serve::LogFormat;
 
 /// motioncost: physical-capability models from motion capture.
 #[derive(Debug, Parser)]

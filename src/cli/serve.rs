@@ -8,10 +8,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 use super::sample_clips;
 use motioncost::service::engine::Job;
+use motioncost::service::observe::Exporter;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
 use motioncost::service::{Config, Engine, Options};
 use motioncost::store::{
@@ -36,6 +37,21 @@ pub struct ServeArgs {
     /// (default: one per core).
     #[arg(long)]
     pub work_threads: Option<usize>,
+    /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks a
+    /// free one).
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_listen: Option<SocketAddr>,
+    /// How log lines look on stderr.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// For people.
+    Text,
+    /// One JSON object a line, for log collectors.
+    Json,
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
@@ -44,6 +60,11 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
 }
 
 async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    // Before the server starts, so that its first calls are counted.
+    let exporter = match args.metrics_listen {
+        Some(addr) => Some(Exporter::bind(addr).await?),
+        None => None,
+    };
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
@@ -52,6 +73,10 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         motioncost::service::start(listener, &Options::default(), shutdown_signal())
             .await
             .map_err(|e| anyhow::anyhow!("starting the server: {e}"))?;
+    if let Some(exporter) = exporter {
+        eprintln!("motioncost metrics on {}", exporter.local_addr()?);
+        tokio::spawn(exporter.serve(running.engines()));
+    }
     eprintln!("motioncost listening on {addr}");
     tracing::info!(%addr, data = %args.data.display(), "listening");
     let mut config = Config::new(&args.data);
