@@ -1,9 +1,11 @@
 //! Shared test helpers: tolerant float asserts, sample paths, a
 //! procedural walker whose motion is known exactly, a studio-sized mixed
-//! library ([`library`]) and the process's peak memory.
+//! library ([`library`]), the process's peak memory, the server in
+//! process ([`server`]) and the real binary as a child ([`process`]).
 #![allow(dead_code)]
 
 pub mod library;
+pub mod process;
 pub mod rig;
 pub mod server;
 

@@ -128,7 +128,7 @@ impl Call {
             return;
         }
         let code = code_name(code);
-        self.span.record("code", code);
+        self.span.record("code", tracing::field::display(code));
         let Method { service, name, kind } = &self.method;
         metrics::counter!(
             HANDLED,
