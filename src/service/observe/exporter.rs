@@ -89,7 +89,9 @@ impl Exporter {
             let stream = match self.listener.accept().await {
                 Ok((stream, _)) => stream,
                 Err(e) => {
+                    // Out of file descriptors, say: let some close.
                     tracing::warn!(error = %e, "accepting a metrics scrape");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
                     continue;
                 }
             };
