@@ -1,7 +1,11 @@
-//! Issue 8 (production) end to end, in one test binary to save link time:
-//! one module per area.
+//! Issue 8's guarantees, proven on a real server: limits and load
+//! shedding, TLS, graceful shutdown, metrics and logs. One test binary, so
+//! CI links it once.
 
 #[path = "../support/mod.rs"]
 mod support;
 
+mod limits;
 mod metrics;
+mod shutdown;
+mod tls;

@@ -88,7 +88,7 @@ async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
     let data = tempfile::tempdir().unwrap();
     let server = Served::start(data.path(), &["--metrics-listen", "127.0.0.1:0"]);
     let metrics = server.metrics.clone().expect("serve prints the metrics address");
-    let channel = server.channel().await;
+    let channel = server.connect().await;
 
     let clips = sample_clips("cmu-16", Some("walk"));
     let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &clips).await;
@@ -168,7 +168,7 @@ async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
 async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() {
     let data = tempfile::tempdir().unwrap();
     let server = Served::start(data.path(), &[]);
-    let mut graphs = GraphServiceClient::new(server.channel().await);
+    let mut graphs = GraphServiceClient::new(server.connect().await);
     let id = |metadata: &tonic::metadata::MetadataMap| {
         metadata.get("x-request-id").expect("an x-request-id").to_str().unwrap().to_string()
     };
@@ -187,7 +187,7 @@ async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() 
     let failed = graphs.get_class(get_class("nope", Some(&too_long))).await.unwrap_err();
     assert_eq!(id(failed.metadata()).len(), 32, "an unreasonable id is replaced");
 
-    let logged = server.lines_until(|l| l.contains("request_id=abc-err"));
+    let logged = server.log_until("request_id=abc-err").await;
     let line = logged.last().unwrap();
     assert!(line.contains("method=/motioncost.v1.GraphService/GetClass"), "{line}");
     assert!(line.contains("code=NOT_FOUND") && line.contains("close"), "{line}");
@@ -197,10 +197,10 @@ async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() 
 async fn json_logs_are_one_object_a_line_and_a_call_closes_with_its_span() {
     let data = tempfile::tempdir().unwrap();
     let server = Served::start(data.path(), &["--log-format", "json"]);
-    let mut graphs = GraphServiceClient::new(server.channel().await);
+    let mut graphs = GraphServiceClient::new(server.connect().await);
     graphs.get_class(get_class("nope", Some("json-1"))).await.unwrap_err();
 
-    let lines = server.lines_until(|l| l.contains("json-1"));
+    let lines = server.log_until("json-1").await;
     let parsed: Vec<serde_json::Value> = lines
         .iter()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l:?} is not JSON: {e}")))

@@ -17,7 +17,7 @@ use std::time::Instant;
 use http::{HeaderMap, HeaderValue, Request, Response};
 use http_body::{Body, Frame, SizeHint};
 use tonic::Code;
-use tonic::transport::server::TcpConnectInfo;
+use tonic::transport::server::{TcpConnectInfo, TlsConnectInfo};
 use tower::{Layer, Service};
 use tracing::Span;
 
@@ -69,9 +69,10 @@ where
 
     fn call(&mut self, request: Request<ReqBody>) -> Self::Future {
         let id = request_id(request.headers());
-        let peer = request
-            .extensions()
+        let extensions = request.extensions();
+        let peer = extensions
             .get::<TcpConnectInfo>()
+            .or_else(|| extensions.get::<TlsConnectInfo<TcpConnectInfo>>().map(|t| t.get_ref()))
             .and_then(TcpConnectInfo::remote_addr)
             .map(|a| a.to_string())
             .unwrap_or_default();
