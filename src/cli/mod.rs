@@ -12,6 +12,7 @@ mod output;
 mod query;
 mod serve;
 mod serve_options;
+mod token;
 
 use std::path::PathBuf;
 
@@ -47,6 +48,9 @@ pub enum Command {
     /// Talk to a `motioncost serve` server: upload, build, cost maps,
     /// queries.
     Client(client::ClientArgs),
+    /// Bearer tokens for `serve --tokens`.
+    #[command(subcommand)]
+    Token(token::TokenCommand),
 }
 
 /// Runs the parsed command line.
@@ -60,6 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Select(args) => query::run_select(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Client(args) => client::run(args),
+        Command::Token(cmd) => token::run(&cmd),
     }
 }
 

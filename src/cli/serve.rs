@@ -2,6 +2,9 @@
 //! `--data`. On an empty store it first imports the bundled samples and
 //! builds the classes `soldier` (walk, run; variant `wounded`), `sneaker`
 //! and `forward`, so that a fresh server answers queries at once.
+//!
+//! Without `--tokens` anyone who can connect may do anything, so the
+//! server then listens on loopback only; with it, SIGHUP re-reads the file.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -16,7 +19,7 @@ use super::serve_options::{self, LimitArgs, TlsArgs};
 use motioncost::service::engine::Job;
 use motioncost::service::observe::Exporter;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
-use motioncost::service::{Config, Engine};
+use motioncost::service::{Config, Engine, Tokens};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
@@ -43,6 +46,10 @@ pub struct ServeArgs {
     /// (default: one per core).
     #[arg(long)]
     pub work_threads: Option<usize>,
+    /// Bearer tokens and their roles (`motioncost token add` writes it);
+    /// re-read on SIGHUP. Without it, only loopback addresses may listen.
+    #[arg(long, value_name = "FILE")]
+    pub tokens: Option<PathBuf>,
     /// Seconds open calls get to finish after SIGTERM or ctrl-c, before
     /// work still running is cancelled.
     #[arg(long, default_value_t = 10.0)]
@@ -87,7 +94,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
 /// weak handle on the engine, to tell whether the store closed.
 async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     let grace = serve_options::seconds("--grace-s", args.grace_s)?;
-    let options = args.limits.options(&args.tls)?;
+    let mut options = args.limits.options(&args.tls)?;
+    options.auth = load_tokens(args)?;
     let mut config = Config::new(&args.data);
     config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
     if let Some(threads) = args.work_threads {
@@ -150,6 +158,60 @@ async fn open(config: &Config, no_samples: bool) -> anyhow::Result<Engine> {
         import_samples(&engine).await.context("importing the bundled samples")?;
     }
     Ok(engine)
+}
+
+/// The `--tokens` file, reloaded on SIGHUP from now on; without one, the
+/// refusal of a non-loopback `--listen`.
+fn load_tokens(args: &ServeArgs) -> anyhow::Result<Option<Tokens>> {
+    let Some(path) = &args.tokens else {
+        if !args.listen.ip().is_loopback() {
+            bail!(
+                "--listen {} is reachable from other machines, which needs --tokens FILE \
+                 (create one with `motioncost token add`)",
+                args.listen
+            );
+        }
+        eprintln!("auth is off (no --tokens): only this machine can connect");
+        tracing::warn!("auth is off (no --tokens): only this machine can connect");
+        return Ok(None);
+    };
+    let tokens = Tokens::load(path)?;
+    let counts = tokens.counts();
+    eprintln!("auth is on: {counts} tokens from {}", path.display());
+    tracing::info!(%counts, file = %path.display(), "tokens loaded");
+    if counts.total() == 0 {
+        tracing::warn!("no tokens: every call but health and reflection is refused");
+    }
+    reload_on_hangup(&tokens)?;
+    Ok(Some(tokens))
+}
+
+/// Re-reads the tokens on every SIGHUP; a bad file keeps the tokens in use.
+/// The handler is in place before the server starts, since SIGHUP's default
+/// action would end the process.
+#[cfg(unix)]
+fn reload_on_hangup(tokens: &Tokens) -> anyhow::Result<()> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut hangups = signal(SignalKind::hangup()).context("listening for SIGHUP")?;
+    let tokens = tokens.clone();
+    tokio::spawn(async move {
+        while hangups.recv().await.is_some() {
+            // A few lines of text: reading them here holds the runtime
+            // thread for microseconds, not worth a blocking task.
+            match tokens.reload() {
+                Ok(counts) => tracing::info!(%counts, "tokens reloaded"),
+                Err(e) => {
+                    tracing::error!(error = %e, "tokens not reloaded; the previous ones stay")
+                }
+            }
+        }
+    });
+    Ok(())
+}
+
+#[cfg(not(unix))]
+fn reload_on_hangup(_: &Tokens) -> anyhow::Result<()> {
+    Ok(())
 }
 
 /// Ctrl-C or SIGTERM.

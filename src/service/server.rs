@@ -1,7 +1,8 @@
 //! The server: the four motioncost services, standard health (per
 //! service, NOT_SERVING until the store is open) and reflection, behind
 //! the observing layer (a tracing span, metrics and a request id per
-//! call), on a listener the caller bound.
+//! call) and the token check of [`auth`](super::auth), on a listener the
+//! caller bound.
 
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
@@ -16,6 +17,7 @@ use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
 
+use super::auth::{AuthLayer, Tokens};
 use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
@@ -59,6 +61,8 @@ pub struct Options {
     pub max_streams_per_connection: u32,
     /// TLS (and, with a client CA, mutual TLS) on the gRPC port.
     pub tls: Option<ServerTlsConfig>,
+    /// Who may call what; `None` lets every caller do everything.
+    pub auth: Option<Tokens>,
 }
 
 impl Default for Options {
@@ -70,6 +74,7 @@ impl Default for Options {
             stream: StreamLimits { idle: Duration::from_secs(60), messages_per_s: 2000.0 },
             max_streams_per_connection: 128,
             tls: None,
+            auth: None,
         }
     }
 }
@@ -199,13 +204,15 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
         upload_timeout: options.upload_timeout,
     };
     let router = builder
-        // First, so it sees every call as the caller does, refusals included.
-        .layer(ObserveLayer::new(Methods::served()?))
         // Finds peers that vanished without closing (a cable pulled, a VM
         // frozen): their connections would otherwise hold calls forever.
         .http2_keepalive_interval(Some(Duration::from_secs(30)))
         .http2_keepalive_timeout(Some(Duration::from_secs(10)))
         .max_concurrent_streams(options.max_streams_per_connection)
+        // Observing outermost, so it sees every call as the caller does,
+        // auth's refusals included (and auth records the role in its span).
+        .layer(ObserveLayer::new(Methods::served()?))
+        .layer(AuthLayer::new(options.auth.clone()))
         .add_service(health_service.clone())
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)

@@ -87,7 +87,7 @@ fn get_class(name: &str, id: Option<&str>) -> tonic::Request<pb::GetClassRequest
 async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
     let data = tempfile::tempdir().unwrap();
     let server = Served::start(data.path(), &["--metrics-listen", "127.0.0.1:0"]);
-    let metrics = server.metrics.clone().expect("serve prints the metrics address");
+    let metrics = server.metrics().expect("serve prints the metrics address");
     let channel = server.connect().await;
 
     let clips = sample_clips("cmu-16", Some("walk"));
@@ -167,7 +167,7 @@ async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() {
     let data = tempfile::tempdir().unwrap();
-    let server = Served::start(data.path(), &[]);
+    let mut server = Served::start(data.path(), &[]);
     let mut graphs = GraphServiceClient::new(server.connect().await);
     let id = |metadata: &tonic::metadata::MetadataMap| {
         metadata.get("x-request-id").expect("an x-request-id").to_str().unwrap().to_string()
@@ -187,8 +187,7 @@ async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() 
     let failed = graphs.get_class(get_class("nope", Some(&too_long))).await.unwrap_err();
     assert_eq!(id(failed.metadata()).len(), 32, "an unreasonable id is replaced");
 
-    let logged = server.log_until("request_id=abc-err").await;
-    let line = logged.last().unwrap();
+    let line = server.wait_for("request_id=abc-err");
     assert!(line.contains("method=/motioncost.v1.GraphService/GetClass"), "{line}");
     assert!(line.contains("code=NOT_FOUND") && line.contains("close"), "{line}");
 }
@@ -196,12 +195,13 @@ async fn every_response_carries_its_request_id_errors_too_and_so_does_the_log() 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn json_logs_are_one_object_a_line_and_a_call_closes_with_its_span() {
     let data = tempfile::tempdir().unwrap();
-    let server = Served::start(data.path(), &["--log-format", "json"]);
+    let mut server = Served::start(data.path(), &["--log-format", "json"]);
     let mut graphs = GraphServiceClient::new(server.connect().await);
     graphs.get_class(get_class("nope", Some("json-1"))).await.unwrap_err();
 
-    let lines = server.log_until("json-1").await;
-    let parsed: Vec<serde_json::Value> = lines
+    server.wait_for("json-1");
+    let started = server.said.iter().position(|l| l.starts_with("motioncost listening on "));
+    let parsed: Vec<serde_json::Value> = server.said[started.expect("a start line") + 1..]
         .iter()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l:?} is not JSON: {e}")))
         .collect();

@@ -81,6 +81,9 @@ where
             method = %request.uri().path(),
             peer = %peer,
             request_id = %id.to_str().unwrap_or_default(),
+            // Auth fills in who called; the end of the call, its code.
+            role = tracing::field::Empty,
+            caller = tracing::field::Empty,
             code = tracing::field::Empty,
         );
         let call = Call::start(self.methods.find(request.uri().path()).clone(), span);
