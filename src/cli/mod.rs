@@ -17,6 +17,7 @@ mod token;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+pub use serve::LogFormat;
 
 /// motioncost: physical-capability models from motion capture.
 #[derive(Debug, Parser)]

@@ -12,11 +12,12 @@ use std::sync::{Arc, Weak};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 use super::sample_clips;
 use super::serve_options::{self, LimitArgs, TlsArgs};
 use motioncost::service::engine::Job;
+use motioncost::service::observe::Exporter;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
 use motioncost::service::{Config, Engine, Tokens};
 use motioncost::store::{
@@ -60,6 +61,21 @@ pub struct ServeArgs {
     pub tls: TlsArgs,
     #[command(flatten)]
     pub limits: LimitArgs,
+    /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks a
+    /// free one).
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_listen: Option<SocketAddr>,
+    /// How log lines look on stderr.
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// For people.
+    Text,
+    /// One JSON object a line, for log collectors.
+    Json,
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
@@ -90,6 +106,11 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
         config.work_threads = threads;
     }
     args.limits.apply(&mut config)?;
+    // Before the server starts, so that its first calls are counted.
+    let exporter = match args.metrics_listen {
+        Some(addr) => Some(Exporter::bind(addr).await?),
+        None => None,
+    };
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
@@ -102,6 +123,10 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
             .with_context(|| format!("listening on {health_addr} for health"))?;
         eprintln!("motioncost health on {}", health.local_addr()?);
         running.serve_health(health);
+    }
+    if let Some(exporter) = exporter {
+        eprintln!("motioncost metrics on {}", exporter.local_addr()?);
+        tokio::spawn(exporter.serve(running.engines()));
     }
     let scheme = if args.tls.enabled() { "https" } else { "http" };
     eprintln!("motioncost listening on {addr}");

@@ -7,7 +7,8 @@
 //! [`costmaps`], [`queries`]), which turns the request into library types
 //! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
-//! [`describe`] and [`stream`]. Errors become statuses in [`error`] only.
+//! [`describe`] and [`stream`]. Errors become statuses in [`error`] only;
+//! [`observe`] counts, logs and ids every call.
 
 pub mod auth;
 pub mod cache;
@@ -20,6 +21,7 @@ pub mod engine;
 pub mod error;
 pub mod flight;
 pub mod graphs;
+pub mod observe;
 pub mod pb;
 pub mod pool;
 pub mod queries;

@@ -1,7 +1,8 @@
 //! The server: the four motioncost services, standard health (per
-//! service, NOT_SERVING until the store is open) and reflection, behind the
-//! token check of [`auth`](super::auth), a tracing span per call, on a
-//! listener the caller bound.
+//! service, NOT_SERVING until the store is open) and reflection, behind
+//! the observing layer (a tracing span, metrics and a request id per
+//! call) and the token check of [`auth`](super::auth), on a listener the
+//! caller bound.
 
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
@@ -11,7 +12,7 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use tonic::Status;
 use tonic::transport::ServerTlsConfig;
-use tonic::transport::server::{TcpConnectInfo, TcpIncoming};
+use tonic::transport::server::TcpIncoming;
 use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
@@ -21,6 +22,7 @@ use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
 use super::graphs::Graphs;
+use super::observe::{Methods, ObserveLayer};
 use super::pb;
 use super::queries::Queries;
 use super::stream::StreamLimits;
@@ -93,6 +95,8 @@ pub struct Running {
 pub enum ServeError {
     #[error("the reflection descriptors do not load: {0}")]
     Reflection(#[from] tonic_reflection::server::Error),
+    #[error("the method descriptors do not decode: {0}")]
+    Methods(#[from] prost::DecodeError),
     #[error("TLS: {0}")]
     Tls(tonic::transport::Error),
     #[error("serving: {0}")]
@@ -108,6 +112,11 @@ impl Running {
         for service in SERVICES.into_iter().chain([""]) {
             self.health.set_service_status(service, ServingStatus::Serving).await;
         }
+    }
+
+    /// Where the engine will be, for those who watch it (metrics).
+    pub fn engines(&self) -> EngineSlot {
+        self.slot.clone()
     }
 
     /// Serves health alone, in plaintext, on `listener`: Kubernetes' gRPC
@@ -200,21 +209,9 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
         .http2_keepalive_interval(Some(Duration::from_secs(30)))
         .http2_keepalive_timeout(Some(Duration::from_secs(10)))
         .max_concurrent_streams(options.max_streams_per_connection)
-        .trace_fn(|request| {
-            let peer = request
-                .extensions()
-                .get::<TcpConnectInfo>()
-                .and_then(TcpConnectInfo::remote_addr)
-                .map(|a| a.to_string())
-                .unwrap_or_default();
-            tracing::info_span!(
-                "rpc",
-                method = %request.uri().path(),
-                peer = %peer,
-                role = tracing::field::Empty,
-                caller = tracing::field::Empty,
-            )
-        })
+        // Observing outermost, so it sees every call as the caller does,
+        // auth's refusals included (and auth records the role in its span).
+        .layer(ObserveLayer::new(Methods::served()?))
         .layer(AuthLayer::new(options.auth.clone()))
         .add_service(health_service.clone())
         .add_service(reflection_v1)

@@ -60,6 +60,11 @@ impl<T, E: Into<redb::Error>> Context<T> for Result<T, E> {
 pub const DEFAULT_CACHE_BYTES: usize = 64 << 20;
 
 impl RedbStore {
+    /// The database file of the store in `dir`.
+    pub fn file_in(dir: &Path) -> std::path::PathBuf {
+        dir.join(FILE)
+    }
+
     /// Opens the store in `dir`, creating the directory and the database
     /// file if they do not exist.
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
@@ -74,7 +79,7 @@ impl RedbStore {
         std::fs::create_dir_all(dir).map_err(|e| {
             StoreError::Database(format!("creating data directory {}: {e}", dir.display()))
         })?;
-        let path = dir.join(FILE);
+        let path = Self::file_in(dir);
         let db = Database::builder()
             .set_cache_size(cache_bytes)
             .create(&path)

@@ -1,6 +1,6 @@
 //! Issue 8's guarantees, proven on real servers on loopback ports: auth,
-//! limits and load shedding, TLS, graceful shutdown, hostile input, a
-//! short soak. One test binary, so CI links it once.
+//! limits and load shedding, TLS, graceful shutdown, metrics and logs,
+//! hostile input, a short soak. One test binary, so CI links it once.
 
 #[path = "../support/mod.rs"]
 mod support;
@@ -8,6 +8,7 @@ mod support;
 mod auth;
 mod hostile;
 mod limits;
+mod metrics;
 mod shutdown;
 mod soak;
 mod tls;

@@ -1,7 +1,8 @@
 //! Shared test helpers: tolerant float asserts, sample paths, a
 //! procedural walker whose motion is known exactly, a studio-sized mixed
-//! library ([`library`]), the process's peak memory, the real binary as a
-//! child process ([`child`]) and mixed traffic against it ([`soak`]).
+//! library ([`library`]), the process's peak memory, the server in
+//! process ([`server`]), the real binary as a child ([`process`]) and
+//! mixed traffic against it ([`soak`], through [`client`]).
 #![allow(dead_code)]
 
 pub mod client;

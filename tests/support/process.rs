@@ -44,7 +44,8 @@ impl Served {
         let mut served = Self { child, url: String::new(), said: Vec::new(), lines };
         let listening = served.wait_for("motioncost listening on ");
         served.url = listening.replace("motioncost listening on ", "http://");
-        served.wait_for(": serving");
+        // `serve: serving` in text, `"message":"serving"` in JSON.
+        served.wait_for("serving");
         served
     }
 
@@ -59,6 +60,12 @@ impl Served {
                 return line;
             }
         }
+    }
+
+    /// `ADDR` of the metrics port, with `--metrics-listen`.
+    pub fn metrics(&self) -> Option<String> {
+        let found = self.said.iter().find_map(|l| l.strip_prefix("motioncost metrics on "));
+        found.map(str::to_string)
     }
 
     /// Whether a line said so far contains `text`.
