@@ -12,6 +12,7 @@ use tonic::transport::{Certificate, Channel, ClientTlsConfig, Identity, ServerTl
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
 
+use crate::support::process::motioncost;
 use crate::support::server::TestServer;
 
 /// A certificate (PEM) and its key (PEM).
@@ -33,7 +34,8 @@ pub fn new_pki() -> Pki {
     ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
     let ca = CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap();
     let leaf = |usage: ExtendedKeyUsagePurpose| {
-        let mut params = CertificateParams::new(vec!["localhost".to_string()]).unwrap();
+        let names = vec!["localhost".to_string(), "127.0.0.1".to_string()];
+        let mut params = CertificateParams::new(names).unwrap();
         params.extended_key_usages.push(usage);
         let key = KeyPair::generate().unwrap();
         let cert = params.signed_by(&key, &ca).unwrap();
@@ -120,5 +122,36 @@ async fn mutual_tls_admits_clients_with_a_certificate_from_its_ca() {
         list_over_tls(&server, &foreign, Some(&foreign.client)).await.is_err(),
         "a certificate from another CA is refused"
     );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_client_command_speaks_mutual_tls() {
+    let pki = new_pki();
+    let (server, temp) = tls_server(&pki, true).await;
+    let file = |name: &str, text: &str| {
+        let path = temp.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let ca = file("ca.pem", &pki.ca);
+    let (cert, key) = (file("client.pem", &pki.client.cert), file("client.key", &pki.client.key));
+    let url = format!("https://{}", server.addr());
+    let run = |args: Vec<String>| {
+        tokio::task::spawn_blocking(move || {
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            motioncost(&args).output().expect("runs")
+        })
+    };
+    let base = vec!["client".into(), "--server".into(), url.clone(), "--tls-ca".into(), ca];
+    let mut with_identity = base.clone();
+    with_identity.extend(["--tls-cert".into(), cert, "--tls-key".into(), key]);
+    with_identity.extend(["clips".into(), "--json".into()]);
+    let out = run(with_identity).await.unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut without = base;
+    without.extend(["clips".into()]);
+    let out = run(without).await.unwrap();
+    assert!(!out.status.success(), "no client certificate, no answer");
     server.stop().await;
 }
