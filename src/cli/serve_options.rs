@@ -39,7 +39,7 @@ pub struct LimitArgs {
     #[arg(long, default_value_t = 64)]
     pub queue_depth: usize,
     /// Memory one cost-map request may use, MiB.
-    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1 << 30))]
+    #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..=1 << 30))]
     pub map_memory_mb: u64,
     /// Longest silence on a client's stream, seconds.
     #[arg(long, default_value_t = 60.0)]

@@ -50,7 +50,7 @@ impl Config {
             store_cache_bytes: crate::store::DEFAULT_CACHE_BYTES,
             work_threads: threads,
             queue_depth: 64,
-            map_limits: MapLimits { memory_bytes: 1 << 30, ..MapLimits::default() },
+            map_limits: MapLimits::default(),
             max_class_bytes: 2 << 30,
         }
     }

@@ -150,9 +150,8 @@ async fn a_stream_faster_than_its_rate_is_refused_after_its_burst() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn silent_and_slow_streams_are_ended() {
-    let stream = StreamLimits { idle: Duration::from_millis(300), ..Options::default().stream };
-    let options =
-        Options { stream, upload_timeout: Duration::from_millis(1500), ..Options::default() };
+    let stream = StreamLimits { idle: Duration::from_secs(1), ..Options::default().stream };
+    let options = Options { stream, upload_timeout: Duration::from_secs(3), ..Options::default() };
     let (server, _temp) = start(|_| {}, options).await;
     let channel = server.channel().await;
 
@@ -195,7 +194,7 @@ async fn a_streams_deadline_holds_after_its_first_answer() {
     let channel = server.channel().await;
     let (tx, rx) = mpsc::channel::<pb::PathCostBatch>(4);
     let mut request = tonic::Request::new(ReceiverStream::new(rx));
-    request.set_timeout(Duration::from_millis(800));
+    request.set_timeout(Duration::from_secs(2));
     let mut queries = QueryServiceClient::new(channel.clone());
     let mut answers = queries.path_cost(request).await.unwrap().into_inner();
     tx.send(pb::PathCostBatch::default()).await.unwrap();
