@@ -41,6 +41,7 @@ const MAPS: Def<&[u8; 32]> = TableDefinition::new(MAPS_NAME);
 /// A [`Store`] in a redb file.
 pub struct RedbStore {
     db: Database,
+    path: std::path::PathBuf,
 }
 
 /// Turns any redb error into [`StoreError::Database`] naming the store
@@ -84,7 +85,7 @@ impl RedbStore {
             .set_cache_size(cache_bytes)
             .create(&path)
             .ctx(OP, &path.display().to_string())?;
-        let store = Self { db };
+        let store = Self { db, path };
         // Create every table up front, so that reads never meet a missing
         // one on a fresh file.
         let txn = store.write(OP)?;
@@ -283,6 +284,13 @@ impl Store for RedbStore {
 
     fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
         self.get("map", MAPS, MAPS_NAME, &key.0)
+    }
+
+    fn size_bytes(&self) -> Result<u64, StoreError> {
+        let meta = std::fs::metadata(&self.path);
+        meta.map(|m| m.len()).map_err(|e| {
+            StoreError::Database(format!("size_bytes (stat {}): {e}", self.path.display()))
+        })
     }
 }
 

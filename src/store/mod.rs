@@ -2,8 +2,9 @@
 //!
 //! One [`Store`] trait, so that the service never names an engine: the
 //! default is [`RedbStore`], an embedded `redb` file under a data
-//! directory, and issue 9 adds PostgreSQL behind the same trait for
-//! replicas. Every write returns only after its transaction is durably
+//! directory; [`PgStore`] keeps the same records in PostgreSQL, so that
+//! several replicas share them, and adds [`Leases`] so that they share
+//! work too. Every write returns only after its transaction is durably
 //! committed, so whatever the service acknowledges survives `kill -9`.
 //! Checks that guard a write (a clip still in use, a class naming an
 //! unknown clip) run in the write's own transaction, so no concurrent
@@ -13,13 +14,17 @@
 //! `spawn_blocking`, since a commit waits for the disk.
 
 mod embedded;
+mod postgres;
 pub mod records;
 
 pub use embedded::{DEFAULT_CACHE_BYTES, RedbStore};
+pub use postgres::PgStore;
 pub use records::{
     BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
     ThresholdSetting, VariantRecord,
 };
+
+use std::time::Duration;
 
 use crate::digest::Digest;
 
@@ -85,4 +90,28 @@ pub trait Store: Send + Sync {
     fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError>;
 
     fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError>;
+
+    /// Bytes the store takes on disk, for metrics.
+    fn size_bytes(&self) -> Result<u64, StoreError>;
+
+    /// Claims on work, when other processes share this store. `None` for
+    /// a store this process holds alone (redb locks its file): then the
+    /// in-process single flight is all the sharing there is to do.
+    fn leases(&self) -> Option<&dyn Leases> {
+        None
+    }
+}
+
+/// Claims on work, shared by every process of one store, so that work
+/// asked of several at once is done by one of them. A claim lapses `ttl`
+/// after it was made or last renewed, by the store's clock, so that work
+/// whose holder died is taken over by another.
+pub trait Leases: Send + Sync {
+    /// Claims `key` for `holder` for `ttl`. True when the claim is now
+    /// `holder`'s: it was free, it had lapsed, or it was `holder`'s
+    /// already (and is renewed). False while another holder's claim runs.
+    fn claim(&self, key: &str, holder: &str, ttl: Duration) -> Result<bool, StoreError>;
+
+    /// Gives up `holder`'s claim on `key`; nothing if it holds none.
+    fn release(&self, key: &str, holder: &str) -> Result<(), StoreError>;
 }
