@@ -1,5 +1,6 @@
 //! `motioncost serve`: the service on a port, with the store under
-//! `--data`. On an empty store it first imports the bundled samples and
+//! `--data`, or in PostgreSQL (`--store`) shared with other replicas. On an
+//! empty store it first imports the bundled samples and
 //! builds the classes `soldier` (walk, run; variant `wounded`), `sneaker`
 //! and `forward`, so that a fresh server answers queries at once.
 //!
@@ -21,14 +22,28 @@ use motioncost::service::observe::Exporter;
 use motioncost::service::pb::{ClipFormat, UploadHeader};
 use motioncost::service::{Config, Engine, Tokens};
 use motioncost::store::{
-    BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
+    BuildSettings, ClassClip, ClassDefinition, EditRecord, PgStore, ThresholdSetting, VariantRecord,
 };
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
-    /// Directory of the store (created if missing).
+    /// Directory of the embedded store (created if missing).
     #[arg(long, default_value = "motioncost-data")]
     pub data: PathBuf,
+    /// A PostgreSQL store shared with other replicas
+    /// (`postgres://USER:PASSWORD@HOST:PORT/DB`), instead of the embedded
+    /// one under `--data`. Give it in the environment, not the command
+    /// line, to keep the password out of `ps`.
+    #[arg(long, env = "MOTIONCOST_STORE", value_name = "URL", hide_env_values = true)]
+    pub store: Option<String>,
+    /// Connections to the PostgreSQL store.
+    #[arg(long, default_value_t = 8)]
+    pub store_pool: usize,
+    /// Seconds a replica's claim on a graph build or cost map lasts unless
+    /// renewed (every third of it, while the work runs): how long work
+    /// whose replica died waits before another takes it over.
+    #[arg(long, default_value_t = 10.0)]
+    pub lease_s: f64,
     /// Address to listen on (port 0 picks a free one).
     #[arg(long, default_value = "127.0.0.1:50051")]
     pub listen: SocketAddr,
@@ -100,6 +115,17 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     let mut options = args.limits.options(&args.tls)?;
     options.auth = load_tokens(args)?;
     let mut config = Config::new(&args.data);
+    if let Some(url) = &args.store {
+        if !(url.starts_with("postgres://") || url.starts_with("postgresql://")) {
+            bail!("--store {}: only postgres:// URLs are known", PgStore::redact(url));
+        }
+        config.postgres = Some(url.clone());
+    }
+    if args.store_pool == 0 {
+        bail!("--store-pool must be at least 1");
+    }
+    config.store_pool = args.store_pool;
+    config.lease = serve_options::seconds("--lease-s", args.lease_s)?;
     config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
     config.store_cache_bytes = args.store_cache_mb.saturating_mul(1 << 20);
     if let Some(threads) = args.work_threads {
@@ -130,7 +156,11 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     }
     let scheme = if args.tls.enabled() { "https" } else { "http" };
     eprintln!("motioncost listening on {addr}");
-    tracing::info!(%addr, scheme, data = %args.data.display(), "listening");
+    let store = match &args.store {
+        Some(url) => PgStore::redact(url),
+        None => args.data.display().to_string(),
+    };
+    tracing::info!(%addr, scheme, %store, "listening");
     let stop = shutdown_signal();
     tokio::pin!(stop);
     let engine = tokio::select! {
@@ -141,7 +171,7 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
         }
     };
     running.ready(Arc::clone(&engine)).await;
-    tracing::info!("serving");
+    tracing::info!(replica = engine.replica(), "serving");
     tokio::select! {
         failed = running.failed() => failed?,
         () = &mut stop => {
@@ -155,10 +185,11 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
 
 /// Opens the store, importing the samples into an empty one.
 async fn open(config: &Config, no_samples: bool) -> anyhow::Result<Engine> {
-    let engine = Engine::open(config)
-        .await
-        .map_err(|e| anyhow::anyhow!("opening the store in {}: {e}", config.data_dir.display()))?;
-    if !no_samples && engine.classes().is_empty() {
+    let engine = Engine::open(config).await.map_err(|e| match &config.postgres {
+        Some(url) => anyhow::anyhow!("opening the store at {}: {e}", PgStore::redact(url)),
+        None => anyhow::anyhow!("opening the store in {}: {e}", config.data_dir.display()),
+    })?;
+    if !no_samples && engine.classes().await?.is_empty() {
         import_samples(&engine).await.context("importing the bundled samples")?;
     }
     Ok(engine)

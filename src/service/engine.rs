@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use dashmap::DashMap;
 
@@ -16,17 +16,27 @@ use super::error::{ServiceError, ServiceResult};
 use super::flight::{Flights, Ticket};
 use super::pb;
 use super::pool::Pool;
+use super::shared::{Claims, Turn};
 use super::upload::{self, Parsed};
 use crate::costmap::{MapLimits, MapRequest, ValidMapRequest, compute_map};
 use crate::digest::Digest;
 use crate::mocap::Limits;
-use crate::store::{ClassDefinition, ClassRecord, ClipRecord, EditRecord, RedbStore, Store};
+use crate::store::{
+    ClassDefinition, ClassRecord, ClipRecord, EditRecord, PgStore, RedbStore, Store,
+};
 
 /// How a server runs.
 #[derive(Debug, Clone)]
 pub struct Config {
-    /// Where the store lives.
+    /// Where the embedded store lives.
     pub data_dir: PathBuf,
+    /// The URL of a PostgreSQL store shared with other replicas, used
+    /// instead of the embedded one.
+    pub postgres: Option<String>,
+    /// Connections to the PostgreSQL store.
+    pub store_pool: usize,
+    /// How long a claim on shared work lasts unless renewed.
+    pub lease: Duration,
     /// The map cache's budget, bytes.
     pub cache_bytes: usize,
     /// The store's page cache, bytes.
@@ -46,6 +56,9 @@ impl Config {
         let threads = std::thread::available_parallelism().map_or(2, usize::from);
         Self {
             data_dir: data_dir.into(),
+            postgres: None,
+            store_pool: 8,
+            lease: Duration::from_secs(10),
             cache_bytes: 256 << 20,
             store_cache_bytes: crate::store::DEFAULT_CACHE_BYTES,
             work_threads: threads,
@@ -74,13 +87,16 @@ pub struct Stats {
     pub work_rejected: u64,
     pub builds_in_flight: usize,
     pub maps_in_flight: usize,
-    /// Size of the store's file on disk.
+    /// The store's size on disk.
     pub store_bytes: u64,
 }
 
 pub struct Engine {
     store: Arc<dyn Store>,
-    store_file: PathBuf,
+    /// Whether other replicas share the store: then classes are read from
+    /// it on every request, and work is claimed in it before it is done.
+    shared: bool,
+    claims: Claims,
     pool: Pool,
     limits: Limits,
     map_limits: MapLimits,
@@ -108,18 +124,27 @@ pub struct FoundMap {
 }
 
 impl Engine {
-    /// Opens the store under `config.data_dir` and loads the classes.
+    /// Opens the store (PostgreSQL when `config.postgres` names one,
+    /// else redb under `config.data_dir`) and loads the classes.
     pub async fn open(config: &Config) -> ServiceResult<Self> {
-        let (dir, cache) = (config.data_dir.clone(), config.store_cache_bytes);
-        let store: Arc<dyn Store> =
-            Arc::new(blocking(move || Ok(RedbStore::open_with_cache(&dir, cache)?)).await?);
+        let store: Arc<dyn Store> = match &config.postgres {
+            Some(url) => {
+                let (url, pool) = (url.clone(), config.store_pool);
+                Arc::new(blocking(move || Ok(PgStore::connect(&url, pool)?)).await?)
+            }
+            None => {
+                let (dir, cache) = (config.data_dir.clone(), config.store_cache_bytes);
+                Arc::new(blocking(move || Ok(RedbStore::open_with_cache(&dir, cache)?)).await?)
+            }
+        };
         let records = {
             let store = Arc::clone(&store);
             blocking(move || Ok(store.classes()?)).await?
         };
         Ok(Self {
+            shared: store.leases().is_some(),
+            claims: Claims::new(Arc::clone(&store), config.lease),
             store,
-            store_file: RedbStore::file_in(&config.data_dir),
             pool: Pool::new(config.work_threads, config.queue_depth),
             limits: Limits::default(),
             map_limits: config.map_limits,
@@ -131,6 +156,11 @@ impl Engine {
             computing: Flights::default(),
             counts: Arc::default(),
         })
+    }
+
+    /// The name this replica's claims on shared work carry.
+    pub fn replica(&self) -> &str {
+        self.claims.holder()
     }
 
     pub fn counts(&self) -> &Counts {
@@ -146,7 +176,8 @@ impl Engine {
         self.maps.usage()
     }
 
-    /// What the engine holds and does now (one `stat` of the store file).
+    /// What the engine holds and does now. Asks the store its size, so it
+    /// runs off the async runtime.
     pub fn stats(&self) -> Stats {
         Stats {
             cache: self.maps.stats(),
@@ -155,7 +186,10 @@ impl Engine {
             work_rejected: self.pool.rejected(),
             builds_in_flight: self.builds.len(),
             maps_in_flight: self.computing.len(),
-            store_bytes: std::fs::metadata(&self.store_file).map_or(0, |m| m.len()),
+            store_bytes: self.store.size_bytes().unwrap_or_else(|e| {
+                tracing::debug!(error = %e, "store size unknown");
+                0
+            }),
         }
     }
 
@@ -292,17 +326,32 @@ impl Engine {
         Ok(record)
     }
 
-    pub fn class(&self, name: &str) -> ServiceResult<ClassRecord> {
-        self.classes
-            .get(name)
-            .map(|r| r.clone())
-            .ok_or_else(|| ServiceError::NotFound { what: "class", name: name.to_string() })
+    /// The class's current record: from memory when this replica alone
+    /// writes the store, else from the store, so that a change another
+    /// replica acknowledged is seen at once.
+    pub async fn class(&self, name: &str) -> ServiceResult<ClassRecord> {
+        let not_found = || ServiceError::NotFound { what: "class", name: name.to_string() };
+        if !self.shared {
+            return self.classes.get(name).map(|r| r.clone()).ok_or_else(not_found);
+        }
+        let key = name.to_string();
+        match self.with_store(move |s| Ok(s.class(&key)?)).await? {
+            Some(record) => {
+                self.classes.insert(name.to_string(), record.clone());
+                Ok(record)
+            }
+            None => Err(not_found()),
+        }
     }
 
-    pub fn classes(&self) -> Vec<ClassRecord> {
+    /// Every class, by name (from the store, when it is shared).
+    pub async fn classes(&self) -> ServiceResult<Vec<ClassRecord>> {
+        if self.shared {
+            return self.with_store(|s| Ok(s.classes()?)).await;
+        }
         let mut all: Vec<ClassRecord> = self.classes.iter().map(|r| r.clone()).collect();
         all.sort_by(|a, b| a.definition.name.cmp(&b.definition.name));
-        all
+        Ok(all)
     }
 
     /// The version of `name` whose graph is in memory, 0 if none.
@@ -325,59 +374,81 @@ impl Engine {
     /// The built graphs of the class's current version, from memory or the
     /// store.
     pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
-        let version = self.class_version(name)?;
-        if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
-            return Ok(Arc::clone(&b));
-        }
-        match self.load_built(name, version).await? {
+        let record = self.class(name).await?;
+        match self.built_for(&record).await? {
             Some(b) => Ok(b),
-            None => Err(ServiceError::NotBuilt { class: name.to_string(), version }),
+            None => {
+                Err(ServiceError::NotBuilt { class: name.to_string(), version: record.version })
+            }
         }
     }
 
-    fn class_version(&self, name: &str) -> ServiceResult<u64> {
-        self.classes
-            .get(name)
-            .map(|r| r.version)
-            .ok_or_else(|| ServiceError::NotFound { what: "class", name: name.to_string() })
-    }
-
-    async fn load_built(&self, name: &str, version: u64) -> ServiceResult<Option<Arc<BuiltClass>>> {
-        let record = self.class(name)?;
-        let key = name.to_string();
+    /// The built graphs of `record`'s version, if built: from memory, or
+    /// loaded from the store.
+    async fn built_for(&self, record: &ClassRecord) -> ServiceResult<Option<Arc<BuiltClass>>> {
+        let (name, version) = (&record.definition.name, record.version);
+        if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
+            return Ok(Some(Arc::clone(&b)));
+        }
+        let key = name.clone();
         let Some(stored) = self.with_store(move |s| Ok(s.graph(&key, version)?)).await? else {
             return Ok(None);
         };
+        let record = record.clone();
         let built = Arc::new(self.pool.run(move || load_class(&record, &stored)).await?);
-        self.built.insert(name.to_string(), Arc::clone(&built));
+        self.built.insert(name.clone(), Arc::clone(&built));
         Ok(Some(built))
     }
 
-    /// Builds the class's current version, or finds it built.
+    /// Builds the class's current version, or finds it built. When other
+    /// replicas share the store, the build is claimed there first, and a
+    /// build another replica is running is waited for rather than redone.
     pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
-        let record = self.class(name)?;
-        match self.built(name).await {
-            Ok(built) => return Ok(Job::Ready(built)),
-            Err(ServiceError::NotBuilt { .. }) => {}
-            Err(e) => return Err(e),
+        let record = self.class(name).await?;
+        if let Some(built) = self.built_for(&record).await? {
+            return Ok(Job::Ready(built));
         }
-        let (store, limits, built, counts) = (
+        let (store, limits, built, counts, claims, pool) = (
             Arc::clone(&self.store),
             self.limits,
             Arc::clone(&self.built),
             Arc::clone(&self.counts),
+            self.claims.clone(),
+            self.pool.clone(),
         );
         let key = (name.to_string(), record.version);
-        Ok(Job::Running(self.builds.join(key, &self.pool, move |control| {
-            counts.builds_run.fetch_add(1, Ordering::Relaxed);
-            let started = Instant::now();
-            let (class, stored) = build_class(store.as_ref(), &record, &limits, &control)?;
-            store.put_graph(&stored)?;
-            metrics::histogram!(super::observe::BUILD_SECONDS).record(started.elapsed());
-            let class = Arc::new(class);
-            built.insert(record.definition.name.clone(), Arc::clone(&class));
-            Ok(class)
-        })?))
+        let claim = format!("graph/{}/{}", record.version, name);
+        Ok(Job::Running(self.builds.start(
+            key,
+            &self.pool,
+            move |control, admission| async move {
+                let (class, version) = (record.definition.name.clone(), record.version);
+                let turn =
+                    claims.find_or_claim(claim, &control, move |s| Ok(s.graph(&class, version)?));
+                let name = record.definition.name.clone();
+                let class = match turn.await? {
+                    Turn::Found(stored) => {
+                        pool.run_admitted(admission, move || load_class(&record, &stored)).await?
+                    }
+                    Turn::Mine(_claim) => {
+                        pool.run_admitted(admission, move || {
+                            counts.builds_run.fetch_add(1, Ordering::Relaxed);
+                            let started = Instant::now();
+                            let (class, stored) =
+                                build_class(store.as_ref(), &record, &limits, &control)?;
+                            store.put_graph(&stored)?;
+                            metrics::histogram!(super::observe::BUILD_SECONDS)
+                                .record(started.elapsed());
+                            Ok(class)
+                        })
+                        .await?
+                    }
+                };
+                let class = Arc::new(class);
+                built.insert(name, Arc::clone(&class));
+                Ok(class)
+            },
+        )?))
     }
 
     // --- maps
@@ -435,38 +506,60 @@ impl Engine {
         index: usize,
         valid: ValidMapRequest,
     ) -> ServiceResult<Ticket<FoundMap>> {
-        let (store, cache, counts) =
-            (Arc::clone(&self.store), Arc::clone(&self.maps), Arc::clone(&self.counts));
+        let (store, cache, counts, claims, pool) = (
+            Arc::clone(&self.store),
+            Arc::clone(&self.maps),
+            Arc::clone(&self.counts),
+            self.claims.clone(),
+            self.pool.clone(),
+        );
         let key = valid.key();
-        self.computing.join(key, &self.pool, move |control| {
-            counts.maps_computed.fetch_add(1, Ordering::Relaxed);
-            let started = Instant::now();
-            let outcome = compute_map(&class.graphs[index].graph, &valid, &control)
-                .map_err(crate::Error::from)?;
-            let map = Arc::new(ServedMap { outcome, compute_s: started.elapsed().as_secs_f64() });
-            metrics::histogram!(super::observe::MAP_SECONDS).record(map.compute_s);
-            let bytes = postcard::to_allocvec(map.as_ref())
-                .map_err(|e| ServiceError::Unavailable(format!("encoding a map: {e}")))?;
-            store.put_map(&key, &bytes)?;
-            cache.insert(key, Arc::clone(&map));
-            Ok(FoundMap { map, key, cached: false })
+        self.computing.start(key, &self.pool, move |control, admission| async move {
+            let turn = claims
+                .find_or_claim(format!("map/{}", key.hex()), &control, move |s| read_map(s, key));
+            match turn.await? {
+                Turn::Found(map) => {
+                    cache.insert(key, Arc::clone(&map));
+                    Ok(FoundMap { map, key, cached: true })
+                }
+                Turn::Mine(_claim) => {
+                    pool.run_admitted(admission, move || {
+                        counts.maps_computed.fetch_add(1, Ordering::Relaxed);
+                        let started = Instant::now();
+                        let outcome = compute_map(&class.graphs[index].graph, &valid, &control)
+                            .map_err(crate::Error::from)?;
+                        let compute_s = started.elapsed().as_secs_f64();
+                        let map = Arc::new(ServedMap { outcome, compute_s });
+                        metrics::histogram!(super::observe::MAP_SECONDS).record(map.compute_s);
+                        let bytes = postcard::to_allocvec(map.as_ref()).map_err(|e| {
+                            ServiceError::Unavailable(format!("encoding a map: {e}"))
+                        })?;
+                        store.put_map(&key, &bytes)?;
+                        cache.insert(key, Arc::clone(&map));
+                        Ok(FoundMap { map, key, cached: false })
+                    })
+                    .await
+                }
+            }
         })
     }
 
     async fn stored_map(&self, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {
         // Decoded off the runtime too: a map may be hundreds of megabytes.
-        self.with_store(move |s| {
-            let Some(bytes) = s.map(&key)? else { return Ok(None) };
-            match postcard::from_bytes::<ServedMap>(&bytes) {
-                Ok(map) => Ok(Some(Arc::new(map))),
-                // A map is derived data: one that no longer decodes is computed again.
-                Err(e) => {
-                    tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
-                    Ok(None)
-                }
-            }
-        })
-        .await
+        self.with_store(move |s| read_map(s, key)).await
+    }
+}
+
+/// The stored map of `key`, decoded. A map is derived data: one that no
+/// longer decodes is computed again.
+fn read_map(store: &dyn Store, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {
+    let Some(bytes) = store.map(&key)? else { return Ok(None) };
+    match postcard::from_bytes::<ServedMap>(&bytes) {
+        Ok(map) => Ok(Some(Arc::new(map))),
+        Err(e) => {
+            tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
+            Ok(None)
+        }
     }
 }
 
@@ -480,7 +573,7 @@ fn range_labels(text: &str) -> impl Iterator<Item = String> + '_ {
 }
 
 /// Runs short blocking work (a store call) off the runtime's threads.
-async fn blocking<T: Send + 'static>(
+pub(super) async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> ServiceResult<T> + Send + 'static,
 ) -> ServiceResult<T> {
     tokio::task::spawn_blocking(f)

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use tokio::sync::watch;
 
 use super::error::{ServiceError, ServiceResult};
-use super::pool::Pool;
+use super::pool::{Admission, Pool};
 use crate::control::{Control, Progress};
 
 type Outcome<V> = Option<Result<V, Arc<ServiceError>>>;
@@ -51,6 +51,24 @@ where
         pool: &Pool,
         work: impl FnOnce(Control) -> ServiceResult<V> + Send + 'static,
     ) -> ServiceResult<Ticket<V>> {
+        let runner = pool.clone();
+        self.start(key, pool, move |control, admission| async move {
+            runner.run_admitted(admission, move || work(control)).await
+        })
+    }
+
+    /// Like [`Flights::join`], for work that waits on something before
+    /// (or instead of) running on the pool: it gets the place taken for
+    /// it, to run with [`Pool::run_admitted`] when its turn comes.
+    pub fn start<F>(
+        &self,
+        key: K,
+        pool: &Pool,
+        work: impl FnOnce(Control, Admission) -> F + Send + 'static,
+    ) -> ServiceResult<Ticket<V>>
+    where
+        F: Future<Output = ServiceResult<V>> + Send + 'static,
+    {
         let mut inflight = self.inflight.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(ticket) = inflight.get(&key).and_then(|f| Ticket::join(Arc::clone(f))) {
             return Ok(ticket);
@@ -69,10 +87,9 @@ where
         });
         inflight.insert(key.clone(), Arc::clone(&flight));
         let ticket = Ticket::first(Arc::clone(&flight));
-        let (pool, map, mine) = (pool.clone(), Arc::clone(&self.inflight), flight);
+        let (map, mine) = (Arc::clone(&self.inflight), flight);
         tokio::spawn(async move {
-            let result =
-                pool.run_admitted(admission, move || work(control)).await.map_err(Arc::new);
+            let result = work(control, admission).await.map_err(Arc::new);
             let mut inflight = map.lock().unwrap_or_else(|e| e.into_inner());
             if inflight.get(&key).is_some_and(|f| Arc::ptr_eq(f, &mine)) {
                 inflight.remove(&key);

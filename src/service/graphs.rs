@@ -33,7 +33,7 @@ impl GraphService for Graphs {
         request: Request<pb::GetClassRequest>,
     ) -> Result<Response<pb::AgentClass>, Status> {
         let name = request.into_inner().name;
-        let record = self.engine.get()?.class(named(&name, "name")?)?;
+        let record = self.engine.get()?.class(named(&name, "name")?).await?;
         Ok(Response::new(describe::class(&record, self.engine.get()?.built_version(&name))))
     }
 
@@ -44,6 +44,7 @@ impl GraphService for Graphs {
         let engine = self.engine.get()?;
         let classes = engine
             .classes()
+            .await?
             .iter()
             .map(|r| describe::class(r, engine.built_version(&r.definition.name)))
             .collect();
@@ -60,7 +61,7 @@ impl GraphService for Graphs {
         let name = request.into_inner().class_name;
         named(&name, "class_name")?;
         let job = self.engine.get()?.build(&name).await?;
-        let class_version = self.engine.get()?.class(&name)?.version;
+        let class_version = self.engine.get()?.class(&name).await?.version;
         let (tx, events) = channel();
         tokio::spawn(async move {
             let built = match job {
@@ -88,6 +89,6 @@ impl GraphService for Graphs {
         let name = request.into_inner().class_name;
         let engine = self.engine.get()?;
         let built = engine.latest_built(named(&name, "class_name")?).await?;
-        Ok(Response::new(built.describe(engine.class(&name)?.version)))
+        Ok(Response::new(built.describe(engine.class(&name).await?.version)))
     }
 }

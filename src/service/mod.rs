@@ -26,6 +26,7 @@ pub mod pb;
 pub mod pool;
 pub mod queries;
 pub mod server;
+pub mod shared;
 pub mod stream;
 pub mod upload;
 
