@@ -12,8 +12,9 @@
 #   chmod 0644 deploy/secrets/tokens   # see "tokens" below
 #   docker compose -f deploy/compose.yaml --profile single up -d --build
 #
-# or, for the replicas, once the PostgreSQL password (hex, so that it needs
-# no escaping in a URL; kept, since the database keeps the first one):
+# or, for the replicas, make the PostgreSQL password once (hex, so that the
+# URL needs no escaping; keep the file, since the database keeps the
+# password it was created with):
 #
 #   echo "MOTIONCOST_PG_PASSWORD=$(openssl rand -hex 16)" > deploy/secrets/postgres.env
 #   docker compose --env-file deploy/secrets/postgres.env -f deploy/compose.yaml --profile replicas up -d --build
