@@ -13,10 +13,14 @@
 //! - upload throughput of a ~80 MB AMC (a subject-16 run repeated),
 //!   including parse and the durable commit, distinct bytes every run;
 //! - the round-trip p99 while a graph build runs (every bundled sample
-//!   and four more copies of each subject-16 clip), against the idle p99.
+//!   and four more copies of each subject-16 clip), against the idle p99;
+//! - replicas on PostgreSQL ([`replicas`]): answers/s and map requests/s
+//!   for 1-3 replicas, and a store miss on redb against PostgreSQL.
 //!
 //! Run: `cargo bench --bench service` (release profile). About a minute.
 
+#[path = "service/replicas.rs"]
+mod replicas;
 #[path = "../tests/support/mod.rs"]
 mod support;
 
@@ -132,10 +136,11 @@ async fn bench() {
         notes: format!("idle p99 {p99:.3} ms; {samples} samples over a {build_s:.1} s build"),
     });
 
-    print_table(&rows);
     drop(stream);
     drop(channel);
     server.stop().await;
+    replicas::figures(&mut rows).await;
+    print_table(&rows);
 }
 
 struct Row {

@@ -1,6 +1,7 @@
 //! The service end to end: the real server on a real port, talked to
 //! through the generated clients, checked against the library.
 
+#[macro_use]
 mod support;
 
 use std::time::Duration;
@@ -17,13 +18,12 @@ use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::edit::{Edit, derive};
 use motioncost::graph::{GroundPose, MotionGraph};
 use motioncost::mocap::LengthUnit;
-use motioncost::service::Config;
 use motioncost::service::pb::{
     self, cost_map_service_client::CostMapServiceClient, graph_service_client::GraphServiceClient,
     query_service_client::QueryServiceClient,
 };
 use rand::{RngExt, SeedableRng};
-use support::server::{TestServer, build as build_class, put_class, upload_amcs, wounded};
+use support::server::{Backend, TestServer, build as build_class, put_class, upload_amcs, wounded};
 use support::{load_clip, sample, sample_clips};
 use tonic::Code;
 use tonic::transport::Channel;
@@ -34,8 +34,8 @@ async fn upload_soldier(channel: &Channel) -> Vec<String> {
 }
 
 /// A server with the soldier class (and its wounded variant) built.
-async fn soldier_server() -> (TestServer, Channel) {
-    let server = TestServer::start().await;
+async fn soldier_server(store: &Backend) -> (TestServer, Channel) {
+    let server = TestServer::on(store).await;
     let channel = server.channel().await;
     let ids = upload_soldier(&channel).await;
     put_class(&channel, "soldier", &ids, vec![wounded()]).await;
@@ -142,9 +142,8 @@ fn exact() -> pb::MapOptions {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn upload_define_build_with_progress_then_read_back() {
-    let server = TestServer::start().await;
+async fn upload_define_build_with_progress_then_read_back(store: Backend) {
+    let server = TestServer::on(store).await;
     let channel = server.channel().await;
     let ids = upload_soldier(&channel).await;
     assert_eq!(ids.len(), 18);
@@ -215,9 +214,8 @@ async fn upload_define_build_with_progress_then_read_back() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn maps_equal_the_library_bit_for_bit() {
-    let (server, channel) = soldier_server().await;
+async fn maps_equal_the_library_bit_for_bit(store: Backend) {
+    let (server, channel) = soldier_server(&store).await;
     let (base, hurt) = library_soldier();
 
     let (_, walk) = service_map(&channel, model("walk", ""), exact()).await.unwrap();
@@ -275,9 +273,8 @@ async fn maps_equal_the_library_bit_for_bit() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn path_cost_answers_equal_embed() {
-    let (server, channel) = soldier_server().await;
+async fn path_cost_answers_equal_embed(store: Backend) {
+    let (server, channel) = soldier_server(&store).await;
     let (base, _) = library_soldier();
     let map = library_map(&base, &paper_request("run", Algorithm::Exact(ExactParams::default())));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -328,9 +325,8 @@ async fn path_cost_answers_equal_embed() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn reach_first_and_select_equal_the_library() {
-    let (server, channel) = soldier_server().await;
+async fn reach_first_and_select_equal_the_library(store: Backend) {
+    let (server, channel) = soldier_server(&store).await;
     let (base, hurt) = library_soldier();
     let agent = GroundPose::new(0.0, 0.0, 0.0);
     let opponent = GroundPose::new(6.0, 1.0, std::f64::consts::PI);
@@ -416,10 +412,9 @@ async fn reach_first_and_select_equal_the_library() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_restart_keeps_everything_and_maps_come_from_the_store() {
+async fn a_restart_keeps_everything_and_maps_come_from_the_store(store: Backend) {
     let temp = tempfile::tempdir().unwrap();
-    let server = TestServer::start_with(Config::new(temp.path())).await;
+    let server = TestServer::start_with(store.config(temp.path())).await;
     let channel = server.channel().await;
     let ids = upload_soldier(&channel).await;
     put_class(&channel, "soldier", &ids, vec![wounded()]).await;
@@ -428,7 +423,7 @@ async fn a_restart_keeps_everything_and_maps_come_from_the_store() {
     drop(channel);
     server.stop().await;
 
-    let server = TestServer::start_with(Config::new(temp.path())).await;
+    let server = TestServer::start_with(store.config(temp.path())).await;
     let channel = server.channel().await;
     let mut graphs = GraphServiceClient::new(channel.clone());
     let got = graphs
@@ -453,3 +448,11 @@ async fn a_restart_keeps_everything_and_maps_come_from_the_store() {
     assert_eq!(clips.clips.len(), 19);
     server.stop().await;
 }
+
+on_both_stores!(
+    upload_define_build_with_progress_then_read_back,
+    maps_equal_the_library_bit_for_bit,
+    path_cost_answers_equal_embed,
+    reach_first_and_select_equal_the_library,
+    a_restart_keeps_everything_and_maps_come_from_the_store,
+);

@@ -4,6 +4,7 @@
 //! goes, identical work done once, and the standard health and reflection
 //! services.
 
+#[macro_use]
 mod support;
 
 use std::sync::atomic::Ordering;
@@ -13,7 +14,9 @@ use motioncost::service::pb::{
     self, clip_service_client::ClipServiceClient, cost_map_service_client::CostMapServiceClient,
     graph_service_client::GraphServiceClient, query_service_client::QueryServiceClient,
 };
-use support::server::{TestServer, build, put_class, upload_amcs, upload_bytes, wounded};
+use support::server::{
+    Backend, TestServer, build, put_class, slow_map_options, upload_amcs, upload_bytes, wounded,
+};
 use support::{sample, sample_clips, walker};
 use tonic::transport::Channel;
 use tonic::{Code, Status};
@@ -52,9 +55,8 @@ async fn first_event_then<T>(events: &mut tonic::Streaming<T>) -> T {
     events.message().await.expect("streams").expect("an event")
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_uploads_get_invalid_argument_with_the_place_and_leave_nothing() {
-    let server = TestServer::start().await;
+async fn bad_uploads_get_invalid_argument_with_the_place_and_leave_nothing(store: Backend) {
+    let server = TestServer::on(&store).await;
     let channel = server.channel().await;
     let good = bvh(2.0, 1.4);
     let text = String::from_utf8(good.clone()).unwrap();
@@ -115,9 +117,8 @@ async fn bad_uploads_get_invalid_argument_with_the_place_and_leave_nothing() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving() {
-    let server = TestServer::start().await;
+async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store: Backend) {
+    let server = TestServer::on(&store).await;
     let channel = server.channel().await;
     let ids =
         upload_amcs(&channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", Some("run"))).await;
@@ -245,9 +246,8 @@ async fn until_idle(server: &TestServer, threads: usize) -> Duration {
     started.elapsed()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cancelled_build_and_a_cancelled_map_stop() {
-    let server = TestServer::start().await;
+async fn a_cancelled_build_and_a_cancelled_map_stop(store: Backend) {
+    let server = TestServer::on(&store).await;
     let threads = server.engine().pool().idle();
     let channel = server.channel().await;
     slow_class(&channel).await;
@@ -290,14 +290,7 @@ async fn a_cancelled_build_and_a_cancelled_map_stop() {
     put_class(&channel, "walker", &ids, vec![]).await;
     build(&channel, "walker").await;
     let computed = server.engine().counts().maps_computed.load(Ordering::Relaxed);
-    let options = pb::MapOptions {
-        grid: Some(pb::Grid { size_m: 60.0, cells: 240 }),
-        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact {
-            subdivision: Some(2),
-            ..Default::default()
-        })),
-        ..Default::default()
-    };
+    let options = slow_map_options();
     let model = pb::ModelRef {
         class_name: "walker".into(),
         variant: String::new(),
@@ -320,9 +313,8 @@ async fn a_cancelled_build_and_a_cancelled_map_stop() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn eight_identical_requests_compute_once() {
-    let server = TestServer::start().await;
+async fn eight_identical_requests_compute_once(store: Backend) {
+    let server = TestServer::on(&store).await;
     let channel = server.channel().await;
     let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
     put_class(&channel, "soldier", &ids, vec![wounded()]).await;
@@ -375,8 +367,7 @@ async fn futures_join<T: Send + 'static>(
     out
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn health_says_not_serving_until_the_store_is_open() {
+async fn health_says_not_serving_until_the_store_is_open(store: Backend) {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -395,19 +386,16 @@ async fn health_says_not_serving_until_the_store_is_open() {
         .unwrap_err();
     assert_eq!(e.code(), Code::Unavailable, "{e:?}");
     let data = tempfile::tempdir().unwrap();
-    let engine = motioncost::service::Engine::open(&motioncost::service::Config::new(data.path()))
-        .await
-        .unwrap();
+    let engine = motioncost::service::Engine::open(&store.config(data.path())).await.unwrap();
     running.ready(std::sync::Arc::new(engine)).await;
     assert_eq!(health.check(check).await.unwrap().into_inner().status(), ServingStatus::Serving);
     assert_eq!(clip_count(&channel).await, 0);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn health_and_reflection_answer() {
+async fn health_and_reflection_answer(store: Backend) {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
-    let server = TestServer::start().await;
+    let server = TestServer::on(&store).await;
     let channel = server.channel().await;
     let mut health = HealthClient::new(channel.clone());
     for service in ["", "motioncost.v1.ClipService", "motioncost.v1.QueryService"] {
@@ -461,3 +449,12 @@ async fn health_and_reflection_answer() {
     assert!(responses.message().await.unwrap().unwrap().message_response.is_some());
     server.stop().await;
 }
+
+on_both_stores!(
+    bad_uploads_get_invalid_argument_with_the_place_and_leave_nothing,
+    absurd_requests_get_the_right_codes_and_the_server_keeps_serving,
+    a_cancelled_build_and_a_cancelled_map_stop,
+    eight_identical_requests_compute_once,
+    health_says_not_serving_until_the_store_is_open,
+    health_and_reflection_answer,
+);

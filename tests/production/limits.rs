@@ -16,7 +16,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
 use tonic::transport::Channel;
 
-use crate::support::server::{TestServer, build, put_class, upload_amcs};
+use crate::support::server::{TestServer, build, put_class, slow_map_options, upload_amcs};
 use crate::support::{sample, sample_clips};
 
 fn walk_model() -> pb::ModelRef {
@@ -44,14 +44,7 @@ async fn walker(channel: &Channel) {
 
 /// A map request that takes many seconds (an exact search on a big grid).
 pub fn slow_map() -> pb::ComputeCostMapRequest {
-    let options = pb::MapOptions {
-        grid: Some(pb::Grid { size_m: 60.0, cells: 240 }),
-        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact {
-            subdivision: Some(2),
-            ..Default::default()
-        })),
-        ..Default::default()
-    };
+    let options = slow_map_options();
     pb::ComputeCostMapRequest { model: Some(walk_model()), options: Some(options), png: false }
 }
 

@@ -7,6 +7,7 @@
 
 pub mod client;
 pub mod library;
+pub mod postgres;
 pub mod process;
 pub mod rig;
 pub mod server;

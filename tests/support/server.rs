@@ -12,6 +12,62 @@ use motioncost::service::pb::{
 use motioncost::service::{Config, Engine, Options, Running};
 use tonic::transport::Channel;
 
+/// The store a test server runs on: the embedded one in a temporary
+/// directory, or a fresh PostgreSQL database.
+#[derive(Debug, Clone)]
+pub enum Backend {
+    Redb,
+    Postgres(String),
+}
+
+impl Backend {
+    /// A fresh PostgreSQL database, or `None` (the test skips) when
+    /// `MOTIONCOST_TEST_POSTGRES` is unset.
+    pub fn postgres() -> Option<Self> {
+        super::postgres::fresh_database().map(Backend::Postgres)
+    }
+
+    /// The engine's configuration on this store, with `dir` for the
+    /// embedded store's file (and nothing else, with PostgreSQL). Two
+    /// configurations of one backend open the same store.
+    pub fn config(&self, dir: &Path) -> Config {
+        let mut config = Config::new(dir);
+        if let Backend::Postgres(url) = self {
+            config.postgres = Some(url.clone());
+            // Tests run side by side, several servers each.
+            config.store_pool = 4;
+        }
+        config
+    }
+}
+
+/// Runs each named `async fn(Backend)` of a suite on both stores: a test
+/// module `redb` and a test module `postgres` (which skips without
+/// `MOTIONCOST_TEST_POSTGRES`), each with one test per function.
+#[macro_export]
+macro_rules! on_both_stores {
+    ($($test:ident),+ $(,)?) => {
+        mod redb {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $test() {
+                    super::$test($crate::support::server::Backend::Redb).await;
+                }
+            )+
+        }
+        mod postgres {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $test() {
+                    if let Some(store) = $crate::support::server::Backend::postgres() {
+                        super::$test(store).await;
+                    }
+                }
+            )+
+        }
+    };
+}
+
 pub struct TestServer {
     addr: SocketAddr,
     engine: Arc<Engine>,
@@ -28,11 +84,21 @@ impl TestServer {
 
     /// A server with `options` on an empty store.
     pub async fn start_empty(options: &Options) -> Self {
+        Self::start_on(&Backend::Redb, options).await
+    }
+
+    /// A server with `options` on `store`, empty unless another server
+    /// used it before.
+    pub async fn start_on(store: &Backend, options: &Options) -> Self {
         let temp = tempfile::tempdir().expect("temporary data directory");
-        let dir = temp.path().to_path_buf();
-        let mut server = Self::start_with_options(Config::new(&dir), options).await;
+        let mut server = Self::start_with_options(store.config(temp.path()), options).await;
         server._temp = Some(temp);
         server
+    }
+
+    /// A server with default options on `store`.
+    pub async fn on(store: &Backend) -> Self {
+        Self::start_on(store, &Options::default()).await
     }
 
     /// A server on the store in `config.data_dir` (which outlives it).
@@ -221,5 +287,18 @@ pub fn wounded() -> pb::Variant {
             pb::GraphEdit { edit: Some(Edit::DisableBehavior("run".into())) },
             pb::GraphEdit { edit: Some(Edit::MaxSpeedMps(1.6)) },
         ],
+    }
+}
+
+/// Map options that take seconds to compute: an exact 240² map over 60 m
+/// with subdivided moves.
+pub fn slow_map_options() -> pb::MapOptions {
+    pb::MapOptions {
+        grid: Some(pb::Grid { size_m: 60.0, cells: 240 }),
+        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact {
+            subdivision: Some(2),
+            ..Default::default()
+        })),
+        ..Default::default()
     }
 }
