@@ -295,5 +295,15 @@ impl Store for RedbStore {
 }
 
 #[cfg(test)]
-#[path = "embedded_tests.rs"]
-mod tests;
+impl RedbStore {
+    /// Writes raw `bytes` as the record of `key` in `table` (`clips` or
+    /// `classes`), for tests of unreadable records.
+    pub(super) fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        let def = match table {
+            CLIPS_NAME => CLIPS,
+            CLASSES_NAME => CLASSES,
+            _ => panic!("no raw writes to {table}"),
+        };
+        self.put("test", def, table, key, bytes).unwrap();
+    }
+}

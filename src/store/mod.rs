@@ -16,9 +16,14 @@
 mod embedded;
 mod postgres;
 pub mod records;
+#[cfg(test)]
+mod tests;
 
 pub use embedded::{DEFAULT_CACHE_BYTES, RedbStore};
 pub use postgres::PgStore;
+/// Test helpers: fresh PostgreSQL databases (`tests/support/postgres.rs`).
+#[doc(hidden)]
+pub use postgres::testing;
 pub use records::{
     BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
     ThresholdSetting, VariantRecord,
@@ -52,8 +57,10 @@ pub enum StoreError {
 pub trait Store: Send + Sync {
     /// Stores a clip's record and its uploaded bytes. Returns `false`,
     /// writing nothing, when a clip of that id is already stored, so that
-    /// a retried upload is harmless. An AMC's `skeleton` must name a
-    /// stored clip, else [`StoreError::UnknownClip`].
+    /// a retried upload is harmless; of two processes racing on one
+    /// upload, one gets `true` and the other `false`, neither an error.
+    /// An AMC's `skeleton` must name a stored clip, else
+    /// [`StoreError::UnknownClip`].
     fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError>;
 
     fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError>;

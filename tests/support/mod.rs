@@ -2,11 +2,13 @@
 //! procedural walker whose motion is known exactly, a studio-sized mixed
 //! library ([`library`]), the process's peak memory, the server in
 //! process ([`server`]), the real binary as a child ([`process`]) and
-//! mixed traffic against it ([`soak`], through [`client`]).
+//! mixed traffic against it ([`soak`], through [`client`]), and fresh
+//! PostgreSQL databases ([`postgres`]).
 #![allow(dead_code)]
 
 pub mod client;
 pub mod library;
+pub mod postgres;
 pub mod process;
 pub mod rig;
 pub mod server;

@@ -1,16 +1,109 @@
-//! Tests of [`RedbStore`] on real files in temporary directories.
+//! The [`Store`] contract, tested on every backend: each test below is a
+//! function over a [`Backend`], run once on [`RedbStore`] (real files in a
+//! temporary directory) and once on [`PgStore`] (a fresh database of the
+//! server `MOTIONCOST_TEST_POSTGRES` names; skipped when it is unset).
+//! PostgreSQL's own tests are in `postgres/tests.rs`.
 
 use super::*;
 use crate::ErrorKind;
-use crate::store::{BuildSettings, ClassClip, ThresholdSetting};
+use crate::digest::Digest;
 
-fn open() -> (tempfile::TempDir, RedbStore) {
-    let dir = tempfile::tempdir().unwrap();
-    let store = RedbStore::open(&dir.path().join("data")).unwrap();
-    (dir, store)
+/// A store under test and a way to reach its data behind it.
+trait Backend {
+    /// A store on empty data; `None` when the backend is unavailable.
+    fn fresh() -> Option<Self>
+    where
+        Self: Sized;
+    fn store(&self) -> &dyn Store;
+    /// Closes the store and opens it again on the same data.
+    fn reopen(&mut self);
+    /// Writes raw `bytes` as the record of `key` in `table` (`clips` or
+    /// `classes`), bypassing the encoding.
+    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]);
 }
 
-fn clip(id: &str) -> ClipRecord {
+struct Redb {
+    dir: tempfile::TempDir,
+    store: Option<RedbStore>,
+}
+
+impl Backend for Redb {
+    fn fresh() -> Option<Self> {
+        let dir = tempfile::tempdir().unwrap();
+        let store = RedbStore::open(&dir.path().join("data")).unwrap();
+        Some(Self { dir, store: Some(store) })
+    }
+    fn store(&self) -> &dyn Store {
+        self.store.as_ref().unwrap()
+    }
+    fn reopen(&mut self) {
+        self.store = None; // redb locks its file: close before opening
+        self.store = Some(RedbStore::open(&self.dir.path().join("data")).unwrap());
+    }
+    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        self.store.as_ref().unwrap().put_raw(table, key, bytes);
+    }
+}
+
+struct Pg {
+    url: String,
+    store: PgStore,
+}
+
+impl Backend for Pg {
+    fn fresh() -> Option<Self> {
+        let url = testing::fresh_database()?;
+        let store = PgStore::connect(&url, 4).unwrap();
+        Some(Self { url, store })
+    }
+    fn store(&self) -> &dyn Store {
+        &self.store
+    }
+    fn reopen(&mut self) {
+        self.store = PgStore::connect(&self.url, 4).unwrap();
+    }
+    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        self.store.put_raw(table, key, bytes);
+    }
+}
+
+/// Declares each test once per backend: `redb::NAME` and `postgres::NAME`.
+macro_rules! on_every_backend {
+    ($($name:ident),* $(,)?) => {
+        mod redb {
+            $(#[test]
+            fn $name() {
+                super::run::<super::Redb>(super::$name);
+            })*
+        }
+        mod postgres {
+            $(#[test]
+            fn $name() {
+                super::run::<super::Pg>(super::$name);
+            })*
+        }
+    };
+}
+
+on_every_backend!(
+    put_clip_is_idempotent,
+    an_amc_needs_its_skeleton_stored,
+    clips_page_in_id_order,
+    delete_refused_while_in_use,
+    class_versions,
+    graphs_and_maps_round_trip,
+    everything_survives_reopening,
+    garbage_records_are_corrupt_not_panics,
+    size_grows_with_data,
+);
+
+fn run<B: Backend>(test: fn(&mut dyn Backend)) {
+    if let Some(mut backend) = B::fresh() {
+        test(&mut backend);
+    }
+}
+
+pub(super) fn clip(id: &str) -> ClipRecord {
     ClipRecord {
         id: id.into(),
         name: format!("{id}.bvh"),
@@ -30,11 +123,11 @@ fn clip(id: &str) -> ClipRecord {
     }
 }
 
-fn amc(id: &str, asf: &str) -> ClipRecord {
+pub(super) fn amc(id: &str, asf: &str) -> ClipRecord {
     ClipRecord { format: "amc".into(), skeleton: Some(asf.into()), ..clip(id) }
 }
 
-fn class(name: &str, clips: &[&str]) -> ClassDefinition {
+pub(super) fn class(name: &str, clips: &[&str]) -> ClassDefinition {
     ClassDefinition {
         name: name.into(),
         clips: clips
@@ -54,9 +147,8 @@ fn ids(clips: &[ClipRecord]) -> Vec<&str> {
     clips.iter().map(|c| c.id.as_str()).collect()
 }
 
-#[test]
-fn put_clip_is_idempotent() {
-    let (_dir, store) = open();
+fn put_clip_is_idempotent(b: &mut dyn Backend) {
+    let store = b.store();
     assert!(store.put_clip(&clip("a"), b"first").unwrap());
     let changed = ClipRecord { name: "other".into(), ..clip("a") };
     assert!(!store.put_clip(&changed, b"second").unwrap());
@@ -66,18 +158,16 @@ fn put_clip_is_idempotent() {
     assert_eq!(store.clip_bytes("b").unwrap(), None);
 }
 
-#[test]
-fn an_amc_needs_its_skeleton_stored() {
-    let (_dir, store) = open();
+fn an_amc_needs_its_skeleton_stored(b: &mut dyn Backend) {
+    let store = b.store();
     let err = store.put_clip(&amc("m", "s"), b"amc").unwrap_err();
     assert!(matches!(&err, StoreError::UnknownClip { id } if id == "s"), "{err}");
     assert_eq!(store.clip("m").unwrap(), None);
     assert_eq!(store.clip_bytes("m").unwrap(), None);
 }
 
-#[test]
-fn clips_page_in_id_order() {
-    let (_dir, store) = open();
+fn clips_page_in_id_order(b: &mut dyn Backend) {
+    let store = b.store();
     for id in ["c3", "c0", "c4", "c1", "c2"] {
         store.put_clip(&clip(id), id.as_bytes()).unwrap();
     }
@@ -94,9 +184,8 @@ fn clips_page_in_id_order() {
     assert_eq!(ids(&store.clips(Some("b"), 10).unwrap()).len(), 5);
 }
 
-#[test]
-fn delete_refused_while_in_use() {
-    let (_dir, store) = open();
+fn delete_refused_while_in_use(b: &mut dyn Backend) {
+    let store = b.store();
     store.put_clip(&clip("a"), b"a").unwrap();
     store.put_clip(&clip("s"), b"asf").unwrap();
     store.put_clip(&amc("m", "s"), b"amc").unwrap();
@@ -121,9 +210,8 @@ fn delete_refused_while_in_use() {
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::NotFound);
 }
 
-#[test]
-fn class_versions() {
-    let (_dir, store) = open();
+fn class_versions(b: &mut dyn Backend) {
+    let store = b.store();
     store.put_clip(&clip("a"), b"a").unwrap();
     store.put_clip(&clip("b"), b"b").unwrap();
     assert_eq!(store.put_class(&class("walker", &["a"])).unwrap().version, 1);
@@ -144,9 +232,8 @@ fn class_versions() {
     assert_eq!(names, ["crawler", "walker"]);
 }
 
-#[test]
-fn graphs_and_maps_round_trip() {
-    let (_dir, store) = open();
+fn graphs_and_maps_round_trip(b: &mut dyn Backend) {
+    let store = b.store();
     let graph = |version| GraphRecord {
         class: "walker".into(),
         version,
@@ -166,19 +253,18 @@ fn graphs_and_maps_round_trip() {
     assert_eq!(store.map(&Digest::of(b"other")).unwrap(), None);
 }
 
-#[test]
-fn everything_survives_reopening() {
-    let dir = tempfile::tempdir().unwrap();
+fn everything_survives_reopening(b: &mut dyn Backend) {
     let key = Digest::of(b"request");
     let graph = GraphRecord { class: "walker".into(), version: 1, graph: vec![7], report: vec![] };
     {
-        let store = RedbStore::open(dir.path()).unwrap();
+        let store = b.store();
         store.put_clip(&clip("a"), b"bytes").unwrap();
         store.put_class(&class("walker", &["a"])).unwrap();
         store.put_graph(&graph).unwrap();
         store.put_map(&key, b"map").unwrap();
     }
-    let store = RedbStore::open(dir.path()).unwrap();
+    b.reopen();
+    let store = b.store();
     assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
     assert_eq!(store.clip_bytes("a").unwrap().as_deref(), Some(&b"bytes"[..]));
     assert_eq!(store.class("walker").unwrap().unwrap().version, 1);
@@ -187,14 +273,11 @@ fn everything_survives_reopening() {
     assert_eq!(store.put_class(&class("walker", &["a"])).unwrap().version, 1);
 }
 
-#[test]
-fn garbage_records_are_corrupt_not_panics() {
-    let (_dir, store) = open();
-    store.put_clip(&clip("a"), b"a").unwrap();
-    let txn = store.db.begin_write().unwrap();
-    txn.open_table(CLIPS).unwrap().insert("bad", &[1u8, 0xff, 0xff][..]).unwrap();
-    txn.open_table(CLASSES).unwrap().insert("broken", &[7u8][..]).unwrap();
-    txn.commit().unwrap();
+fn garbage_records_are_corrupt_not_panics(b: &mut dyn Backend) {
+    b.store().put_clip(&clip("a"), b"a").unwrap();
+    b.put_raw("clips", "bad", &[1u8, 0xff, 0xff]);
+    b.put_raw("classes", "broken", &[7u8]);
+    let store = b.store();
 
     assert_eq!(corrupt_at(store.clip("bad")), ("clips", "bad".into()));
     assert_eq!(corrupt_at(store.clips(None, 10)), ("clips", "bad".into()));
@@ -205,6 +288,30 @@ fn garbage_records_are_corrupt_not_panics() {
     let err = store.clip("bad").unwrap_err();
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::Internal);
     assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
+}
+
+fn size_grows_with_data(b: &mut dyn Backend) {
+    let store = b.store();
+    let before = store.size_bytes().unwrap();
+    assert!(before > 0);
+    store.put_map(&Digest::of(b"big"), &noise(4 << 20, 1)).unwrap();
+    let after = store.size_bytes().unwrap();
+    assert!(after >= before + (1 << 20), "{before} -> {after}");
+}
+
+/// `len` bytes that do not compress (xorshift64 from `seed`), so that a
+/// compressing engine stores them at full size.
+pub(super) fn noise(len: usize, seed: u64) -> Vec<u8> {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut out = Vec::with_capacity(len + 8);
+    while out.len() < len {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+    out.truncate(len);
+    out
 }
 
 /// Where a result says the store is corrupt.

@@ -1,0 +1,542 @@
+//! A [`Store`] in a PostgreSQL database, shared by every replica.
+//!
+//! The driver is `tokio-postgres` behind a `deadpool-postgres` pool. The
+//! store owns a small tokio runtime of its own (one worker thread,
+//! `motioncost-pg`) that drives the connections, so that they do not
+//! depend on the server's runtime, which may be shutting down while the
+//! last writes commit. [`Store`] is synchronous and its callers are on
+//! blocking threads, so every method is `runtime.block_on(..)`.
+//!
+//! The schema is versioned ([`migrate`]); large values are split into
+//! chunks ([`chunks`]). Catalog writes (clips and classes) are serialized
+//! across every replica by an advisory lock, see [`CATALOG_LOCK`].
+
+mod chunks;
+mod migrate;
+#[doc(hidden)]
+pub mod testing;
+#[cfg(test)]
+mod tests;
+
+use std::future::Future;
+use std::time::Duration;
+
+use deadpool_postgres::{
+    GenericClient, Manager, ManagerConfig, Pool, PoolError, RecyclingMethod, TimeoutType,
+    Transaction,
+};
+use tokio_postgres::types::ToSql;
+use tokio_postgres::{NoTls, Row};
+
+use super::records::{decode, encode};
+use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, Leases, Store, StoreError};
+use crate::digest::Digest;
+
+/// How long connecting, or waiting for a pooled connection, may take
+/// before the operation fails instead of hanging.
+const TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The `pg_advisory_xact_lock` key that every catalog write (`put_clip`,
+/// `delete_clip`, `put_class`) takes first: "moti" "on" in ASCII, then 2
+/// (1 is the migrations' key), unlikely to be any other application's.
+///
+/// Those writes check other rows than the ones they change (a class's
+/// clips exist, a clip is not listed by any class), which row locks alone
+/// do not protect: a `put_class` and a `delete_clip` on two replicas could
+/// each pass its check before the other commits, leaving a class naming a
+/// deleted clip, and two `put_class` of one new name could both choose
+/// version 1. Serializing catalog writes is the simplest correct answer,
+/// and cheap because they are rare (redb serializes every write anyway).
+/// The transaction stays READ COMMITTED on purpose: each statement after
+/// the lock sees everything the previous holder committed.
+const CATALOG_LOCK: i64 = 0x6d6f_7469_6f6e_0002;
+
+/// Every table of ours, for [`Store::size_bytes`].
+const TABLES: [&str; 9] = [
+    "schema_migrations",
+    "clips",
+    "clip_chunks",
+    "classes",
+    "graphs",
+    "graph_chunks",
+    "maps",
+    "map_chunks",
+    "leases",
+];
+
+/// A [`Store`] in a PostgreSQL database, shared by every replica.
+pub struct PgStore {
+    pool: Pool,
+    /// The URL without its password, for messages.
+    url: String,
+    timeout: Duration,
+    /// Declared last, so dropped after the pool.
+    runtime: OwnRuntime,
+}
+
+/// The store's runtime, shut down in the background when dropped: a plain
+/// drop would block until its tasks end, and panics when it happens
+/// inside another runtime.
+struct OwnRuntime(Option<tokio::runtime::Runtime>);
+
+impl Drop for OwnRuntime {
+    fn drop(&mut self) {
+        if let Some(runtime) = self.0.take() {
+            runtime.shutdown_background();
+        }
+    }
+}
+
+/// Turns a driver error into [`StoreError::Database`] naming the store
+/// operation.
+trait Context<T> {
+    fn ctx(self, op: &str) -> Result<T, StoreError>;
+}
+
+impl<T> Context<T> for Result<T, tokio_postgres::Error> {
+    fn ctx(self, op: &str) -> Result<T, StoreError> {
+        self.map_err(|e| StoreError::Database(format!("{op}: {e}")))
+    }
+}
+
+type Params<'a> = &'a [&'a (dyn ToSql + Sync)];
+
+/// A statement's rows; statements are prepared once per connection.
+async fn query(
+    c: &impl GenericClient,
+    op: &str,
+    sql: &str,
+    params: Params<'_>,
+) -> Result<Vec<Row>, StoreError> {
+    let statement = c.prepare_cached(sql).await.ctx(op)?;
+    c.query(&statement, params).await.ctx(op)
+}
+
+async fn query_opt(
+    c: &impl GenericClient,
+    op: &str,
+    sql: &str,
+    params: Params<'_>,
+) -> Result<Option<Row>, StoreError> {
+    let statement = c.prepare_cached(sql).await.ctx(op)?;
+    c.query_opt(&statement, params).await.ctx(op)
+}
+
+/// Runs a statement; the number of rows it changed.
+async fn execute(
+    c: &impl GenericClient,
+    op: &str,
+    sql: &str,
+    params: Params<'_>,
+) -> Result<u64, StoreError> {
+    let statement = c.prepare_cached(sql).await.ctx(op)?;
+    c.execute(&statement, params).await.ctx(op)
+}
+
+/// A transaction holding [`CATALOG_LOCK`] until it ends.
+async fn catalog_transaction<'c>(
+    client: &'c mut deadpool_postgres::Client,
+    op: &str,
+) -> Result<Transaction<'c>, StoreError> {
+    let txn = client.transaction().await.ctx(op)?;
+    execute(&txn, op, "SELECT pg_advisory_xact_lock($1)", &[&CATALOG_LOCK]).await?;
+    Ok(txn)
+}
+
+/// A version as the database keeps it (`bigint`).
+fn sql_version(version: u64) -> Result<i64, StoreError> {
+    i64::try_from(version)
+        .map_err(|_| StoreError::Database(format!("version {version} exceeds PostgreSQL's bigint")))
+}
+
+impl PgStore {
+    /// Connects with a pool of up to `pool_size` connections and brings
+    /// the schema up to date ([`migrate`]). Connecting, and every wait for
+    /// a pooled connection later, fails after 10 s rather than hang.
+    ///
+    /// Blocking: call it off the async runtime. Like every method of the
+    /// store, it runs `block_on` on the store's own runtime, which panics
+    /// when called from a thread that is running async code.
+    pub fn connect(url: &str, pool_size: usize) -> Result<Self, StoreError> {
+        Self::connect_with(url, pool_size, TIMEOUT)
+    }
+
+    fn connect_with(url: &str, pool_size: usize, timeout: Duration) -> Result<Self, StoreError> {
+        let redacted = Self::redact(url);
+        let mut config: tokio_postgres::Config = url
+            .parse()
+            .map_err(|e| StoreError::Database(format!("invalid PostgreSQL URL {redacted}: {e}")))?;
+        config.connect_timeout(timeout);
+        if config.get_application_name().is_none() {
+            config.application_name("motioncost");
+        }
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("motioncost-pg")
+            .enable_all()
+            .build()
+            .map_err(|e| StoreError::Database(format!("starting the PostgreSQL runtime: {e}")))?;
+        let runtime = OwnRuntime(Some(runtime));
+        let manager = Manager::from_config(
+            config,
+            NoTls,
+            ManagerConfig { recycling_method: RecyclingMethod::Fast },
+        );
+        let pool = Pool::builder(manager)
+            .max_size(pool_size.max(1))
+            .runtime(deadpool_postgres::Runtime::Tokio1)
+            .wait_timeout(Some(timeout))
+            .create_timeout(Some(timeout))
+            .recycle_timeout(Some(timeout))
+            .build()
+            .map_err(|e| StoreError::Database(format!("pool for {redacted}: {e}")))?;
+        let store = Self { pool, url: redacted, timeout, runtime };
+        store.block_on(async {
+            let mut client = store.client("connect").await?;
+            migrate::run(&mut client, &store.url).await
+        })?;
+        Ok(store)
+    }
+
+    /// `url` with any password replaced by `***`, for logs: the one in a
+    /// URL's user info, and any `password=` parameter or keyword.
+    pub fn redact(url: &str) -> String {
+        let mut out = url.to_owned();
+        if let Some(scheme_end) = out.find("://") {
+            let rest = scheme_end + 3;
+            let authority_end = out[rest..].find(['/', '?']).map_or(out.len(), |i| rest + i);
+            if let Some(at) = out[rest..authority_end].rfind('@')
+                && let Some(colon) = out[rest..rest + at].find(':')
+            {
+                out.replace_range(rest + colon + 1..rest + at, "***");
+            }
+        }
+        let mut from = 0;
+        while let Some(i) = out[from..].find("password=") {
+            let start = from + i + "password=".len();
+            let end = out[start..].find(['&', ' ']).map_or(out.len(), |j| start + j);
+            out.replace_range(start..end, "***");
+            from = start + 3;
+        }
+        out
+    }
+
+    fn block_on<F: Future>(&self, future: F) -> F::Output {
+        self.runtime.0.as_ref().expect("runtime lives as long as the store").block_on(future)
+    }
+
+    /// A pooled connection, or an error naming the server, within the
+    /// timeout.
+    async fn client(&self, op: &str) -> Result<deadpool_postgres::Client, StoreError> {
+        self.pool.get().await.map_err(|e| {
+            let (url, secs) = (&self.url, self.timeout.as_secs_f64());
+            StoreError::Database(match e {
+                PoolError::Timeout(TimeoutType::Wait) => {
+                    format!("{op}: no connection to {url} free within {secs} s")
+                }
+                PoolError::Timeout(_) => {
+                    format!("{op}: connecting to {url} timed out after {secs} s")
+                }
+                PoolError::Backend(e) => format!("{op}: connecting to {url}: {e}"),
+                e => format!("{op}: connection pool of {url}: {e}"),
+            })
+        })
+    }
+
+    /// Runs `sql` on a pooled connection, for tests that need to reach
+    /// behind the store.
+    #[cfg(test)]
+    fn sql(&self, sql: &str, params: Params<'_>) -> Vec<Row> {
+        self.block_on(async {
+            let client = self.client("test").await?;
+            client.query(sql, params).await.ctx("test")
+        })
+        .unwrap_or_else(|e| panic!("{sql}: {e}"))
+    }
+
+    /// Writes raw `bytes` as the record of `key` in `table` (`clips` or
+    /// `classes`), for tests of unreadable records.
+    #[cfg(test)]
+    pub(in crate::store) fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        let sql = match table {
+            "clips" => {
+                "INSERT INTO clips (id, record, bytes_chunks, bytes_size) VALUES ($1, $2, 0, 0)"
+            }
+            "classes" => "INSERT INTO classes (name, version, record) VALUES ($1, 0, $2)",
+            _ => panic!("no raw writes to {table}"),
+        };
+        self.sql(sql, &[&key, &bytes]);
+    }
+
+    /// Replaces a value kept in chunks: its parent row with `upsert`
+    /// (`key…, chunks, size`), its old chunks with `clear` (`key…`), the
+    /// new ones with `insert` (`key…, n, bytes`), in one transaction.
+    async fn put_chunked(
+        &self,
+        op: &str,
+        [upsert, clear, insert]: [&str; 3],
+        key: Params<'_>,
+        bytes: &[u8],
+    ) -> Result<(), StoreError> {
+        let (count, size) = chunks::shape(bytes)?;
+        let mut client = self.client(op).await?;
+        let txn = client.transaction().await.ctx(op)?;
+        let parent: Vec<&(dyn ToSql + Sync)> =
+            key.iter().copied().chain([&count as _, &size as _]).collect();
+        // The upsert locks the parent row, so that two writers of one key
+        // replace its chunks one after the other.
+        execute(&txn, op, upsert, &parent).await?;
+        execute(&txn, op, clear, key).await?;
+        chunks::write(&txn, op, insert, key, bytes).await?;
+        txn.commit().await.ctx(op)
+    }
+}
+
+impl Store for PgStore {
+    fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
+        const OP: &str = "put_clip";
+        let record = encode(clip)?;
+        let (count, size) = chunks::shape(bytes)?;
+        self.block_on(async {
+            let mut client = self.client(OP).await?;
+            let txn = catalog_transaction(&mut client, OP).await?;
+            // Under the lock a conflict cannot happen between check and
+            // insert, but DO NOTHING says what is meant: a stored id wins.
+            let inserted = execute(
+                &txn,
+                OP,
+                "INSERT INTO clips (id, record, bytes_chunks, bytes_size) VALUES ($1, $2, $3, $4) \
+                 ON CONFLICT (id) DO NOTHING",
+                &[&clip.id, &record, &count, &size],
+            )
+            .await?;
+            if inserted == 0 {
+                return Ok(false); // dropping the transaction rolls it back
+            }
+            if let Some(skeleton) = &clip.skeleton {
+                let sql = "SELECT 1 FROM clips WHERE id = $1 AND id <> $2";
+                if query_opt(&txn, OP, sql, &[skeleton, &clip.id]).await?.is_none() {
+                    return Err(StoreError::UnknownClip { id: skeleton.clone() });
+                }
+            }
+            let insert = "INSERT INTO clip_chunks (id, n, bytes) VALUES ($1, $2, $3)";
+            chunks::write(&txn, OP, insert, &[&clip.id], bytes).await?;
+            txn.commit().await.ctx(OP)?;
+            Ok(true)
+        })
+    }
+
+    fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
+        const OP: &str = "clip";
+        let row = self.block_on(async {
+            let client = self.client(OP).await?;
+            query_opt(&client, OP, "SELECT record FROM clips WHERE id = $1", &[&id]).await
+        })?;
+        row.map(|r| decode("clips", id, r.get(0))).transpose()
+    }
+
+    fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        const OP: &str = "clip_bytes";
+        self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT p.bytes_chunks, p.bytes_size, c.n, c.bytes \
+                       FROM clips p LEFT JOIN clip_chunks c ON c.id = p.id \
+                       WHERE p.id = $1 ORDER BY c.n";
+            chunks::read(&client, OP, sql, &[&id], "clip_chunks", || id.to_owned()).await
+        })
+    }
+
+    fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError> {
+        const OP: &str = "clips";
+        let limit = i64::try_from(limit).unwrap_or(i64::MAX);
+        let rows = self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT id, record FROM clips WHERE $1::text IS NULL OR id > $1 \
+                       ORDER BY id LIMIT $2";
+            query(&client, OP, sql, &[&after, &limit]).await
+        })?;
+        rows.iter().map(|r| decode("clips", r.get(0), r.get(1))).collect()
+    }
+
+    fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
+        const OP: &str = "delete_clip";
+        self.block_on(async {
+            let mut client = self.client(OP).await?;
+            let txn = catalog_transaction(&mut client, OP).await?;
+            if query_opt(&txn, OP, "SELECT 1 FROM clips WHERE id = $1", &[&id]).await?.is_none() {
+                return Err(StoreError::NotFound { what: "clip", id: id.to_owned() });
+            }
+            // Full scans, as in redb: deletes are rare and tables hold
+            // hundreds of rows.
+            let sql = "SELECT name, record FROM classes ORDER BY name";
+            for row in query(&txn, OP, sql, &[]).await? {
+                let name: &str = row.get(0);
+                let class: ClassRecord = decode("classes", name, row.get(1))?;
+                if class.definition.clips.iter().any(|c| c.clip_id == id) {
+                    let by = format!("class {name}");
+                    return Err(StoreError::InUse { id: id.to_owned(), by });
+                }
+            }
+            for row in query(&txn, OP, "SELECT id, record FROM clips ORDER BY id", &[]).await? {
+                let other: &str = row.get(0);
+                let clip: ClipRecord = decode("clips", other, row.get(1))?;
+                if clip.skeleton.as_deref() == Some(id) {
+                    let by = format!("clip {other}");
+                    return Err(StoreError::InUse { id: id.to_owned(), by });
+                }
+            }
+            // Its chunks go with it (ON DELETE CASCADE).
+            execute(&txn, OP, "DELETE FROM clips WHERE id = $1", &[&id]).await?;
+            txn.commit().await.ctx(OP)
+        })
+    }
+
+    fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
+        const OP: &str = "put_class";
+        let name = definition.name.as_str();
+        self.block_on(async {
+            let mut client = self.client(OP).await?;
+            let txn = catalog_transaction(&mut client, OP).await?;
+            let ids: Vec<&str> = definition.clips.iter().map(|c| c.clip_id.as_str()).collect();
+            let sql = "SELECT id FROM clips WHERE id = ANY($1)";
+            let stored = query(&txn, OP, sql, &[&ids]).await?;
+            let stored: Vec<&str> = stored.iter().map(|r| r.get(0)).collect();
+            if let Some(missing) = ids.iter().find(|id| !stored.contains(id)) {
+                return Err(StoreError::UnknownClip { id: (*missing).to_owned() });
+            }
+            let sql = "SELECT record FROM classes WHERE name = $1";
+            let previous = query_opt(&txn, OP, sql, &[&name]).await?;
+            let previous: Option<ClassRecord> =
+                previous.map(|r| decode("classes", name, r.get(0))).transpose()?;
+            let version = match previous {
+                // A retried request must not bump the version.
+                Some(p) if p.definition == *definition => return Ok(p),
+                Some(p) => p.version + 1,
+                None => 1,
+            };
+            let record = ClassRecord { definition: definition.clone(), version };
+            let sql = "INSERT INTO classes (name, version, record) VALUES ($1, $2, $3) \
+                       ON CONFLICT (name) DO UPDATE SET version = EXCLUDED.version, \
+                       record = EXCLUDED.record";
+            execute(&txn, OP, sql, &[&name, &sql_version(version)?, &encode(&record)?]).await?;
+            txn.commit().await.ctx(OP)?;
+            Ok(record)
+        })
+    }
+
+    fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
+        const OP: &str = "class";
+        let row = self.block_on(async {
+            let client = self.client(OP).await?;
+            query_opt(&client, OP, "SELECT record FROM classes WHERE name = $1", &[&name]).await
+        })?;
+        row.map(|r| decode("classes", name, r.get(0))).transpose()
+    }
+
+    fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
+        const OP: &str = "classes";
+        let rows = self.block_on(async {
+            let client = self.client(OP).await?;
+            query(&client, OP, "SELECT name, record FROM classes ORDER BY name", &[]).await
+        })?;
+        rows.iter().map(|r| decode("classes", r.get(0), r.get(1))).collect()
+    }
+
+    fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
+        let record = encode(graph)?;
+        let version = sql_version(graph.version)?;
+        let sql = [
+            "INSERT INTO graphs (class, version, chunks, size) VALUES ($1, $2, $3, $4) \
+             ON CONFLICT (class, version) DO UPDATE SET chunks = EXCLUDED.chunks, \
+             size = EXCLUDED.size",
+            "DELETE FROM graph_chunks WHERE class = $1 AND version = $2",
+            "INSERT INTO graph_chunks (class, version, n, bytes) VALUES ($1, $2, $3, $4)",
+        ];
+        let key: Params<'_> = &[&graph.class, &version];
+        self.block_on(self.put_chunked("put_graph", sql, key, &record))
+    }
+
+    fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError> {
+        const OP: &str = "graph";
+        let key = || format!("{class} v{version}");
+        let Ok(sql_version) = i64::try_from(version) else { return Ok(None) };
+        let record = self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT p.chunks, p.size, c.n, c.bytes FROM graphs p \
+                       LEFT JOIN graph_chunks c ON (c.class, c.version) = (p.class, p.version) \
+                       WHERE p.class = $1 AND p.version = $2 ORDER BY c.n";
+            chunks::read(&client, OP, sql, &[&class, &sql_version], "graph_chunks", key).await
+        })?;
+        record.map(|b| decode("graphs", &key(), &b)).transpose()
+    }
+
+    fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
+        let sql = [
+            "INSERT INTO maps (key, chunks, size) VALUES ($1, $2, $3) \
+             ON CONFLICT (key) DO UPDATE SET chunks = EXCLUDED.chunks, size = EXCLUDED.size",
+            "DELETE FROM map_chunks WHERE key = $1",
+            "INSERT INTO map_chunks (key, n, bytes) VALUES ($1, $2, $3)",
+        ];
+        let key = &key.0[..];
+        self.block_on(self.put_chunked("put_map", sql, &[&key], bytes))
+    }
+
+    fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+        const OP: &str = "map";
+        let hex = || key.to_string();
+        let key = &key.0[..];
+        self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT p.chunks, p.size, c.n, c.bytes \
+                       FROM maps p LEFT JOIN map_chunks c ON c.key = p.key \
+                       WHERE p.key = $1 ORDER BY c.n";
+            chunks::read(&client, OP, sql, &[&key], "map_chunks", hex).await
+        })
+    }
+
+    fn size_bytes(&self) -> Result<u64, StoreError> {
+        const OP: &str = "size_bytes";
+        let row = self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT coalesce(sum(pg_total_relation_size(t::regclass)), 0)::bigint \
+                       FROM unnest($1::text[]) AS t";
+            query(&client, OP, sql, &[&&TABLES[..]]).await
+        })?;
+        let size: i64 = row.first().map_or(0, |r| r.get(0));
+        Ok(size.max(0) as u64)
+    }
+
+    fn leases(&self) -> Option<&dyn Leases> {
+        Some(self)
+    }
+}
+
+impl Leases for PgStore {
+    fn claim(&self, key: &str, holder: &str, ttl: Duration) -> Result<bool, StoreError> {
+        const OP: &str = "claim";
+        let ttl = ttl.as_secs_f64();
+        self.block_on(async {
+            let client = self.client(OP).await?;
+            // One statement: free, lapsed or our own claims are taken (the
+            // update's WHERE), and a running claim of another holder
+            // leaves no row to return. now() is the database's clock.
+            let sql = "INSERT INTO leases (key, holder, expires) \
+                       VALUES ($1, $2, now() + make_interval(secs => $3)) \
+                       ON CONFLICT (key) DO UPDATE \
+                       SET holder = EXCLUDED.holder, expires = EXCLUDED.expires \
+                       WHERE leases.holder = EXCLUDED.holder OR leases.expires < now() \
+                       RETURNING 1";
+            let row = query_opt(&client, OP, sql, &[&key, &holder, &ttl]).await?;
+            Ok(row.is_some())
+        })
+    }
+
+    fn release(&self, key: &str, holder: &str) -> Result<(), StoreError> {
+        const OP: &str = "release";
+        self.block_on(async {
+            let client = self.client(OP).await?;
+            let sql = "DELETE FROM leases WHERE key = $1 AND holder = $2";
+            execute(&client, OP, sql, &[&key, &holder]).await.map(drop)
+        })
+    }
+}

@@ -1,0 +1,86 @@
+//! Fresh PostgreSQL databases for tests and benches, on the server that
+//! [`ENV`] names; the one implementation behind `tests/support/postgres.rs`.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use tokio_postgres::NoTls;
+
+use super::PgStore;
+
+/// The environment variable with an admin URL of the test server, e.g.
+/// `postgres://postgres@127.0.0.1:5432/postgres`.
+pub const ENV: &str = "MOTIONCOST_TEST_POSTGRES";
+
+/// Creates an empty database `mc_<pid>_<counter>_<nanos>` on the server
+/// that [`ENV`] names and returns its URL. When [`ENV`] is unset (or
+/// empty) it prints `skipped: set MOTIONCOST_TEST_POSTGRES` to stderr and
+/// returns `None`, so that a caller just returns.
+///
+/// # Panics
+///
+/// When the server cannot be reached or refuses: a test that was asked
+/// to use PostgreSQL must not pass without it.
+pub fn fresh_database() -> Option<String> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let admin = std::env::var(ENV).ok().filter(|url| !url.is_empty());
+    let Some(admin) = admin else {
+        eprintln!("skipped: set {ENV}");
+        return None;
+    };
+    let nanos = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    let counter = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let name = format!("mc_{}_{counter}_{nanos}", std::process::id());
+    // On a thread of its own: the caller may be on an async runtime,
+    // where starting another would panic.
+    let created = std::thread::scope(|s| s.spawn(|| create(&admin, &name)).join());
+    if let Err(e) = created.expect("creating a test database") {
+        panic!("creating database {name} on {}: {e}", PgStore::redact(&admin));
+    }
+    Some(with_database(&admin, &name))
+}
+
+fn create(admin: &str, name: &str) -> Result<(), tokio_postgres::Error> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("a runtime for creating a test database");
+    runtime.block_on(async {
+        let (client, connection) = tokio_postgres::connect(admin, NoTls).await?;
+        let connection = tokio::spawn(connection);
+        client.batch_execute(&format!("CREATE DATABASE {name}")).await?;
+        drop(client);
+        let _ = connection.await;
+        Ok(())
+    })
+}
+
+/// `url` naming database `name` instead of its own.
+fn with_database(url: &str, name: &str) -> String {
+    let Some(scheme_end) = url.find("://") else {
+        // Keyword form: a later keyword overrides an earlier one.
+        return format!("{url} dbname={name}");
+    };
+    let (base, query) = url.split_at(url.find('?').unwrap_or(url.len()));
+    let authority = scheme_end + 3;
+    let host_end = base[authority..].find('/').map_or(base.len(), |i| authority + i);
+    format!("{}/{name}{query}", &base[..host_end])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::with_database;
+
+    #[test]
+    fn urls_name_the_new_database() {
+        let cases = [
+            ("postgres://postgres@127.0.0.1:5432/postgres", "postgres://postgres@127.0.0.1:5432/d"),
+            ("postgres://u@h", "postgres://u@h/d"),
+            ("postgresql://u@h/x?sslmode=disable", "postgresql://u@h/d?sslmode=disable"),
+            ("host=h user=u", "host=h user=u dbname=d"),
+        ];
+        for (url, expected) in cases {
+            assert_eq!(with_database(url, "d"), expected);
+        }
+    }
+}
