@@ -136,6 +136,8 @@ async fn bench() {
     drop(stream);
     drop(channel);
     server.stop().await;
+
+    tokio::task::spawn_blocking(store_round_trips).await.expect("store round trips");
 }
 
 struct Row {
@@ -440,4 +442,107 @@ async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usiz
     builder.await.expect("build");
     let n = busy.len();
     (percentile_ms(&mut busy, 0.99), n, build_s)
+}
+
+/// The store alone, per backend: p50 and p99 over [`CALLS`] calls each of
+/// `class(name)` (the version check every request makes), `map(key)` of
+/// a 1 MB stored map (a cache miss served by the store) and `put_map` of
+/// 1 MB, replacing one key (a durable commit). RedbStore in a temporary
+/// directory; PgStore on a fresh database of `MOTIONCOST_TEST_POSTGRES`,
+/// skipped when it is unset. Synchronous, like the store: run it on a
+/// blocking thread.
+fn store_round_trips() {
+    use motioncost::digest::Digest;
+    use motioncost::store::{
+        BuildSettings, ClassClip, ClassDefinition, ClipRecord, PgStore, RedbStore, Store,
+        ThresholdSetting,
+    };
+    const CALLS: usize = 2000;
+    const MAP_BYTES: usize = 1 << 20;
+
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let redb = RedbStore::open(dir.path()).expect("redb store");
+    let mut stores: Vec<(&str, Box<dyn Store>)> = vec![("redb", Box::new(redb))];
+    match support::postgres::fresh_database() {
+        Some(url) => {
+            let pg = PgStore::connect(&url, 4).expect("PostgreSQL store");
+            stores.push(("postgres", Box::new(pg)));
+        }
+        None => {
+            println!("\nstore round trips: PostgreSQL skipped (MOTIONCOST_TEST_POSTGRES unset)")
+        }
+    }
+
+    // Incompressible bytes (xorshift), so that no engine stores less.
+    let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+    let map: Vec<u8> = (0..MAP_BYTES / 8)
+        .flat_map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x.to_le_bytes()
+        })
+        .collect();
+    let clip = ClipRecord {
+        id: "c".into(),
+        name: "c.bvh".into(),
+        format: "bvh".into(),
+        unit: "auto".into(),
+        meters_per_unit: 0.01,
+        unit_inferred: true,
+        skeleton: None,
+        labels: vec!["walk".into()],
+        label_ranges: String::new(),
+        frames: 120,
+        fps: 120.0,
+        duration_s: 1.0,
+        joints: 31,
+        height_m: 1.75,
+        size_bytes: 5,
+    };
+    let class = ClassDefinition {
+        name: "walker".into(),
+        clips: vec![ClassClip { clip_id: "c".into(), labels: vec!["walk".into()] }],
+        build: BuildSettings {
+            fps: 30.0,
+            window: 10,
+            threshold: ThresholdSetting::Percentile(0.2),
+        },
+        variants: vec![],
+    };
+    let show =
+        |ms: f64| if ms < 1.0 { format!("{:.0} µs", ms * 1e3) } else { format!("{ms:.2} ms") };
+    let time = |f: &mut dyn FnMut()| {
+        for _ in 0..20 {
+            f(); // warm-up: pooled connections, prepared statements, caches
+        }
+        let mut samples: Vec<Duration> = (0..CALLS)
+            .map(|_| {
+                let started = Instant::now();
+                f();
+                started.elapsed()
+            })
+            .collect();
+        let p50 = percentile_ms(&mut samples, 0.5);
+        format!("{} / {}", show(p50), show(percentile_ms(&mut samples, 0.99)))
+    };
+
+    println!("\nstore round trips, {CALLS} calls each, p50 / p99\n");
+    println!("| store | class(name) | map(key), 1 MB | put_map, 1 MB |");
+    println!("| --- | --- | --- | --- |");
+    for (name, store) in &stores {
+        let key = Digest::of(b"bench map");
+        store.put_clip(&clip, b"bytes").expect("put_clip");
+        store.put_class(&class).expect("put_class");
+        store.put_map(&key, &map).expect("put_map");
+        let class = time(&mut || {
+            store.class("walker").expect("class").expect("stored class");
+        });
+        let read = time(&mut || {
+            let bytes = store.map(&key).expect("map").expect("stored map");
+            assert_eq!(bytes.len(), MAP_BYTES);
+        });
+        let write = time(&mut || store.put_map(&key, &map).expect("put_map"));
+        println!("| {name} | {class} | {read} | {write} |");
+    }
 }
