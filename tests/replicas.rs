@@ -16,9 +16,7 @@ use motioncost::service::pb::{
     query_service_client::QueryServiceClient,
 };
 use support::process::Served;
-use support::server::{
-    Backend, TestServer, build, put_class, slow_map_options, upload_amcs, wounded,
-};
+use support::server::{Backend, TestServer, build, put_class, slow_map_options, upload_amcs};
 use support::{sample, sample_clips};
 use tonic::Code;
 use tonic::transport::Channel;
@@ -45,9 +43,13 @@ fn map_request(options: pb::MapOptions) -> pb::ComputeCostMapRequest {
     pb::ComputeCostMapRequest { model: Some(walk()), options: Some(options), png: false }
 }
 
+/// A map quick to compute (grassfire), for tests about who computes it.
 fn small_map() -> pb::ComputeCostMapRequest {
-    let grid = Some(pb::Grid { size_m: 20.0, cells: 40 });
-    map_request(pb::MapOptions { grid, ..Default::default() })
+    map_request(pb::MapOptions {
+        grid: Some(pb::Grid { size_m: 20.0, cells: 40 }),
+        algorithm: Some(pb::map_options::Algorithm::Grassfire(pb::Grassfire {})),
+        ..Default::default()
+    })
 }
 
 /// The map a request ends with, or its status.
@@ -85,7 +87,7 @@ async fn uploaded_on_one_built_on_another_queried_on_a_third() {
     let [a, b, c] =
         [servers[0].channel().await, servers[1].channel().await, servers[2].channel().await];
     let ids = upload_walks(&a).await;
-    put_class(&a, "walker", &ids, vec![wounded()]).await;
+    put_class(&a, "walker", &ids, vec![]).await;
     let (_, graph) = build(&b, "walker").await;
     assert_eq!(builds_run(&servers), [0, 1, 0]);
 
@@ -110,6 +112,7 @@ async fn uploaded_on_one_built_on_another_queried_on_a_third() {
     assert_eq!(again.seconds_f32, map.seconds_f32);
     assert_eq!(maps_computed(&servers), [0, 0, 1]);
     assert_eq!(builds_run(&servers), [0, 1, 0], "nobody built twice");
+    drop((a, b, c, queries));
     for server in servers {
         server.stop().await;
     }
@@ -142,6 +145,7 @@ async fn eight_identical_maps_over_three_replicas_compute_once() {
         assert_eq!(map.seconds_f32, maps[0].seconds_f32);
         assert_eq!(map.reachable, maps[0].reachable);
     }
+    drop(first);
     for server in servers {
         server.stop().await;
     }
@@ -167,6 +171,7 @@ async fn a_class_change_on_one_replica_is_seen_by_the_next_query_on_another() {
     build(&a, "walker").await;
     let after = cost_map(&b, small_map()).await.unwrap();
     assert_ne!(after.cache_key, before.cache_key, "the map of the new graph");
+    drop((a, b, graphs));
     for server in servers {
         server.stop().await;
     }

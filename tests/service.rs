@@ -143,7 +143,7 @@ fn exact() -> pb::MapOptions {
 }
 
 async fn upload_define_build_with_progress_then_read_back(store: Backend) {
-    let server = TestServer::on(store).await;
+    let server = TestServer::on(&store).await;
     let channel = server.channel().await;
     let ids = upload_soldier(&channel).await;
     assert_eq!(ids.len(), 18);

@@ -15,7 +15,7 @@ use motioncost::service::pb::cost_map_service_client::CostMapServiceClient;
 
 use super::support::server::{Backend, TestServer, build, put_class, upload_amcs};
 use super::support::{sample, sample_clips};
-use super::{MAP_CALLS, Row, answer_rates, compute_map, percentile_ms};
+use super::{MAP_CALLS, Row, answer_rates, bench_options, compute_map, percentile_ms};
 
 pub async fn figures(rows: &mut Vec<Row>) {
     let Some(store) = Backend::postgres() else {
@@ -33,7 +33,7 @@ pub async fn figures(rows: &mut Vec<Row>) {
     for n in 1..=3 {
         let mut servers = Vec::new();
         for _ in 0..n {
-            servers.push(TestServer::on(&store).await);
+            servers.push(TestServer::start_on(&store, &bench_options()).await);
         }
         let mut channels = Vec::new();
         for s in &servers {
@@ -134,7 +134,7 @@ async fn miss_ms(store: &Backend) -> f64 {
     let temp = tempfile::tempdir().expect("temporary directory");
     let mut config = store.config(temp.path());
     config.cache_bytes = 0;
-    let server = TestServer::start_with(config).await;
+    let server = TestServer::start_with_options(config, &bench_options()).await;
     let channel = server.channel().await;
     if matches!(store, Backend::Redb) {
         let ids =
