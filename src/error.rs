@@ -32,6 +32,9 @@ pub enum ErrorKind {
     DeadlineExceeded,
     /// A bug or an environment failure, not the caller's doing.
     Internal,
+    /// Something the crate depends on (the store's database server) cannot
+    /// be reached now; the same request may succeed later.
+    Unavailable,
 }
 
 /// Any error of the crate.
@@ -97,6 +100,7 @@ impl Error {
                 StoreError::NotFound { .. } | StoreError::UnknownClip { .. } => K::NotFound,
                 StoreError::InUse { .. } => K::FailedPrecondition,
                 StoreError::Corrupt { .. } | StoreError::Database(_) => K::Internal,
+                StoreError::Unavailable(_) => K::Unavailable,
             },
         }
     }

@@ -96,7 +96,7 @@ impl From<ServiceError> for Status {
             Some(ErrorKind::Cancelled) => Code::Cancelled,
             Some(ErrorKind::DeadlineExceeded) => Code::DeadlineExceeded,
             Some(ErrorKind::Internal) => Code::Internal,
-            None => Code::Unavailable,
+            Some(ErrorKind::Unavailable) | None => Code::Unavailable,
         };
         let message = e.to_string();
         if code == Code::Internal {

@@ -48,6 +48,10 @@ pub enum StoreError {
     /// names the operation and table.
     #[error("store: {0}")]
     Database(String),
+    /// The database server cannot be reached now (refused, gone, out of
+    /// connections, shutting down): the same operation may succeed later.
+    #[error("store unavailable: {0}")]
+    Unavailable(String),
 }
 
 /// Durable storage of everything the service must not lose.

@@ -87,16 +87,36 @@ impl Drop for OwnRuntime {
     }
 }
 
-/// Turns a driver error into [`StoreError::Database`] naming the store
-/// operation.
+/// Turns a driver error into a [`StoreError`] naming the store operation:
+/// [`StoreError::Unavailable`] when the server could not be reached or
+/// went away, so that callers may retry, else [`StoreError::Database`].
 trait Context<T> {
     fn ctx(self, op: &str) -> Result<T, StoreError>;
 }
 
 impl<T> Context<T> for Result<T, tokio_postgres::Error> {
     fn ctx(self, op: &str) -> Result<T, StoreError> {
-        self.map_err(|e| StoreError::Database(format!("{op}: {e}")))
+        self.map_err(|e| {
+            let message = format!("{op}: {e}");
+            if unreachable(&e) {
+                StoreError::Unavailable(message)
+            } else {
+                StoreError::Database(message)
+            }
+        })
     }
+}
+
+/// Whether `e` says the server is out of reach rather than the request
+/// wrong: a closed connection, an I/O error, or SQLSTATE class 08
+/// (connection exception), 53300 (too many connections), 57P01-57P03
+/// (shutting down, starting up).
+fn unreachable(e: &tokio_postgres::Error) -> bool {
+    if let Some(db) = e.as_db_error() {
+        let code = db.code().code();
+        return code.starts_with("08") || code == "53300" || code.starts_with("57P0");
+    }
+    e.is_closed() || std::error::Error::source(e).is_some_and(|s| s.is::<std::io::Error>())
 }
 
 type Params<'a> = &'a [&'a (dyn ToSql + Sync)];
@@ -230,7 +250,7 @@ impl PgStore {
     async fn client(&self, op: &str) -> Result<deadpool_postgres::Client, StoreError> {
         self.pool.get().await.map_err(|e| {
             let (url, secs) = (&self.url, self.timeout.as_secs_f64());
-            StoreError::Database(match e {
+            StoreError::Unavailable(match e {
                 PoolError::Timeout(TimeoutType::Wait) => {
                     format!("{op}: no connection to {url} free within {secs} s")
                 }

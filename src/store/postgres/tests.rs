@@ -204,6 +204,7 @@ fn an_unreachable_server_fails_fast() {
     let started = Instant::now();
     let err = PgStore::connect(&url, 1).err().expect("nothing listens there");
     assert!(started.elapsed() < TIMEOUT, "{:?}", started.elapsed());
+    assert!(matches!(err, StoreError::Unavailable(_)), "worth a retry: {err:?}");
     let message = err.to_string();
     let redacted = format!("postgres://motioncost:***@127.0.0.1:{port}/db");
     assert!(message.contains(&redacted) && !message.contains("secret"), "{message}");
@@ -216,6 +217,33 @@ fn an_unreachable_server_fails_fast() {
     let elapsed = started.elapsed();
     assert!(elapsed < Duration::from_secs(5), "{elapsed:?}");
     assert!(err.to_string().contains("timed out after 0.5 s"), "{err}");
+}
+
+#[test]
+fn connections_the_server_dropped_are_unavailable_then_replaced() {
+    let Some((url, store)) = fresh() else { return };
+    store.put_clip(&clip("a"), b"abc").unwrap();
+    let name = url.rsplit('/').next().unwrap().to_string();
+    let admin = std::env::var(testing::ENV).unwrap();
+    let killer = PgStore::connect(&admin, 1).unwrap();
+    let killed = killer.sql(
+        "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity WHERE datname = $1",
+        &[&name],
+    );
+    assert!(killed[0].get::<_, i64>(0) >= 1, "the store had a connection");
+    // The dropped connection fails its next use as worth a retry; the pool
+    // then opens a new one.
+    let mut outcomes = Vec::new();
+    for _ in 0..3 {
+        outcomes.push(store.clip("a"));
+    }
+    for outcome in &outcomes {
+        match outcome {
+            Ok(found) => assert_eq!(found.as_ref().map(|c| c.id.as_str()), Some("a")),
+            Err(e) => assert!(matches!(e, StoreError::Unavailable(_)), "{e:?}"),
+        }
+    }
+    assert!(outcomes.last().unwrap().is_ok(), "reconnected: {outcomes:?}");
 }
 
 #[test]
