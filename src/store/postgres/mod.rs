@@ -17,16 +17,19 @@ mod migrate;
 pub mod testing;
 #[cfg(test)]
 mod tests;
+mod tls;
 
+use std::error::Error as _;
 use std::future::Future;
+use std::path::Path;
 use std::time::Duration;
 
 use deadpool_postgres::{
     GenericClient, Manager, ManagerConfig, Pool, PoolError, RecyclingMethod, TimeoutType,
     Transaction,
 };
+use tokio_postgres::Row;
 use tokio_postgres::types::ToSql;
-use tokio_postgres::{NoTls, Row};
 
 use super::records::{decode, encode};
 use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, Leases, Store, StoreError};
@@ -157,15 +160,37 @@ impl PgStore {
     /// Blocking: call it off the async runtime. Like every method of the
     /// store, it runs `block_on` on the store's own runtime, which panics
     /// when called from a thread that is running async code.
+    ///
+    /// The URL's `sslmode` decides TLS: `disable`, `prefer` (the default:
+    /// TLS when the server offers it, its certificate unchecked, as in
+    /// libpq) or `require` (TLS, with a certificate that chains to the
+    /// system's roots and names the host).
     pub fn connect(url: &str, pool_size: usize) -> Result<Self, StoreError> {
-        Self::connect_with(url, pool_size, TIMEOUT)
+        Self::connect_with_ca(url, pool_size, None)
     }
 
-    fn connect_with(url: &str, pool_size: usize, timeout: Duration) -> Result<Self, StoreError> {
+    /// [`PgStore::connect`], trusting also the CA certificates in the PEM
+    /// file `ca` for the server's certificate; only with `sslmode=require`,
+    /// the one mode that checks it.
+    pub fn connect_with_ca(
+        url: &str,
+        pool_size: usize,
+        ca: Option<&Path>,
+    ) -> Result<Self, StoreError> {
+        Self::connect_with(url, pool_size, ca, TIMEOUT)
+    }
+
+    fn connect_with(
+        url: &str,
+        pool_size: usize,
+        ca: Option<&Path>,
+        timeout: Duration,
+    ) -> Result<Self, StoreError> {
         let redacted = Self::redact(url);
         let mut config: tokio_postgres::Config = url
             .parse()
             .map_err(|e| StoreError::Database(format!("invalid PostgreSQL URL {redacted}: {e}")))?;
+        let tls = tls::connector(config.get_ssl_mode(), ca, &redacted)?;
         config.connect_timeout(timeout);
         if config.get_application_name().is_none() {
             config.application_name("motioncost");
@@ -179,7 +204,7 @@ impl PgStore {
         let runtime = OwnRuntime(Some(runtime));
         let manager = Manager::from_config(
             config,
-            NoTls,
+            tls,
             ManagerConfig { recycling_method: RecyclingMethod::Fast },
         );
         let pool = Pool::builder(manager)
@@ -237,7 +262,17 @@ impl PgStore {
                 PoolError::Timeout(_) => {
                     format!("{op}: connecting to {url} timed out after {secs} s")
                 }
-                PoolError::Backend(e) => format!("{op}: connecting to {url}: {e}"),
+                // The driver's own message leaves out the cause (refused,
+                // certificate not trusted, ...): its sources say it.
+                PoolError::Backend(e) => {
+                    let mut message = format!("{op}: connecting to {url}: {e}");
+                    let mut source = e.source();
+                    while let Some(cause) = source {
+                        message = format!("{message}: {cause}");
+                        source = cause.source();
+                    }
+                    message
+                }
                 e => format!("{op}: connection pool of {url}: {e}"),
             })
         })
