@@ -36,6 +36,10 @@ pub struct ServeArgs {
     /// line, to keep the password out of `ps`.
     #[arg(long, env = "MOTIONCOST_STORE", value_name = "URL", hide_env_values = true)]
     pub store: Option<String>,
+    /// PEM CA certificates the PostgreSQL server's certificate must chain
+    /// to, beside the system's roots (with `sslmode=require` in `--store`).
+    #[arg(long, value_name = "FILE")]
+    pub store_ca: Option<PathBuf>,
     /// Connections to the PostgreSQL store.
     #[arg(long, default_value_t = 8)]
     pub store_pool: usize,
@@ -120,6 +124,12 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
             bail!("--store {}: only postgres:// URLs are known", PgStore::redact(url));
         }
         config.postgres = Some(url.clone());
+    }
+    if let Some(ca) = &args.store_ca {
+        if config.postgres.is_none() {
+            bail!("--store-ca {}: only with a PostgreSQL --store", ca.display());
+        }
+        config.postgres_ca = Some(ca.clone());
     }
     if args.store_pool == 0 {
         bail!("--store-pool must be at least 1");

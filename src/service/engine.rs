@@ -33,6 +33,9 @@ pub struct Config {
     /// The URL of a PostgreSQL store shared with other replicas, used
     /// instead of the embedded one.
     pub postgres: Option<String>,
+    /// PEM CA certificates the PostgreSQL server's certificate may chain
+    /// to, beside the system's roots (checked with `sslmode=require`).
+    pub postgres_ca: Option<PathBuf>,
     /// Connections to the PostgreSQL store.
     pub store_pool: usize,
     /// How long a claim on shared work lasts unless renewed.
@@ -57,6 +60,7 @@ impl Config {
         Self {
             data_dir: data_dir.into(),
             postgres: None,
+            postgres_ca: None,
             store_pool: 8,
             lease: Duration::from_secs(10),
             cache_bytes: 256 << 20,
@@ -129,8 +133,9 @@ impl Engine {
     pub async fn open(config: &Config) -> ServiceResult<Self> {
         let store: Arc<dyn Store> = match &config.postgres {
             Some(url) => {
-                let (url, pool) = (url.clone(), config.store_pool);
-                Arc::new(blocking(move || Ok(PgStore::connect(&url, pool)?)).await?)
+                let (url, pool, ca) = (url.clone(), config.store_pool, config.postgres_ca.clone());
+                let connect = move || Ok(PgStore::connect_with_ca(&url, pool, ca.as_deref())?);
+                Arc::new(blocking(connect).await?)
             }
             None => {
                 let (dir, cache) = (config.data_dir.clone(), config.store_cache_bytes);
