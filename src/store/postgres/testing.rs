@@ -12,6 +12,10 @@ use super::PgStore;
 /// `postgres://postgres@127.0.0.1:5432/postgres`.
 pub const ENV: &str = "MOTIONCOST_TEST_POSTGRES";
 
+/// The environment variable with the PEM file of the CA that signed the
+/// test server's certificate, when the server speaks TLS (`.ci/postgres`).
+pub const CA_ENV: &str = "MOTIONCOST_TEST_POSTGRES_CA";
+
 /// Creates an empty database `mc_<pid>_<counter>_<nanos>` on the server
 /// that [`ENV`] names and returns its URL. When [`ENV`] is unset (or
 /// empty) it prints `skipped: set MOTIONCOST_TEST_POSTGRES` to stderr and
@@ -67,9 +71,39 @@ fn with_database(url: &str, name: &str) -> String {
     format!("{}/{name}{query}", &base[..host_end])
 }
 
+/// `url` with the connection parameter `key=value` added, in a URL's
+/// query or as one more keyword.
+pub fn with_param(url: &str, key: &str, value: &str) -> String {
+    if !url.contains("://") {
+        return format!("{url} {key}={value}");
+    }
+    let separator = match url.find('?') {
+        None => '?',
+        Some(i) if i + 1 == url.len() || url.ends_with('&') => {
+            return format!("{url}{key}={value}");
+        }
+        Some(_) => '&',
+    };
+    format!("{url}{separator}{key}={value}")
+}
+
 #[cfg(test)]
 mod tests {
-    use super::with_database;
+    use super::{with_database, with_param};
+
+    #[test]
+    fn params_join_the_query() {
+        let cases = [
+            ("postgres://u@h/d", "postgres://u@h/d?sslmode=require"),
+            ("postgres://u@h/d?", "postgres://u@h/d?sslmode=require"),
+            ("postgres://u@h/d?a=1", "postgres://u@h/d?a=1&sslmode=require"),
+            ("postgres://u@h/d?a=1&", "postgres://u@h/d?a=1&sslmode=require"),
+            ("host=h user=u", "host=h user=u sslmode=require"),
+        ];
+        for (url, expected) in cases {
+            assert_eq!(with_param(url, "sslmode", "require"), expected);
+        }
+    }
 
     #[test]
     fn urls_name_the_new_database() {

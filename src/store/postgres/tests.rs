@@ -1,9 +1,12 @@
 //! PostgreSQL's own tests, on fresh databases of the server that
 //! `MOTIONCOST_TEST_POSTGRES` names (each skipped when it is unset):
 //! migrations, chunking, leases, races between replicas, and failing fast
-//! without a server. The [`Store`] contract is tested in `store/tests.rs`.
+//! without a server, TLS by `sslmode` (when `MOTIONCOST_TEST_POSTGRES_CA`
+//! names the CA of a server that speaks it). The [`Store`] contract is
+//! tested in `store/tests.rs`.
 
 use std::net::TcpListener;
+use std::path::PathBuf;
 use std::sync::Barrier;
 use std::thread;
 use std::time::{Duration, Instant};
@@ -212,7 +215,7 @@ fn an_unreachable_server_fails_fast() {
     let silent = TcpListener::bind("127.0.0.1:0").unwrap();
     let url = format!("postgres://u@{}/db", silent.local_addr().unwrap());
     let started = Instant::now();
-    let err = PgStore::connect_with(&url, 1, Duration::from_millis(500)).err().unwrap();
+    let err = PgStore::connect_with(&url, 1, None, Duration::from_millis(500)).err().unwrap();
     let elapsed = started.elapsed();
     assert!(elapsed < Duration::from_secs(5), "{elapsed:?}");
     assert!(err.to_string().contains("timed out after 0.5 s"), "{err}");
@@ -247,4 +250,94 @@ fn dropping_inside_a_runtime_neither_blocks_nor_panics() {
     let Some((_url, store)) = fresh() else { return };
     let runtime = tokio::runtime::Builder::new_current_thread().build().unwrap();
     runtime.block_on(async move { drop(store) });
+}
+
+/// A fresh database's URL with `sslmode`, and the CA of the server's
+/// certificate; `None` (skipped) unless the test server speaks TLS.
+fn fresh_tls(sslmode: &str) -> Option<(String, PathBuf)> {
+    let ca = std::env::var_os(testing::CA_ENV).filter(|ca| !ca.is_empty());
+    let Some(ca) = ca else {
+        eprintln!("skipped: set {}", testing::CA_ENV);
+        return None;
+    };
+    let url = testing::fresh_database()?;
+    Some((testing::with_param(&url, "sslmode", sslmode), PathBuf::from(ca)))
+}
+
+/// Whether the store's connection is TLS, as the server sees it.
+fn is_tls(store: &PgStore) -> bool {
+    store.sql("SELECT ssl FROM pg_stat_ssl WHERE pid = pg_backend_pid()", &[])[0].get(0)
+}
+
+#[test]
+fn require_with_the_ca_is_tls_and_works() {
+    let Some((url, ca)) = fresh_tls("require") else { return };
+    let store = PgStore::connect_with_ca(&url, 2, Some(&ca)).unwrap();
+    assert!(is_tls(&store), "sslmode=require must be TLS");
+    assert!(store.put_clip(&clip("a"), b"over tls").unwrap());
+    assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
+    assert_eq!(store.clip_bytes("a").unwrap().as_deref(), Some(&b"over tls"[..]));
+
+    // The certificate must also name the host: reach the same server as
+    // a name it was not issued for.
+    if let Some(wrong) = url.contains("@127.0.0.1:").then(|| {
+        let url = url.replacen("@127.0.0.1:", "@wrong.invalid:", 1);
+        testing::with_param(&url, "hostaddr", "127.0.0.1")
+    }) {
+        let err = PgStore::connect_with_ca(&wrong, 1, Some(&ca)).err().expect("a wrong name");
+        let message = err.to_string();
+        assert!(message.contains("not valid for name"), "{message}");
+    }
+}
+
+#[test]
+fn require_without_the_ca_fails_fast_on_the_certificate() {
+    let Some((url, _ca)) = fresh_tls("require") else { return };
+    let url = url.replacen("postgres@", "postgres:secret@", 1);
+    let started = Instant::now();
+    let err = PgStore::connect(&url, 1).err().expect("a certificate from an unknown CA");
+    let elapsed = started.elapsed();
+    assert!(elapsed < Duration::from_secs(5), "{elapsed:?}");
+    assert!(matches!(err, StoreError::Database(_)), "{err:?}");
+    let message = err.to_string();
+    assert!(message.contains("invalid peer certificate: UnknownIssuer"), "{message}");
+    assert!(message.contains(&PgStore::redact(&url)) && !message.contains("secret"), "{message}");
+}
+
+#[test]
+fn disable_is_plaintext_and_prefer_is_unchecked_tls() {
+    let Some((url, _ca)) = fresh_tls("disable") else { return };
+    let store = PgStore::connect(&url, 1).unwrap();
+    assert!(!is_tls(&store), "sslmode=disable must be plaintext");
+    assert!(store.put_clip(&clip("a"), b"plain").unwrap());
+    // The default, prefer, takes the TLS the server offers, with a
+    // certificate no root of the system's vouches for, as libpq does.
+    let prefer = url.replacen("sslmode=disable", "sslmode=prefer", 1);
+    let store = PgStore::connect(&prefer, 1).unwrap();
+    assert!(is_tls(&store), "sslmode=prefer must take the server's TLS");
+    assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
+}
+
+#[test]
+fn bad_ca_files_are_clear_errors() {
+    // Each is refused before connecting: no server needed.
+    let url = "postgres://u@127.0.0.1:1/db?sslmode=require";
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.pem");
+    let empty = dir.path().join("empty.pem");
+    std::fs::write(&empty, "not a certificate\n").unwrap();
+    let garbage = dir.path().join("garbage.pem");
+    std::fs::write(&garbage, "-----BEGIN CERTIFICATE-----\nAAAA\n-----END CERTIFICATE-----\n")
+        .unwrap();
+    for (ca, why) in [(&missing, "No such file"), (&empty, "no PEM"), (&garbage, "certificate 1")] {
+        let err = PgStore::connect_with_ca(url, 1, Some(ca)).err().expect("a bad CA file");
+        let message = err.to_string();
+        let named = format!("PostgreSQL CA file {}", ca.display());
+        assert!(message.contains(&named) && message.contains(why), "{message}");
+    }
+    // A CA file is only of use with sslmode=require.
+    for url in ["postgres://u@127.0.0.1:1/db", "postgres://u@127.0.0.1:1/db?sslmode=disable"] {
+        let err = PgStore::connect_with_ca(url, 1, Some(&empty)).err().expect("no require");
+        assert!(err.to_string().contains("checked only with sslmode=require"), "{url}: {err}");
+    }
 }
