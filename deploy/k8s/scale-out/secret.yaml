@@ -11,8 +11,12 @@
 #   every pod runs the schema migrations at start (under an advisory lock,
 #   so pods may start together).
 # - A password with characters such as @ : / ? # % must be percent-encoded.
-# - sslmode: outside a network you trust end to end, reach PostgreSQL over
-#   TLS; sslmode=require refuses a connection without it.
+# - sslmode=require: TLS only, and the server's certificate must chain to
+#   the image's CA certificates (Debian's ca-certificates) and name HOST;
+#   for a private CA, mount its PEM file and pass `--store-ca FILE`.
+#   Without sslmode (prefer), TLS is used when the server offers it but
+#   its certificate is not checked; sslmode=disable is plaintext. Outside
+#   a network you trust end to end, keep sslmode=require.
 apiVersion: v1
 kind: Secret
 metadata:
