@@ -168,7 +168,11 @@ fn print_table(rows: &[Row]) {
     println!("| figure | measured | target | met | notes |");
     println!("| --- | --- | --- | --- | --- |");
     for r in rows {
-        let met = if r.met { "yes" } else { "NO" };
+        let met = match (r.target.as_str(), r.met) {
+            (replicas::NO_TARGET, _) => "—",
+            (_, true) => "yes",
+            (_, false) => "NO",
+        };
         println!("| {} | {} | {} | {met} | {} |", r.figure, r.value, r.target, r.notes);
     }
 }

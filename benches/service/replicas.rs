@@ -11,11 +11,17 @@
 
 use std::time::{Duration, Instant};
 
+use motioncost::digest::Digest;
 use motioncost::service::pb::cost_map_service_client::CostMapServiceClient;
+use motioncost::store::{PgStore, Store};
 
 use super::support::server::{Backend, TestServer, build, put_class, upload_amcs};
 use super::support::{sample, sample_clips};
 use super::{MAP_CALLS, Row, answer_rates, bench_options, compute_map, percentile_ms};
+
+/// What the replica rows are measured against: nothing, since on one
+/// machine's cores replicas show what they cost, not what they scale to.
+pub const NO_TARGET: &str = "—";
 
 pub async fn figures(rows: &mut Vec<Row>) {
     let Some(store) = Backend::postgres() else {
@@ -55,7 +61,7 @@ pub async fn figures(rows: &mut Vec<Row>) {
         rows.push(Row {
             figure: format!("path-cost answers/s, {n} replica(s) on PostgreSQL"),
             value: format!("{:.2}M/s", total / 1e6),
-            target: "—".into(),
+            target: NO_TARGET.into(),
             met: true,
             notes: format!("one pipelined stream per replica, batches of {}", super::BATCH),
         });
@@ -65,7 +71,7 @@ pub async fn figures(rows: &mut Vec<Row>) {
         rows.push(Row {
             figure: format!("cost-map requests/s, {n} replica(s) on PostgreSQL"),
             value: format!("{per_s:.0}/s"),
-            target: "—".into(),
+            target: NO_TARGET.into(),
             met: true,
             notes: format!(
                 "{MAP_CALLS} calls of the 100×100 exact map over the replicas; each replica's \
@@ -79,19 +85,43 @@ pub async fn figures(rows: &mut Vec<Row>) {
         }
     }
 
-    let redb = miss_ms(&Backend::Redb).await;
-    let postgres = miss_ms(&store).await;
+    let (redb, _) = miss_ms(&Backend::Redb).await;
+    let (postgres, key) = miss_ms(&store).await;
+    let Backend::Postgres(url) = store else { unreachable!("a PostgreSQL backend") };
+    let (check, read) = tokio::task::spawn_blocking(move || miss_round_trips_ms(&url, key))
+        .await
+        .expect("round trips");
+    let added = postgres - redb;
     rows.push(Row {
         figure: "map request missing the LRU, read from the store, p50".into(),
         value: format!("redb {redb:.3} ms, PostgreSQL {postgres:.3} ms"),
-        target: "PostgreSQL ≤ redb + one round trip".into(),
-        met: true,
+        target: "PostgreSQL − redb ≤ the miss's round trips".into(),
+        met: added <= check + read,
         notes: format!(
-            "the 100×100 exact map with --cache-mb 0, {MAP_CALLS} calls; the difference, \
-             {:.3} ms, is the shared store's cost per miss",
-            postgres - redb
+            "the 100×100 exact map with --cache-mb 0, {MAP_CALLS} calls each; PostgreSQL adds \
+             {added:.3} ms a miss; its round trips, p50 of {MAP_CALLS}: the class's version \
+             check {check:.3} ms and the map's read {read:.3} ms"
         ),
     });
+}
+
+/// p50 ms of the PostgreSQL store calls a map request makes when its map
+/// is not in memory: the class's version check, and the map's read.
+fn miss_round_trips_ms(url: &str, key: Digest) -> (f64, f64) {
+    let store = PgStore::connect(url, 1).expect("PostgreSQL store");
+    let p50 = |call: &dyn Fn()| {
+        let mut times: Vec<Duration> = (0..MAP_CALLS)
+            .map(|_| {
+                let started = Instant::now();
+                call();
+                started.elapsed()
+            })
+            .collect();
+        percentile_ms(&mut times, 0.5)
+    };
+    let check = p50(&|| assert!(store.class("soldier").expect("read").is_some()));
+    let read = p50(&|| assert!(store.map(&key).expect("read").is_some(), "the map is stored"));
+    (check, read)
 }
 
 /// Requests/s of the map asked round-robin of the replicas (after it was
@@ -128,9 +158,9 @@ async fn map_requests(channels: &[tonic::transport::Channel]) -> (f64, Vec<f64>)
     (done as f64 / started.elapsed().as_secs_f64(), first_ms)
 }
 
-/// p50 ms of a stored map's request with no LRU: every call reads and
-/// decodes it from the store.
-async fn miss_ms(store: &Backend) -> f64 {
+/// p50 ms of a stored map's request with no LRU (every call reads and
+/// decodes it from the store), and the map's key.
+async fn miss_ms(store: &Backend) -> (f64, Digest) {
     let temp = tempfile::tempdir().expect("temporary directory");
     let mut config = store.config(temp.path());
     config.cache_bytes = 0;
@@ -143,7 +173,8 @@ async fn miss_ms(store: &Backend) -> f64 {
         build(&channel, "soldier").await;
     }
     let mut client = CostMapServiceClient::new(channel.clone());
-    compute_map(&mut client).await;
+    let first = compute_map(&mut client).await;
+    let key = Digest::from_hex(&first.cache_key).expect("a hex key");
     let mut times: Vec<Duration> = Vec::with_capacity(MAP_CALLS);
     for _ in 0..MAP_CALLS {
         let started = Instant::now();
@@ -152,5 +183,5 @@ async fn miss_ms(store: &Backend) -> f64 {
     }
     drop((client, channel));
     server.stop().await;
-    percentile_ms(&mut times, 0.5)
+    (percentile_ms(&mut times, 0.5), key)
 }
