@@ -62,7 +62,7 @@ pub const DEFAULT_CACHE_BYTES: usize = 64 << 20;
 
 impl RedbStore {
     /// The database file of the store in `dir`.
-    pub fn file_in(dir: &Path) -> std::path::PathBuf {
+    fn file_in(dir: &Path) -> std::path::PathBuf {
         dir.join(FILE)
     }
 

@@ -55,5 +55,9 @@ fn describe() {
     describe_gauge!(MAPS_IN_FLIGHT, "cost maps being computed");
     describe_histogram!(BUILD_SECONDS, Unit::Seconds, "time a finished graph build took");
     describe_histogram!(MAP_SECONDS, Unit::Seconds, "time a finished cost map took");
-    describe_gauge!(STORE_BYTES, Unit::Bytes, "size of the store's file");
+    describe_gauge!(
+        STORE_BYTES,
+        Unit::Bytes,
+        "size of the store on disk (the redb file or the PostgreSQL tables)"
+    );
 }

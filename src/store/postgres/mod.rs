@@ -111,15 +111,34 @@ impl<T> Context<T> for Result<T, tokio_postgres::Error> {
 }
 
 /// Whether `e` says the server is out of reach rather than the request
-/// wrong: a closed connection, an I/O error, or SQLSTATE class 08
-/// (connection exception), 53300 (too many connections), 57P01-57P03
-/// (shutting down, starting up).
+/// or the setup wrong: a closed connection, a connection refused, reset
+/// or timed out, or SQLSTATE class 08 (connection exception), 53300 (too
+/// many connections), 57P01-57P03 (shutting down, starting up). A TLS
+/// handshake that fails (an untrusted certificate) is not: retrying will
+/// not fix it.
 fn unreachable(e: &tokio_postgres::Error) -> bool {
+    use std::io::ErrorKind as Io;
     if let Some(db) = e.as_db_error() {
         let code = db.code().code();
         return code.starts_with("08") || code == "53300" || code.starts_with("57P0");
     }
-    e.is_closed() || std::error::Error::source(e).is_some_and(|s| s.is::<std::io::Error>())
+    let io = std::error::Error::source(e).and_then(|s| s.downcast_ref::<std::io::Error>());
+    e.is_closed()
+        || io.is_some_and(|io| {
+            matches!(
+                io.kind(),
+                Io::ConnectionRefused
+                    | Io::ConnectionReset
+                    | Io::ConnectionAborted
+                    | Io::NotConnected
+                    | Io::BrokenPipe
+                    | Io::TimedOut
+                    | Io::UnexpectedEof
+                    | Io::HostUnreachable
+                    | Io::NetworkUnreachable
+                    | Io::AddrNotAvailable
+            )
+        })
 }
 
 type Params<'a> = &'a [&'a (dyn ToSql + Sync)];
@@ -275,13 +294,13 @@ impl PgStore {
     async fn client(&self, op: &str) -> Result<deadpool_postgres::Client, StoreError> {
         self.pool.get().await.map_err(|e| {
             let (url, secs) = (&self.url, self.timeout.as_secs_f64());
-            StoreError::Unavailable(match e {
-                PoolError::Timeout(TimeoutType::Wait) => {
-                    format!("{op}: no connection to {url} free within {secs} s")
-                }
-                PoolError::Timeout(_) => {
-                    format!("{op}: connecting to {url} timed out after {secs} s")
-                }
+            match e {
+                PoolError::Timeout(TimeoutType::Wait) => StoreError::Unavailable(format!(
+                    "{op}: no connection to {url} free within {secs} s"
+                )),
+                PoolError::Timeout(_) => StoreError::Unavailable(format!(
+                    "{op}: connecting to {url} timed out after {secs} s"
+                )),
                 // The driver's own message leaves out the cause (refused,
                 // certificate not trusted, ...): its sources say it.
                 PoolError::Backend(e) => {
@@ -291,10 +310,14 @@ impl PgStore {
                         message = format!("{message}: {cause}");
                         source = cause.source();
                     }
-                    message
+                    if unreachable(&e) {
+                        StoreError::Unavailable(message)
+                    } else {
+                        StoreError::Database(message)
+                    }
                 }
-                e => format!("{op}: connection pool of {url}: {e}"),
-            })
+                e => StoreError::Database(format!("{op}: connection pool of {url}: {e}")),
+            }
         })
     }
 
