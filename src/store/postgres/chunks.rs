@@ -73,8 +73,10 @@ pub(super) async fn read(
             Some(v) => v,
             None => {
                 let (count, size): (i32, i64) = (row.try_get(0).ctx(op)?, row.try_get(1).ctx(op)?);
-                let capacity = usize::try_from(size).unwrap_or(0);
-                let capacity = capacity.min(usize::try_from(count).unwrap_or(0) * CHUNK_BYTES);
+                // A row's recorded size is not trusted with an allocation
+                // (a damaged one could claim exabytes): at most one chunk
+                // up front, the rest as chunks arrive.
+                let capacity = usize::try_from(size).unwrap_or(0).min(CHUNK_BYTES);
                 value.insert((Vec::with_capacity(capacity), count, size))
             }
         };
