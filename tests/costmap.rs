@@ -523,6 +523,7 @@ fn request(algorithm: Algorithm) -> MapRequest {
         params: UnrollParams::default(),
         algorithm,
         environment: None,
+        motion: None,
     }
 }
 

@@ -14,11 +14,12 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::OnceLock;
 
 use motioncost::costmap::embed::{cell_world_center, path_cost, world_point};
+use motioncost::costmap::motion::DEFAULT_SPEED_TOLERANCE_MPS;
 use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
 use motioncost::costmap::select::select_behavior;
 use motioncost::costmap::{
     Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
-    MonteCarloParams, Obstacle, Polygon, UnrollParams, compute_map,
+    MonteCarloParams, MotionState, Obstacle, Polygon, UnrollParams, compute_map,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
@@ -77,6 +78,7 @@ fn request(behavior: &str, grid: GridSpec, algorithm: Algorithm) -> MapRequest {
         params: UnrollParams::default(),
         algorithm,
         environment: None,
+        motion: None,
     }
 }
 
@@ -431,4 +433,117 @@ fn a_runner_beats_a_walker_to_cells_ahead_by_the_action_time() {
         .count();
     assert_eq!(found.cells.len(), qualifying);
     eprintln!("reach first: {qualifying} cells, columns ahead on the axis {ahead:?}");
+}
+
+/// Every frame's speed of a behavior's edges, sorted, m/s.
+fn frame_speeds(graph: &MotionGraph, behavior: &str) -> Vec<f64> {
+    let b = graph.behavior_index(behavior).expect("behavior");
+    let mut speeds: Vec<f64> = (graph.edges.iter().filter(|e| e.has_label(b)))
+        .flat_map(|e| (0..e.frames).map(|k| e.motion_at(k, graph.fps).speed_mps))
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    speeds
+}
+
+fn conditioned(graph: &MotionGraph, behavior: &str, motion: MotionState) -> CostMap {
+    let exact = Algorithm::Exact(ExactParams::default());
+    let req = MapRequest { motion: Some(motion), ..request(behavior, paper_grid(), exact) };
+    compute(graph, &req).expect("some frames match")
+}
+
+/// Seconds at every cell of `conditioned` next to `free`: never less, and
+/// unreachable wherever `free` is.
+fn assert_never_undercuts(conditioned: &CostMap, free: &CostMap, what: &str) {
+    for (i, (&c, &f)) in conditioned.frames.iter().zip(&free.frames).enumerate() {
+        assert!(c >= f, "{what}: cell {i} conditioned {c} frames < unconditioned {f}");
+    }
+}
+
+#[test]
+fn a_runner_at_full_speed_pays_more_to_turn_back_and_never_less_ahead() {
+    let (_, free) = paper_maps();
+    let speeds = frame_speeds(runner(), "run");
+    // Within a tolerance of the fastest frame: the runs, not the jogs.
+    let full = speeds[speeds.len() - 1] - DEFAULT_SPEED_TOLERANCE_MPS;
+    let at_speed = conditioned(runner(), "run", MotionState::at_speed(full));
+    assert_never_undercuts(&at_speed, free, "run at full speed");
+    let (mut behind, mut ahead) = ((0.0, 0.0), (0.0, 0.0));
+    for d in [1.524, 3.048, 4.572, 6.096] {
+        let gap = |x| (at(&at_speed, x, 0.0) - at(free, x, 0.0)) / free.fps;
+        behind = (behind.0 + gap(-d), behind.1 + 1.0);
+        ahead = (ahead.0 + gap(d), ahead.1 + 1.0);
+        assert!(gap(d) >= 0.0 && gap(-d) >= 0.0, "{d} m");
+    }
+    let (behind, ahead) = (behind.0 / behind.1, ahead.0 / ahead.1);
+    eprintln!(
+        "run at {full:.2} m/s (frames {:.2}–{:.2}): {behind:.2} s more behind, {ahead:.2} s more ahead",
+        speeds[0],
+        speeds[speeds.len() - 1]
+    );
+    assert!(behind > 0.5, "turning back from full speed costs {behind} s more");
+    assert!(behind > ahead, "behind {behind} s vs ahead {ahead} s");
+}
+
+#[test]
+fn a_slow_walker_is_not_yet_at_full_speed() {
+    let (free, _) = paper_maps();
+    let speeds = frame_speeds(walker(), "walk");
+    let (slow, top) = (speeds[speeds.len() / 20], speeds[speeds.len() - 1]);
+    let state = MotionState { speed_tolerance_mps: 0.15, ..MotionState::at_speed(slow) };
+    let starting = conditioned(walker(), "walk", state);
+    assert_never_undercuts(&starting, free, "slow walk");
+    let ahead = at(&starting, 6.096, 0.0) - at(free, 6.096, 0.0);
+    eprintln!("walk at {slow:.2} m/s (top {top:.2}): {:.2} s more to 6 m ahead", ahead / free.fps);
+    assert!(ahead >= 0.0);
+    // Turning left while standing still or turning right: different frames,
+    // neither below the unconditioned map.
+    for turn in [-0.6, 0.6] {
+        let state = MotionState { turn_rate_rad_s: Some(turn), ..MotionState::at_speed(1.2) };
+        let turning = conditioned(walker(), "walk", state);
+        assert_never_undercuts(&turning, free, "turning walk");
+    }
+}
+
+#[test]
+fn a_motion_no_frame_shows_is_refused_with_the_frames_range() {
+    let exact = Algorithm::Exact(ExactParams::default());
+    for motion in [
+        MotionState::at_speed(12.0),
+        MotionState { turn_rate_rad_s: Some(9.0), ..MotionState::at_speed(3.0) },
+    ] {
+        let req = MapRequest { motion: Some(motion), ..request("run", paper_grid(), exact) };
+        match compute(runner(), &req) {
+            Err(CostMapError::InvalidParameter { field, reason }) => {
+                assert_eq!(field, "current");
+                assert!(reason.contains("its frames move at"), "{reason}");
+            }
+            other => panic!("{motion:?}: {other:?}"),
+        }
+    }
+    let bad = MapRequest {
+        motion: Some(MotionState { speed_tolerance_mps: f64::NAN, ..MotionState::at_speed(3.0) }),
+        ..request("run", paper_grid(), exact)
+    };
+    let err = bad.validate(runner(), runner().digest(), &MapLimits::default()).unwrap_err();
+    assert!(err.to_string().contains("current.speed_tolerance_mps"), "{err}");
+}
+
+#[test]
+fn a_conditioned_map_has_its_own_key() {
+    let exact = Algorithm::Exact(ExactParams::default());
+    let free = request("run", paper_grid(), exact);
+    let moving = MapRequest { motion: Some(MotionState::at_speed(4.0)), ..free.clone() };
+    let key = |r: &MapRequest| {
+        r.validate(runner(), runner().digest(), &MapLimits::default()).expect("valid").key()
+    };
+    assert_ne!(key(&free), key(&moving));
+    let negative_zero = MapRequest {
+        motion: Some(MotionState { turn_rate_rad_s: Some(-0.0), ..MotionState::at_speed(4.0) }),
+        ..free.clone()
+    };
+    let zero = MapRequest {
+        motion: Some(MotionState { turn_rate_rad_s: Some(0.0), ..MotionState::at_speed(4.0) }),
+        ..free
+    };
+    assert_eq!(key(&negative_zero), key(&zero));
 }

@@ -129,6 +129,7 @@ fn run_map(graph: &MotionGraph) -> CostMap {
         params: Default::default(),
         algorithm: Algorithm::Exact(ExactParams::default()),
         environment: None,
+        motion: None,
     };
     let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
     compute_map(graph, &valid, &Control::new()).expect("map").map

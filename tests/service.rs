@@ -69,6 +69,7 @@ fn paper_request(behavior: &str, algorithm: Algorithm) -> MapRequest {
         params: UnrollParams { alpha: 0.0, max_depth_frames: None },
         algorithm,
         environment: None,
+        motion: None,
     }
 }
 
@@ -333,10 +334,15 @@ async fn reach_first_and_select_equal_the_library(store: Backend) {
     let mut client = QueryServiceClient::new(channel.clone());
     let situation = pb::ReachFirstRequest {
         id: 9,
-        agent: Some(pb::Actor { model: Some(model("walk", "")), pose: Some(pb::Pose::default()) }),
+        agent: Some(pb::Actor {
+            model: Some(model("walk", "")),
+            pose: Some(pb::Pose::default()),
+            current: None,
+        }),
         opponents: vec![pb::Actor {
             model: Some(model("walk", "wounded")),
             pose: Some(pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: std::f64::consts::PI }),
+            current: None,
         }],
         action_time_s: 0.5,
         margin_s: 0.2,

@@ -1,9 +1,9 @@
 //! Parsing the small value syntaxes the map commands share: poses,
-//! points, rectangles and `GRAPH:BEHAVIOR:POSE` actors.
+//! points, rectangles and `GRAPH:BEHAVIOR:POSE[@SPEED[,TURN_RATE]]` actors.
 
 use anyhow::{Context, bail};
 
-use motioncost::costmap::{Obstacle, Polygon, TerrainZone};
+use motioncost::costmap::{MotionState, Obstacle, Polygon, TerrainZone};
 use motioncost::graph::GroundPose;
 
 /// Parses `x,y` (meters).
@@ -49,36 +49,69 @@ pub fn parse_zone(text: &str) -> anyhow::Result<TerrainZone> {
     Ok(TerrainZone { polygon, behaviors })
 }
 
-/// An agent on the field: `GRAPH:BEHAVIOR:x,y,heading`.
+/// An agent on the field: `GRAPH:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]`.
 #[derive(Debug, Clone)]
 pub struct ActorArg {
     pub graph: std::path::PathBuf,
     pub behavior: String,
     pub pose: GroundPose,
+    /// How it is moving now; `None`: from any state.
+    pub motion: Option<MotionState>,
 }
 
 impl ActorArg {
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        let (graph, behavior, pose) = split_actor(text, "GRAPH")?;
-        Ok(Self { graph: graph.into(), behavior: behavior.to_string(), pose })
+        let actor = split_actor(text, "GRAPH")?;
+        Ok(Self {
+            graph: actor.model.into(),
+            behavior: actor.behavior.to_string(),
+            pose: actor.pose,
+            motion: actor.motion,
+        })
     }
 }
 
-/// Splits `MODEL:BEHAVIOR:x,y,heading` into its model (a graph file, or a
-/// server's `CLASS[/VARIANT]`), behavior and pose. `model` names the first
-/// part in errors.
-pub fn split_actor<'a>(
-    text: &'a str,
-    model: &str,
-) -> anyhow::Result<(&'a str, &'a str, GroundPose)> {
+/// The parts of `MODEL:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]`.
+pub struct ActorParts<'a> {
+    /// A graph file, or a server's `CLASS[/VARIANT]`.
+    pub model: &'a str,
+    pub behavior: &'a str,
+    pub pose: GroundPose,
+    /// `@SPEED[,TURN_RATE]`: m/s and rad/s (left positive), with the
+    /// default tolerances.
+    pub motion: Option<MotionState>,
+}
+
+/// Splits an actor argument; `model` names its first part in errors.
+pub fn split_actor<'a>(text: &'a str, model: &str) -> anyhow::Result<ActorParts<'a>> {
     // Split from the right: a graph path may itself hold colons.
     let mut parts = text.rsplitn(3, ':');
-    let (Some(pose), Some(behavior), Some(first)) = (parts.next(), parts.next(), parts.next())
+    let (Some(state), Some(behavior), Some(first)) = (parts.next(), parts.next(), parts.next())
     else {
-        bail!("{text:?}: expected {model}:BEHAVIOR:x,y,heading");
+        bail!("{text:?}: expected {model}:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]");
+    };
+    let (pose, motion) = match state.split_once('@') {
+        Some((pose, motion)) => {
+            (pose, Some(parse_motion(motion).with_context(|| format!("in {text:?}"))?))
+        }
+        None => (state, None),
     };
     let pose = parse_pose(pose).with_context(|| format!("in {text:?}"))?;
-    Ok((first, behavior, pose))
+    Ok(ActorParts { model: first, behavior, pose, motion })
+}
+
+/// Parses `SPEED[,TURN_RATE]` (m/s, rad/s left positive) into a current
+/// motion with the default tolerances.
+pub fn parse_motion(text: &str) -> anyhow::Result<MotionState> {
+    let state = match text.split_once(',') {
+        Some(_) => {
+            let [speed, turn] = numbers(text)?;
+            MotionState { turn_rate_rad_s: Some(turn), ..MotionState::at_speed(speed) }
+        }
+        None => MotionState::at_speed(numbers::<1>(text)?[0]),
+    };
+    state.validate().with_context(|| format!("motion {text:?}"))?;
+    Ok(state)
 }
 
 /// Exactly `N` finite comma-separated numbers.
@@ -121,5 +154,13 @@ mod tests {
         assert_eq!(a.graph, std::path::PathBuf::from("dir/x:y.mcgraph"));
         assert_eq!(a.behavior, "run");
         assert!(ActorArg::parse("g.mcgraph:1,2,3").is_err());
+        assert!(a.motion.is_none());
+        let moving = ActorArg::parse("g.mcgraph:run:1,2,180@4.5,-0.25").unwrap();
+        assert_eq!((moving.pose.x, moving.pose.y), (1.0, 2.0));
+        let m = moving.motion.unwrap();
+        assert_eq!((m.speed_mps, m.turn_rate_rad_s), (4.5, Some(-0.25)));
+        assert_eq!(ActorArg::parse("g:run:0,0,0@3").unwrap().motion.unwrap().turn_rate_rad_s, None);
+        assert!(ActorArg::parse("g:run:0,0,0@-1").is_err());
+        assert!(ActorArg::parse("g:run:0,0,0@fast").is_err());
     }
 }

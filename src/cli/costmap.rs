@@ -12,10 +12,11 @@ use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
 use super::output::{Output, round};
 use motioncost::Control;
+use motioncost::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use motioncost::costmap::render::{Panel, outlines, render_panels};
 use motioncost::costmap::{
-    Algorithm, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest, MapStats,
-    MonteCarloParams, UnrollParams, compute_map,
+    Algorithm, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest,
+    MapStats, MonteCarloParams, MotionState, UnrollParams, compute_map,
 };
 use motioncost::graph::MotionGraph;
 
@@ -73,6 +74,52 @@ pub struct MapOptions {
     /// Cost weight of the squared root-to-cell-centre distance, frames/m².
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub alpha: f64,
+    #[command(flatten)]
+    pub motion: MotionArgs,
+}
+
+/// The agent's current motion: the map starts only from frames moving so.
+#[derive(Debug, Clone, Default, Args)]
+pub struct MotionArgs {
+    /// The agent's current ground speed, m/s (e.g. a DIS entity's
+    /// velocity): start only from frames within --speed-tol of it.
+    #[arg(long, allow_hyphen_values = true)]
+    pub speed: Option<f64>,
+    /// How far a start frame's speed may be from --speed, m/s.
+    #[arg(long, default_value_t = DEFAULT_SPEED_TOLERANCE_MPS, allow_hyphen_values = true)]
+    pub speed_tol: f64,
+    /// The agent's current turn rate, rad/s, left positive (with --speed).
+    #[arg(long, requires = "speed", allow_hyphen_values = true)]
+    pub turn_rate: Option<f64>,
+    /// How far a start frame's turn rate may be from --turn-rate, rad/s.
+    #[arg(long, default_value_t = DEFAULT_TURN_TOLERANCE_RAD_S, allow_hyphen_values = true)]
+    pub turn_tol: f64,
+}
+
+impl MotionArgs {
+    /// The motion these flags describe, checked; `None` without --speed.
+    pub fn state(&self) -> anyhow::Result<Option<MotionState>> {
+        let Some(speed_mps) = self.speed else { return Ok(None) };
+        let state = MotionState {
+            speed_mps,
+            speed_tolerance_mps: self.speed_tol,
+            turn_rate_rad_s: self.turn_rate,
+            turn_tolerance_rad_s: self.turn_tol,
+        };
+        if let Err(e) = state.validate() {
+            let flag = match &e {
+                CostMapError::InvalidParameter { field, .. } => match field.as_str() {
+                    "current.speed_tolerance_mps" => "--speed-tol",
+                    "current.turn_rate_rad_s" => "--turn-rate",
+                    "current.turn_tolerance_rad_s" => "--turn-tol",
+                    _ => "--speed",
+                },
+                _ => "--speed",
+            };
+            bail!("{flag}: {e}");
+        }
+        Ok(Some(state))
+    }
 }
 
 impl MapOptions {
@@ -118,6 +165,7 @@ impl MapOptions {
             params: UnrollParams { alpha: self.alpha, max_depth_frames: self.max_depth_frames },
             algorithm,
             environment,
+            motion: self.motion.state()?,
         })
     }
 }

@@ -13,7 +13,7 @@ use serde_json::{Value, json};
 use super::args::ActorArg;
 use super::clips::ClipArg;
 use super::clips::load_clip;
-use super::costmap::{MapOptions, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
+use super::costmap::{MapOptions, MotionArgs, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
 use super::output::{Output, round};
@@ -74,6 +74,7 @@ fn options(algorithm: super::costmap::AlgorithmName) -> MapOptions {
         lattice_m: ExactParams::default().min_lattice_m,
         max_depth_frames: None,
         alpha: 0.0,
+        motion: MotionArgs::default(),
     }
 }
 
@@ -163,11 +164,13 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         graph: dribble_path,
         behavior: "dribble".into(),
         pose: GroundPose::new(0.0, 0.0, 0.0),
+        motion: None,
     };
     let defender = ActorArg {
         graph: walk_path,
         behavior: "walk".into(),
         pose: GroundPose::new(8.0, 1.5, 180f64.to_radians()),
+        motion: None,
     };
     let params = ReachParams {
         action_s: 0.5,

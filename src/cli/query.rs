@@ -147,12 +147,19 @@ pub fn reach(
     options: &MapOptions,
     params: &ReachParams,
 ) -> anyhow::Result<(ReachFirst, Vec<CostMap>)> {
+    if options.motion.speed.is_some() {
+        bail!(
+            "--speed: in reach each actor moves its own way: GRAPH:BEHAVIOR:x,y,heading@SPEED[,TURN_RATE]"
+        );
+    }
     let mut graphs = Graphs::default();
-    let mine = options.request(&agent.behavior, None)?;
+    let mut mine = options.request(&agent.behavior, None)?;
+    mine.motion = agent.motion;
     let mut maps = vec![compute(graphs.get(&agent.graph)?, &mine)?.map];
     for o in opponents {
         let mut request = options.request(&o.behavior, None)?;
         request.grid = opponent_grid(&mine.grid, agent.pose, o.pose, max_cells())?;
+        request.motion = o.motion;
         maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
     }
     let actors: Vec<Actor<'_>> =

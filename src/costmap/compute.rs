@@ -14,6 +14,7 @@ use super::grassfire::grassfire;
 use super::grid::{CostMap, GridSpec};
 use super::limits::MapLimits;
 use super::monte_carlo::{MonteCarloParams, MonteCarloStats, StopReason, monte_carlo};
+use super::motion::MotionState;
 use super::obstacles::{Environment, LocalEnvironment};
 use super::unroll::{
     CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name, validate_grid,
@@ -59,6 +60,8 @@ pub struct MapRequest {
     /// Obstacles and terrain around a world start pose; `None` for an
     /// obstacle-free map, valid at any pose.
     pub environment: Option<Environment>,
+    /// The agent's current motion; `None` for a map from any state.
+    pub motion: Option<MotionState>,
 }
 
 /// What the algorithm reports besides the map.
@@ -165,6 +168,9 @@ impl MapRequest {
             Algorithm::Exact(ex) => ex.validate()?,
             Algorithm::Grassfire => {}
         }
+        if let Some(motion) = &request.motion {
+            motion.validate()?;
+        }
         if let Some(env) = &request.environment {
             // Builds the local environment once to check it, then drops it:
             // cheap next to any run, and it catches a start inside a wall.
@@ -176,6 +182,37 @@ impl MapRequest {
         let key = Digest::of_parts(&[&graph_digest.0, &body, &budget]);
         Ok(ValidMapRequest { request, behavior, limits: *limits, key })
     }
+}
+
+/// Runs one algorithm over a compiled request: the map, its stats and
+/// whether the run is reproducible. A partial map is never an answer here.
+fn run(
+    unroll: &Unroll,
+    algorithm: &Algorithm,
+    control: &Control,
+) -> Result<(CostMap, MapStats, bool), CostMapError> {
+    Ok(match algorithm {
+        Algorithm::MonteCarlo(params) => {
+            let outcome = monte_carlo(unroll, params, control)?;
+            let stop = outcome.stats.stop.unwrap_or(StopReason::WalkBudget);
+            if let StopReason::Interrupted(why) = stop {
+                return Err(why.into());
+            }
+            (outcome.map, MapStats::MonteCarlo(outcome.stats), stop.reproducible())
+        }
+        Algorithm::Exact(params) => {
+            let outcome = exact(unroll, params, control)?;
+            if let Some(why) = outcome.stats.interrupted {
+                return Err(why.into());
+            }
+            (outcome.map, MapStats::Exact(outcome.stats), true)
+        }
+        Algorithm::Grassfire => {
+            control.check()?;
+            let speed = unroll.nominal_speed();
+            (grassfire(unroll), MapStats::Grassfire { nominal_speed_mps: speed }, true)
+        }
+    })
 }
 
 /// One spelling for equal requests: `-0.0` as `0.0` (they would hash
@@ -190,6 +227,12 @@ fn canonicalize(request: &mut MapRequest, limits: &MapLimits) {
         }
         Algorithm::Exact(ex) => zero(&mut ex.min_lattice_m),
         Algorithm::Grassfire => {}
+    }
+    if let Some(motion) = &mut request.motion {
+        zero(&mut motion.speed_mps);
+        zero(&mut motion.speed_tolerance_mps);
+        motion.turn_rate_rad_s.iter_mut().for_each(zero);
+        zero(&mut motion.turn_tolerance_rad_s);
     }
     if let Some(env) = &mut request.environment {
         zero(&mut env.start.x);
@@ -259,36 +302,30 @@ pub fn compute_map(
         ));
     }
     let planning = planning_graph(graph, behavior, req.environment.as_ref());
-    let unroll = Unroll::new(&UnrollRequest {
+    let compiled = UnrollRequest {
         graph: &planning,
         behavior,
         grid: req.grid,
         params: req.params,
         environment: req.environment.as_ref(),
+        motion: req.motion,
         limits: request.limits,
-    })?;
-    let (mut map, stats, reproducible) = match &req.algorithm {
-        Algorithm::MonteCarlo(params) => {
-            let outcome = monte_carlo(&unroll, params, control)?;
-            let stop = outcome.stats.stop.unwrap_or(StopReason::WalkBudget);
-            if let StopReason::Interrupted(why) = stop {
-                return Err(why.into());
-            }
-            (outcome.map, MapStats::MonteCarlo(outcome.stats), stop.reproducible())
-        }
-        Algorithm::Exact(params) => {
-            let outcome = exact(&unroll, params, control)?;
-            if let Some(why) = outcome.stats.interrupted {
-                return Err(why.into());
-            }
-            (outcome.map, MapStats::Exact(outcome.stats), true)
-        }
-        Algorithm::Grassfire => {
-            control.check()?;
-            let speed = unroll.nominal_speed();
-            (grassfire(&unroll), MapStats::Grassfire { nominal_speed_mps: speed }, true)
-        }
     };
+    let unroll = Unroll::new(&compiled)?;
+    let (mut map, stats, mut reproducible) = run(&unroll, &req.algorithm, control)?;
+    if req.motion.is_some() && !matches!(req.algorithm, Algorithm::Grassfire) {
+        // Fewer start states can only raise the true minimum, but a search
+        // is minimal only for its discretization (which pose first claims a
+        // discretized state depends on the starts), so a conditioned run can
+        // land a few frames under the unconditioned one. The map from any
+        // state is a floor the answer must respect: clamp to it.
+        let free = Unroll::new(&UnrollRequest { motion: None, ..compiled })?;
+        let (floor, _, also) = run(&free, &req.algorithm, control)?;
+        for (cost, &low) in map.frames.iter_mut().zip(&floor.frames) {
+            *cost = cost.max(low);
+        }
+        reproducible &= also;
+    }
     let surrounded = |env: &&Environment| !(env.obstacles.is_empty() && env.zones.is_empty());
     map.anchor = req.environment.as_ref().filter(surrounded).map(|env| env.start);
     tracing::debug!(cells_reached = map.reached(), ?stats, "computed cost map");

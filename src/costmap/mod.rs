@@ -5,7 +5,7 @@
 //! [`compute`] is the one entry point (request in, map out). Inside it:
 //! [`grid`] (the map and its geometry) → [`obstacles`] (environment
 //! in the agent's frame) → [`unroll`] (validated request, start states,
-//! edge placement) → one algorithm: [`monte_carlo`](mod@monte_carlo) (the paper's random
+//! edge placement, start states matching a [`motion`] state) → one algorithm: [`monte_carlo`](mod@monte_carlo) (the paper's random
 //! walks), [`exact`](mod@exact) (best-first search) or
 //! [`grassfire`](mod@grassfire) (the baseline)
 //! → queries over finished maps: [`embed`] (path cost at any pose),
@@ -19,6 +19,7 @@ pub mod grassfire;
 pub mod grid;
 pub mod limits;
 pub mod monte_carlo;
+pub mod motion;
 pub mod obstacles;
 mod place;
 pub mod unroll;
@@ -34,6 +35,7 @@ pub use monte_carlo::{
     MonteCarloOutcome, MonteCarloParams, MonteCarloStats, StopReason, monte_carlo,
     monte_carlo_with_progress,
 };
+pub use motion::MotionState;
 pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
 pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 

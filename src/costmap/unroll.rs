@@ -7,7 +7,8 @@
 //! +y to its left, meters). A start state is any frame `k` of any edge
 //! carrying the behavior, re-expressed so that frame's pose is the origin;
 //! the walk plays the rest of that edge, then continues through the graph.
-//! A cell's cost is the frame count at which a swept root path first
+//! With a current motion ([`MotionState`]), only the frames moving like it
+//! are start states. A cell's cost is the frame count at which a swept root path first
 //! passes through it, plus `α·‖r − g‖²` (root `r`, cell centre `g`), the
 //! minimum over all walks no longer than the depth bound. The origin cell
 //! costs 0.
@@ -18,6 +19,7 @@ use thiserror::Error;
 use super::cells::OVERRUN;
 use super::grid::{CostMap, GridSpec};
 use super::limits::MapLimits;
+use super::motion::MotionState;
 use super::obstacles::{Environment, LocalEnvironment};
 use super::place::{CompiledEdge, Pose, Start};
 use crate::graph::{GroundPose, MotionGraph};
@@ -89,6 +91,9 @@ pub struct UnrollRequest<'a> {
     /// Obstacles and terrain around a world start pose; `None` for an
     /// obstacle-free map valid at any pose.
     pub environment: Option<&'a Environment>,
+    /// The agent's current motion: only frames moving like it start;
+    /// `None` starts from every frame of the behavior.
+    pub motion: Option<MotionState>,
     pub limits: MapLimits,
 }
 
@@ -102,6 +107,7 @@ impl<'a> UnrollRequest<'a> {
             grid,
             params: UnrollParams::default(),
             environment: None,
+            motion: None,
             limits: MapLimits::default(),
         }
     }
@@ -179,6 +185,8 @@ impl Unroll {
         };
         let mut out: Vec<Vec<u32>> = vec![Vec::new(); graph.nodes.len()];
         let (mut length, mut frames) = (0.0, 0u64);
+        // What the behavior's frames show, for the error when none matches.
+        let (mut speeds, mut turns) = ([f64::INFINITY, 0.0], [f64::INFINITY, f64::NEG_INFINITY]);
         for (i, e) in graph.edges.iter().enumerate() {
             let primary = e.labels & primary_labels != 0;
             if !primary && e.labels & zone_labels == 0 {
@@ -202,6 +210,14 @@ impl Unroll {
                 // The path's own steps guard against an understated field.
                 u.top_speed = u.top_speed.max(e.max_speed).max(edge_step * graph.fps);
                 for k in 0..e.frames {
+                    if let Some(motion) = &req.motion {
+                        let m = e.motion_at(k, graph.fps);
+                        speeds = [speeds[0].min(m.speed_mps), speeds[1].max(m.speed_mps)];
+                        turns = [turns[0].min(m.turn_rate_rad_s), turns[1].max(m.turn_rate_rad_s)];
+                        if !motion.matches(m) {
+                            continue;
+                        }
+                    }
                     let pose =
                         Pose::from_ground(e.path[k as usize].relative(GroundPose::default()));
                     u.starts.push(Start { edge: ce, frame: k, pose });
@@ -225,6 +241,9 @@ impl Unroll {
         }
         if frames == 0 {
             return Err(CostMapError::EmptyBehavior(name.clone()));
+        }
+        if let Some(motion) = req.motion.filter(|_| u.starts.is_empty()) {
+            return Err(motion.unmatched(name, speeds, turns));
         }
         u.points.extend([[0.0; 2]; OVERRUN]);
         u.nominal_speed = length / frames as f64 * graph.fps;

@@ -10,7 +10,7 @@
 //! [`build`] (compact graph, blends) → [`prune`] (largest SCCs, with
 //! [`coverage`] saying what they kept) → [`edit`] (derived graphs) →
 //! [`format`](mod@format) (bytes); [`splice`] shortens chains for
-//! unrolling.
+//! unrolling; [`motion`] reads speed and turn rate at any frame.
 
 pub mod blocks;
 pub mod build;
@@ -20,8 +20,10 @@ pub mod edit;
 pub mod format;
 pub mod groups;
 mod model;
+pub mod motion;
 pub mod prune;
 pub mod splice;
 pub mod threshold;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+pub use motion::FrameMotion;

@@ -9,9 +9,10 @@ use std::time::Duration;
 
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
+use crate::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use crate::costmap::{
-    Algorithm, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams, Obstacle, Polygon,
-    TerrainZone, UnrollParams,
+    Algorithm, CostMapError, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams,
+    MotionState, Obstacle, Polygon, TerrainZone, UnrollParams,
 };
 use crate::graph::GroundPose;
 use crate::store::{
@@ -130,7 +131,30 @@ pub fn map_request(
         params: UnrollParams { alpha: options.alpha, max_depth_frames: options.max_depth_frames },
         algorithm,
         environment: environment.transpose()?,
+        motion: motion(options.current.as_ref(), field)?,
     })
+}
+
+/// A current motion with its default tolerances, checked; `within` is the
+/// message holding it (`options`, `agent`), which errors name.
+pub fn motion(
+    current: Option<&pb::MotionState>,
+    within: &str,
+) -> ServiceResult<Option<MotionState>> {
+    let Some(m) = current else { return Ok(None) };
+    let state = MotionState {
+        speed_mps: m.speed_mps,
+        speed_tolerance_mps: m.speed_tolerance_mps.unwrap_or(DEFAULT_SPEED_TOLERANCE_MPS),
+        turn_rate_rad_s: m.turn_rate_rad_s,
+        turn_tolerance_rad_s: m.turn_tolerance_rad_s.unwrap_or(DEFAULT_TURN_TOLERANCE_RAD_S),
+    };
+    state.validate().map_err(|e| match e {
+        CostMapError::InvalidParameter { field, reason } => {
+            ServiceError::invalid(format!("{within}.{field}"), reason)
+        }
+        other => ServiceError::from(crate::Error::from(other)),
+    })?;
+    Ok(Some(state))
 }
 
 fn environment(env: &pb::Environment, field: &str) -> ServiceResult<Environment> {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::cache::ServedMap;
-use super::convert::{Element, map_request, named, point, pose, required};
+use super::convert::{Element, map_request, motion, named, point, pose, required};
 use super::engine::Engine;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
@@ -205,11 +205,18 @@ async fn answer_reach(
     let agent = required(&r.agent, "agent")?;
     let agent_model = required(&agent.model, "agent.model")?;
     let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
-    let mine = map_request(
+    if r.options.as_ref().is_some_and(|o| o.current.is_some()) {
+        return Err(ServiceError::invalid(
+            "options.current",
+            "in reach first each actor moves its own way: set agent.current and opponents[i].current",
+        ));
+    }
+    let mut mine = map_request(
         named(&agent_model.behavior, "agent.model.behavior")?,
         r.options.as_ref(),
         "options",
     )?;
+    mine.motion = motion(agent.current.as_ref(), "agent")?;
     let max_cells = engine.map_limits().max_cells_per_side;
     let agent_map = engine.map_now(agent_model, &mine).await?.map;
     let mut opponents = Vec::with_capacity(r.opponents.len());
@@ -220,6 +227,7 @@ async fn answer_reach(
         let opponent_pose = pose(o.pose.as_ref(), at("pose"))?;
         let mut request = map_request(behavior, r.options.as_ref(), "options")?;
         request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
+        request.motion = motion(o.current.as_ref(), &format!("opponents[{i}]"))?;
         opponents.push((engine.map_now(model, &request).await?.map, opponent_pose));
     }
     let scoring = match &r.target {

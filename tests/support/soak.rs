@@ -265,9 +265,9 @@ async fn seed(client: &mut Client) -> String {
     // Opponents 1-3 m away (see `situation`) need one of two grown grids.
     let at = |x_m| Some(pb::Pose { x_m, ..Default::default() });
     let warm = pb::ReachFirstRequest {
-        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: at(0.0) }),
+        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: at(0.0), current: None }),
         opponents: [1.0, 2.99]
-            .map(|x| pb::Actor { model: Some(model("", "run")), pose: at(x) })
+            .map(|x| pb::Actor { model: Some(model("", "run")), pose: at(x), current: None })
             .into(),
         ..Default::default()
     };
@@ -501,11 +501,11 @@ fn situation(rng: &mut impl Rng, id: u64) -> pb::ReachFirstRequest {
     let opponent = |rng: &mut _| {
         let at = near(rng, &agent, 1.0..3.0);
         let pose = pb::Pose { x_m: at.x_m, y_m: at.y_m, heading_rad: agent.heading_rad };
-        pb::Actor { model: Some(model("", "run")), pose: Some(pose) }
+        pb::Actor { model: Some(model("", "run")), pose: Some(pose), current: None }
     };
     pb::ReachFirstRequest {
         id,
-        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: Some(agent) }),
+        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: Some(agent), current: None }),
         opponents: (0..rng.random_range(1..=2)).map(|_| opponent(rng)).collect(),
         action_time_s: 0.5,
         margin_s: 0.2,

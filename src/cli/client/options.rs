@@ -7,7 +7,7 @@ use anyhow::bail;
 use clap::Args;
 
 use crate::cli::costmap::{AlgorithmName, MapOptions};
-use motioncost::costmap::{Environment, Obstacle, Polygon};
+use motioncost::costmap::{Environment, MotionState, Obstacle, Polygon};
 use motioncost::graph::GroundPose;
 use motioncost::service::pb;
 
@@ -81,7 +81,18 @@ pub fn map_options(
         alpha: options.alpha,
         max_depth_frames: options.max_depth_frames,
         environment: environment.map(environment_message).transpose()?,
+        current: options.motion.state()?.as_ref().map(motion_message),
     })
+}
+
+/// A current motion as the service takes it.
+pub fn motion_message(m: &MotionState) -> pb::MotionState {
+    pb::MotionState {
+        speed_mps: m.speed_mps,
+        speed_tolerance_mps: Some(m.speed_tolerance_mps),
+        turn_rate_rad_s: m.turn_rate_rad_s,
+        turn_tolerance_rad_s: Some(m.turn_tolerance_rad_s),
+    }
 }
 
 fn environment_message(environment: &Environment) -> anyhow::Result<pb::Environment> {

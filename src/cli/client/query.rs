@@ -5,7 +5,7 @@ use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
 
-use super::options::{class_and_variant, map_options, model, point, pose};
+use super::options::{class_and_variant, map_options, model, motion_message, point, pose};
 use super::status::status_error;
 use crate::cli::args::{parse_point, parse_pose, split_actor};
 use crate::cli::costmap::MapOptions;
@@ -54,11 +54,15 @@ pub struct SelectArgs {
     pub json: bool,
 }
 
-/// Parses `CLASS[/VARIANT]:BEHAVIOR:x,y,heading`.
+/// Parses `CLASS[/VARIANT]:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]`.
 fn actor(text: &str) -> anyhow::Result<pb::Actor> {
-    let (class, behavior, start) = split_actor(text, "CLASS[/VARIANT]")?;
-    let (class, variant) = class_and_variant(class);
-    Ok(pb::Actor { model: Some(model(class, variant, behavior)), pose: Some(pose(start)) })
+    let actor = split_actor(text, "CLASS[/VARIANT]")?;
+    let (class, variant) = class_and_variant(actor.model);
+    Ok(pb::Actor {
+        model: Some(model(class, variant, actor.behavior)),
+        pose: Some(pose(actor.pose)),
+        current: actor.motion.as_ref().map(motion_message),
+    })
 }
 
 pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()> {
