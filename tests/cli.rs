@@ -155,6 +155,37 @@ fn an_obstacle_makes_the_cells_behind_it_cost_more() {
 }
 
 #[test]
+fn a_runner_at_speed_turns_back_slower_and_an_impossible_speed_is_refused() {
+    let graph = soldier();
+    let open = json(&["costmap", s(graph), "--behavior", "run", "--json"]);
+    let fast = json(&["costmap", s(graph), "--behavior", "run", "--speed", "4", "--json"]);
+    let starts = |m: &Value| m["stats"]["start_states"].as_u64().unwrap();
+    assert!(starts(&fast) < starts(&open), "fewer frames move at 4 m/s");
+    // Row 5 is the agent's; column 1 lies 6 m behind, column 9 6 m ahead.
+    let at = |m: &Value, col: usize| m["seconds"][5][col].as_f64().unwrap();
+    assert!(at(&fast, 1) > at(&open, 1), "behind: {} vs {}", at(&fast, 1), at(&open, 1));
+    assert!(at(&fast, 9) >= at(&open, 9));
+    let refused = fails(&["costmap", s(graph), "--behavior", "run", "--speed", "12"]);
+    assert!(refused.contains("its frames move at"), "{refused}");
+    let refused =
+        fails(&["costmap", s(graph), "--behavior", "run", "--speed", "4", "--speed-tol", "-1"]);
+    assert!(refused.contains("--speed-tol"), "{refused}");
+    assert!(
+        fails(&["costmap", s(graph), "--behavior", "run", "--turn-rate", "0.5"])
+            .contains("--speed")
+    );
+    let actor = |spec: &str| format!("{}:{spec}", s(graph));
+    let (me, them) = (actor("run:0,0,0"), actor("walk:6,1,180"));
+    let reach = fails(&["reach", "--self", &me, "--opponent", &them, "--speed", "4"]);
+    assert!(reach.contains("each actor"), "{reach}");
+    let (me, them) = (actor("run:0,0,0@4"), actor("walk:6,1,180@1.2,0"));
+    let moving = json(&["reach", "--self", &me, "--opponent", &them, "--json"]);
+    assert!(moving["best"].is_object(), "{moving}");
+    let wrong = fails(&["reach", "--self", &me, "--opponent", &actor("walk:6,1,180@9")]);
+    assert!(wrong.contains("its frames move at"), "{wrong}");
+}
+
+#[test]
 fn select_and_reach_answer_the_planning_questions() {
     let graph = soldier();
     let picked = json(&[

@@ -12,7 +12,7 @@ use motioncost::costmap::reach::{Actor, ReachParams, Scoring, opponent_grid, rea
 use motioncost::costmap::select::{goal_grid, select_behavior};
 use motioncost::costmap::{
     Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
-    UnrollParams, compute_map,
+    MotionState, UnrollParams, compute_map,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::edit::{Edit, derive};
@@ -462,3 +462,126 @@ on_both_stores!(
     reach_first_and_select_equal_the_library,
     a_restart_keeps_everything_and_maps_come_from_the_store,
 );
+
+/// Maps and queries conditioned on current motion answer as the library's
+/// conditioned maps, and an impossible or malformed motion names its
+/// field. The store plays no part here, so redb alone.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn conditioned_maps_and_queries_equal_the_library() {
+    let (server, channel) = soldier_server(&Backend::Redb).await;
+    let (base, _) = library_soldier();
+    let exact_params = Algorithm::Exact(ExactParams::default());
+    let running = pb::MotionState { speed_mps: 4.0, ..Default::default() };
+    let conditioned = |behavior: &str, speed: f64| MapRequest {
+        motion: Some(MotionState::at_speed(speed)),
+        ..paper_request(behavior, exact_params)
+    };
+
+    let options = pb::MapOptions { current: Some(running), ..exact() };
+    let (_, map) = service_map(&channel, model("run", ""), options.clone()).await.unwrap();
+    let library = library_map(&base, &conditioned("run", 4.0));
+    assert_same_map(&map, &library);
+    let free = library_map(&base, &paper_request("run", exact_params));
+    assert!(library.frames.iter().zip(&free.frames).any(|(c, f)| c > f), "conditioning tells");
+
+    let queries: Vec<pb::PathCostQuery> = [(-3.0, 0.0), (3.0, 0.0), (0.0, 4.0)]
+        .iter()
+        .enumerate()
+        .map(|(id, &(x_m, y_m))| pb::PathCostQuery {
+            id: id as u64,
+            model: Some(model("run", "")),
+            start: Some(pb::Pose::default()),
+            target: Some(pb::Point { x_m, y_m }),
+        })
+        .collect();
+    let batch = pb::PathCostBatch { queries: queries.clone(), options: Some(options) };
+    let mut client = QueryServiceClient::new(channel.clone());
+    let mut answers = client.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
+    let answers = answers.message().await.unwrap().expect("answers").answers;
+    for (a, q) in answers.iter().zip(&queries) {
+        let t = q.target.unwrap();
+        let expected = path_cost(&library, GroundPose::default(), (t.x_m, t.y_m)).unwrap();
+        assert_eq!(Some(a.seconds).filter(|_| a.reachable), expected, "query {}", q.id);
+    }
+
+    // Reach first: each actor brings its own motion.
+    let opponent = GroundPose::new(6.0, 1.0, std::f64::consts::PI);
+    let actor = |behavior: &str, pose: pb::Pose, speed: f64| pb::Actor {
+        model: Some(model(behavior, "")),
+        pose: Some(pose),
+        current: Some(pb::MotionState { speed_mps: speed, ..Default::default() }),
+    };
+    let situation = pb::ReachFirstRequest {
+        id: 1,
+        agent: Some(actor("run", pb::Pose::default(), 4.0)),
+        opponents: vec![actor(
+            "walk",
+            pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: opponent.heading },
+            1.4,
+        )],
+        action_time_s: 0.5,
+        margin_s: 0.2,
+        target: None,
+        options: Some(exact()),
+    };
+    let mut stream =
+        client.reach_first(tokio_stream::iter([situation.clone()])).await.unwrap().into_inner();
+    let answer = stream.message().await.unwrap().expect("an answer");
+    let mut theirs = conditioned("walk", 1.4);
+    theirs.grid = opponent_grid(
+        &library.grid,
+        GroundPose::default(),
+        opponent,
+        MapLimits::default().max_cells_per_side,
+    )
+    .unwrap();
+    let their_map = library_map(&base, &theirs);
+    let params = ReachParams { action_s: 0.5, margin_s: 0.2, scoring: Scoring::Uniform };
+    let expected = reach_first(
+        Actor { map: &library, pose: GroundPose::default() },
+        &[Actor { map: &their_map, pose: opponent }],
+        &params,
+    )
+    .unwrap();
+    assert!(!expected.cells.is_empty());
+    assert_eq!(
+        answer.cells.iter().map(|c| (c.col as usize, c.row as usize)).collect::<Vec<_>>(),
+        expected.cells.iter().map(|c| (c.col, c.row)).collect::<Vec<_>>()
+    );
+
+    // What cannot be: a motion in reach's shared options, a run at 12 m/s,
+    // a negative tolerance.
+    let shared = pb::ReachFirstRequest {
+        options: Some(pb::MapOptions { current: Some(running), ..exact() }),
+        ..situation
+    };
+    let status = match client.reach_first(tokio_stream::iter([shared])).await {
+        Ok(response) => response.into_inner().message().await.unwrap_err(),
+        Err(status) => status,
+    };
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(status.message().contains("options.current"), "{}", status.message());
+    let sprint = pb::MapOptions {
+        current: Some(pb::MotionState { speed_mps: 12.0, ..Default::default() }),
+        ..exact()
+    };
+    let status = service_map(&channel, model("run", ""), sprint).await.unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(status.message().contains("its frames move at"), "{}", status.message());
+    let sloppy = pb::MapOptions {
+        current: Some(pb::MotionState {
+            speed_mps: 4.0,
+            speed_tolerance_mps: Some(-1.0),
+            ..Default::default()
+        }),
+        ..exact()
+    };
+    let status = service_map(&channel, model("run", ""), sloppy).await.unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(
+        status.message().contains("options.current.speed_tolerance_mps"),
+        "{}",
+        status.message()
+    );
+    server.stop().await;
+}
