@@ -527,6 +527,7 @@ fn store_round_trips() {
             threshold: ThresholdSetting::Percentile(0.2),
         },
         variants: vec![],
+        arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
     };
     let show =
         |ms: f64| if ms < 1.0 { format!("{:.0} µs", ms * 1e3) } else { format!("{ms:.2} ms") };

@@ -342,6 +342,7 @@ async fn reach_first_and_select_equal_the_library(store: Backend) {
         margin_s: 0.2,
         target: Some(pb::Point { x_m: 5.0, y_m: 0.0 }),
         options: Some(exact()),
+        ..Default::default()
     };
     let mut answers =
         client.reach_first(tokio_stream::iter(vec![situation])).await.unwrap().into_inner();

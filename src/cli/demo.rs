@@ -19,7 +19,7 @@ use super::inspect::summary;
 use super::output::{Output, round};
 use super::query::{reach, reach_json, write_difference_png};
 use super::samples_dir;
-use motioncost::costmap::reach::{ReachParams, Scoring};
+use motioncost::costmap::reach::{DEFAULT_SPREAD_S, ReachParams, Rule, Scoring};
 use motioncost::costmap::render::Panel;
 use motioncost::costmap::{CostMap, ExactParams, MapRequest};
 use motioncost::graph::build::BuildParams;
@@ -174,8 +174,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         margin_s: 0.2,
         scoring: Scoring::NearTarget { x: 8.0, y: 0.0 },
     };
-    let (reach_first, maps) =
-        reach(&dribbler, std::slice::from_ref(&defender), &options(Exact), &params)?;
+    let (reach_first, maps) = reach(
+        &dribbler,
+        std::slice::from_ref(&defender),
+        &options(Exact),
+        &params,
+        Rule::Deterministic,
+        DEFAULT_SPREAD_S,
+    )?;
     let reach_png = out.join("reach.png");
     let defenders = std::slice::from_ref(&defender);
     write_difference_png(

@@ -13,9 +13,10 @@ use super::costmap::{MapOptions, compute};
 use super::graph::read_graph;
 use super::output::{Output, round};
 use motioncost::costmap::reach::{
-    Actor, ReachFirst, ReachParams, Scoring, difference_map, opponent_grid, reach_first,
+    Actor, ChanceMap, DEFAULT_SPREAD_S, Noisy, ReachFirst, ReachParams, Rule, Scoring,
+    difference_map, opponent_grid, reach_first_noisy,
 };
-use motioncost::costmap::render::{DifferencePanel, render_difference};
+use motioncost::costmap::render::{ChancePanel, DifferencePanel, render_chance, render_difference};
 use motioncost::costmap::select::{Selection, goal_grid, select_behavior};
 use motioncost::costmap::{CostMap, MapLimits, MapRequest};
 use motioncost::graph::MotionGraph;
@@ -32,7 +33,8 @@ pub struct ReachArgs {
     pub terms: ReachTerms,
     #[command(flatten)]
     pub map: MapOptions,
-    /// Write the difference map (agent vs fastest opponent) as a PNG.
+    /// Write the difference map (agent vs fastest opponent) as a PNG;
+    /// with --sigma, the map of p_first.
     #[arg(long)]
     pub png: Option<PathBuf>,
     #[arg(long)]
@@ -52,12 +54,32 @@ pub struct ReachTerms {
     /// Score cells by closeness to this world point (e.g. the basket).
     #[arg(long, allow_hyphen_values = true)]
     pub target: Option<String>,
+    /// Probabilistic reach first: arrival times get logistic noise of this
+    /// standard deviation, seconds, for every actor (no value: each one's
+    /// own, 0.45 s locally, each class's on a server). Every cell the
+    /// agent reaches is listed with p_first, ranked by p_first × score.
+    #[arg(long, value_name = "SECONDS", num_args = 0..=1)]
+    pub sigma: Option<Option<f64>>,
 }
 
 impl ReachTerms {
     /// The `--target` point, if given.
     pub fn target(&self) -> anyhow::Result<Option<(f64, f64)>> {
         self.target.as_deref().map(|t| parse_point(t).context("--target")).transpose()
+    }
+
+    /// The rule `--sigma` asks for.
+    #[must_use]
+    pub fn rule(&self) -> Rule {
+        if self.sigma.is_some() { Rule::Probabilistic } else { Rule::Deterministic }
+    }
+
+    /// Everyone's spread when the actors have no class of their own: the
+    /// `--sigma` value, else Spearman's (the `p_first` a deterministic
+    /// answer reports).
+    #[must_use]
+    pub fn local_spread_s(&self) -> f64 {
+        self.sigma.flatten().unwrap_or(DEFAULT_SPREAD_S)
     }
 }
 
@@ -107,13 +129,41 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
     };
     let params =
         ReachParams { action_s: args.terms.action_time, margin_s: args.terms.margin, scoring };
-    let (result, maps) = reach(&agent, &opponents, &args.map, &params)?;
+    let (rule, spread_s) = (args.terms.rule(), args.terms.local_spread_s());
+    let (result, maps) = reach(&agent, &opponents, &args.map, &params, rule, spread_s)?;
     if let Some(png) = &args.png {
         let title = format!("{} vs {} opponent(s)", agent.behavior, opponents.len());
-        write_difference_png(png, &title, &agent, &opponents, &maps, &result)?;
+        match rule {
+            Rule::Deterministic => {
+                write_difference_png(png, &title, &agent, &opponents, &maps, &result)?;
+            }
+            Rule::Probabilistic => {
+                let title = format!("p_first, sigma {spread_s} s");
+                write_chance_png(png, &title, &agent, &opponents, &maps[0], &result)?;
+            }
+        }
     }
     Output::from_flag(args.json).print(&reach_json(&result));
     Ok(())
+}
+
+/// Writes the probabilistic reach-first picture: `p_first` per cell, the
+/// best boxed. `map` is the agent's.
+pub fn write_chance_png(
+    path: &std::path::Path,
+    title: &str,
+    agent: &ActorArg,
+    opponents: &[ActorArg],
+    map: &CostMap,
+    result: &ReachFirst,
+) -> anyhow::Result<()> {
+    let poses: Vec<_> = opponents.iter().map(|o| o.pose).collect();
+    let chance = ChanceMap::new(Actor { map, pose: agent.pose }, &poses, result);
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let panel = ChancePanel { title, chance: &chance, obstacles: &[] };
+    render_chance(&panel, std::io::BufWriter::new(file))
+        .with_context(|| format!("rendering {}", path.display()))
 }
 
 /// Writes the reach-first picture: who gets where first, qualifying cells
@@ -140,12 +190,15 @@ pub fn write_difference_png(
 /// Maps for the agent (on the requested grid) and for each opponent (on a
 /// grid with the same cells, grown to cover the agent's whole grid from
 /// where the opponent stands, so no cell counts as out of its reach merely
-/// for lying off its map), then reach first over the agent's cells.
+/// for lying off its map), then reach first over the agent's cells under
+/// `rule`, everyone's arrival times spread by `spread_s`.
 pub fn reach(
     agent: &ActorArg,
     opponents: &[ActorArg],
     options: &MapOptions,
     params: &ReachParams,
+    rule: Rule,
+    spread_s: f64,
 ) -> anyhow::Result<(ReachFirst, Vec<CostMap>)> {
     let mut graphs = Graphs::default();
     let mine = options.request(&agent.behavior, None)?;
@@ -155,9 +208,10 @@ pub fn reach(
         request.grid = opponent_grid(&mine.grid, agent.pose, o.pose, max_cells())?;
         maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
     }
-    let actors: Vec<Actor<'_>> =
-        opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
-    let result = reach_first(Actor { map: &maps[0], pose: agent.pose }, &actors, params)?;
+    let noisy = |map, pose| Noisy { actor: Actor { map, pose }, spread_s };
+    let actors: Vec<Noisy<'_>> =
+        opponents.iter().zip(&maps[1..]).map(|(o, map)| noisy(map, o.pose)).collect();
+    let result = reach_first_noisy(noisy(&maps[0], agent.pose), &actors, params, rule)?;
     Ok((result, maps))
 }
 
@@ -177,6 +231,7 @@ pub fn reach_json(result: &ReachFirst) -> Value {
             "opponent_s": c.opponent_s.map(|s| round(s, 4)),
             "margin_s": c.margin_s.is_finite().then(|| round(c.margin_s, 4)),
             "score": round(c.score, 6),
+            "p_first": round(c.p_first, 6),
         })
     };
     json!({

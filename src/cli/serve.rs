@@ -312,6 +312,7 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
                 ),
             },
             variants,
+            arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
         };
         engine.put_class(definition).await.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
         let built = match engine.build(class).await.map_err(|e| anyhow::anyhow!("{e}"))? {

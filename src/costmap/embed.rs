@@ -147,6 +147,8 @@ pub enum QueryError {
     NonFinite { what: String, value: f64 },
     #[error("{what} must be at least 0 s, got {value}")]
     Negative { what: String, value: f64 },
+    #[error("{what} must be at most {max} s, got {value}")]
+    TooLong { what: String, value: f64, max: f64 },
     #[error("map of {what}: grid has {cells:?} cells but {costs} costs")]
     MapShape { what: String, cells: Option<usize>, costs: usize },
     #[error("map of {what}: fps must be positive and finite, got {fps}")]

@@ -10,10 +10,13 @@
 //! white ring and a tick toward +x, the way it faces. Difference maps use
 //! a diverging ramp: blue where the agent gets there first, red where an
 //! opponent does, qualifying reach-first cells boxed in black, opponents
-//! as black dots. Text is the public-domain
+//! as black dots. Pictures of `p_first` (probabilistic reach first) run
+//! the same viridis ramp from 0 (dark) to 1 (bright), the best cell
+//! boxed. Text is the public-domain
 //! 8×8 bitmap font of `font8x8`.
 
 mod canvas;
+mod chance;
 mod scale;
 
 use std::io::Write;
@@ -26,6 +29,7 @@ use super::obstacles::{Environment, Obstacle};
 use super::reach::DifferenceMap;
 use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
+pub use chance::{ChancePanel, render_chance};
 use scale::{DIVERGING, VIRIDIS, ramp, ticks, unit};
 
 pub const BACKGROUND: Rgb = [255, 255, 255];
@@ -112,7 +116,7 @@ pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), Render
         sheet.draw_start(at, g);
         sheet.draw_title(at, g.cells_x, p.title);
     }
-    sheet.draw_bar(lo, hi, false, colour);
+    sheet.draw_bar(lo, hi, "sec", false, colour);
     sheet.canvas.encode(out)
 }
 
@@ -137,28 +141,18 @@ pub fn render_difference(panel: &DifferencePanel<'_>, out: impl Write) -> Result
     let at = sheet.panel_origin(0);
     let g = &d.grid;
     sheet.draw_cells(at, g, |index| d.diff_s.get(index).copied().flatten().map(colour));
-    let cell = sheet.cell;
     for &(col, row) in panel.qualifying {
-        if col < g.cells_x && row < g.cells_y {
-            let (x, y) = sheet.cell_corner(at, g, col, row);
-            let inner = cell.saturating_sub(2);
-            sheet.canvas.frame(x + 1, y + 1, inner, inner, 2, INK);
-        }
+        sheet.draw_box(at, g, col, row);
     }
     sheet.draw_obstacles(at, g, panel.obstacles);
-    let (w, h) = ((g.cells_x * cell) as f64, (g.cells_y * cell) as f64);
-    for &(x, y) in &d.opponents {
-        let (px, py) = sheet.to_pixel(at, g, x, y);
-        if (0.0..w).contains(&(px - at.0 as f64)) && (0.0..h).contains(&(py - at.1 as f64)) {
-            sheet.canvas.disc((px, py), (cell as f64 / 4.0).max(2.0), INK, BACKGROUND);
-        }
-    }
+    sheet.draw_dots(at, g, &d.opponents);
     sheet.draw_start(at, g);
     sheet.draw_title(at, g.cells_x, panel.title);
-    sheet.draw_bar(-span, span, true, colour);
-    let y = sheet.canvas.height - MARGIN - FOOTER_H + 8;
-    sheet.canvas.text(MARGIN, y, "blue: agent first   red: opponent first", 1, INK);
-    sheet.canvas.text(MARGIN, y + 11, "box: reach first   dots: opponents", 1, INK);
+    sheet.draw_bar(-span, span, "sec", true, colour);
+    sheet.draw_footer([
+        "blue: agent first   red: opponent first",
+        "box: reach first   dots: opponents",
+    ]);
     sheet.canvas.encode(out)
 }
 
@@ -203,6 +197,34 @@ impl Sheet {
         row: usize,
     ) -> (usize, usize) {
         (at.0 + col * self.cell, at.1 + (g.cells_y - 1 - row) * self.cell)
+    }
+
+    /// A thick box just inside a cell (one off the grid draws nothing).
+    fn draw_box(&mut self, at: (usize, usize), g: &GridSpec, col: usize, row: usize) {
+        if col < g.cells_x && row < g.cells_y {
+            let (x, y) = self.cell_corner(at, g, col, row);
+            let inner = self.cell.saturating_sub(2);
+            self.canvas.frame(x + 1, y + 1, inner, inner, 2, INK);
+        }
+    }
+
+    /// Local points (meters) as black dots, those inside the panel only.
+    fn draw_dots(&mut self, at: (usize, usize), g: &GridSpec, points: &[(f64, f64)]) {
+        let cell = self.cell;
+        let (w, h) = ((g.cells_x * cell) as f64, (g.cells_y * cell) as f64);
+        for &(x, y) in points {
+            let (px, py) = self.to_pixel(at, g, x, y);
+            if (0.0..w).contains(&(px - at.0 as f64)) && (0.0..h).contains(&(py - at.1 as f64)) {
+                self.canvas.disc((px, py), (cell as f64 / 4.0).max(2.0), INK, BACKGROUND);
+            }
+        }
+    }
+
+    /// Two legend lines under the map (the sheet was made with a footer).
+    fn draw_footer(&mut self, lines: [&str; 2]) {
+        let y = self.canvas.height - MARGIN - FOOTER_H + 8;
+        self.canvas.text(MARGIN, y, lines[0], 1, INK);
+        self.canvas.text(MARGIN, y + 11, lines[1], 1, INK);
     }
 
     /// A local point (meters) as a pixel position.
@@ -277,8 +299,15 @@ impl Sheet {
     }
 
     /// A vertical colour bar right of the panels, `hi` at the top, with
-    /// labelled ticks in seconds (`signed`: positive ones with a `+`).
-    fn draw_bar(&mut self, lo: f64, hi: f64, signed: bool, colour: impl Fn(f64) -> Rgb) {
+    /// labelled ticks in the bar's `label` unit (`signed`: positive ones with a `+`).
+    fn draw_bar(
+        &mut self,
+        lo: f64,
+        hi: f64,
+        label: &str,
+        signed: bool,
+        colour: impl Fn(f64) -> Rgb,
+    ) {
         let x = self.canvas.width - MARGIN - LABEL_W - BAR_W;
         let (top, h) = (MARGIN + TITLE_H, self.map_h.max(2));
         for dy in 0..h {
@@ -297,7 +326,7 @@ impl Sheet {
             };
             self.canvas.text(x + BAR_W + 6, y.saturating_sub(4), &label, 1, INK);
         }
-        self.canvas.text(x, MARGIN + (TITLE_H - 8) / 2 - 2, "sec", 1, INK);
+        self.canvas.text(x, MARGIN + (TITLE_H - 8) / 2 - 2, label, 1, INK);
     }
 }
 

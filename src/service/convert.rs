@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
+use crate::costmap::reach::{DEFAULT_SPREAD_S, check_spread};
 use crate::costmap::{
     Algorithm, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams, Obstacle, Polygon,
     TerrainZone, UnrollParams,
@@ -206,7 +207,15 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
             .collect::<ServiceResult<_>>()?;
         variants.push(VariantRecord { name: vname.to_string(), edits });
     }
-    Ok(ClassDefinition { name: name.to_string(), clips, build, variants })
+    let spread = class.arrival_spread_s.unwrap_or(DEFAULT_SPREAD_S);
+    let arrival_spread_s = arrival_spread(spread, "class.arrival_spread_s")?;
+    Ok(ClassDefinition { name: name.to_string(), clips, build, variants, arrival_spread_s })
+}
+
+/// A spread of arrival times, seconds, in `[0, MAX_SPREAD_S]`.
+pub fn arrival_spread(spread_s: f64, field: &str) -> ServiceResult<f64> {
+    check_spread("the arrival spread", spread_s)
+        .map_err(|e| ServiceError::invalid(field, e.to_string()))
 }
 
 fn edit(edit: &pb::GraphEdit, field: &str) -> ServiceResult<EditRecord> {

@@ -73,6 +73,7 @@ pub fn class(r: &ClassRecord, built_version: u64) -> pb::AgentClass {
             .collect(),
         version: r.version,
         built_version,
+        arrival_spread_s: Some(d.arrival_spread_s),
     }
 }
 

@@ -4,7 +4,7 @@
 //!
 //! Data flows one way: [`server`] checks the caller's token ([`auth`]),
 //! then routes the call to its handler ([`clips`], [`graphs`],
-//! [`costmaps`], [`queries`]), which turns the request into library types
+//! [`costmaps`], [`queries`] with [`reach`]), which turns the request into library types
 //! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
 //! [`describe`] and [`stream`]. Errors become statuses in [`error`] only;
@@ -25,6 +25,7 @@ pub mod observe;
 pub mod pb;
 pub mod pool;
 pub mod queries;
+pub mod reach;
 pub mod server;
 pub mod shared;
 pub mod stream;

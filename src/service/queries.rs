@@ -11,16 +11,18 @@ use super::engine::Engine;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::query_service_server::QueryService;
+use super::reach::answer_reach;
 use super::server::EngineSlot;
 use super::stream::{EventStream, Inbound, StreamLimits, channel, deadline};
 use crate::costmap::embed::path_cost;
-use crate::costmap::reach::{Actor, ReachCell, ReachParams, Scoring, opponent_grid, reach_first};
 use crate::costmap::select::{goal_grid, select_behavior};
 use crate::costmap::{CostMap, MapRequest};
 
 pub struct Queries {
     pub engine: EngineSlot,
     pub limits: StreamLimits,
+    /// Largest answer message, bytes: a reach-first answer lists cells.
+    pub max_message_bytes: usize,
 }
 
 /// Most opponents in one reach-first situation, and behaviors in one
@@ -79,6 +81,7 @@ impl QueryService for Queries {
         let deadline = deadline(request.metadata());
         let mut situations = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
+        let max_message_bytes = self.max_message_bytes;
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
@@ -90,7 +93,8 @@ impl QueryService for Queries {
                         break;
                     }
                 };
-                let answer = situations.within_deadline(answer_reach(&engine, &situation));
+                let answer =
+                    situations.within_deadline(reach(&engine, &situation, max_message_bytes));
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
@@ -196,59 +200,13 @@ async fn answer_batch(
     Ok(pb::PathCostAnswers { answers })
 }
 
-async fn answer_reach(
+/// A reach-first situation: the checks of every query, then its answer.
+async fn reach(
     engine: &Engine,
     r: &pb::ReachFirstRequest,
+    max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     open_only(r.options.as_ref())?;
     at_most("opponents", r.opponents.len())?;
-    let agent = required(&r.agent, "agent")?;
-    let agent_model = required(&agent.model, "agent.model")?;
-    let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
-    let mine = map_request(
-        named(&agent_model.behavior, "agent.model.behavior")?,
-        r.options.as_ref(),
-        "options",
-    )?;
-    let max_cells = engine.map_limits().max_cells_per_side;
-    let agent_map = engine.map_now(agent_model, &mine).await?.map;
-    let mut opponents = Vec::with_capacity(r.opponents.len());
-    for (i, o) in r.opponents.iter().enumerate() {
-        let at = |field| Element { list: "opponents", index: i, field };
-        let model = required(&o.model, at("model"))?;
-        let behavior = named(&model.behavior, at("model.behavior"))?;
-        let opponent_pose = pose(o.pose.as_ref(), at("pose"))?;
-        let mut request = map_request(behavior, r.options.as_ref(), "options")?;
-        request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
-        opponents.push((engine.map_now(model, &request).await?.map, opponent_pose));
-    }
-    let scoring = match &r.target {
-        Some(_) => {
-            let (x, y) = point(r.target.as_ref(), "target")?;
-            Scoring::NearTarget { x, y }
-        }
-        None => Scoring::Uniform,
-    };
-    let params = ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring };
-    let actors: Vec<Actor<'_>> =
-        opponents.iter().map(|(m, p)| Actor { map: &m.outcome.map, pose: *p }).collect();
-    let result =
-        reach_first(Actor { map: &agent_map.outcome.map, pose: agent_pose }, &actors, &params)
-            .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
-    let cells: Vec<pb::ReachCell> = result.cells.iter().map(reach_cell).collect();
-    Ok(pb::ReachFirstAnswer { id: r.id, best: cells.first().cloned(), cells })
-}
-
-fn reach_cell(c: &ReachCell) -> pb::ReachCell {
-    pb::ReachCell {
-        col: c.col as u32,
-        row: c.row as u32,
-        x_m: c.x,
-        y_m: c.y,
-        self_s: c.self_s,
-        opponent_s: c.opponent_s.unwrap_or(0.0),
-        opponent_reachable: c.opponent_s.is_some(),
-        margin_s: if c.margin_s.is_finite() { c.margin_s } else { 0.0 },
-        score: c.score,
-    }
+    answer_reach(engine, r, max_message_bytes).await
 }

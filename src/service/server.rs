@@ -237,6 +237,7 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
             pb::query_service_server::QueryServiceServer::new(Queries {
                 engine: slot.clone(),
                 limits: options.stream,
+                max_message_bytes: options.max_message_bytes,
             })
             .max_decoding_message_size(options.max_message_bytes)
             .max_encoding_message_size(options.max_message_bytes),

@@ -3,7 +3,8 @@
 //! Records are independent of the engine, so every [`Store`](super::Store)
 //! implementation shares them and their encoding: postcard behind a
 //! one-byte format version, so that a later layout can be told from this
-//! one and migrated rather than misread.
+//! one and migrated rather than misread. Version 2 added a class's arrival
+//! spread; version 1 records still read (see [`Record`]).
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -76,6 +77,10 @@ pub struct ClassDefinition {
     pub clips: Vec<ClassClip>,
     pub build: BuildSettings,
     pub variants: Vec<VariantRecord>,
+    /// σ of the class's arrival times, seconds, for probabilistic reach
+    /// first. Kept resolved (never "default"), so that a definition sent
+    /// without it equals one sent with the default and keeps its version.
+    pub arrival_spread_s: f64,
 }
 
 /// A stored class: its definition and the version that names its graph.
@@ -97,7 +102,70 @@ pub struct GraphRecord {
 }
 
 /// The first byte of every encoded record.
-const FORMAT_VERSION: u8 = 1;
+const FORMAT_VERSION: u8 = 2;
+
+/// A stored record type and how it reads the bodies of older format
+/// versions. Only classes changed since version 1; the others read it as
+/// they read version 2.
+pub(crate) trait Record: Serialize + DeserializeOwned {
+    fn take_v1(body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        postcard::take_from_bytes(body)
+    }
+}
+
+impl Record for ClipRecord {}
+impl Record for GraphRecord {}
+
+impl Record for ClassRecord {
+    /// A version-1 class had no arrival spread: it gets the default.
+    fn take_v1(body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
+        let v1::ClassDefinition { name, clips, build, variants } = old.definition;
+        let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
+        let definition = ClassDefinition { name, clips, build, variants, arrival_spread_s };
+        Ok((ClassRecord { definition, version: old.version }, rest))
+    }
+}
+
+/// Format version 1's layouts of the records that changed since.
+mod v1 {
+    use serde::{Deserialize, Serialize};
+
+    use super::{BuildSettings, ClassClip, VariantRecord};
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassDefinition {
+        pub name: String,
+        pub clips: Vec<ClassClip>,
+        pub build: BuildSettings,
+        pub variants: Vec<VariantRecord>,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassRecord {
+        pub definition: ClassDefinition,
+        pub version: u64,
+    }
+
+    /// `record` as format version 1 wrote it (its spread dropped).
+    #[cfg(test)]
+    pub fn encode(record: &super::ClassRecord) -> Vec<u8> {
+        let d = &record.definition;
+        let old = ClassRecord {
+            definition: ClassDefinition {
+                name: d.name.clone(),
+                clips: d.clips.clone(),
+                build: d.build.clone(),
+                variants: d.variants.clone(),
+            },
+            version: record.version,
+        };
+        postcard::to_extend(&old, vec![1]).expect("plain data encodes")
+    }
+}
+
+#[cfg(test)]
+pub(super) use v1::encode as encode_v1_class;
 
 /// Encodes a record for storage.
 pub(crate) fn encode<T: Serialize>(record: &T) -> Result<Vec<u8>, StoreError> {
@@ -108,7 +176,7 @@ pub(crate) fn encode<T: Serialize>(record: &T) -> Result<Vec<u8>, StoreError> {
 
 /// Decodes a stored record; anything unreadable is [`StoreError::Corrupt`]
 /// at `table` and `key`, never a panic.
-pub(crate) fn decode<T: DeserializeOwned>(
+pub(crate) fn decode<T: Record>(
     table: &'static str,
     key: &str,
     bytes: &[u8],
@@ -117,10 +185,16 @@ pub(crate) fn decode<T: DeserializeOwned>(
     let Some((&version, body)) = bytes.split_first() else {
         return Err(corrupt("empty record".into()));
     };
-    if version != FORMAT_VERSION {
-        return Err(corrupt(format!("format version {version}, expected {FORMAT_VERSION}")));
-    }
-    let (record, rest) = postcard::take_from_bytes(body).map_err(|e| corrupt(e.to_string()))?;
+    let taken = match version {
+        1 => T::take_v1(body),
+        FORMAT_VERSION => postcard::take_from_bytes(body),
+        _ => {
+            return Err(corrupt(format!(
+                "format version {version}, expected 1 to {FORMAT_VERSION}"
+            )));
+        }
+    };
+    let (record, rest) = taken.map_err(|e| corrupt(e.to_string()))?;
     if !rest.is_empty() {
         return Err(corrupt(format!("{} bytes after the record", rest.len())));
     }
@@ -145,9 +219,45 @@ mod tests {
                     name: "slow".into(),
                     edits: vec![EditRecord::MaxSpeed(1.5), EditRecord::DisableEdges(vec![3, 4])],
                 }],
+                arrival_spread_s: 0.3,
             },
             version: 2,
         }
+    }
+
+    #[test]
+    fn a_version_1_class_still_reads_with_the_default_spread() {
+        let new = class();
+        let bytes = encode_v1_class(&new);
+        let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
+        let default = crate::costmap::reach::DEFAULT_SPREAD_S;
+        let expected = ClassDefinition { arrival_spread_s: default, ..new.definition.clone() };
+        assert_eq!(read, ClassRecord { definition: expected, version: new.version });
+        // Other records kept their layout: a version-1 clip reads as is.
+        let clip = ClipRecord {
+            id: "c".into(),
+            name: "16_15.amc".into(),
+            format: "amc".into(),
+            unit: "auto".into(),
+            meters_per_unit: 0.0254,
+            unit_inferred: true,
+            skeleton: Some("s".into()),
+            labels: vec!["walk".into()],
+            label_ranges: String::new(),
+            frames: 120,
+            fps: 120.0,
+            duration_s: 1.0,
+            joints: 31,
+            height_m: 1.7,
+            size_bytes: 99,
+        };
+        let mut old_clip = encode(&clip).unwrap();
+        old_clip[0] = 1;
+        assert_eq!(decode::<ClipRecord>("clips", "c", &old_clip).unwrap(), clip);
+        // A class written now is not readable as version 1 would have it.
+        let mut relabelled = encode(&new).unwrap();
+        relabelled[0] = 1;
+        assert!(decode::<ClassRecord>("classes", "walker", &relabelled).is_err());
     }
 
     #[test]

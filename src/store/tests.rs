@@ -91,6 +91,7 @@ on_every_backend!(
     clips_page_in_id_order,
     delete_refused_while_in_use,
     class_versions,
+    a_version_1_class_still_reads,
     graphs_and_maps_round_trip,
     everything_survives_reopening,
     garbage_records_are_corrupt_not_panics,
@@ -140,6 +141,7 @@ pub(super) fn class(name: &str, clips: &[&str]) -> ClassDefinition {
             threshold: ThresholdSetting::Percentile(0.2),
         },
         variants: vec![],
+        arrival_spread_s: crate::costmap::reach::DEFAULT_SPREAD_S,
     }
 }
 
@@ -230,6 +232,24 @@ fn class_versions(b: &mut dyn Backend) {
     store.put_class(&class("crawler", &["b"])).unwrap();
     let names: Vec<_> = store.classes().unwrap().into_iter().map(|c| c.definition.name).collect();
     assert_eq!(names, ["crawler", "walker"]);
+
+    let steadier = ClassDefinition { arrival_spread_s: 0.2, ..class("walker", &["a", "b"]) };
+    assert_eq!(store.put_class(&steadier).unwrap().version, 3, "the spread is the definition's");
+    assert_eq!(store.put_class(&steadier).unwrap().version, 3);
+}
+
+/// A class stored before the arrival spread existed reads with the
+/// default, and the same definition sent again keeps its version.
+fn a_version_1_class_still_reads(b: &mut dyn Backend) {
+    b.store().put_clip(&clip("a"), b"a").unwrap();
+    let old = ClassRecord { definition: class("walker", &["a"]), version: 4 };
+    b.put_raw("classes", "walker", &super::records::encode_v1_class(&old));
+    let store = b.store();
+    assert_eq!(store.class("walker").unwrap(), Some(old.clone()));
+    assert_eq!(store.classes().unwrap(), [old.clone()]);
+    assert_eq!(store.put_class(&old.definition).unwrap().version, 4, "nothing changed");
+    let wider = ClassDefinition { arrival_spread_s: 0.9, ..old.definition };
+    assert_eq!(store.put_class(&wider).unwrap().version, 5);
 }
 
 fn graphs_and_maps_round_trip(b: &mut dyn Backend) {

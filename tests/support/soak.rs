@@ -510,7 +510,7 @@ fn situation(rng: &mut impl Rng, id: u64) -> pb::ReachFirstRequest {
         action_time_s: 0.5,
         margin_s: 0.2,
         target: Some(point(rng, 5.0)),
-        options: None,
+        ..Default::default()
     }
 }
 

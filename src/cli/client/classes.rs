@@ -64,6 +64,10 @@ pub struct PutArgs {
     /// `wounded=no-run,max-speed=1.6` (repeatable).
     #[arg(long, value_name = "NAME=EDIT,…")]
     pub variant: Vec<String>,
+    /// Standard deviation of the class's arrival times, seconds, for
+    /// probabilistic reach first (default 0.45).
+    #[arg(long, value_name = "SECONDS")]
+    pub arrival_spread: Option<f64>,
     #[arg(long)]
     pub json: bool,
 }
@@ -155,6 +159,7 @@ fn agent_class(args: &PutArgs) -> anyhow::Result<pb::AgentClass> {
         clips,
         build: Some(pb::BuildSettings { fps: args.fps, window: args.window, threshold }),
         variants,
+        arrival_spread_s: args.arrival_spread,
         ..pb::AgentClass::default()
     })
 }
@@ -233,6 +238,7 @@ fn class_json(class: &pb::AgentClass) -> Value {
         "built_version": class.built_version,
         "clips": clips,
         "build": build,
+        "arrival_spread_s": class.arrival_spread_s,
         "variants": variants,
     })
 }

@@ -1,6 +1,8 @@
 //! `client reach` and `client select`: the planning queries, asked of the
 //! server, printed with the local `reach` and `select` JSON.
 
+use std::path::PathBuf;
+
 use super::Channel;
 use anyhow::{Context, bail};
 use clap::Args;
@@ -11,7 +13,7 @@ use crate::cli::args::{parse_point, parse_pose, split_actor};
 use crate::cli::costmap::MapOptions;
 use crate::cli::output::Output;
 use crate::cli::query::{ReachTerms, reach_json, select_json};
-use motioncost::costmap::reach::{ReachCell, ReachFirst};
+use motioncost::costmap::reach::{ReachCell, ReachFirst, Rule};
 use motioncost::costmap::select::{BehaviorCost, Selection};
 use motioncost::service::pb;
 use pb::query_service_client::QueryServiceClient;
@@ -28,6 +30,14 @@ pub struct ReachArgs {
     pub terms: ReachTerms,
     #[command(flatten)]
     pub map: MapOptions,
+    /// The most cells to list, best first (0: all); the answer must fit
+    /// the server's message size.
+    #[arg(long, default_value_t = 0)]
+    pub max_cells: u32,
+    /// Write the server's picture: the difference map or, with --sigma,
+    /// p_first.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -76,6 +86,10 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
         margin_s: args.terms.margin,
         target: args.terms.target()?.map(point),
         options: Some(map_options(&args.map, None)?),
+        probabilistic: args.terms.rule() == Rule::Probabilistic,
+        arrival_spread_s: args.terms.sigma.flatten(),
+        max_cells: args.max_cells,
+        png: args.png.is_some(),
     };
     let mut client = QueryServiceClient::new(channel);
     let mut answers =
@@ -83,6 +97,9 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
     let Some(answer) = answers.message().await.map_err(status_error)? else {
         bail!("the server ended the stream without an answer");
     };
+    if let Some(path) = &args.png {
+        std::fs::write(path, &answer.png).with_context(|| format!("writing {}", path.display()))?;
+    }
     Output::from_flag(args.json).print(&reach_json(&reach_first(&answer)));
     Ok(())
 }
@@ -99,6 +116,7 @@ fn reach_first(answer: &pb::ReachFirstAnswer) -> ReachFirst {
         // The library's margin over an opponent who never arrives.
         margin_s: if c.opponent_reachable { c.margin_s } else { f64::INFINITY },
         score: c.score,
+        p_first: c.p_first,
     };
     ReachFirst { cells: answer.cells.iter().map(cell).collect() }
 }

@@ -10,6 +10,12 @@
 //! is the agent's map; each opponent's time is read, without interpolation,
 //! from whichever of its cells holds that world point, so opponents' maps
 //! must be large enough to cover the field of play.
+//!
+//! [`chance`] is the probabilistic rule on the same contest: arrival times
+//! with noise, and per cell the probability `p_first` of getting there
+//! first; this module's [`reach_first`] is its σ = 0 case.
+
+mod chance;
 
 use std::cmp::Ordering;
 
@@ -21,6 +27,11 @@ use super::embed::{
 use super::grid::{CostMap, GridSpec};
 use crate::graph::GroundPose;
 use crate::limit::LimitExceeded;
+
+pub use chance::{
+    Arrival, ChanceMap, DEFAULT_SPREAD_S, MAX_SPREAD_S, Noisy, Rule, check_spread, p_first,
+    reach_first_noisy,
+};
 
 /// Someone on the field: their cost map and where they stand in the world.
 #[derive(Debug, Clone, Copy)]
@@ -62,7 +73,8 @@ pub struct ReachParams {
     pub scoring: Scoring,
 }
 
-/// One qualifying cell.
+/// One listed cell: a qualifying one or, under [`Rule::Probabilistic`],
+/// any cell the agent reaches.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReachCell {
     /// The cell in the agent's map.
@@ -76,28 +88,36 @@ pub struct ReachCell {
     /// `C_opp`: the fastest opponent's seconds, `None` if no opponent can
     /// get there.
     pub opponent_s: Option<f64>,
-    /// `C_opp − (C_self + T_action)`: the slack left after acting (always
-    /// above `ε`). `f64::INFINITY` when no opponent can get there; JSON has
-    /// no infinity, so it is carried as `null` there.
+    /// `C_opp − (C_self + T_action)`: the slack left after acting (above
+    /// `ε` for a qualifying cell; any value under the probabilistic rule).
+    /// `f64::INFINITY` when no opponent can get there; JSON has no
+    /// infinity, so it is carried as `null` there.
     #[serde(with = "infinite_as_null")]
     pub margin_s: f64,
     pub score: f64,
+    /// The probability that the agent is there and has acted `ε` before
+    /// every opponent arrives, with noisy arrival times (see [`chance`]);
+    /// 1 for every qualifying cell when nobody's times are noisy.
+    pub p_first: f64,
 }
 
-/// The qualifying cells, best first.
+/// The listed cells, best first.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ReachFirst {
-    /// Ranked by score (highest first), then margin (widest first), then
-    /// position (row, then column, ascending), so the order is total and
-    /// reproducible.
+    /// Deterministic: the qualifying cells ranked by score (highest
+    /// first), then margin (widest first), then position (row, then
+    /// column, ascending), so the order is total and reproducible.
+    /// Probabilistic: every cell the agent reaches, ranked by
+    /// `p_first × score`, then `p_first`, then as above.
     pub cells: Vec<ReachCell>,
 }
 
 impl ReachFirst {
-    /// The best place to act from, if there is any.
+    /// The best place to act from, if there is any: a cell the agent has
+    /// no chance of getting first is no place to act from.
     #[must_use]
     pub fn best(&self) -> Option<&ReachCell> {
-        self.cells.first()
+        self.cells.first().filter(|c| c.p_first > 0.0)
     }
 }
 
@@ -114,7 +134,8 @@ pub struct DifferenceMap {
 }
 
 /// Ranks the cells of the agent's map it reaches `T + ε` before every
-/// opponent.
+/// opponent (eq. 3: nobody's arrival time is noisy, so every listed cell
+/// has `p_first` 1).
 ///
 /// # Errors
 /// Non-finite poses, times or target; negative times; malformed maps.
@@ -126,27 +147,10 @@ pub fn reach_first(
     opponents: &[Actor<'_>],
     params: &ReachParams,
 ) -> Result<ReachFirst, QueryError> {
-    check_params(params)?;
-    let mut cells = Vec::new();
-    for_each_contest(agent, opponents, |col, row, world, self_s, opp_s| {
-        let Some(self_s) = self_s else { return };
-        let opp = opp_s.unwrap_or(f64::INFINITY);
-        let ready = self_s + params.action_s;
-        if opp > ready + params.margin_s {
-            cells.push(ReachCell {
-                col,
-                row,
-                x: world.0,
-                y: world.1,
-                self_s,
-                opponent_s: opp_s,
-                margin_s: opp - ready,
-                score: params.scoring.score(world),
-            });
-        }
-    })?;
-    cells.sort_by(rank);
-    Ok(ReachFirst { cells })
+    let opponents: Vec<Noisy<'_>> =
+        opponents.iter().map(|&actor| Noisy { actor, spread_s: 0.0 }).collect();
+    let agent = Noisy { actor: agent, spread_s: 0.0 };
+    reach_first_noisy(agent, &opponents, params, Rule::Deterministic)
 }
 
 /// The grid an opponent's map needs: the agent's cells, grown to cover
@@ -177,7 +181,7 @@ pub fn difference_map(
 ) -> Result<DifferenceMap, QueryError> {
     let mut diff_s = Vec::with_capacity(agent.map.frames.len());
     for_each_contest(agent, opponents, |_, _, _, self_s, opp_s| {
-        let diff = match (self_s, opp_s) {
+        let diff = match (self_s, fastest(opp_s)) {
             (None, None) => None,
             (Some(_), None) => Some(f64::INFINITY),
             (None, Some(_)) => Some(f64::NEG_INFINITY),
@@ -190,12 +194,13 @@ pub fn difference_map(
     Ok(DifferenceMap { grid: agent.map.grid, diff_s, opponents })
 }
 
-/// Calls `visit(col, row, world centre, C_self, C_opp)` for every cell of
-/// the agent's map, row-major, after checking every input.
+/// Calls `visit(col, row, world centre, C_self, each opponent's time)`
+/// for every cell of the agent's map, row-major, after checking every
+/// input.
 fn for_each_contest(
     agent: Actor<'_>,
     opponents: &[Actor<'_>],
-    mut visit: impl FnMut(usize, usize, (f64, f64), Option<f64>, Option<f64>),
+    mut visit: impl FnMut(usize, usize, (f64, f64), Option<f64>, &[Option<f64>]),
 ) -> Result<(), QueryError> {
     check_map("agent", agent.map)?;
     check_pose("agent pose", agent.pose)?;
@@ -209,19 +214,24 @@ fn for_each_contest(
     let them: Vec<(Embedding, &CostMap)> =
         opponents.iter().map(|o| (Embedding::new(o.pose), o.map)).collect();
     let grid = &agent.map.grid;
+    let mut opp_s = vec![None; them.len()];
     for row in 0..grid.cells_y {
         for col in 0..grid.cells_x {
             let local = grid.cell_center(col, row);
             let world = me.to_world(local);
             let self_s = seconds_at_local(agent.map, local.0, local.1);
-            let opp_s = them
-                .iter()
-                .filter_map(|(pose, map)| pose.lookup(map, world))
-                .min_by(f64::total_cmp);
-            visit(col, row, world, self_s, opp_s);
+            for (time, (pose, map)) in opp_s.iter_mut().zip(&them) {
+                *time = pose.lookup(map, world);
+            }
+            visit(col, row, world, self_s, &opp_s);
         }
     }
     Ok(())
+}
+
+/// `C_opp`: the fastest opponent's time, `None` if none gets there.
+fn fastest(opp_s: &[Option<f64>]) -> Option<f64> {
+    opp_s.iter().flatten().copied().min_by(f64::total_cmp)
 }
 
 fn check_params(params: &ReachParams) -> Result<(), QueryError> {
