@@ -215,6 +215,48 @@ fn select_and_reach_answer_the_planning_questions() {
 }
 
 #[test]
+fn reach_with_sigma_lists_every_reached_cell_with_p_first_and_draws_it() {
+    let graph = soldier();
+    let me = format!("{}:walk:0,0,0", s(graph));
+    let them = format!("{}:run:6,1,180", s(graph));
+    let png = scratch().join("reach-sigma.png");
+    let base =
+        ["reach", "--self", &me, "--opponent", &them, "--action-time", "0.3", "--target", "5,0"];
+    let with = |extra: &[&str]| json(&[&base[..], extra, &["--json"]].concat());
+    let answer = with(&["--sigma", "0.3", "--png", s(&png)]);
+    let cells = answer["cells"].as_array().unwrap();
+    let map = json(&["costmap", s(graph), "--behavior", "walk", "--json"]);
+    let reached = map["seconds"].as_array().unwrap().iter().flat_map(|r| r.as_array().unwrap());
+    assert_eq!(cells.len(), reached.filter(|v| !v.is_null()).count(), "every reached cell");
+    let p = |c: &Value| c["p_first"].as_f64().unwrap();
+    assert!(cells.iter().all(|c| (0.0..=1.0).contains(&p(c))));
+    assert!(cells.iter().any(|c| p(c) < 0.05) && cells.iter().any(|c| p(c) > 0.95), "contested");
+    let ranked: Vec<f64> = cells.iter().map(|c| p(c) * c["score"].as_f64().unwrap()).collect();
+    assert!(ranked.windows(2).all(|w| w[0] >= w[1] - 1e-6), "ranked by p_first × score");
+    assert_eq!(answer["best"], cells[0]);
+    assert!(p(&answer["best"]) > 0.0);
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+
+    // Without --sigma, eq. 3's cells, each with its p_first at 0.45 s;
+    // a bare --sigma is that spread.
+    let plain = with(&[]);
+    let qualifying = plain["cells"].as_array().unwrap();
+    assert!(!qualifying.is_empty() && qualifying.len() < cells.len());
+    let bare = with(&["--sigma"]);
+    let spread = |answer: &Value, c: &Value| {
+        let same =
+            |d: &&Value| (d["x"].clone(), d["y"].clone()) == (c["x"].clone(), c["y"].clone());
+        answer["cells"].as_array().unwrap().iter().find(same).map(p)
+    };
+    for c in qualifying {
+        assert!(p(c) > 0.5, "{c}");
+        assert_eq!(spread(&bare, c), Some(p(c)), "{c}");
+    }
+    assert!(fails(&[&base[..], &["--sigma", "-1"]].concat()).contains("arrival spread"));
+    assert!(fails(&[&base[..], &["--sigma", "nan"]].concat()).contains("arrival spread"));
+}
+
+#[test]
 fn monte_carlo_returns_its_partial_map_at_the_time_budget() {
     let graph = soldier();
     let map = json(&[

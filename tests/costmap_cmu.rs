@@ -14,7 +14,10 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::OnceLock;
 
 use motioncost::costmap::embed::{cell_world_center, path_cost, world_point};
-use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
+use motioncost::costmap::reach::{
+    Actor, Noisy, ReachFirst, ReachParams, Rule, Scoring, opponent_grid, reach_first,
+    reach_first_noisy,
+};
 use motioncost::costmap::select::select_behavior;
 use motioncost::costmap::{
     Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
@@ -431,4 +434,98 @@ fn a_runner_beats_a_walker_to_cells_ahead_by_the_action_time() {
         .count();
     assert_eq!(found.cells.len(), qualifying);
     eprintln!("reach first: {qualifying} cells, columns ahead on the axis {ahead:?}");
+}
+
+/// Subject 6 dribbling (labels from the sidecar: dribble, dribble_cycle).
+fn dribbler() -> &'static MotionGraph {
+    static G: OnceLock<MotionGraph> = OnceLock::new();
+    G.get_or_init(|| {
+        let clips: Vec<_> = support::sample_clips("cmu-06-dribble", Some("dribble"))
+            .iter()
+            .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("dribble loads"), Vec::new()))
+            .collect();
+        let params = BuildParams::default();
+        let (prepared, behaviors) = prepare(&clips, &params).expect("clips prepare");
+        build(&prepared, behaviors, &params, &Control::new()).expect("graph builds").0
+    })
+}
+
+/// Logistic arrival noise sampled: the share of `samples` draws in which
+/// the agent is ready before the opponent.
+fn sampled_first(me: (f64, f64), them: (f64, f64), lead_s: f64, samples: usize) -> f64 {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let mut draw = |(at_s, spread_s): (f64, f64)| {
+        let u: f64 = rng.random_range(f64::EPSILON..1.0);
+        at_s + spread_s * 3f64.sqrt() / PI * (u / (1.0 - u)).ln()
+    };
+    let wins = (0..samples).filter(|_| draw(me) + lead_s < draw(them)).count();
+    wins as f64 / samples as f64
+}
+
+#[test]
+fn a_dribbler_against_a_runner_has_chances_where_eq_3_has_none() {
+    // The README's play: a dribbler at the origin, a runner by the basket
+    // 8 m ahead facing him.
+    let dribble = exact_map(dribbler(), "dribble", paper_grid());
+    let (me, them) = (GroundPose::new(0.0, 0.0, 0.0), GroundPose::new(8.0, 1.5, PI));
+    let max_cells = MapLimits::default().max_cells_per_side;
+    let run =
+        exact_map(runner(), "run", opponent_grid(&dribble.grid, me, them, max_cells).unwrap());
+    let basket = Scoring::NearTarget { x: 8.0, y: 0.0 };
+    let params = ReachParams { action_s: 0.5, margin_s: 0.2, scoring: basket };
+    let answer = |spread_s: f64, margin_s: f64, rule: Rule| -> ReachFirst {
+        let noisy = |map, pose| Noisy { actor: Actor { map, pose }, spread_s };
+        let params = ReachParams { margin_s, ..params };
+        reach_first_noisy(noisy(&dribble, me), &[noisy(&run, them)], &params, rule).expect("valid")
+    };
+    let plain =
+        reach_first(Actor { map: &dribble, pose: me }, &[Actor { map: &run, pose: them }], &params)
+            .expect("valid");
+    let found = answer(0.45, 0.2, Rule::Probabilistic);
+    let reached = dribble.frames.iter().filter(|f| f.is_finite()).count();
+    assert_eq!(found.cells.len(), reached, "every cell the dribbler reaches is listed");
+    let qualifies = |col, row| plain.cells.iter().any(|q| (q.col, q.row) == (col, row));
+    for c in &found.cells {
+        // One opponent with the same spread: their difference is symmetric,
+        // so eq. 3's cells are the ones better than a coin flip.
+        if qualifies(c.col, c.row) {
+            assert!(c.p_first > 0.5 - 1e-4, "{c:?}");
+        } else {
+            assert!(c.p_first < 0.5 + 1e-4, "{c:?}");
+        }
+    }
+    let chances = found.cells.iter().filter(|c| c.p_first > 0.05).count();
+    eprintln!(
+        "dribbler vs runner: {} of {reached} cells qualify by eq. 3, {chances} have p_first > 0.05; best {:?}",
+        plain.cells.len(),
+        found.best().map(|c| (c.col, c.row, c.p_first, c.score)),
+    );
+    assert!(chances > plain.cells.len(), "noise opens cells eq. 3 closes");
+
+    // σ → 0 is eq. 3 again; more margin never helps.
+    let faint = answer(1e-9, 0.2, Rule::Probabilistic);
+    let mut sure: Vec<(usize, usize)> =
+        faint.cells.iter().filter(|c| c.p_first > 0.5).map(|c| (c.col, c.row)).collect();
+    let mut eq3: Vec<(usize, usize)> = plain.cells.iter().map(|c| (c.col, c.row)).collect();
+    sure.sort_unstable();
+    eq3.sort_unstable();
+    assert_eq!(sure, eq3);
+    let (loose, tight) =
+        (answer(0.45, 0.0, Rule::Probabilistic), answer(0.45, 0.6, Rule::Probabilistic));
+    for c in &loose.cells {
+        let t = tight.cells.iter().find(|t| (t.col, t.row) == (c.col, c.row)).expect("same cells");
+        assert!(t.p_first <= c.p_first + 1e-9, "{c:?} vs {t:?}");
+    }
+
+    // The integral against sampled noise, on the contested cells.
+    let contested = found.cells.iter().filter(|c| c.p_first > 0.05 && c.p_first < 0.95);
+    let mut checked = 0;
+    for c in contested.take(4) {
+        let opponent_s = c.opponent_s.expect("contested cells are the runner's too");
+        let mc = sampled_first((c.self_s, 0.45), (opponent_s, 0.45), 0.7, 200_000);
+        assert!((c.p_first - mc).abs() < 0.01, "{c:?}: sampled {mc}");
+        checked += 1;
+    }
+    assert!(checked > 0, "some cells are contested");
 }

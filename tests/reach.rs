@@ -7,10 +7,13 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use motioncost::costmap::embed::{
     QueryError, cell_world_center, local_point, path_cost, world_point,
 };
-use motioncost::costmap::reach::{Actor, ReachParams, Scoring, difference_map, reach_first};
+use motioncost::costmap::reach::{
+    Actor, Arrival, ChanceMap, Noisy, ReachFirst, ReachParams, Rule, Scoring, difference_map,
+    p_first, reach_first, reach_first_noisy,
+};
 use motioncost::costmap::render::{
-    self, DifferencePanel, HATCH, INK, MARKER, OBSTACLE, PANEL_GAP_PX, Panel, RenderError,
-    UNREACHABLE, render_difference, render_panels,
+    self, ChancePanel, DifferencePanel, HATCH, INK, MARKER, OBSTACLE, PANEL_GAP_PX, Panel,
+    RenderError, UNREACHABLE, render_chance, render_difference, render_panels,
 };
 use motioncost::costmap::select::select_behavior;
 use motioncost::costmap::{CostMap, GridSpec};
@@ -115,6 +118,15 @@ impl Scene {
             Actor { map: &self.a, pose: GroundPose::new(5.0, 0.0, PI) },
             Actor { map: &self.b, pose: GroundPose::new(1.0, 0.0, 0.0) },
         ]
+    }
+
+    /// Reach first with spreads for the agent, A and B.
+    fn noisy(&self, spreads: [f64; 3], params: &ReachParams, rule: Rule) -> ReachFirst {
+        let [me, a, b] = spreads;
+        let [oa, ob] = self.opponents();
+        let opponents = [Noisy { actor: oa, spread_s: a }, Noisy { actor: ob, spread_s: b }];
+        let agent = Noisy { actor: self.agent(), spread_s: me };
+        reach_first_noisy(agent, &opponents, params, rule).expect("valid")
     }
 
     fn qualifying(&self, action_s: f64, margin_s: f64) -> Vec<usize> {
@@ -402,4 +414,122 @@ fn difference_render_marks_sides_and_qualifying_cells() {
     assert!([UNREACHABLE, HATCH].contains(&pixel(&image, gx, gy)));
     let (ax, ay) = cell_pixel(cell, 5, 0, 1);
     assert_eq!(pixel(&image, ax, ay), INK, "opponent A is drawn where it stands");
+}
+
+/// `(col, p_first)` of each listed cell, in the answer's order.
+fn chances(found: &ReachFirst) -> Vec<(usize, f64)> {
+    found.cells.iter().map(|c| (c.col, c.p_first)).collect()
+}
+
+#[test]
+fn probabilistic_reach_first_lists_every_reached_cell_with_its_chance() {
+    let s = Scene::new();
+    // Ready at 1, 2, 3, 4, 5 s against 9, 2, 3, ∞, 5: ties at x = 1, 2, 4.
+    let params = ReachParams { action_s: 1.0, ..ReachParams::default() };
+    let found = s.noisy([0.45; 3], &params, Rule::Probabilistic);
+    let mut cols: Vec<usize> = found.cells.iter().map(|c| c.col).collect();
+    cols.sort_unstable();
+    assert_eq!(cols, [0, 1, 2, 3, 4], "x = 5 is out of the agent's reach");
+    let p = |col: usize| found.cells.iter().find(|c| c.col == col).unwrap().p_first;
+    assert_eq!(p(3), 1.0, "nobody else gets to x = 3");
+    assert_eq!(found.best().map(|c| c.col), Some(3));
+    assert!(p(0) > 0.999_999, "eight seconds ahead: {}", p(0));
+    let me = Arrival { at_s: 1.0, spread_s: 0.45 };
+    let both = [Arrival { at_s: 8.0, spread_s: 0.45 }, Arrival { at_s: 2.0, spread_s: 0.45 }];
+    assert_eq!(p(1), p_first(me, &both, 1.0));
+    for col in [1, 2, 4] {
+        assert!((p(col) - 0.5).abs() < 1e-3, "a tie is a coin flip: x = {col}, {}", p(col));
+    }
+    let ranked: Vec<f64> = found.cells.iter().map(|c| c.p_first * c.score).collect();
+    assert!(ranked.windows(2).all(|w| w[0] >= w[1]), "{ranked:?}");
+    // The deterministic rule keeps its cells and reports their chance.
+    let kept = s.noisy([0.45; 3], &params, Rule::Deterministic);
+    assert_eq!(kept.cells.iter().map(|c| c.col).collect::<Vec<_>>(), [3, 0]);
+    for c in &kept.cells {
+        assert_eq!(c.p_first, p(c.col), "x = {}", c.col);
+    }
+}
+
+#[test]
+fn zero_spread_is_eq_3() {
+    let s = Scene::new();
+    for (action_s, margin_s) in [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (1.0, 0.5), (2.0, 0.99)] {
+        let params = ReachParams { action_s, margin_s, scoring: Scoring::Uniform };
+        let plain = reach_first(s.agent(), &s.opponents(), &params).expect("valid");
+        assert!(plain.cells.iter().all(|c| c.p_first == 1.0));
+        assert_eq!(s.noisy([0.0; 3], &params, Rule::Deterministic), plain);
+        let all = s.noisy([0.0; 3], &params, Rule::Probabilistic);
+        let sure: Vec<usize> =
+            all.cells.iter().filter(|c| c.p_first == 1.0).map(|c| c.col).collect();
+        let plain_cols: Vec<usize> = plain.cells.iter().map(|c| c.col).collect();
+        assert_eq!(sure, plain_cols, "T {action_s} ε {margin_s}: same cells, same order");
+        assert!(all.cells.iter().all(|c| c.p_first == 1.0 || c.p_first == 0.0));
+        // Almost no noise: the same answer up to the tiniest of doubts.
+        let faint = s.noisy([1e-9; 3], &params, Rule::Probabilistic);
+        for (c, d) in faint.cells.iter().zip(&all.cells) {
+            let exact_tie = (c.margin_s - margin_s).abs() < 1e-12;
+            assert!(exact_tie || (c.p_first - d.p_first).abs() < 1e-9, "{c:?} vs {d:?}");
+        }
+    }
+}
+
+#[test]
+fn each_opponent_counts_with_its_own_spread_where_it_arrives() {
+    let s = Scene::new();
+    let params = ReachParams { action_s: 0.5, ..ReachParams::default() };
+    let at = |found: &ReachFirst, col: usize| {
+        found.cells.iter().find(|c| c.col == col).map(|c| c.p_first).unwrap()
+    };
+    let calm_b = s.noisy([0.45, 0.45, 0.05], &params, Rule::Probabilistic);
+    let wild_b = s.noisy([0.45, 0.45, 2.0], &params, Rule::Probabilistic);
+    assert!(at(&calm_b, 1) != at(&wild_b, 1), "B is the threat at x = 1");
+    // B's map does not cover x = 0 or x = 4, and it cannot reach x = 3.
+    for col in [0, 3, 4] {
+        assert_eq!(at(&calm_b, col), at(&wild_b, col), "x = {col}");
+    }
+    let mut chances = chances(&calm_b);
+    chances.sort_by_key(|&(col, _)| col);
+    assert!(chances.iter().all(|&(_, p)| (0.0..=1.0).contains(&p)));
+    let err = reach_first_noisy(
+        Noisy { actor: s.agent(), spread_s: 0.45 },
+        &[Noisy { actor: s.opponents()[0], spread_s: f64::NAN }],
+        &params,
+        Rule::Probabilistic,
+    )
+    .unwrap_err();
+    assert!(matches!(&err, QueryError::NonFinite { what, .. } if what.contains("opponent 0")));
+    let err = reach_first_noisy(
+        Noisy { actor: s.agent(), spread_s: 11.0 },
+        &[],
+        &params,
+        Rule::Probabilistic,
+    )
+    .unwrap_err();
+    assert!(matches!(err, QueryError::TooLong { .. }), "{err}");
+}
+
+#[test]
+fn chance_render_shows_p_first_and_the_best_cell() {
+    let s = Scene::new();
+    let params = ReachParams { action_s: 1.0, ..ReachParams::default() };
+    let found = s.noisy([0.45; 3], &params, Rule::Probabilistic);
+    let poses: Vec<GroundPose> = s.opponents().iter().map(|o| o.pose).collect();
+    let chance = ChanceMap::new(s.agent(), &poses, &found);
+    assert_eq!(chance.p_first[5], None, "the agent cannot get to x = 5");
+    assert_eq!((chance.p_first[3], chance.best), (Some(1.0), Some((3, 0))));
+    let panel = ChancePanel { title: "p_first", chance: &chance, obstacles: &[] };
+    let mut bytes = Vec::new();
+    render_chance(&panel, &mut bytes).expect("renders");
+    let image = decode(&bytes);
+    let cell = render::cell_px([&chance.grid]);
+    assert_eq!((image.0, image.1), (24 + 6 * cell + PANEL_GAP_PX + 80, 24 + 28 + cell + 28));
+    let bright = |c: [u8; 3]| c.iter().map(|&v| u32::from(v)).sum::<u32>();
+    let inside = |col: usize| pixel(&image, 12 + col * cell + cell / 2, 12 + 28 + 6);
+    assert!(bright(inside(3)) > bright(inside(2)), "sure is brighter than a coin flip");
+    assert_eq!(pixel(&image, 12 + 3 * cell + 1, 12 + 28 + 1), INK, "the best cell is boxed");
+    assert_ne!(pixel(&image, 12 + 2 * cell + 1, 12 + 28 + 1), INK);
+    assert!([UNREACHABLE, HATCH].contains(&pixel(&image, 12 + 5 * cell + 3, 12 + 28 + 3)));
+    let short = ChanceMap { p_first: vec![None; 2], ..chance.clone() };
+    let bad = ChancePanel { chance: &short, ..panel };
+    assert!(matches!(render_chance(&bad, &mut Vec::new()), Err(RenderError::Map(_))));
 }

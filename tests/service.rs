@@ -4,11 +4,15 @@
 #[macro_use]
 mod support;
 
+use std::f64::consts::PI;
 use std::time::Duration;
 
 use motioncost::Control;
 use motioncost::costmap::embed::path_cost;
-use motioncost::costmap::reach::{Actor, ReachParams, Scoring, opponent_grid, reach_first};
+use motioncost::costmap::reach::{
+    Actor, DEFAULT_SPREAD_S, Noisy, ReachParams, Rule, Scoring, opponent_grid, reach_first,
+    reach_first_noisy,
+};
 use motioncost::costmap::select::{goal_grid, select_behavior};
 use motioncost::costmap::{
     Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
@@ -23,7 +27,9 @@ use motioncost::service::pb::{
     query_service_client::QueryServiceClient,
 };
 use rand::{RngExt, SeedableRng};
-use support::server::{Backend, TestServer, build as build_class, put_class, upload_amcs, wounded};
+use support::server::{
+    Backend, TestServer, build as build_class, class, field_of, put_class, upload_amcs, wounded,
+};
 use support::{load_clip, sample, sample_clips};
 use tonic::Code;
 use tonic::transport::Channel;
@@ -413,6 +419,119 @@ async fn reach_first_and_select_equal_the_library(store: Backend) {
     server.stop().await;
 }
 
+/// One situation over the service: its answer, or the status.
+async fn reach_over(
+    channel: &Channel,
+    situation: pb::ReachFirstRequest,
+) -> Result<pb::ReachFirstAnswer, tonic::Status> {
+    let mut client = QueryServiceClient::new(channel.clone());
+    let mut answers = client.reach_first(tokio_stream::iter(vec![situation])).await?.into_inner();
+    Ok(answers.message().await?.expect("one answer"))
+}
+
+/// A walking soldier (σ 0.45 s, the default) against a running one of a
+/// steadier class (σ 0.1 s): every cell the walker reaches is listed with
+/// the library's `p_first`, each actor's class spread read from the store.
+async fn probabilistic_reach_first_uses_each_class_spread(store: Backend) {
+    let (server, channel) = soldier_server(&store).await;
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    let soldier = graphs.get_class(pb::GetClassRequest { name: "soldier".into() }).await.unwrap();
+    assert_eq!(soldier.into_inner().arrival_spread_s, Some(DEFAULT_SPREAD_S));
+    let ids: Vec<String> = soldier_clip_ids(&channel).await;
+    for bad in [f64::NAN, -0.1, 10.5] {
+        let steady =
+            pb::AgentClass { arrival_spread_s: Some(bad), ..class("steady", &ids, vec![]) };
+        let e = graphs.put_class(pb::PutClassRequest { class: Some(steady) }).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{bad}: {e:?}");
+        assert_eq!(field_of(&e).as_deref(), Some("class.arrival_spread_s"), "{bad}");
+    }
+    let steady = pb::AgentClass { arrival_spread_s: Some(0.1), ..class("steady", &ids, vec![]) };
+    let put = pb::PutClassRequest { class: Some(steady) };
+    let first = graphs.put_class(put.clone()).await.unwrap().into_inner();
+    assert_eq!(graphs.put_class(put).await.unwrap().into_inner().version, first.version);
+    assert_eq!(first.arrival_spread_s, Some(0.1));
+    build_class(&channel, "steady").await;
+
+    let (agent, opponent) = (GroundPose::new(0.0, 0.0, 0.0), GroundPose::new(6.0, 1.0, PI));
+    let runner = pb::ModelRef { class_name: "steady".into(), ..model("run", "") };
+    let situation = pb::ReachFirstRequest {
+        id: 3,
+        agent: Some(pb::Actor { model: Some(model("walk", "")), pose: Some(pb::Pose::default()) }),
+        opponents: vec![pb::Actor {
+            model: Some(runner),
+            pose: Some(pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: PI }),
+        }],
+        action_time_s: 0.3,
+        margin_s: 0.1,
+        target: Some(pb::Point { x_m: 5.0, y_m: 0.0 }),
+        options: Some(exact()),
+        probabilistic: true,
+        ..Default::default()
+    };
+    let answer = reach_over(&channel, situation.clone()).await.unwrap();
+
+    let (base, _) = library_soldier();
+    let mine = paper_request("walk", Algorithm::Exact(ExactParams::default()));
+    let mine_map = library_map(&base, &mine);
+    let mut theirs = paper_request("run", Algorithm::Exact(ExactParams::default()));
+    theirs.grid =
+        opponent_grid(&mine.grid, agent, opponent, MapLimits::default().max_cells_per_side)
+            .unwrap();
+    let their_map = library_map(&base, &theirs);
+    let params = ReachParams {
+        action_s: 0.3,
+        margin_s: 0.1,
+        scoring: Scoring::NearTarget { x: 5.0, y: 0.0 },
+    };
+    let me = Noisy { actor: Actor { map: &mine_map, pose: agent }, spread_s: DEFAULT_SPREAD_S };
+    let them = [Noisy { actor: Actor { map: &their_map, pose: opponent }, spread_s: 0.1 }];
+    let expected = reach_first_noisy(me, &them, &params, Rule::Probabilistic).unwrap();
+    let reached = mine_map.frames.iter().filter(|f| f.is_finite()).count();
+    assert_eq!((answer.cells.len(), expected.cells.len()), (reached, reached));
+    for (a, e) in answer.cells.iter().zip(&expected.cells) {
+        assert_eq!((a.col as usize, a.row as usize), (e.col, e.row));
+        assert_eq!((a.self_s, a.score, a.p_first), (e.self_s, e.score, e.p_first));
+    }
+    let best = answer.best.as_ref().expect("the walker has a chance somewhere");
+    assert_eq!((best.col as usize, best.row as usize, best.p_first), {
+        let e = expected.best().unwrap();
+        (e.col, e.row, e.p_first)
+    });
+    assert!(answer.cells.iter().any(|c| c.p_first < 0.01), "the runner takes some cells");
+
+    // An override of 0 is eq. 3: the qualifying cells, each surely first.
+    let still = pb::ReachFirstRequest {
+        probabilistic: false,
+        arrival_spread_s: Some(0.0),
+        ..situation.clone()
+    };
+    let answer = reach_over(&channel, still).await.unwrap();
+    let me = Actor { map: &mine_map, pose: agent };
+    let plain = reach_first(me, &[Actor { map: &their_map, pose: opponent }], &params).unwrap();
+    assert!(!plain.cells.is_empty());
+    assert_eq!(answer.cells.len(), plain.cells.len());
+    assert!(answer.cells.iter().all(|c| c.p_first == 1.0));
+
+    // A bounded listing with its picture; a bad override names its field.
+    let bounded = pb::ReachFirstRequest { max_cells: 4, png: true, ..situation.clone() };
+    let answer = reach_over(&channel, bounded).await.unwrap();
+    assert_eq!(answer.cells.len(), 4);
+    assert_eq!(answer.best, answer.cells.first().cloned());
+    assert!(answer.png.starts_with(b"\x89PNG"), "a PNG");
+    let wild = pb::ReachFirstRequest { arrival_spread_s: Some(-1.0), ..situation };
+    let e = reach_over(&channel, wild).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert_eq!(field_of(&e).as_deref(), Some("arrival_spread_s"));
+    server.stop().await;
+}
+
+/// The ids of the clips the soldier class uses.
+async fn soldier_clip_ids(channel: &Channel) -> Vec<String> {
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    let soldier = graphs.get_class(pb::GetClassRequest { name: "soldier".into() }).await.unwrap();
+    soldier.into_inner().clips.into_iter().map(|c| c.clip_id).collect()
+}
+
 async fn a_restart_keeps_everything_and_maps_come_from_the_store(store: Backend) {
     let temp = tempfile::tempdir().unwrap();
     let server = TestServer::start_with(store.config(temp.path())).await;
@@ -455,5 +574,6 @@ on_both_stores!(
     maps_equal_the_library_bit_for_bit,
     path_cost_answers_equal_embed,
     reach_first_and_select_equal_the_library,
+    probabilistic_reach_first_uses_each_class_spread,
     a_restart_keeps_everything_and_maps_come_from_the_store,
 );

@@ -15,12 +15,12 @@ use motioncost::service::pb::{
     graph_service_client::GraphServiceClient, query_service_client::QueryServiceClient,
 };
 use support::server::{
-    Backend, TestServer, build, put_class, slow_map_options, upload_amcs, upload_bytes, wounded,
+    Backend, TestServer, build, field_of, put_class, slow_map_options, upload_amcs, upload_bytes,
+    wounded,
 };
 use support::{sample, sample_clips, walker};
+use tonic::Code;
 use tonic::transport::Channel;
-use tonic::{Code, Status};
-use tonic_types::StatusExt;
 
 fn bvh(seconds: f64, speed: f64) -> Vec<u8> {
     let mut bytes = Vec::new();
@@ -36,12 +36,6 @@ fn header(name: &str, format: pb::ClipFormat) -> pb::UploadHeader {
         labels: vec!["walk".into()],
         ..Default::default()
     }
-}
-
-fn field_of(status: &Status) -> Option<String> {
-    status
-        .get_details_bad_request()
-        .and_then(|b| b.field_violations.first().map(|v| v.field.clone()))
 }
 
 async fn clip_count(channel: &Channel) -> usize {

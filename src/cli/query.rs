@@ -58,7 +58,7 @@ pub struct ReachTerms {
     /// standard deviation, seconds, for every actor (no value: each one's
     /// own, 0.45 s locally, each class's on a server). Every cell the
     /// agent reaches is listed with p_first, ranked by p_first × score.
-    #[arg(long, value_name = "SECONDS", num_args = 0..=1)]
+    #[arg(long, value_name = "SECONDS", num_args = 0..=1, allow_negative_numbers = true)]
     pub sigma: Option<Option<f64>>,
 }
 

@@ -245,6 +245,14 @@ pub async fn put_class(
         .into_inner()
 }
 
+/// The field an INVALID_ARGUMENT status names, if any.
+pub fn field_of(status: &tonic::Status) -> Option<String> {
+    use tonic_types::StatusExt;
+    status
+        .get_details_bad_request()
+        .and_then(|b| b.field_violations.first().map(|v| v.field.clone()))
+}
+
 /// A class of `clip_ids` with default settings and `variants`.
 pub fn class(name: &str, clip_ids: &[String], variants: Vec<pb::Variant>) -> pb::AgentClass {
     pb::AgentClass {
