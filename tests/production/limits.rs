@@ -228,7 +228,42 @@ async fn map_memory_and_message_sizes_are_bounded() {
     let e = first_event(&channel, grassfire(600)).await.unwrap_err();
     assert_eq!(e.code(), Code::OutOfRange, "a 600x600 map is over 1 MiB: {e:?}");
     first_event(&channel, grassfire(20)).await.expect("the server goes on serving");
+    // A probabilistic reach-first answer lists every cell the agent
+    // reaches: on a fine grid that is over 1 MiB, refused with what to do.
+    let every = fine_reach(0);
+    let e = reach_answer(&channel, every).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("max_message_bytes"), "{}", e.message());
+    assert!(e.message().contains("max_cells"), "{}", e.message());
+    let answer = reach_answer(&channel, fine_reach(1000)).await.expect("the best 1000 fit");
+    assert_eq!(answer.cells.len(), 1000);
     server.stop().await;
+}
+
+/// A walker against a walker 5 m ahead, probabilistic, on a 300² grid,
+/// listing at most `max_cells`.
+fn fine_reach(max_cells: u32) -> pb::ReachFirstRequest {
+    let actor = |x_m, heading_rad| pb::Actor {
+        model: Some(walk_model()),
+        pose: Some(pb::Pose { x_m, y_m: 0.0, heading_rad }),
+    };
+    pb::ReachFirstRequest {
+        agent: Some(actor(0.0, 0.0)),
+        opponents: vec![actor(5.0, std::f64::consts::PI)],
+        options: grassfire(300).options,
+        probabilistic: true,
+        max_cells,
+        ..Default::default()
+    }
+}
+
+async fn reach_answer(
+    channel: &Channel,
+    situation: pb::ReachFirstRequest,
+) -> Result<pb::ReachFirstAnswer, tonic::Status> {
+    let mut client = QueryServiceClient::new(channel.clone());
+    let mut answers = client.reach_first(tokio_stream::iter([situation])).await?.into_inner();
+    Ok(answers.message().await?.expect("an answer"))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
