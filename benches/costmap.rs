@@ -17,7 +17,9 @@ use std::time::{Duration, Instant};
 
 use motioncost::Control;
 use motioncost::costmap::embed::Embedding;
-use motioncost::costmap::reach::{Actor, ReachParams, Scoring, reach_first};
+use motioncost::costmap::reach::{
+    Actor, DEFAULT_SPREAD_S, Noisy, ReachParams, Rule, Scoring, reach_first, reach_first_noisy,
+};
 use motioncost::costmap::{
     CostMap, ExactParams, GridSpec, MonteCarloParams, MonteCarloStats, Unroll, UnrollParams,
     UnrollRequest, exact, grassfire, monte_carlo, planning_graph,
@@ -261,6 +263,26 @@ fn main() {
         let cells = (runs as usize * run_map.frames.len()) as f64;
         let notes = format!("run 100x100 exact map vs walk maps; {qualifying} qualifying cells");
         let what = format!("reach first, {n} opp");
+        row(&what, "run 100x100", format!("{:.0}", cells / secs), "cells/s", &notes);
+    }
+    // Noisy arrivals: every reached cell gets its integral (at most 128
+    // points per noisy opponent), Spearman's σ for everyone.
+    let noisy = |actor| Noisy { actor, spread_s: DEFAULT_SPREAD_S };
+    let noisy_opponents: Vec<Noisy> = opponents.iter().copied().map(noisy).collect();
+    for n in [1, 3] {
+        let mut listed = 0;
+        let (runs, secs) = repeat(1.0, || {
+            let found = reach_first_noisy(
+                noisy(agent),
+                &noisy_opponents[..n],
+                &params,
+                Rule::Probabilistic,
+            );
+            listed = found.expect("reach").cells.len();
+        });
+        let cells = (runs as usize * run_map.frames.len()) as f64;
+        let notes = format!("as above, sigma {DEFAULT_SPREAD_S} s; {listed} cells listed");
+        let what = format!("p_first, {n} opp");
         row(&what, "run 100x100", format!("{:.0}", cells / secs), "cells/s", &notes);
     }
 

@@ -246,7 +246,7 @@ fn a_version_1_class_still_reads(b: &mut dyn Backend) {
     b.put_raw("classes", "walker", &super::records::encode_v1_class(&old));
     let store = b.store();
     assert_eq!(store.class("walker").unwrap(), Some(old.clone()));
-    assert_eq!(store.classes().unwrap(), [old.clone()]);
+    assert_eq!(store.classes().unwrap(), std::slice::from_ref(&old));
     assert_eq!(store.put_class(&old.definition).unwrap().version, 4, "nothing changed");
     let wider = ClassDefinition { arrival_spread_s: 0.9, ..old.definition };
     assert_eq!(store.put_class(&wider).unwrap().version, 5);
