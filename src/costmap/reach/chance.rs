@@ -294,8 +294,9 @@ impl ChanceMap {
         let grid = agent.map.grid;
         let mut p_first = vec![None; agent.map.frames.len()];
         for c in &found.cells {
+            let index = c.row.checked_mul(grid.cells_x).and_then(|i| i.checked_add(c.col));
             if c.col < grid.cells_x
-                && let Some(slot) = p_first.get_mut(c.row * grid.cells_x + c.col)
+                && let Some(slot) = index.and_then(|i| p_first.get_mut(i))
             {
                 *slot = Some(c.p_first);
             }
