@@ -8,6 +8,8 @@
 //!   compact graph, edits, serialization.
 //! - [`costmap`]: unrolling graphs into cost maps, and the queries
 //!   (path cost, reach first, select behavior) with PNG pictures.
+//! - [`capability`]: what a graph can do per behavior (envelopes, clips
+//!   kept and dropped, reachable area, asymmetry), from its cost maps.
 //! - [`store`]: durable records of clips, classes, graphs and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
@@ -16,6 +18,7 @@
 //! - [`digest`]: content names for graphs, requests and uploads.
 //! - [`error`]: the crate's one [`Error`] and its [`ErrorKind`].
 
+pub mod capability;
 pub mod control;
 pub mod costmap;
 pub mod digest;

@@ -1,5 +1,6 @@
-//! `motioncost graph build|show`: motion graphs from clips, and what a
-//! built graph holds.
+//! `motioncost graph build|show|report`: motion graphs from clips, and
+//! what a built graph holds (the capability report is in
+//! [`super::graph_report`]).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -22,6 +23,9 @@ pub enum GraphCommand {
     Build(BuildArgs),
     /// Summarise a built graph.
     Show(ShowArgs),
+    /// What a built graph can do per behavior: envelopes, clips kept and
+    /// dropped, reachable area within 2, 5 and 10 s, asymmetry.
+    Report(super::graph_report::ReportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -75,6 +79,7 @@ pub fn run(command: GraphCommand) -> anyhow::Result<()> {
             let graph = read_graph(&args.graph)?;
             Output::from_flag(args.json).print(&describe(&graph));
         }
+        GraphCommand::Report(args) => super::graph_report::run(&args)?,
     }
     Ok(())
 }

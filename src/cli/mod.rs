@@ -7,6 +7,7 @@ mod clips;
 mod costmap;
 mod demo;
 mod graph;
+mod graph_report;
 mod inspect;
 mod output;
 mod query;

@@ -13,8 +13,9 @@
 //! as black dots. Text is the public-domain
 //! 8×8 bitmap font of `font8x8`.
 
-mod canvas;
-mod scale;
+// The capability sheet draws beside the maps with these.
+pub(crate) mod canvas;
+pub(crate) mod scale;
 
 use std::io::Write;
 
@@ -90,6 +91,20 @@ pub fn cell_px<'a>(grids: impl IntoIterator<Item = &'a GridSpec>) -> usize {
 /// No panels, a malformed map, a picture over [`MAX_SIDE_PX`] a side, or
 /// a write failure.
 pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), RenderError> {
+    panels_canvas(panels, 0, 0)?.0.encode(out)
+}
+
+/// The picture of [`render_panels`] before encoding, at least `min_width`
+/// pixels wide and `extra_height` taller, that room below the maps left
+/// blank for the caller; returns the canvas and the room's top row.
+///
+/// # Errors
+/// As [`render_panels`], but for writing.
+pub(crate) fn panels_canvas(
+    panels: &[Panel<'_>],
+    extra_height: usize,
+    min_width: usize,
+) -> Result<(Canvas, usize), RenderError> {
     for p in panels {
         check_map(p.title, p.map)?;
     }
@@ -103,7 +118,7 @@ pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), Render
     let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
     let colour = |s: f64| ramp(&VIRIDIS, 1.0 - unit(s, lo, hi));
     let grids: Vec<GridSpec> = panels.iter().map(|p| p.map.grid).collect();
-    let mut sheet = Sheet::new(&grids, false)?;
+    let mut sheet = Sheet::new(&grids, extra_height, min_width)?;
     for (i, p) in panels.iter().enumerate() {
         let at = sheet.panel_origin(i);
         let g = &p.map.grid;
@@ -113,7 +128,8 @@ pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), Render
         sheet.draw_title(at, g.cells_x, p.title);
     }
     sheet.draw_bar(lo, hi, false, colour);
-    sheet.canvas.encode(out)
+    let room = MARGIN + TITLE_H + sheet.map_h + MARGIN;
+    Ok((sheet.canvas, room))
 }
 
 /// Draws a reach-first difference map (see [`DifferenceMap`]) with its
@@ -133,7 +149,7 @@ pub fn render_difference(panel: &DifferencePanel<'_>, out: impl Write) -> Result
     let span = finite.fold(0.0_f64, |m, v| m.max(v.abs()));
     let span = if span > 0.0 { span } else { 1.0 };
     let colour = |v: f64| ramp(&DIVERGING, unit(v, -span, span));
-    let mut sheet = Sheet::new(std::slice::from_ref(&d.grid), true)?;
+    let mut sheet = Sheet::new(std::slice::from_ref(&d.grid), FOOTER_H, 0)?;
     let at = sheet.panel_origin(0);
     let g = &d.grid;
     sheet.draw_cells(at, g, |index| d.diff_s.get(index).copied().flatten().map(colour));
@@ -172,7 +188,9 @@ struct Sheet {
 }
 
 impl Sheet {
-    fn new(grids: &[GridSpec], footer: bool) -> Result<Self, RenderError> {
+    /// Panels for `grids`, `extra_height` pixels of room below them, at
+    /// least `min_width` wide.
+    fn new(grids: &[GridSpec], extra_height: usize, min_width: usize) -> Result<Self, RenderError> {
         if grids.is_empty() {
             return Err(RenderError::NoPanels);
         }
@@ -183,9 +201,9 @@ impl Sheet {
             lefts.push(x);
             x = x.saturating_add(g.cells_x.saturating_mul(cell)).saturating_add(PANEL_GAP_PX);
         }
-        let width = x.saturating_add(BAR_W + LABEL_W + MARGIN);
+        let width = x.saturating_add(BAR_W + LABEL_W + MARGIN).max(min_width);
         let map_h = grids.iter().map(|g| g.cells_y.saturating_mul(cell)).max().unwrap_or(0);
-        let extra = 2 * MARGIN + TITLE_H + if footer { FOOTER_H } else { 0 };
+        let extra = (2 * MARGIN + TITLE_H).saturating_add(extra_height);
         let canvas = Canvas::new(width, map_h.saturating_add(extra), BACKGROUND)?;
         Ok(Self { canvas, cell, map_h, lefts })
     }

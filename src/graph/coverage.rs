@@ -71,6 +71,28 @@ impl Coverage {
         }
     }
 
+    /// What a built graph keeps of each clip, read from the graph alone (a
+    /// saved graph, or a variant derived by edits): before pruning a
+    /// clip's edges spanned it whole, so its frames are its length at the
+    /// graph rate less one (clip edges count steps). The graph no longer
+    /// knows its behaviors' frames before pruning, so `behaviors` is empty.
+    #[must_use]
+    pub fn of_built(graph: &MotionGraph) -> Self {
+        let (per_clip, _) = clip_frames(graph);
+        let clips: Vec<FramesKept> = graph
+            .clips
+            .iter()
+            .zip(per_clip)
+            .map(|(c, kept)| FramesKept {
+                name: c.name.clone(),
+                frames: (c.frames.saturating_sub(1) as u64).max(kept),
+                kept,
+            })
+            .collect();
+        let dropped_clips = clips.iter().filter(|c| c.kept == 0).map(|c| c.name.clone()).collect();
+        Coverage { behaviors: Vec::new(), clips, dropped_clips }
+    }
+
     /// What is left of the frames in `pruned`, the same graph pruned (same
     /// clips and behaviors).
     #[must_use]
