@@ -77,7 +77,9 @@ fn builds_run(servers: &[TestServer]) -> Vec<u64> {
 
 async fn graph_digests(channel: &Channel) -> Vec<String> {
     let mut graphs = GraphServiceClient::new(channel.clone());
-    let got = graphs.get_graph(pb::GetGraphRequest { class_name: "walker".into() }).await;
+    let got = graphs
+        .get_graph(pb::GetGraphRequest { class_name: "walker".into(), ..Default::default() })
+        .await;
     got.expect("the graph").into_inner().graphs.into_iter().map(|g| g.digest).collect()
 }
 

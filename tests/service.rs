@@ -203,7 +203,10 @@ async fn upload_define_build_with_progress_then_read_back(store: Backend) {
     assert!(graph.graphs[1].behaviors.iter().all(|b| b.name != "run" || b.edges == 0));
 
     let mut graphs = GraphServiceClient::new(channel.clone());
-    let got = graphs.get_graph(pb::GetGraphRequest { class_name: "soldier".into() }).await.unwrap();
+    let got = graphs
+        .get_graph(pb::GetGraphRequest { class_name: "soldier".into(), ..Default::default() })
+        .await
+        .unwrap();
     assert_eq!(got.into_inner().graphs[0].digest, graph.graphs[0].digest);
     let listed = graphs.list_classes(pb::ListClassesRequest {}).await.unwrap().into_inner();
     assert_eq!(listed.classes.len(), 1);
@@ -427,7 +430,7 @@ async fn a_restart_keeps_everything_and_maps_come_from_the_store(store: Backend)
     let channel = server.channel().await;
     let mut graphs = GraphServiceClient::new(channel.clone());
     let got = graphs
-        .get_graph(pb::GetGraphRequest { class_name: "soldier".into() })
+        .get_graph(pb::GetGraphRequest { class_name: "soldier".into(), ..Default::default() })
         .await
         .unwrap()
         .into_inner();

@@ -265,7 +265,10 @@ async fn a_cancelled_build_and_a_cancelled_map_stop(store: Backend) {
     drop(events);
     let stopped = until_idle(&server, threads).await;
     assert!(stopped < Duration::from_secs(2), "the build stopped {stopped:?} after the cancel");
-    let e = graphs.get_graph(pb::GetGraphRequest { class_name: "long".into() }).await.unwrap_err();
+    let e = graphs
+        .get_graph(pb::GetGraphRequest { class_name: "long".into(), ..Default::default() })
+        .await
+        .unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition, "nothing was stored: {e:?}");
     assert_eq!(server.engine().counts().builds_run.load(Ordering::Relaxed), 1);
 

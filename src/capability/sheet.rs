@@ -9,7 +9,7 @@ use std::io::Write;
 use super::report::{ASYMMETRY_M, BehaviorReport, GraphReport};
 use crate::costmap::render::canvas::Canvas;
 use crate::costmap::render::scale::{ticks, unit};
-use crate::costmap::render::{INK, MARKER, Panel, RenderError, panels_canvas};
+use crate::costmap::render::{BACKGROUND, INK, MARKER, Panel, RenderError, panels_canvas};
 
 const MARGIN: usize = 12;
 const LINE_H: usize = 12;
@@ -27,8 +27,7 @@ type Bar = (String, Option<[f64; 3]>);
 /// Draws `report` as a PNG sheet.
 ///
 /// # Errors
-/// A report with no behavior that can loop (no map to draw), a sheet
-/// over the picture limit, or a write failure.
+/// A sheet over the picture limit, or a write failure.
 pub fn render_sheet(report: &GraphReport, out: impl Write) -> Result<(), RenderError> {
     let titles: Vec<String> = report
         .behaviors
@@ -55,7 +54,11 @@ pub fn render_sheet(report: &GraphReport, out: impl Write) -> Result<(), RenderE
     let columns = |width: usize| (width - 2 * MARGIN) / 8;
     let most_lines = wrap(&text, columns(MIN_WIDTH)).len();
     let extra = chart_h(&speed) + chart_h(&turn) + (most_lines + 1) * LINE_H;
-    let (mut canvas, mut y) = panels_canvas(&panels, extra, MIN_WIDTH)?;
+    let (mut canvas, mut y) = if panels.is_empty() {
+        (Canvas::new(MIN_WIDTH, extra + 2 * MARGIN, BACKGROUND)?, MARGIN)
+    } else {
+        panels_canvas(&panels, extra, MIN_WIDTH)?
+    };
     let width = canvas.width;
     let lines = wrap(&text, columns(width));
     y = chart(&mut canvas, y, width, "root speed, m/s (0.5 s windows)", &speed, false);

@@ -2,10 +2,11 @@
 
 use super::cache::ServedMap;
 use super::pb;
+use crate::capability::{BehaviorReport, Envelope, GraphReport};
 use crate::costmap::MapStats;
 use crate::digest::Digest;
 use crate::graph::build::BuildReport;
-use crate::graph::coverage::Coverage;
+use crate::graph::coverage::{Coverage, FramesKept};
 use crate::graph::{EdgeKind, GroundPose, MotionGraph};
 use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting};
 
@@ -150,6 +151,55 @@ pub fn graph_summary(
         edges: graph.edges.len() as u64,
         transitions: transitions as u64,
         behaviors,
+        capability: None,
+    }
+}
+
+fn clip_coverage(rows: &[FramesKept]) -> Vec<pb::ClipCoverage> {
+    rows.iter()
+        .map(|c| pb::ClipCoverage { clip: c.name.clone(), frames: c.frames, kept: c.kept })
+        .collect()
+}
+
+fn envelope(e: &Envelope) -> pb::Envelope {
+    pb::Envelope { min: e.min, median: e.median, max: e.max }
+}
+
+/// A graph's capability report, with its PNG sheet (empty if not asked).
+pub fn capability(report: &GraphReport, png: Vec<u8>) -> pb::CapabilityReport {
+    let behavior = |b: &BehaviorReport| {
+        let grid = b.reach_map.as_ref().map(|m| m.grid);
+        pb::BehaviorCapability {
+            behavior: b.behavior.clone(),
+            frames: b.frames,
+            clips: clip_coverage(&b.clips),
+            dropped_clips: b.dropped_clips.clone(),
+            speed_mps: b.envelopes.map(|e| envelope(&e.speed_mps)),
+            turn_rate_rad_per_s: b.envelopes.map(|e| envelope(&e.turn_rate_rad_per_s)),
+            reach: b
+                .reach
+                .iter()
+                .map(|r| pb::ReachArea {
+                    seconds: r.horizon_s,
+                    area_m2: r.area_m2,
+                    clipped: r.clipped,
+                })
+                .collect(),
+            reach_cell_m: grid.map_or(0.0, |g| g.cell_size_m),
+            reach_side_m: grid.map_or(0.0, |g| g.cell_size_m * g.cells_x as f64),
+            truncated: b.truncated,
+            behind_s: b.behind_s,
+            ahead_s: b.ahead_s,
+            asymmetry: b.asymmetry(),
+        }
+    };
+    pb::CapabilityReport {
+        clips: clip_coverage(&report.clips),
+        dropped_clips: report.dropped_clips.clone(),
+        behaviors: report.behaviors.iter().map(behavior).collect(),
+        envelope_window_s: crate::capability::envelope::WINDOW_S,
+        asymmetry_m: crate::capability::report::ASYMMETRY_M,
+        png,
     }
 }
 

@@ -479,7 +479,24 @@ impl Engine {
         request: &MapRequest,
     ) -> ServiceResult<Job<FoundMap>> {
         let (class, index) = self.graph(model).await?;
-        let LoadedGraph { graph, digest, .. } = &class.graphs[index];
+        self.map_on(class, index, request).await
+    }
+
+    /// The map of `request` on graph `index` of `class` (a version this
+    /// server holds, the current one or not), as [`map`](Self::map) finds
+    /// or computes it.
+    pub async fn map_on(
+        &self,
+        class: Arc<BuiltClass>,
+        index: usize,
+        request: &MapRequest,
+    ) -> ServiceResult<Job<FoundMap>> {
+        let Some(LoadedGraph { graph, digest, .. }) = class.graphs.get(index) else {
+            return Err(ServiceError::NotFound {
+                what: "graph",
+                name: format!("{}#{index}", class.name),
+            });
+        };
         let valid =
             request.validate(graph, *digest, &self.map_limits).map_err(crate::Error::from)?;
         let key = valid.key();

@@ -2,9 +2,11 @@
 
 use tonic::{Request, Response, Status};
 
+use super::capability;
 use super::convert::{class_definition, named, required};
 use super::describe;
 use super::engine::Job;
+use super::error::ServiceError;
 use super::pb::graph_service_server::GraphService;
 use super::pb::{self, build_graph_event::Event};
 use super::server::EngineSlot;
@@ -86,9 +88,24 @@ impl GraphService for Graphs {
         &self,
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::Graph>, Status> {
-        let name = request.into_inner().class_name;
+        let request = request.into_inner();
+        let name = request.class_name;
+        if request.capability_png && !request.capability {
+            return Err(ServiceError::invalid(
+                "capability_png",
+                "asks for the sheet of a report not asked for: set capability too",
+            )
+            .into());
+        }
         let engine = self.engine.get()?;
         let built = engine.latest_built(named(&name, "class_name")?).await?;
-        Ok(Response::new(built.describe(engine.class(&name).await?.version)))
+        let mut answer = built.describe(engine.class(&name).await?.version);
+        if request.capability {
+            for (index, summary) in answer.graphs.iter_mut().enumerate() {
+                let report = capability::report(&engine, &built, index, request.capability_png);
+                summary.capability = Some(report.await?);
+            }
+        }
+        Ok(Response::new(answer))
     }
 }

@@ -7,11 +7,13 @@
 //! [`costmaps`], [`queries`]), which turns the request into library types
 //! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
-//! [`describe`] and [`stream`]. Errors become statuses in [`error`] only;
+//! [`describe`] and [`stream`] ([`capability`] gathers a report's maps
+//! through the engine). Errors become statuses in [`error`] only;
 //! [`observe`] counts, logs and ids every call.
 
 pub mod auth;
 pub mod cache;
+pub mod capability;
 pub mod classes;
 pub mod clips;
 pub mod convert;

@@ -91,7 +91,7 @@ impl Client {
     }
 
     pub async fn graph(&mut self, name: &str) -> Result<pb::Graph, Status> {
-        let request = pb::GetGraphRequest { class_name: name.into() };
+        let request = pb::GetGraphRequest { class_name: name.into(), ..Default::default() };
         Ok(self.graphs.get_graph(request).await?.into_inner())
     }
 
