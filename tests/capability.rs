@@ -223,7 +223,10 @@ async fn get_graph_reports_each_graph_through_the_engines_maps() {
             let e = w.envelopes.map(|e| e.speed_mps);
             assert_eq!(speed, e.map(|e| (e.min, e.median, e.max)), "{}", g.behavior);
         }
-        assert_eq!(png_size(&got.png).0 > 0, true);
+        // The sheet is the library's, drawn from the same report.
+        let mut sheet = Vec::new();
+        render_sheet(&want, &mut sheet).unwrap();
+        assert_eq!(png_size(&got.png), png_size(&sheet));
     }
     let wounded_run = &answer.graphs[1].capability.as_ref().unwrap().behaviors[0];
     assert_eq!((wounded_run.behavior.as_str(), wounded_run.frames), ("run", 0));

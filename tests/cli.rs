@@ -145,6 +145,33 @@ fn graph_show_and_costmap_answer_in_the_local_frame() {
 }
 
 #[test]
+fn graph_report_prints_each_behaviors_capability_and_draws_its_sheet() {
+    let graph = soldier();
+    let png = scratch().join("report.png");
+    let report =
+        json(&["graph", "report", s(graph), "--behavior", "run", "--png", s(&png), "--json"]);
+    assert_eq!(report["class"], "soldier");
+    assert_eq!(report["clips"].as_array().unwrap().len(), 12);
+    let behaviors = report["behaviors"].as_array().unwrap();
+    assert_eq!(behaviors.len(), 1, "only the behavior asked for");
+    let run = &behaviors[0];
+    let speed = &run["speed_mps"];
+    assert!(speed["min"].as_f64() <= speed["median"].as_f64());
+    assert!(speed["median"].as_f64() <= speed["max"].as_f64());
+    let areas: Vec<f64> =
+        run["reach"].as_array().unwrap().iter().map(|r| r["area_m2"].as_f64().unwrap()).collect();
+    assert!(areas.len() == 3 && areas[0] <= areas[1] && areas[1] <= areas[2], "{areas:?}");
+    assert!(run["asymmetry"].as_f64().unwrap() > 1.0, "{run}");
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    // The table names every behavior; an unknown one is an error naming them.
+    let out = motioncost(&["graph", "report", s(graph)]);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && table.contains("run") && table.contains("walk"), "{table}");
+    let err = fails(&["graph", "report", s(graph), "--behavior", "fly"]);
+    assert!(err.contains("fly") && err.contains("walk"), "{err}");
+}
+
+#[test]
 fn an_obstacle_makes_the_cells_behind_it_cost_more() {
     let graph = soldier();
     let read = |args: &[&str]| json(args)["seconds"][5][8].as_f64();

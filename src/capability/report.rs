@@ -198,9 +198,10 @@ fn reach_request(behavior: &str, fps: f64, top_speed: f64, limits: &MapLimits) -
     let wanted = (REACH_MARGIN * horizon * top_speed).max(ASYMMETRY_M);
     let radius = if wanted.is_finite() { wanted } else { ASYMMETRY_M };
     let per_radius = CELLS_PER_RADIUS.min(limits.max_cells_per_side.saturating_sub(1) / 2).max(1);
-    let per_radius_m = limits.max_side_m / (2 * per_radius + 1) as f64;
-    let cell_size_m = (radius / per_radius as f64).max(limits.min_cell_m).min(per_radius_m);
     let cells = 2 * per_radius + 1;
+    // A hair under the widest cell, so rounding cannot push the side over.
+    let widest_cell_m = limits.max_side_m / cells as f64 * (1.0 - 1e-12);
+    let cell_size_m = (radius / per_radius as f64).max(limits.min_cell_m).min(widest_cell_m);
     let grid = GridSpec { cell_size_m, cells_x: cells, cells_y: cells, origin: [per_radius; 2] };
     exact_request(behavior, fps, grid)
 }
@@ -290,4 +291,46 @@ pub fn report(
         reports.push(plan.finish(maps));
     }
     Ok(GraphReport::new(graph, reports))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::costmap::unroll::validate_grid;
+
+    #[test]
+    fn areas_grow_with_the_horizon_and_clipping_means_an_edge_cell() {
+        let grid = GridSpec::square(10.0, 5);
+        // Frames by cell: a ramp from the agent, one edge cell at 60.
+        let mut map = CostMap::unreachable(grid, 30.0);
+        for (i, f) in map.frames.iter_mut().enumerate() {
+            if i % 3 != 0 {
+                *f = (i * 7 % 50) as f64;
+            }
+        }
+        map.frames[grid.index(4, 2)] = 60.0;
+        let areas: Vec<ReachArea> =
+            (0..=8).map(|h| reach_area(&map, f64::from(h) * 0.25)).collect();
+        for pair in areas.windows(2) {
+            assert!(pair[0].area_m2 <= pair[1].area_m2 && (pair[1].clipped || !pair[0].clipped));
+        }
+        // Reachable cells only, 4 m² each; unreachable cells never count.
+        let all = reach_area(&map, 1e9);
+        assert_eq!(all.area_m2, map.reached() as f64 * 4.0);
+        assert!(all.clipped);
+        let inner = CostMap::unreachable(grid, 30.0);
+        assert_eq!(reach_area(&inner, 10.0).area_m2, 0.0);
+    }
+
+    #[test]
+    fn the_reach_map_fits_the_limits_for_any_speed() {
+        let tight = MapLimits { max_cells_per_side: 9, max_side_m: 20.0, ..MapLimits::default() };
+        for limits in [MapLimits::default(), tight] {
+            for speed in [0.0, 0.3, 5.0, 1e9, f64::NAN, f64::INFINITY] {
+                let request = reach_request("walk", 30.0, speed, &limits);
+                assert!(validate_grid(&request.grid, &limits).is_ok(), "{speed}: {request:?}");
+                assert_eq!(request.params.max_depth_frames, Some(300));
+            }
+        }
+    }
 }

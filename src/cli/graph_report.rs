@@ -115,13 +115,12 @@ fn table(report: &GraphReport) -> String {
         report.clips.len()
     );
     out.push_str(&format!(
-        "{:<10} {:>7}  {:<20}  {:<22}  {:<22}  {}\n",
+        "{:<10} {:>7}  {:<20}  {:<22}  {:<22}  {ASYMMETRY_M:.0} m behind/ahead (s)\n",
         "behavior",
         "frames",
         "speed m/s min/med/max",
         "turn rad/s min/med/max",
         "reach m2 2/5/10 s",
-        format!("{ASYMMETRY_M:.0} m behind/ahead (s)")
     ));
     let three = |e: Option<Envelope>| {
         e.map_or("-".to_string(), |e| format!("{:.2}/{:.2}/{:.2}", e.min, e.median, e.max))
