@@ -5,7 +5,7 @@
 use std::io::Write;
 
 use super::scale::{VIRIDIS, ramp};
-use super::{RenderError, Sheet};
+use super::{FOOTER_H, RenderError, Sheet};
 use crate::costmap::embed::QueryError;
 use crate::costmap::reach::ChanceMap;
 
@@ -31,7 +31,7 @@ pub fn render_chance(panel: &ChancePanel<'_>, out: impl Write) -> Result<(), Ren
         return Err(QueryError::MapShape { what, cells, costs }.into());
     }
     let colour = |p: f64| ramp(&VIRIDIS, p);
-    let mut sheet = Sheet::new(std::slice::from_ref(g), true)?;
+    let mut sheet = Sheet::new(std::slice::from_ref(g), FOOTER_H, 0)?;
     let at = sheet.panel_origin(0);
     sheet.draw_cells(at, g, |index| c.p_first.get(index).copied().flatten().map(colour));
     if let Some((col, row)) = c.best {
