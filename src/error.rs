@@ -15,6 +15,7 @@ use crate::graph::format::FormatError;
 use crate::limit::LimitExceeded;
 use crate::mocap::{ParseError, ParseErrorKind};
 use crate::store::StoreError;
+use crate::validation::ValidationError;
 
 /// What a caller can do about an error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -61,6 +62,8 @@ pub enum Error {
     Interrupted(#[from] Interrupted),
     #[error(transparent)]
     Store(#[from] StoreError),
+    #[error(transparent)]
+    Validation(#[from] ValidationError),
 }
 
 impl Error {
@@ -74,21 +77,9 @@ impl Error {
                 ParseErrorKind::Io(_) => K::Internal,
                 _ => K::InvalidArgument,
             },
-            Error::Build(e) => match e {
-                BuildError::Limit(_) => K::ResourceExhausted,
-                BuildError::Interrupted(i) => interrupted(*i),
-                BuildError::Distance(d) => distance_kind(d),
-                BuildError::Empty => K::FailedPrecondition,
-                _ => K::InvalidArgument,
-            },
+            Error::Build(e) => build_kind(e),
             Error::Format(_) | Error::Edit(_) | Error::Query(_) => K::InvalidArgument,
-            Error::CostMap(e) => match e {
-                CostMapError::Limit(_) => K::ResourceExhausted,
-                CostMapError::Interrupted(i) => interrupted(*i),
-                CostMapError::EmptyBehavior(_) => K::FailedPrecondition,
-                CostMapError::InvalidGraph { .. } => K::Internal,
-                _ => K::InvalidArgument,
-            },
+            Error::CostMap(e) => cost_map_kind(e),
             Error::Render(e) => match e {
                 RenderError::TooLarge { .. } => K::ResourceExhausted,
                 RenderError::Png(_) => K::Internal,
@@ -102,6 +93,12 @@ impl Error {
                 StoreError::Corrupt { .. } | StoreError::Database(_) => K::Internal,
                 StoreError::Unavailable(_) => K::Unavailable,
             },
+            Error::Validation(e) => match e {
+                ValidationError::InvalidParameter { .. } => K::InvalidArgument,
+                ValidationError::Build(e) => build_kind(e),
+                ValidationError::CostMap(e) => cost_map_kind(e),
+                ValidationError::Interrupted(i) => interrupted(*i),
+            },
         }
     }
 
@@ -110,13 +107,47 @@ impl Error {
     #[must_use]
     pub fn field(&self) -> Option<&str> {
         match self {
-            Error::Build(BuildError::InvalidParameter { field, .. }) => Some(field),
-            Error::CostMap(CostMapError::InvalidParameter { field, .. }) => Some(field),
-            Error::CostMap(CostMapError::UnknownBehavior { .. })
-            | Error::CostMap(CostMapError::EmptyBehavior(_)) => Some("behavior"),
+            Error::Build(e) | Error::Validation(ValidationError::Build(e)) => build_field(e),
+            Error::CostMap(e) | Error::Validation(ValidationError::CostMap(e)) => cost_map_field(e),
+            Error::Validation(ValidationError::InvalidParameter { field, .. }) => Some(field),
             Error::Parse(e) => e.file.as_deref(),
             _ => None,
         }
+    }
+}
+
+fn build_kind(e: &BuildError) -> ErrorKind {
+    match e {
+        BuildError::Limit(_) => ErrorKind::ResourceExhausted,
+        BuildError::Interrupted(i) => interrupted(*i),
+        BuildError::Distance(d) => distance_kind(d),
+        BuildError::Empty => ErrorKind::FailedPrecondition,
+        _ => ErrorKind::InvalidArgument,
+    }
+}
+
+fn cost_map_kind(e: &CostMapError) -> ErrorKind {
+    match e {
+        CostMapError::Limit(_) => ErrorKind::ResourceExhausted,
+        CostMapError::Interrupted(i) => interrupted(*i),
+        CostMapError::EmptyBehavior(_) => ErrorKind::FailedPrecondition,
+        CostMapError::InvalidGraph { .. } => ErrorKind::Internal,
+        _ => ErrorKind::InvalidArgument,
+    }
+}
+
+fn build_field(e: &BuildError) -> Option<&str> {
+    match e {
+        BuildError::InvalidParameter { field, .. } => Some(field),
+        _ => None,
+    }
+}
+
+fn cost_map_field(e: &CostMapError) -> Option<&str> {
+    match e {
+        CostMapError::InvalidParameter { field, .. } => Some(field),
+        CostMapError::UnknownBehavior { .. } | CostMapError::EmptyBehavior(_) => Some("behavior"),
+        _ => None,
     }
 }
 

@@ -8,6 +8,8 @@
 //!   compact graph, edits, serialization.
 //! - [`costmap`]: unrolling graphs into cost maps, and the queries
 //!   (path cost, reach first, select behavior) with PNG pictures.
+//! - [`validation`]: cost maps against held-out human motion
+//!   (cross-validation over a class's clips, with grassfire beside).
 //! - [`store`]: durable records of clips, classes, graphs and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
@@ -25,6 +27,7 @@ pub mod limit;
 pub mod mocap;
 pub mod service;
 pub mod store;
+pub mod validation;
 
 pub use control::{Control, Interrupted, Phase, Progress};
 pub use digest::Digest;

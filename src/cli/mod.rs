@@ -13,6 +13,7 @@ mod query;
 mod serve;
 mod serve_options;
 mod token;
+mod validate;
 
 use std::path::PathBuf;
 
@@ -48,6 +49,9 @@ pub enum Command {
     /// Talk to a `motioncost serve` server: upload, build, cost maps,
     /// queries.
     Client(client::ClientArgs),
+    /// Cross-validate a behavior's cost maps against held-out clips:
+    /// violations and tightness, beside grassfire's.
+    Validate(validate::ValidateArgs),
     /// Bearer tokens for `serve --tokens`.
     #[command(subcommand)]
     Token(token::TokenCommand),
@@ -64,6 +68,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Select(args) => query::run_select(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Client(args) => client::run(args),
+        Command::Validate(args) => validate::run(&args),
         Command::Token(cmd) => token::run(&cmd),
     }
 }

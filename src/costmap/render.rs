@@ -10,11 +10,12 @@
 //! white ring and a tick toward +x, the way it faces. Difference maps use
 //! a diverging ramp: blue where the agent gets there first, red where an
 //! opponent does, qualifying reach-first cells boxed in black, opponents
-//! as black dots. Text is the public-domain
-//! 8×8 bitmap font of `font8x8`.
+//! as black dots; a path over a map ([`render_tracks`]) uses it too. Text
+//! is the public-domain 8×8 bitmap font of `font8x8`.
 
 mod canvas;
 mod scale;
+mod track;
 
 use std::io::Write;
 
@@ -27,6 +28,7 @@ use super::reach::DifferenceMap;
 use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
 use scale::{DIVERGING, VIRIDIS, ramp, ticks, unit};
+pub use track::{TrackPanel, render_tracks};
 
 pub const BACKGROUND: Rgb = [255, 255, 255];
 pub const INK: Rgb = [20, 20, 20];
@@ -71,6 +73,8 @@ pub enum RenderError {
     Map(#[from] QueryError),
     #[error("picture would be {width}×{height} px, over the {MAX_SIDE_PX} px limit")]
     TooLarge { width: usize, height: usize },
+    #[error("{what}: {points} path points but {differences} differences")]
+    PathShape { what: String, points: usize, differences: usize },
     #[error("PNG encoding: {0}")]
     Png(#[from] png::EncodingError),
 }
