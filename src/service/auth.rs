@@ -99,7 +99,11 @@ fn listed(path: &str) -> Option<Access> {
         | "QueryService/PathCost"
         | "QueryService/ReachFirst"
         | "QueryService/SelectBehavior" => Role::Read,
-        "ClipService/Upload" | "GraphService/PutClass" | "GraphService/BuildGraph" => Role::Write,
+        // Validation builds graphs (throwaway ones): as heavy as a build.
+        "ClipService/Upload"
+        | "GraphService/PutClass"
+        | "GraphService/BuildGraph"
+        | "GraphService/ValidateClass" => Role::Write,
         "ClipService/DeleteClip" => Role::Admin,
         _ => return None,
     };
@@ -506,6 +510,7 @@ mod tests {
             ("/motioncost.v1.ClipService/ListClips", Access::Needs(Role::Read)),
             ("/motioncost.v1.ClipService/Upload", Access::Needs(Role::Write)),
             ("/motioncost.v1.GraphService/BuildGraph", Access::Needs(Role::Write)),
+            ("/motioncost.v1.GraphService/ValidateClass", Access::Needs(Role::Write)),
             ("/motioncost.v1.ClipService/DeleteClip", Access::Needs(Role::Admin)),
             ("/motioncost.v1.GraphService/DeleteClass", Access::Needs(Role::Admin)),
             ("/motioncost.v1.ClipService/Upload/x", Access::Needs(Role::Admin)),
@@ -534,7 +539,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(methods, 13);
+        assert_eq!(methods, 14);
     }
 
     #[test]

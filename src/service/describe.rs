@@ -8,6 +8,7 @@ use crate::graph::build::BuildReport;
 use crate::graph::coverage::Coverage;
 use crate::graph::{EdgeKind, GroundPose, MotionGraph};
 use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting};
+use crate::validation::Tally;
 
 pub fn clip(r: &ClipRecord) -> pb::Clip {
     let format = match r.format.as_str() {
@@ -210,5 +211,18 @@ pub fn cost_map(served: &ServedMap, key: Digest, cached: bool, png: Vec<u8>) -> 
         cached,
         anchor: map.anchor.map(pose),
         png,
+    }
+}
+
+/// A validation's figures for the map under test and grassfire, over the
+/// same cells.
+pub fn validation_figures(map: &Tally, grassfire: &Tally) -> pb::ValidationFigures {
+    let (m, g) = (map.figures(), grassfire.figures());
+    pb::ValidationFigures {
+        cells: map.cells as u64,
+        violations: m.violations,
+        tightness: m.tightness,
+        grassfire_violations: g.violations,
+        grassfire_tightness: g.tightness,
     }
 }

@@ -15,15 +15,19 @@ use super::classes::{BuiltClass, LoadedGraph, build_class, load_class, params};
 use super::error::{ServiceError, ServiceResult};
 use super::flight::{Flights, Ticket};
 use super::pb;
+use super::pool::Admission;
 use super::pool::Pool;
 use super::shared::{Claims, Turn};
 use super::upload::{self, Parsed};
+use super::validation::validate_class;
+use crate::control::Control;
 use crate::costmap::{MapLimits, MapRequest, ValidMapRequest, compute_map};
 use crate::digest::Digest;
 use crate::mocap::Limits;
 use crate::store::{
     ClassDefinition, ClassRecord, ClipRecord, EditRecord, PgStore, RedbStore, Store,
 };
+use crate::validation::{Event, Report, ValidationParams};
 
 /// How a server runs.
 #[derive(Debug, Clone)]
@@ -547,6 +551,27 @@ impl Engine {
                 }
             }
         })
+    }
+
+    // --- validation
+
+    /// Cross-validates `record`'s clips under `params` on the pool, in the
+    /// place `admission` holds; `on_event` runs on the worker's thread.
+    /// Nothing is cached or stored: each fold's graph is throwaway.
+    pub async fn validate(
+        &self,
+        admission: Admission,
+        record: ClassRecord,
+        params: ValidationParams,
+        control: Control,
+        on_event: impl FnMut(Event<'_>) + Send + 'static,
+    ) -> ServiceResult<Report> {
+        let (store, limits) = (Arc::clone(&self.store), self.limits);
+        self.pool
+            .run_admitted(admission, move || {
+                validate_class(store.as_ref(), &record, &params, &limits, &control, on_event)
+            })
+            .await
     }
 
     async fn stored_map(&self, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {

@@ -1,14 +1,21 @@
 //! `GraphService`: agent classes, their builds and their graphs.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use tokio::sync::mpsc;
 use tonic::{Request, Response, Status};
 
 use super::convert::{class_definition, named, required};
 use super::describe;
 use super::engine::Job;
 use super::pb::graph_service_server::GraphService;
-use super::pb::{self, build_graph_event::Event};
+use super::pb::{self, build_graph_event::Event, validate_class_event::Event as Validation};
 use super::server::EngineSlot;
 use super::stream::{EventStream, channel, deadline, follow};
+use super::validation;
+use crate::control::Control;
+use crate::validation::{Event as Heard, Skipped, picture};
 
 pub struct Graphs {
     pub engine: EngineSlot,
@@ -82,6 +89,67 @@ impl GraphService for Graphs {
         Ok(Response::new(events))
     }
 
+    type ValidateClassStream = EventStream<pb::ValidateClassEvent>;
+
+    async fn validate_class(
+        &self,
+        request: Request<pb::ValidateClassRequest>,
+    ) -> Result<Response<Self::ValidateClassStream>, Status> {
+        let deadline = deadline(request.metadata());
+        let request = request.into_inner();
+        let name = named(&request.class_name, "class_name")?.to_string();
+        named(&request.behavior, "behavior")?;
+        let engine = self.engine.get()?;
+        let record = engine.class(&name).await?;
+        let params = validation::params(&record, &request, engine.map_limits())?;
+        // Admitted before the stream opens, so a full pool is refused at once.
+        let admission = engine.pool().admit()?;
+        let (tx, events) = channel();
+        let control = Control::new();
+        let control = match deadline {
+            Some(d) => control.with_deadline(d),
+            None => control,
+        };
+        let fold = Arc::new(AtomicU32::new(0));
+        let folds = Arc::new(AtomicU32::new(0));
+        let control = {
+            let (tx, cancel, fold, folds) =
+                (tx.clone(), control.clone(), Arc::clone(&fold), Arc::clone(&folds));
+            control.with_progress(move |p| {
+                let progress = pb::Progress { phase: p.phase.name().into(), fraction: p.fraction };
+                let event = Validation::Progress(pb::ValidationProgress {
+                    fold: fold.load(Ordering::Relaxed),
+                    folds: folds.load(Ordering::Relaxed),
+                    progress: Some(progress),
+                });
+                // Progress may be dropped when the client reads slowly; a
+                // client that has gone stops the work.
+                let _ = tx.try_send(Ok(pb::ValidateClassEvent { event: Some(event) }));
+                if tx.is_closed() {
+                    cancel.cancel();
+                }
+            })
+        };
+        let ids: Vec<String> = record.definition.clips.iter().map(|c| c.clip_id.clone()).collect();
+        let on_event = heard(tx.clone(), control.clone(), ids.clone(), &request, fold, folds);
+        tokio::spawn(async move {
+            let report = engine.validate(admission, record, params, control, on_event).await;
+            let message = report.map(|r| pb::ValidateClassEvent {
+                event: Some(Validation::Summary(pb::ValidationSummary {
+                    folds: r.folds as u32,
+                    clips_validated: r.clips.len() as u64,
+                    overall: Some(describe::validation_figures(&r.map, &r.grassfire)),
+                    skipped: r.skipped.iter().map(|s| skipped(&ids, s)).collect(),
+                })),
+            });
+            if let Err(e) = &message {
+                tracing::info!(class = %name, error = %e, "validation ended");
+            }
+            let _ = tx.send(message.map_err(Status::from)).await;
+        });
+        Ok(Response::new(events))
+    }
+
     async fn get_graph(
         &self,
         request: Request<pb::GetGraphRequest>,
@@ -90,5 +158,60 @@ impl GraphService for Graphs {
         let engine = self.engine.get()?;
         let built = engine.latest_built(named(&name, "class_name")?).await?;
         Ok(Response::new(built.describe(engine.class(&name).await?.version)))
+    }
+}
+
+/// What a validation's worker does with each thing it hears: folds as
+/// progress, each clip's result (with its picture, if asked for) or the
+/// reason it was skipped, sent in order. A client that has gone stops
+/// the work.
+fn heard(
+    tx: mpsc::Sender<Result<pb::ValidateClassEvent, Status>>,
+    control: Control,
+    ids: Vec<String>,
+    request: &pb::ValidateClassRequest,
+    fold: Arc<AtomicU32>,
+    folds: Arc<AtomicU32>,
+) -> impl FnMut(Heard<'_>) + Send + 'static {
+    let (behavior, png) = (request.behavior.clone(), request.png);
+    move |heard| {
+        let event = match heard {
+            Heard::Fold { fold: f, folds: n, .. } => {
+                fold.store(f as u32, Ordering::Relaxed);
+                folds.store(n as u32, Ordering::Relaxed);
+                Validation::Progress(pb::ValidationProgress {
+                    fold: f as u32,
+                    folds: n as u32,
+                    progress: None,
+                })
+            }
+            Heard::Validated(result) => {
+                let summary = result.summary();
+                let mut bytes = Vec::new();
+                if png && let Err(e) = picture::render(result, &behavior, "exact", &mut bytes) {
+                    tracing::warn!(clip = %result.clip, error = %e, "validation picture failed");
+                    bytes.clear();
+                }
+                Validation::Clip(pb::ClipValidation {
+                    clip_id: ids.get(result.index).cloned().unwrap_or_default(),
+                    clip: result.clip.clone(),
+                    fold: result.fold as u32,
+                    figures: Some(describe::validation_figures(&summary.map, &summary.grassfire)),
+                    png: bytes,
+                })
+            }
+            Heard::Skipped(s) => Validation::Skipped(skipped(&ids, s)),
+        };
+        if tx.blocking_send(Ok(pb::ValidateClassEvent { event: Some(event) })).is_err() {
+            control.cancel();
+        }
+    }
+}
+
+fn skipped(ids: &[String], s: &Skipped) -> pb::SkippedClip {
+    pb::SkippedClip {
+        clip_id: ids.get(s.index).cloned().unwrap_or_default(),
+        clip: s.clip.clone(),
+        reason: s.reason.clone(),
     }
 }

@@ -4,9 +4,10 @@
 //!
 //! Data flows one way: [`server`] checks the caller's token ([`auth`]),
 //! then routes the call to its handler ([`clips`], [`graphs`],
-//! [`costmaps`], [`queries`]), which turns the request into library types
-//! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
-//! single [`flight`]s on the work [`pool`]) and answers through
+//! [`costmaps`], [`queries`]; [`validation`] for `ValidateClass`'s
+//! work), which turns the request into library types ([`convert`]), asks
+//! the [`engine`] (store, built graphs, [`cache`], single [`flight`]s on
+//! the work [`pool`]) and answers through
 //! [`describe`] and [`stream`]. Errors become statuses in [`error`] only;
 //! [`observe`] counts, logs and ids every call.
 
@@ -29,6 +30,7 @@ pub mod server;
 pub mod shared;
 pub mod stream;
 pub mod upload;
+pub mod validation;
 
 pub use auth::Tokens;
 pub use engine::{Config, Engine};

@@ -285,6 +285,11 @@ fn check(
     }
     validate_grid(&params.grid, &params.limits)?;
     params.build.validate()?;
+    match &params.algorithm {
+        Algorithm::Exact(exact) => exact.validate()?,
+        Algorithm::MonteCarlo(walks) => walks.validate()?,
+        Algorithm::Grassfire => {}
+    }
     let has = |(clip, extra): &(Clip, Vec<String>)| {
         extra.contains(&params.behavior) || clip.labels.names().contains(&params.behavior.as_str())
     };

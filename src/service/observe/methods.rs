@@ -92,6 +92,7 @@ mod tests {
         assert_eq!(kind("/motioncost.v1.ClipService/GetClip"), "unary");
         assert_eq!(kind("/motioncost.v1.ClipService/Upload"), "client_stream");
         assert_eq!(kind("/motioncost.v1.GraphService/BuildGraph"), "server_stream");
+        assert_eq!(kind("/motioncost.v1.GraphService/ValidateClass"), "server_stream");
         assert_eq!(kind("/motioncost.v1.QueryService/PathCost"), "bidi_stream");
         assert_eq!(kind("/grpc.health.v1.Health/Watch"), "server_stream");
         let reflection = methods.find("/grpc.reflection.v1.ServerReflection/ServerReflectionInfo");
