@@ -11,9 +11,10 @@ use serde_json::{Value, json};
 use super::clips::{ClipArg, load_all, parse_unit};
 use super::output::round;
 use motioncost::Control;
-use motioncost::costmap::{Algorithm, ExactParams, GridSpec};
+use motioncost::costmap::{Algorithm, ExactParams};
 use motioncost::validation::{
-    ClipSummary, Event, Report, Tally, ValidationParams, cross_validate, picture,
+    ClipSummary, DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, Report, Tally, ValidationParams,
+    cross_validate, picture, square_grid,
 };
 
 #[derive(Debug, Args)]
@@ -36,16 +37,16 @@ pub struct ValidateArgs {
     #[arg(long)]
     pub folds: Option<usize>,
     /// Side of the square map, meters.
-    #[arg(long, default_value_t = 20.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = DEFAULT_SIZE_M, allow_hyphen_values = true)]
     pub size_m: f64,
     /// Side of one cell, meters (the side is rounded to whole cells).
-    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = DEFAULT_CELL_M, allow_hyphen_values = true)]
     pub cell_m: f64,
     /// Exact search: heading bins per turn.
-    #[arg(long, default_value_t = ExactParams::default().heading_bins)]
+    #[arg(long, default_value_t = EXACT.heading_bins)]
     pub heading_bins: u32,
     /// Exact search: smallest search lattice cell, meters.
-    #[arg(long, default_value_t = ExactParams::default().min_lattice_m)]
+    #[arg(long, default_value_t = EXACT.min_lattice_m)]
     pub lattice_m: f64,
     /// Write one PNG per validated clip here (`STEM.png`).
     #[arg(long)]
@@ -112,22 +113,18 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
 /// The validation these flags describe.
 fn params(args: &ValidateArgs) -> anyhow::Result<ValidationParams> {
     let (size, cell) = (args.size_m, args.cell_m);
-    if !(size.is_finite() && size > 0.0) {
-        bail!("--size-m {size}: the map needs a positive size in meters");
-    }
-    if !(cell.is_finite() && cell > 0.0 && cell <= size) {
-        bail!("--cell-m {cell}: a cell needs a positive side no larger than --size-m");
-    }
-    let cells = (size / cell).round();
-    // Past any grid the map limits allow; they say so by name below.
-    let cells = if cells > 1e6 { 1_000_000 } else { cells as usize };
-    let mut params = ValidationParams::new(&args.behavior, GridSpec::square(size, cells));
+    let Some(grid) = square_grid(size, cell) else {
+        bail!(
+            "--size-m {size} --cell-m {cell}: the map needs positive sizes, a cell within the map"
+        );
+    };
+    let mut params = ValidationParams::new(&args.behavior, grid);
     params.folds = args.folds;
     params.build.class = "validate".into();
     params.algorithm = Algorithm::Exact(ExactParams {
         heading_bins: args.heading_bins,
         min_lattice_m: args.lattice_m,
-        ..ExactParams::default()
+        ..EXACT
     });
     Ok(params)
 }

@@ -10,11 +10,10 @@ use crate::control::Control;
 use crate::costmap::{Algorithm, ExactParams, GridSpec, MapLimits};
 use crate::mocap::{Clip, Limits};
 use crate::store::{ClassRecord, Store};
-use crate::validation::{Event, Report, ValidationParams, cross_validate};
-
-/// The grid a request leaves unset: 20 m across in 0.5 m cells.
-pub const DEFAULT_SIZE_M: f64 = 20.0;
-pub const DEFAULT_CELLS: u32 = 40;
+use crate::validation::{
+    DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, Report, ValidationParams, cross_validate,
+    square_grid,
+};
 
 /// The validation `request` asks of `record` (its base graph's clips and
 /// build settings), within `limits`.
@@ -30,15 +29,19 @@ pub fn params(
     super::convert::labels(std::slice::from_ref(&request.behavior), "behavior")?;
     let grid = request.grid.unwrap_or_default();
     let size_m = if grid.size_m == 0.0 { DEFAULT_SIZE_M } else { grid.size_m };
-    if !(size_m.is_finite() && size_m > 0.0) {
+    let grid = match grid.cells {
+        0 => square_grid(size_m, DEFAULT_CELL_M.min(size_m)),
+        cells => {
+            (size_m.is_finite() && size_m > 0.0).then(|| GridSpec::square(size_m, cells as usize))
+        }
+    };
+    let Some(grid) = grid else {
         let reason = format!("{size_m} is not a positive size in meters");
         return Err(ServiceError::invalid("grid.size_m", reason));
-    }
-    let cells = if grid.cells == 0 { DEFAULT_CELLS } else { grid.cells };
+    };
     let exact = request.exact.unwrap_or_default();
-    let default = ExactParams::default();
-    let mut params =
-        ValidationParams::new(&request.behavior, GridSpec::square(size_m, cells as usize));
+    let default = EXACT;
+    let mut params = ValidationParams::new(&request.behavior, grid);
     params.folds = (request.folds != 0).then_some(request.folds as usize);
     params.build = build_params(record);
     params.algorithm = Algorithm::Exact(ExactParams {

@@ -12,7 +12,8 @@
 //! map's `t_m`. Per clip and pooled over all compared cells of all
 //! validated clips: **violations**, the share of cells where
 //! `t_h < 0.9 t_m` or the map says unreachable, and **tightness**, the
-//! median of `t_h / t_m` ([`figures`]).
+//! median of `t_h / t_m` ([`figures`]). The map under test is searched
+//! only as deep as the held-out clips need ([`DEPTH_PER_TRACK`]).
 //!
 //! A clip that cannot be validated (no frame of the behavior, no cell
 //! entered late enough, or a training graph without the behavior) is
@@ -37,6 +38,37 @@ use crate::graph::build::{BuildError, BuildParams, GraphClip, build, prepare};
 use crate::mocap::Clip;
 use crate::mocap::labels::is_label;
 
+/// The map's side a validation uses unless told: about the ground a clip
+/// of the CMU database covers, with room on every side.
+pub const DEFAULT_SIZE_M: f64 = 20.0;
+/// The cell side a validation uses unless told: a stride.
+pub const DEFAULT_CELL_M: f64 = 0.5;
+
+/// The exact search a validation runs unless told: 16 headings on a
+/// lattice as fine as the map. The map commands' default (32 headings) on
+/// the 40 × 40 grid of a validation takes 2.5 times as long (30 s against
+/// 12 s for a map of eight CMU walks). A lattice coarser than the map's cells
+/// is no good here: a short edge never leaves its lattice cell, which the
+/// search then counts as visited, so the map stalls at the start.
+pub const EXACT: ExactParams = ExactParams { heading_bins: 16, subdivision: 1, min_lattice_m: 0.0 };
+
+/// Each fold's map under test is searched this many times as deep as its
+/// longest held-out track lasts. With `α = 0` a cost is its frames, so a
+/// best-first search to a depth finds every cell within it at its exact
+/// cost; a cell it leaves out has `t_m` over twice any `t_h`, a violation
+/// either way. Only tightness loses those cells' ratios (each under 0.5).
+pub const DEPTH_PER_TRACK: f64 = 2.0;
+
+/// The square grid `size_m` across in cells of about `cell_m` (the side
+/// rounded to whole cells), agent at the centre; `None` unless both are
+/// positive and a cell fits. Counts past any limit are capped at a value
+/// the map limits still refuse by name.
+#[must_use]
+pub fn square_grid(size_m: f64, cell_m: f64) -> Option<GridSpec> {
+    let fits = size_m.is_finite() && cell_m.is_finite() && cell_m > 0.0 && cell_m <= size_m;
+    fits.then(|| GridSpec::square(size_m, (size_m / cell_m).round().min(1e7) as usize))
+}
+
 /// What to validate and how.
 #[derive(Debug, Clone)]
 pub struct ValidationParams {
@@ -55,7 +87,7 @@ pub struct ValidationParams {
 
 impl ValidationParams {
     /// Leave-one-clip-out of `behavior` on `grid` with the default build,
-    /// the exact map and the default limits.
+    /// the exact map ([`EXACT`]) and the default limits.
     #[must_use]
     pub fn new(behavior: impl Into<String>, grid: GridSpec) -> Self {
         Self {
@@ -63,7 +95,7 @@ impl ValidationParams {
             folds: None,
             grid,
             build: BuildParams::default(),
-            algorithm: Algorithm::Exact(ExactParams::default()),
+            algorithm: Algorithm::Exact(EXACT),
             limits: MapLimits::default(),
         }
     }
@@ -233,7 +265,13 @@ pub fn cross_validate(
         if testable.is_empty() {
             continue;
         }
-        let maps = match fold_maps(&prepared, &behaviors, fold, folds, params, control)? {
+        let longest_s = testable
+            .iter()
+            .filter_map(|(index, _)| tracks[*index].as_ref().map(Track::duration_s))
+            .fold(0.0, f64::max);
+        let depth = (DEPTH_PER_TRACK * longest_s * params.build.fps).ceil().max(1.0);
+        let depth = depth.min(f64::from(params.limits.max_depth_frames)) as u32;
+        let maps = match fold_maps(&prepared, &behaviors, fold, folds, depth, params, control)? {
             Ok(maps) => maps,
             Err(reason) => {
                 for (index, _) in testable {
@@ -299,15 +337,16 @@ fn check(
     Ok(folds)
 }
 
-/// The map under test and the grassfire map of the graph built without
-/// fold `fold`; `Ok(Err(reason))` when that graph cannot give them for
-/// reasons of the data (no transitions, the behavior left in no other
-/// fold).
+/// The map under test (searched `depth` frames deep) and the grassfire map
+/// of the graph built without fold `fold`; `Ok(Err(reason))` when that
+/// graph cannot give them for reasons of the data (no transitions, the
+/// behavior left in no other fold).
 fn fold_maps(
     prepared: &[GraphClip],
     behaviors: &[String],
     fold: usize,
     folds: usize,
+    depth: u32,
     params: &ValidationParams,
     control: &Control,
 ) -> Result<Result<(CostMap, CostMap), String>, ValidationError> {
@@ -327,7 +366,7 @@ fn fold_maps(
         Err(e) => return Ok(Err(format!("no graph of the other clips: {e}"))),
     };
     drop(training);
-    let map = match map_of(&graph, params, params.algorithm, control) {
+    let map = match map_of(&graph, params, params.algorithm, Some(depth), control) {
         Ok(map) => map,
         Err(ValidationError::CostMap(
             CostMapError::UnknownBehavior { .. } | CostMapError::EmptyBehavior(_),
@@ -337,7 +376,7 @@ fn fold_maps(
         }
         Err(e) => return Err(e),
     };
-    let grassfire = map_of(&graph, params, Algorithm::Grassfire, control)?;
+    let grassfire = map_of(&graph, params, Algorithm::Grassfire, None, control)?;
     Ok(Ok((map, grassfire)))
 }
 
@@ -345,12 +384,13 @@ fn map_of(
     graph: &MotionGraph,
     params: &ValidationParams,
     algorithm: Algorithm,
+    max_depth_frames: Option<u32>,
     control: &Control,
 ) -> Result<CostMap, ValidationError> {
     let request = MapRequest {
         behavior: params.behavior.clone(),
         grid: params.grid,
-        params: UnrollParams::default(),
+        params: UnrollParams { max_depth_frames, ..UnrollParams::default() },
         algorithm,
         environment: None,
     };
