@@ -1,8 +1,11 @@
 //! `GraphService.ValidateClass` over a real server on a real port: a class
 //! of bundled walks cross-validated, each clip's result streamed as its
-//! fold finishes, then the overall; bad requests refused by field.
+//! fold finishes, then the overall; bad requests refused by field; a
+//! client that goes away stops the work.
 
 mod support;
+
+use std::time::{Duration, Instant};
 
 use motioncost::service::pb::validate_class_event::Event;
 use motioncost::service::pb::{self, graph_service_client::GraphServiceClient};
@@ -104,5 +107,28 @@ async fn a_class_of_walks_validates_clip_by_clip() {
     assert_eq!(refused(status), (Code::InvalidArgument, "behavior".to_string()));
     let status = client.validate_class(request("nobody", "walk")).await.unwrap_err();
     assert_eq!(status.code(), Code::NotFound);
+
+    // A client that goes away mid-search stops the work: the default
+    // 20 m grid takes seconds a fold.
+    let threads = server.engine().pool().idle();
+    let mut slow = request("walkers", "walk");
+    slow.grid = None;
+    let mut stream = client.validate_class(slow).await.expect("accepted").into_inner();
+    loop {
+        let event = stream.message().await.expect("running").expect("not finished yet");
+        if let Some(Event::Progress(pb::ValidationProgress { progress: Some(p), .. })) = event.event
+            && p.phase == "search"
+        {
+            break;
+        }
+    }
+    drop(stream);
+    let started = Instant::now();
+    while server.engine().pool().idle() < threads {
+        assert!(started.elapsed() < Duration::from_secs(10), "the validation did not stop");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let stopped = started.elapsed();
+    assert!(stopped < Duration::from_secs(2), "stopped {stopped:?} after the client went");
     server.stop().await;
 }
