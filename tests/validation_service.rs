@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use motioncost::service::pb::validate_class_event::Event;
 use motioncost::service::pb::{self, graph_service_client::GraphServiceClient};
-use support::sample;
 use support::server::{TestServer, put_class, upload_amcs};
+use support::{sample, sample_clips};
 use tonic::Code;
 use tonic_types::StatusExt;
 
@@ -29,12 +29,16 @@ fn request(class: &str, behavior: &str) -> pb::ValidateClassRequest {
 async fn a_class_of_walks_validates_clip_by_clip() {
     let server = TestServer::start().await;
     let channel = server.channel().await;
-    let walks: Vec<_> = ["16_15.amc", "16_16.amc", "16_12.amc"]
+    let mut walks: Vec<_> = ["16_15.amc", "16_16.amc", "16_12.amc"]
         .iter()
         .map(|n| sample(&format!("cmu-16/{n}")))
         .collect();
-    let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &walks).await;
-    put_class(&channel, "walkers", &ids, Vec::new()).await;
+    let others = sample_clips("cmu-16", Some("walk")).into_iter().filter(|p| !walks.contains(p));
+    walks.extend(others.collect::<Vec<_>>());
+    let all = upload_amcs(&channel, &sample("cmu-16/16.asf"), &walks).await;
+    let ids = &all[..3];
+    put_class(&channel, "walkers", ids, Vec::new()).await;
+    put_class(&channel, "all_walkers", &all, Vec::new()).await;
     let mut client = GraphServiceClient::new(channel.clone());
 
     let mut stream =
@@ -58,7 +62,7 @@ async fn a_class_of_walks_validates_clip_by_clip() {
     let names: Vec<&str> = clips.iter().map(|c| c.clip.as_str()).collect();
     assert_eq!(names, ["16_15.amc", "16_16.amc", "16_12.amc"], "one fold each, in class order");
     let mut pooled = 0;
-    for (c, id) in clips.iter().zip(&ids) {
+    for (c, id) in clips.iter().zip(ids) {
         assert_eq!(&c.clip_id, id);
         let f = c.figures.expect("figures");
         assert!(f.cells > 0);
@@ -108,10 +112,10 @@ async fn a_class_of_walks_validates_clip_by_clip() {
     let status = client.validate_class(request("nobody", "walk")).await.unwrap_err();
     assert_eq!(status.code(), Code::NotFound);
 
-    // A client that goes away mid-search stops the work: the default
-    // 20 m grid takes seconds a fold.
+    // A client that goes away mid-search stops the work: a graph of
+    // eight walks takes seconds a map.
     let threads = server.engine().pool().idle();
-    let mut slow = request("walkers", "walk");
+    let mut slow = request("all_walkers", "walk");
     slow.grid = None;
     let mut stream = client.validate_class(slow).await.expect("accepted").into_inner();
     loop {
