@@ -47,9 +47,9 @@ pub const DEFAULT_CELL_M: f64 = 0.5;
 /// The exact search a validation runs unless told: 16 headings on a
 /// lattice as fine as the map. The map commands' default (32 headings) on
 /// the 40 × 40 grid of a validation takes 2.5 times as long (30 s against
-/// 12 s for a map of eight CMU walks). A lattice coarser than the map's cells
-/// is no good here: a short edge never leaves its lattice cell, which the
-/// search then counts as visited, so the map stalls at the start.
+/// 12 s for a map of eight CMU walks). A lattice coarser than the map's
+/// cells is no good here: on 0.5 m cells a 1 m lattice left the map of two
+/// CMU walks at 2 cells around the start, where a 0.5 m one reached 30.
 pub const EXACT: ExactParams = ExactParams { heading_bins: 16, subdivision: 1, min_lattice_m: 0.0 };
 
 /// Each fold's map under test is searched this many times as deep as its
