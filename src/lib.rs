@@ -10,6 +10,8 @@
 //!   (path cost, reach first, select behavior) with PNG pictures.
 //! - [`capability`]: what a graph can do per behavior (envelopes, clips
 //!   kept and dropped, reachable area, asymmetry), from its cost maps.
+//! - [`validation`]: cost maps against held-out human motion
+//!   (cross-validation over a class's clips, with grassfire beside).
 //! - [`store`]: durable records of clips, classes, graphs and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
@@ -28,6 +30,7 @@ pub mod limit;
 pub mod mocap;
 pub mod service;
 pub mod store;
+pub mod validation;
 
 pub use control::{Control, Interrupted, Phase, Progress};
 pub use digest::Digest;

@@ -12,13 +12,14 @@
 //! opponent does, qualifying reach-first cells boxed in black, opponents
 //! as black dots. Pictures of `p_first` (probabilistic reach first) run
 //! the same viridis ramp from 0 (dark) to 1 (bright), the best cell
-//! boxed. Text is the public-domain
-//! 8×8 bitmap font of `font8x8`.
+//! boxed; a path over a map ([`render_tracks`]) uses the seconds ramp.
+//! Text is the public-domain 8×8 bitmap font of `font8x8`.
 
 // The capability sheet draws beside the maps with these.
 pub(crate) mod canvas;
 mod chance;
 pub(crate) mod scale;
+mod track;
 
 use std::io::Write;
 
@@ -32,6 +33,7 @@ use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
 pub use chance::{ChancePanel, render_chance};
 use scale::{DIVERGING, VIRIDIS, ramp, ticks, unit};
+pub use track::{TrackPanel, render_tracks};
 
 pub const BACKGROUND: Rgb = [255, 255, 255];
 pub const INK: Rgb = [20, 20, 20];
@@ -76,6 +78,8 @@ pub enum RenderError {
     Map(#[from] QueryError),
     #[error("picture would be {width}×{height} px, over the {MAX_SIDE_PX} px limit")]
     TooLarge { width: usize, height: usize },
+    #[error("{what}: {points} path points but {differences} differences")]
+    PathShape { what: String, points: usize, differences: usize },
     #[error("PNG encoding: {0}")]
     Png(#[from] png::EncodingError),
 }

@@ -4,7 +4,8 @@
 //!
 //! Data flows one way: [`server`] checks the caller's token ([`auth`]),
 //! then routes the call to its handler ([`clips`], [`graphs`],
-//! [`costmaps`], [`queries`] with [`reach`]), which turns the request into library types
+//! [`costmaps`], [`queries`] with [`reach`]; [`validation`] for
+//! `ValidateClass`'s work), which turns the request into library types
 //! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
 //! [`describe`] and [`stream`] ([`capability`] gathers a report's maps
@@ -32,6 +33,7 @@ pub mod server;
 pub mod shared;
 pub mod stream;
 pub mod upload;
+pub mod validation;
 
 pub use auth::Tokens;
 pub use engine::{Config, Engine};
