@@ -470,19 +470,21 @@ fn a_runner_at_full_speed_pays_more_to_turn_back_and_never_less_ahead() {
     let full = speeds[speeds.len() - 1] - DEFAULT_SPEED_TOLERANCE_MPS;
     let at_speed = conditioned(runner(), "run", MotionState::at_speed(full));
     assert_never_undercuts(&at_speed, free, "run at full speed");
-    let (mut behind, mut ahead) = ((0.0, 0.0), (0.0, 0.0));
-    for d in [1.524, 3.048, 4.572, 6.096] {
-        let gap = |x| (at(&at_speed, x, 0.0) - at(free, x, 0.0)) / free.fps;
-        behind = (behind.0 + gap(-d), behind.1 + 1.0);
-        ahead = (ahead.0 + gap(d), ahead.1 + 1.0);
-        assert!(gap(d) >= 0.0 && gap(-d) >= 0.0, "{d} m");
-    }
-    let (behind, ahead) = (behind.0 / behind.1, ahead.0 / ahead.1);
+    // Seconds more than the unconditioned map, ∞ where full speed cannot
+    // get there within the search's depth.
+    let gap = |x| (at(&at_speed, x, 0.0) - at(free, x, 0.0)) / free.fps;
+    let distances = [1.524, 3.048, 4.572, 6.096];
+    let behind: Vec<f64> = distances.iter().map(|&d| gap(-d)).collect();
+    let ahead: Vec<f64> = distances.iter().map(|&d| gap(d)).collect();
+    assert!(behind.iter().chain(&ahead).all(|&g| g >= 0.0), "{behind:?} {ahead:?}");
     eprintln!(
-        "run at {full:.2} m/s (frames {:.2}–{:.2}): {behind:.2} s more behind, {ahead:.2} s more ahead",
+        "run at {full:.2} m/s (frames {:.2}–{:.2}); at {distances:?} m: \
+         {behind:.2?} s more behind, {ahead:.2?} s more ahead",
         speeds[0],
-        speeds[speeds.len() - 1]
+        speeds[speeds.len() - 1],
     );
+    let mean = |g: &[f64]| g.iter().sum::<f64>() / g.len() as f64;
+    let (behind, ahead) = (mean(&behind), mean(&ahead));
     assert!(behind > 0.5, "turning back from full speed costs {behind} s more");
     assert!(behind > ahead, "behind {behind} s vs ahead {ahead} s");
 }

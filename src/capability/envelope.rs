@@ -8,10 +8,7 @@
 use crate::graph::{EdgeKind, GroundPose, MotionGraph};
 use crate::mocap::wrap_angle;
 
-/// Width of the centred window each frame's speed and turn rate are
-/// measured over, seconds: about one walking step, so the sway and yaw
-/// of the gait average out while a 90° turn (a second or two) does not.
-pub const WINDOW_S: f64 = 0.5;
+pub use crate::graph::motion::{WINDOW_S, window_half_frames};
 
 /// The spread of one rate over a behavior's frames.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,13 +30,6 @@ impl Envelope {
             if n % 2 == 1 { samples[n / 2] } else { 0.5 * (samples[n / 2 - 1] + samples[n / 2]) };
         Some(Self { min, median, max })
     }
-}
-
-/// Frames either side of a window's centre at `fps`: the window is the
-/// even frame count at or under [`WINDOW_S`], at least 2.
-#[must_use]
-pub fn window_half_frames(fps: f64) -> usize {
-    ((WINDOW_S * fps / 2.0).floor() as usize).max(1)
 }
 
 /// A behavior's speed and turn-rate envelopes.

@@ -1,15 +1,24 @@
 //! How fast the root moves and turns at one frame of an edge. A simulator
 //! knows this much of an agent (a DIS entity carries its velocity), maps
 //! conditioned on current motion start only from frames that match it, and
-//! capability reports summarise it per behavior: one measure for all three.
+//! capability reports summarise it per behavior: one window for all three,
+//! so a speed a report shows is one a conditioned map can match.
 
 use super::model::Edge;
 use crate::mocap::wrap_angle;
 
-/// Half the window a frame's motion is measured over, seconds: wide enough
-/// that capture jitter between neighbouring frames does not read as speed,
-/// short next to a stride, whose speed changes are real.
-pub const MOTION_HALF_WINDOW_S: f64 = 0.1;
+/// Width of the centred window a frame's motion is measured over,
+/// seconds: about one walking step, so the sway and yaw of the gait
+/// average out (a pelvis sways and yaws within each step) while a 90° turn,
+/// a second or two, does not.
+pub const WINDOW_S: f64 = 0.5;
+
+/// Frames either side of a window's centre at `fps`: the window is the
+/// even frame count at or under [`WINDOW_S`], at least 2.
+#[must_use]
+pub fn window_half_frames(fps: f64) -> usize {
+    ((WINDOW_S * fps / 2.0).floor() as usize).max(1)
+}
 
 /// The root's ground motion at a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,11 +31,11 @@ pub struct FrameMotion {
 
 impl Edge {
     /// The motion at `frame` (`0..frames`) of this edge played at `fps`:
-    /// path length and heading change over the frames within
-    /// [`MOTION_HALF_WINDOW_S`] either side, clipped to the edge.
+    /// path length and heading change over the centred [`WINDOW_S`],
+    /// clipped to the edge.
     #[must_use]
     pub fn motion_at(&self, frame: u32, fps: f64) -> FrameMotion {
-        let half = (MOTION_HALF_WINDOW_S * fps).round().max(1.0) as usize;
+        let half = window_half_frames(fps);
         let last = self.path.len().saturating_sub(1);
         let k = (frame as usize).min(last);
         let (a, b) = (k.saturating_sub(half), (k + half).min(last));
