@@ -188,8 +188,10 @@ fn a_runner_at_speed_turns_back_slower_and_an_impossible_speed_is_refused() {
     let fast = json(&["costmap", s(graph), "--behavior", "run", "--speed", "4", "--json"]);
     let starts = |m: &Value| m["stats"]["start_states"].as_u64().unwrap();
     assert!(starts(&fast) < starts(&open), "fewer frames move at 4 m/s");
-    // Row 5 is the agent's; column 1 lies 6 m behind, column 9 6 m ahead.
-    let at = |m: &Value, col: usize| m["seconds"][5][col].as_f64().unwrap();
+    // Row 5 is the agent's; column 1 lies 6 m behind, column 9 6 m ahead;
+    // unreachable (null) is slower than any time.
+    let at = |m: &Value, col: usize| m["seconds"][5][col].as_f64().unwrap_or(f64::INFINITY);
+    assert!(at(&open, 1).is_finite() && at(&open, 9).is_finite());
     assert!(at(&fast, 1) > at(&open, 1), "behind: {} vs {}", at(&fast, 1), at(&open, 1));
     assert!(at(&fast, 9) >= at(&open, 9));
     let refused = fails(&["costmap", s(graph), "--behavior", "run", "--speed", "12"]);
@@ -273,7 +275,7 @@ fn select_and_reach_answer_the_planning_questions() {
 }
 
 #[test]
-fn reach_with_sigma_lists_every_reached_cell_with_p_first_and_draws_it() {
+fn reach_with_sigma_lists_every_cell_with_p_first_and_draws_it() {
     let graph = soldier();
     let me = format!("{}:walk:0,0,0", s(graph));
     let them = format!("{}:run:6,1,180", s(graph));
@@ -282,11 +284,16 @@ fn reach_with_sigma_lists_every_reached_cell_with_p_first_and_draws_it() {
         ["reach", "--self", &me, "--opponent", &them, "--action-time", "0.3", "--target", "5,0"];
     let with = |extra: &[&str]| json(&[&base[..], extra, &["--json"]].concat());
     let answer = with(&["--sigma", "0.3", "--png", s(&png)]);
-    let cells = answer["cells"].as_array().unwrap();
+    let all = answer["cells"].as_array().unwrap();
     let map = json(&["costmap", s(graph), "--behavior", "walk", "--json"]);
-    let reached = map["seconds"].as_array().unwrap().iter().flat_map(|r| r.as_array().unwrap());
-    assert_eq!(cells.len(), reached.filter(|v| !v.is_null()).count(), "every reached cell");
+    let grid: Vec<&Value> =
+        map["seconds"].as_array().unwrap().iter().flat_map(|r| r.as_array().unwrap()).collect();
+    assert_eq!(all.len(), grid.len(), "every cell of the grid");
+    let reached = grid.iter().filter(|v| !v.is_null()).count();
+    let (cells, unreached) = all.split_at(reached);
     let p = |c: &Value| c["p_first"].as_f64().unwrap();
+    assert!(cells.iter().all(|c| c["self_s"].is_number()), "the reached cells first");
+    assert!(unreached.iter().all(|c| c["self_s"].is_null() && p(c) == 0.0), "then the rest");
     assert!(cells.iter().all(|c| (0.0..=1.0).contains(&p(c))));
     assert!(cells.iter().any(|c| p(c) < 0.05) && cells.iter().any(|c| p(c) > 0.95), "contested");
     let ranked: Vec<f64> = cells.iter().map(|c| p(c) * c["score"].as_f64().unwrap()).collect();

@@ -12,6 +12,7 @@ use super::args::{ActorArg, parse_point, parse_pose};
 use super::costmap::{MapOptions, compute};
 use super::graph::read_graph;
 use super::output::{Output, round};
+use motioncost::costmap::embed::cell_world_center;
 use motioncost::costmap::reach::{
     Actor, ChanceMap, DEFAULT_SPREAD_S, Noisy, ReachFirst, ReachParams, Rule, Scoring,
     difference_map, opponent_grid, reach_first_noisy,
@@ -19,7 +20,7 @@ use motioncost::costmap::reach::{
 use motioncost::costmap::render::{ChancePanel, DifferencePanel, render_chance, render_difference};
 use motioncost::costmap::select::{Selection, goal_grid, select_behavior};
 use motioncost::costmap::{CostMap, MapLimits, MapRequest};
-use motioncost::graph::MotionGraph;
+use motioncost::graph::{GroundPose, MotionGraph};
 
 #[derive(Debug, Args)]
 pub struct ReachArgs {
@@ -143,8 +144,37 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
             }
         }
     }
-    Output::from_flag(args.json).print(&reach_json(&result));
+    let mut summary = reach_json(&result);
+    if rule == Rule::Probabilistic {
+        // Every cell of the grid: those the agent cannot reach last, with
+        // no arrival time and no chance.
+        if let Some(cells) = summary["cells"].as_array_mut() {
+            cells.extend(unreached_cells(&maps[0], agent.pose, &params.scoring));
+        }
+    }
+    Output::from_flag(args.json).print(&summary);
     Ok(())
+}
+
+/// The cells of the agent's `map` it cannot reach, as `reach` prints
+/// cells: no times, `p_first` 0.
+fn unreached_cells(map: &CostMap, pose: GroundPose, scoring: &Scoring) -> Vec<Value> {
+    let g = &map.grid;
+    (0..g.cells_y)
+        .flat_map(|row| (0..g.cells_x).map(move |col| (col, row)))
+        .filter(|&(col, row)| map.seconds(col, row).is_none())
+        .map(|(col, row)| {
+            let (x, y) = cell_world_center(g, pose, col, row);
+            json!({
+                "x": round(x, 4),
+                "y": round(y, 4),
+                "self_s": null,
+                "margin_s": null,
+                "score": round(scoring.score((x, y)), 6),
+                "p_first": 0.0,
+            })
+        })
+        .collect()
 }
 
 /// Writes the probabilistic reach-first picture: `p_first` per cell, the
