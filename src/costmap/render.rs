@@ -107,6 +107,20 @@ pub fn render_panels(panels: &[Panel<'_>], out: impl Write) -> Result<(), Render
 /// blank for the caller; returns the canvas and the room's top row.
 ///
 /// # Errors
+/// Seconds to the cell at `index` of `map`, `None` when unreached.
+fn reached_seconds(map: &CostMap, index: usize) -> Option<f64> {
+    map.frames.get(index).map(|f| f / map.fps).filter(|s| s.is_finite())
+}
+
+/// The lowest and highest reached seconds over `maps`, one scale for
+/// panels drawn side by side; `(0, 0)` when none is reached.
+fn seconds_range<'a>(maps: impl Iterator<Item = &'a CostMap>) -> (f64, f64) {
+    let reached = maps.flat_map(|m| (0..m.frames.len()).filter_map(|i| reached_seconds(m, i)));
+    let (lo, hi) =
+        reached.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
+    if lo <= hi { (lo, hi) } else { (0.0, 0.0) }
+}
+
 /// As [`render_panels`], but for writing.
 pub(crate) fn panels_canvas(
     panels: &[Panel<'_>],
@@ -116,21 +130,14 @@ pub(crate) fn panels_canvas(
     for p in panels {
         check_map(p.title, p.map)?;
     }
-    let seconds = |p: &Panel<'_>, i: usize| {
-        let s = p.map.frames.get(i).map(|f| f / p.map.fps);
-        s.filter(|s| s.is_finite())
-    };
-    let all = panels.iter().flat_map(|p| (0..p.map.frames.len()).filter_map(|i| seconds(p, i)));
-    let (lo, hi) =
-        all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
-    let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
+    let (lo, hi) = seconds_range(panels.iter().map(|p| p.map));
     let colour = |s: f64| ramp(&VIRIDIS, 1.0 - unit(s, lo, hi));
     let grids: Vec<GridSpec> = panels.iter().map(|p| p.map.grid).collect();
     let mut sheet = Sheet::new(&grids, extra_height, min_width)?;
     for (i, p) in panels.iter().enumerate() {
         let at = sheet.panel_origin(i);
         let g = &p.map.grid;
-        sheet.draw_cells(at, g, |index| seconds(p, index).map(colour));
+        sheet.draw_cells(at, g, |index| reached_seconds(p.map, index).map(colour));
         sheet.draw_obstacles(at, g, p.obstacles);
         sheet.draw_start(at, g);
         sheet.draw_title(at, g.cells_x, p.title);

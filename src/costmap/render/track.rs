@@ -10,7 +10,7 @@ use std::io::Write;
 
 use super::canvas::Rgb;
 use super::scale::{DIVERGING, VIRIDIS, ramp, unit};
-use super::{FOOTER_H, INK, MARGIN, RenderError, Sheet};
+use super::{FOOTER_H, INK, MARGIN, RenderError, Sheet, reached_seconds, seconds_range};
 use crate::costmap::embed::check_map;
 use crate::costmap::grid::CostMap;
 
@@ -49,14 +49,7 @@ pub fn render_tracks(
             });
         }
     }
-    let seconds = |p: &TrackPanel<'_>, i: usize| {
-        let s = p.map.frames.get(i).map(|f| f / p.map.fps);
-        s.filter(|s| s.is_finite())
-    };
-    let all = panels.iter().flat_map(|p| (0..p.map.frames.len()).filter_map(|i| seconds(p, i)));
-    let (lo, hi) =
-        all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
-    let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
+    let (lo, hi) = seconds_range(panels.iter().map(|p| p.map));
     let colour = |s: f64| ramp(&VIRIDIS, 1.0 - unit(s, lo, hi));
     let finite = panels.iter().flat_map(|p| p.difference_s.iter().flatten());
     let span = finite.filter(|d| d.is_finite()).fold(0.0_f64, |m, d| m.max(d.abs()));
@@ -68,7 +61,7 @@ pub fn render_tracks(
     for (i, p) in panels.iter().enumerate() {
         let at = sheet.panel_origin(i);
         let g = p.map.grid;
-        sheet.draw_cells(at, &g, |index| seconds(p, index).map(colour));
+        sheet.draw_cells(at, &g, |index| reached_seconds(p.map, index).map(colour));
         let (w, h) = ((g.cells_x * sheet.cell) as f64, (g.cells_y * sheet.cell) as f64);
         let rect = (at.0 as f64, at.1 as f64, at.0 as f64 + w - 2.0, at.1 as f64 + h - 2.0);
         let pixels: Vec<(f64, f64)> =
