@@ -27,6 +27,7 @@ use crate::costmap::{
     MapStats, UnrollParams, behavior_by_name, compute_map,
 };
 use crate::graph::MotionGraph;
+use crate::graph::build::MAX_BEHAVIORS;
 use crate::graph::coverage::{Coverage, FramesKept};
 use crate::graph::prune::{restrict_to_behavior, retain_edges};
 
@@ -141,9 +142,17 @@ impl GraphReport {
 /// A name the graph does not have ([`CostMapError::UnknownBehavior`]).
 pub fn behaviors(graph: &MotionGraph, names: &[String]) -> Result<Vec<usize>, CostMapError> {
     if names.is_empty() {
-        return Ok((0..graph.behaviors.len().min(64)).collect());
+        return Ok((0..graph.behaviors.len().min(MAX_BEHAVIORS)).collect());
     }
-    names.iter().map(|n| behavior_by_name(graph, n)).collect()
+    let mut chosen = Vec::with_capacity(names.len().min(graph.behaviors.len()));
+    for name in names {
+        let b = behavior_by_name(graph, name)?;
+        // Named twice is reported once: its maps cost seconds.
+        if !chosen.contains(&b) {
+            chosen.push(b);
+        }
+    }
+    Ok(chosen)
 }
 
 /// Plans one behavior's report on `graph`, its maps within `limits`.

@@ -9,7 +9,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::graph::read_graph;
-use super::output::round;
+use super::output::{Output, round};
 use motioncost::Control;
 use motioncost::capability::envelope::{Envelope, WINDOW_S};
 use motioncost::capability::render_sheet;
@@ -34,17 +34,19 @@ pub struct ReportArgs {
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let graph = read_graph(&args.graph)?;
     let started = Instant::now();
-    let report = report(&graph, &args.behaviors, &MapLimits::default(), &Control::new())?;
+    let report = report(&graph, &args.behaviors, &MapLimits::default(), &Control::new())
+        .with_context(|| format!("capability report of {}", args.graph.display()))?;
     let seconds = started.elapsed().as_secs_f64();
     if let Some(path) = &args.png {
         let mut bytes = Vec::new();
-        render_sheet(&report, &mut bytes)?;
+        render_sheet(&report, &mut bytes)
+            .with_context(|| format!("drawing the sheet for {}", path.display()))?;
         std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
     }
     if args.json {
         let mut value = report_json(&report);
         value["seconds"] = json!(round(seconds, 3));
-        println!("{}", serde_json::to_string_pretty(&value)?);
+        Output::Json.print(&value);
     } else {
         print!("{}", table(&report));
     }

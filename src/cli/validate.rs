@@ -9,12 +9,12 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::clips::{ClipArg, load_all, parse_unit};
-use super::output::round;
+use super::output::{Output, round};
 use motioncost::Control;
 use motioncost::costmap::{Algorithm, ExactParams};
 use motioncost::validation::{
     ClipSummary, DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, Report, Tally, ValidationParams,
-    cross_validate, picture, square_grid,
+    check_params, cross_validate, picture, square_grid,
 };
 
 #[derive(Debug, Args)]
@@ -60,6 +60,8 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
     let unit = parse_unit(&args.unit)?;
     let clip_args =
         args.clips.iter().map(|c| ClipArg::parse(c)).collect::<anyhow::Result<Vec<_>>>()?;
+    // Refused before the clips are parsed, which can take a while.
+    check_params(&params, clip_args.len())?;
     if args.png_dir.is_some() {
         let mut stems = BTreeSet::new();
         if let Some(dup) =
@@ -103,7 +105,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
     }
     let summary = report_json(&args.behavior, &report, &pictures);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary).unwrap_or_default());
+        Output::Json.print(&summary);
     } else {
         print!("{}", table(&report));
     }

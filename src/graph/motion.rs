@@ -1,8 +1,12 @@
 //! How fast the root moves and turns at one frame of an edge. A simulator
 //! knows this much of an agent (a DIS entity carries its velocity), maps
 //! conditioned on current motion start only from frames that match it, and
-//! capability reports summarise it per behavior: one window for all three,
-//! so a speed a report shows is one a conditioned map can match.
+//! capability reports summarise it per behavior, all over one window width.
+//! The two measures still differ in detail: a frame's motion here is path
+//! length within its edge (all a map's start state knows), while the
+//! report's envelopes take the straight-line displacement over windows that
+//! span edge cuts, so near a cut or in a swaying gait the two can disagree
+//! (over the same frames, path length is never the shorter).
 
 use super::model::Edge;
 use crate::mocap::wrap_angle;

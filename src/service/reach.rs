@@ -108,20 +108,22 @@ pub async fn answer_reach(
     let params = ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring };
     let rule = if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic };
     let (id, max_listed, png) = (r.id, r.max_cells as usize, r.png);
-    // The contest is O(cells × opponents), more with noise, and the picture
-    // O(cells): off the runtime's threads.
-    let answer = tokio::task::spawn_blocking(move || {
-        let them: Vec<Noisy<'_>> = opponents.iter().map(Placed::noisy).collect();
-        let found = reach_first_noisy(me.noisy(), &them, &params, rule)
-            .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
-        let png = if png { picture(&me, &opponents, &found, rule)? } else { Vec::new() };
-        let best = found.best().map(reach_cell);
-        let listed = if max_listed == 0 { found.cells.len() } else { max_listed };
-        let cells = found.cells.iter().take(listed).map(reach_cell).collect();
-        Ok::<_, ServiceError>(pb::ReachFirstAnswer { id, cells, best, png })
-    })
-    .await
-    .unwrap_or_else(|e| Err(ServiceError::Unavailable(format!("reach first failed: {e}"))))?;
+    // The contest is O(cells × opponents), up to 128 times that with noise,
+    // and the picture O(cells): on the work pool, admitted and bounded like
+    // the maps, off the runtime's threads.
+    let answer = engine
+        .pool()
+        .run(move || {
+            let them: Vec<Noisy<'_>> = opponents.iter().map(Placed::noisy).collect();
+            let found = reach_first_noisy(me.noisy(), &them, &params, rule)
+                .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
+            let png = if png { picture(&me, &opponents, &found, rule)? } else { Vec::new() };
+            let best = found.best().map(reach_cell);
+            let listed = if max_listed == 0 { found.cells.len() } else { max_listed };
+            let cells = found.cells.iter().take(listed).map(reach_cell).collect();
+            Ok::<_, ServiceError>(pb::ReachFirstAnswer { id, cells, best, png })
+        })
+        .await?;
     let bytes = answer.encoded_len();
     LimitExceeded::check(
         "max_message_bytes",

@@ -20,7 +20,8 @@ use crate::validation::{
 ///
 /// # Errors
 /// INVALID_ARGUMENT naming the field: a behavior that is no label, a grid
-/// size that is not a positive number of meters.
+/// size that is not a positive number of meters, folds not in 2..=clips;
+/// a grid over the map limits.
 pub fn params(
     record: &ClassRecord,
     request: &pb::ValidateClassRequest,
@@ -40,16 +41,18 @@ pub fn params(
         return Err(ServiceError::invalid("grid.size_m", reason));
     };
     let exact = request.exact.unwrap_or_default();
-    let default = EXACT;
     let mut params = ValidationParams::new(&request.behavior, grid);
     params.folds = (request.folds != 0).then_some(request.folds as usize);
     params.build = build_params(record);
     params.algorithm = Algorithm::Exact(ExactParams {
-        heading_bins: exact.heading_bins.unwrap_or(default.heading_bins),
-        subdivision: exact.subdivision.unwrap_or(default.subdivision),
-        min_lattice_m: exact.min_lattice_m.unwrap_or(default.min_lattice_m),
+        heading_bins: exact.heading_bins.unwrap_or(EXACT.heading_bins),
+        subdivision: exact.subdivision.unwrap_or(EXACT.subdivision),
+        min_lattice_m: exact.min_lattice_m.unwrap_or(EXACT.min_lattice_m),
     });
     params.limits = *limits;
+    // Refused before the class's clips are read from the store.
+    crate::validation::check_params(&params, record.definition.clips.len())
+        .map_err(crate::Error::from)?;
     Ok(params)
 }
 

@@ -309,11 +309,29 @@ fn check(
     clips: &[(Clip, Vec<String>)],
     params: &ValidationParams,
 ) -> Result<usize, ValidationError> {
+    let folds = check_params(params, clips.len())?;
+    let has = |(clip, extra): &(Clip, Vec<String>)| {
+        extra.contains(&params.behavior) || clip.labels.names().contains(&params.behavior.as_str())
+    };
+    if !clips.iter().any(has) {
+        let reason = format!("no clip is labelled {:?}", params.behavior);
+        return Err(ValidationError::InvalidParameter { field: "behavior", reason });
+    }
+    Ok(folds)
+}
+
+/// Checks `params` for a validation over `n` clips before any clip is
+/// read: the behavior's name, the folds, the grid within its limits, the
+/// build and search settings. Returns the number of folds.
+///
+/// # Errors
+/// [`ValidationError::InvalidParameter`] naming the field, or the build's
+/// or the map's own parameter error.
+pub fn check_params(params: &ValidationParams, n: usize) -> Result<usize, ValidationError> {
     let invalid = |field, reason: String| Err(ValidationError::InvalidParameter { field, reason });
     if !is_label(&params.behavior) {
         return invalid("behavior", format!("{:?} is not a label name", params.behavior));
     }
-    let n = clips.len();
     if n < 2 {
         return invalid("clips", format!("{n} given; one to hold out and one to build from"));
     }
@@ -327,12 +345,6 @@ fn check(
         Algorithm::Exact(exact) => exact.validate()?,
         Algorithm::MonteCarlo(walks) => walks.validate()?,
         Algorithm::Grassfire => {}
-    }
-    let has = |(clip, extra): &(Clip, Vec<String>)| {
-        extra.contains(&params.behavior) || clip.labels.names().contains(&params.behavior.as_str())
-    };
-    if !clips.iter().any(has) {
-        return invalid("behavior", format!("no clip is labelled {:?}", params.behavior));
     }
     Ok(folds)
 }
