@@ -318,13 +318,16 @@ pub fn compute_map(
         // is minimal only for its discretization (which pose first claims a
         // discretized state depends on the starts), so a conditioned run can
         // land a few frames under the unconditioned one. The map from any
-        // state is a floor the answer must respect: clamp to it.
+        // state is a floor the answer must respect: clamp to it, unless the
+        // motion kept every start and the run was that map already.
         let free = Unroll::new(&UnrollRequest { motion: None, ..compiled })?;
-        let (floor, _, also) = run(&free, &req.algorithm, control)?;
-        for (cost, &low) in map.frames.iter_mut().zip(&floor.frames) {
-            *cost = cost.max(low);
+        if free.start_states() > unroll.start_states() {
+            let (floor, _, also) = run(&free, &req.algorithm, control)?;
+            for (cost, &low) in map.frames.iter_mut().zip(&floor.frames) {
+                *cost = cost.max(low);
+            }
+            reproducible &= also;
         }
-        reproducible &= also;
     }
     let surrounded = |env: &&Environment| !(env.obstacles.is_empty() && env.zones.is_empty());
     map.anchor = req.environment.as_ref().filter(surrounded).map(|env| env.start);
