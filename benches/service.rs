@@ -517,6 +517,7 @@ fn store_round_trips() {
         joints: 31,
         height_m: 1.75,
         size_bytes: 5,
+        ..ClipRecord::default()
     };
     let class = ClassDefinition {
         name: "walker".into(),

@@ -258,9 +258,11 @@ fn labeled_clip() -> Clip {
     for f in 0..LABELED_FRAMES {
         text.push_str(&format!("{} 1 0 0 0 0\n", f as f64 * 0.01));
     }
+    // A stick of 0.7 m: no person, on purpose.
     let info = ClipHeader {
         name: "labeled.bvh".into(),
         unit: LengthUnit::Meters,
+        accept_implausible: true,
         ..ClipHeader::default()
     };
     read_clip(text.as_bytes(), ClipFormat::Bvh, info, &Limits::default()).expect("synthetic clip")

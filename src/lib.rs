@@ -18,6 +18,7 @@
 //! - [`control`]: cancelling long work, deadlines, progress.
 //! - [`limit`]: the error every configured bound raises.
 //! - [`digest`]: content names for graphs, requests and uploads.
+//! - [`stats`]: the one median and quantile.
 //! - [`error`]: the crate's one [`Error`] and its [`ErrorKind`].
 
 pub mod capability;
@@ -29,6 +30,7 @@ pub mod graph;
 pub mod limit;
 pub mod mocap;
 pub mod service;
+pub mod stats;
 pub mod store;
 pub mod validation;
 

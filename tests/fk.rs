@@ -202,3 +202,78 @@ fn bvh_unit_is_inferred_from_height_or_given() {
         assert_close!(given.poses.trajectory.path_length(12), 2.8, 0.01);
     }
 }
+
+/// A root, a hips joint and a leg bone, each with 6 channels, `frames`
+/// frames of `values(frame)`.
+fn six_channel_chain(
+    offsets: [DVec3; 3],
+    values: impl Fn(usize) -> Vec<f64>,
+    frames: usize,
+) -> Motion {
+    use Channel::*;
+    let six = || {
+        vec![
+            Translation(Axis::X),
+            Translation(Axis::Y),
+            Translation(Axis::Z),
+            Rotation(Axis::Z),
+            Rotation(Axis::X),
+            Rotation(Axis::Y),
+        ]
+    };
+    let skeleton = Skeleton {
+        joints: vec![
+            joint("root", None, offsets[0], six()),
+            joint("hips", Some(0), offsets[1], six()),
+            joint("knee", Some(1), offsets[2], six()),
+            joint("knee_end", Some(2), DVec3::ZERO, vec![]),
+        ],
+        angle_unit: AngleUnit::Degrees,
+        meters_per_unit: None,
+    };
+    Motion { skeleton, fps: 30.0, values: (0..frames).flat_map(values).collect() }
+}
+
+#[test]
+fn translation_channels_that_restate_the_offset_replace_it() {
+    let (hips, knee) = (DVec3::new(0.0, 95.0, 0.0), DVec3::new(9.0, -45.0, 0.0));
+    // A static root above hips that carry the travel (x grows) at their
+    // rest height, and a knee whose channels restate its offset: the
+    // offsets are not added again.
+    let restated = six_channel_chain(
+        [DVec3::ZERO, hips, knee],
+        |f| {
+            let x = 4.0 * f as f64;
+            let mut v = vec![0.0; 6];
+            v.extend([x, 95.0 + (f % 3) as f64 * 0.5, 0.0, 0.0, 0.0, 0.0]);
+            v.extend([9.0, -45.0, 0.0, 0.0, 0.0, 0.0]);
+            v
+        },
+        40,
+    );
+    let poses = forward_kinematics(&restated, 1.0);
+    assert_eq!(poses.trajectory.pelvis, 1, "the hips carry the travel");
+    for f in [0, 17, 39] {
+        let p = poses.frame(f);
+        let hip_y = 95.0 + (f % 3) as f64 * 0.5;
+        assert_vec(p[1], DVec3::new(4.0 * f as f64, hip_y, 0.0));
+        assert_vec(p[2], DVec3::new(4.0 * f as f64 + 9.0, hip_y - 45.0, 0.0));
+    }
+    assert_eq!(motioncost::mocap::Rig::of(&restated).replaced_offsets(), 2);
+    // Channels that hold displacements from the offset (zero at rest, as
+    // BVH has it) add to it, the root's always.
+    let added = six_channel_chain(
+        [DVec3::new(1.0, 0.0, 0.0), hips, knee],
+        |f| {
+            let mut v = vec![2.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+            v.extend([f as f64, 0.5, 0.0, 0.0, 0.0, 0.0]);
+            v.extend([0.0; 6]);
+            v
+        },
+        10,
+    );
+    let poses = forward_kinematics(&added, 1.0);
+    assert_vec(poses.frame(4)[1], DVec3::new(7.0, 95.5, 0.0));
+    assert_vec(poses.frame(4)[2], DVec3::new(16.0, 50.5, 0.0));
+    assert_eq!(motioncost::mocap::Rig::of(&added).replaced_offsets(), 0);
+}

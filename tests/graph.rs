@@ -222,6 +222,11 @@ fn derived_graphs_only_lose_what_was_disabled() {
     assert!(derive(&base, "x", &[Edit::DisableBehavior("crawl".into())]).is_err());
     assert!(derive(&base, "x", &[Edit::MaxSpeed(f64::NAN)]).is_err());
     assert!(derive(&base, "x", &[Edit::DisableEdges(vec![u32::MAX])]).is_err());
+    let emptied = derive(&base, "soldier/frozen", &[Edit::MaxSpeed(0.01)]).unwrap_err();
+    assert_eq!(
+        emptied.to_string(),
+        "soldier/frozen has no edges left after its edits (max speed 0.01 m/s): loosen or drop them"
+    );
 }
 
 #[test]

@@ -22,13 +22,10 @@ impl Envelope {
     /// The envelope of `samples`; `None` when there are none (NaNs are
     /// never produced by [`envelopes`], and sort last here).
     #[must_use]
-    pub fn of(mut samples: Vec<f64>) -> Option<Self> {
-        samples.sort_by(f64::total_cmp);
-        let n = samples.len();
-        let (&min, &max) = (samples.first()?, samples.last()?);
-        let median =
-            if n % 2 == 1 { samples[n / 2] } else { 0.5 * (samples[n / 2 - 1] + samples[n / 2]) };
-        Some(Self { min, median, max })
+    pub fn of(samples: Vec<f64>) -> Option<Self> {
+        let min = samples.iter().copied().reduce(f64::min)?;
+        let max = samples.iter().copied().reduce(f64::max)?;
+        Some(Self { min, median: crate::stats::median(samples)?, max })
     }
 }
 

@@ -7,6 +7,7 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
+use clap::Args;
 
 use motioncost::mocap::labels::{self, is_label};
 use motioncost::mocap::{
@@ -41,6 +42,34 @@ pub fn split_labelled(text: &str) -> anyhow::Result<(&str, Vec<String>)> {
     Ok((clip, labels))
 }
 
+/// How clips are read: the flags of every command that reads capture.
+#[derive(Debug, Clone, Args)]
+pub struct ReadArgs {
+    /// Length unit: meters, centimeters, millimeters, inches, cmu (1/0.45
+    /// inch, the public CMU BVH conversions), a number of meters per unit,
+    /// or auto (an ASF's own; for BVH, from the standing height).
+    #[arg(long, default_value = "auto")]
+    pub unit: String,
+    /// Keep a clip no person could have made (standing height outside
+    /// 1.2–2.2 m, a root faster than 11 m/s) instead of refusing it; it
+    /// keeps a warning that says so.
+    #[arg(long)]
+    pub accept_implausible: bool,
+}
+
+/// [`ReadArgs`] checked.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Reading {
+    pub unit: LengthUnit,
+    pub accept_implausible: bool,
+}
+
+impl ReadArgs {
+    pub fn reading(&self) -> anyhow::Result<Reading> {
+        Ok(Reading { unit: parse_unit(&self.unit)?, accept_implausible: self.accept_implausible })
+    }
+}
+
 /// Parses a `--unit` value.
 pub fn parse_unit(text: &str) -> anyhow::Result<LengthUnit> {
     LengthUnit::parse(text).with_context(|| {
@@ -57,7 +86,7 @@ pub fn parse_unit(text: &str) -> anyhow::Result<LengthUnit> {
 pub fn load_clip(
     path: &Path,
     skeleton: Option<&Path>,
-    unit: LengthUnit,
+    reading: Reading,
     limits: &Limits,
 ) -> Result<Clip, ParseError> {
     let at = |e: ParseError| e.in_file(path.display().to_string());
@@ -85,8 +114,13 @@ pub fn load_clip(
     let name = path
         .file_name()
         .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-    let header =
-        ClipHeader { name, unit, skeleton: asf_skeleton.as_ref(), ..ClipHeader::default() };
+    let header = ClipHeader {
+        name,
+        unit: reading.unit,
+        skeleton: asf_skeleton.as_ref(),
+        accept_implausible: reading.accept_implausible,
+        ..ClipHeader::default()
+    };
     let mut clip = read_clip(open(path)?, format, header, limits).map_err(at)?;
     let sidecar = sidecar_path(path);
     if sidecar.exists() {
@@ -102,12 +136,12 @@ pub fn load_clip(
 pub fn load_all(
     args: &[ClipArg],
     skeleton: Option<&Path>,
-    unit: LengthUnit,
+    reading: Reading,
 ) -> anyhow::Result<Vec<(Clip, Vec<String>)>> {
     let limits = Limits::default();
     args.iter()
         .map(|arg| {
-            let clip = load_clip(&arg.path, skeleton, unit, &limits)?;
+            let clip = load_clip(&arg.path, skeleton, reading, &limits)?;
             Ok((clip, arg.labels.clone()))
         })
         .collect()

@@ -11,8 +11,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::args::ActorArg;
-use super::clips::ClipArg;
-use super::clips::load_clip;
+use super::clips::{ClipArg, Reading, load_clip};
 use super::costmap::{MapOptions, MotionArgs, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
@@ -24,7 +23,6 @@ use motioncost::costmap::render::Panel;
 use motioncost::costmap::{CostMap, ExactParams, MapRequest};
 use motioncost::graph::build::BuildParams;
 use motioncost::graph::{GroundPose, MotionGraph, format};
-use motioncost::mocap::LengthUnit;
 use motioncost::mocap::Limits;
 
 #[derive(Debug, Args)]
@@ -50,7 +48,7 @@ fn graph(
     clips: &[ClipArg],
 ) -> anyhow::Result<(MotionGraph, PathBuf, Value)> {
     let params = BuildParams { class: class.to_string(), ..BuildParams::default() };
-    let (graph, report) = build_from_files(clips, None, LengthUnit::Auto, &params)?;
+    let (graph, report) = build_from_files(clips, None, Reading::default(), &params)?;
     let path = out.join(format!("{}.mcgraph", class.replace('/', "-")));
     std::fs::write(&path, format::to_bytes(&graph))
         .with_context(|| format!("writing {}", path.display()))?;
@@ -123,7 +121,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let inspected = walk_clips
         .iter()
         .chain(&run_clips)
-        .map(|c| Ok(summary(&load_clip(&c.path, None, LengthUnit::Auto, &Limits::default())?)))
+        .map(|c| Ok(summary(&load_clip(&c.path, None, Reading::default(), &Limits::default())?)))
         .collect::<anyhow::Result<Vec<_>>>()?;
 
     let (walk_graph, walk_path, walk_summary) = graph(out, "soldier/walk", &walk_clips)?;

@@ -9,8 +9,8 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
 
-use super::clips::{ClipArg, load_all, parse_unit};
-use super::output::{Output, round};
+use super::clips::{ClipArg, ReadArgs, Reading, load_all};
+use super::output::{Output, round, warn};
 use motioncost::Control;
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
 use motioncost::graph::coverage::Coverage;
@@ -36,10 +36,8 @@ pub struct BuildArgs {
     /// ASF skeleton for AMC clips (default: SUBJECT.asf beside each clip).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit: meters, centimeters, millimeters, inches, cmu, a number
-    /// of meters per unit, or auto (an ASF's own; for BVH, from height).
-    #[arg(long, default_value = "auto")]
-    pub unit: String,
+    #[command(flatten)]
+    pub read: ReadArgs,
     /// Clips: PATH or PATH=LABEL[,LABEL…]; a PATH.labels sidecar adds labels.
     #[arg(required = true, value_name = "CLIP")]
     pub clips: Vec<String>,
@@ -85,7 +83,7 @@ pub fn run(command: GraphCommand) -> anyhow::Result<()> {
 }
 
 fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
-    let unit = parse_unit(&args.unit)?;
+    let reading = args.read.reading()?;
     let clip_args =
         args.clips.iter().map(|c| ClipArg::parse(c)).collect::<anyhow::Result<Vec<_>>>()?;
     let threshold = match (args.threshold, args.threshold_percentile) {
@@ -100,7 +98,9 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
         threshold,
         ..BuildParams::default()
     };
-    let (graph, report) = build_from_files(&clip_args, args.skeleton.as_deref(), unit, &params)?;
+    let (graph, report) = build_from_files(&clip_args, args.skeleton.as_deref(), reading, &params)?;
+    let warnings: Vec<String> = report.warnings.iter().map(ToString::to_string).collect();
+    warn(&format!("class {}", args.class), &warnings);
     let started = Instant::now();
     std::fs::write(&args.out, format::to_bytes(&graph))
         .with_context(|| format!("writing {}", args.out.display()))?;
@@ -114,11 +114,11 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
 pub fn build_from_files(
     clips: &[ClipArg],
     skeleton: Option<&Path>,
-    unit: motioncost::mocap::LengthUnit,
+    reading: Reading,
     params: &BuildParams,
 ) -> anyhow::Result<(MotionGraph, BuildReport)> {
     let started = Instant::now();
-    let loaded = load_all(clips, skeleton, unit)?;
+    let loaded = load_all(clips, skeleton, reading)?;
     let (prepared, behaviors) = prepare(&loaded, params)?;
     let load_s = started.elapsed().as_secs_f64();
     let (graph, mut report) = build(&prepared, behaviors, params, &Control::new())?;
@@ -151,6 +151,8 @@ pub fn build_summary(graph: &MotionGraph, report: &BuildReport) -> Value {
     let seconds: serde_json::Map<String, Value> =
         report.seconds.iter().map(|(stage, s)| (stage.to_string(), json!(round(*s, 4)))).collect();
     summary["seconds"] = Value::Object(seconds);
+    summary["warnings"] =
+        json!(report.warnings.iter().map(ToString::to_string).collect::<Vec<_>>());
     summary
 }
 

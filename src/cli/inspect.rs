@@ -7,9 +7,8 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::clips::load_clip;
-use super::clips::parse_unit;
-use super::output::{Output, round};
+use super::clips::{ReadArgs, load_clip};
+use super::output::{Output, round, warn};
 use motioncost::mocap::Clip;
 use motioncost::mocap::Limits;
 
@@ -20,11 +19,8 @@ pub struct InspectArgs {
     /// The ASF skeleton of an AMC clip (default: SUBJECT.asf beside it).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit: meters, centimeters, millimeters, inches, cmu (1/0.45
-    /// inch, the public CMU BVH conversions), a number of meters per unit,
-    /// or auto (an ASF's own; for BVH, from the standing height).
-    #[arg(long, default_value = "auto")]
-    pub unit: String,
+    #[command(flatten)]
+    pub read: ReadArgs,
     /// Write `frame,joint,x,y,z` global positions (meters, mocap y-up axes).
     #[arg(long, value_name = "OUT.csv")]
     pub positions: Option<PathBuf>,
@@ -33,11 +29,13 @@ pub struct InspectArgs {
 }
 
 pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
-    let unit = parse_unit(&args.unit)?;
-    let clip = load_clip(&args.file, args.skeleton.as_deref(), unit, &Limits::default())?;
+    let reading = args.read.reading()?;
+    let clip = load_clip(&args.file, args.skeleton.as_deref(), reading, &Limits::default())?;
     if let Some(out) = &args.positions {
         write_positions(&clip, out).with_context(|| format!("writing {}", out.display()))?;
     }
+    let warnings: Vec<String> = clip.warnings().iter().map(ToString::to_string).collect();
+    warn(&clip.name, &warnings);
     Output::from_flag(args.json).print(&summary(&clip));
     Ok(())
 }
@@ -46,25 +44,34 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
 #[must_use]
 pub fn summary(clip: &Clip) -> Value {
     let poses = &clip.poses;
-    let duration = poses.duration_s();
     // Sample the path every ~0.1 s so gait sway does not count as travel.
     let stride = (poses.fps * 0.1).round().max(1.0) as usize;
-    let path = poses.trajectory.path_length(stride);
     let joints = clip.motion.skeleton.joints.iter().filter(|j| !j.end_site).count();
+    let figure = &clip.figure;
+    let warnings: Vec<String> = clip.warnings().iter().map(ToString::to_string).collect();
     json!({
         "clip": clip.name,
         "frames": poses.frame_count(),
         "fps": poses.fps,
-        "duration_s": round(duration, 4),
+        "duration_s": round(poses.duration_s(), 4),
         "joints": joints,
-        "height_m": round(clip.height_m(), 4),
+        "height_m": round(figure.height_m, 4),
         "unit": clip.unit.name(),
         "unit_inferred": clip.unit_inferred,
         "meters_per_unit": clip.meters_per_unit,
-        "root_path_m": round(path, 4),
-        "mean_speed_mps": round(if duration > 0.0 { path / duration } else { 0.0 }, 4),
+        "offsets_replaced_by_channels": figure.replaced_offsets,
+        "root_path_m": round(poses.trajectory.path_length(stride), 4),
+        "mean_speed_mps": round(figure.mean_speed_mps, 4),
+        "top_speed_mps": round(figure.top_speed_mps, 4),
         "heading_change_deg": round(poses.trajectory.heading_change().to_degrees(), 2),
+        "facing": {
+            "source": figure.facing.source.name(),
+            "confidence": round(figure.facing.confidence, 3),
+            "ambiguous": figure.facing.is_ambiguous(),
+            "travel_offset_deg": figure.travel_offset_rad.map(|a| round(a.to_degrees(), 1)),
+        },
         "labels": clip.labels.names(),
+        "warnings": warnings,
     })
 }
 

@@ -64,3 +64,11 @@ pub fn round(value: f64, digits: i32) -> f64 {
     let scale = 10f64.powi(digits);
     (value * scale).round() / scale
 }
+
+/// Prints each warning about `what` on stderr, where a person sees it
+/// beside any output format.
+pub fn warn(what: &str, warnings: &[String]) {
+    for w in warnings {
+        eprintln!("warning: {what}: {w}");
+    }
+}

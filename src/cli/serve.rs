@@ -363,7 +363,7 @@ async fn upload(
         skeleton_id,
         labels: Vec::new(),
         label_ranges,
-        amc_fps: None,
+        ..UploadHeader::default()
     };
     let (record, _) = engine
         .upload(header, bytes)

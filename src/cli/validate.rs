@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::clips::{ClipArg, load_all, parse_unit};
+use super::clips::{ClipArg, ReadArgs, load_all};
 use super::output::{Output, round};
 use motioncost::Control;
 use motioncost::costmap::{Algorithm, ExactParams};
@@ -28,10 +28,8 @@ pub struct ValidateArgs {
     /// ASF skeleton for AMC clips (default: SUBJECT.asf beside each clip).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit: meters, centimeters, millimeters, inches, cmu, a number
-    /// of meters per unit, or auto (an ASF's own; for BVH, from height).
-    #[arg(long, default_value = "auto")]
-    pub unit: String,
+    #[command(flatten)]
+    pub read: ReadArgs,
     /// Folds, clips dealt round-robin in the order given (default: one
     /// clip per fold, leave-one-clip-out).
     #[arg(long)]
@@ -57,7 +55,7 @@ pub struct ValidateArgs {
 
 pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
     let params = params(args)?;
-    let unit = parse_unit(&args.unit)?;
+    let reading = args.read.reading()?;
     let clip_args =
         args.clips.iter().map(|c| ClipArg::parse(c)).collect::<anyhow::Result<Vec<_>>>()?;
     // Refused before the clips are parsed, which can take a while.
@@ -73,7 +71,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.png_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let clips = load_all(&clip_args, args.skeleton.as_deref(), unit)?;
+    let clips = load_all(&clip_args, args.skeleton.as_deref(), reading)?;
     let mut pictures: Vec<(usize, PathBuf)> = Vec::new();
     let mut failure: Option<anyhow::Error> = None;
     let report = cross_validate(&clips, &params, &Control::new(), |event| match event {

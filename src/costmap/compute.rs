@@ -26,6 +26,14 @@ use crate::graph::prune::{largest_scc, retain_edges};
 use crate::graph::splice::splice_pass_through;
 use crate::limit::LimitExceeded;
 
+/// The version of the code that turns a request into a map's numbers.
+/// Every map key and every stored map carries it, so that a map computed
+/// by other code is never served as this code's: bump it whenever the
+/// numbers a map holds for the same graph and request may change (an
+/// algorithm, a default, the lattice). Version 2 is the first bump: version
+/// 1 maps were keyed without it.
+pub const MAP_VERSION: u32 = 2;
+
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Algorithm {
@@ -114,8 +122,9 @@ impl ValidMapRequest {
         self.behavior
     }
 
-    /// The digest of the graph's digest, the canonical request and the
-    /// state budget: equal keys, equal maps (for reproducible runs).
+    /// The digest of the graph's digest, the canonical request, the state
+    /// budget and [`MAP_VERSION`]: equal keys, equal maps (for
+    /// reproducible runs).
     #[must_use]
     pub fn key(&self) -> Digest {
         self.key
@@ -179,7 +188,8 @@ impl MapRequest {
         let body = postcard::to_allocvec(&request)
             .map_err(|e| CostMapError::invalid("request", e.to_string()))?;
         let budget = (limits.max_states() as u64).to_le_bytes();
-        let key = Digest::of_parts(&[&graph_digest.0, &body, &budget]);
+        let version = MAP_VERSION.to_le_bytes();
+        let key = Digest::of_parts(&[&graph_digest.0, &body, &budget, &version]);
         Ok(ValidMapRequest { request, behavior, limits: *limits, key })
     }
 }

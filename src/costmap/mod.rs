@@ -25,7 +25,8 @@ mod place;
 pub mod unroll;
 
 pub use compute::{
-    Algorithm, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map, planning_graph,
+    Algorithm, MAP_VERSION, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map,
+    planning_graph,
 };
 pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
 pub use grassfire::grassfire;

@@ -13,10 +13,11 @@ use super::groups::Groups;
 use super::model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 use super::prune::keep_connected;
 use super::threshold::group_thresholds;
+use super::warnings::{BuildWarning, build_warnings};
 use crate::control::{Control, Phase};
 use crate::limit::LimitExceeded;
-use crate::mocap::Clip;
 use crate::mocap::resample::{resample, source_position};
+use crate::mocap::{Clip, ClipWarning};
 use crate::mocap::{Poses, wrap_angle};
 
 /// One clip prepared for graph building: poses at the graph rate and the
@@ -27,6 +28,8 @@ pub struct GraphClip {
     pub poses: Poses,
     /// Behavior bits per frame (into the graph's behavior list).
     pub labels: Vec<u64>,
+    /// What the clip's figures made doubtful (see [`Clip::warnings`]).
+    pub warnings: Vec<ClipWarning>,
 }
 
 /// Knobs of a graph build.
@@ -145,6 +148,8 @@ pub struct BuildReport {
     /// (stage, seconds) in order: `thresholds`, `distances` (the f32
     /// passes), `refine` (their f64 re-checks), `assemble`, `prune`.
     pub seconds: Vec<(&'static str, f64)>,
+    /// What the build did to the capture that its user should know.
+    pub warnings: Vec<BuildWarning>,
 }
 
 /// Why a build failed.
@@ -219,7 +224,8 @@ pub fn prepare(
                 clip_bits | source.get(at.min(last)).copied().unwrap_or(0)
             })
             .collect();
-        prepared.push(GraphClip { name: clip.name.clone(), poses, labels });
+        let warnings = clip.warnings();
+        prepared.push(GraphClip { name: clip.name.clone(), poses, labels, warnings });
     }
     Ok((prepared, behaviors))
 }
@@ -313,6 +319,8 @@ pub fn build(
     let graph = keep_connected(graph);
     lap(&mut report, "prune");
     report.coverage = coverage.kept_in(&graph);
+    let clip_warnings = clips.iter().map(|c| (c.name.as_str(), c.warnings.as_slice()));
+    report.warnings = build_warnings(clip_warnings, &report.coverage);
     if graph.edges.is_empty() {
         return Err(BuildError::Empty);
     }

@@ -28,6 +28,21 @@ pub enum EditError {
     InvalidLimit { field: &'static str, value: f64 },
     #[error("no edge with id {0}")]
     UnknownEdge(u32),
+    /// The edits disabled everything: a graph with no edges can do
+    /// nothing, so no map or query could use it.
+    #[error("{class} has no edges left after its edits ({edits}): loosen or drop them")]
+    Emptied { class: String, edits: String },
+}
+
+impl std::fmt::Display for Edit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Edit::DisableBehavior(b) => write!(f, "disable behavior {b:?}"),
+            Edit::MaxSpeed(v) => write!(f, "max speed {v} m/s"),
+            Edit::MaxTurnRate(v) => write!(f, "max turn rate {v} rad/s"),
+            Edit::DisableEdges(ids) => write!(f, "disable {} edges by id", ids.len()),
+        }
+    }
 }
 
 impl Edit {
@@ -66,6 +81,10 @@ impl Edit {
 }
 
 /// A graph derived from `base` by `edits`, named `class`.
+///
+/// # Errors
+/// An edit that names what `base` lacks or a limit that is no number
+/// above zero; [`EditError::Emptied`] when nothing is left.
 pub fn derive(base: &MotionGraph, class: &str, edits: &[Edit]) -> Result<MotionGraph, EditError> {
     let mut keep = vec![true; base.edges.len()];
     for edit in edits {
@@ -77,6 +96,10 @@ pub fn derive(base: &MotionGraph, class: &str, edits: &[Edit]) -> Result<MotionG
         }
     }
     let mut graph = keep_connected(retain_edges(base.clone(), &keep));
+    if graph.edges.is_empty() {
+        let edits: Vec<String> = edits.iter().map(ToString::to_string).collect();
+        return Err(EditError::Emptied { class: class.to_string(), edits: edits.join(", ") });
+    }
     graph.class = class.to_string();
     Ok(graph)
 }

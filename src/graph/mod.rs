@@ -24,6 +24,7 @@ pub mod motion;
 pub mod prune;
 pub mod splice;
 pub mod threshold;
+pub mod warnings;
 
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 pub use motion::FrameMotion;

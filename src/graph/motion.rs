@@ -11,18 +11,7 @@
 use super::model::Edge;
 use crate::mocap::wrap_angle;
 
-/// Width of the centred window a frame's motion is measured over,
-/// seconds: about one walking step, so the sway and yaw of the gait
-/// average out (a pelvis sways and yaws within each step) while a 90° turn,
-/// a second or two, does not.
-pub const WINDOW_S: f64 = 0.5;
-
-/// Frames either side of a window's centre at `fps`: the window is the
-/// even frame count at or under [`WINDOW_S`], at least 2.
-#[must_use]
-pub fn window_half_frames(fps: f64) -> usize {
-    ((WINDOW_S * fps / 2.0).floor() as usize).max(1)
-}
+pub use crate::mocap::{WINDOW_S, window_half_frames};
 
 /// The root's ground motion at a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

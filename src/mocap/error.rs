@@ -30,6 +30,10 @@ pub enum ParseErrorKind {
     Limit(LimitExceeded),
     #[error("invalid: {0}")]
     Invalid(String),
+    /// No person could have made this capture (a wrong unit, a doubled
+    /// skeleton): refused unless accepted as it is.
+    #[error("{0}")]
+    Implausible(String),
     #[error("i/o: {0}")]
     Io(String),
 }

@@ -7,18 +7,19 @@
 //! forward axis in the pelvis's own frame, turned by the pelvis's global
 //! rotation and projected on the ground. Walking backward keeps the heading.
 //!
-//! Nothing here trusts the zero pose. Exporters with joint orients lay
-//! every bone along a local axis and carry the real orientation in the
-//! channels, so their zero pose is no standing figure. The forward axis and
-//! the height come from *posed* frames instead (see [`facing_axis`] and
-//! [`posed_height`]), which makes them the same for any two rigs of one
-//! global motion.
+//! A [`Rig`] reads what the file leaves implicit from the motion itself:
+//! whether each joint's translation channels add to its offset or replace
+//! it ([`TranslationRule`]), and, from posed frames rather than the zero
+//! pose, the forward axis and the standing height ([`Body`]). Any two rigs
+//! of one global motion therefore give the same numbers.
 
 use glam::{DMat3, DVec3};
 
+use super::body::{Body, Posed};
 use super::{Channel, GroundPose, Motion, OffsetFrame, Skeleton, wrap_angle};
 
-/// Global joint positions per frame, meters, mocap y-up axes.
+/// Global joint positions per frame, meters, mocap y-up axes: every joint
+/// of the skeleton but zero-length end sites, in skeleton order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Poses {
     pub joint_names: Vec<String>,
@@ -84,52 +85,170 @@ impl Trajectory {
         }
         samples.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).sum()
     }
+
+    /// Mean ground speed at `fps`, m/s: the path sampled every 0.1 s (see
+    /// [`path_length`](Self::path_length)) over the clip's duration; zero
+    /// for a clip of one frame.
+    #[must_use]
+    pub fn mean_speed(&self, fps: f64) -> f64 {
+        let duration = self.poses.len().saturating_sub(1) as f64 / fps;
+        let stride = (fps * 0.1).round().max(1.0) as usize;
+        if duration > 0.0 { self.path_length(stride) / duration } else { 0.0 }
+    }
+
+    /// The centred windows of [`WINDOW_S`](super::WINDOW_S) at `fps`, as
+    /// (first, last) frames: one per frame that has a whole window, or the
+    /// whole clip when it is shorter than one.
+    fn windows(&self, fps: f64) -> impl Iterator<Item = (usize, usize)> {
+        let half = super::window_half_frames(fps);
+        let last = self.poses.len().saturating_sub(1);
+        let whole = (last < 2 * half && last > 0).then_some((0, last));
+        let centred =
+            (2 * half <= last).then(|| (half..=last - half).map(move |k| (k - half, k + half)));
+        whole.into_iter().chain(centred.into_iter().flatten())
+    }
+
+    /// The highest ground speed the root holds over a window of
+    /// [`WINDOW_S`](super::WINDOW_S) at `fps`, m/s (straight-line
+    /// displacement over the window, so that per-frame jitter does not
+    /// count).
+    #[must_use]
+    pub fn top_speed(&self, fps: f64) -> f64 {
+        self.windows(fps)
+            .map(|(lo, hi)| {
+                let (a, b) = (self.poses[lo], self.poses[hi]);
+                (b.x - a.x).hypot(b.y - a.y) * fps / (hi - lo) as f64
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Which way the root travels relative to where it faces: the angle of
+    /// the summed displacement of every window, each turned into the frame
+    /// of the heading at its centre (0 straight ahead, ±π backward, left
+    /// positive). `None` when the summed displacement is under a meter:
+    /// the clip does not travel.
+    #[must_use]
+    pub fn travel_offset(&self, fps: f64) -> Option<f64> {
+        let (mut ahead, mut left) = (0.0, 0.0);
+        for (lo, hi) in self.windows(fps) {
+            let (a, b) = (self.poses[lo], self.poses[hi]);
+            let centre = self.poses[(lo + hi) / 2];
+            let local = GroundPose::new(0.0, 0.0, centre.heading).relative(GroundPose::new(
+                b.x - a.x,
+                b.y - a.y,
+                0.0,
+            ));
+            ahead += local.x;
+            left += local.y;
+        }
+        // Each frame of travel is counted by about a window's worth of windows.
+        let per_window = 2.0 * super::window_half_frames(fps) as f64;
+        (ahead.hypot(left) / per_window >= 1.0).then(|| left.atan2(ahead))
+    }
 }
 
 /// Runs forward kinematics over every frame of `motion`, with lengths scaled
-/// by `meters_per_unit`.
+/// by `meters_per_unit`: [`Rig::of`] then [`Rig::pose`].
 ///
 /// # Complexity
 /// O(frames × joints); it stores frames × joints positions, which callers
 /// bound first ([`Limits::check_samples`](super::Limits::check_samples)).
 #[must_use]
 pub fn forward_kinematics(motion: &Motion, meters_per_unit: f64) -> Poses {
-    let skeleton = &motion.skeleton;
-    let frames = motion.frame_count();
-    let joints = skeleton.joints.len();
-    let plan = JointPlan::new(skeleton);
-    let pelvis = pelvis_joint(motion);
-    let forward = facing_axis(motion, &plan, pelvis);
-    let mut positions = Vec::with_capacity(frames * joints);
-    let mut rotations = vec![DMat3::IDENTITY; joints];
-    let mut poses = Vec::with_capacity(frames);
-    let mut previous_heading: Option<f64> = None;
-    for f in 0..frames {
-        let start = positions.len();
-        pose_frame(
-            skeleton,
-            &plan,
-            motion.frame(f),
-            meters_per_unit,
-            &mut rotations,
-            &mut positions,
-        );
-        let p = positions[start + pelvis];
-        let facing = rotations[pelvis] * forward;
-        let raw = (-facing.z).atan2(facing.x);
-        let heading = match previous_heading {
-            Some(prev) => prev + wrap_angle(raw - prev),
-            None => raw,
-        };
-        previous_heading = Some(heading);
-        poses.push(GroundPose::new(p.x, -p.z, heading));
+    Rig::of(motion).pose(motion, meters_per_unit)
+}
+
+/// A motion's joints resolved once: where each joint's values sit, which
+/// rule its translation channels follow, which joint carries the
+/// character, and what posed frames say about the body (facing, height).
+pub struct Rig {
+    plan: JointPlan,
+    pelvis: usize,
+    body: Body,
+}
+
+impl Rig {
+    /// Resolves `motion`'s rig from the motion itself (see
+    /// [`TranslationRule`] and [`Body`]).
+    ///
+    /// # Complexity
+    /// O(frames × channels) to read the channels once, plus FK of at most
+    /// 64 sampled frames.
+    #[must_use]
+    pub fn of(motion: &Motion) -> Self {
+        let plan = JointPlan::new(motion);
+        let pelvis = pelvis_joint(motion);
+        let posed = posed(motion, &plan);
+        let body = Body::of(&motion.skeleton, &posed, pelvis);
+        Self { plan, pelvis, body }
     }
-    Poses {
-        joint_names: skeleton.joints.iter().map(|j| j.name.clone()).collect(),
-        parents: skeleton.joints.iter().map(|j| j.parent).collect(),
-        fps: motion.fps,
-        positions,
-        trajectory: Trajectory { poses, pelvis },
+
+    /// What posed frames say about the body, in the file's length unit.
+    #[must_use]
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
+    /// Joints whose translation channels replace their offset
+    /// ([`TranslationRule::Replace`]).
+    #[must_use]
+    pub fn replaced_offsets(&self) -> usize {
+        self.plan.rules.iter().filter(|&&r| r == TranslationRule::Replace).count()
+    }
+
+    /// Global positions of every frame and the root's ground trajectory,
+    /// lengths scaled by `meters_per_unit`.
+    #[must_use]
+    pub fn pose(&self, motion: &Motion, meters_per_unit: f64) -> Poses {
+        let skeleton = &motion.skeleton;
+        let frames = motion.frame_count();
+        let joints = skeleton.joints.len();
+        // A zero-length end site is its parent's point again: it would
+        // count that point twice in every distance, so it is left out.
+        let point = |j: &super::Joint| !(j.end_site && j.offset == DVec3::ZERO);
+        let mut index = vec![0usize; joints];
+        let mut kept = 0;
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            index[j] = kept;
+            kept += usize::from(point(joint));
+        }
+        let (pelvis, forward) = (self.pelvis, self.body.forward);
+        let mut positions = Vec::with_capacity(frames * kept);
+        let mut frame = Vec::with_capacity(joints);
+        let mut rotations = vec![DMat3::IDENTITY; joints];
+        let mut poses = Vec::with_capacity(frames);
+        let mut previous_heading: Option<f64> = None;
+        for f in 0..frames {
+            frame.clear();
+            pose_frame(
+                skeleton,
+                &self.plan,
+                motion.frame(f),
+                meters_per_unit,
+                &mut rotations,
+                &mut frame,
+            );
+            positions.extend(
+                frame.iter().zip(&skeleton.joints).filter(|(_, j)| point(j)).map(|(p, _)| *p),
+            );
+            let p = frame[pelvis];
+            let facing = rotations[pelvis] * forward;
+            let raw = (-facing.z).atan2(facing.x);
+            let heading = match previous_heading {
+                Some(prev) => prev + wrap_angle(raw - prev),
+                None => raw,
+            };
+            previous_heading = Some(heading);
+            poses.push(GroundPose::new(p.x, -p.z, heading));
+        }
+        let points = || skeleton.joints.iter().filter(|j| point(j));
+        Poses {
+            joint_names: points().map(|j| j.name.clone()).collect(),
+            parents: points().map(|j| j.parent.map(|p| index[p])).collect(),
+            fps: motion.fps,
+            positions,
+            trajectory: Trajectory { poses, pelvis: index[pelvis] },
+        }
     }
 }
 
@@ -143,74 +262,63 @@ fn sample_frames(frames: usize) -> impl Iterator<Item = usize> {
     (0..n).map(move |i| if n > 1 { i * (frames - 1) / (n - 1) } else { 0 })
 }
 
-/// The sampled frames posed in file units: positions and global rotations
-/// of every joint, frame after frame.
-struct Posed {
-    joints: usize,
-    positions: Vec<DVec3>,
-    rotations: Vec<DMat3>,
+/// The sampled frames of `motion` posed in file units.
+fn posed(motion: &Motion, plan: &JointPlan) -> Posed {
+    let joints = motion.skeleton.joints.len();
+    let mut positions = Vec::new();
+    let mut rotations = Vec::new();
+    let mut frame_rotations = vec![DMat3::IDENTITY; joints];
+    for f in sample_frames(motion.frame_count()) {
+        let values = motion.frame(f);
+        pose_frame(&motion.skeleton, plan, values, 1.0, &mut frame_rotations, &mut positions);
+        rotations.extend_from_slice(&frame_rotations);
+    }
+    Posed { joints, positions, rotations }
 }
 
-impl Posed {
-    fn new(motion: &Motion, plan: &JointPlan) -> Self {
-        let joints = motion.skeleton.joints.len();
-        let mut positions = Vec::new();
-        let mut rotations = Vec::new();
-        let mut frame_rotations = vec![DMat3::IDENTITY; joints];
-        for f in sample_frames(motion.frame_count()) {
-            let values = motion.frame(f);
-            pose_frame(&motion.skeleton, plan, values, 1.0, &mut frame_rotations, &mut positions);
-            rotations.extend_from_slice(&frame_rotations);
-        }
-        Self { joints, positions, rotations }
-    }
-
-    fn frames(&self) -> usize {
-        self.positions.len().checked_div(self.joints).unwrap_or(0)
-    }
-
-    fn position(&self, frame: usize, joint: usize) -> DVec3 {
-        self.positions[frame * self.joints + joint]
-    }
-
-    fn rotation(&self, frame: usize, joint: usize) -> DMat3 {
-        self.rotations[frame * self.joints + joint]
-    }
-}
-
-/// The character's standing height in the file's units: the median over
-/// posed frames of the vertical extent of its joints (end sites included,
-/// so the head's tip counts). Zero for a clip without frames.
-///
-/// For a clip that never stands (crawling, lying), this is its posture's
-/// height, not its stature: such uploads should name their unit.
-#[must_use]
-pub fn posed_height(motion: &Motion) -> f64 {
-    let posed = Posed::new(motion, &JointPlan::new(&motion.skeleton));
-    let mut extents: Vec<f64> = (0..posed.frames())
-        .map(|f| {
-            let ys = (0..posed.joints).map(|j| posed.position(f, j).y);
-            let (lo, hi) =
-                ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
-            if hi >= lo { hi - lo } else { 0.0 }
-        })
-        .collect();
-    if extents.is_empty() {
-        return 0.0;
-    }
-    let mid = extents.len() / 2;
-    *extents.select_nth_unstable_by(mid, f64::total_cmp).1
-}
-
-/// Global positions of the rest pose (every channel zero), in file units.
+/// Global positions of the rest pose (every channel zero, translations
+/// added to offsets), in file units.
 #[must_use]
 pub fn rest_positions(skeleton: &Skeleton) -> Vec<DVec3> {
-    let plan = JointPlan::new(skeleton);
+    let plan = JointPlan::summing(skeleton);
     let zeros = vec![0.0; skeleton.channel_count()];
     let mut rotations = vec![DMat3::IDENTITY; skeleton.joints.len()];
     let mut positions = Vec::with_capacity(skeleton.joints.len());
     pose_frame(skeleton, &plan, &zeros, 1.0, &mut rotations, &mut positions);
     positions
+}
+
+/// What a joint's translation channels hold.
+///
+/// BVH files disagree. Most add a joint's translation channels to its
+/// `OFFSET`, but exporters that write 6 channels for every joint put the
+/// joint's whole local translation in them: at rest they restate the
+/// `OFFSET`, which must then not be added again (that doubles every bone).
+/// The clip itself tells which: a joint's channels **replace** its offset
+/// when, in the first frame or as the median over the clip, they equal it
+/// within 5% of its length on every axis where the offset is more than 5%
+/// of its length (an axis the offset leaves at zero may carry travel).
+/// Otherwise they **add** to it. A root always adds (its offset is where
+/// the motion starts from), and so does every ASF bone, whose channels
+/// Acclaim defines as added.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TranslationRule {
+    Add,
+    Replace,
+}
+
+/// How close channels must come to an offset to restate it, as a fraction
+/// of the offset's length (see [`TranslationRule`]).
+const RESTATES: f64 = 0.05;
+
+/// Whether translations `t` restate `offset` (see [`TranslationRule`]).
+fn restates(t: DVec3, offset: DVec3) -> bool {
+    let length = offset.length();
+    length > 0.0
+        && (0..3).all(|axis| {
+            offset[axis].abs() <= RESTATES * length
+                || (t[axis] - offset[axis]).abs() <= RESTATES * length
+        })
 }
 
 /// Where each joint's values sit in a frame, resolved once per clip.
@@ -219,10 +327,41 @@ struct JointPlan {
     translations: Vec<Vec<(usize, super::Axis)>>,
     /// Per joint: columns of rotation channels in matrix-product order.
     rotations: Vec<Vec<(usize, super::Axis)>>,
+    /// Per joint: what its translation channels hold.
+    rules: Vec<TranslationRule>,
 }
 
 impl JointPlan {
-    fn new(skeleton: &Skeleton) -> Self {
+    /// The plan of `motion`, each joint's [`TranslationRule`] read from the
+    /// motion's own values.
+    fn new(motion: &Motion) -> Self {
+        let mut plan = Self::summing(&motion.skeleton);
+        let frames = motion.frame_count();
+        for (j, joint) in motion.skeleton.joints.iter().enumerate() {
+            let columns = &plan.translations[j];
+            if joint.parent.is_none()
+                || joint.offset_frame != OffsetFrame::Parent
+                || columns.is_empty()
+                || frames == 0
+            {
+                continue;
+            }
+            let at = |f: usize| -> DVec3 {
+                columns.iter().map(|&(c, axis)| axis.unit() * motion.frame(f)[c]).sum()
+            };
+            let samples: Vec<DVec3> = sample_frames(frames).map(at).collect();
+            let median_of =
+                |axis: usize| crate::stats::median(samples.iter().map(|t| t[axis])).unwrap_or(0.0);
+            let median = DVec3::new(median_of(0), median_of(1), median_of(2));
+            if restates(at(0), joint.offset) || restates(median, joint.offset) {
+                plan.rules[j] = TranslationRule::Replace;
+            }
+        }
+        plan
+    }
+
+    /// The plan of `skeleton` with every translation added to its offset.
+    fn summing(skeleton: &Skeleton) -> Self {
         let (offsets, _) = skeleton.channel_offsets();
         let mut translations = Vec::with_capacity(skeleton.joints.len());
         let mut rotations = Vec::with_capacity(skeleton.joints.len());
@@ -249,7 +388,8 @@ impl JointPlan {
                     .collect(),
             );
         }
-        Self { translations, rotations }
+        let rules = vec![TranslationRule::Add; skeleton.joints.len()];
+        Self { translations, rotations, rules }
     }
 }
 
@@ -272,7 +412,11 @@ fn pose_frame(
             local *= axis.rotation(skeleton.angle_unit.to_radians(values[column]));
         }
         let local = joint.axis * local * joint.axis.transpose();
-        let vector = (joint.offset + translation) * scale;
+        let rest = match plan.rules[j] {
+            TranslationRule::Add => joint.offset,
+            TranslationRule::Replace => DVec3::ZERO,
+        };
+        let vector = (rest + translation) * scale;
         let (rotation, position) = match joint.parent {
             None => (local, vector),
             Some(p) => {
@@ -320,106 +464,4 @@ fn pelvis_joint(motion: &Motion) -> usize {
         }
     }
     first_translated.unwrap_or(0)
-}
-
-/// The character's forward axis in the pelvis's own frame, from posed
-/// frames: in each sampled frame, the horizontal direction perpendicular to
-/// the hip line, toward the toes, carried back into the pelvis's frame by
-/// the pelvis's global rotation; averaged. Falls back to the toes'
-/// direction alone, then to local +z (the BVH and CMU convention).
-fn facing_axis(motion: &Motion, plan: &JointPlan, pelvis: usize) -> DVec3 {
-    let skeleton = &motion.skeleton;
-    let posed = Posed::new(motion, plan);
-    let flat = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
-    let legs = leg_chains(skeleton, &posed, pelvis);
-    let mut sum = DVec3::ZERO;
-    for f in 0..posed.frames() {
-        let at = |j: usize| posed.position(f, j);
-        let toes: DVec3 = legs
-            .iter()
-            .map(|chain| {
-                skeleton.joints[chain[0]].parent.map_or(DVec3::ZERO, |p| flat(at(chain[0]) - at(p)))
-            })
-            .sum();
-        let facing =
-            match legs.as_slice() {
-                [a, b] => hip_line(&posed, f, a, b, pelvis)
-                    .and_then(|line| line.cross(DVec3::Y).try_normalize())
-                    .map(|perpendicular| {
-                        if perpendicular.dot(toes) < 0.0 { -perpendicular } else { perpendicular }
-                    }),
-                _ => None,
-            }
-            .or_else(|| toes.try_normalize());
-        if let Some(facing) = facing {
-            sum += posed.rotation(f, pelvis).transpose() * facing;
-        }
-    }
-    sum.try_normalize().unwrap_or(DVec3::Z)
-}
-
-/// The horizontal line from one hip to the other in frame `f`: each hip is
-/// the joint of its leg nearest the pelvis that sits clearly beside it
-/// (more than 5% of the leg's height away on the ground).
-fn hip_line(posed: &Posed, f: usize, a: &[usize], b: &[usize], pelvis: usize) -> Option<DVec3> {
-    let flat = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
-    let root = posed.position(f, pelvis);
-    let hip = |chain: &[usize]| {
-        let leg = (root.y - posed.position(f, chain[0]).y).abs();
-        chain
-            .iter()
-            .rev()
-            .copied()
-            .find(|&j| flat(posed.position(f, j) - root).length() > 0.05 * leg)
-    };
-    let (ha, hb) = (hip(a)?, hip(b)?);
-    Some(flat(posed.position(f, ha) - posed.position(f, hb)))
-}
-
-/// The two leg chains below the pelvis, each from its lowest leaf (the toe)
-/// up to the pelvis's child: the two leaves lowest in the median posed
-/// frame that descend from different children of the pelvis.
-fn leg_chains(skeleton: &Skeleton, posed: &Posed, pelvis: usize) -> Vec<Vec<usize>> {
-    let n = skeleton.joints.len();
-    let mut has_child = vec![false; n];
-    for joint in &skeleton.joints {
-        if let Some(p) = joint.parent {
-            has_child[p] = true;
-        }
-    }
-    let chain_to_pelvis = |leaf: usize| -> Option<Vec<usize>> {
-        let mut chain = vec![leaf];
-        let mut j = leaf;
-        while let Some(p) = skeleton.joints[j].parent {
-            if p == pelvis {
-                return Some(chain);
-            }
-            chain.push(p);
-            j = p;
-        }
-        None
-    };
-    let height = |j: usize| {
-        let mut ys: Vec<f64> = (0..posed.frames()).map(|f| posed.position(f, j).y).collect();
-        if ys.is_empty() {
-            return 0.0;
-        }
-        let mid = ys.len() / 2;
-        *ys.select_nth_unstable_by(mid, f64::total_cmp).1
-    };
-    let mut leaves: Vec<(f64, usize)> =
-        (0..n).filter(|&j| !has_child[j] && j != pelvis).map(|j| (height(j), j)).collect();
-    leaves.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut chains: Vec<Vec<usize>> = Vec::new();
-    for (_, leaf) in leaves {
-        let Some(chain) = chain_to_pelvis(leaf) else { continue };
-        let branch = chain.last().copied();
-        if chains.iter().all(|c| c.last().copied() != branch) {
-            chains.push(chain);
-        }
-        if chains.len() == 2 {
-            break;
-        }
-    }
-    chains
 }

@@ -1,4 +1,5 @@
-//! A pose on the ground plane, the one 2D type every layer shares.
+//! A pose on the ground plane, the one 2D type every layer shares, and the
+//! window its rates are measured over.
 
 use serde::{Deserialize, Serialize};
 
@@ -48,4 +49,18 @@ impl GroundPose {
 pub fn wrap_angle(angle: f64) -> f64 {
     let wrapped = angle.rem_euclid(std::f64::consts::TAU);
     if wrapped > std::f64::consts::PI { wrapped - std::f64::consts::TAU } else { wrapped }
+}
+
+/// Width of the centred window a frame's motion is measured over,
+/// seconds: about one walking step, so the sway and yaw of the gait
+/// average out (a pelvis sways and yaws within each step) while a 90° turn,
+/// a second or two, does not. A clip's top speed, a map's start states and
+/// a capability report's envelopes all use it.
+pub const WINDOW_S: f64 = 0.5;
+
+/// Frames either side of a window's centre at `fps`: the window is the
+/// even frame count at or under [`WINDOW_S`], at least 2.
+#[must_use]
+pub fn window_half_frames(fps: f64) -> usize {
+    ((WINDOW_S * fps / 2.0).floor() as usize).max(1)
 }

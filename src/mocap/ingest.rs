@@ -6,7 +6,8 @@
 
 use std::io::Read;
 
-use super::fk::{forward_kinematics, posed_height};
+use super::fk::Rig;
+use super::plausible::{ClipWarning, Figure, warnings};
 use super::{Labels, Limits, Motion, ParseError, ParseErrorKind, Poses, Skeleton, amc, bvh};
 use crate::limit::LimitExceeded;
 
@@ -53,15 +54,6 @@ pub enum LengthUnit {
     Auto,
 }
 
-/// The units AUTO chooses among.
-const INFERABLE: [LengthUnit; 5] = [
-    LengthUnit::Meters,
-    LengthUnit::Centimeters,
-    LengthUnit::Millimeters,
-    LengthUnit::Inches,
-    LengthUnit::Cmu,
-];
-
 /// Typical standing height, used only to infer a unit.
 pub const TYPICAL_HEIGHT_M: f64 = 1.7;
 
@@ -70,6 +62,15 @@ pub const TYPICAL_HEIGHT_M: f64 = 1.7;
 const PER_UNIT_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e3;
 
 impl LengthUnit {
+    /// The named units, which AUTO chooses among.
+    pub const INFERABLE: [LengthUnit; 5] = [
+        LengthUnit::Meters,
+        LengthUnit::Centimeters,
+        LengthUnit::Millimeters,
+        LengthUnit::Inches,
+        LengthUnit::Cmu,
+    ];
+
     /// Meters per unit; `None` for [`Auto`](LengthUnit::Auto).
     #[must_use]
     pub fn meters(self) -> Option<f64> {
@@ -88,7 +89,7 @@ impl LengthUnit {
     /// [`MetersPerUnit`](LengthUnit::MetersPerUnit).
     #[must_use]
     pub fn from_meters(meters: f64) -> Self {
-        INFERABLE
+        Self::INFERABLE
             .into_iter()
             .find(|u| u.meters().is_some_and(|m| (m - meters).abs() <= 1e-12 * m))
             .unwrap_or(LengthUnit::MetersPerUnit(meters))
@@ -133,16 +134,19 @@ impl LengthUnit {
 }
 
 /// The unit among meters, centimeters, millimeters, inches and CMU units
-/// that makes the clip's posed standing height ([`posed_height`]) nearest
-/// [`TYPICAL_HEIGHT_M`] in log ratio. Meters for a clip with no height.
+/// that makes a standing height of `height` file units (see
+/// [`Body`](super::Body)) nearest [`TYPICAL_HEIGHT_M`] in log ratio. Meters
+/// for a clip with no height.
 #[must_use]
-pub fn infer_unit(motion: &Motion) -> LengthUnit {
-    let height = posed_height(motion);
+pub fn infer_unit(height: f64) -> LengthUnit {
     if !(height.is_finite() && height > 0.0) {
         return LengthUnit::Meters;
     }
     let off = |u: &LengthUnit| (height * u.meters().unwrap_or(1.0) / TYPICAL_HEIGHT_M).ln().abs();
-    INFERABLE.into_iter().min_by(|a, b| off(a).total_cmp(&off(b))).unwrap_or(LengthUnit::Meters)
+    LengthUnit::INFERABLE
+        .into_iter()
+        .min_by(|a, b| off(a).total_cmp(&off(b)))
+        .unwrap_or(LengthUnit::Meters)
 }
 
 /// What an uploader says about a clip besides its bytes.
@@ -160,6 +164,10 @@ pub struct ClipHeader<'a> {
     /// Source frame rate of an AMC clip, which the format does not record;
     /// `None` is the CMU database's 120 Hz. Unused for BVH.
     pub amc_fps: Option<f64>,
+    /// Keep a clip no person could have made (see
+    /// [`Figure::is_plausible`]) instead of refusing it; it then carries a
+    /// warning that says so.
+    pub accept_implausible: bool,
 }
 
 /// A clip at its source rate, parsed, in meters.
@@ -174,14 +182,24 @@ pub struct Clip {
     pub meters_per_unit: f64,
     /// Global positions and ground trajectory at the source rate.
     pub poses: Poses,
+    /// Height, speeds and facing: what makes the clip a person's.
+    pub figure: Figure,
     pub labels: Labels,
 }
 
 impl Clip {
-    /// Standing height in meters, from posed frames ([`posed_height`]).
+    /// Standing height in meters (see [`Body`](super::Body)).
     #[must_use]
     pub fn height_m(&self) -> f64 {
-        posed_height(&self.motion) * self.meters_per_unit
+        self.figure.height_m
+    }
+
+    /// What is doubtful about the clip: an implausible figure it was
+    /// accepted with, a facing that is a guess or that its forward
+    /// locomotion contradicts.
+    #[must_use]
+    pub fn warnings(&self) -> Vec<ClipWarning> {
+        warnings(&self.figure, self.unit, self.labels.names())
     }
 
     /// Adds `labels` (e.g. from a sidecar), after checking them against
@@ -226,9 +244,10 @@ pub fn read_clip(
     let whole = |e: LimitExceeded| ParseError::whole_file(ParseErrorKind::Limit(e));
     limits.check_samples(motion.frame_count(), motion.skeleton.joints.len()).map_err(whole)?;
     header.labels.check(motion.frame_count(), limits)?;
+    let rig = Rig::of(&motion);
     let (unit, unit_inferred) = match (header.unit, file_unit) {
         (LengthUnit::Auto, Some(m)) => (LengthUnit::from_meters(m), false),
-        (LengthUnit::Auto, None) => (infer_unit(&motion), true),
+        (LengthUnit::Auto, None) => (infer_unit(rig.body().height), true),
         (given, _) => (given, false),
     };
     let meters_per_unit = unit.meters().unwrap_or(1.0);
@@ -236,8 +255,15 @@ pub fn read_clip(
         let why = format!("length unit of {meters_per_unit} m is not positive");
         return Err(ParseError::whole_file(ParseErrorKind::Invalid(why)));
     }
-    let poses = forward_kinematics(&motion, meters_per_unit);
+    let poses = rig.pose(&motion, meters_per_unit);
     check_coordinates(&poses, limits)?;
+    let figure = Figure::of(&rig, &poses.trajectory, poses.fps, meters_per_unit);
+    if let Some(why) = figure.implausibility(unit)
+        && !header.accept_implausible
+    {
+        let why = format!("{why}; name the unit, or accept the clip as it is (accept_implausible)");
+        return Err(ParseError::whole_file(ParseErrorKind::Implausible(why)));
+    }
     Ok(Clip {
         name: header.name,
         motion,
@@ -245,6 +271,7 @@ pub fn read_clip(
         unit_inferred,
         meters_per_unit,
         poses,
+        figure,
         labels: header.labels,
     })
 }

@@ -133,6 +133,25 @@ pub fn is_label(label: &str) -> bool {
         && label.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/'))
 }
 
+/// Words of a label that name moving forward on foot.
+const FORWARD_GAITS: [&str; 9] =
+    ["walk", "run", "jog", "sprint", "sneak", "dribble", "march", "stride", "locomotion"];
+
+/// Words of a label that say the motion is not forward.
+const NOT_FORWARD: [&str; 5] = ["back", "reverse", "retreat", "side", "strafe"];
+
+/// Whether `label` names forward locomotion: one of its words (split at
+/// `_`, `-` and `/`) starts with a gait such as `walk`, `run` or `dribble`
+/// (`running`, `walks`), and none starts with a word for backward or
+/// sideways (`walk_back`, `side-step` are not forward).
+#[must_use]
+pub fn is_forward_locomotion(label: &str) -> bool {
+    let lower = label.to_ascii_lowercase();
+    let words: Vec<&str> = lower.split(['_', '-', '/']).collect();
+    let names = |list: &[&str]| words.iter().any(|w| list.iter().any(|g| w.starts_with(g)));
+    names(&FORWARD_GAITS) && !names(&NOT_FORWARD)
+}
+
 /// Why `[start, end)` is not a range of a clip of `frames` frames.
 fn check_range(start: usize, end: usize, frames: usize) -> Result<(), String> {
     if end <= start {
@@ -202,6 +221,16 @@ pub fn parse(reader: impl Read, frames: usize, limits: &Limits) -> Result<Labels
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn forward_locomotion_by_its_words() {
+        for yes in ["walk", "run", "Running", "jog_fast", "sneak", "dribble", "soldier/march"] {
+            assert!(is_forward_locomotion(yes), "{yes}");
+        }
+        for no in ["walk_back", "backward-run", "side-step", "strafe_run", "jump", "idle", ""] {
+            assert!(!is_forward_locomotion(no), "{no}");
+        }
+    }
 
     #[test]
     fn sidecar_with_clip_and_range_labels() {

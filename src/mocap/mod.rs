@@ -14,6 +14,7 @@
 
 pub mod amc;
 pub mod asf;
+mod body;
 pub mod bvh;
 mod error;
 pub mod fk;
@@ -21,14 +22,26 @@ mod ground;
 pub mod ingest;
 pub mod labels;
 mod limits;
+pub mod plausible;
 pub mod resample;
 mod skeleton;
 mod text;
 
+pub use body::{Body, Facing, FacingSource};
 pub use error::{ParseError, ParseErrorKind};
-pub use fk::{Poses, Trajectory};
-pub use ground::{GroundPose, wrap_angle};
-pub use ingest::{Clip, ClipFormat, ClipHeader, LengthUnit, infer_unit, read_clip};
+pub use fk::{Poses, Rig, Trajectory, TranslationRule};
+pub use ground::{GroundPose, WINDOW_S, window_half_frames, wrap_angle};
+pub use ingest::{
+    Clip, ClipFormat, ClipHeader, LengthUnit, TYPICAL_HEIGHT_M, infer_unit, read_clip,
+};
 pub use labels::Labels;
 pub use limits::Limits;
+pub use plausible::{ClipWarning, Figure};
+/// The version of how clips are read into motion (units, forward
+/// kinematics, facing, height). Bump it whenever the poses a clip reads as
+/// may change: graphs built under an older reader are then rebuilt.
+/// Version 2 decides translation channels by what they hold and takes the
+/// facing from the feet.
+pub const READER_VERSION: u32 = 2;
+
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};

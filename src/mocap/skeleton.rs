@@ -121,6 +121,18 @@ impl Skeleton {
         self.joints.iter().map(|j| j.channels.len()).sum()
     }
 
+    /// Whether each joint is a leaf (has no child).
+    #[must_use]
+    pub fn leaves(&self) -> Vec<bool> {
+        let mut leaf = vec![true; self.joints.len()];
+        for joint in &self.joints {
+            if let Some(p) = joint.parent {
+                leaf[p] = false;
+            }
+        }
+        leaf
+    }
+
     #[must_use]
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)

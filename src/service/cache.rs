@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use lru::LruCache;
 use serde::{Deserialize, Serialize};
 
-use crate::costmap::MapOutcome;
+use crate::costmap::{MAP_VERSION, MapOutcome};
 use crate::digest::Digest;
 
 /// A computed map as the service keeps and serves it.
@@ -18,7 +18,45 @@ pub struct ServedMap {
     pub compute_s: f64,
 }
 
+/// The first bytes of a stored map, before its [`MAP_VERSION`] (maps of
+/// version 1 were stored without either).
+const STORED_MAP: &[u8; 4] = b"mcm\0";
+
+/// Why a stored map is not served.
+#[derive(Debug, thiserror::Error)]
+pub enum StoredMapError {
+    #[error("computed by map version {0}, not {MAP_VERSION}")]
+    OtherVersion(u32),
+    #[error("does not decode: {0}")]
+    Corrupt(String),
+}
+
 impl ServedMap {
+    /// The bytes a store keeps: a tag, [`MAP_VERSION`], then the map.
+    pub fn encode(&self) -> Result<Vec<u8>, postcard::Error> {
+        let mut bytes = STORED_MAP.to_vec();
+        bytes.extend(MAP_VERSION.to_le_bytes());
+        postcard::to_extend(self, bytes)
+    }
+
+    /// A stored map, if this code computed it: a map of another
+    /// [`MAP_VERSION`] (or of version 1, untagged) is another code's
+    /// numbers, to be computed again.
+    pub fn decode(bytes: &[u8]) -> Result<Self, StoredMapError> {
+        let Some(rest) = bytes.strip_prefix(STORED_MAP.as_slice()) else {
+            return Err(StoredMapError::OtherVersion(1));
+        };
+        let (version, body) = rest
+            .split_first_chunk::<4>()
+            .ok_or_else(|| StoredMapError::Corrupt("cut short before its version".into()))?;
+        match u32::from_le_bytes(*version) {
+            MAP_VERSION => {
+                postcard::from_bytes(body).map_err(|e| StoredMapError::Corrupt(e.to_string()))
+            }
+            other => Err(StoredMapError::OtherVersion(other)),
+        }
+    }
+
     /// Bytes the map holds in memory, about.
     pub fn bytes(&self) -> usize {
         std::mem::size_of::<Self>() + self.outcome.map.frames.len() * std::mem::size_of::<f64>()

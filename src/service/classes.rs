@@ -99,6 +99,7 @@ pub fn build_class(
         version: record.version,
         graph: format::to_bytes(&graph),
         report: report.encode_to_vec(),
+        reader_version: crate::mocap::READER_VERSION,
     };
     Ok((with_variants(record, graph, report)?, stored))
 }
@@ -137,7 +138,7 @@ fn with_variants(
     Ok(BuiltClass { name, version: record.version, report, graphs })
 }
 
-fn edit(e: &EditRecord) -> Edit {
+pub fn edit(e: &EditRecord) -> Edit {
     match e {
         EditRecord::DisableBehavior(b) => Edit::DisableBehavior(b.clone()),
         EditRecord::MaxSpeed(v) => Edit::MaxSpeed(*v),

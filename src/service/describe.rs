@@ -33,6 +33,12 @@ pub fn clip(r: &ClipRecord) -> pb::Clip {
         joints: r.joints,
         height_m: r.height_m,
         size_bytes: r.size_bytes,
+        mean_speed_mps: r.mean_speed_mps,
+        top_speed_mps: r.top_speed_mps,
+        facing_source: r.facing_source.clone(),
+        facing_confidence: r.facing_confidence,
+        warnings: r.warnings.clone(),
+        accept_implausible: r.accept_implausible,
     }
 }
 
@@ -111,6 +117,7 @@ pub fn report(r: &BuildReport) -> pb::BuildReport {
                 kept: b.kept,
             })
             .collect(),
+        warnings: r.warnings.iter().map(ToString::to_string).collect(),
     }
 }
 

@@ -23,7 +23,8 @@ use super::validation::validate_class;
 use crate::control::Control;
 use crate::costmap::{MapLimits, MapRequest, ValidMapRequest, compute_map};
 use crate::digest::Digest;
-use crate::mocap::Limits;
+use crate::graph::edit::{EditError, derive};
+use crate::mocap::{Limits, READER_VERSION};
 use crate::store::{
     ClassDefinition, ClassRecord, ClipRecord, EditRecord, PgStore, RedbStore, Store,
 };
@@ -115,6 +116,14 @@ pub struct Engine {
     maps: Arc<MapCache>,
     computing: Flights<Digest, FoundMap>,
     counts: Arc<Counts>,
+}
+
+/// What the store holds of a class version's graphs.
+enum Stored {
+    Built(Arc<BuiltClass>),
+    /// Built from clips an older reader read: to be built again.
+    Stale,
+    Absent,
 }
 
 /// A build or a map: done already, or running.
@@ -292,6 +301,7 @@ impl Engine {
         let probe = ClassRecord { definition, version: 0 };
         params(&probe).validate().map_err(crate::Error::from)?;
         let definition = probe.definition;
+        self.check_variants(&definition).await?;
         let max_class_bytes = self.max_class_bytes;
         let record = self
             .with_store(move |s| {
@@ -333,6 +343,35 @@ impl Engine {
             .await?;
         self.classes.insert(record.definition.name.clone(), record.clone());
         Ok(record)
+    }
+
+    /// Refuses a variant whose edits leave nothing of the graph, when the
+    /// class's last build already shows it: the definition keeps that
+    /// build's clips and settings, so its base graph would be the same.
+    /// Other variants are checked when the class is built.
+    async fn check_variants(&self, definition: &ClassDefinition) -> ServiceResult<()> {
+        let Ok(current) = self.class(&definition.name).await else { return Ok(()) };
+        let same_base = current.definition.clips == definition.clips
+            && current.definition.build == definition.build;
+        if !same_base {
+            return Ok(());
+        }
+        let Stored::Built(built) = self.built_for(&current).await? else { return Ok(()) };
+        let definition = definition.clone();
+        self.pool
+            .run(move || {
+                let base = &built.graphs[0].graph;
+                for (i, variant) in definition.variants.iter().enumerate() {
+                    let name = format!("{}/{}", definition.name, variant.name);
+                    let edits: Vec<_> = variant.edits.iter().map(super::classes::edit).collect();
+                    if let Err(e @ EditError::Emptied { .. }) = derive(base, &name, &edits) {
+                        let field = format!("class.variants[{i}].edits");
+                        return Err(ServiceError::invalid(field, e.to_string()));
+                    }
+                }
+                Ok(())
+            })
+            .await
     }
 
     /// The class's current record: from memory when this replica alone
@@ -381,12 +420,17 @@ impl Engine {
     }
 
     /// The built graphs of the class's current version, from memory or the
-    /// store.
+    /// store. A graph an older clip reader built ([`READER_VERSION`]) is
+    /// rebuilt here, on first use, and waited for.
     pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
         let record = self.class(name).await?;
         match self.built_for(&record).await? {
-            Some(b) => Ok(b),
-            None => {
+            Stored::Built(b) => Ok(b),
+            Stored::Stale => match self.build(name).await? {
+                Job::Ready(built) => Ok(built),
+                Job::Running(ticket) => ticket.result().await,
+            },
+            Stored::Absent => {
                 Err(ServiceError::NotBuilt { class: name.to_string(), version: record.version })
             }
         }
@@ -394,19 +438,28 @@ impl Engine {
 
     /// The built graphs of `record`'s version, if built: from memory, or
     /// loaded from the store.
-    async fn built_for(&self, record: &ClassRecord) -> ServiceResult<Option<Arc<BuiltClass>>> {
+    async fn built_for(&self, record: &ClassRecord) -> ServiceResult<Stored> {
         let (name, version) = (&record.definition.name, record.version);
         if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
-            return Ok(Some(Arc::clone(&b)));
+            return Ok(Stored::Built(Arc::clone(&b)));
         }
         let key = name.clone();
         let Some(stored) = self.with_store(move |s| Ok(s.graph(&key, version)?)).await? else {
-            return Ok(None);
+            return Ok(Stored::Absent);
         };
+        if stored.reader_version < READER_VERSION {
+            tracing::info!(
+                class = %name,
+                version,
+                reader = stored.reader_version,
+                "stored graph was built from clips read by an older reader; rebuilding"
+            );
+            return Ok(Stored::Stale);
+        }
         let record = record.clone();
         let built = Arc::new(self.pool.run(move || load_class(&record, &stored)).await?);
         self.built.insert(name.clone(), Arc::clone(&built));
-        Ok(Some(built))
+        Ok(Stored::Built(built))
     }
 
     /// Builds the class's current version, or finds it built. When other
@@ -414,7 +467,7 @@ impl Engine {
     /// build another replica is running is waited for rather than redone.
     pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
         let record = self.class(name).await?;
-        if let Some(built) = self.built_for(&record).await? {
+        if let Stored::Built(built) = self.built_for(&record).await? {
             return Ok(Job::Ready(built));
         }
         let (store, limits, built, counts, claims, pool) = (
@@ -432,8 +485,11 @@ impl Engine {
             &self.pool,
             move |control, admission| async move {
                 let (class, version) = (record.definition.name.clone(), record.version);
-                let turn =
-                    claims.find_or_claim(claim, &control, move |s| Ok(s.graph(&class, version)?));
+                // Another replica's build counts once it is of this reader.
+                let current = move |s: &dyn Store| {
+                    Ok(s.graph(&class, version)?.filter(|g| g.reader_version >= READER_VERSION))
+                };
+                let turn = claims.find_or_claim(claim, &control, current);
                 let name = record.definition.name.clone();
                 let class = match turn.await? {
                     Turn::Found(stored) => {
@@ -557,7 +613,7 @@ impl Engine {
                         let compute_s = started.elapsed().as_secs_f64();
                         let map = Arc::new(ServedMap { outcome, compute_s });
                         metrics::histogram!(super::observe::MAP_SECONDS).record(map.compute_s);
-                        let bytes = postcard::to_allocvec(map.as_ref()).map_err(|e| {
+                        let bytes = map.encode().map_err(|e| {
                             ServiceError::Unavailable(format!("encoding a map: {e}"))
                         })?;
                         store.put_map(&key, &bytes)?;
@@ -597,14 +653,15 @@ impl Engine {
     }
 }
 
-/// The stored map of `key`, decoded. A map is derived data: one that no
-/// longer decodes is computed again.
+/// The stored map of `key`, decoded. A map is derived data: one that
+/// another map version computed, or that no longer decodes, is computed
+/// again (and replaces it).
 fn read_map(store: &dyn Store, key: Digest) -> ServiceResult<Option<Arc<ServedMap>>> {
     let Some(bytes) = store.map(&key)? else { return Ok(None) };
-    match postcard::from_bytes::<ServedMap>(&bytes) {
+    match ServedMap::decode(&bytes) {
         Ok(map) => Ok(Some(Arc::new(map))),
         Err(e) => {
-            tracing::warn!(key = %key.hex(), error = %e, "stored map does not decode; recomputing");
+            tracing::warn!(key = %key.hex(), error = %e, "stored map not served; recomputing");
             Ok(None)
         }
     }

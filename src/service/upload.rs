@@ -88,6 +88,7 @@ pub fn parse(
         labels: Labels { clip: header.labels.clone(), ranges: Vec::new() },
         skeleton: skeleton.as_ref(),
         amc_fps: header.amc_fps,
+        accept_implausible: header.accept_implausible,
     };
     let mut clip = mocap::read_clip(bytes, clip_format, clip_header, limits).map_err(at)?;
     if !header.label_ranges.is_empty() {
@@ -121,6 +122,12 @@ pub fn record(header: &UploadHeader, id: Digest, size: usize, parsed: &Parsed) -
         joints: 0,
         height_m: 0.0,
         size_bytes: size as u64,
+        accept_implausible: header.accept_implausible,
+        mean_speed_mps: 0.0,
+        top_speed_mps: 0.0,
+        facing_source: String::new(),
+        facing_confidence: 0.0,
+        warnings: Vec::new(),
     };
     match parsed {
         Parsed::Skeleton(s) => {
@@ -138,6 +145,11 @@ pub fn record(header: &UploadHeader, id: Digest, size: usize, parsed: &Parsed) -
             record.duration_s = c.poses.duration_s();
             record.joints = c.motion.skeleton.joints.len() as u32;
             record.height_m = c.height_m();
+            record.mean_speed_mps = c.figure.mean_speed_mps;
+            record.top_speed_mps = c.figure.top_speed_mps;
+            record.facing_source = c.figure.facing.source.name().to_string();
+            record.facing_confidence = c.figure.facing.confidence;
+            record.warnings = c.warnings().iter().map(ToString::to_string).collect();
         }
     }
     record
@@ -158,5 +170,6 @@ pub fn header_of(record: &ClipRecord) -> UploadHeader {
         labels: record.labels.clone(),
         label_ranges: record.label_ranges.clone(),
         amc_fps: (record.format == "amc").then_some(record.fps),
+        accept_implausible: record.accept_implausible,
     }
 }

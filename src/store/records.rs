@@ -4,7 +4,8 @@
 //! implementation shares them and their encoding: postcard behind a
 //! one-byte format version, so that a later layout can be told from this
 //! one and migrated rather than misread. Version 2 added a class's arrival
-//! spread; version 1 records still read (see [`Record`]).
+//! spread; version 3 a clip's figures and warnings and a graph's reader
+//! version. Records of versions 1 and 2 still read (see [`Record`]).
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -12,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::StoreError;
 
 /// An uploaded clip: what was asked for, and what parsing it found.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ClipRecord {
     pub id: String,
     pub name: String,
@@ -33,6 +34,17 @@ pub struct ClipRecord {
     pub joints: u32,
     pub height_m: f64,
     pub size_bytes: u64,
+    /// Whether the upload accepted an implausible figure; a build reads
+    /// the clip again under the same decision.
+    pub accept_implausible: bool,
+    pub mean_speed_mps: f64,
+    pub top_speed_mps: f64,
+    /// `feet`, `knees` or `convention`; empty for a skeleton, or a clip
+    /// stored before facings were reported.
+    pub facing_source: String,
+    pub facing_confidence: f64,
+    /// The clip's warnings, for people.
+    pub warnings: Vec<String>,
 }
 
 /// One clip of a class, with the labels it contributes.
@@ -99,31 +111,126 @@ pub struct GraphRecord {
     pub graph: Vec<u8>,
     /// The build report, opaque here: the service's encoding.
     pub report: Vec<u8>,
+    /// The [`READER_VERSION`](crate::mocap::READER_VERSION) that read the
+    /// clips the graph was built from: a graph of an older reader is stale.
+    pub reader_version: u32,
 }
 
 /// The first byte of every encoded record.
-const FORMAT_VERSION: u8 = 2;
+const FORMAT_VERSION: u8 = 3;
 
 /// A stored record type and how it reads the bodies of older format
-/// versions. Only classes changed since version 1; the others read it as
-/// they read version 2.
+/// versions. Records that did not change since read them as they read the
+/// current one.
 pub(crate) trait Record: Serialize + DeserializeOwned {
-    fn take_v1(body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+    fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
         postcard::take_from_bytes(body)
     }
 }
 
-impl Record for ClipRecord {}
-impl Record for GraphRecord {}
+impl Record for ClipRecord {
+    /// Clips before version 3 had no figures: they read as unmeasured
+    /// (zero speeds, no facing, no warnings), which the next build of a
+    /// class that uses them measures again.
+    fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        let (old, rest) = postcard::take_from_bytes::<v2::ClipRecord>(body)?;
+        let v2::ClipRecord {
+            id,
+            name,
+            format,
+            unit,
+            meters_per_unit,
+            unit_inferred,
+            skeleton,
+            labels,
+            label_ranges,
+            frames,
+            fps,
+            duration_s,
+            joints,
+            height_m,
+            size_bytes,
+        } = old;
+        let clip = ClipRecord {
+            id,
+            name,
+            format,
+            unit,
+            meters_per_unit,
+            unit_inferred,
+            skeleton,
+            labels,
+            label_ranges,
+            frames,
+            fps,
+            duration_s,
+            joints,
+            height_m,
+            size_bytes,
+            accept_implausible: false,
+            mean_speed_mps: 0.0,
+            top_speed_mps: 0.0,
+            facing_source: String::new(),
+            facing_confidence: 0.0,
+            warnings: Vec::new(),
+        };
+        Ok((clip, rest))
+    }
+}
+
+impl Record for GraphRecord {
+    /// Graphs before version 3 were built by the first reader.
+    fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        let (old, rest) = postcard::take_from_bytes::<v2::GraphRecord>(body)?;
+        let v2::GraphRecord { class, version, graph, report } = old;
+        Ok((GraphRecord { class, version, graph, report, reader_version: 1 }, rest))
+    }
+}
 
 impl Record for ClassRecord {
     /// A version-1 class had no arrival spread: it gets the default.
-    fn take_v1(body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+    fn take_old(version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        if version != 1 {
+            return postcard::take_from_bytes(body);
+        }
         let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
         let v1::ClassDefinition { name, clips, build, variants } = old.definition;
         let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
         let definition = ClassDefinition { name, clips, build, variants, arrival_spread_s };
         Ok((ClassRecord { definition, version: old.version }, rest))
+    }
+}
+
+/// Format versions 1 and 2's layouts of the clip and graph records, which
+/// version 3 extended.
+mod v2 {
+    use serde::{Deserialize, Serialize};
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClipRecord {
+        pub id: String,
+        pub name: String,
+        pub format: String,
+        pub unit: String,
+        pub meters_per_unit: f64,
+        pub unit_inferred: bool,
+        pub skeleton: Option<String>,
+        pub labels: Vec<String>,
+        pub label_ranges: String,
+        pub frames: u64,
+        pub fps: f64,
+        pub duration_s: f64,
+        pub joints: u32,
+        pub height_m: f64,
+        pub size_bytes: u64,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct GraphRecord {
+        pub class: String,
+        pub version: u64,
+        pub graph: Vec<u8>,
+        pub report: Vec<u8>,
     }
 }
 
@@ -186,7 +293,7 @@ pub(crate) fn decode<T: Record>(
         return Err(corrupt("empty record".into()));
     };
     let taken = match version {
-        1 => T::take_v1(body),
+        1..FORMAT_VERSION => T::take_old(version, body),
         FORMAT_VERSION => postcard::take_from_bytes(body),
         _ => {
             return Err(corrupt(format!(
@@ -226,15 +333,16 @@ mod tests {
     }
 
     #[test]
-    fn a_version_1_class_still_reads_with_the_default_spread() {
+    fn older_records_still_read_with_defaults() {
         let new = class();
         let bytes = encode_v1_class(&new);
         let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
         let default = crate::costmap::reach::DEFAULT_SPREAD_S;
         let expected = ClassDefinition { arrival_spread_s: default, ..new.definition.clone() };
         assert_eq!(read, ClassRecord { definition: expected, version: new.version });
-        // Other records kept their layout: a version-1 clip reads as is.
-        let clip = ClipRecord {
+        // A version-1 or -2 clip reads as unmeasured, a graph as the first
+        // reader's.
+        let old_clip = v2::ClipRecord {
             id: "c".into(),
             name: "16_15.amc".into(),
             format: "amc".into(),
@@ -251,9 +359,25 @@ mod tests {
             height_m: 1.7,
             size_bytes: 99,
         };
-        let mut old_clip = encode(&clip).unwrap();
-        old_clip[0] = 1;
-        assert_eq!(decode::<ClipRecord>("clips", "c", &old_clip).unwrap(), clip);
+        for version in [1, 2] {
+            let bytes = postcard::to_extend(&old_clip, vec![version]).unwrap();
+            let clip = decode::<ClipRecord>("clips", "c", &bytes).unwrap();
+            assert_eq!(
+                (clip.name.as_str(), clip.height_m, clip.size_bytes),
+                ("16_15.amc", 1.7, 99)
+            );
+            assert!(!clip.accept_implausible && clip.warnings.is_empty());
+            assert_eq!((clip.top_speed_mps, clip.facing_source.as_str()), (0.0, ""));
+            let graph = v2::GraphRecord {
+                class: "walker".into(),
+                version: 2,
+                graph: vec![1, 2],
+                report: vec![3],
+            };
+            let bytes = postcard::to_extend(&graph, vec![version]).unwrap();
+            let read = decode::<GraphRecord>("graphs", "walker", &bytes).unwrap();
+            assert_eq!((read.reader_version, read.graph), (1, vec![1, 2]));
+        }
         // A class written now is not readable as version 1 would have it.
         let mut relabelled = encode(&new).unwrap();
         relabelled[0] = 1;

@@ -121,6 +121,12 @@ pub(super) fn clip(id: &str) -> ClipRecord {
         joints: 31,
         height_m: 1.75,
         size_bytes: 4,
+        accept_implausible: false,
+        mean_speed_mps: 1.3,
+        top_speed_mps: 1.6,
+        facing_source: "feet".into(),
+        facing_confidence: 0.9,
+        warnings: vec!["a warning".into()],
     }
 }
 
@@ -259,6 +265,7 @@ fn graphs_and_maps_round_trip(b: &mut dyn Backend) {
         version,
         graph: vec![1, 2, 3, version as u8],
         report: vec![9],
+        reader_version: 2,
     };
     store.put_graph(&graph(1)).unwrap();
     store.put_graph(&graph(2)).unwrap();
@@ -275,7 +282,13 @@ fn graphs_and_maps_round_trip(b: &mut dyn Backend) {
 
 fn everything_survives_reopening(b: &mut dyn Backend) {
     let key = Digest::of(b"request");
-    let graph = GraphRecord { class: "walker".into(), version: 1, graph: vec![7], report: vec![] };
+    let graph = GraphRecord {
+        class: "walker".into(),
+        version: 1,
+        graph: vec![7],
+        report: vec![],
+        reader_version: 2,
+    };
     {
         let store = b.store();
         store.put_clip(&clip("a"), b"bytes").unwrap();

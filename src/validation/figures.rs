@@ -3,6 +3,7 @@
 //! tightness (how close the map's bound is to what the human did).
 
 use crate::costmap::CostMap;
+use crate::stats::median;
 
 /// A human arrival counts as a violation when it beats this share of the
 /// map's time: 10% slack for the map's discretization (cells, lattice,
@@ -89,7 +90,7 @@ impl Tally {
     pub fn figures(&self) -> Figures {
         let violations =
             if self.cells == 0 { 0.0 } else { self.violations as f64 / self.cells as f64 };
-        Figures { violations, tightness: median(&self.ratios) }
+        Figures { violations, tightness: median(self.ratios.iter().copied()) }
     }
 }
 
@@ -102,19 +103,6 @@ pub struct Figures {
     /// reaches none of them. Above 1: the human took longer than the map's
     /// bound.
     pub tightness: Option<f64>,
-}
-
-/// The median (the mean of the middle two for an even count), `None` for
-/// no values.
-#[must_use]
-pub fn median(values: &[f64]) -> Option<f64> {
-    let mut sorted: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
-    if sorted.is_empty() {
-        return None;
-    }
-    sorted.sort_by(f64::total_cmp);
-    let mid = sorted.len() / 2;
-    Some(if sorted.len() % 2 == 1 { sorted[mid] } else { 0.5 * (sorted[mid - 1] + sorted[mid]) })
 }
 
 #[cfg(test)]
@@ -134,12 +122,5 @@ mod tests {
         assert_eq!(figures.violations, 0.5);
         assert_eq!(figures.tightness, Some(1.5));
         assert_eq!(Tally::default().figures(), Figures { violations: 0.0, tightness: None });
-    }
-
-    #[test]
-    fn medians() {
-        assert_eq!(median(&[]), None);
-        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
     }
 }

@@ -24,7 +24,7 @@ pub mod figures;
 pub mod picture;
 pub mod track;
 
-pub use figures::{Comparison, Figures, Tally, VIOLATION_SHARE, compare, median};
+pub use figures::{Comparison, Figures, Tally, VIOLATION_SHARE, compare};
 pub use track::{SETTLE_S, Track};
 
 use crate::control::{Control, Interrupted};

@@ -172,7 +172,7 @@ fn graph_clip(name: String, poses: Poses, behavior: usize, joints: Option<&[&str
         }
     };
     let labels = vec![1u64 << behavior; poses.frame_count()];
-    GraphClip { name, poses, labels }
+    GraphClip { name, poses, labels, warnings: Vec::new() }
 }
 
 /// Column of `joint`'s `channel` in a frame of `motion`.

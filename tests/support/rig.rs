@@ -1,9 +1,11 @@
 //! Other rigs of the same motion, for properties that must hold for any
 //! exporter: a CMU ASF/AMC take written as BVH the way the public
-//! conversions are, and any BVH re-rigged the way joint-orient exporters
-//! lay it out (every bone along its joint's local x, 6 channels per joint,
-//! the real orientation carried in the motion). The global motion never
-//! changes, so no number computed from it may.
+//! conversions are, any BVH re-rigged the way joint-orient exporters lay it
+//! out (every bone along its joint's local x, 6 channels per joint, the
+//! real orientation carried in the motion), and the way studio pipelines
+//! write it (that, with each joint's whole local translation in its
+//! channels and every chain ending in a zero-length end site). The global
+//! motion never changes, so no number computed from it may.
 
 use glam::{DMat3, DVec3, EulerRot};
 use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Skeleton};
@@ -152,12 +154,32 @@ fn along_x(direction: DVec3, twist: f64) -> DMat3 {
     turn * DMat3::from_rotation_x(twist)
 }
 
+/// How a re-rigged BVH lays out translations and leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Export {
+    /// Translation channels add to the offsets (zero but for the root);
+    /// end sites keep their offsets.
+    Summing,
+    /// Every joint's channels hold its whole local translation (at rest,
+    /// its offset restated); every end site becomes a joint of its own
+    /// with 6 channels and a zero-length `End Site` below it.
+    Studio,
+}
+
 /// The same global motion on a joint-orient rig: joint `j`'s rest frame is
 /// turned by `Q_j` (its first child's bone along local +x, a random twist
 /// about it), so offsets become `Q_pᵀ·offset` and local rotations
 /// `Q_pᵀ·L·Q_j`; every joint gets 6 channels (zero translations) in the
 /// rotation order XYZ. Positions are unchanged: `G'_j = G_j·Q_j`.
 pub fn rerig(motion: &Motion, seed: u64) -> Motion {
+    export(motion, seed, Export::Summing)
+}
+
+/// [`rerig`], laid out as `style` says. A [`Export::Studio`] end site
+/// keeps its name as a joint (its zero-length end site reads back as
+/// `NAME_end`), so every joint of `motion` has a namesake at the same
+/// place in every frame.
+pub fn export(motion: &Motion, seed: u64, style: Export) -> Motion {
     const ORDER: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
     let old = &motion.skeleton;
     assert!(old.joints.iter().all(|j| j.offset_frame == OffsetFrame::Parent), "a BVH rig");
@@ -172,15 +194,20 @@ pub fn rerig(motion: &Motion, seed: u64) -> Motion {
         .collect();
     let mut six = translations().to_vec();
     six.extend(rotations(ORDER));
-    let joints = old
-        .joints
-        .iter()
-        .map(|j| {
-            let offset = j.parent.map_or(j.offset, |p| q[p].transpose() * j.offset);
-            let channels = if j.end_site { vec![] } else { six.clone() };
-            bvh_joint(&j.name, j.parent, offset, channels)
-        })
-        .collect();
+    let studio = style == Export::Studio;
+    // New joint of each old one; a studio end site adds its own end site.
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut new_of = vec![0usize; n];
+    for (j, joint) in old.joints.iter().enumerate() {
+        let offset = joint.parent.map_or(joint.offset, |p| q[p].transpose() * joint.offset);
+        let parent = joint.parent.map(|p| new_of[p]);
+        new_of[j] = joints.len();
+        let channels = if joint.end_site && !studio { vec![] } else { six.clone() };
+        joints.push(bvh_joint(&joint.name, parent, offset, channels));
+        if joint.end_site && studio {
+            joints.push(bvh_joint("", Some(new_of[j]), DVec3::ZERO, vec![]));
+        }
+    }
     let skeleton = Skeleton { joints, ..old.clone() };
     let (offsets, _) = old.channel_offsets();
     let mut values = Vec::new();
@@ -188,7 +215,7 @@ pub fn rerig(motion: &Motion, seed: u64) -> Motion {
         let frame = motion.frame(f);
         let global = global_rotations(motion, f);
         for (j, joint) in old.joints.iter().enumerate() {
-            if joint.end_site {
+            if joint.end_site && !studio {
                 continue;
             }
             let mut t = DVec3::ZERO;
@@ -197,17 +224,62 @@ pub fn rerig(motion: &Motion, seed: u64) -> Motion {
                     t[*a as usize] = frame[offsets[j] + k];
                 }
             }
-            // A translation adds to the offset, so it turns with it.
+            // A translation adds to the offset, so it turns with it; a
+            // studio joint's channels hold both (the root's offset stays
+            // where the motion starts from).
             let (t, local) = match joint.parent {
                 None => (t, global[j] * q[j]),
-                Some(p) => (
-                    q[p].transpose() * t,
-                    q[p].transpose() * global[p].transpose() * global[j] * q[j],
-                ),
+                Some(p) => {
+                    let held = if studio { joint.offset + t } else { t };
+                    let local = if joint.end_site {
+                        DMat3::IDENTITY
+                    } else {
+                        q[p].transpose() * global[p].transpose() * global[j] * q[j]
+                    };
+                    (q[p].transpose() * held, local)
+                }
             };
             values.extend(t.to_array());
             values.extend(euler_degrees(ORDER, local));
         }
     }
     Motion { skeleton, fps: motion.fps, values }
+}
+
+/// The same motion with every joint below `cut` (by name) removed and a
+/// zero-length end site under each: a rig whose legs end at the ankle has
+/// no feet to say which way it faces. With `still`, every rotation but the
+/// root's is zero, so the legs never bend either.
+pub fn cut_below(motion: &Motion, cut: &[&str], still: bool) -> Motion {
+    let old = &motion.skeleton;
+    let mut keep = vec![true; old.joints.len()];
+    for (j, joint) in old.joints.iter().enumerate() {
+        if let Some(p) = joint.parent
+            && (!keep[p] || cut.contains(&old.joints[p].name.as_str()))
+        {
+            keep[j] = false;
+        }
+    }
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut new_of = vec![0usize; old.joints.len()];
+    for (j, joint) in old.joints.iter().enumerate().filter(|(j, _)| keep[*j]) {
+        new_of[j] = joints.len();
+        joints.push(Joint { parent: joint.parent.map(|p| new_of[p]), ..joint.clone() });
+        if cut.contains(&joint.name.as_str()) {
+            joints.push(bvh_joint("", Some(new_of[j]), DVec3::ZERO, vec![]));
+        }
+    }
+    let (offsets, _) = old.channel_offsets();
+    let mut values = Vec::new();
+    for f in 0..motion.frame_count() {
+        let frame = motion.frame(f);
+        for (j, joint) in old.joints.iter().enumerate().filter(|(j, _)| keep[*j]) {
+            for (k, c) in joint.channels.iter().enumerate() {
+                let rotation = matches!(c, Channel::Rotation(_));
+                let zeroed = still && rotation && joint.parent.is_some();
+                values.push(if zeroed { 0.0 } else { frame[offsets[j] + k] });
+            }
+        }
+    }
+    Motion { skeleton: Skeleton { joints, ..old.clone() }, fps: motion.fps, values }
 }

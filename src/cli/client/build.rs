@@ -9,7 +9,7 @@ use serde_json::{Value, json};
 
 use super::progress::Progress;
 use super::status::status_error;
-use crate::cli::output::{Output, round};
+use crate::cli::output::{Output, round, warn};
 use motioncost::service::pb;
 use pb::build_graph_event::Event;
 use pb::graph_service_client::GraphServiceClient;
@@ -34,6 +34,8 @@ pub async fn run(channel: Channel, args: &BuildArgs) -> anyhow::Result<()> {
             Some(Event::Progress(p)) => progress.update(&p),
             Some(Event::Graph(graph)) => {
                 progress.finish();
+                let warnings = graph.report.as_ref().map(|r| r.warnings.as_slice()).unwrap_or(&[]);
+                warn(&format!("class {}", args.name), warnings);
                 Output::from_flag(args.json).print(&build_json(&graph)?);
                 return Ok(());
             }
@@ -95,6 +97,7 @@ pub fn build_json(graph: &pb::Graph) -> anyhow::Result<Value> {
             "dropped_clips": report.dropped_clips,
         },
         "seconds": seconds,
+        "warnings": report.warnings,
     });
     if report.thresholds.len() > 1 {
         let per_group: serde_json::Map<String, Value> = report
@@ -155,6 +158,7 @@ mod tests {
             "scc_fraction",
             "coverage",
             "seconds",
+            "warnings",
             "version",
         ] {
             assert!(v.get(key).is_some(), "no {key}");

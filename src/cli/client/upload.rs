@@ -17,8 +17,8 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
 
 use super::status::status_error;
-use crate::cli::clips::{find_skeleton, sidecar_path};
-use crate::cli::output::{Output, round};
+use crate::cli::clips::{ReadArgs, find_skeleton, sidecar_path};
+use crate::cli::output::{Output, round, warn};
 use motioncost::mocap::Limits;
 use motioncost::mocap::labels::{self, is_label};
 use motioncost::service::pb;
@@ -35,10 +35,8 @@ pub struct UploadArgs {
     /// ASF skeleton for the AMC clips (default: SUBJECT.asf beside each).
     #[arg(long)]
     pub skeleton: Option<PathBuf>,
-    /// Length unit: meters, centimeters, millimeters, inches, cmu, a number
-    /// of meters per unit, or auto (an ASF's own; for BVH, from height).
-    #[arg(long, default_value = "auto")]
-    pub unit: String,
+    #[command(flatten)]
+    pub read: ReadArgs,
     /// Labels of every frame of every clip, comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub label: Vec<String>,
@@ -52,7 +50,7 @@ pub async fn run(channel: Channel, args: &UploadArgs) -> anyhow::Result<()> {
     }
     let mut uploader = Uploader {
         client: ClipServiceClient::new(channel),
-        unit: args.unit.clone(),
+        read: args.read.clone(),
         skeletons: HashMap::new(),
     };
     let named_skeleton = match &args.skeleton {
@@ -104,7 +102,7 @@ pub async fn run(channel: Channel, args: &UploadArgs) -> anyhow::Result<()> {
 /// many AMC files goes up once).
 struct Uploader {
     client: ClipServiceClient<Channel>,
-    unit: String,
+    read: ReadArgs,
     skeletons: HashMap<PathBuf, pb::Clip>,
 }
 
@@ -113,7 +111,12 @@ impl Uploader {
         let name = path
             .file_name()
             .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-        pb::UploadHeader { name, unit: self.unit.clone(), ..pb::UploadHeader::default() }
+        pb::UploadHeader {
+            name,
+            unit: self.read.unit.clone(),
+            accept_implausible: self.read.accept_implausible,
+            ..pb::UploadHeader::default()
+        }
     }
 
     async fn skeleton(&mut self, path: &Path) -> anyhow::Result<pb::Clip> {
@@ -199,6 +202,12 @@ pub fn clip_json(clip: &pb::Clip) -> Value {
         "fps": round(clip.fps, 4),
         "duration_s": round(clip.duration_s, 4),
         "labels": labels_of(clip),
+        "unit": clip.unit,
+        "height_m": round(clip.height_m, 4),
+        "mean_speed_mps": round(clip.mean_speed_mps, 4),
+        "top_speed_mps": round(clip.top_speed_mps, 4),
+        "facing": { "source": clip.facing_source, "confidence": round(clip.facing_confidence, 3) },
+        "warnings": clip.warnings,
     })
 }
 
@@ -233,6 +242,9 @@ pub fn print_clips(clips: &[pb::Clip], output: Output) {
                     c.duration_s,
                     labels_of(c).join(",")
                 );
+            }
+            for c in clips {
+                warn(&c.name, &c.warnings);
             }
         }
     }

@@ -85,8 +85,13 @@ fn values_larger_than_a_chunk_round_trip() {
     let bytes = noise(2 * CHUNK_BYTES, 9);
     assert!(store.put_clip(&clip("c"), &bytes).unwrap());
     assert!(store.clip_bytes("c").unwrap() == Some(bytes), "clip bytes differ");
-    let graph =
-        GraphRecord { class: "w".into(), version: 3, graph: noise(9 << 20, 10), report: vec![1] };
+    let graph = GraphRecord {
+        class: "w".into(),
+        version: 3,
+        graph: noise(9 << 20, 10),
+        report: vec![1],
+        reader_version: 2,
+    };
     store.put_graph(&graph).unwrap();
     assert!(store.graph("w", 3).unwrap() == Some(graph), "graph differs");
     // Deleting a clip deletes its chunks.
