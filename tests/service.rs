@@ -583,6 +583,54 @@ async fn a_restart_keeps_everything_and_maps_come_from_the_store(store: Backend)
     server.stop().await;
 }
 
+/// After an upgrade, nothing the old code made is served: a graph the
+/// older clip reader built is rebuilt on first use, and a map an older map
+/// version computed is computed again (and replaces it). The records are
+/// rewritten as older code left them in the embedded store.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upgrade_rebuilds_old_graphs_and_recomputes_old_maps() {
+    use motioncost::digest::Digest;
+    use motioncost::store::{RedbStore, Store};
+    use std::sync::atomic::Ordering::Relaxed;
+    let temp = tempfile::tempdir().unwrap();
+    let config = Backend::Redb.config(temp.path());
+    let server = TestServer::start_with(config.clone()).await;
+    let channel = server.channel().await;
+    let ids = upload_soldier(&channel).await;
+    put_class(&channel, "soldier", &ids, vec![wounded()]).await;
+    build_class(&channel, "soldier").await;
+    let (_, first) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    drop(channel);
+    server.stop().await;
+
+    let key = Digest::from_hex(&first.cache_key).expect("a hex key");
+    {
+        let store = RedbStore::open(temp.path()).unwrap();
+        let mut graph = store.graph("soldier", 1).unwrap().expect("built");
+        assert_eq!(graph.reader_version, motioncost::mocap::READER_VERSION);
+        graph.reader_version = 1;
+        store.put_graph(&graph).unwrap();
+        // Version 1 stored the map bare: without the tag and version.
+        let stored = store.map(&key).unwrap().expect("the map is stored");
+        store.put_map(&key, &stored[8..]).unwrap();
+    }
+    let server = TestServer::start_with(config).await;
+    let channel = server.channel().await;
+    let (_, again) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    assert!(!again.cached, "a version 1 map is not served");
+    assert_eq!(again.seconds_f32, first.seconds_f32, "and the same code computes the same map");
+    assert_eq!(server.engine().counts().builds_run.load(Relaxed), 1, "the old graph is rebuilt");
+    assert_eq!(server.engine().counts().maps_computed.load(Relaxed), 1);
+    let (_, third) = service_map(&channel, model("walk", "wounded"), exact()).await.unwrap();
+    assert!(third.cached);
+    drop(channel);
+    server.stop().await;
+    let store = RedbStore::open(temp.path()).unwrap();
+    let graph = store.graph("soldier", 1).unwrap().expect("rebuilt");
+    assert_eq!(graph.reader_version, motioncost::mocap::READER_VERSION);
+    assert_eq!(&store.map(&key).unwrap().expect("stored again")[..4], b"mcm\0");
+}
+
 on_both_stores!(
     upload_define_build_with_progress_then_read_back,
     maps_equal_the_library_bit_for_bit,

@@ -455,3 +455,72 @@ on_both_stores!(
     health_says_not_serving_until_the_store_is_open,
     health_and_reflection_answer,
 );
+
+/// Capture no person made is refused at upload with the figures and the
+/// unit that fits, or kept with a warning when the upload accepts it; a
+/// build that guts its capture says so; a variant whose edits leave
+/// nothing is refused, at PutClass once a build shows it. The store plays
+/// no part here, so redb alone.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn doubtful_capture_is_refused_or_named() {
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    // A walker in meters sent as centimeters: 1.7 cm tall.
+    let mut tiny = header("tiny.bvh", pb::ClipFormat::Bvh);
+    tiny.unit = "centimeters".into();
+    let e = upload_bytes(&channel, tiny.clone(), &bvh(2.0, 1.4)).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(e.message().contains("stands 0.02 m tall"), "{}", e.message());
+    assert!(e.message().contains("unit meters would make it 1.6"), "{}", e.message());
+    assert_eq!(clip_count(&channel).await, 0, "a refused upload leaves nothing");
+    tiny.accept_implausible = true;
+    let kept = upload_bytes(&channel, tiny, &bvh(2.0, 1.4)).await.unwrap().clip.unwrap();
+    assert!(kept.accept_implausible && kept.warnings[0].starts_with("accepted as it is"));
+    let fine =
+        upload_bytes(&channel, header("walk.bvh", pb::ClipFormat::Bvh), &bvh(2.0, 1.4)).await;
+    let fine = fine.unwrap().clip.unwrap();
+    assert!((fine.height_m - 1.7).abs() < 0.05, "{}", fine.height_m);
+    assert!((fine.mean_speed_mps - 1.4).abs() < 0.05, "{}", fine.mean_speed_mps);
+    assert_eq!((fine.facing_source.as_str(), fine.warnings.len()), ("feet", 0));
+
+    // Four walks and one short run: the run keeps a sixth of its frames.
+    let takes: Vec<_> = ["16_15", "16_16", "16_17", "16_53"]
+        .iter()
+        .map(|t| sample(&format!("cmu-16/{t}.amc")))
+        .collect();
+    let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &takes).await;
+    use pb::graph_edit::Edit;
+    let frozen = pb::Variant {
+        name: "frozen".into(),
+        edits: vec![pb::GraphEdit { edit: Some(Edit::MaxSpeedMps(0.01)) }],
+    };
+    put_class(&channel, "walker", &ids, vec![frozen.clone()]).await;
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    let built = graphs.build_graph(pb::BuildGraphRequest { class_name: "walker".into() });
+    let mut events = built.await.unwrap().into_inner();
+    let e = loop {
+        match events.message().await {
+            Ok(Some(_)) => continue,
+            Ok(None) => panic!("a build of an emptied variant is refused"),
+            Err(e) => break e,
+        }
+    };
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(e.message().contains("walker/frozen has no edges left"), "{}", e.message());
+    assert!(e.message().contains("max speed 0.01 m/s"), "{}", e.message());
+
+    put_class(&channel, "walker", &ids, vec![]).await;
+    let (_, graph) = build(&channel, "walker").await;
+    let warnings = graph.report.unwrap().warnings;
+    assert!(
+        warnings.iter().any(|w| w.starts_with("behavior \"run\" keeps") && w.contains("of its")),
+        "{warnings:?}"
+    );
+    // Now the last build shows the variant empty: PutClass refuses it.
+    let mut class = support::server::class("walker", &ids, vec![frozen]);
+    class.clips.iter_mut().for_each(|c| c.labels.clear());
+    let e = graphs.put_class(pb::PutClassRequest { class: Some(class) }).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert_eq!(field_of(&e).as_deref(), Some("class.variants[0].edits"));
+    server.stop().await;
+}

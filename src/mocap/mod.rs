@@ -11,6 +11,13 @@
 //!   counter-clockwise from ground +x. A positive rotation about mocap +y is
 //!   therefore a left turn on the ground, as it is in the data.
 //! - Angles inside the crate are radians; times are seconds.
+//!
+//! # Exporters
+//! What a file leaves implicit is read from the clip itself, never from
+//! its zero pose or its leaves: whether a joint's translation channels add
+//! to its offset or replace it ([`TranslationRule`]), where the figure
+//! faces and how tall it stands ([`Body`]), and whether a person could
+//! have made it at all ([`plausible`]).
 
 pub mod amc;
 pub mod asf;

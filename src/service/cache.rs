@@ -185,4 +185,21 @@ mod tests {
         let stats = cache.stats();
         assert_eq!((stats.hits, stats.misses, stats.evictions), (4, 2, 1));
     }
+
+    #[test]
+    fn a_stored_map_of_another_version_is_not_served() {
+        let served = map(4);
+        let bytes = served.encode().unwrap();
+        assert_eq!(ServedMap::decode(&bytes).unwrap(), *served);
+        // Version 1 stored the bare map; a later version tags its own.
+        let bare = postcard::to_allocvec(served.as_ref()).unwrap();
+        assert_eq!(bare, bytes[8..]);
+        assert!(matches!(ServedMap::decode(&bare), Err(StoredMapError::OtherVersion(1))));
+        let mut next = bytes.clone();
+        next[4..8].copy_from_slice(&(MAP_VERSION + 1).to_le_bytes());
+        let e = ServedMap::decode(&next).unwrap_err();
+        assert!(matches!(e, StoredMapError::OtherVersion(v) if v == MAP_VERSION + 1), "{e}");
+        assert!(matches!(ServedMap::decode(&bytes[..6]), Err(StoredMapError::Corrupt(_))));
+        assert!(matches!(ServedMap::decode(&bytes[..20]), Err(StoredMapError::Corrupt(_))));
+    }
 }
