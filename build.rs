@@ -1,6 +1,7 @@
 //! Compiles `proto/motioncost/v1/*.proto` into the gRPC service and client
 //! code, with the protoc from `protoc-bin-vendored` (no system protoc), and
-//! writes the file descriptor set server reflection serves.
+//! writes the file descriptor set server reflection serves. It also says
+//! whether the tests that need PostgreSQL run (`cfg(postgres_tests)`).
 
 use std::path::PathBuf;
 
@@ -21,5 +22,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .file_descriptor_set_path(out.join("motioncost_descriptor.bin"))
         .compile_protos(&PROTOS, &["proto"])?;
     println!("cargo:rerun-if-changed=proto");
+    // Tests that need PostgreSQL run when MOTIONCOST_TEST_POSTGRES names a
+    // server, and with CI set (where a missing server must fail them, not
+    // pass them); elsewhere they are marked ignored, so that the summary
+    // counts them as skipped.
+    println!("cargo::rustc-check-cfg=cfg(postgres_tests)");
+    println!("cargo::rerun-if-env-changed=MOTIONCOST_TEST_POSTGRES");
+    println!("cargo::rerun-if-env-changed=CI");
+    let set = |name: &str| std::env::var_os(name).is_some_and(|v| !v.is_empty());
+    if set("MOTIONCOST_TEST_POSTGRES") || set("CI") {
+        println!("cargo::rustc-cfg=postgres_tests");
+    }
     Ok(())
 }

@@ -9,7 +9,7 @@
 //! the Monte Carlo walks/s rows (a few seconds), for iterating on the walk
 //! loop.
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::hint::black_box;
@@ -56,9 +56,13 @@ fn soldier() -> MotionGraph {
         .iter()
         .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
         .collect();
-    let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).expect("prepare");
+    let (prepared, behaviors) =
+        prepare(&clips, &BuildParams::default().validate().expect("valid build params"))
+            .expect("prepare");
     let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
-    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
+    build(&prepared, behaviors, &params.validate().expect("valid build params"), &Control::new())
+        .expect("build")
+        .0
 }
 
 fn unroll(graph: &MotionGraph, behavior: usize, cells: usize, depth: Option<u32>) -> Unroll {

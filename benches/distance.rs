@@ -6,7 +6,7 @@
 //! `cargo bench --bench distance`; set `DISTANCE_BENCH_SKIP_LARGE=1` to skip
 //! the 65536-window memory run.
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::ops::Range;

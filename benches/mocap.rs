@@ -7,7 +7,7 @@
 //!
 //! Run: `cargo bench --bench mocap` (about two minutes on two cores).
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::hint::black_box;
@@ -37,8 +37,13 @@ fn hour_build() {
     let make_s = started.elapsed().as_secs_f64();
     let params = BuildParams { class: "studio".into(), ..BuildParams::default() };
     let (started, cpu) = (Instant::now(), support::cpu_seconds());
-    let (graph, report) =
-        build(&lib.clips, lib.behaviors.clone(), &params, &Control::new()).expect("build");
+    let (graph, report) = build(
+        &lib.clips,
+        lib.behaviors.clone(),
+        &params.validate().expect("valid build params"),
+        &Control::new(),
+    )
+    .expect("build");
     let total = started.elapsed().as_secs_f64();
     let cpu =
         support::cpu_seconds().zip(cpu).map_or("unknown".into(), |(b, a)| format!("{:.1}", b - a));
@@ -145,10 +150,17 @@ fn main() {
             .iter()
             .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
             .collect();
-        let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).expect("prepare");
+        let (prepared, behaviors) =
+            prepare(&clips, &BuildParams::default().validate().expect("valid build params"))
+                .expect("prepare");
         let load_s = started.elapsed().as_secs_f64();
-        let (graph, report) =
-            build(&prepared, behaviors, &BuildParams::default(), &Control::new()).expect("build");
+        let (graph, report) = build(
+            &prepared,
+            behaviors,
+            &BuildParams::default().validate().expect("valid build params"),
+            &Control::new(),
+        )
+        .expect("build");
         let total = started.elapsed().as_secs_f64();
         println!(
             "graph build {behavior:<5}    {total:>9.3} s end to end  ({} clips, {} frames, {} nodes, {} edges; load {load_s:.3}, {})",

@@ -1,5 +1,5 @@
 //! The gRPC service under load, client and server on this machine: the
-//! real server on `127.0.0.1:0` (tests/support/server.rs) and the
+//! real server on `127.0.0.1:0` (tests/it/support/server.rs) and the
 //! generated clients over a real TCP channel, both on one multi-threaded
 //! tokio runtime. Figures (DESIGN.md §4-5), each against its target:
 //!
@@ -21,7 +21,7 @@
 
 #[path = "service/replicas.rs"]
 mod replicas;
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::sync::Arc;
@@ -151,7 +151,7 @@ async fn bench() {
     replicas::figures(&mut rows).await;
     print_table(&rows);
 
-    tokio::task::spawn_blocking(store_round_trips).await.expect("store round trips");
+    store_round_trips().await;
 }
 
 struct Row {
@@ -182,7 +182,7 @@ fn run_model() -> pb::ModelRef {
 }
 
 /// Random queries on the paper's run map (exact, 15.24 m, 10 cells), as
-/// tests/service.rs asks them: starts within 20 m, targets within 25 m.
+/// tests/it/service.rs asks them: starts within 20 m, targets within 25 m.
 fn queries(rng: &mut ChaCha8Rng, first_id: u64, n: usize) -> Vec<pb::PathCostQuery> {
     (0..n as u64)
         .map(|i| pb::PathCostQuery {
@@ -467,28 +467,25 @@ async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usiz
 /// a 1 MB stored map (a cache miss served by the store) and `put_map` of
 /// 1 MB, replacing one key (a durable commit). RedbStore in a temporary
 /// directory; PgStore on a fresh database of `MOTIONCOST_TEST_POSTGRES`,
-/// skipped when it is unset. Synchronous, like the store: run it on a
-/// blocking thread.
-fn store_round_trips() {
+/// skipped when it is unset.
+async fn store_round_trips() {
     use motioncost::digest::Digest;
     use motioncost::store::{
-        BuildSettings, ClassClip, ClassDefinition, ClipRecord, PgStore, RedbStore, Store,
+        BuildSettings, ClassClip, ClassDefinition, ClipRecord, DEFAULT_CACHE_BYTES, Store,
         ThresholdSetting,
     };
     const CALLS: usize = 2000;
     const MAP_BYTES: usize = 1 << 20;
 
     let dir = tempfile::tempdir().expect("temporary directory");
-    let redb = RedbStore::open(dir.path()).expect("redb store");
-    let mut stores: Vec<(&str, Box<dyn Store>)> = vec![("redb", Box::new(redb))];
-    match support::postgres::fresh_database() {
-        Some(url) => {
-            let pg = PgStore::connect(&url, 4).expect("PostgreSQL store");
-            stores.push(("postgres", Box::new(pg)));
-        }
-        None => {
-            println!("\nstore round trips: PostgreSQL skipped (MOTIONCOST_TEST_POSTGRES unset)")
-        }
+    let redb = Store::open_embedded(dir.path(), DEFAULT_CACHE_BYTES).await.expect("redb store");
+    let mut stores: Vec<(&str, Store)> = vec![("redb", redb)];
+    if support::postgres::available() {
+        let url = support::postgres::fresh_database();
+        let pg = Store::connect_postgres(&url, 4, None).await.expect("PostgreSQL store");
+        stores.push(("postgres", pg));
+    } else {
+        println!("\nstore round trips: PostgreSQL skipped (MOTIONCOST_TEST_POSTGRES unset)")
     }
 
     // Incompressible bytes (xorshift), so that no engine stores less.
@@ -504,7 +501,7 @@ fn store_round_trips() {
     let clip = ClipRecord {
         id: "c".into(),
         name: "c.bvh".into(),
-        format: "bvh".into(),
+        format: motioncost::mocap::ClipFormat::Bvh,
         unit: "auto".into(),
         meters_per_unit: 0.01,
         unit_inferred: true,
@@ -532,37 +529,37 @@ fn store_round_trips() {
     };
     let show =
         |ms: f64| if ms < 1.0 { format!("{:.0} µs", ms * 1e3) } else { format!("{ms:.2} ms") };
-    let time = |f: &mut dyn FnMut()| {
-        for _ in 0..20 {
-            f(); // warm-up: pooled connections, prepared statements, caches
-        }
-        let mut samples: Vec<Duration> = (0..CALLS)
-            .map(|_| {
+    // One timing loop per call, since each awaits a different future.
+    macro_rules! time {
+        ($call:expr) => {{
+            for _ in 0..20 {
+                $call; // warm-up: pooled connections, prepared statements, caches
+            }
+            let mut samples = Vec::with_capacity(CALLS);
+            for _ in 0..CALLS {
                 let started = Instant::now();
-                f();
-                started.elapsed()
-            })
-            .collect();
-        let p50 = percentile_ms(&mut samples, 0.5);
-        format!("{} / {}", show(p50), show(percentile_ms(&mut samples, 0.99)))
-    };
+                $call;
+                samples.push(started.elapsed());
+            }
+            let p50 = percentile_ms(&mut samples, 0.5);
+            format!("{} / {}", show(p50), show(percentile_ms(&mut samples, 0.99)))
+        }};
+    }
 
     println!("\nstore round trips, {CALLS} calls each, p50 / p99\n");
     println!("| store | class(name) | map(key), 1 MB | put_map, 1 MB |");
     println!("| --- | --- | --- | --- |");
     for (name, store) in &stores {
         let key = Digest::of(b"bench map");
-        store.put_clip(&clip, b"bytes").expect("put_clip");
-        store.put_class(&class).expect("put_class");
-        store.put_map(&key, &map).expect("put_map");
-        let class = time(&mut || {
-            store.class("walker").expect("class").expect("stored class");
-        });
-        let read = time(&mut || {
-            let bytes = store.map(&key).expect("map").expect("stored map");
+        store.put_clip(&clip, b"bytes".to_vec()).await.expect("put_clip");
+        store.put_class(&class).await.expect("put_class");
+        store.put_map(&key, map.clone()).await.expect("put_map");
+        let class = time!(store.class("walker").await.expect("class").expect("stored class"));
+        let read = time!({
+            let bytes = store.map(&key).await.expect("map").expect("stored map");
             assert_eq!(bytes.len(), MAP_BYTES);
         });
-        let write = time(&mut || store.put_map(&key, &map).expect("put_map"));
+        let write = time!(store.put_map(&key, map.clone()).await.expect("put_map"));
         println!("| {name} | {class} | {read} | {write} |");
     }
 }

@@ -1,5 +1,5 @@
 //! The soak (issue 8): N concurrent clients of mixed traffic for M seconds
-//! against the real release binary on 127.0.0.1, as `tests/support/soak.rs`
+//! against the real release binary on 127.0.0.1, as `tests/it/support/soak.rs`
 //! describes; prints per-method p50/p99/max latency and count, failures by
 //! gRPC code, and the server's RSS after warm-up, at the end and at peak.
 //!
@@ -7,7 +7,7 @@
 //! `SOAK_CLIENTS`, `SOAK_SECONDS` and `SOAK_SEED`, or
 //! `cargo bench --bench soak -- --clients 8 --seconds 10 --seed 1`.
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::time::Duration;

@@ -1,5 +1,5 @@
 //! The paths the fuzz targets drive, in one place: each target in
-//! `fuzz_targets/` is one call into this file, and `tests/fuzz_corpus.rs`
+//! `fuzz_targets/` is one call into this file, and `tests/it/fuzz_corpus.rs`
 //! replays the regression corpus through the same functions, so a replayed
 //! input runs exactly what the fuzzer ran.
 //!
@@ -95,6 +95,7 @@ pub fn bvh(data: &[u8]) {
 /// [`graph`].
 fn build_graph(clip: Clip) {
     let params = BuildParams { class: "fuzz".into(), window: 5, ..BuildParams::default() };
+    let params = params.validate().expect("valid build params");
     let clips = [(clip, vec!["fuzz".to_string()])];
     let Ok((prepared, behaviors)) = prepare(&clips, &params) else {
         return;
@@ -245,7 +246,7 @@ pub fn labels(data: &[u8]) {
         }
     }
     let clips = [(clip, Vec::new())];
-    let _ = prepare(&clips, &BuildParams::default());
+    let _ = prepare(&clips, &BuildParams::default().validate().expect("valid build params"));
 }
 
 /// A two-joint clip walking +x at 1.2 m/s, [`LABELED_FRAMES`] at 120 Hz.

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use motioncost::digest::Digest;
 use motioncost::service::pb::cost_map_service_client::CostMapServiceClient;
-use motioncost::store::{PgStore, Store};
+use motioncost::store::PgStore;
 
 use super::support::server::{Backend, TestServer, build, put_class, upload_amcs};
 use super::support::{sample, sample_clips};
@@ -24,10 +24,11 @@ use super::{MAP_CALLS, Row, answer_rates, bench_options, compute_map, percentile
 pub const NO_TARGET: &str = "—";
 
 pub async fn figures(rows: &mut Vec<Row>) {
-    let Some(store) = Backend::postgres() else {
+    if !crate::support::postgres::available() {
         eprintln!("replicas: skipped, set MOTIONCOST_TEST_POSTGRES");
         return;
-    };
+    }
+    let store = Backend::postgres();
     let seed = TestServer::on(&store).await;
     let channel = seed.channel().await;
     let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
@@ -88,9 +89,7 @@ pub async fn figures(rows: &mut Vec<Row>) {
     let (redb, _) = miss_ms(&Backend::Redb).await;
     let (postgres, key) = miss_ms(&store).await;
     let Backend::Postgres(url) = store else { unreachable!("a PostgreSQL backend") };
-    let (check, read) = tokio::task::spawn_blocking(move || miss_round_trips_ms(&url, key))
-        .await
-        .expect("round trips");
+    let (check, read) = miss_round_trips_ms(&url, key).await;
     let added = postgres - redb;
     rows.push(Row {
         figure: "map request missing the LRU, read from the store, p50".into(),
@@ -107,21 +106,18 @@ pub async fn figures(rows: &mut Vec<Row>) {
 
 /// p50 ms of the PostgreSQL store calls a map request makes when its map
 /// is not in memory: the class's version check, and the map's read.
-fn miss_round_trips_ms(url: &str, key: Digest) -> (f64, f64) {
-    let store = PgStore::connect(url, 1).expect("PostgreSQL store");
-    let p50 = |call: &dyn Fn()| {
-        let mut times: Vec<Duration> = (0..MAP_CALLS)
-            .map(|_| {
-                let started = Instant::now();
-                call();
-                started.elapsed()
-            })
-            .collect();
-        percentile_ms(&mut times, 0.5)
-    };
-    let check = p50(&|| assert!(store.class("soldier").expect("read").is_some()));
-    let read = p50(&|| assert!(store.map(&key).expect("read").is_some(), "the map is stored"));
-    (check, read)
+async fn miss_round_trips_ms(url: &str, key: Digest) -> (f64, f64) {
+    let store = PgStore::connect(url, 1).await.expect("PostgreSQL store");
+    let (mut checks, mut reads) = (Vec::new(), Vec::new());
+    for _ in 0..MAP_CALLS {
+        let started = Instant::now();
+        assert!(store.class("soldier").await.expect("read").is_some());
+        checks.push(started.elapsed());
+        let started = Instant::now();
+        assert!(store.map(&key).await.expect("read").is_some(), "the map is stored");
+        reads.push(started.elapsed());
+    }
+    (percentile_ms(&mut checks, 0.5), percentile_ms(&mut reads, 0.5))
 }
 
 /// Requests/s of the map asked round-robin of the replicas (after it was

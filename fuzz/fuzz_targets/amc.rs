@@ -1,5 +1,5 @@
 //! An AMC clip over the CMU (or, after `#tiny`, a tiny) skeleton: parse, FK, resample.
-//! The path itself is [`paths::amc`], shared with `tests/fuzz_corpus.rs`.
+//! The path itself is [`paths::amc`], shared with `tests/it/fuzz_corpus.rs`.
 
 #![no_main]
 

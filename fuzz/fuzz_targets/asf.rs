@@ -1,5 +1,5 @@
 //! An ASF skeleton: parse, synthetic AMC frames through FK and resample, write round trip.
-//! The path itself is [`paths::asf`], shared with `tests/fuzz_corpus.rs`.
+//! The path itself is [`paths::asf`], shared with `tests/it/fuzz_corpus.rs`.
 
 #![no_main]
 

@@ -1,5 +1,5 @@
 //! A BVH clip: parse, FK, resample, write round trip, small graph builds.
-//! The path itself is [`paths::bvh`], shared with `tests/fuzz_corpus.rs`.
+//! The path itself is [`paths::bvh`], shared with `tests/it/fuzz_corpus.rs`.
 
 #![no_main]
 

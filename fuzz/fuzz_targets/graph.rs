@@ -1,5 +1,5 @@
 //! A graph file: load, planning graph per behavior, unroll, grassfire, exact, Monte Carlo.
-//! The path itself is [`paths::graph`], shared with `tests/fuzz_corpus.rs`.
+//! The path itself is [`paths::graph`], shared with `tests/it/fuzz_corpus.rs`.
 
 #![no_main]
 

@@ -1,5 +1,5 @@
 //! A labels sidecar on a fixed clip: parse, add, per-frame bits, build preparation.
-//! The path itself is [`paths::labels`], shared with `tests/fuzz_corpus.rs`.
+//! The path itself is [`paths::labels`], shared with `tests/it/fuzz_corpus.rs`.
 
 #![no_main]
 

@@ -96,7 +96,7 @@ pub fn load_clip(
         return Err(at(ParseError::whole_file(ParseErrorKind::Invalid(why))));
     };
     let asf_skeleton = match format {
-        ClipFormat::Bvh => None,
+        ClipFormat::Bvh | ClipFormat::Asf => None,
         ClipFormat::Amc => {
             let asf_path = match skeleton {
                 Some(p) => p.to_path_buf(),

@@ -2,9 +2,8 @@
 //! optional PNG heat map.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
 
@@ -14,16 +13,44 @@ use super::output::{Output, round};
 use motioncost::Control;
 use motioncost::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use motioncost::costmap::render::{Panel, outlines, render_panels};
+use motioncost::costmap::spec::DEFAULT_TIME_LIMIT_S;
 use motioncost::costmap::{
-    Algorithm, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapOutcome, MapRequest,
-    MapStats, MonteCarloParams, MotionState, UnrollParams, compute_map,
+    AlgorithmSpec, CostMapError, Environment, ExactParams, MapLimits, MapOutcome, MapRequest,
+    MapSpec, MapStats, MotionState, compute_map,
 };
 use motioncost::graph::MotionGraph;
 
-/// The paper's map: 50 ft square.
-pub const PAPER_SIZE_M: f64 = 15.24;
-/// The paper's resolution: 10 × 10 cells.
-pub const PAPER_CELLS: usize = 10;
+/// The paper's map: 50 ft square, 10 × 10 cells (the library's defaults).
+pub use motioncost::costmap::spec::{DEFAULT_CELLS as PAPER_CELLS, DEFAULT_SIZE_M as PAPER_SIZE_M};
+
+/// The flag of each map-spec field, so an error names what was typed.
+const FLAGS: [(&str, &str); 14] = [
+    ("grid.size_m", "--size-m"),
+    ("grid.cells", "--cells"),
+    ("alpha", "--alpha"),
+    ("max_depth_frames", "--max-depth-frames"),
+    ("exact.heading_bins", "--heading-bins"),
+    ("exact.subdivision", "--subdivision"),
+    ("exact.min_lattice_m", "--lattice-m"),
+    ("monte_carlo.time_limit_s", "--time-limit-s"),
+    ("monte_carlo.patience", "--patience"),
+    ("monte_carlo.max_walks", "--iterations"),
+    ("current.speed_mps", "--speed"),
+    ("current.speed_tolerance_mps", "--speed-tol"),
+    ("current.turn_rate_rad_s", "--turn-rate"),
+    ("current.turn_tolerance_rad_s", "--turn-tol"),
+];
+
+/// A map-spec error as the command line says it: the flag, then why.
+pub fn flag_error(e: CostMapError) -> anyhow::Error {
+    match &e {
+        CostMapError::InvalidParameter { field, reason } => {
+            let flag = FLAGS.iter().find(|(f, _)| f == field).map_or(field.as_str(), |(_, g)| g);
+            anyhow::anyhow!("{flag}: {reason}")
+        }
+        _ => e.into(),
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum AlgorithmName {
@@ -53,7 +80,7 @@ pub struct MapOptions {
     pub patience: u64,
     /// Monte Carlo: stop after this many seconds (the map so far is the
     /// answer).
-    #[arg(long, default_value_t = 60.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = DEFAULT_TIME_LIMIT_S, allow_hyphen_values = true)]
     pub time_limit_s: f64,
     /// Monte Carlo seed.
     #[arg(long, default_value_t = 0)]
@@ -106,67 +133,53 @@ impl MotionArgs {
             turn_rate_rad_s: self.turn_rate,
             turn_tolerance_rad_s: self.turn_tol,
         };
-        if let Err(e) = state.validate() {
-            let flag = match &e {
-                CostMapError::InvalidParameter { field, .. } => match field.as_str() {
-                    "current.speed_tolerance_mps" => "--speed-tol",
-                    "current.turn_rate_rad_s" => "--turn-rate",
-                    "current.turn_tolerance_rad_s" => "--turn-tol",
-                    _ => "--speed",
-                },
-                _ => "--speed",
-            };
-            bail!("{flag}: {e}");
-        }
+        state.validate().map_err(flag_error)?;
         Ok(Some(state))
     }
 }
 
 impl MapOptions {
-    /// The map request these options describe for `behavior`.
-    pub fn request(
-        &self,
-        behavior: &str,
-        environment: Option<Environment>,
-    ) -> anyhow::Result<MapRequest> {
-        if !(self.size_m.is_finite() && self.size_m > 0.0) {
-            bail!("--size-m {}: the map needs a positive size in meters", self.size_m);
-        }
-        if self.cells == 0 {
-            bail!("--cells 0: the map needs at least one cell per side");
-        }
+    /// The map these flags describe, with `environment`: the library's
+    /// spec, not yet checked.
+    pub fn spec(&self, environment: Option<Environment>) -> anyhow::Result<MapSpec> {
         let algorithm = match self.algorithm {
-            AlgorithmName::Grassfire => Algorithm::Grassfire,
-            AlgorithmName::Exact => Algorithm::Exact(ExactParams {
+            AlgorithmName::Grassfire => AlgorithmSpec::Grassfire,
+            AlgorithmName::Exact => AlgorithmSpec::Exact(ExactParams {
                 heading_bins: self.heading_bins,
                 subdivision: self.subdivision,
                 min_lattice_m: self.lattice_m,
             }),
             AlgorithmName::MonteCarlo => {
-                let s = self.time_limit_s;
-                if !(s.is_finite() && s > 0.0 && s <= 1e6) {
-                    bail!("--time-limit-s {s}: must be a positive number of seconds");
-                }
-                let time_limit = Some(Duration::from_secs_f64(s));
-                Algorithm::MonteCarlo(MonteCarloParams {
+                let AlgorithmSpec::MonteCarlo { max_walks, .. } = AlgorithmSpec::monte_carlo()
+                else {
+                    unreachable!("the Monte Carlo defaults")
+                };
+                AlgorithmSpec::MonteCarlo {
                     seed: self.seed,
-                    patience: Some(self.patience),
-                    max_walks: Some(
-                        self.iterations
-                            .unwrap_or(MonteCarloParams::default().max_walks.unwrap_or(u64::MAX)),
-                    ),
-                    time_limit,
-                })
+                    patience: self.patience,
+                    max_walks: self.iterations.unwrap_or(max_walks),
+                    time_limit_s: self.time_limit_s,
+                }
             }
         };
-        Ok(MapRequest {
-            behavior: behavior.to_string(),
-            grid: GridSpec::square(self.size_m, self.cells),
-            params: UnrollParams { alpha: self.alpha, max_depth_frames: self.max_depth_frames },
+        Ok(MapSpec {
+            size_m: self.size_m,
+            cells: self.cells,
             algorithm,
+            alpha: self.alpha,
+            max_depth_frames: self.max_depth_frames,
             environment,
             motion: self.motion.state()?,
         })
+    }
+
+    /// The map request these options describe for `behavior`, checked.
+    pub fn request(
+        &self,
+        behavior: &str,
+        environment: Option<Environment>,
+    ) -> anyhow::Result<MapRequest> {
+        self.spec(environment)?.request(behavior).map_err(flag_error)
     }
 }
 

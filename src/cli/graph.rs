@@ -119,10 +119,11 @@ pub fn build_from_files(
 ) -> anyhow::Result<(MotionGraph, BuildReport)> {
     let started = Instant::now();
     let loaded = load_all(clips, skeleton, reading)?;
-    let (prepared, behaviors) = prepare(&loaded, params)?;
+    let params = params.validate()?;
+    let (prepared, behaviors) = prepare(&loaded, &params)?;
     let load_s = started.elapsed().as_secs_f64();
-    let (graph, mut report) = build(&prepared, behaviors, params, &Control::new())?;
-    report.seconds.insert(0, ("load", load_s));
+    let (graph, mut report) = build(&prepared, behaviors, &params, &Control::new())?;
+    report.seconds.insert(0, ("load".into(), load_s));
     Ok((graph, report))
 }
 
@@ -149,7 +150,7 @@ pub fn build_summary(graph: &MotionGraph, report: &BuildReport) -> Value {
     summary["scc_fraction"] = json!(round(report.scc_fraction, 4));
     summary["coverage"] = coverage(&report.coverage);
     let seconds: serde_json::Map<String, Value> =
-        report.seconds.iter().map(|(stage, s)| (stage.to_string(), json!(round(*s, 4)))).collect();
+        report.seconds.iter().map(|(stage, s)| (stage.clone(), json!(round(*s, 4)))).collect();
     summary["seconds"] = Value::Object(seconds);
     summary["warnings"] =
         json!(report.warnings.iter().map(ToString::to_string).collect::<Vec<_>>());

@@ -15,11 +15,12 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 
+use super::clips::{find_skeleton, sidecar_path};
 use super::sample_clips;
 use super::serve_options::{self, LimitArgs, TlsArgs};
-use motioncost::service::engine::Job;
+use motioncost::mocap::{ClipFormat, LengthUnit};
+use motioncost::service::engine::Upload;
 use motioncost::service::observe::Exporter;
-use motioncost::service::pb::{ClipFormat, UploadHeader};
 use motioncost::service::{Config, Engine, Tokens};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, PgStore, ThresholdSetting, VariantRecord,
@@ -123,21 +124,21 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
         if !(url.starts_with("postgres://") || url.starts_with("postgresql://")) {
             bail!("--store {}: only postgres:// URLs are known", PgStore::redact(url));
         }
-        config.postgres = Some(url.clone());
+        config.store.postgres = Some(url.clone());
     }
     if let Some(ca) = &args.store_ca {
-        if config.postgres.is_none() {
+        if config.store.postgres.is_none() {
             bail!("--store-ca {}: only with a PostgreSQL --store", ca.display());
         }
-        config.postgres_ca = Some(ca.clone());
+        config.store.postgres_ca = Some(ca.clone());
     }
     if args.store_pool == 0 {
         bail!("--store-pool must be at least 1");
     }
-    config.store_pool = args.store_pool;
+    config.store.pool = args.store_pool;
     config.lease = serve_options::seconds("--lease-s", args.lease_s)?;
     config.cache_bytes = args.cache_mb.saturating_mul(1 << 20);
-    config.store_cache_bytes = args.store_cache_mb.saturating_mul(1 << 20);
+    config.store.cache_bytes = args.store_cache_mb.saturating_mul(1 << 20);
     if let Some(threads) = args.work_threads {
         config.work_threads = threads;
     }
@@ -193,12 +194,14 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     Ok(Arc::downgrade(&engine))
 }
 
-/// Opens the store, importing the samples into an empty one.
+/// Opens the store and the engine on it, importing the samples into an
+/// empty one.
 async fn open(config: &Config, no_samples: bool) -> anyhow::Result<Engine> {
-    let engine = Engine::open(config).await.map_err(|e| match &config.postgres {
-        Some(url) => anyhow::anyhow!("opening the store at {}: {e}", PgStore::redact(url)),
-        None => anyhow::anyhow!("opening the store in {}: {e}", config.data_dir.display()),
-    })?;
+    let opening = |e: &dyn std::fmt::Display| {
+        anyhow::anyhow!("opening the store at {}: {e}", config.store.location())
+    };
+    let store = config.store.open().await.map_err(|e| opening(&e))?;
+    let engine = Engine::new(store, config).await.map_err(|e| opening(&e))?;
     if !no_samples && engine.classes().await?.is_empty() {
         import_samples(&engine).await.context("importing the bundled samples")?;
     }
@@ -315,33 +318,29 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
             arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
         };
         engine.put_class(definition).await.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
-        let built = match engine.build(class).await.map_err(|e| anyhow::anyhow!("{e}"))? {
-            Job::Ready(built) => built,
-            Job::Running(ticket) => {
-                ticket.result().await.map_err(|e| anyhow::anyhow!("building {class}: {e}"))?
-            }
-        };
+        let job = engine.build(class).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let built = job.finished().await.map_err(|e| anyhow::anyhow!("building {class}: {e}"))?;
         tracing::info!(class, version = built.version, "sample class built");
     }
     Ok(())
 }
 
-/// Uploads a sample clip (and, for AMC, `SUBJECT.asf` beside it) with its
-/// `.labels` sidecar; returns the clip's id.
+/// Uploads a sample clip (and, for AMC, the skeleton beside it: see
+/// [`find_skeleton`]) with its `.labels` sidecar; returns the clip's id.
 async fn upload_file(engine: &Engine, path: &Path) -> anyhow::Result<String> {
     let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let (format, skeleton_id) = match extension {
-        "bvh" => (ClipFormat::Bvh, String::new()),
-        "amc" => {
-            let subject = path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(|n| n.split('_').next())
-                .unwrap_or("");
-            let asf = path.with_file_name(format!("{subject}.asf"));
-            (ClipFormat::Amc, upload(engine, &asf, ClipFormat::Asf, String::new()).await?)
-        }
+    let format = match ClipFormat::from_extension(extension) {
+        Some(format @ (ClipFormat::Bvh | ClipFormat::Amc)) => format,
         _ => bail!("{}: not a .bvh or .amc clip", path.display()),
+    };
+    let skeleton_id = match format {
+        ClipFormat::Amc => {
+            let Some(asf) = find_skeleton(path) else {
+                bail!("{}: no skeleton beside it", path.display());
+            };
+            Some(upload(engine, &asf, ClipFormat::Asf, None).await?)
+        }
+        _ => None,
     };
     upload(engine, path, format, skeleton_id).await
 }
@@ -350,23 +349,23 @@ async fn upload(
     engine: &Engine,
     path: &Path,
     format: ClipFormat,
-    skeleton_id: String,
+    skeleton_id: Option<String>,
 ) -> anyhow::Result<String> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut sidecar = path.as_os_str().to_owned();
-    sidecar.push(".labels");
-    let label_ranges = std::fs::read_to_string(&sidecar).unwrap_or_default();
-    let header = UploadHeader {
+    let label_ranges = std::fs::read_to_string(sidecar_path(path)).unwrap_or_default();
+    let upload = Upload {
         name: path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        format: format as i32,
-        unit: "auto".into(),
+        format,
+        unit: LengthUnit::Auto,
+        unit_text: "auto".into(),
         skeleton_id,
         labels: Vec::new(),
         label_ranges,
-        ..UploadHeader::default()
+        amc_fps: None,
+        accept_implausible: false,
     };
     let (record, _) = engine
-        .upload(header, bytes)
+        .upload(upload, bytes)
         .await
         .with_context(|| format!("uploading {}", path.display()))?;
     Ok(record.id)

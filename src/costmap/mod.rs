@@ -22,6 +22,7 @@ pub mod monte_carlo;
 pub mod motion;
 pub mod obstacles;
 mod place;
+pub mod spec;
 pub mod unroll;
 
 pub use compute::{
@@ -38,6 +39,7 @@ pub use monte_carlo::{
 };
 pub use motion::MotionState;
 pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+pub use spec::{AlgorithmSpec, MapSpec};
 pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 
 // Queries over finished maps, and their pictures.

@@ -31,7 +31,7 @@ pub struct Located {
 }
 
 /// What one block of the pair matrix did.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlockStats {
     /// The two groups, `g ≤ h`.
     pub groups: (usize, usize),

@@ -79,12 +79,30 @@ pub const MAX_BLOCK: usize = 4096;
 /// while the pass runs.
 pub const MAX_CANDIDATES: usize = 1 << 26;
 
+/// [`BuildParams`] checked once, before any clip is touched: what
+/// [`prepare`] and [`build`] take, so neither checks again.
+#[derive(Debug, Clone)]
+pub struct ValidBuildParams(BuildParams);
+
+impl std::ops::Deref for ValidBuildParams {
+    type Target = BuildParams;
+
+    fn deref(&self) -> &BuildParams {
+        &self.0
+    }
+}
+
 impl BuildParams {
-    /// Checks every parameter, before any clip is touched.
+    /// These parameters, checked.
     ///
     /// # Errors
     /// [`BuildError::InvalidParameter`] naming the field.
-    pub fn validate(&self) -> Result<(), BuildError> {
+    pub fn validate(&self) -> Result<ValidBuildParams, BuildError> {
+        self.check()?;
+        Ok(ValidBuildParams(self.clone()))
+    }
+
+    fn check(&self) -> Result<(), BuildError> {
         let invalid = |field: &'static str, reason: String| {
             Err(BuildError::InvalidParameter { field, reason })
         };
@@ -120,8 +138,8 @@ pub const DEFAULT_PERCENTILE: f64 = 10.0;
 /// At most this many behaviors fit the edge label bits.
 pub const MAX_BEHAVIORS: usize = 64;
 
-/// What a build did, for people and benchmarks.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// What a build did, for people and benchmarks; stored with the graph.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BuildReport {
     /// Frames at the graph rate over all clips.
     pub frames: usize,
@@ -147,7 +165,7 @@ pub struct BuildReport {
     pub groups: Vec<String>,
     /// (stage, seconds) in order: `thresholds`, `distances` (the f32
     /// passes), `refine` (their f64 re-checks), `assemble`, `prune`.
-    pub seconds: Vec<(&'static str, f64)>,
+    pub seconds: Vec<(String, f64)>,
     /// What the build did to the capture that its user should know.
     pub warnings: Vec<BuildWarning>,
 }
@@ -187,8 +205,7 @@ impl From<DistanceError> for BuildError {
     }
 }
 
-/// Prepares loaded clips for a build with `params`: checks the parameters,
-/// resamples the clips to `params.fps` (within `params.max_samples` over
+/// Prepares loaded clips for a build with `params`: resamples the clips to `params.fps` (within `params.max_samples` over
 /// all clips) and turns their labels (plus `extra[i]` for clip `i`) into
 /// bits. Returns the clips and the behavior names the bits refer to.
 ///
@@ -197,9 +214,8 @@ impl From<DistanceError> for BuildError {
 /// `max_samples`.
 pub fn prepare(
     clips: &[(Clip, Vec<String>)],
-    params: &BuildParams,
+    params: &ValidBuildParams,
 ) -> Result<(Vec<GraphClip>, Vec<String>), BuildError> {
-    params.validate()?;
     let mut behaviors: BTreeSet<String> = BTreeSet::new();
     for (clip, extra) in clips {
         behaviors.extend(clip.labels.names().into_iter().map(str::to_string));
@@ -247,7 +263,7 @@ pub fn prepare(
 pub fn build(
     clips: &[GraphClip],
     behaviors: Vec<String>,
-    params: &BuildParams,
+    params: &ValidBuildParams,
     control: &Control,
 ) -> Result<(MotionGraph, BuildReport), BuildError> {
     validate(clips, params)?;
@@ -255,7 +271,7 @@ pub fn build(
     let mut report = BuildReport::default();
     let mut clock = Instant::now();
     let mut lap = |report: &mut BuildReport, stage: &'static str| {
-        report.seconds.push((stage, clock.elapsed().as_secs_f64()));
+        report.seconds.push((stage.to_string(), clock.elapsed().as_secs_f64()));
         clock = Instant::now();
     };
 
@@ -283,7 +299,7 @@ pub fn build(
     if let Some((_, distances)) = report.seconds.last_mut() {
         *distances = (*distances - refine_s).max(0.0);
     }
-    report.seconds.push(("refine", refine_s));
+    report.seconds.push(("refine".into(), refine_s));
     report.blocks = blocks;
     report.groups = groups.names;
 
@@ -342,7 +358,6 @@ pub fn build(
 }
 
 fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError> {
-    params.validate()?;
     let Some(first) = clips.first() else {
         return Err(BuildError::NoClips);
     };

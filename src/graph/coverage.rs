@@ -6,7 +6,7 @@
 use super::model::{EdgeKind, MotionGraph};
 
 /// Frames of something before pruning and after.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FramesKept {
     /// A behavior or clip name.
     pub name: String,
@@ -17,7 +17,7 @@ pub struct FramesKept {
 }
 
 /// Frames kept per behavior and per clip.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Coverage {
     /// In the graph's behavior order: the frames of clip edges labelled
     /// with each behavior.

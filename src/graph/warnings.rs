@@ -13,7 +13,7 @@ use crate::mocap::ClipWarning;
 pub const THIN_SHARE: f64 = 0.25;
 
 /// One thing a build's user should know.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum BuildWarning {
     /// A behavior kept under [`THIN_SHARE`] of its frames.
     ThinBehavior { behavior: String, kept: u64, frames: u64 },

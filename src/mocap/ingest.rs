@@ -14,24 +14,48 @@ use crate::limit::LimitExceeded;
 /// Meters per inch.
 const INCH: f64 = 0.0254;
 
-/// What a clip's bytes are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// What an uploaded file's bytes are: motion (BVH, AMC) or the skeleton an
+/// AMC moves (ASF).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 pub enum ClipFormat {
     /// Biovision hierarchy: skeleton and motion in one file.
+    #[default]
     Bvh,
+    /// Acclaim skeleton: no motion of its own, read by [`asf::parse`](super::asf::parse).
+    Asf,
     /// Acclaim motion: needs its ASF skeleton.
     Amc,
 }
 
 impl ClipFormat {
-    /// The format of a file by its extension (`bvh`, `amc`, any case).
+    /// The format of a file by its extension (`bvh`, `asf`, `amc`, any
+    /// case).
     #[must_use]
     pub fn from_extension(extension: &str) -> Option<Self> {
         match extension.to_ascii_lowercase().as_str() {
             "bvh" => Some(ClipFormat::Bvh),
+            "asf" => Some(ClipFormat::Asf),
             "amc" => Some(ClipFormat::Amc),
             _ => None,
         }
+    }
+
+    /// Its name as files and reports spell it: `bvh`, `asf`, `amc`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            ClipFormat::Bvh => "bvh",
+            ClipFormat::Asf => "asf",
+            ClipFormat::Amc => "amc",
+        }
+    }
+
+    /// Whether the file is motion, not a skeleton.
+    #[must_use]
+    pub fn is_motion(self) -> bool {
+        self != ClipFormat::Asf
     }
 }
 
@@ -230,6 +254,10 @@ pub fn read_clip(
     limits: &Limits,
 ) -> Result<Clip, ParseError> {
     let (motion, file_unit) = match format {
+        ClipFormat::Asf => {
+            let why = "an ASF file is a skeleton, not motion: upload it for its AMC clips".into();
+            return Err(ParseError::whole_file(ParseErrorKind::Invalid(why)));
+        }
         ClipFormat::Bvh => (bvh::parse(reader, limits)?, None),
         ClipFormat::Amc => {
             let Some(skeleton) = header.skeleton else {

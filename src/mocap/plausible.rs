@@ -112,7 +112,7 @@ impl Figure {
 }
 
 /// What a clip's figures say is doubtful about it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ClipWarning {
     /// Accepted although no person cuts this figure.
     Implausible(String),

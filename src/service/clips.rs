@@ -4,12 +4,14 @@ use std::time::Duration;
 
 use tonic::{Request, Response, Status, Streaming};
 
+use super::convert;
 use super::describe;
 use super::error::ServiceError;
 use super::pb::clip_service_server::ClipService;
 use super::pb::{self, upload_request::Part};
 use super::server::EngineSlot;
 use super::stream::{Inbound, StreamLimits, deadline};
+use crate::mocap::Limits;
 
 pub struct Clips {
     pub engine: EngineSlot,
@@ -78,7 +80,8 @@ impl ClipService for Clips {
                 self.upload_timeout.as_secs_f64()
             ))
         })??;
-        let (record, created) = self.engine.get()?.upload(header, bytes).await?;
+        let upload = convert::upload(&header, &Limits::default())?;
+        let (record, created) = self.engine.get()?.upload(upload, bytes).await?;
         tracing::info!(id = %record.id, name = %record.name, created, "clip uploaded");
         Ok(Response::new(pb::UploadResponse { clip: Some(describe::clip(&record)), created }))
     }
@@ -87,7 +90,7 @@ impl ClipService for Clips {
         &self,
         request: Request<pb::GetClipRequest>,
     ) -> Result<Response<pb::Clip>, Status> {
-        let record = self.engine.get()?.clip(request.into_inner().id).await?;
+        let record = self.engine.get()?.clip(&request.into_inner().id).await?;
         Ok(Response::new(describe::clip(&record)))
     }
 
@@ -101,7 +104,7 @@ impl ClipService for Clips {
             n => n.min(MAX_PAGE),
         };
         let after = (!request.page_token.is_empty()).then_some(request.page_token);
-        let records = self.engine.get()?.clips(after, size + 1).await?;
+        let records = self.engine.get()?.clips(after.as_deref(), size + 1).await?;
         let more = records.len() > size;
         let clips: Vec<pb::Clip> = records.iter().take(size).map(describe::clip).collect();
         let next_page_token = if more {
@@ -116,7 +119,7 @@ impl ClipService for Clips {
         &self,
         request: Request<pb::DeleteClipRequest>,
     ) -> Result<Response<pb::DeleteClipResponse>, Status> {
-        self.engine.get()?.delete_clip(request.into_inner().id).await?;
+        self.engine.get()?.delete_clip(&request.into_inner().id).await?;
         Ok(Response::new(pb::DeleteClipResponse {}))
     }
 }

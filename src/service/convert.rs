@@ -5,26 +5,67 @@
 //! queries pass through here millions of times a second.
 
 use std::fmt::Display;
-use std::time::Duration;
 
+use super::engine::{ModelRef, Upload};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use crate::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use crate::costmap::reach::{DEFAULT_SPREAD_S, check_spread};
 use crate::costmap::{
-    Algorithm, CostMapError, Environment, ExactParams, GridSpec, MapRequest, MonteCarloParams,
-    MotionState, Obstacle, Polygon, TerrainZone, UnrollParams,
+    AlgorithmSpec, CostMapError, Environment, ExactParams, MapRequest, MapSpec, MotionState,
+    Obstacle, Polygon, TerrainZone,
 };
 use crate::graph::GroundPose;
+use crate::mocap::{ClipFormat, LengthUnit, Limits};
 use crate::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
 
-/// The paper's map: 50 ft square, 10 × 10 cells.
-pub const DEFAULT_SIZE_M: f64 = 15.24;
-pub const DEFAULT_CELLS: u32 = 10;
-/// A Monte Carlo run's default time budget, as the CLI's.
-pub const DEFAULT_TIME_LIMIT_S: f64 = 60.0;
+/// The model a request names, checked: `field` is the message holding it
+/// (`model`, `queries[3].model`), which errors name.
+pub fn model(model: &pb::ModelRef, field: impl Display) -> ServiceResult<ModelRef> {
+    named(&model.class_name, format_args!("{field}.class_name"))?;
+    named(&model.behavior, format_args!("{field}.behavior"))?;
+    Ok(ModelRef {
+        class: model.class_name.clone(),
+        variant: model.variant.clone(),
+        behavior: model.behavior.clone(),
+    })
+}
+
+/// An upload's header, checked: format, unit, labels, frame rate.
+pub fn upload(header: &pb::UploadHeader, limits: &Limits) -> ServiceResult<Upload> {
+    use pb::ClipFormat as Wire;
+    let format = match Wire::try_from(header.format).unwrap_or(Wire::Unspecified) {
+        Wire::Bvh => ClipFormat::Bvh,
+        Wire::Asf => ClipFormat::Asf,
+        Wire::Amc => ClipFormat::Amc,
+        Wire::Unspecified => {
+            return Err(ServiceError::invalid("header.format", "name the format: BVH, ASF or AMC"));
+        }
+    };
+    labels(&header.labels, "header.labels")?;
+    let unit_text = if header.unit.is_empty() { "auto" } else { header.unit.as_str() };
+    let unit = LengthUnit::parse(unit_text).ok_or_else(|| {
+        ServiceError::invalid("header.unit", format!("{unit_text:?} is not a length unit"))
+    })?;
+    if let Some(fps) = header.amc_fps
+        && !(limits.min_fps..=limits.max_fps).contains(&fps)
+    {
+        return Err(ServiceError::invalid("header.amc_fps", format!("{fps} Hz is out of range")));
+    }
+    Ok(Upload {
+        name: header.name.clone(),
+        format,
+        unit,
+        unit_text: header.unit.clone(),
+        skeleton_id: (!header.skeleton_id.is_empty()).then(|| header.skeleton_id.clone()),
+        labels: header.labels.clone(),
+        label_ranges: header.label_ranges.clone(),
+        amc_fps: header.amc_fps,
+        accept_implausible: header.accept_implausible,
+    })
+}
 
 /// A required message field.
 pub fn required<T>(value: &Option<T>, field: impl Display) -> ServiceResult<&T> {
@@ -79,82 +120,85 @@ fn finite(v: f64, field: impl FnOnce() -> String) -> ServiceResult<f64> {
     }
 }
 
-/// The map a request describes for `behavior`; absent options are the
-/// CLI's defaults (the paper's grid, exact search).
+/// The map a request describes for `behavior`: its options spelled as the
+/// library's [`MapSpec`] (absent or zero values are the spec's defaults),
+/// checked there, errors naming the field within `field` (`options`).
 pub fn map_request(
     behavior: &str,
     options: Option<&pb::MapOptions>,
     field: &str,
 ) -> ServiceResult<MapRequest> {
     let options = options.cloned().unwrap_or_default();
+    let defaults = MapSpec::default();
     let grid = options.grid.unwrap_or_default();
-    let size_m = if grid.size_m == 0.0 { DEFAULT_SIZE_M } else { grid.size_m };
-    if !(size_m.is_finite() && size_m > 0.0) {
-        return Err(ServiceError::invalid(
-            format!("{field}.grid.size_m"),
-            format!("{size_m} is not a positive size in meters"),
-        ));
-    }
-    let cells = if grid.cells == 0 { DEFAULT_CELLS } else { grid.cells };
     let algorithm = match options.algorithm {
-        None => Algorithm::Exact(ExactParams::default()),
+        None => AlgorithmSpec::default(),
         Some(pb::map_options::Algorithm::Exact(e)) => {
             let default = ExactParams::default();
-            Algorithm::Exact(ExactParams {
+            AlgorithmSpec::Exact(ExactParams {
                 heading_bins: e.heading_bins.unwrap_or(default.heading_bins),
                 subdivision: e.subdivision.unwrap_or(default.subdivision),
                 min_lattice_m: e.min_lattice_m.unwrap_or(default.min_lattice_m),
             })
         }
         Some(pb::map_options::Algorithm::MonteCarlo(m)) => {
-            let default = MonteCarloParams::default();
-            let s = m.time_limit_s.unwrap_or(DEFAULT_TIME_LIMIT_S);
-            if !(s.is_finite() && s > 0.0 && s <= 1e6) {
-                return Err(ServiceError::invalid(
-                    format!("{field}.monte_carlo.time_limit_s"),
-                    format!("{s} is not a number of seconds in (0, 1e6]"),
-                ));
-            }
-            Algorithm::MonteCarlo(MonteCarloParams {
+            let AlgorithmSpec::MonteCarlo { patience, max_walks, time_limit_s, .. } =
+                AlgorithmSpec::monte_carlo()
+            else {
+                unreachable!("the Monte Carlo defaults")
+            };
+            AlgorithmSpec::MonteCarlo {
                 seed: m.seed,
-                patience: Some(m.patience.unwrap_or(default.patience.unwrap_or(u64::MAX))),
-                max_walks: Some(m.max_walks.unwrap_or(default.max_walks.unwrap_or(u64::MAX))),
-                time_limit: Some(Duration::from_secs_f64(s)),
-            })
+                patience: m.patience.unwrap_or(patience),
+                max_walks: m.max_walks.unwrap_or(max_walks),
+                time_limit_s: m.time_limit_s.unwrap_or(time_limit_s),
+            }
         }
-        Some(pb::map_options::Algorithm::Grassfire(_)) => Algorithm::Grassfire,
+        Some(pb::map_options::Algorithm::Grassfire(_)) => AlgorithmSpec::Grassfire,
     };
     let environment =
         options.environment.as_ref().map(|e| environment(e, &format!("{field}.environment")));
-    Ok(MapRequest {
-        behavior: behavior.to_string(),
-        grid: GridSpec::square(size_m, cells as usize),
-        params: UnrollParams { alpha: options.alpha, max_depth_frames: options.max_depth_frames },
+    let spec = MapSpec {
+        size_m: if grid.size_m == 0.0 { defaults.size_m } else { grid.size_m },
+        cells: if grid.cells == 0 { defaults.cells } else { grid.cells as usize },
         algorithm,
+        alpha: options.alpha,
+        max_depth_frames: options.max_depth_frames,
         environment: environment.transpose()?,
-        motion: motion(options.current.as_ref(), field)?,
-    })
+        motion: options.current.as_ref().map(motion_state),
+    };
+    spec.request(behavior).map_err(|e| in_message(field, e))
 }
 
-/// A current motion with its default tolerances, checked; `within` is the
-/// message holding it (`options`, `agent`), which errors name.
+/// A map-spec error, its field named within the request message `field`.
+fn in_message(field: &str, e: CostMapError) -> ServiceError {
+    match e {
+        CostMapError::InvalidParameter { field: inner, reason } => {
+            ServiceError::invalid(format!("{field}.{inner}"), reason)
+        }
+        other => ServiceError::from(crate::Error::from(other)),
+    }
+}
+
+/// A current motion with its default tolerances.
+fn motion_state(m: &pb::MotionState) -> MotionState {
+    MotionState {
+        speed_mps: m.speed_mps,
+        speed_tolerance_mps: m.speed_tolerance_mps.unwrap_or(DEFAULT_SPEED_TOLERANCE_MPS),
+        turn_rate_rad_s: m.turn_rate_rad_s,
+        turn_tolerance_rad_s: m.turn_tolerance_rad_s.unwrap_or(DEFAULT_TURN_TOLERANCE_RAD_S),
+    }
+}
+
+/// A current motion, checked; `within` is the message holding it
+/// (`agent`, `opponents[2]`), which errors name.
 pub fn motion(
     current: Option<&pb::MotionState>,
     within: &str,
 ) -> ServiceResult<Option<MotionState>> {
     let Some(m) = current else { return Ok(None) };
-    let state = MotionState {
-        speed_mps: m.speed_mps,
-        speed_tolerance_mps: m.speed_tolerance_mps.unwrap_or(DEFAULT_SPEED_TOLERANCE_MPS),
-        turn_rate_rad_s: m.turn_rate_rad_s,
-        turn_tolerance_rad_s: m.turn_tolerance_rad_s.unwrap_or(DEFAULT_TURN_TOLERANCE_RAD_S),
-    };
-    state.validate().map_err(|e| match e {
-        CostMapError::InvalidParameter { field, reason } => {
-            ServiceError::invalid(format!("{within}.{field}"), reason)
-        }
-        other => ServiceError::from(crate::Error::from(other)),
-    })?;
+    let state = motion_state(m);
+    state.validate().map_err(|e| in_message(within, e))?;
     Ok(Some(state))
 }
 

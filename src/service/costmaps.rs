@@ -2,7 +2,7 @@
 
 use tonic::{Request, Response, Status};
 
-use super::convert::{map_request, named, required};
+use super::convert::{map_request, model, required};
 use super::describe;
 use super::engine::{FoundMap, Job};
 use super::error::{ServiceError, ServiceResult};
@@ -27,14 +27,11 @@ impl CostMapService for CostMaps {
     ) -> Result<Response<Self::ComputeCostMapStream>, Status> {
         let deadline = deadline(request.metadata());
         let request = request.into_inner();
-        let model = required(&request.model, "model")?.clone();
-        named(&model.class_name, "model.class_name")?;
-        let map = map_request(
-            named(&model.behavior, "model.behavior")?,
-            request.options.as_ref(),
-            "options",
-        )?;
-        let job = self.engine.get()?.map(&model, &map).await?;
+        let model = model(required(&request.model, "model")?, "model")?;
+        let map = map_request(&model.behavior, request.options.as_ref(), "options")?;
+        let engine = self.engine.get()?;
+        let job = engine.map(&model, &map).await?;
+        let pool = engine.pool().clone();
         let (tx, events) = channel();
         tokio::spawn(async move {
             let found = match job {
@@ -44,17 +41,17 @@ impl CostMapService for CostMaps {
                     follow(ticket, &tx, progress, deadline).await
                 }
             };
-            // Rendering and packing are O(cells): off the runtime's threads.
+            // Rendering and packing are O(cells): work for the pool, like
+            // any other that could hold a thread.
             let message = match found {
-                Ok(found) => tokio::task::spawn_blocking(move || {
-                    let png = if request.png { png(&found, &map)? } else { Vec::new() };
-                    let map = describe::cost_map(&found.map, found.key, found.cached, png);
-                    Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
-                })
-                .await
-                .unwrap_or_else(|e| {
-                    Err(ServiceError::Unavailable(format!("rendering failed: {e}")))
-                }),
+                Ok(found) => {
+                    pool.run(move || {
+                        let png = if request.png { png(&found, &map)? } else { Vec::new() };
+                        let map = describe::cost_map(&found.map, found.key, found.cached, png);
+                        Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
+                    })
+                    .await
+                }
                 Err(e) => Err(e),
             };
             let _ = tx.send(message.map_err(Status::from)).await;

@@ -1,6 +1,7 @@
 //! Responses out: records, graphs, reports and maps as protobuf messages.
 
 use super::cache::ServedMap;
+use super::classes::BuiltClass;
 use super::pb;
 use crate::capability::{BehaviorReport, Envelope, GraphReport};
 use crate::costmap::MapStats;
@@ -8,14 +9,15 @@ use crate::digest::Digest;
 use crate::graph::build::BuildReport;
 use crate::graph::coverage::{Coverage, FramesKept};
 use crate::graph::{EdgeKind, GroundPose, MotionGraph};
+use crate::mocap::ClipFormat;
 use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting};
 use crate::validation::Tally;
 
 pub fn clip(r: &ClipRecord) -> pb::Clip {
-    let format = match r.format.as_str() {
-        "asf" => pb::ClipFormat::Asf,
-        "amc" => pb::ClipFormat::Amc,
-        _ => pb::ClipFormat::Bvh,
+    let format = match r.format {
+        ClipFormat::Bvh => pb::ClipFormat::Bvh,
+        ClipFormat::Asf => pb::ClipFormat::Asf,
+        ClipFormat::Amc => pb::ClipFormat::Amc,
     };
     pb::Clip {
         id: r.id.clone(),
@@ -107,7 +109,7 @@ pub fn report(r: &BuildReport) -> pb::BuildReport {
         seconds: r
             .seconds
             .iter()
-            .map(|(stage, s)| pb::StageSeconds { stage: (*stage).to_string(), seconds: *s })
+            .map(|(stage, s)| pb::StageSeconds { stage: stage.clone(), seconds: *s })
             .collect(),
         behaviors: behaviors
             .iter()
@@ -121,13 +123,33 @@ pub fn report(r: &BuildReport) -> pb::BuildReport {
     }
 }
 
+/// The GetGraph answer for a built class, given the class's current
+/// version.
+pub fn graph(built: &BuiltClass, class_version: u64) -> pb::Graph {
+    pb::Graph {
+        class_name: built.name.clone(),
+        version: built.version,
+        class_version,
+        report: Some(report(&built.report)),
+        graphs: built
+            .graphs
+            .iter()
+            .map(|g| {
+                let coverage: &[_] =
+                    if g.variant.is_empty() { &built.report.coverage.behaviors } else { &[] };
+                graph_summary(&g.variant, &g.graph, g.digest, coverage)
+            })
+            .collect(),
+    }
+}
+
 /// A graph's sizes and behaviors; `coverage` (the build's, for the class's
 /// own graph; empty for a variant) adds the frames each behavior had in the clips and kept.
 pub fn graph_summary(
     variant: &str,
     graph: &MotionGraph,
     digest: Digest,
-    coverage: &[pb::BehaviorCoverage],
+    coverage: &[FramesKept],
 ) -> pb::GraphSummary {
     let transitions =
         graph.edges.iter().filter(|e| matches!(e.kind, EdgeKind::Transition { .. })).count();
@@ -137,7 +159,7 @@ pub fn graph_summary(
         .enumerate()
         .map(|(b, name)| {
             let edges = graph.edges.iter().filter(|e| e.has_label(b));
-            let kept = coverage.iter().find(|k| &k.behavior == name);
+            let kept = coverage.iter().find(|k| &k.name == name);
             let frames = graph.frames_with(b);
             pb::BehaviorSummary {
                 name: name.clone(),

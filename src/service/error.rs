@@ -37,6 +37,10 @@ pub enum ServiceError {
     /// The server is shutting down or the work pool went away.
     #[error("unavailable: {0}")]
     Unavailable(String),
+    /// A bug: work that panicked, data that cannot be encoded. Never worth
+    /// a retry, so never UNAVAILABLE.
+    #[error("internal error: {0}")]
+    Internal(String),
     #[error(transparent)]
     Core(#[from] Error),
     /// The error of work several callers shared (single flight).
@@ -59,6 +63,7 @@ impl ServiceError {
             Self::Overloaded { .. } => Some(ErrorKind::ResourceExhausted),
             Self::TimedOut(_) => Some(ErrorKind::DeadlineExceeded),
             Self::Unavailable(_) => None,
+            Self::Internal(_) => Some(ErrorKind::Internal),
             Self::Core(e) => Some(e.kind()),
             Self::Shared(e) => e.kind(),
         }

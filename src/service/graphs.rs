@@ -81,7 +81,7 @@ impl GraphService for Graphs {
                 }
             };
             let message = built.map(|b| pb::BuildGraphEvent {
-                event: Some(Event::Graph(b.describe(class_version))),
+                event: Some(Event::Graph(describe::graph(&b, class_version))),
             });
             if let Err(e) = &message {
                 tracing::info!(class = %name, error = %e, "build ended");
@@ -167,7 +167,7 @@ impl GraphService for Graphs {
         }
         let engine = self.engine.get()?;
         let built = engine.latest_built(named(&name, "class_name")?).await?;
-        let mut answer = built.describe(engine.class(&name).await?.version);
+        let mut answer = describe::graph(&built, engine.class(&name).await?.version);
         if request.capability {
             for (index, summary) in answer.graphs.iter_mut().enumerate() {
                 let report = capability::report(&engine, &built, index, request.capability_png);

@@ -84,7 +84,7 @@ impl Pool {
             work()
         })
         .await
-        .map_err(|e| ServiceError::Unavailable(format!("work failed: {e}")))?
+        .map_err(joined)?
     }
 
     /// Pieces of work started so far.
@@ -111,6 +111,23 @@ impl Pool {
     pub fn rejected(&self) -> u64 {
         self.rejected.load(Ordering::Relaxed)
     }
+}
+
+/// Why blocking work came back without its result: a panic is a bug
+/// (INTERNAL, logged with its message); a task cancelled because the
+/// runtime is going away is UNAVAILABLE.
+pub fn joined(e: tokio::task::JoinError) -> ServiceError {
+    if !e.is_panic() {
+        return ServiceError::Unavailable(format!("work was cancelled: {e}"));
+    }
+    let payload = e.into_panic();
+    let message = payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into());
+    tracing::error!(panic = %message, "work panicked");
+    ServiceError::Internal(format!("work panicked: {message}"))
 }
 
 #[cfg(test)]
@@ -152,5 +169,16 @@ mod tests {
         queued.await.unwrap().unwrap();
         pool.run(|| Ok(())).await.expect("a place is free again");
         assert_eq!((pool.running(), pool.waiting()), (0, 0));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn work_that_panics_is_internal_and_frees_its_place() {
+        let pool = Pool::new(1, 0);
+        let failed = pool.run(|| -> ServiceResult<()> { panic!("index 7 out of range") }).await;
+        let Err(ServiceError::Internal(message)) = failed else { panic!("{failed:?}") };
+        assert_eq!(message, "work panicked: index 7 out of range");
+        let status = tonic::Status::from(ServiceError::Internal(message));
+        assert_eq!(status.code(), tonic::Code::Internal);
+        pool.run(|| Ok(())).await.expect("the place is free again");
     }
 }

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::cache::ServedMap;
-use super::convert::{Element, map_request, named, point, pose, required};
-use super::engine::Engine;
+use super::convert::{Element, map_request, model, named, point, pose, required};
+use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::query_service_server::QueryService;
@@ -121,8 +121,8 @@ impl QueryService for Queries {
         let goal = point(r.goal.as_ref(), "goal")?;
         let mut maps = Vec::with_capacity(r.behaviors.len());
         for behavior in &r.behaviors {
-            let model = pb::ModelRef {
-                class_name: r.class_name.clone(),
+            let model = ModelRef {
+                class: r.class_name.clone(),
                 variant: r.variant.clone(),
                 behavior: behavior.clone(),
             };
@@ -176,14 +176,14 @@ async fn answer_batch(
     let mut answers = Vec::with_capacity(batch.queries.len());
     for (index, q) in batch.queries.iter().enumerate() {
         let at = |field| Element { list: "queries", index, field };
-        let model = required(&q.model, at("model"))?;
-        let index_of_map = match maps.iter().position(|(m, _)| *m == model) {
+        let wire = required(&q.model, at("model"))?;
+        let index_of_map = match maps.iter().position(|(m, _)| *m == wire) {
             Some(i) => i,
             None => {
-                named(&model.class_name, at("model.class_name"))?;
-                let behavior = named(&model.behavior, at("model.behavior"))?;
-                let request: MapRequest = map_request(behavior, batch.options.as_ref(), "options")?;
-                maps.push((model, engine.map_now(model, &request).await?.map));
+                let model = model(wire, at("model"))?;
+                let request: MapRequest =
+                    map_request(&model.behavior, batch.options.as_ref(), "options")?;
+                maps.push((wire, engine.map_now(&model, &request).await?.map));
                 maps.len() - 1
             }
         };

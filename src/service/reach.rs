@@ -8,8 +8,8 @@ use std::sync::Arc;
 use prost::Message;
 
 use super::cache::ServedMap;
-use super::convert::{Element, arrival_spread, map_request, motion, named, point, pose, required};
-use super::engine::Engine;
+use super::convert::{Element, arrival_spread, map_request, model, motion, point, pose, required};
+use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use crate::LimitExceeded;
@@ -44,15 +44,15 @@ struct Spreads<'a> {
 }
 
 impl Spreads<'_> {
-    async fn of(&mut self, model: &pb::ModelRef) -> ServiceResult<f64> {
+    async fn of(&mut self, model: &ModelRef) -> ServiceResult<f64> {
         if let Some(s) = self.fixed {
             return Ok(s);
         }
-        if let Some((_, s)) = self.seen.iter().find(|(name, _)| *name == model.class_name) {
+        if let Some((_, s)) = self.seen.iter().find(|(name, _)| *name == model.class) {
             return Ok(*s);
         }
-        let spread = self.engine.class(&model.class_name).await?.definition.arrival_spread_s;
-        self.seen.push((model.class_name.clone(), spread));
+        let spread = self.engine.class(&model.class).await?.definition.arrival_spread_s;
+        self.seen.push((model.class.clone(), spread));
         Ok(spread)
     }
 }
@@ -64,7 +64,7 @@ pub async fn answer_reach(
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     let agent = required(&r.agent, "agent")?;
-    let agent_model = required(&agent.model, "agent.model")?;
+    let agent_model = model(required(&agent.model, "agent.model")?, "agent.model")?;
     let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
     let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
@@ -74,29 +74,24 @@ pub async fn answer_reach(
             "in reach first each actor moves its own way: set agent.current and opponents[i].current",
         ));
     }
-    let mut mine = map_request(
-        named(&agent_model.behavior, "agent.model.behavior")?,
-        r.options.as_ref(),
-        "options",
-    )?;
+    let mut mine = map_request(&agent_model.behavior, r.options.as_ref(), "options")?;
     mine.motion = motion(agent.current.as_ref(), "agent")?;
     let max_cells = engine.map_limits().max_cells_per_side;
     let me = Placed {
-        map: engine.map_now(agent_model, &mine).await?.map,
+        map: engine.map_now(&agent_model, &mine).await?.map,
         pose: agent_pose,
-        spread_s: spreads.of(agent_model).await?,
+        spread_s: spreads.of(&agent_model).await?,
     };
     let mut opponents = Vec::with_capacity(r.opponents.len());
     for (i, o) in r.opponents.iter().enumerate() {
         let at = |field| Element { list: "opponents", index: i, field };
-        let model = required(&o.model, at("model"))?;
-        let behavior = named(&model.behavior, at("model.behavior"))?;
+        let model = model(required(&o.model, at("model"))?, at("model"))?;
         let opponent_pose = pose(o.pose.as_ref(), at("pose"))?;
-        let mut request = map_request(behavior, r.options.as_ref(), "options")?;
+        let mut request = map_request(&model.behavior, r.options.as_ref(), "options")?;
         request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
         request.motion = motion(o.current.as_ref(), &format!("opponents[{i}]"))?;
-        let map = engine.map_now(model, &request).await?.map;
-        opponents.push(Placed { map, pose: opponent_pose, spread_s: spreads.of(model).await? });
+        let map = engine.map_now(&model, &request).await?.map;
+        opponents.push(Placed { map, pose: opponent_pose, spread_s: spreads.of(&model).await? });
     }
     let scoring = match &r.target {
         Some(_) => {

@@ -9,10 +9,11 @@
 //! this is the same idea across processes, and does nothing for a store
 //! that no other process shares.
 
+use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::error::{ServiceError, ServiceResult};
+use super::error::ServiceResult;
 use crate::control::Control;
 use crate::store::{Leases, Store};
 
@@ -24,7 +25,8 @@ const LONGEST_POLL: Duration = Duration::from_millis(500);
 /// This replica's claims on work in a shared store.
 #[derive(Clone)]
 pub struct Claims {
-    store: Arc<dyn Store>,
+    /// `None` for a store no other process shares.
+    leases: Option<Leases>,
     /// Names this replica in the claims it holds: host, process and a
     /// random part, so that a restarted process never renews the claim of
     /// the one it replaced.
@@ -41,8 +43,8 @@ pub enum Turn<T> {
 }
 
 impl Claims {
-    pub fn new(store: Arc<dyn Store>, ttl: Duration) -> Self {
-        Self { store, holder: holder_name().into(), ttl }
+    pub fn new(store: &Store, ttl: Duration) -> Self {
+        Self { leases: store.leases(), holder: holder_name().into(), ttl }
     }
 
     pub fn holder(&self) -> &str {
@@ -53,24 +55,25 @@ impl Claims {
     /// work is ours to do. Another replica's claim is waited out, polling
     /// with backoff; a claim that lapses (its holder died) is taken over.
     /// A store no one else shares has no claims: the work is ours at once.
-    pub async fn find_or_claim<T: Send + 'static>(
+    pub async fn find_or_claim<T, Found>(
         &self,
         key: String,
         control: &Control,
-        find: impl Fn(&dyn Store) -> ServiceResult<Option<T>> + Clone + Send + 'static,
-    ) -> ServiceResult<Turn<T>> {
-        if self.store.leases().is_none() {
+        find: impl Fn() -> Found,
+    ) -> ServiceResult<Turn<T>>
+    where
+        Found: Future<Output = ServiceResult<Option<T>>>,
+    {
+        let Some(leases) = &self.leases else {
             return Ok(Turn::Mine(Claim { renewing: None }));
-        }
+        };
         let mut pause = FIRST_POLL;
         loop {
             control.check().map_err(crate::Error::from)?;
-            let claimed =
-                self.call(&key, |leases, key, holder, ttl| leases.claim(key, holder, ttl));
-            if claimed.await? {
+            if leases.claim(&key, &self.holder, self.ttl).await? {
                 // Looked again, since the last holder may have stored the
                 // result and let go between our look and our claim.
-                if let Some(found) = self.read(find.clone()).await? {
+                if let Some(found) = find().await? {
                     self.release(key);
                     return Ok(Turn::Found(found));
                 }
@@ -78,37 +81,10 @@ impl Claims {
             }
             tokio::time::sleep(pause).await;
             pause = (pause * 2).min(LONGEST_POLL);
-            if let Some(found) = self.read(find.clone()).await? {
+            if let Some(found) = find().await? {
                 return Ok(Turn::Found(found));
             }
         }
-    }
-
-    async fn read<T: Send + 'static>(
-        &self,
-        find: impl FnOnce(&dyn Store) -> ServiceResult<Option<T>> + Send + 'static,
-    ) -> ServiceResult<Option<T>> {
-        let store = Arc::clone(&self.store);
-        super::engine::blocking(move || find(store.as_ref())).await
-    }
-
-    /// One call on the store's leases, off the runtime's threads.
-    async fn call<T: Send + 'static>(
-        &self,
-        key: &str,
-        f: impl FnOnce(&dyn Leases, &str, &str, Duration) -> Result<T, crate::store::StoreError>
-        + Send
-        + 'static,
-    ) -> ServiceResult<T> {
-        let (store, key, holder, ttl) =
-            (Arc::clone(&self.store), key.to_string(), Arc::clone(&self.holder), self.ttl);
-        super::engine::blocking(move || {
-            let leases = store.leases().ok_or_else(|| {
-                ServiceError::Unavailable("the store has no leases to claim".into())
-            })?;
-            Ok(f(leases, &key, &holder, ttl)?)
-        })
-        .await
     }
 
     /// Renews the claim every third of its life until the [`Claim`] is
@@ -117,14 +93,14 @@ impl Claims {
         let claims = self.clone();
         let (stop, mut stopped) = tokio::sync::oneshot::channel::<()>();
         tokio::spawn(async move {
+            let Some(leases) = &claims.leases else { return };
             let every = claims.ttl / 3;
             loop {
                 tokio::select! {
                     _ = &mut stopped => break,
                     () = tokio::time::sleep(every) => {}
                 }
-                let renewed = claims.call(&key, |l, k, h, ttl| l.claim(k, h, ttl)).await;
-                match renewed {
+                match leases.claim(&key, &claims.holder, claims.ttl).await {
                     Ok(true) => {}
                     // The work goes on: its result is the same whoever
                     // stores it, so a second computation is only waste.
@@ -140,10 +116,10 @@ impl Claims {
     /// Lets the claim go in the background: the result is stored already,
     /// and a claim not let go only lapses.
     fn release(&self, key: String) {
-        let claims = self.clone();
+        let Some(leases) = self.leases.clone() else { return };
+        let holder = Arc::clone(&self.holder);
         tokio::spawn(async move {
-            let released = claims.call(&key, |l, k, h, _| l.release(k, h)).await;
-            if let Err(e) = released {
+            if let Err(e) = leases.release(&key, &holder).await {
                 tracing::warn!(%key, error = %e, "claim not released; it lapses");
             }
         });

@@ -1,13 +1,78 @@
-//! An upload's header and bytes into a parsed clip and the record the
+//! An upload's description and bytes into a parsed clip and the record the
 //! store keeps. Parsing is the same whether the clip arrives now or is
-//! read back from the store for a build, so both go through [`parse`].
+//! read back from the store for a build, so both go through [`parse`],
+//! from an [`Upload`]: what the uploader said, checked once at the edge.
 
-use super::convert::labels;
 use super::error::{ServiceError, ServiceResult};
-use super::pb::{ClipFormat as PbFormat, UploadHeader};
 use crate::digest::Digest;
 use crate::mocap::{self, Clip, ClipFormat, ClipHeader, Labels, LengthUnit, Limits, Skeleton};
 use crate::store::ClipRecord;
+
+/// What an uploader says about a file besides its bytes, checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Upload {
+    /// For people and reports, e.g. `16_35.amc`.
+    pub name: String,
+    pub format: ClipFormat,
+    /// The unit to apply.
+    pub unit: LengthUnit,
+    /// The unit as the uploader spelled it (`auto`, `cm`, `0.0254`): part of
+    /// the clip's id, so that an upload repeated word for word finds itself.
+    pub unit_text: String,
+    /// An AMC's uploaded skeleton.
+    pub skeleton_id: Option<String>,
+    /// Labels of every frame.
+    pub labels: Vec<String>,
+    /// Frame-range labels in the sidecar format.
+    pub label_ranges: String,
+    /// An AMC's frame rate, when not the CMU database's.
+    pub amc_fps: Option<f64>,
+    /// Keep a clip no person could have made, with its warning.
+    pub accept_implausible: bool,
+}
+
+impl Upload {
+    /// The content id: the fields that shape the clip and the bytes (not
+    /// the name, so the same capture under another name is the same
+    /// clip). The format is hashed as the number uploads have always
+    /// used for it (BVH 1, ASF 2, AMC 3), so ids never change.
+    #[must_use]
+    pub fn id(&self, bytes: &[u8]) -> Digest {
+        let number: i32 = match self.format {
+            ClipFormat::Bvh => 1,
+            ClipFormat::Asf => 2,
+            ClipFormat::Amc => 3,
+        };
+        let labels = self.labels.join("\n");
+        let fps = self.amc_fps.map(f64::to_bits).unwrap_or(0).to_le_bytes();
+        Digest::of_parts(&[
+            &number.to_le_bytes(),
+            self.unit_text.as_bytes(),
+            self.skeleton_id.as_deref().unwrap_or("").as_bytes(),
+            labels.as_bytes(),
+            self.label_ranges.as_bytes(),
+            &fps,
+            bytes,
+        ])
+    }
+
+    /// The upload a stored record was parsed from, to parse it again: with
+    /// the unit applied then, so a clip reads in the same unit for good.
+    #[must_use]
+    pub fn of_record(record: &ClipRecord) -> Self {
+        Self {
+            name: record.name.clone(),
+            format: record.format,
+            unit: LengthUnit::parse(&record.unit).unwrap_or_default(),
+            unit_text: record.unit.clone(),
+            skeleton_id: record.skeleton.clone(),
+            labels: record.labels.clone(),
+            label_ranges: record.label_ranges.clone(),
+            amc_fps: (record.format == ClipFormat::Amc).then_some(record.fps),
+            accept_implausible: record.accept_implausible,
+        }
+    }
+}
 
 /// What an upload parsed into.
 pub enum Parsed {
@@ -15,88 +80,53 @@ pub enum Parsed {
     Clip(Box<Clip>),
 }
 
-/// The upload's format name as records spell it.
-pub fn format_name(format: PbFormat) -> ServiceResult<&'static str> {
-    match format {
-        PbFormat::Bvh => Ok("bvh"),
-        PbFormat::Asf => Ok("asf"),
-        PbFormat::Amc => Ok("amc"),
-        PbFormat::Unspecified => {
-            Err(ServiceError::invalid("header.format", "name the format: BVH, ASF or AMC"))
-        }
-    }
-}
-
-/// The content id: the header fields that shape the clip and the bytes
-/// (not the name, so the same capture under another name is the same
-/// clip).
-pub fn clip_id(header: &UploadHeader, bytes: &[u8]) -> Digest {
-    let labels = header.labels.join("\n");
-    let fps = header.amc_fps.map(f64::to_bits).unwrap_or(0).to_le_bytes();
-    Digest::of_parts(&[
-        &header.format.to_le_bytes(),
-        header.unit.as_bytes(),
-        header.skeleton_id.as_bytes(),
-        labels.as_bytes(),
-        header.label_ranges.as_bytes(),
-        &fps,
-        bytes,
-    ])
-}
-
 /// Parses an upload; an AMC needs its skeleton's ASF bytes.
+///
+/// # Errors
+/// The parser's error, in the upload's name; an AMC without a skeleton,
+/// or a skeleton id given for a file that is not an AMC.
 pub fn parse(
-    header: &UploadHeader,
+    upload: &Upload,
     bytes: &[u8],
     skeleton_asf: Option<&[u8]>,
     limits: &Limits,
 ) -> ServiceResult<Parsed> {
-    let at = |e: mocap::ParseError| ServiceError::from(crate::Error::from(e.in_file(&header.name)));
-    let format = PbFormat::try_from(header.format).unwrap_or(PbFormat::Unspecified);
-    format_name(format)?;
-    labels(&header.labels, "header.labels")?;
-    let unit_text = if header.unit.is_empty() { "auto" } else { header.unit.as_str() };
-    let unit = LengthUnit::parse(unit_text).ok_or_else(|| {
-        ServiceError::invalid("header.unit", format!("{unit_text:?} is not a length unit"))
-    })?;
-    if let Some(fps) = header.amc_fps
-        && !(limits.min_fps..=limits.max_fps).contains(&fps)
-    {
-        return Err(ServiceError::invalid("header.amc_fps", format!("{fps} Hz is out of range")));
-    }
-    if format == PbFormat::Asf {
-        let mut skeleton = mocap::asf::parse(bytes, limits).map_err(at)?;
-        if let Some(m) = unit.meters() {
-            skeleton.meters_per_unit = Some(m);
+    let at = |e: mocap::ParseError| ServiceError::from(crate::Error::from(e.in_file(&upload.name)));
+    let skeleton = match (upload.format, skeleton_asf) {
+        (ClipFormat::Asf, None) => {
+            let mut skeleton = mocap::asf::parse(bytes, limits).map_err(at)?;
+            if let Some(m) = upload.unit.meters() {
+                skeleton.meters_per_unit = Some(m);
+            }
+            return Ok(Parsed::Skeleton(skeleton));
         }
-        return Ok(Parsed::Skeleton(skeleton));
-    }
-    let skeleton = match (format, skeleton_asf) {
-        (PbFormat::Amc, Some(asf)) => Some(mocap::asf::parse(asf, limits).map_err(at)?),
-        (PbFormat::Amc, None) => {
+        (ClipFormat::Amc, Some(asf)) => Some(mocap::asf::parse(asf, limits).map_err(at)?),
+        (ClipFormat::Amc, None) => {
             return Err(ServiceError::invalid(
                 "header.skeleton_id",
                 "an AMC upload names the id of its uploaded ASF skeleton",
             ));
         }
-        _ => None,
+        (ClipFormat::Bvh | ClipFormat::Asf, Some(_)) => {
+            return Err(ServiceError::invalid("header.skeleton_id", "only an AMC has one"));
+        }
+        (ClipFormat::Bvh, None) => None,
     };
-    let clip_format = if format == PbFormat::Amc { ClipFormat::Amc } else { ClipFormat::Bvh };
-    let clip_header = ClipHeader {
-        name: header.name.clone(),
-        unit,
-        labels: Labels { clip: header.labels.clone(), ranges: Vec::new() },
+    let header = ClipHeader {
+        name: upload.name.clone(),
+        unit: upload.unit,
+        labels: Labels { clip: upload.labels.clone(), ranges: Vec::new() },
         skeleton: skeleton.as_ref(),
-        amc_fps: header.amc_fps,
-        accept_implausible: header.accept_implausible,
+        amc_fps: upload.amc_fps,
+        accept_implausible: upload.accept_implausible,
     };
-    let mut clip = mocap::read_clip(bytes, clip_format, clip_header, limits).map_err(at)?;
-    if !header.label_ranges.is_empty() {
+    let mut clip = mocap::read_clip(bytes, upload.format, header, limits).map_err(at)?;
+    if !upload.label_ranges.is_empty() {
         let in_ranges = |e: mocap::ParseError| {
             ServiceError::from(crate::Error::from(e.in_file("header.label_ranges")))
         };
         let frames = clip.motion.frame_count();
-        let ranges = mocap::labels::parse(header.label_ranges.as_bytes(), frames, limits)
+        let ranges = mocap::labels::parse(upload.label_ranges.as_bytes(), frames, limits)
             .map_err(in_ranges)?;
         clip.add_labels(ranges, limits).map_err(in_ranges)?;
     }
@@ -104,30 +134,18 @@ pub fn parse(
 }
 
 /// The record of a parsed upload.
-pub fn record(header: &UploadHeader, id: Digest, size: usize, parsed: &Parsed) -> ClipRecord {
-    let format = PbFormat::try_from(header.format).unwrap_or(PbFormat::Unspecified);
+#[must_use]
+pub fn record(upload: &Upload, id: Digest, size: usize, parsed: &Parsed) -> ClipRecord {
     let mut record = ClipRecord {
         id: id.hex(),
-        name: header.name.clone(),
-        format: format_name(format).unwrap_or("bvh").to_string(),
-        unit: String::new(),
-        meters_per_unit: 0.0,
-        unit_inferred: false,
-        skeleton: (!header.skeleton_id.is_empty()).then(|| header.skeleton_id.clone()),
-        labels: header.labels.clone(),
-        label_ranges: header.label_ranges.clone(),
-        frames: 0,
-        fps: 0.0,
-        duration_s: 0.0,
-        joints: 0,
-        height_m: 0.0,
+        name: upload.name.clone(),
+        format: upload.format,
+        skeleton: upload.skeleton_id.clone(),
+        labels: upload.labels.clone(),
+        label_ranges: upload.label_ranges.clone(),
         size_bytes: size as u64,
-        accept_implausible: header.accept_implausible,
-        mean_speed_mps: 0.0,
-        top_speed_mps: 0.0,
-        facing_source: String::new(),
-        facing_confidence: 0.0,
-        warnings: Vec::new(),
+        accept_implausible: upload.accept_implausible,
+        ..ClipRecord::default()
     };
     match parsed {
         Parsed::Skeleton(s) => {
@@ -153,23 +171,4 @@ pub fn record(header: &UploadHeader, id: Digest, size: usize, parsed: &Parsed) -
         }
     }
     record
-}
-
-/// The upload header a stored record was parsed from, to parse it again.
-pub fn header_of(record: &ClipRecord) -> UploadHeader {
-    let format = match record.format.as_str() {
-        "asf" => PbFormat::Asf,
-        "amc" => PbFormat::Amc,
-        _ => PbFormat::Bvh,
-    };
-    UploadHeader {
-        name: record.name.clone(),
-        format: format as i32,
-        unit: record.unit.clone(),
-        skeleton_id: record.skeleton.clone().unwrap_or_default(),
-        labels: record.labels.clone(),
-        label_ranges: record.label_ranges.clone(),
-        amc_fps: (record.format == "amc").then_some(record.fps),
-        accept_implausible: record.accept_implausible,
-    }
 }

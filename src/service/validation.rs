@@ -1,19 +1,13 @@
-//! `ValidateClass` off the runtime: a request turned into the library's
-//! validation parameters for a class, and the class's clips read back
-//! from the store and cross-validated on the work pool. The graphs built
-//! for it are throwaway: nothing here writes the store.
+//! `ValidateClass`'s request turned into the library's validation
+//! parameters for a class; the engine reads the class's clips and
+//! cross-validates them on the work pool.
 
-use super::classes::{params as build_params, read_clip};
+use super::classes::params as build_params;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
-use crate::control::Control;
 use crate::costmap::{Algorithm, ExactParams, GridSpec, MapLimits};
-use crate::mocap::{Clip, Limits};
-use crate::store::{ClassRecord, Store};
-use crate::validation::{
-    DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, Report, ValidationParams, cross_validate,
-    square_grid,
-};
+use crate::store::ClassRecord;
+use crate::validation::{DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, ValidationParams, square_grid};
 
 /// The validation `request` asks of `record` (its base graph's clips and
 /// build settings), within `limits`.
@@ -54,27 +48,4 @@ pub fn params(
     crate::validation::check_params(&params, record.definition.clips.len())
         .map_err(crate::Error::from)?;
     Ok(params)
-}
-
-/// Reads `record`'s clips from `store` and cross-validates them, checking
-/// `control` between clips and throughout the builds and maps. Runs on the
-/// work pool's thread: `on_event` is called there.
-///
-/// # Errors
-/// A clip missing from the store or no longer parsing, or the
-/// validation's own error (parameters, limits, interruption).
-pub fn validate_class(
-    store: &dyn Store,
-    record: &ClassRecord,
-    params: &ValidationParams,
-    limits: &Limits,
-    control: &Control,
-    on_event: impl FnMut(Event<'_>),
-) -> ServiceResult<Report> {
-    let mut clips: Vec<(Clip, Vec<String>)> = Vec::with_capacity(record.definition.clips.len());
-    for class_clip in &record.definition.clips {
-        control.check().map_err(crate::Error::from)?;
-        clips.push((read_clip(store, &class_clip.clip_id, limits)?, class_clip.labels.clone()));
-    }
-    Ok(cross_validate(&clips, params, control, on_event).map_err(crate::Error::from)?)
 }

@@ -1,4 +1,6 @@
-//! The default [`Store`]: one redb file under the data directory.
+//! The default store: one redb file under the data directory. Its calls
+//! block (a commit waits for the disk); [`Store`](super::Store) runs them
+//! on blocking threads.
 //!
 //! redb commits copy-on-write with checksummed roots, so a crash at any
 //! point leaves the last committed state. Its default durability,
@@ -14,7 +16,7 @@ use redb::{
 };
 
 use super::records::{decode, encode};
-use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, Store, StoreError};
+use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError};
 use crate::digest::Digest;
 
 /// The database file inside the data directory.
@@ -38,7 +40,7 @@ const CLASSES: Def<&str> = TableDefinition::new(CLASSES_NAME);
 const GRAPHS: Def<(&str, u64)> = TableDefinition::new(GRAPHS_NAME);
 const MAPS: Def<&[u8; 32]> = TableDefinition::new(MAPS_NAME);
 
-/// A [`Store`] in a redb file.
+/// Records in a redb file.
 pub struct RedbStore {
     db: Database,
     path: std::path::PathBuf,
@@ -140,8 +142,9 @@ fn commit(txn: WriteTransaction, op: &str) -> Result<(), StoreError> {
     txn.commit().ctx(op, "commit")
 }
 
-impl Store for RedbStore {
-    fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
+/// The operations of [`Store`](super::Store), blocking.
+impl RedbStore {
+    pub fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
         const OP: &str = "put_clip";
         let txn = self.write(OP)?;
         {
@@ -162,16 +165,16 @@ impl Store for RedbStore {
         Ok(true)
     }
 
-    fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
+    pub fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
         let bytes = self.get("clip", CLIPS, CLIPS_NAME, id)?;
         bytes.map(|b| decode(CLIPS_NAME, id, &b)).transpose()
     }
 
-    fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+    pub fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
         self.get("clip_bytes", CLIP_BYTES, CLIP_BYTES_NAME, id)
     }
 
-    fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError> {
+    pub fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError> {
         const OP: &str = "clips";
         let txn = self.read(OP)?;
         let table = txn.open_table(CLIPS).ctx(OP, CLIPS_NAME)?;
@@ -186,7 +189,7 @@ impl Store for RedbStore {
             .collect()
     }
 
-    fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
+    pub fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
         const OP: &str = "delete_clip";
         let txn = self.write(OP)?;
         {
@@ -220,7 +223,7 @@ impl Store for RedbStore {
         commit(txn, OP)
     }
 
-    fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
+    pub fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
         const OP: &str = "put_class";
         let name = definition.name.as_str();
         let txn = self.write(OP)?;
@@ -249,12 +252,12 @@ impl Store for RedbStore {
         Ok(record)
     }
 
-    fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
+    pub fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
         let bytes = self.get("class", CLASSES, CLASSES_NAME, name)?;
         bytes.map(|b| decode(CLASSES_NAME, name, &b)).transpose()
     }
 
-    fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
+    pub fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
         const OP: &str = "classes";
         let txn = self.read(OP)?;
         let table = txn.open_table(CLASSES).ctx(OP, CLASSES_NAME)?;
@@ -267,26 +270,26 @@ impl Store for RedbStore {
             .collect()
     }
 
-    fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
+    pub fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
         let key = (graph.class.as_str(), graph.version);
         self.put("put_graph", GRAPHS, GRAPHS_NAME, key, &encode(graph)?)
     }
 
-    fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError> {
+    pub fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError> {
         let bytes = self.get("graph", GRAPHS, GRAPHS_NAME, (class, version))?;
         let key = format!("{class} v{version}");
         bytes.map(|b| decode(GRAPHS_NAME, &key, &b)).transpose()
     }
 
-    fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
+    pub fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
         self.put("put_map", MAPS, MAPS_NAME, &key.0, bytes)
     }
 
-    fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+    pub fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
         self.get("map", MAPS, MAPS_NAME, &key.0)
     }
 
-    fn size_bytes(&self) -> Result<u64, StoreError> {
+    pub fn size_bytes(&self) -> Result<u64, StoreError> {
         let meta = std::fs::metadata(&self.path);
         meta.map(|m| m.len()).map_err(|e| {
             StoreError::Database(format!("size_bytes (stat {}): {e}", self.path.display()))

@@ -4,21 +4,25 @@
 //! implementation shares them and their encoding: postcard behind a
 //! one-byte format version, so that a later layout can be told from this
 //! one and migrated rather than misread. Version 2 added a class's arrival
-//! spread; version 3 a clip's figures and warnings and a graph's reader
-//! version. Records of versions 1 and 2 still read (see [`Record`]).
+//! spread; version 3 a clip's figures and warnings, a graph's reader
+//! version, and made every field the library's own type (a clip's format,
+//! a graph's build report) rather than a string or protobuf bytes, so that
+//! a change of the wire format is never a migration. Records of versions 1
+//! and 2 still read (see [`Record`]).
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use super::StoreError;
+use crate::graph::build::BuildReport;
+use crate::mocap::ClipFormat;
 
 /// An uploaded clip: what was asked for, and what parsing it found.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ClipRecord {
     pub id: String,
     pub name: String,
-    /// `bvh`, `asf` or `amc`.
-    pub format: String,
+    pub format: ClipFormat,
     /// The unit as requested, e.g. `auto`.
     pub unit: String,
     pub meters_per_unit: f64,
@@ -109,8 +113,8 @@ pub struct GraphRecord {
     pub version: u64,
     /// `graph::format` bytes.
     pub graph: Vec<u8>,
-    /// The build report, opaque here: the service's encoding.
-    pub report: Vec<u8>,
+    /// What the build did, in the library's own terms.
+    pub report: BuildReport,
     /// The [`READER_VERSION`](crate::mocap::READER_VERSION) that read the
     /// clips the graph was built from: a graph of an older reader is stale.
     pub reader_version: u32,
@@ -134,10 +138,16 @@ impl Record for ClipRecord {
     /// class that uses them measures again.
     fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
         let (old, rest) = postcard::take_from_bytes::<v2::ClipRecord>(body)?;
+        let format = match old.format.as_str() {
+            "bvh" => ClipFormat::Bvh,
+            "asf" => ClipFormat::Asf,
+            "amc" => ClipFormat::Amc,
+            _ => return Err(postcard::Error::DeserializeBadEnum),
+        };
         let v2::ClipRecord {
             id,
             name,
-            format,
+            format: _,
             unit,
             meters_per_unit,
             unit_inferred,
@@ -179,10 +189,13 @@ impl Record for ClipRecord {
 }
 
 impl Record for GraphRecord {
-    /// Graphs before version 3 were built by the first reader.
+    /// Graphs before version 3 were built by the first reader, so they are
+    /// rebuilt before use: their report (the service's protobuf then) is
+    /// not read, and reads as empty.
     fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
         let (old, rest) = postcard::take_from_bytes::<v2::GraphRecord>(body)?;
-        let v2::GraphRecord { class, version, graph, report } = old;
+        let v2::GraphRecord { class, version, graph, report: _ } = old;
+        let report = BuildReport::default();
         Ok((GraphRecord { class, version, graph, report, reader_version: 1 }, rest))
     }
 }
@@ -202,7 +215,9 @@ impl Record for ClassRecord {
 }
 
 /// Format versions 1 and 2's layouts of the clip and graph records, which
-/// version 3 extended.
+/// version 3 changed: a clip's format became an enum and it gained its
+/// figures; a graph's report became the library's and it gained its
+/// reader version.
 mod v2 {
     use serde::{Deserialize, Serialize};
 
@@ -368,6 +383,7 @@ mod tests {
             );
             assert!(!clip.accept_implausible && clip.warnings.is_empty());
             assert_eq!((clip.top_speed_mps, clip.facing_source.as_str()), (0.0, ""));
+            assert_eq!(clip.format, ClipFormat::Amc);
             let graph = v2::GraphRecord {
                 class: "walker".into(),
                 version: 2,
@@ -377,6 +393,7 @@ mod tests {
             let bytes = postcard::to_extend(&graph, vec![version]).unwrap();
             let read = decode::<GraphRecord>("graphs", "walker", &bytes).unwrap();
             assert_eq!((read.reader_version, read.graph), (1, vec![1, 2]));
+            assert_eq!(read.report, BuildReport::default());
         }
         // A class written now is not readable as version 1 would have it.
         let mut relabelled = encode(&new).unwrap();

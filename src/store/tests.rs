@@ -1,69 +1,76 @@
 //! The [`Store`] contract, tested on every backend: each test below is a
 //! function over a [`Backend`], run once on [`RedbStore`] (real files in a
 //! temporary directory) and once on [`PgStore`] (a fresh database of the
-//! server `MOTIONCOST_TEST_POSTGRES` names; skipped when it is unset).
+//! server `MOTIONCOST_TEST_POSTGRES` names; ignored when it is unset).
 //! PostgreSQL's own tests are in `postgres/tests.rs`.
 
+use super::postgres::testing;
 use super::*;
 use crate::ErrorKind;
 use crate::digest::Digest;
 
 /// A store under test and a way to reach its data behind it.
-trait Backend {
-    /// A store on empty data; `None` when the backend is unavailable.
-    fn fresh() -> Option<Self>
-    where
-        Self: Sized;
-    fn store(&self) -> &dyn Store;
+trait Backend: Sized {
+    /// A store on empty data.
+    async fn fresh() -> Self;
+    fn store(&self) -> &Store;
     /// Closes the store and opens it again on the same data.
-    fn reopen(&mut self);
+    async fn reopen(&mut self);
     /// Writes raw `bytes` as the record of `key` in `table` (`clips` or
     /// `classes`), bypassing the encoding.
-    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]);
+    async fn put_raw(&self, table: &str, key: &str, bytes: &[u8]);
 }
 
 struct Redb {
     dir: tempfile::TempDir,
-    store: Option<RedbStore>,
+    store: Option<Store>,
+}
+
+impl Redb {
+    async fn open(dir: &Path) -> Store {
+        Store::open_embedded(&dir.join("data"), DEFAULT_CACHE_BYTES).await.unwrap()
+    }
 }
 
 impl Backend for Redb {
-    fn fresh() -> Option<Self> {
+    async fn fresh() -> Self {
         let dir = tempfile::tempdir().unwrap();
-        let store = RedbStore::open(&dir.path().join("data")).unwrap();
-        Some(Self { dir, store: Some(store) })
+        let store = Self::open(dir.path()).await;
+        Self { dir, store: Some(store) }
     }
-    fn store(&self) -> &dyn Store {
+    fn store(&self) -> &Store {
         self.store.as_ref().unwrap()
     }
-    fn reopen(&mut self) {
+    async fn reopen(&mut self) {
         self.store = None; // redb locks its file: close before opening
-        self.store = Some(RedbStore::open(&self.dir.path().join("data")).unwrap());
+        self.store = Some(Self::open(self.dir.path()).await);
     }
-    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
-        self.store.as_ref().unwrap().put_raw(table, key, bytes);
+    async fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        let Some(Store::Embedded(redb)) = &self.store else { unreachable!("an embedded store") };
+        redb.put_raw(table, key, bytes);
     }
 }
 
 struct Pg {
     url: String,
-    store: PgStore,
+    store: Store,
 }
 
 impl Backend for Pg {
-    fn fresh() -> Option<Self> {
-        let url = testing::fresh_database()?;
-        let store = PgStore::connect(&url, 4).unwrap();
-        Some(Self { url, store })
+    async fn fresh() -> Self {
+        let url = testing::fresh_database();
+        let store = Store::connect_postgres(&url, 4, None).await.unwrap();
+        Self { url, store }
     }
-    fn store(&self) -> &dyn Store {
+    fn store(&self) -> &Store {
         &self.store
     }
-    fn reopen(&mut self) {
-        self.store = PgStore::connect(&self.url, 4).unwrap();
+    async fn reopen(&mut self) {
+        self.store = Store::connect_postgres(&self.url, 4, None).await.unwrap();
     }
-    fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
-        self.store.put_raw(table, key, bytes);
+    async fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+        let Store::Postgres(pg) = &self.store else { unreachable!("a PostgreSQL store") };
+        pg.put_raw(table, key, bytes).await;
     }
 }
 
@@ -71,15 +78,18 @@ impl Backend for Pg {
 macro_rules! on_every_backend {
     ($($name:ident),* $(,)?) => {
         mod redb {
-            $(#[test]
-            fn $name() {
-                super::run::<super::Redb>(super::$name);
+            $(#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn $name() {
+                use super::Backend as _;
+                super::$name(&mut super::Redb::fresh().await).await;
             })*
         }
         mod postgres {
-            $(#[test]
-            fn $name() {
-                super::run::<super::Pg>(super::$name);
+            $(#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            #[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
+            async fn $name() {
+                use super::Backend as _;
+                super::$name(&mut super::Pg::fresh().await).await;
             })*
         }
     };
@@ -98,17 +108,11 @@ on_every_backend!(
     size_grows_with_data,
 );
 
-fn run<B: Backend>(test: fn(&mut dyn Backend)) {
-    if let Some(mut backend) = B::fresh() {
-        test(&mut backend);
-    }
-}
-
 pub(super) fn clip(id: &str) -> ClipRecord {
     ClipRecord {
         id: id.into(),
         name: format!("{id}.bvh"),
-        format: "bvh".into(),
+        format: crate::mocap::ClipFormat::Bvh,
         unit: "auto".into(),
         meters_per_unit: 0.01,
         unit_inferred: true,
@@ -131,7 +135,7 @@ pub(super) fn clip(id: &str) -> ClipRecord {
 }
 
 pub(super) fn amc(id: &str, asf: &str) -> ClipRecord {
-    ClipRecord { format: "amc".into(), skeleton: Some(asf.into()), ..clip(id) }
+    ClipRecord { format: crate::mocap::ClipFormat::Amc, skeleton: Some(asf.into()), ..clip(id) }
 }
 
 pub(super) fn class(name: &str, clips: &[&str]) -> ClassDefinition {
@@ -155,180 +159,185 @@ fn ids(clips: &[ClipRecord]) -> Vec<&str> {
     clips.iter().map(|c| c.id.as_str()).collect()
 }
 
-fn put_clip_is_idempotent(b: &mut dyn Backend) {
+async fn put_clip_is_idempotent(b: &mut impl Backend) {
     let store = b.store();
-    assert!(store.put_clip(&clip("a"), b"first").unwrap());
+    assert!(store.put_clip(&clip("a"), b"first".to_vec()).await.unwrap());
     let changed = ClipRecord { name: "other".into(), ..clip("a") };
-    assert!(!store.put_clip(&changed, b"second").unwrap());
-    assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
-    assert_eq!(store.clip_bytes("a").unwrap().as_deref(), Some(&b"first"[..]));
-    assert_eq!(store.clip("b").unwrap(), None);
-    assert_eq!(store.clip_bytes("b").unwrap(), None);
+    assert!(!store.put_clip(&changed, b"second".to_vec()).await.unwrap());
+    assert_eq!(store.clip("a").await.unwrap(), Some(clip("a")));
+    assert_eq!(store.clip_bytes("a").await.unwrap().as_deref(), Some(&b"first"[..]));
+    assert_eq!(store.clip("b").await.unwrap(), None);
+    assert_eq!(store.clip_bytes("b").await.unwrap(), None);
 }
 
-fn an_amc_needs_its_skeleton_stored(b: &mut dyn Backend) {
+async fn an_amc_needs_its_skeleton_stored(b: &mut impl Backend) {
     let store = b.store();
-    let err = store.put_clip(&amc("m", "s"), b"amc").unwrap_err();
+    let err = store.put_clip(&amc("m", "s"), b"amc".to_vec()).await.unwrap_err();
     assert!(matches!(&err, StoreError::UnknownClip { id } if id == "s"), "{err}");
-    assert_eq!(store.clip("m").unwrap(), None);
-    assert_eq!(store.clip_bytes("m").unwrap(), None);
+    assert_eq!(store.clip("m").await.unwrap(), None);
+    assert_eq!(store.clip_bytes("m").await.unwrap(), None);
 }
 
-fn clips_page_in_id_order(b: &mut dyn Backend) {
+async fn clips_page_in_id_order(b: &mut impl Backend) {
     let store = b.store();
     for id in ["c3", "c0", "c4", "c1", "c2"] {
-        store.put_clip(&clip(id), id.as_bytes()).unwrap();
+        store.put_clip(&clip(id), id.as_bytes().to_vec()).await.unwrap();
     }
     let mut pages = vec![];
     let mut after: Option<String> = None;
     loop {
-        let page = store.clips(after.as_deref(), 2).unwrap();
+        let page = store.clips(after.as_deref(), 2).await.unwrap();
         let Some(last) = page.last() else { break };
         after = Some(last.id.clone());
         pages.push(ids(&page).join(","));
     }
     assert_eq!(pages, ["c0,c1", "c2,c3", "c4"]);
-    assert!(store.clips(None, 0).unwrap().is_empty());
-    assert_eq!(ids(&store.clips(Some("b"), 10).unwrap()).len(), 5);
+    assert!(store.clips(None, 0).await.unwrap().is_empty());
+    assert_eq!(ids(&store.clips(Some("b"), 10).await.unwrap()).len(), 5);
 }
 
-fn delete_refused_while_in_use(b: &mut dyn Backend) {
+async fn delete_refused_while_in_use(b: &mut impl Backend) {
     let store = b.store();
-    store.put_clip(&clip("a"), b"a").unwrap();
-    store.put_clip(&clip("s"), b"asf").unwrap();
-    store.put_clip(&amc("m", "s"), b"amc").unwrap();
-    store.put_class(&class("walker", &["a"])).unwrap();
+    store.put_clip(&clip("a"), b"a".to_vec()).await.unwrap();
+    store.put_clip(&clip("s"), b"asf".to_vec()).await.unwrap();
+    store.put_clip(&amc("m", "s"), b"amc".to_vec()).await.unwrap();
+    store.put_class(&class("walker", &["a"])).await.unwrap();
 
-    let err = store.delete_clip("a").unwrap_err();
+    let err = store.delete_clip("a").await.unwrap_err();
     assert!(matches!(&err, StoreError::InUse { by, .. } if by == "class walker"), "{err}");
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::FailedPrecondition);
-    let err = store.delete_clip("s").unwrap_err();
+    let err = store.delete_clip("s").await.unwrap_err();
     assert!(matches!(&err, StoreError::InUse { by, .. } if by == "clip m"), "{err}");
-    assert!(store.clip("s").unwrap().is_some());
+    assert!(store.clip("s").await.unwrap().is_some());
 
-    store.delete_clip("m").unwrap();
-    store.delete_clip("s").unwrap();
-    store.put_class(&class("walker", &[])).unwrap();
-    store.delete_clip("a").unwrap();
-    assert_eq!(store.clip("a").unwrap(), None);
-    assert_eq!(store.clip_bytes("a").unwrap(), None);
+    store.delete_clip("m").await.unwrap();
+    store.delete_clip("s").await.unwrap();
+    store.put_class(&class("walker", &[])).await.unwrap();
+    store.delete_clip("a").await.unwrap();
+    assert_eq!(store.clip("a").await.unwrap(), None);
+    assert_eq!(store.clip_bytes("a").await.unwrap(), None);
 
-    let err = store.delete_clip("a").unwrap_err();
+    let err = store.delete_clip("a").await.unwrap_err();
     assert!(matches!(&err, StoreError::NotFound { what: "clip", id } if id == "a"), "{err}");
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::NotFound);
 }
 
-fn class_versions(b: &mut dyn Backend) {
+async fn class_versions(b: &mut impl Backend) {
     let store = b.store();
-    store.put_clip(&clip("a"), b"a").unwrap();
-    store.put_clip(&clip("b"), b"b").unwrap();
-    assert_eq!(store.put_class(&class("walker", &["a"])).unwrap().version, 1);
-    assert_eq!(store.put_class(&class("walker", &["a"])).unwrap().version, 1);
-    let changed = store.put_class(&class("walker", &["a", "b"])).unwrap();
+    store.put_clip(&clip("a"), b"a".to_vec()).await.unwrap();
+    store.put_clip(&clip("b"), b"b".to_vec()).await.unwrap();
+    assert_eq!(store.put_class(&class("walker", &["a"])).await.unwrap().version, 1);
+    assert_eq!(store.put_class(&class("walker", &["a"])).await.unwrap().version, 1);
+    let changed = store.put_class(&class("walker", &["a", "b"])).await.unwrap();
     assert_eq!(changed.version, 2);
-    assert_eq!(store.class("walker").unwrap(), Some(changed.clone()));
+    assert_eq!(store.class("walker").await.unwrap(), Some(changed.clone()));
 
-    let err = store.put_class(&class("walker", &["a", "ghost"])).unwrap_err();
+    let err = store.put_class(&class("walker", &["a", "ghost"])).await.unwrap_err();
     assert!(matches!(&err, StoreError::UnknownClip { id } if id == "ghost"), "{err}");
-    let err = store.put_class(&class("runner", &["ghost"])).unwrap_err();
+    let err = store.put_class(&class("runner", &["ghost"])).await.unwrap_err();
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::NotFound);
-    assert_eq!(store.class("walker").unwrap(), Some(changed));
-    assert_eq!(store.class("runner").unwrap(), None);
+    assert_eq!(store.class("walker").await.unwrap(), Some(changed));
+    assert_eq!(store.class("runner").await.unwrap(), None);
 
-    store.put_class(&class("crawler", &["b"])).unwrap();
-    let names: Vec<_> = store.classes().unwrap().into_iter().map(|c| c.definition.name).collect();
+    store.put_class(&class("crawler", &["b"])).await.unwrap();
+    let names: Vec<_> =
+        store.classes().await.unwrap().into_iter().map(|c| c.definition.name).collect();
     assert_eq!(names, ["crawler", "walker"]);
 
     let steadier = ClassDefinition { arrival_spread_s: 0.2, ..class("walker", &["a", "b"]) };
-    assert_eq!(store.put_class(&steadier).unwrap().version, 3, "the spread is the definition's");
-    assert_eq!(store.put_class(&steadier).unwrap().version, 3);
+    assert_eq!(
+        store.put_class(&steadier).await.unwrap().version,
+        3,
+        "the spread is the definition's"
+    );
+    assert_eq!(store.put_class(&steadier).await.unwrap().version, 3);
 }
 
 /// A class stored before the arrival spread existed reads with the
 /// default, and the same definition sent again keeps its version.
-fn a_version_1_class_still_reads(b: &mut dyn Backend) {
-    b.store().put_clip(&clip("a"), b"a").unwrap();
+async fn a_version_1_class_still_reads(b: &mut impl Backend) {
+    b.store().put_clip(&clip("a"), b"a".to_vec()).await.unwrap();
     let old = ClassRecord { definition: class("walker", &["a"]), version: 4 };
-    b.put_raw("classes", "walker", &super::records::encode_v1_class(&old));
+    b.put_raw("classes", "walker", &super::records::encode_v1_class(&old)).await;
     let store = b.store();
-    assert_eq!(store.class("walker").unwrap(), Some(old.clone()));
-    assert_eq!(store.classes().unwrap(), std::slice::from_ref(&old));
-    assert_eq!(store.put_class(&old.definition).unwrap().version, 4, "nothing changed");
+    assert_eq!(store.class("walker").await.unwrap(), Some(old.clone()));
+    assert_eq!(store.classes().await.unwrap(), std::slice::from_ref(&old));
+    assert_eq!(store.put_class(&old.definition).await.unwrap().version, 4, "nothing changed");
     let wider = ClassDefinition { arrival_spread_s: 0.9, ..old.definition };
-    assert_eq!(store.put_class(&wider).unwrap().version, 5);
+    assert_eq!(store.put_class(&wider).await.unwrap().version, 5);
 }
 
-fn graphs_and_maps_round_trip(b: &mut dyn Backend) {
+async fn graphs_and_maps_round_trip(b: &mut impl Backend) {
     let store = b.store();
     let graph = |version| GraphRecord {
         class: "walker".into(),
         version,
         graph: vec![1, 2, 3, version as u8],
-        report: vec![9],
+        report: Default::default(),
         reader_version: 2,
     };
-    store.put_graph(&graph(1)).unwrap();
-    store.put_graph(&graph(2)).unwrap();
-    assert_eq!(store.graph("walker", 1).unwrap(), Some(graph(1)));
-    assert_eq!(store.graph("walker", 2).unwrap(), Some(graph(2)));
-    assert_eq!(store.graph("walker", 3).unwrap(), None);
-    assert_eq!(store.graph("walk", 1).unwrap(), None);
+    store.put_graph(graph(1)).await.unwrap();
+    store.put_graph(graph(2)).await.unwrap();
+    assert_eq!(store.graph("walker", 1).await.unwrap(), Some(graph(1)));
+    assert_eq!(store.graph("walker", 2).await.unwrap(), Some(graph(2)));
+    assert_eq!(store.graph("walker", 3).await.unwrap(), None);
+    assert_eq!(store.graph("walk", 1).await.unwrap(), None);
 
     let key = Digest::of(b"request");
-    store.put_map(&key, b"map bytes").unwrap();
-    assert_eq!(store.map(&key).unwrap().as_deref(), Some(&b"map bytes"[..]));
-    assert_eq!(store.map(&Digest::of(b"other")).unwrap(), None);
+    store.put_map(&key, b"map bytes".to_vec()).await.unwrap();
+    assert_eq!(store.map(&key).await.unwrap().as_deref(), Some(&b"map bytes"[..]));
+    assert_eq!(store.map(&Digest::of(b"other")).await.unwrap(), None);
 }
 
-fn everything_survives_reopening(b: &mut dyn Backend) {
+async fn everything_survives_reopening(b: &mut impl Backend) {
     let key = Digest::of(b"request");
     let graph = GraphRecord {
         class: "walker".into(),
         version: 1,
         graph: vec![7],
-        report: vec![],
+        report: Default::default(),
         reader_version: 2,
     };
     {
         let store = b.store();
-        store.put_clip(&clip("a"), b"bytes").unwrap();
-        store.put_class(&class("walker", &["a"])).unwrap();
-        store.put_graph(&graph).unwrap();
-        store.put_map(&key, b"map").unwrap();
+        store.put_clip(&clip("a"), b"bytes".to_vec()).await.unwrap();
+        store.put_class(&class("walker", &["a"])).await.unwrap();
+        store.put_graph(graph.clone()).await.unwrap();
+        store.put_map(&key, b"map".to_vec()).await.unwrap();
     }
-    b.reopen();
+    b.reopen().await;
     let store = b.store();
-    assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
-    assert_eq!(store.clip_bytes("a").unwrap().as_deref(), Some(&b"bytes"[..]));
-    assert_eq!(store.class("walker").unwrap().unwrap().version, 1);
-    assert_eq!(store.graph("walker", 1).unwrap(), Some(graph));
-    assert_eq!(store.map(&key).unwrap().as_deref(), Some(&b"map"[..]));
-    assert_eq!(store.put_class(&class("walker", &["a"])).unwrap().version, 1);
+    assert_eq!(store.clip("a").await.unwrap(), Some(clip("a")));
+    assert_eq!(store.clip_bytes("a").await.unwrap().as_deref(), Some(&b"bytes"[..]));
+    assert_eq!(store.class("walker").await.unwrap().unwrap().version, 1);
+    assert_eq!(store.graph("walker", 1).await.unwrap(), Some(graph));
+    assert_eq!(store.map(&key).await.unwrap().as_deref(), Some(&b"map"[..]));
+    assert_eq!(store.put_class(&class("walker", &["a"])).await.unwrap().version, 1);
 }
 
-fn garbage_records_are_corrupt_not_panics(b: &mut dyn Backend) {
-    b.store().put_clip(&clip("a"), b"a").unwrap();
-    b.put_raw("clips", "bad", &[1u8, 0xff, 0xff]);
-    b.put_raw("classes", "broken", &[7u8]);
+async fn garbage_records_are_corrupt_not_panics(b: &mut impl Backend) {
+    b.store().put_clip(&clip("a"), b"a".to_vec()).await.unwrap();
+    b.put_raw("clips", "bad", &[1u8, 0xff, 0xff]).await;
+    b.put_raw("classes", "broken", &[7u8]).await;
     let store = b.store();
 
-    assert_eq!(corrupt_at(store.clip("bad")), ("clips", "bad".into()));
-    assert_eq!(corrupt_at(store.clips(None, 10)), ("clips", "bad".into()));
-    assert_eq!(corrupt_at(store.class("broken")), ("classes", "broken".into()));
-    assert_eq!(corrupt_at(store.classes()), ("classes", "broken".into()));
+    assert_eq!(corrupt_at(store.clip("bad").await), ("clips", "bad".into()));
+    assert_eq!(corrupt_at(store.clips(None, 10).await), ("clips", "bad".into()));
+    assert_eq!(corrupt_at(store.class("broken").await), ("classes", "broken".into()));
+    assert_eq!(corrupt_at(store.classes().await), ("classes", "broken".into()));
     // A delete reads every class to know the clip is free.
-    assert_eq!(corrupt_at(store.delete_clip("a")), ("classes", "broken".into()));
-    let err = store.clip("bad").unwrap_err();
+    assert_eq!(corrupt_at(store.delete_clip("a").await), ("classes", "broken".into()));
+    let err = store.clip("bad").await.unwrap_err();
     assert_eq!(crate::Error::from(err).kind(), ErrorKind::Internal);
-    assert_eq!(store.clip("a").unwrap(), Some(clip("a")));
+    assert_eq!(store.clip("a").await.unwrap(), Some(clip("a")));
 }
 
-fn size_grows_with_data(b: &mut dyn Backend) {
+async fn size_grows_with_data(b: &mut impl Backend) {
     let store = b.store();
-    let before = store.size_bytes().unwrap();
+    let before = store.size_bytes().await.unwrap();
     assert!(before > 0);
-    store.put_map(&Digest::of(b"big"), &noise(4 << 20, 1)).unwrap();
-    let after = store.size_bytes().unwrap();
+    store.put_map(&Digest::of(b"big"), noise(4 << 20, 1)).await.unwrap();
+    let after = store.size_bytes().await.unwrap();
     assert!(after >= before + (1 << 20), "{before} -> {after}");
 }
 

@@ -34,7 +34,7 @@ use crate::costmap::{
     compute_map,
 };
 use crate::graph::MotionGraph;
-use crate::graph::build::{BuildError, BuildParams, GraphClip, build, prepare};
+use crate::graph::build::{BuildError, BuildParams, GraphClip, ValidBuildParams, build, prepare};
 use crate::mocap::Clip;
 use crate::mocap::labels::is_label;
 
@@ -224,9 +224,10 @@ pub fn cross_validate(
     mut on_event: impl FnMut(Event<'_>),
 ) -> Result<Report, ValidationError> {
     let folds = check(clips, params)?;
+    let build_params = params.build.validate()?;
     let tracks: Vec<Option<Track>> =
         clips.iter().map(|(clip, extra)| Track::of(clip, extra, &params.behavior)).collect();
-    let (prepared, behaviors) = prepare(clips, &params.build)?;
+    let (prepared, behaviors) = prepare(clips, &build_params)?;
     let mut report = Report {
         folds,
         clips: Vec::new(),
@@ -271,7 +272,9 @@ pub fn cross_validate(
             .fold(0.0, f64::max);
         let depth = (DEPTH_PER_TRACK * longest_s * params.build.fps).ceil().max(1.0);
         let depth = depth.min(f64::from(params.limits.max_depth_frames)) as u32;
-        let maps = match fold_maps(&prepared, &behaviors, fold, folds, depth, params, control)? {
+        let fold_of = Fold { index: fold, folds, depth };
+        let maps = match fold_maps(&prepared, &behaviors, fold_of, &build_params, params, control)?
+        {
             Ok(maps) => maps,
             Err(reason) => {
                 for (index, _) in testable {
@@ -302,6 +305,15 @@ pub fn cross_validate(
     report.clips.sort_by_key(|c| c.index);
     report.skipped.sort_by_key(|s| s.index);
     Ok(report)
+}
+
+/// One fold of a validation: which, of how many, and how deep its maps
+/// search.
+#[derive(Clone, Copy)]
+struct Fold {
+    index: usize,
+    folds: usize,
+    depth: u32,
 }
 
 /// The number of folds, after checking every parameter before any work.
@@ -356,9 +368,8 @@ pub fn check_params(params: &ValidationParams, n: usize) -> Result<usize, Valida
 fn fold_maps(
     prepared: &[GraphClip],
     behaviors: &[String],
-    fold: usize,
-    folds: usize,
-    depth: u32,
+    Fold { index: fold, folds, depth }: Fold,
+    build_params: &ValidBuildParams,
     params: &ValidationParams,
     control: &Control,
 ) -> Result<Result<(CostMap, CostMap), String>, ValidationError> {
@@ -368,7 +379,7 @@ fn fold_maps(
         .filter(|(i, _)| i % folds != fold)
         .map(|(_, c)| c.clone())
         .collect();
-    let graph = match build(&training, behaviors.to_vec(), &params.build, control) {
+    let graph = match build(&training, behaviors.to_vec(), build_params, control) {
         Ok((graph, _)) => graph,
         Err(
             e @ (BuildError::Interrupted(_)

@@ -6,8 +6,8 @@
 use anyhow::bail;
 use clap::Args;
 
-use crate::cli::costmap::{AlgorithmName, MapOptions};
-use motioncost::costmap::{Environment, MotionState, Obstacle, Polygon};
+use crate::cli::costmap::{MapOptions, flag_error};
+use motioncost::costmap::{AlgorithmSpec, Environment, MotionState, Obstacle, Polygon};
 use motioncost::graph::GroundPose;
 use motioncost::service::pb;
 
@@ -48,40 +48,42 @@ pub fn class_and_variant(text: &str) -> (&str, &str) {
     text.split_once('/').unwrap_or((text, ""))
 }
 
-/// The request's map options: the same grid, algorithm and parameters the
-/// local commands would use, with `environment` (obstacles and zones
-/// around a start pose) if any. The server checks every value.
+/// The request's map options: the local commands' [`MapSpec`] (checked
+/// here first, so a bad value fails as it does locally instead of meaning
+/// the server's default), with `environment` (obstacles and zones around a
+/// start pose) if any, spelled as the message.
 pub fn map_options(
     options: &MapOptions,
     environment: Option<&Environment>,
 ) -> anyhow::Result<pb::MapOptions> {
-    // The local checks first (size, cells, time limit), so a bad value
-    // fails as it does locally instead of meaning the server's default.
-    options.request("", None)?;
-    let Ok(cells) = u32::try_from(options.cells) else {
-        bail!("--cells {}: too many", options.cells);
+    let spec = options.spec(environment.cloned())?;
+    spec.check().map_err(flag_error)?;
+    let Ok(cells) = u32::try_from(spec.cells) else {
+        bail!("--cells {}: too many", spec.cells);
     };
-    let algorithm = match options.algorithm {
-        AlgorithmName::Exact => pb::map_options::Algorithm::Exact(pb::Exact {
-            heading_bins: Some(options.heading_bins),
-            subdivision: Some(options.subdivision),
-            min_lattice_m: Some(options.lattice_m),
+    let algorithm = match spec.algorithm {
+        AlgorithmSpec::Exact(e) => pb::map_options::Algorithm::Exact(pb::Exact {
+            heading_bins: Some(e.heading_bins),
+            subdivision: Some(e.subdivision),
+            min_lattice_m: Some(e.min_lattice_m),
         }),
-        AlgorithmName::MonteCarlo => pb::map_options::Algorithm::MonteCarlo(pb::MonteCarlo {
-            seed: options.seed,
-            patience: Some(options.patience),
-            max_walks: options.iterations,
-            time_limit_s: Some(options.time_limit_s),
-        }),
-        AlgorithmName::Grassfire => pb::map_options::Algorithm::Grassfire(pb::Grassfire {}),
+        AlgorithmSpec::MonteCarlo { seed, patience, max_walks, time_limit_s } => {
+            pb::map_options::Algorithm::MonteCarlo(pb::MonteCarlo {
+                seed,
+                patience: Some(patience),
+                max_walks: Some(max_walks),
+                time_limit_s: Some(time_limit_s),
+            })
+        }
+        AlgorithmSpec::Grassfire => pb::map_options::Algorithm::Grassfire(pb::Grassfire {}),
     };
     Ok(pb::MapOptions {
-        grid: Some(pb::Grid { size_m: options.size_m, cells }),
+        grid: Some(pb::Grid { size_m: spec.size_m, cells }),
         algorithm: Some(algorithm),
-        alpha: options.alpha,
-        max_depth_frames: options.max_depth_frames,
-        environment: environment.map(environment_message).transpose()?,
-        current: options.motion.state()?.as_ref().map(motion_message),
+        alpha: spec.alpha,
+        max_depth_frames: spec.max_depth_frames,
+        environment: spec.environment.as_ref().map(environment_message).transpose()?,
+        current: spec.motion.as_ref().map(motion_message),
     })
 }
 

@@ -117,14 +117,11 @@ async fn scrape(
     if request.uri().path() != "/metrics" {
         return Ok(reply(StatusCode::NOT_FOUND, "text/plain", "only /metrics is here\n".into()));
     }
-    // Rendering walks every series, and the sample stats the store file.
-    let rendered = tokio::task::spawn_blocking(move || {
-        if let Ok(engine) = engines.get() {
-            sample(&engine.stats());
-        }
-        handle.render()
-    })
-    .await;
+    if let Ok(engine) = engines.get() {
+        sample(&engine.stats().await);
+    }
+    // Rendering walks every series.
+    let rendered = tokio::task::spawn_blocking(move || handle.render()).await;
     Ok(match rendered {
         Ok(text) => reply(StatusCode::OK, "text/plain; version=0.0.4", text),
         Err(e) => reply(StatusCode::INTERNAL_SERVER_ERROR, "text/plain", format!("{e}\n")),

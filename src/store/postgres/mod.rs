@@ -1,11 +1,10 @@
 //! A [`Store`] in a PostgreSQL database, shared by every replica.
 //!
-//! The driver is `tokio-postgres` behind a `deadpool-postgres` pool. The
-//! store owns a small tokio runtime of its own (one worker thread,
-//! `motioncost-pg`) that drives the connections, so that they do not
-//! depend on the server's runtime, which may be shutting down while the
-//! last writes commit. [`Store`] is synchronous and its callers are on
-//! blocking threads, so every method is `runtime.block_on(..)`.
+//! The driver is `tokio-postgres` behind a `deadpool-postgres` pool, on
+//! the caller's runtime: a call is a future like any other, parked only on
+//! its round trips, and dropping it drops its wait. Every wait for a
+//! connection is bounded, so an unreachable server is UNAVAILABLE within
+//! the timeout rather than a hang.
 //!
 //! The schema is versioned ([`migrate`]); large values are split into
 //! chunks ([`chunks`]). Catalog writes (clips and classes) are serialized
@@ -13,14 +12,13 @@
 
 mod chunks;
 mod migrate;
-#[doc(hidden)]
-pub mod testing;
+#[cfg(test)]
+pub(crate) mod testing;
 #[cfg(test)]
 mod tests;
 mod tls;
 
 use std::error::Error as _;
-use std::future::Future;
 use std::path::Path;
 use std::time::Duration;
 
@@ -32,7 +30,7 @@ use tokio_postgres::Row;
 use tokio_postgres::types::ToSql;
 
 use super::records::{decode, encode};
-use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, Leases, Store, StoreError};
+use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError};
 use crate::digest::Digest;
 
 /// How long connecting, or waiting for a pooled connection, may take
@@ -73,21 +71,6 @@ pub struct PgStore {
     /// The URL without its password, for messages.
     url: String,
     timeout: Duration,
-    /// Declared last, so dropped after the pool.
-    runtime: OwnRuntime,
-}
-
-/// The store's runtime, shut down in the background when dropped: a plain
-/// drop would block until its tasks end, and panics when it happens
-/// inside another runtime.
-struct OwnRuntime(Option<tokio::runtime::Runtime>);
-
-impl Drop for OwnRuntime {
-    fn drop(&mut self) {
-        if let Some(runtime) = self.0.take() {
-            runtime.shutdown_background();
-        }
-    }
 }
 
 /// Turns a driver error into a [`StoreError`] naming the store operation:
@@ -196,30 +179,26 @@ impl PgStore {
     /// the schema up to date ([`migrate`]). Connecting, and every wait for
     /// a pooled connection later, fails after 10 s rather than hang.
     ///
-    /// Blocking: call it off the async runtime. Like every method of the
-    /// store, it runs `block_on` on the store's own runtime, which panics
-    /// when called from a thread that is running async code.
-    ///
     /// The URL's `sslmode` decides TLS: `disable`, `prefer` (the default:
     /// TLS when the server offers it, its certificate unchecked, as in
     /// libpq) or `require` (TLS, with a certificate that chains to the
     /// system's roots and names the host).
-    pub fn connect(url: &str, pool_size: usize) -> Result<Self, StoreError> {
-        Self::connect_with_ca(url, pool_size, None)
+    pub async fn connect(url: &str, pool_size: usize) -> Result<Self, StoreError> {
+        Self::connect_with_ca(url, pool_size, None).await
     }
 
     /// [`PgStore::connect`], trusting also the CA certificates in the PEM
     /// file `ca` for the server's certificate; only with `sslmode=require`,
     /// the one mode that checks it.
-    pub fn connect_with_ca(
+    pub async fn connect_with_ca(
         url: &str,
         pool_size: usize,
         ca: Option<&Path>,
     ) -> Result<Self, StoreError> {
-        Self::connect_with(url, pool_size, ca, TIMEOUT)
+        Self::connect_with(url, pool_size, ca, TIMEOUT).await
     }
 
-    fn connect_with(
+    async fn connect_with(
         url: &str,
         pool_size: usize,
         ca: Option<&Path>,
@@ -234,13 +213,6 @@ impl PgStore {
         if config.get_application_name().is_none() {
             config.application_name("motioncost");
         }
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .thread_name("motioncost-pg")
-            .enable_all()
-            .build()
-            .map_err(|e| StoreError::Database(format!("starting the PostgreSQL runtime: {e}")))?;
-        let runtime = OwnRuntime(Some(runtime));
         let manager = Manager::from_config(
             config,
             tls,
@@ -254,11 +226,10 @@ impl PgStore {
             .recycle_timeout(Some(timeout))
             .build()
             .map_err(|e| StoreError::Database(format!("pool for {redacted}: {e}")))?;
-        let store = Self { pool, url: redacted, timeout, runtime };
-        store.block_on(async {
-            let mut client = store.client("connect").await?;
-            migrate::run(&mut client, &store.url).await
-        })?;
+        let store = Self { pool, url: redacted, timeout };
+        let mut client = store.client("connect").await?;
+        migrate::run(&mut client, &store.url).await?;
+        drop(client);
         Ok(store)
     }
 
@@ -283,10 +254,6 @@ impl PgStore {
             from = start + 3;
         }
         out
-    }
-
-    fn block_on<F: Future>(&self, future: F) -> F::Output {
-        self.runtime.0.as_ref().expect("runtime lives as long as the store").block_on(future)
     }
 
     /// A pooled connection, or an error naming the server, within the
@@ -324,18 +291,19 @@ impl PgStore {
     /// Runs `sql` on a pooled connection, for tests that need to reach
     /// behind the store.
     #[cfg(test)]
-    fn sql(&self, sql: &str, params: Params<'_>) -> Vec<Row> {
-        self.block_on(async {
+    async fn sql(&self, sql: &str, params: Params<'_>) -> Vec<Row> {
+        async {
             let client = self.client("test").await?;
             client.query(sql, params).await.ctx("test")
-        })
+        }
+        .await
         .unwrap_or_else(|e| panic!("{sql}: {e}"))
     }
 
     /// Writes raw `bytes` as the record of `key` in `table` (`clips` or
     /// `classes`), for tests of unreadable records.
     #[cfg(test)]
-    pub(in crate::store) fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
+    pub(in crate::store) async fn put_raw(&self, table: &str, key: &str, bytes: &[u8]) {
         let sql = match table {
             "clips" => {
                 "INSERT INTO clips (id, record, bytes_chunks, bytes_size) VALUES ($1, $2, 0, 0)"
@@ -343,7 +311,7 @@ impl PgStore {
             "classes" => "INSERT INTO classes (name, version, record) VALUES ($1, 0, $2)",
             _ => panic!("no raw writes to {table}"),
         };
-        self.sql(sql, &[&key, &bytes]);
+        self.sql(sql, &[&key, &bytes]).await;
     }
 
     /// Replaces a value kept in chunks: its parent row with `upsert`
@@ -370,12 +338,13 @@ impl PgStore {
     }
 }
 
-impl Store for PgStore {
-    fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
+/// The operations of [`Store`](super::Store).
+impl PgStore {
+    pub async fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
         const OP: &str = "put_clip";
         let record = encode(clip)?;
         let (count, size) = chunks::shape(bytes)?;
-        self.block_on(async {
+        async {
             let mut client = self.client(OP).await?;
             let txn = catalog_transaction(&mut client, OP).await?;
             // Under the lock a conflict cannot happen between check and
@@ -401,44 +370,52 @@ impl Store for PgStore {
             chunks::write(&txn, OP, insert, &[&clip.id], bytes).await?;
             txn.commit().await.ctx(OP)?;
             Ok(true)
-        })
+        }
+        .await
     }
 
-    fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
+    pub async fn clip(&self, id: &str) -> Result<Option<ClipRecord>, StoreError> {
         const OP: &str = "clip";
-        let row = self.block_on(async {
+        let row = async {
             let client = self.client(OP).await?;
             query_opt(&client, OP, "SELECT record FROM clips WHERE id = $1", &[&id]).await
-        })?;
+        }
+        .await?;
         row.map(|r| decode("clips", id, r.get(0))).transpose()
     }
 
-    fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+    pub async fn clip_bytes(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
         const OP: &str = "clip_bytes";
-        self.block_on(async {
+        async {
             let client = self.client(OP).await?;
             let sql = "SELECT p.bytes_chunks, p.bytes_size, c.n, c.bytes \
                        FROM clips p LEFT JOIN clip_chunks c ON c.id = p.id \
                        WHERE p.id = $1 ORDER BY c.n";
             chunks::read(&client, OP, sql, &[&id], "clip_chunks", || id.to_owned()).await
-        })
+        }
+        .await
     }
 
-    fn clips(&self, after: Option<&str>, limit: usize) -> Result<Vec<ClipRecord>, StoreError> {
+    pub async fn clips(
+        &self,
+        after: Option<&str>,
+        limit: usize,
+    ) -> Result<Vec<ClipRecord>, StoreError> {
         const OP: &str = "clips";
         let limit = i64::try_from(limit).unwrap_or(i64::MAX);
-        let rows = self.block_on(async {
+        let rows = async {
             let client = self.client(OP).await?;
             let sql = "SELECT id, record FROM clips WHERE $1::text IS NULL OR id > $1 \
                        ORDER BY id LIMIT $2";
             query(&client, OP, sql, &[&after, &limit]).await
-        })?;
+        }
+        .await?;
         rows.iter().map(|r| decode("clips", r.get(0), r.get(1))).collect()
     }
 
-    fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
+    pub async fn delete_clip(&self, id: &str) -> Result<(), StoreError> {
         const OP: &str = "delete_clip";
-        self.block_on(async {
+        async {
             let mut client = self.client(OP).await?;
             let txn = catalog_transaction(&mut client, OP).await?;
             if query_opt(&txn, OP, "SELECT 1 FROM clips WHERE id = $1", &[&id]).await?.is_none() {
@@ -466,13 +443,14 @@ impl Store for PgStore {
             // Its chunks go with it (ON DELETE CASCADE).
             execute(&txn, OP, "DELETE FROM clips WHERE id = $1", &[&id]).await?;
             txn.commit().await.ctx(OP)
-        })
+        }
+        .await
     }
 
-    fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
+    pub async fn put_class(&self, definition: &ClassDefinition) -> Result<ClassRecord, StoreError> {
         const OP: &str = "put_class";
         let name = definition.name.as_str();
-        self.block_on(async {
+        async {
             let mut client = self.client(OP).await?;
             let txn = catalog_transaction(&mut client, OP).await?;
             let ids: Vec<&str> = definition.clips.iter().map(|c| c.clip_id.as_str()).collect();
@@ -499,28 +477,31 @@ impl Store for PgStore {
             execute(&txn, OP, sql, &[&name, &sql_version(version)?, &encode(&record)?]).await?;
             txn.commit().await.ctx(OP)?;
             Ok(record)
-        })
+        }
+        .await
     }
 
-    fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
+    pub async fn class(&self, name: &str) -> Result<Option<ClassRecord>, StoreError> {
         const OP: &str = "class";
-        let row = self.block_on(async {
+        let row = async {
             let client = self.client(OP).await?;
             query_opt(&client, OP, "SELECT record FROM classes WHERE name = $1", &[&name]).await
-        })?;
+        }
+        .await?;
         row.map(|r| decode("classes", name, r.get(0))).transpose()
     }
 
-    fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
+    pub async fn classes(&self) -> Result<Vec<ClassRecord>, StoreError> {
         const OP: &str = "classes";
-        let rows = self.block_on(async {
+        let rows = async {
             let client = self.client(OP).await?;
             query(&client, OP, "SELECT name, record FROM classes ORDER BY name", &[]).await
-        })?;
+        }
+        .await?;
         rows.iter().map(|r| decode("classes", r.get(0), r.get(1))).collect()
     }
 
-    fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
+    pub async fn put_graph(&self, graph: &GraphRecord) -> Result<(), StoreError> {
         let record = encode(graph)?;
         let version = sql_version(graph.version)?;
         let sql = [
@@ -531,24 +512,29 @@ impl Store for PgStore {
             "INSERT INTO graph_chunks (class, version, n, bytes) VALUES ($1, $2, $3, $4)",
         ];
         let key: Params<'_> = &[&graph.class, &version];
-        self.block_on(self.put_chunked("put_graph", sql, key, &record))
+        self.put_chunked("put_graph", sql, key, &record).await
     }
 
-    fn graph(&self, class: &str, version: u64) -> Result<Option<GraphRecord>, StoreError> {
+    pub async fn graph(
+        &self,
+        class: &str,
+        version: u64,
+    ) -> Result<Option<GraphRecord>, StoreError> {
         const OP: &str = "graph";
         let key = || format!("{class} v{version}");
         let Ok(sql_version) = i64::try_from(version) else { return Ok(None) };
-        let record = self.block_on(async {
+        let record = async {
             let client = self.client(OP).await?;
             let sql = "SELECT p.chunks, p.size, c.n, c.bytes FROM graphs p \
                        LEFT JOIN graph_chunks c ON (c.class, c.version) = (p.class, p.version) \
                        WHERE p.class = $1 AND p.version = $2 ORDER BY c.n";
             chunks::read(&client, OP, sql, &[&class, &sql_version], "graph_chunks", key).await
-        })?;
+        }
+        .await?;
         record.map(|b| decode("graphs", &key(), &b)).transpose()
     }
 
-    fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
+    pub async fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
         let sql = [
             "INSERT INTO maps (key, chunks, size) VALUES ($1, $2, $3) \
              ON CONFLICT (key) DO UPDATE SET chunks = EXCLUDED.chunks, size = EXCLUDED.size",
@@ -556,44 +542,43 @@ impl Store for PgStore {
             "INSERT INTO map_chunks (key, n, bytes) VALUES ($1, $2, $3)",
         ];
         let key = &key.0[..];
-        self.block_on(self.put_chunked("put_map", sql, &[&key], bytes))
+        self.put_chunked("put_map", sql, &[&key], bytes).await
     }
 
-    fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+    pub async fn map(&self, key: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
         const OP: &str = "map";
         let hex = || key.to_string();
         let key = &key.0[..];
-        self.block_on(async {
+        async {
             let client = self.client(OP).await?;
             let sql = "SELECT p.chunks, p.size, c.n, c.bytes \
                        FROM maps p LEFT JOIN map_chunks c ON c.key = p.key \
                        WHERE p.key = $1 ORDER BY c.n";
             chunks::read(&client, OP, sql, &[&key], "map_chunks", hex).await
-        })
+        }
+        .await
     }
 
-    fn size_bytes(&self) -> Result<u64, StoreError> {
+    pub async fn size_bytes(&self) -> Result<u64, StoreError> {
         const OP: &str = "size_bytes";
-        let row = self.block_on(async {
+        let row = async {
             let client = self.client(OP).await?;
             let sql = "SELECT coalesce(sum(pg_total_relation_size(t::regclass)), 0)::bigint \
                        FROM unnest($1::text[]) AS t";
             query(&client, OP, sql, &[&&TABLES[..]]).await
-        })?;
+        }
+        .await?;
         let size: i64 = row.first().map_or(0, |r| r.get(0));
         Ok(size.max(0) as u64)
     }
-
-    fn leases(&self) -> Option<&dyn Leases> {
-        Some(self)
-    }
 }
 
-impl Leases for PgStore {
-    fn claim(&self, key: &str, holder: &str, ttl: Duration) -> Result<bool, StoreError> {
+/// The operations of [`Leases`](super::Leases).
+impl PgStore {
+    pub async fn claim(&self, key: &str, holder: &str, ttl: Duration) -> Result<bool, StoreError> {
         const OP: &str = "claim";
         let ttl = ttl.as_secs_f64();
-        self.block_on(async {
+        async {
             let client = self.client(OP).await?;
             // One statement: free, lapsed or our own claims are taken (the
             // update's WHERE), and a running claim of another holder
@@ -606,15 +591,17 @@ impl Leases for PgStore {
                        RETURNING 1";
             let row = query_opt(&client, OP, sql, &[&key, &holder, &ttl]).await?;
             Ok(row.is_some())
-        })
+        }
+        .await
     }
 
-    fn release(&self, key: &str, holder: &str) -> Result<(), StoreError> {
+    pub async fn release(&self, key: &str, holder: &str) -> Result<(), StoreError> {
         const OP: &str = "release";
-        self.block_on(async {
+        async {
             let client = self.client(OP).await?;
             let sql = "DELETE FROM leases WHERE key = $1 AND holder = $2";
             execute(&client, OP, sql, &[&key, &holder]).await.map(drop)
-        })
+        }
+        .await
     }
 }

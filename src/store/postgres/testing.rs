@@ -1,12 +1,12 @@
 //! Fresh PostgreSQL databases for tests and benches, on the server that
-//! [`ENV`] names; the one implementation behind `tests/support/postgres.rs`.
+//! [`ENV`] names. Not part of the library: the store's unit tests compile
+//! it, and `tests/it/support/postgres.rs` includes this very file, so both
+//! share one implementation. It depends on nothing of the crate.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use tokio_postgres::NoTls;
-
-use super::PgStore;
 
 /// The environment variable with an admin URL of the test server, e.g.
 /// `postgres://postgres@127.0.0.1:5432/postgres`.
@@ -17,20 +17,25 @@ pub const ENV: &str = "MOTIONCOST_TEST_POSTGRES";
 pub const CA_ENV: &str = "MOTIONCOST_TEST_POSTGRES_CA";
 
 /// Creates an empty database `mc_<pid>_<counter>_<nanos>` on the server
-/// that [`ENV`] names and returns its URL. When [`ENV`] is unset (or
-/// empty) it prints `skipped: set MOTIONCOST_TEST_POSTGRES` to stderr and
-/// returns `None`, so that a caller just returns.
+/// that [`ENV`] names and returns its URL.
+///
+/// Only tests that may run call this: a test that needs PostgreSQL is
+/// marked ignored unless [`ENV`] (or `CI`) is set when it is built (see
+/// `build.rs`), so the summary counts it as skipped rather than passed.
 ///
 /// # Panics
 ///
-/// When the server cannot be reached or refuses: a test that was asked
-/// to use PostgreSQL must not pass without it.
-pub fn fresh_database() -> Option<String> {
+/// When [`ENV`] is unset (`CI` is, or the test was run with
+/// `--include-ignored`), or the server cannot be reached or refuses: a
+/// test that was asked to use PostgreSQL must not pass without it.
+pub fn fresh_database() -> String {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let admin = std::env::var(ENV).ok().filter(|url| !url.is_empty());
     let Some(admin) = admin else {
-        eprintln!("skipped: set {ENV}");
-        return None;
+        panic!(
+            "this test needs PostgreSQL: set {ENV} to the admin URL of a throwaway server \
+             (`source .ci/postgres` starts one)"
+        );
     };
     let nanos = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
     let counter = COUNTER.fetch_add(1, Ordering::Relaxed);
@@ -39,9 +44,9 @@ pub fn fresh_database() -> Option<String> {
     // where starting another would panic.
     let created = std::thread::scope(|s| s.spawn(|| create(&admin, &name)).join());
     if let Err(e) = created.expect("creating a test database") {
-        panic!("creating database {name} on {}: {e}", PgStore::redact(&admin));
+        panic!("creating database {name} on the server {ENV} names: {e}");
     }
-    Some(with_database(&admin, &name))
+    with_database(&admin, &name)
 }
 
 fn create(admin: &str, name: &str) -> Result<(), tokio_postgres::Error> {
@@ -60,7 +65,7 @@ fn create(admin: &str, name: &str) -> Result<(), tokio_postgres::Error> {
 }
 
 /// `url` naming database `name` instead of its own.
-fn with_database(url: &str, name: &str) -> String {
+pub fn with_database(url: &str, name: &str) -> String {
     let Some(scheme_end) = url.find("://") else {
         // Keyword form: a later keyword overrides an earlier one.
         return format!("{url} dbname={name}");
@@ -85,36 +90,4 @@ pub fn with_param(url: &str, key: &str, value: &str) -> String {
         Some(_) => '&',
     };
     format!("{url}{separator}{key}={value}")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{with_database, with_param};
-
-    #[test]
-    fn params_join_the_query() {
-        let cases = [
-            ("postgres://u@h/d", "postgres://u@h/d?sslmode=require"),
-            ("postgres://u@h/d?", "postgres://u@h/d?sslmode=require"),
-            ("postgres://u@h/d?a=1", "postgres://u@h/d?a=1&sslmode=require"),
-            ("postgres://u@h/d?a=1&", "postgres://u@h/d?a=1&sslmode=require"),
-            ("host=h user=u", "host=h user=u sslmode=require"),
-        ];
-        for (url, expected) in cases {
-            assert_eq!(with_param(url, "sslmode", "require"), expected);
-        }
-    }
-
-    #[test]
-    fn urls_name_the_new_database() {
-        let cases = [
-            ("postgres://postgres@127.0.0.1:5432/postgres", "postgres://postgres@127.0.0.1:5432/d"),
-            ("postgres://u@h", "postgres://u@h/d"),
-            ("postgresql://u@h/x?sslmode=disable", "postgresql://u@h/d?sslmode=disable"),
-            ("host=h user=u", "host=h user=u dbname=d"),
-        ];
-        for (url, expected) in cases {
-            assert_eq!(with_database(url, "d"), expected);
-        }
-    }
 }

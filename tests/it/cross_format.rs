@@ -2,14 +2,12 @@
 //! global positions: the two formats' conventions (offset frames, axis
 //! matrices, rotation orders, units) meet in one skeleton model.
 
-mod support;
-
+use crate::support::walker;
 use glam::{DMat3, DVec3};
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::{
     AngleUnit, Axis, Channel, Joint, Limits, Motion, OffsetFrame, Skeleton, amc, asf, bvh,
 };
-use support::walker;
 
 /// Rotation channels of a BVH joint, in file order.
 fn rotations(joint: &Joint) -> Vec<Axis> {

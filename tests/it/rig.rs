@@ -7,11 +7,11 @@
 //! cost map, and AUTO finds the unit. Rigs that cannot show their facing
 //! say so; capture no person could have made is refused.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::support::rig::{Export, amc_as_bvh, cut_below, export, rerig};
+use crate::support::{load_clip, sample, sample_clips};
 use motioncost::Control;
 use motioncost::costmap::{
     Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, compute_map,
@@ -21,8 +21,6 @@ use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::mocap::fk::{forward_kinematics, rest_positions};
 use motioncost::mocap::{Clip, ClipFormat, ClipHeader, LengthUnit, Limits, Motion, bvh, read_clip};
 use serde_json::Value;
-use support::rig::{Export, amc_as_bvh, cut_below, export, rerig};
-use support::{load_clip, sample, sample_clips};
 
 /// Walks (straight, left turn, right turn) and runs (straight, left turn).
 const TAKES: [&str; 5] = ["16_15", "16_17", "16_29", "16_35", "16_41"];
@@ -134,8 +132,11 @@ fn run_graph(paths: &[PathBuf]) -> MotionGraph {
         .map(|p| (load_clip(p, LengthUnit::Auto).expect("clip loads"), vec!["run".to_string()]))
         .collect();
     let params = BuildParams { class: "runner".into(), ..BuildParams::default() };
-    let (prepared, behaviors) = prepare(&clips, &params).expect("prepare");
-    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
+    let (prepared, behaviors) =
+        prepare(&clips, &params.validate().expect("valid build params")).expect("prepare");
+    build(&prepared, behaviors, &params.validate().expect("valid build params"), &Control::new())
+        .expect("build")
+        .0
 }
 
 fn run_map(graph: &MotionGraph) -> CostMap {

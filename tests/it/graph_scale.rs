@@ -5,16 +5,14 @@
 //! it), and a build of that size stops promptly when cancelled or out of
 //! time.
 
-mod support;
-
 use std::sync::mpsc;
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
+use crate::support::FrameLevel;
+use crate::support::library::{FPS, LOCOMOTION, Library, Spec, TWELVE_JOINTS, WINDOW, library};
 use motioncost::graph::build::{BuildError, BuildParams, build};
 use motioncost::{Control, Interrupted, Phase};
-use support::FrameLevel;
-use support::library::{FPS, LOCOMOTION, Library, Spec, TWELVE_JOINTS, WINDOW, library};
 
 /// Over 100k windows, half in near-static clips; twelve joints keep the
 /// distance pass affordable in a test.
@@ -40,13 +38,22 @@ fn every_behavior_of_a_hundred_thousand_windows_is_its_graph_alone() {
     let library = studio();
     assert!(library.windows() >= 100_000, "{} windows", library.windows());
     let behaviors = library.behaviors.clone();
-    let (mixed, report) = build(&library.clips, behaviors.clone(), &params(), &Control::new())
-        .expect("the mixed class builds");
+    let (mixed, report) = build(
+        &library.clips,
+        behaviors.clone(),
+        &params().validate().expect("valid build params"),
+        &Control::new(),
+    )
+    .expect("the mixed class builds");
     assert_eq!(report.windows, library.windows());
     for behavior in &behaviors {
-        let (alone, _) =
-            build(&library.only(behavior), behaviors.clone(), &params(), &Control::new())
-                .unwrap_or_else(|e| panic!("{behavior} alone: {e}"));
+        let (alone, _) = build(
+            &library.only(behavior),
+            behaviors.clone(),
+            &params().validate().expect("valid build params"),
+            &Control::new(),
+        )
+        .unwrap_or_else(|e| panic!("{behavior} alone: {e}"));
         let (in_mixed, by_itself) =
             (FrameLevel::of(&mixed, behavior), FrameLevel::of(&alone, behavior));
         assert!(by_itself.frames() > 0, "{behavior} alone has a graph");
@@ -84,7 +91,12 @@ fn a_cancelled_build_stops_inside_the_distance_pass() {
         canceller.cancel();
         Instant::now()
     });
-    let result = build(&library.clips, library.behaviors.clone(), &params(), &control);
+    let result = build(
+        &library.clips,
+        library.behaviors.clone(),
+        &params().validate().expect("valid build params"),
+        &control,
+    );
     let returned = Instant::now();
     let cancelled = cancel.join().expect("cancel thread");
     assert!(matches!(result, Err(BuildError::Interrupted(Interrupted::Cancelled))), "{result:?}");
@@ -92,6 +104,11 @@ fn a_cancelled_build_stops_inside_the_distance_pass() {
     assert!(latency < Duration::from_secs(2), "returned {latency:?} after the cancel");
 
     let past = Control::new().with_deadline(Instant::now() - Duration::from_millis(1));
-    let result = build(&library.clips, library.behaviors.clone(), &params(), &past);
+    let result = build(
+        &library.clips,
+        library.behaviors.clone(),
+        &params().validate().expect("valid build params"),
+        &past,
+    );
     assert!(matches!(result, Err(BuildError::Interrupted(Interrupted::DeadlineExceeded))));
 }

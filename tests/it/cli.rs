@@ -1,14 +1,12 @@
 //! The command line as outside checks call it: subcommands, JSON keys,
 //! geometry of the answers, and clear errors for bad parameters.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
+use crate::support::sample;
 use serde_json::Value;
-use support::sample;
 
 fn motioncost(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_motioncost")).args(args).output().expect("motioncost runs")
@@ -375,11 +373,15 @@ fn bad_parameters_say_what_is_wrong() {
             "--iterations",
             "0"
         ])
-        .contains("walks")
+        .contains("--iterations: must be at least 1 walk")
     );
     assert!(
         fails(&["costmap", g, "--behavior", "run", "--max-depth-frames", "0"])
-            .contains("max_depth_frames")
+            .contains("--max-depth-frames: must be at least 1")
+    );
+    assert!(
+        fails(&["costmap", g, "--behavior", "run", "--heading-bins", "0"])
+            .contains("--heading-bins: must be 1..=1024")
     );
     assert!(
         fails(&["select", g, "--from", "0,0", "--to", "1,1", "--behaviors", "run"])

@@ -21,10 +21,10 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// A fresh PostgreSQL database, or `None` (the test skips) when
-    /// `MOTIONCOST_TEST_POSTGRES` is unset.
-    pub fn postgres() -> Option<Self> {
-        super::postgres::fresh_database().map(Backend::Postgres)
+    /// A fresh PostgreSQL database (see [`super::postgres`]: a test that
+    /// calls this is marked ignored unless PostgreSQL is there).
+    pub fn postgres() -> Self {
+        Backend::Postgres(super::postgres::fresh_database())
     }
 
     /// The engine's configuration on this store, with `dir` for the
@@ -33,17 +33,18 @@ impl Backend {
     pub fn config(&self, dir: &Path) -> Config {
         let mut config = Config::new(dir);
         if let Backend::Postgres(url) = self {
-            config.postgres = Some(url.clone());
+            config.store.postgres = Some(url.clone());
             // Tests run side by side, several servers each.
-            config.store_pool = 4;
+            config.store.pool = 4;
         }
         config
     }
 }
 
 /// Runs each named `async fn(Backend)` of a suite on both stores: a test
-/// module `redb` and a test module `postgres` (which skips without
-/// `MOTIONCOST_TEST_POSTGRES`), each with one test per function.
+/// module `redb` and a test module `postgres` (ignored, so counted as
+/// skipped, unless `MOTIONCOST_TEST_POSTGRES` or `CI` was set when the
+/// tests were built), each with one test per function.
 #[macro_export]
 macro_rules! on_both_stores {
     ($($test:ident),+ $(,)?) => {
@@ -58,10 +59,12 @@ macro_rules! on_both_stores {
         mod postgres {
             $(
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                #[cfg_attr(
+                    not(postgres_tests),
+                    ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES"
+                )]
                 async fn $test() {
-                    if let Some(store) = $crate::support::server::Backend::postgres() {
-                        super::$test(store).await;
-                    }
+                    super::$test($crate::support::server::Backend::postgres()).await;
                 }
             )+
         }
@@ -111,9 +114,10 @@ impl TestServer {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
         let addr = listener.local_addr().expect("local address");
         let running = motioncost::service::start(listener, options).await.expect("server starts");
-        let engine = Arc::new(Engine::open(&config).await.expect("store opens"));
+        let store = config.store.open().await.expect("store opens");
+        let engine = Arc::new(Engine::new(store, &config).await.expect("engine opens"));
         running.ready(Arc::clone(&engine)).await;
-        Self { addr, engine, dir: config.data_dir, _temp: None, running: Some(running) }
+        Self { addr, engine, dir: config.store.data_dir, _temp: None, running: Some(running) }
     }
 
     /// Serves health alone, in plaintext, on a free port; returns it.

@@ -2,11 +2,10 @@
 //! a straight walker at 1.5 m/s (20 frames per meter at 30 fps), quarter
 //! circle turns, walls, a chasm only a jump crosses.
 
-mod support;
-
 use std::f64::consts::{FRAC_PI_2, PI, SQRT_2};
 use std::time::{Duration, Instant};
 
+use crate::support::mean_gap;
 use motioncost::costmap::embed::{QueryError, path_cost};
 use motioncost::costmap::limits::STATE_BYTES;
 use motioncost::costmap::reach::{Actor, ReachParams, reach_first};
@@ -18,7 +17,6 @@ use motioncost::costmap::{
 };
 use motioncost::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 use motioncost::{Control, Interrupted};
-use support::mean_gap;
 
 const FPS: f64 = 30.0;
 

@@ -1,12 +1,10 @@
 //! Forward kinematics, trajectory and resampling against exact answers.
 
-mod support;
-
+use crate::support::{joint, walker};
 use glam::{DMat3, DVec3};
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::resample::resample;
 use motioncost::mocap::{AngleUnit, Axis, Channel, Motion, OffsetFrame, Skeleton};
-use support::{joint, walker};
 
 fn assert_vec(a: DVec3, b: DVec3) {
     assert!((a - b).length() < 1e-9, "{a} != {b}");
@@ -169,9 +167,9 @@ fn trajectory_follows_the_moving_hips_under_a_static_root() {
 
 #[test]
 fn bvh_unit_is_inferred_from_height_or_given() {
+    use crate::support::load_clip;
     use motioncost::mocap::LengthUnit;
     use motioncost::mocap::bvh;
-    use support::load_clip;
     let dir = std::env::temp_dir().join(format!("motioncost-units-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (unit, scale) in [

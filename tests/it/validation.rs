@@ -4,17 +4,15 @@
 //! clip's twin replays it; skipped clips say why; bad parameters name
 //! their field).
 
-mod support;
-
 use std::path::Path;
 use std::process::Command;
 
+use crate::support::{sample_clip, sample_clips};
 use motioncost::Control;
 use motioncost::costmap::GridSpec;
 use motioncost::mocap::Clip;
 use motioncost::validation::{ValidationError, ValidationParams, cross_validate};
 use serde_json::Value;
-use support::{sample_clip, sample_clips};
 
 /// A grid small enough for debug builds that still holds the walks: 12 m
 /// in 0.5 m cells.

@@ -3,11 +3,11 @@
 //! variant's, the PNG sheet, and the same report through `GetGraph` on a
 //! real server.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
+use crate::support::server::{TestServer, build as build_class, put_class, upload_amcs, wounded};
+use crate::support::{load_clip, sample};
 use motioncost::Control;
 use motioncost::capability::report::{CELLS_PER_RADIUS, HORIZONS_S, report};
 use motioncost::capability::{GraphReport, render_sheet};
@@ -17,8 +17,6 @@ use motioncost::graph::edit::{Edit, derive};
 use motioncost::graph::{EdgeKind, MotionGraph};
 use motioncost::mocap::{Clip, LengthUnit};
 use motioncost::service::pb::{self, graph_service_client::GraphServiceClient};
-use support::server::{TestServer, build as build_class, put_class, upload_amcs, wounded};
-use support::{load_clip, sample};
 use tonic::Code;
 use tonic_types::StatusExt;
 
@@ -55,8 +53,11 @@ fn short_sprint(dir: &Path) -> (Clip, Vec<String>) {
 
 fn graph_of(clips: &[(Clip, Vec<String>)], class: &str) -> MotionGraph {
     let params = BuildParams { class: class.into(), ..BuildParams::default() };
-    let (prepared, behaviors) = prepare(clips, &params).expect("prepare");
-    build(&prepared, behaviors, &params, &Control::new()).expect("build").0
+    let (prepared, behaviors) =
+        prepare(clips, &params.validate().expect("valid build params")).expect("prepare");
+    build(&prepared, behaviors, &params.validate().expect("valid build params"), &Control::new())
+        .expect("build")
+        .0
 }
 
 /// The soldier's six clips, the sneak and the short sprint.

@@ -15,7 +15,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
 
-use crate::limits::slow_map;
+use super::limits::slow_map;
 use crate::support::process::Served;
 use crate::support::server::{build, put_class, upload_amcs};
 use crate::support::{sample, sample_clips};
@@ -93,6 +93,5 @@ async fn sigterm_drains_then_cancels_then_exits_zero() {
     served.wait_for("store closed");
     drop(served);
     let store = RedbStore::open(data.path()).expect("the store opens");
-    use motioncost::store::Store;
     assert!(store.graph("walker", 1).unwrap().is_some(), "acknowledged work is kept");
 }

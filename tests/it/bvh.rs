@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use Axis::{X, Y, Z};
 use Channel::{Rotation as R, Translation as T};
 
-const SMALL: &str = include_str!("data/bvh/small.bvh");
+const SMALL: &str = include_str!("../data/bvh/small.bvh");
 
 /// 15 lines: MOTION goes on line 16, `Frames:` 17, `Frame Time:` 18, frames
 /// from 19. Five channels.

@@ -5,30 +5,30 @@
 //! work counts can be read) except where one must die by `kill -9`. Each
 //! test skips without `MOTIONCOST_TEST_POSTGRES`.
 
-mod support;
-
 use std::process::Command;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use crate::support::process::Served;
+use crate::support::server::{
+    Backend, TestServer, build, put_class, slow_map_options, upload_amcs,
+};
+use crate::support::{sample, sample_clips};
 use motioncost::service::pb::{
     self, cost_map_service_client::CostMapServiceClient, graph_service_client::GraphServiceClient,
     query_service_client::QueryServiceClient,
 };
-use support::process::Served;
-use support::server::{Backend, TestServer, build, put_class, slow_map_options, upload_amcs};
-use support::{sample, sample_clips};
 use tonic::Code;
 use tonic::transport::Channel;
 
-/// `n` servers on one fresh database, or `None` without PostgreSQL.
-async fn replicas(n: usize) -> Option<(Backend, Vec<TestServer>)> {
-    let store = Backend::postgres()?;
+/// `n` servers on one fresh database.
+async fn replicas(n: usize) -> (Backend, Vec<TestServer>) {
+    let store = Backend::postgres();
     let mut servers = Vec::new();
     for _ in 0..n {
         servers.push(TestServer::on(&store).await);
     }
-    Some((store, servers))
+    (store, servers)
 }
 
 async fn upload_walks(channel: &Channel) -> Vec<String> {
@@ -84,8 +84,9 @@ async fn graph_digests(channel: &Channel) -> Vec<String> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
 async fn uploaded_on_one_built_on_another_queried_on_a_third() {
-    let Some((_store, servers)) = replicas(3).await else { return };
+    let (_store, servers) = replicas(3).await;
     let [a, b, c] =
         [servers[0].channel().await, servers[1].channel().await, servers[2].channel().await];
     let ids = upload_walks(&a).await;
@@ -121,8 +122,9 @@ async fn uploaded_on_one_built_on_another_queried_on_a_third() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
 async fn eight_identical_maps_over_three_replicas_compute_once() {
-    let Some((_store, servers)) = replicas(3).await else { return };
+    let (_store, servers) = replicas(3).await;
     let first = servers[0].channel().await;
     let ids = upload_walks(&first).await;
     put_class(&first, "walker", &ids, vec![]).await;
@@ -154,8 +156,9 @@ async fn eight_identical_maps_over_three_replicas_compute_once() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
 async fn a_class_change_on_one_replica_is_seen_by_the_next_query_on_another() {
-    let Some((_store, servers)) = replicas(2).await else { return };
+    let (_store, servers) = replicas(2).await;
     let (a, b) = (servers[0].channel().await, servers[1].channel().await);
     let ids = upload_walks(&a).await;
     put_class(&a, "walker", &ids, vec![]).await;
@@ -191,8 +194,9 @@ fn map_claim_holder(url: &str) -> Option<String> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
 async fn a_map_whose_replica_is_killed_is_finished_by_another() {
-    let Some(Backend::Postgres(url)) = Backend::postgres() else { return };
+    let Backend::Postgres(url) = Backend::postgres() else { unreachable!("a PostgreSQL backend") };
     let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let args = ["--store", url.as_str(), "--store-pool", "4", "--lease-s", "2"];
     let doomed = Served::start(dir_a.path(), &args);

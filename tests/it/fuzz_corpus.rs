@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use motioncost::mocap::{ClipFormat, ClipHeader, Limits, ParseErrorKind, read_clip};
 
-#[path = "../fuzz/paths.rs"]
+#[path = "../../fuzz/paths.rs"]
 mod paths;
 
 /// Every file of `fuzz/regressions/<target>/`, sorted.

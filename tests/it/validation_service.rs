@@ -3,14 +3,12 @@
 //! fold finishes, then the overall; bad requests refused by field; a
 //! client that goes away stops the work.
 
-mod support;
-
 use std::time::{Duration, Instant};
 
+use crate::support::server::{TestServer, put_class, upload_amcs};
+use crate::support::{sample, sample_clips};
 use motioncost::service::pb::validate_class_event::Event;
 use motioncost::service::pb::{self, graph_service_client::GraphServiceClient};
-use support::server::{TestServer, put_class, upload_amcs};
-use support::{sample, sample_clips};
 use tonic::Code;
 use tonic_types::StatusExt;
 

@@ -2,9 +2,6 @@
 //! limits and load shedding, TLS, graceful shutdown, metrics and logs,
 //! hostile input, a short soak. One test binary, so CI links it once.
 
-#[path = "../support/mod.rs"]
-mod support;
-
 mod auth;
 mod hostile;
 mod limits;

@@ -4,18 +4,16 @@
 //! known sequence (the map from the store, not recomputed), and twenty
 //! times at random moments while uploads and builds are in flight.
 
-mod support;
-
 use std::time::{Duration, Instant};
 
+use crate::support::client::{Client, Metadata};
+use crate::support::process::Served;
+use crate::support::server::{build, class, file_header, put_class, upload_amcs, upload_file};
+use crate::support::{sample, sample_clips};
 use motioncost::service::pb;
-use motioncost::store::{RedbStore, Store};
+use motioncost::store::RedbStore;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use support::client::{Client, Metadata};
-use support::process::Served;
-use support::server::{build, class, file_header, put_class, upload_amcs, upload_file};
-use support::{sample, sample_clips};
 use tokio::sync::oneshot;
 use tonic::Status;
 

@@ -1,19 +1,20 @@
 //! The Python client (`clients/python/example.py`) against a live in-process
 //! server: the proto alone makes a working client in another language.
 //!
-//! Needs `python3` with the packages of `clients/python/requirements.txt`
-//! (`.ci/run` installs them). Without them this test fails and says what
-//! to install: it never skips. `MOTIONCOST_PYTHON` names another
-//! interpreter.
-
-mod support;
+//! The test brings its own Python packages: a virtual environment under
+//! `target/python` (made once with `python3 -m venv`, refreshed when
+//! `clients/python/requirements.txt` changes) with those requirements
+//! installed from PyPI, so that `cargo test` passes on a machine whose
+//! Python has no packages. `MOTIONCOST_PYTHON` names an interpreter that
+//! already has them instead. It never skips: without a Python it fails and
+//! says what is missing.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::server::TestServer;
+use crate::support::server::TestServer;
 
 /// The example uploads, builds a graph of two clips and answers 10,000
 /// queries; a debug-free test build does that in well under a minute.
@@ -23,28 +24,62 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn python() -> String {
-    std::env::var("MOTIONCOST_PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
-/// Fails, with what to install, unless the interpreter imports the
-/// client's packages.
-fn require_python_packages() {
-    let requirements = repo().join("clients/python/requirements.txt");
-    let install = format!("{} -m pip install -r {}", python(), requirements.display());
-    let output = Command::new(python())
-        .args(["-c", "import grpc, grpc_tools, numpy, google.protobuf"])
-        .output()
-        .unwrap_or_else(|e| {
-            panic!(
-                "the Python client test needs `{}` ({e}); install Python 3.11+, then {install}",
-                python()
-            )
-        });
+/// Runs `command`, panicking with its output unless it succeeds.
+fn run_or_panic(command: &mut Command, what: &str) {
+    let output = command.output().unwrap_or_else(|e| panic!("{what}: {e}"));
     assert!(
         output.status.success(),
-        "the Python client test needs grpcio, grpcio-tools, protobuf and numpy in `{}`: {install}\n{}",
-        python(),
+        "{what} failed:\n{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// The interpreter to run the example with: `MOTIONCOST_PYTHON`, or the
+/// test's own virtual environment, made and filled on first use.
+fn python() -> PathBuf {
+    if let Some(given) = std::env::var_os("MOTIONCOST_PYTHON") {
+        return PathBuf::from(given);
+    }
+    let target =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| repo().join("target"), PathBuf::from);
+    let venv = target.join("python");
+    let interpreter = venv.join("bin/python");
+    let requirements = std::fs::read_to_string(repo().join("clients/python/requirements.txt"))
+        .expect("clients/python/requirements.txt");
+    // The requirements the environment was filled from, written last: an
+    // environment cut short by a failed install is made again.
+    let stamp = venv.join("requirements.txt");
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(requirements.as_str()) {
+        return interpreter;
+    }
+    let _ = std::fs::remove_dir_all(&venv);
+    let system = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
+    run_or_panic(
+        Command::new(&system).args(["-m", "venv"]).arg(&venv),
+        &format!("making a virtual environment with `{system} -m venv` (Python 3.11+ with venv)"),
+    );
+    run_or_panic(
+        Command::new(&interpreter)
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
+            .arg(repo().join("clients/python/requirements.txt")),
+        "installing clients/python/requirements.txt from PyPI",
+    );
+    std::fs::write(&stamp, requirements).expect("writing the environment's stamp");
+    interpreter
+}
+
+/// Fails, with what is missing, unless the interpreter imports the
+/// client's packages.
+fn require_python_packages(python: &Path) {
+    let output = Command::new(python)
+        .args(["-c", "import grpc, grpc_tools, numpy, google.protobuf"])
+        .output()
+        .unwrap_or_else(|e| panic!("the Python client test needs `{}`: {e}", python.display()));
+    assert!(
+        output.status.success(),
+        "`{}` lacks grpcio, grpcio-tools, protobuf or numpy (clients/python/requirements.txt):\n{}",
+        python.display(),
         String::from_utf8_lossy(&output.stderr)
     );
 }
@@ -57,9 +92,9 @@ struct Run {
 
 /// Runs `example.py --server ADDR`, killed after `EXAMPLE_TIMEOUT`. Blocks:
 /// call it off the server's runtime threads.
-fn run_example(server: &str) -> Run {
+fn run_example(python: &Path, server: &str) -> Run {
     let script = repo().join("clients/python/example.py");
-    let mut child = Command::new(python())
+    let mut child = Command::new(python)
         .arg(&script)
         .args(["--server", server])
         .current_dir(repo())
@@ -67,7 +102,7 @@ fn run_example(server: &str) -> Run {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap_or_else(|e| panic!("{} {}: {e}", python(), script.display()));
+        .unwrap_or_else(|e| panic!("{} {}: {e}", python.display(), script.display()));
     let drain = |mut pipe: Box<dyn Read + Send>| {
         std::thread::spawn(move || {
             let mut text = String::new();
@@ -138,14 +173,17 @@ fn check_run(run: &Run, addr: &str) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn python_example_runs_against_a_live_server() {
-    require_python_packages();
+    let python = tokio::task::spawn_blocking(python).await.expect("python setup");
+    require_python_packages(&python);
     let server = TestServer::start().await;
     let addr = server.addr().to_string();
     assert!(Path::new(&repo().join("samples/cmu-16/16.asf")).is_file());
 
     let first = {
-        let addr = addr.clone();
-        tokio::task::spawn_blocking(move || run_example(&addr)).await.expect("example thread")
+        let (python, addr) = (python.clone(), addr.clone());
+        tokio::task::spawn_blocking(move || run_example(&python, &addr))
+            .await
+            .expect("example thread")
     };
     // Shown with `cargo test --test python_client -- --nocapture`.
     println!("{}", first.stdout);
@@ -164,8 +202,10 @@ async fn python_example_runs_against_a_live_server() {
     // Again on the same store: the same clips and class, already built, and
     // the same answers.
     let second = {
-        let addr = addr.clone();
-        tokio::task::spawn_blocking(move || run_example(&addr)).await.expect("example thread")
+        let (python, addr) = (python.clone(), addr.clone());
+        tokio::task::spawn_blocking(move || run_example(&python, &addr))
+            .await
+            .expect("example thread")
     };
     check_run(&second, &addr);
     assert!(

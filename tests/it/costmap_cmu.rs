@@ -7,12 +7,11 @@
 //! Graphs and the costlier maps are built once and shared across tests
 //! (`OnceLock`), so the file stays within a few seconds.
 
-mod support;
-
 use motioncost::Control;
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::OnceLock;
 
+use crate::support::{mean_gap, sample};
 use motioncost::costmap::embed::{cell_world_center, path_cost, world_point};
 use motioncost::costmap::motion::DEFAULT_SPEED_TOLERANCE_MPS;
 use motioncost::costmap::reach::{
@@ -27,7 +26,6 @@ use motioncost::costmap::{
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
 use motioncost::mocap::LengthUnit;
-use support::{mean_gap, sample};
 
 /// Straight, left (≈100°) and right (≈88°) walks.
 const WALKS: [&str; 5] = ["16_15", "16_16", "16_17", "16_18", "16_29"];
@@ -52,14 +50,21 @@ fn graph(names: &[&str], label: &str) -> MotionGraph {
         .iter()
         .map(|n| {
             let path = sample(&format!("cmu-16/{n}.amc"));
-            let clip =
-                support::load_clip(&path, LengthUnit::Auto).unwrap_or_else(|e| panic!("{n}: {e}"));
+            let clip = crate::support::load_clip(&path, LengthUnit::Auto)
+                .unwrap_or_else(|e| panic!("{n}: {e}"));
             (clip, Vec::new())
         })
         .collect();
     let params = BuildParams::default();
-    let (prepared, behaviors) = prepare(&clips, &params).expect("clips prepare");
-    let (graph, _) = build(&prepared, behaviors, &params, &Control::new()).expect("graph builds");
+    let (prepared, behaviors) =
+        prepare(&clips, &params.validate().expect("valid build params")).expect("clips prepare");
+    let (graph, _) = build(
+        &prepared,
+        behaviors,
+        &params.validate().expect("valid build params"),
+        &Control::new(),
+    )
+    .expect("graph builds");
     assert_eq!(graph.behaviors, [label], "sidecar labels of {names:?}");
     graph
 }
@@ -557,13 +562,24 @@ fn a_conditioned_map_has_its_own_key() {
 fn dribbler() -> &'static MotionGraph {
     static G: OnceLock<MotionGraph> = OnceLock::new();
     G.get_or_init(|| {
-        let clips: Vec<_> = support::sample_clips("cmu-06-dribble", Some("dribble"))
+        let clips: Vec<_> = crate::support::sample_clips("cmu-06-dribble", Some("dribble"))
             .iter()
-            .map(|p| (support::load_clip(p, LengthUnit::Auto).expect("dribble loads"), Vec::new()))
+            .map(|p| {
+                (crate::support::load_clip(p, LengthUnit::Auto).expect("dribble loads"), Vec::new())
+            })
             .collect();
         let params = BuildParams::default();
-        let (prepared, behaviors) = prepare(&clips, &params).expect("clips prepare");
-        build(&prepared, behaviors, &params, &Control::new()).expect("graph builds").0
+        let (prepared, behaviors) =
+            prepare(&clips, &params.validate().expect("valid build params"))
+                .expect("clips prepare");
+        build(
+            &prepared,
+            behaviors,
+            &params.validate().expect("valid build params"),
+            &Control::new(),
+        )
+        .expect("graph builds")
+        .0
     })
 }
 

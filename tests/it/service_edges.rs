@@ -4,21 +4,19 @@
 //! goes, identical work done once, and the standard health and reflection
 //! services.
 
-#[macro_use]
-mod support;
-
+use crate::on_both_stores;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use crate::support::server::{
+    Backend, TestServer, build, field_of, put_class, slow_map_options, upload_amcs, upload_bytes,
+    wounded,
+};
+use crate::support::{sample, sample_clips, walker};
 use motioncost::service::pb::{
     self, clip_service_client::ClipServiceClient, cost_map_service_client::CostMapServiceClient,
     graph_service_client::GraphServiceClient, query_service_client::QueryServiceClient,
 };
-use support::server::{
-    Backend, TestServer, build, field_of, put_class, slow_map_options, upload_amcs, upload_bytes,
-    wounded,
-};
-use support::{sample, sample_clips, walker};
 use tonic::Code;
 use tonic::transport::Channel;
 
@@ -383,7 +381,9 @@ async fn health_says_not_serving_until_the_store_is_open(store: Backend) {
         .unwrap_err();
     assert_eq!(e.code(), Code::Unavailable, "{e:?}");
     let data = tempfile::tempdir().unwrap();
-    let engine = motioncost::service::Engine::open(&store.config(data.path())).await.unwrap();
+    let config = store.config(data.path());
+    let opened = config.store.open().await.unwrap();
+    let engine = motioncost::service::Engine::new(opened, &config).await.unwrap();
     running.ready(std::sync::Arc::new(engine)).await;
     assert_eq!(health.check(check).await.unwrap().into_inner().status(), ServingStatus::Serving);
     assert_eq!(clip_count(&channel).await, 0);
@@ -517,7 +517,7 @@ async fn doubtful_capture_is_refused_or_named() {
         "{warnings:?}"
     );
     // Now the last build shows the variant empty: PutClass refuses it.
-    let mut class = support::server::class("walker", &ids, vec![frozen]);
+    let mut class = crate::support::server::class("walker", &ids, vec![frozen]);
     class.clips.iter_mut().for_each(|c| c.labels.clear());
     let e = graphs.put_class(pb::PutClassRequest { class: Some(class) }).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");

@@ -1,12 +1,12 @@
 //! Motion graphs on real CMU capture: clip facts, transitions, pruning,
 //! edits and the file format.
 
-mod support;
-
 use std::collections::VecDeque;
 
 use std::sync::{Arc, Mutex};
 
+use crate::support::library::{LOCOMOTION, Spec, library};
+use crate::support::{FrameLevel, sample};
 use motioncost::graph::build::{BuildError, BuildParams, BuildReport, build, prepare};
 use motioncost::graph::distance::{Threshold, Windows};
 use motioncost::graph::edit::{Edit, derive};
@@ -15,11 +15,9 @@ use motioncost::graph::{EdgeKind, MotionGraph, format};
 use motioncost::mocap::resample::resample;
 use motioncost::mocap::{Clip, LengthUnit};
 use motioncost::{Control, Phase, Progress};
-use support::library::{LOCOMOTION, Spec, library};
-use support::{FrameLevel, sample};
 
 fn clip(name: &str) -> Clip {
-    support::load_clip(&sample(&format!("cmu-16/{name}.amc")), LengthUnit::Auto)
+    crate::support::load_clip(&sample(&format!("cmu-16/{name}.amc")), LengthUnit::Auto)
         .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
@@ -59,8 +57,9 @@ fn cmu_turns_heights_and_speeds() {
 fn soldier(names: &[(&str, &str)], params: &BuildParams) -> (MotionGraph, BuildReport) {
     let clips: Vec<(Clip, Vec<String>)> =
         names.iter().map(|(n, l)| (clip(n), vec![l.to_string()])).collect();
-    let (prepared, behaviors) = prepare(&clips, params).unwrap();
-    build(&prepared, behaviors, params, &Control::new()).unwrap()
+    let params = params.validate().expect("valid build params");
+    let (prepared, behaviors) = prepare(&clips, &params).unwrap();
+    build(&prepared, behaviors, &params, &Control::new()).unwrap()
 }
 
 const WALKS: [(&str, &str); 5] =
@@ -254,36 +253,58 @@ fn format_round_trips_deterministically_and_rejects_damage() {
 #[test]
 fn build_rejects_bad_parameters() {
     let clips = vec![(clip("16_15"), vec!["walk".to_string()])];
-    let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).unwrap();
+    let (prepared, behaviors) =
+        prepare(&clips, &BuildParams::default().validate().expect("valid build params")).unwrap();
     for params in [
         BuildParams { window: 0, ..BuildParams::default() },
         BuildParams { fps: f64::NAN, ..BuildParams::default() },
         BuildParams { threshold: Threshold::Percentile(0.0), ..BuildParams::default() },
         BuildParams { threshold: Threshold::Absolute(-1.0), ..BuildParams::default() },
-        BuildParams { window: 500, ..BuildParams::default() },
     ] {
-        assert!(
-            build(&prepared, behaviors.clone(), &params, &Control::new()).is_err(),
-            "{params:?}"
-        );
+        let err = params.validate().unwrap_err();
+        assert!(matches!(err, BuildError::InvalidParameter { .. }), "{params:?}: {err}");
     }
-    assert!(build(&[], vec![], &BuildParams::default(), &Control::new()).is_err());
+    let long_window = BuildParams { window: 500, ..BuildParams::default() }.validate().unwrap();
+    let err = build(&prepared, behaviors.clone(), &long_window, &Control::new()).unwrap_err();
+    assert!(matches!(err, BuildError::ClipTooShort { .. }), "{err}");
+    assert!(
+        build(
+            &[],
+            vec![],
+            &BuildParams::default().validate().expect("valid build params"),
+            &Control::new()
+        )
+        .is_err()
+    );
     // Another skeleton, whatever its joint count, cannot join the graph.
     let bvh = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bvh/small.bvh");
-    let other = support::load_clip(&bvh, LengthUnit::Auto).unwrap();
+    let other = crate::support::load_clip(&bvh, LengthUnit::Auto).unwrap();
     let mixed = vec![(clip("16_15"), vec!["walk".to_string()]), (other, vec!["walk".to_string()])];
-    let (prepared, behaviors) = prepare(&mixed, &BuildParams::default()).unwrap();
-    let err = build(&prepared, behaviors, &BuildParams::default(), &Control::new()).unwrap_err();
+    let (prepared, behaviors) =
+        prepare(&mixed, &BuildParams::default().validate().expect("valid build params")).unwrap();
+    let err = build(
+        &prepared,
+        behaviors,
+        &BuildParams::default().validate().expect("valid build params"),
+        &Control::new(),
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("small.bvh"), "{err}");
     // Clips whose parts disagree, or with a position that is not finite,
     // are named, not panicked over.
-    let (prepared, behaviors) = prepare(&clips, &BuildParams::default()).unwrap();
+    let (prepared, behaviors) =
+        prepare(&clips, &BuildParams::default().validate().expect("valid build params")).unwrap();
     let mut short_labels = prepared.clone();
     short_labels[0].labels.pop();
     let mut not_finite = prepared.clone();
     not_finite[0].poses.positions[40].y = f64::NAN;
     for broken in [short_labels, not_finite] {
-        let err = build(&broken, behaviors.clone(), &BuildParams::default(), &Control::new());
+        let err = build(
+            &broken,
+            behaviors.clone(),
+            &BuildParams::default().validate().expect("valid build params"),
+            &Control::new(),
+        );
         let err = err.unwrap_err();
         assert!(
             matches!(err, BuildError::BadClip { .. }) && err.to_string().contains("16_15"),
@@ -352,7 +373,13 @@ fn near_static_clips_cannot_starve_locomotion() {
     let seen: Arc<Mutex<Vec<Progress>>> = Arc::default();
     let sink = Arc::clone(&seen);
     let control = Control::new().with_progress(move |p| sink.lock().expect("sink").push(p));
-    let (mixed, report) = build(&lib.clips, lib.behaviors.clone(), &params, &control).unwrap();
+    let (mixed, report) = build(
+        &lib.clips,
+        lib.behaviors.clone(),
+        &params.validate().expect("valid build params"),
+        &control,
+    )
+    .unwrap();
     let capped: Vec<&str> = report
         .blocks
         .iter()
@@ -361,8 +388,13 @@ fn near_static_clips_cannot_starve_locomotion() {
         .collect();
     assert!(!capped.is_empty(), "standing clips fill their blocks' caps");
     for (behavior, _) in LOCOMOTION {
-        let (alone, _) =
-            build(&lib.only(behavior), lib.behaviors.clone(), &params, &Control::new()).unwrap();
+        let (alone, _) = build(
+            &lib.only(behavior),
+            lib.behaviors.clone(),
+            &params.validate().expect("valid build params"),
+            &Control::new(),
+        )
+        .unwrap();
         assert!(FrameLevel::of(&mixed, behavior) == FrameLevel::of(&alone, behavior), "{behavior}");
         let kept = report.coverage.behavior(behavior).unwrap();
         let inner = lib.inner_frames(behavior);

@@ -2,14 +2,12 @@
 //! ephemeral port, the real binary as a subprocess, and the local commands
 //! as the reference the answers must match.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use crate::support::sample;
+use crate::support::server::TestServer;
 use serde_json::Value;
-use support::sample;
-use support::server::TestServer;
 
 const WALKS: [&str; 5] = ["15", "16", "17", "18", "29"];
 const RUNS: [&str; 7] = ["35", "36", "41", "43", "51", "53", "55"];

@@ -1,12 +1,14 @@
 //! The service end to end: the real server on a real port, talked to
 //! through the generated clients, checked against the library.
 
-#[macro_use]
-mod support;
-
+use crate::on_both_stores;
 use std::f64::consts::PI;
 use std::time::Duration;
 
+use crate::support::server::{
+    Backend, TestServer, build as build_class, class, field_of, put_class, upload_amcs, wounded,
+};
+use crate::support::{load_clip, sample, sample_clips};
 use motioncost::Control;
 use motioncost::costmap::embed::path_cost;
 use motioncost::costmap::reach::{
@@ -27,10 +29,6 @@ use motioncost::service::pb::{
     query_service_client::QueryServiceClient,
 };
 use rand::{RngExt, SeedableRng};
-use support::server::{
-    Backend, TestServer, build as build_class, class, field_of, put_class, upload_amcs, wounded,
-};
-use support::{load_clip, sample, sample_clips};
 use tonic::Code;
 use tonic::transport::Channel;
 
@@ -56,8 +54,15 @@ fn library_soldier() -> (MotionGraph, MotionGraph) {
         .map(|p| (load_clip(p, LengthUnit::Auto).expect("sample loads"), Vec::new()))
         .collect();
     let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
-    let (prepared, behaviors) = prepare(&clips, &params).expect("prepare");
-    let (graph, _) = build(&prepared, behaviors, &params, &Control::new()).expect("build");
+    let (prepared, behaviors) =
+        prepare(&clips, &params.validate().expect("valid build params")).expect("prepare");
+    let (graph, _) = build(
+        &prepared,
+        behaviors,
+        &params.validate().expect("valid build params"),
+        &Control::new(),
+    )
+    .expect("build");
     let edits = [Edit::DisableBehavior("run".into()), Edit::MaxSpeed(1.6)];
     let hurt = derive(&graph, "soldier/wounded", &edits).expect("wounded");
     (graph, hurt)
@@ -154,10 +159,14 @@ async fn upload_define_build_with_progress_then_read_back(store: Backend) {
     let channel = server.channel().await;
     let ids = upload_soldier(&channel).await;
     assert_eq!(ids.len(), 18);
-    let retried =
-        support::server::upload_file(&channel, &sample("cmu-16/16.asf"), pb::ClipFormat::Asf, "")
-            .await
-            .expect("retry");
+    let retried = crate::support::server::upload_file(
+        &channel,
+        &sample("cmu-16/16.asf"),
+        pb::ClipFormat::Asf,
+        "",
+    )
+    .await
+    .expect("retry");
     assert!(!retried.created, "a retried upload is the same clip");
 
     let mut clips = pb::clip_service_client::ClipServiceClient::new(channel.clone());
@@ -590,7 +599,7 @@ async fn a_restart_keeps_everything_and_maps_come_from_the_store(store: Backend)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_upgrade_rebuilds_old_graphs_and_recomputes_old_maps() {
     use motioncost::digest::Digest;
-    use motioncost::store::{RedbStore, Store};
+    use motioncost::store::RedbStore;
     use std::sync::atomic::Ordering::Relaxed;
     let temp = tempfile::tempdir().unwrap();
     let config = Backend::Redb.config(temp.path());

@@ -1,0 +1,182 @@
+//! A class version's graphs: held in memory, loaded from the store, or
+//! built once however many ask (and, over a shared store, by one replica
+//! of all). A graph an older clip reader built is rebuilt on first use.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+use super::{Engine, Job, ModelRef, ServiceResult};
+use crate::control::Control;
+use crate::mocap::{Clip, Limits, READER_VERSION};
+use crate::service::classes::{BuiltClass, StoredClip, build_class, load_class};
+use crate::service::error::ServiceError;
+use crate::service::shared::Turn;
+use crate::store::{ClassRecord, Store};
+
+/// What the store holds of a class version's graphs.
+pub(super) enum Stored {
+    Built(Arc<BuiltClass>),
+    /// Built from clips an older reader read: to be built again.
+    Stale,
+    Absent,
+}
+
+/// Reads every clip of `record` from `store`, with its skeleton, checking
+/// `control` between clips: the build's inputs, fetched before the build
+/// takes a place on the pool.
+pub(super) async fn fetch_clips(
+    store: &Store,
+    record: &ClassRecord,
+    control: &Control,
+) -> ServiceResult<Vec<StoredClip>> {
+    let mut clips = Vec::with_capacity(record.definition.clips.len());
+    for class_clip in &record.definition.clips {
+        control.check().map_err(crate::Error::from)?;
+        let id = &class_clip.clip_id;
+        let missing = || ServiceError::NotFound { what: "clip", name: id.clone() };
+        let clip = store.clip(id).await?.ok_or_else(missing)?;
+        let bytes = store.clip_bytes(id).await?.ok_or_else(missing)?;
+        let skeleton = match &clip.skeleton {
+            Some(sid) => Some(store.clip_bytes(sid).await?.ok_or_else(|| {
+                ServiceError::NotFound { what: "skeleton clip", name: sid.clone() }
+            })?),
+            None => None,
+        };
+        clips.push(StoredClip { record: clip, bytes, skeleton, labels: class_clip.labels.clone() });
+    }
+    Ok(clips)
+}
+
+/// Parses fetched clips, checking `control` between them; each clip's
+/// bytes are let go once parsed.
+pub(super) fn parse_clips(
+    stored: Vec<StoredClip>,
+    limits: &Limits,
+    control: &Control,
+) -> ServiceResult<Vec<(Clip, Vec<String>)>> {
+    stored
+        .into_iter()
+        .map(|clip| {
+            control.check().map_err(crate::Error::from)?;
+            Ok((clip.parse(limits)?, clip.labels))
+        })
+        .collect()
+}
+
+impl Engine {
+    /// The graph a model names: its built class and the graph's index.
+    pub async fn graph(&self, model: &ModelRef) -> ServiceResult<(Arc<BuiltClass>, usize)> {
+        let class = self.built(&model.class).await?;
+        let index = class.graph(&model.variant)?;
+        Ok((class, index))
+    }
+
+    /// The built graphs of the class's current version or, when it changed
+    /// since, of the last version built while this server ran.
+    pub async fn latest_built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
+        match self.built(name).await {
+            Err(ServiceError::NotBuilt { class, version }) => match self.built.get(name) {
+                Some(older) => Ok(Arc::clone(&older)),
+                None => Err(ServiceError::NotBuilt { class, version }),
+            },
+            found => found,
+        }
+    }
+
+    /// The built graphs of the class's current version, from memory or the
+    /// store. A graph an older clip reader built ([`READER_VERSION`]) is
+    /// rebuilt here, on first use, and waited for.
+    pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
+        let record = self.class(name).await?;
+        match self.built_for(&record).await? {
+            Stored::Built(b) => Ok(b),
+            Stored::Stale => self.build(name).await?.finished().await,
+            Stored::Absent => {
+                Err(ServiceError::NotBuilt { class: name.to_string(), version: record.version })
+            }
+        }
+    }
+
+    /// The built graphs of `record`'s version, if built: from memory, or
+    /// loaded from the store.
+    pub(super) async fn built_for(&self, record: &ClassRecord) -> ServiceResult<Stored> {
+        let (name, version) = (&record.definition.name, record.version);
+        if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
+            return Ok(Stored::Built(Arc::clone(&b)));
+        }
+        let Some(stored) = self.store.graph(name, version).await? else {
+            return Ok(Stored::Absent);
+        };
+        if stored.reader_version < READER_VERSION {
+            tracing::info!(
+                class = %name,
+                version,
+                reader = stored.reader_version,
+                "stored graph was built from clips read by an older reader; rebuilding"
+            );
+            return Ok(Stored::Stale);
+        }
+        let record = record.clone();
+        let built = Arc::new(self.pool.run(move || load_class(&record, stored)).await?);
+        self.built.insert(name.clone(), Arc::clone(&built));
+        Ok(Stored::Built(built))
+    }
+
+    /// Builds the class's current version, or finds it built. When other
+    /// replicas share the store, the build is claimed there first, and a
+    /// build another replica is running is waited for rather than redone.
+    /// The clips are read from the store before the build takes its place
+    /// on the pool.
+    pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
+        let record = self.class(name).await?;
+        if let Stored::Built(built) = self.built_for(&record).await? {
+            return Ok(Job::Ready(built));
+        }
+        let (store, limits, built, counts, claims, pool) = (
+            self.store.clone(),
+            self.limits,
+            Arc::clone(&self.built),
+            Arc::clone(&self.counts),
+            self.claims.clone(),
+            self.pool.clone(),
+        );
+        let key = (name.to_string(), record.version);
+        let claim = format!("graph/{}/{}", record.version, name);
+        let job = self.builds.start(key, &self.pool, move |control, admission| async move {
+            let (class, version) = (record.definition.name.clone(), record.version);
+            // Another replica's build counts once it is of this reader.
+            let (in_store, class) = (&store, &class);
+            let current = move || async move {
+                let stored = in_store.graph(class, version).await?;
+                Ok(stored.filter(|g| g.reader_version >= READER_VERSION))
+            };
+            let class = match claims.find_or_claim(claim, &control, current).await? {
+                Turn::Found(stored) => {
+                    let record = record.clone();
+                    pool.run_admitted(admission, move || load_class(&record, stored)).await?
+                }
+                Turn::Mine(_claim) => {
+                    let inputs = fetch_clips(&store, &record, &control).await?;
+                    let started = Instant::now();
+                    let control = control.clone();
+                    let (class, graph) = pool
+                        .run_admitted(admission, move || {
+                            counts.builds_run.fetch_add(1, Ordering::Relaxed);
+                            let clips = parse_clips(inputs, &limits, &control)?;
+                            build_class(&record, &clips, &control)
+                        })
+                        .await?;
+                    store.put_graph(graph).await?;
+                    metrics::histogram!(crate::service::observe::BUILD_SECONDS)
+                        .record(started.elapsed());
+                    class
+                }
+            };
+            let class = Arc::new(class);
+            built.insert(class.name.clone(), Arc::clone(&class));
+            Ok(class)
+        })?;
+        Ok(Job::Running(job))
+    }
+}
