@@ -409,8 +409,7 @@ async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usiz
     let skeleton_id = skeleton.clip.expect("clip").id;
     for path in sample_clips("cmu-16", None) {
         let text = std::fs::read_to_string(&path).expect("sample");
-        let mut sidecar = path.as_os_str().to_owned();
-        sidecar.push(".labels");
+        let sidecar = motioncost::mocap::files::sidecar_path(&path);
         let label_ranges = std::fs::read_to_string(&sidecar).unwrap_or_default();
         for copy in 0..COPIES {
             let bytes = big_amc(&text, 0, &format!("copy {copy}"));

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 
+use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::labels::{self, is_label};
 use motioncost::mocap::{
     Clip, ClipFormat, ClipHeader, LengthUnit, Limits, ParseError, ParseErrorKind, asf, read_clip,
@@ -152,30 +153,4 @@ fn open(path: &Path) -> Result<File, ParseError> {
         ParseError::whole_file(ParseErrorKind::Io(e.to_string()))
             .in_file(path.display().to_string())
     })
-}
-
-/// Where a clip's labels sidecar would be: `PATH.labels`.
-#[must_use]
-pub fn sidecar_path(clip: &Path) -> PathBuf {
-    let mut sidecar = clip.as_os_str().to_owned();
-    sidecar.push(".labels");
-    PathBuf::from(sidecar)
-}
-
-/// The skeleton of an AMC clip when none is named: the CMU sibling
-/// `SUBJECT.asf` (`16_35.amc` → `16.asf`), or the only `.asf` in the folder.
-pub fn find_skeleton(amc: &Path) -> Option<PathBuf> {
-    let dir = amc.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let stem = amc.file_stem()?.to_str()?;
-    let subject = stem.split('_').next()?;
-    let sibling = dir.join(format!("{subject}.asf"));
-    if sibling.is_file() {
-        return Some(sibling);
-    }
-    let mut found =
-        std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| {
-            p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("asf"))
-        });
-    let first = found.next()?;
-    found.next().is_none().then_some(first)
 }

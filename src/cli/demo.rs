@@ -16,7 +16,7 @@ use super::costmap::{MapOptions, MotionArgs, PAPER_CELLS, PAPER_SIZE_M, compute,
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
 use super::output::{Output, round};
-use super::query::{reach, reach_json, write_difference_png};
+use super::query::{reach, reach_json, situation, write_reach_png};
 use super::samples_dir;
 use motioncost::costmap::reach::{DEFAULT_SPREAD_S, ReachParams, Rule, Scoring};
 use motioncost::costmap::render::Panel;
@@ -175,24 +175,18 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         margin_s: 0.2,
         scoring: Scoring::NearTarget { x: 8.0, y: 0.0 },
     };
-    let (reach_first, maps) = reach(
+    let defenders = std::slice::from_ref(&defender);
+    let scene = situation(
         &dribbler,
-        std::slice::from_ref(&defender),
+        defenders,
         &options(Exact),
-        &params,
+        params,
         Rule::Deterministic,
         DEFAULT_SPREAD_S,
     )?;
+    let (reach_first, maps) = reach(&scene)?;
     let reach_png = out.join("reach.png");
-    let defenders = std::slice::from_ref(&defender);
-    write_difference_png(
-        &reach_png,
-        "dribbler vs defender",
-        &dribbler,
-        defenders,
-        &maps,
-        &reach_first,
-    )?;
+    write_reach_png(&reach_png, &scene, &maps, &reach_first)?;
 
     let mut reach_summary = reach_json(&reach_first);
     reach_summary["qualifying_cells"] = json!(reach_first.cells.len());

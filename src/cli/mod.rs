@@ -19,6 +19,9 @@ mod validate;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+use motioncost::mocap::Limits;
+use motioncost::mocap::files::sidecar_path;
+use motioncost::mocap::labels::names_in;
 pub use serve::LogFormat;
 
 /// motioncost: physical-capability models from motion capture.
@@ -84,14 +87,10 @@ pub fn sample_clips(folder: &str, behavior: Option<&str>) -> std::io::Result<Vec
         if !is_clip {
             continue;
         }
-        let mut sidecar = path.clone().into_os_string();
-        sidecar.push(".labels");
-        let wanted = match behavior {
-            None => true,
-            Some(b) => {
-                std::fs::read_to_string(&sidecar).is_ok_and(|l| l.lines().any(|l| l.trim() == b))
-            }
-        };
+        let wanted = behavior.is_none_or(|b| {
+            let text = std::fs::read_to_string(sidecar_path(&path)).unwrap_or_default();
+            names_in(&text, &Limits::default()).iter().any(|l| l == b)
+        });
         if wanted {
             clips.push(path);
         }

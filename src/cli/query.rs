@@ -4,23 +4,21 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Args;
 use serde_json::{Value, json};
 
 use super::args::{ActorArg, parse_point, parse_pose};
-use super::costmap::{MapOptions, compute};
+use super::costmap::{MapOptions, compute, flag_error};
 use super::graph::read_graph;
 use super::output::{Output, round};
-use motioncost::costmap::embed::cell_world_center;
 use motioncost::costmap::reach::{
-    Actor, ChanceMap, DEFAULT_SPREAD_S, Noisy, ReachFirst, ReachParams, Rule, Scoring,
-    difference_map, opponent_grid, reach_first_noisy,
+    Contestant, DEFAULT_SPREAD_S, ReachFirst, ReachParams, Rule, Scoring, Situation,
 };
-use motioncost::costmap::render::{ChancePanel, DifferencePanel, render_chance, render_difference};
-use motioncost::costmap::select::{Selection, goal_grid, select_behavior};
-use motioncost::costmap::{CostMap, MapLimits, MapRequest};
-use motioncost::graph::{GroundPose, MotionGraph};
+use motioncost::costmap::render::reach_picture;
+use motioncost::costmap::select::{Selection, plan_select, select_behavior};
+use motioncost::costmap::{CostMap, CostMapError, MapLimits};
+use motioncost::graph::MotionGraph;
 
 #[derive(Debug, Args)]
 pub struct ReachArgs {
@@ -131,124 +129,69 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
     let params =
         ReachParams { action_s: args.terms.action_time, margin_s: args.terms.margin, scoring };
     let (rule, spread_s) = (args.terms.rule(), args.terms.local_spread_s());
-    let (result, maps) = reach(&agent, &opponents, &args.map, &params, rule, spread_s)?;
+    let situation = situation(&agent, &opponents, &args.map, params, rule, spread_s)?;
+    let (result, maps) = reach(&situation)?;
     if let Some(png) = &args.png {
-        let title = format!("{} vs {} opponent(s)", agent.behavior, opponents.len());
-        match rule {
-            Rule::Deterministic => {
-                write_difference_png(png, &title, &agent, &opponents, &maps, &result)?;
-            }
-            Rule::Probabilistic => {
-                let title = format!("p_first, sigma {spread_s} s");
-                write_chance_png(png, &title, &agent, &opponents, &maps[0], &result)?;
-            }
-        }
+        write_reach_png(png, &situation, &maps, &result)?;
     }
-    let mut summary = reach_json(&result);
-    if rule == Rule::Probabilistic {
-        // Every cell of the grid: those the agent cannot reach last, with
-        // no arrival time and no chance.
-        if let Some(cells) = summary["cells"].as_array_mut() {
-            cells.extend(unreached_cells(&maps[0], agent.pose, &params.scoring));
-        }
-    }
-    Output::from_flag(args.json).print(&summary);
+    Output::from_flag(args.json).print(&reach_json(&result));
     Ok(())
 }
 
-/// The cells of the agent's `map` it cannot reach, as `reach` prints
-/// cells: no times, `p_first` 0.
-fn unreached_cells(map: &CostMap, pose: GroundPose, scoring: &Scoring) -> Vec<Value> {
-    let g = &map.grid;
-    (0..g.cells_y)
-        .flat_map(|row| (0..g.cells_x).map(move |col| (col, row)))
-        .filter(|&(col, row)| map.seconds(col, row).is_none())
-        .map(|(col, row)| {
-            let (x, y) = cell_world_center(g, pose, col, row);
-            json!({
-                "x": round(x, 4),
-                "y": round(y, 4),
-                "self_s": null,
-                "margin_s": null,
-                "score": round(scoring.score((x, y)), 6),
-                "p_first": 0.0,
-            })
-        })
-        .collect()
-}
-
-/// Writes the probabilistic reach-first picture: `p_first` per cell, the
-/// best boxed. `map` is the agent's.
-pub fn write_chance_png(
-    path: &std::path::Path,
-    title: &str,
-    agent: &ActorArg,
-    opponents: &[ActorArg],
-    map: &CostMap,
-    result: &ReachFirst,
-) -> anyhow::Result<()> {
-    let poses: Vec<_> = opponents.iter().map(|o| o.pose).collect();
-    let chance = ChanceMap::new(Actor { map, pose: agent.pose }, &poses, result);
-    let file =
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let panel = ChancePanel { title, chance: &chance, obstacles: &[] };
-    render_chance(&panel, std::io::BufWriter::new(file))
-        .with_context(|| format!("rendering {}", path.display()))
-}
-
-/// Writes the reach-first picture: who gets where first, qualifying cells
-/// boxed. `maps` are the agent's then each opponent's, as [`reach`] returns.
-pub fn write_difference_png(
-    path: &std::path::Path,
-    title: &str,
-    agent: &ActorArg,
-    opponents: &[ActorArg],
-    maps: &[CostMap],
-    result: &ReachFirst,
-) -> anyhow::Result<()> {
-    let actors: Vec<Actor<'_>> =
-        opponents.iter().zip(&maps[1..]).map(|(o, map)| Actor { map, pose: o.pose }).collect();
-    let diff = difference_map(Actor { map: &maps[0], pose: agent.pose }, &actors)?;
-    let qualifying: Vec<(usize, usize)> = result.cells.iter().map(|c| (c.col, c.row)).collect();
-    let file =
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let panel = DifferencePanel { title, diff: &diff, qualifying: &qualifying, obstacles: &[] };
-    render_difference(&panel, std::io::BufWriter::new(file))
-        .with_context(|| format!("rendering {}", path.display()))
-}
-
-/// Maps for the agent (on the requested grid) and for each opponent (on a
-/// grid with the same cells, grown to cover the agent's whole grid from
-/// where the opponent stands, so no cell counts as out of its reach merely
-/// for lying off its map), then reach first over the agent's cells under
-/// `rule`, everyone's arrival times spread by `spread_s`.
-pub fn reach(
+/// The situation the flags describe: the core's, over graph files.
+pub fn situation(
     agent: &ActorArg,
     opponents: &[ActorArg],
     options: &MapOptions,
-    params: &ReachParams,
+    params: ReachParams,
     rule: Rule,
     spread_s: f64,
-) -> anyhow::Result<(ReachFirst, Vec<CostMap>)> {
-    if options.motion.speed.is_some() {
-        bail!(
+) -> anyhow::Result<Situation<PathBuf>> {
+    let contestant = |a: &ActorArg| Contestant {
+        model: a.graph.clone(),
+        behavior: a.behavior.clone(),
+        pose: a.pose,
+        motion: a.motion,
+        spread_s,
+    };
+    Ok(Situation {
+        agent: contestant(agent),
+        opponents: opponents.iter().map(contestant).collect(),
+        spec: options.spec(None)?,
+        params,
+        rule,
+    })
+}
+
+/// Writes the picture of the answer (see [`reach_picture`]).
+pub fn write_reach_png(
+    path: &std::path::Path,
+    situation: &Situation<PathBuf>,
+    maps: &[CostMap],
+    result: &ReachFirst,
+) -> anyhow::Result<()> {
+    let maps: Vec<&CostMap> = maps.iter().collect();
+    let bytes = reach_picture(situation, &maps, result)
+        .with_context(|| format!("rendering {}", path.display()))?;
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The maps the core plans for `situation`, computed from their graph
+/// files (each read once), then its answer; the maps are the agent's,
+/// then each opponent's.
+pub fn reach(situation: &Situation<PathBuf>) -> anyhow::Result<(ReachFirst, Vec<CostMap>)> {
+    let plan = situation.plan(max_cells()).map_err(|e| match &e {
+        CostMapError::InvalidParameter { field, .. } if field == "current" => anyhow::anyhow!(
             "--speed: in reach each actor moves its own way: GRAPH:BEHAVIOR:x,y,heading@SPEED[,TURN_RATE]"
-        );
-    }
+        ),
+        _ => flag_error(e),
+    })?;
     let mut graphs = Graphs::default();
-    let mut mine = options.request(&agent.behavior, None)?;
-    mine.motion = agent.motion;
-    let mut maps = vec![compute(graphs.get(&agent.graph)?, &mine)?.map];
-    for o in opponents {
-        let mut request = options.request(&o.behavior, None)?;
-        request.grid = opponent_grid(&mine.grid, agent.pose, o.pose, max_cells())?;
-        request.motion = o.motion;
-        maps.push(compute(graphs.get(&o.graph)?, &request)?.map);
+    let mut maps = Vec::with_capacity(plan.len());
+    for (graph, request) in &plan {
+        maps.push(compute(graphs.get(graph)?, request)?.map);
     }
-    let noisy = |map, pose| Noisy { actor: Actor { map, pose }, spread_s };
-    let actors: Vec<Noisy<'_>> =
-        opponents.iter().zip(&maps[1..]).map(|(o, map)| noisy(map, o.pose)).collect();
-    let result = reach_first_noisy(noisy(&maps[0], agent.pose), &actors, params, rule)?;
+    let result = situation.finish(&maps.iter().collect::<Vec<_>>())?;
     Ok((result, maps))
 }
 
@@ -281,14 +224,17 @@ pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
     let graph = read_graph(&args.graph)?;
     let from = parse_pose(&args.from).context("--from")?;
     let to = parse_point(&args.to).context("--to")?;
-    if args.behaviors.is_empty() {
-        bail!("--behaviors: name at least one behavior");
-    }
-    let mut maps = Vec::with_capacity(args.behaviors.len());
-    for behavior in &args.behaviors {
-        let mut request: MapRequest = args.map.request(behavior, None)?;
-        request.grid = goal_grid(&request.grid, from, to, max_cells())?;
-        maps.push(compute(&graph, &request)?.map);
+    let spec = args.map.spec(None)?;
+    let plan =
+        plan_select(&spec, &args.behaviors, from, to, max_cells()).map_err(|e| match &e {
+            CostMapError::InvalidParameter { field, .. } if field == "behaviors" => {
+                anyhow::anyhow!("--behaviors: name at least one behavior")
+            }
+            _ => flag_error(e),
+        })?;
+    let mut maps = Vec::with_capacity(plan.len());
+    for request in &plan {
+        maps.push(compute(&graph, request)?.map);
     }
     let named: Vec<(&str, &CostMap)> =
         args.behaviors.iter().map(String::as_str).zip(&maps).collect();

@@ -15,9 +15,9 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 
-use super::clips::{find_skeleton, sidecar_path};
 use super::sample_clips;
 use super::serve_options::{self, LimitArgs, TlsArgs};
+use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::{ClipFormat, LengthUnit};
 use motioncost::service::engine::Upload;
 use motioncost::service::observe::Exporter;

@@ -161,6 +161,8 @@ pub enum QueryError {
         anchor.x, anchor.y, anchor.heading, pose.x, pose.y, pose.heading
     )]
     Anchored { what: String, anchor: GroundPose, pose: GroundPose },
+    #[error("{got} maps given for a situation of {expected} actors")]
+    Maps { expected: usize, got: usize },
 }
 
 /// Refuses a non-finite number.

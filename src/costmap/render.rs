@@ -19,6 +19,7 @@
 pub(crate) mod canvas;
 mod chance;
 pub(crate) mod scale;
+mod situation;
 mod track;
 
 use std::io::Write;
@@ -33,6 +34,7 @@ use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
 pub use chance::{ChancePanel, render_chance};
 use scale::{DIVERGING, VIRIDIS, ramp, ticks, unit};
+pub use situation::reach_picture;
 pub use track::{TrackPanel, render_tracks};
 
 pub const BACKGROUND: Rgb = [255, 255, 255];

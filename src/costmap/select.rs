@@ -5,8 +5,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::compute::MapRequest;
 use super::embed::{Embedding, QueryError, check_finite, check_map, check_pose};
 use super::grid::{CostMap, GridSpec};
+use super::spec::MapSpec;
+use super::unroll::CostMapError;
 use crate::graph::GroundPose;
 use crate::limit::LimitExceeded;
 
@@ -48,6 +51,40 @@ pub fn goal_grid(
     max_cells: usize,
 ) -> Result<GridSpec, LimitExceeded> {
     grid.covering((goal.0 - start.x).hypot(goal.1 - start.y), max_cells)
+}
+
+/// The maps a selection needs: one per behavior, in order, each on the
+/// spec's grid grown to reach `goal` from `start` (see [`goal_grid`]).
+/// The caller finds or computes them, then [`select_behavior`] finishes.
+///
+/// # Errors
+/// No behavior; a spec with an environment (a selection reads its maps at
+/// a pose of its own, so they are open ones); the spec's own error, or a
+/// grid past `max_cells` a side.
+pub fn plan_select(
+    spec: &MapSpec,
+    behaviors: &[String],
+    start: GroundPose,
+    goal: (f64, f64),
+    max_cells: usize,
+) -> Result<Vec<MapRequest>, CostMapError> {
+    if behaviors.is_empty() {
+        return Err(CostMapError::invalid("behaviors", "name at least one behavior"));
+    }
+    if spec.environment.is_some() {
+        return Err(CostMapError::invalid(
+            "environment",
+            "select answers on open maps; compute maps with obstacles one at a time",
+        ));
+    }
+    behaviors
+        .iter()
+        .map(|behavior| {
+            let mut request = spec.request(behavior)?;
+            request.grid = goal_grid(&request.grid, start, goal, max_cells)?;
+            Ok(request)
+        })
+        .collect()
 }
 
 /// Costs of reaching world point `goal` from world pose `start` with each

@@ -133,6 +133,15 @@ pub fn is_label(label: &str) -> bool {
         && label.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '/'))
 }
 
+/// Every label a sidecar's `text` names, on whole-clip and range lines
+/// alike, sorted; none for text that does not parse as a sidecar.
+#[must_use]
+pub fn names_in(text: &str, limits: &Limits) -> Vec<String> {
+    parse(text.as_bytes(), usize::MAX, limits)
+        .map(|labels| labels.names().into_iter().map(str::to_string).collect())
+        .unwrap_or_default()
+}
+
 /// Words of a label that name moving forward on foot.
 const FORWARD_GAITS: [&str; 9] =
     ["walk", "run", "jog", "sprint", "sneak", "dribble", "march", "stride", "locomotion"];

@@ -24,6 +24,7 @@ pub mod asf;
 mod body;
 pub mod bvh;
 mod error;
+pub mod files;
 pub mod fk;
 mod ground;
 pub mod ingest;

@@ -120,14 +120,19 @@ fn finite(v: f64, field: impl FnOnce() -> String) -> ServiceResult<f64> {
     }
 }
 
-/// The map a request describes for `behavior`: its options spelled as the
-/// library's [`MapSpec`] (absent or zero values are the spec's defaults),
-/// checked there, errors naming the field within `field` (`options`).
+/// The map a request describes for `behavior` (see [`map_spec`]).
 pub fn map_request(
     behavior: &str,
     options: Option<&pb::MapOptions>,
     field: &str,
 ) -> ServiceResult<MapRequest> {
+    map_spec(options, field)?.request(behavior).map_err(|e| in_message(field, e))
+}
+
+/// A request's map options spelled as the library's [`MapSpec`] (absent or
+/// zero values are the spec's defaults), not yet checked: the spec checks
+/// itself, its errors naming the field within `field` (`options`).
+pub fn map_spec(options: Option<&pb::MapOptions>, field: &str) -> ServiceResult<MapSpec> {
     let options = options.cloned().unwrap_or_default();
     let defaults = MapSpec::default();
     let grid = options.grid.unwrap_or_default();
@@ -158,7 +163,7 @@ pub fn map_request(
     };
     let environment =
         options.environment.as_ref().map(|e| environment(e, &format!("{field}.environment")));
-    let spec = MapSpec {
+    Ok(MapSpec {
         size_m: if grid.size_m == 0.0 { defaults.size_m } else { grid.size_m },
         cells: if grid.cells == 0 { defaults.cells } else { grid.cells as usize },
         algorithm,
@@ -166,12 +171,11 @@ pub fn map_request(
         max_depth_frames: options.max_depth_frames,
         environment: environment.transpose()?,
         motion: options.current.as_ref().map(motion_state),
-    };
-    spec.request(behavior).map_err(|e| in_message(field, e))
+    })
 }
 
 /// A map-spec error, its field named within the request message `field`.
-fn in_message(field: &str, e: CostMapError) -> ServiceError {
+pub fn in_message(field: &str, e: CostMapError) -> ServiceError {
     match e {
         CostMapError::InvalidParameter { field: inner, reason } => {
             ServiceError::invalid(format!("{field}.{inner}"), reason)

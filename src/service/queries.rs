@@ -6,7 +6,9 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::cache::ServedMap;
-use super::convert::{Element, map_request, model, named, point, pose, required};
+use super::convert::{
+    Element, in_message, map_request, map_spec, model, named, point, pose, required,
+};
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
@@ -15,8 +17,8 @@ use super::reach::answer_reach;
 use super::server::EngineSlot;
 use super::stream::{EventStream, Inbound, StreamLimits, channel, deadline};
 use crate::costmap::embed::path_cost;
-use crate::costmap::select::{goal_grid, select_behavior};
-use crate::costmap::{CostMap, MapRequest};
+use crate::costmap::select::{plan_select, select_behavior};
+use crate::costmap::{CostMap, CostMapError, MapRequest};
 
 pub struct Queries {
     pub engine: EngineSlot,
@@ -112,25 +114,26 @@ impl QueryService for Queries {
         let engine = self.engine.get()?;
         let r = request.into_inner();
         named(&r.class_name, "class_name")?;
-        if r.behaviors.is_empty() {
-            return Err(ServiceError::invalid("behaviors", "name at least one behavior").into());
-        }
         at_most("behaviors", r.behaviors.len())?;
-        open_only(r.options.as_ref())?;
         let start = pose(r.start.as_ref(), "start")?;
         let goal = point(r.goal.as_ref(), "goal")?;
-        let mut maps = Vec::with_capacity(r.behaviors.len());
-        for behavior in &r.behaviors {
+        let spec = map_spec(r.options.as_ref(), "options")?;
+        let max_cells = engine.map_limits().max_cells_per_side;
+        let plan =
+            plan_select(&spec, &r.behaviors, start, goal, max_cells).map_err(|e| match e {
+                CostMapError::InvalidParameter { field, reason } if field == "behaviors" => {
+                    ServiceError::invalid(field, reason)
+                }
+                e => in_message("options", e),
+            })?;
+        let mut maps = Vec::with_capacity(plan.len());
+        for request in &plan {
             let model = ModelRef {
                 class: r.class_name.clone(),
                 variant: r.variant.clone(),
-                behavior: behavior.clone(),
+                behavior: request.behavior.clone(),
             };
-            let mut request = map_request(behavior, r.options.as_ref(), "options")?;
-            let max_cells = engine.map_limits().max_cells_per_side;
-            request.grid =
-                goal_grid(&request.grid, start, goal, max_cells).map_err(ServiceError::from)?;
-            maps.push(engine.map_now(&model, &request).await?.map);
+            maps.push(engine.map_now(&model, request).await?.map);
         }
         let named_maps: Vec<(&str, &CostMap)> = r
             .behaviors
@@ -151,18 +154,6 @@ impl QueryService for Queries {
             })
             .collect();
         Ok(Response::new(pb::SelectBehaviorResponse { costs, best }))
-    }
-}
-
-/// Reach first and select read maps at poses of their own, so their maps
-/// are open ones (a map with obstacles holds at one pose only).
-fn open_only(options: Option<&pb::MapOptions>) -> ServiceResult<()> {
-    match options.and_then(|o| o.environment.as_ref()) {
-        Some(_) => Err(ServiceError::invalid(
-            "options.environment",
-            "reach first and select answer on open maps; compute maps with obstacles by ComputeCostMap",
-        )),
-        None => Ok(()),
     }
 }
 
@@ -206,7 +197,6 @@ async fn reach(
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
-    open_only(r.options.as_ref())?;
     at_most("opponents", r.opponents.len())?;
     answer_reach(engine, r, max_message_bytes).await
 }

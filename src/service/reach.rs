@@ -1,40 +1,22 @@
-//! One `ReachFirst` situation answered: its maps found or computed, each
-//! actor's arrival spread (its class's, or the request's override), the
-//! contest run off the runtime's threads, and the answer bounded to the
-//! message size.
-
-use std::sync::Arc;
+//! One `ReachFirst` situation answered: the request spelled as the core's
+//! [`Situation`] (each actor's arrival spread its class's, or the
+//! request's override), the maps the core plans found or computed through
+//! the engine, and the core's finish and picture run on the work pool,
+//! the answer bounded to the message size. The command line's `reach` is
+//! the same core over graph files.
 
 use prost::Message;
 
-use super::cache::ServedMap;
-use super::convert::{Element, arrival_spread, map_request, model, motion, point, pose, required};
+use super::convert::{
+    Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
+};
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use crate::LimitExceeded;
-use crate::costmap::reach::{
-    Actor, ChanceMap, Noisy, ReachCell, ReachFirst, ReachParams, Rule, Scoring, difference_map,
-    opponent_grid, reach_first_noisy,
-};
-use crate::costmap::render::{ChancePanel, DifferencePanel, render_chance, render_difference};
-use crate::graph::GroundPose;
-
-/// Someone in the situation: their map, pose and spread.
-struct Placed {
-    map: Arc<ServedMap>,
-    pose: GroundPose,
-    spread_s: f64,
-}
-
-impl Placed {
-    fn noisy(&self) -> Noisy<'_> {
-        Noisy {
-            actor: Actor { map: &self.map.outcome.map, pose: self.pose },
-            spread_s: self.spread_s,
-        }
-    }
-}
+use crate::costmap::CostMap;
+use crate::costmap::reach::{Contestant, ReachCell, ReachParams, Rule, Scoring, Situation};
+use crate::costmap::render::reach_picture;
 
 /// Each class's spread, looked up once per situation.
 struct Spreads<'a> {
@@ -57,41 +39,33 @@ impl Spreads<'_> {
     }
 }
 
-/// The answer to one situation, at most `max_message_bytes` encoded.
-pub async fn answer_reach(
+/// The request as the core's situation.
+async fn situation(
     engine: &Engine,
     r: &pb::ReachFirstRequest,
-    max_message_bytes: usize,
-) -> ServiceResult<pb::ReachFirstAnswer> {
-    let agent = required(&r.agent, "agent")?;
-    let agent_model = model(required(&agent.model, "agent.model")?, "agent.model")?;
-    let agent_pose = pose(agent.pose.as_ref(), "agent.pose")?;
+) -> ServiceResult<Situation<ModelRef>> {
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
     let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
-    if r.options.as_ref().is_some_and(|o| o.current.is_some()) {
-        return Err(ServiceError::invalid(
-            "options.current",
-            "in reach first each actor moves its own way: set agent.current and opponents[i].current",
-        ));
-    }
-    let mut mine = map_request(&agent_model.behavior, r.options.as_ref(), "options")?;
-    mine.motion = motion(agent.current.as_ref(), "agent")?;
-    let max_cells = engine.map_limits().max_cells_per_side;
-    let me = Placed {
-        map: engine.map_now(&agent_model, &mine).await?.map,
-        pose: agent_pose,
+    let agent = required(&r.agent, "agent")?;
+    let agent_model = model(required(&agent.model, "agent.model")?, "agent.model")?;
+    let agent = Contestant {
+        behavior: agent_model.behavior.clone(),
+        pose: pose(agent.pose.as_ref(), "agent.pose")?,
+        motion: motion(agent.current.as_ref(), "agent")?,
         spread_s: spreads.of(&agent_model).await?,
+        model: agent_model,
     };
     let mut opponents = Vec::with_capacity(r.opponents.len());
     for (i, o) in r.opponents.iter().enumerate() {
         let at = |field| Element { list: "opponents", index: i, field };
         let model = model(required(&o.model, at("model"))?, at("model"))?;
-        let opponent_pose = pose(o.pose.as_ref(), at("pose"))?;
-        let mut request = map_request(&model.behavior, r.options.as_ref(), "options")?;
-        request.grid = opponent_grid(&mine.grid, agent_pose, opponent_pose, max_cells)?;
-        request.motion = motion(o.current.as_ref(), &format!("opponents[{i}]"))?;
-        let map = engine.map_now(&model, &request).await?.map;
-        opponents.push(Placed { map, pose: opponent_pose, spread_s: spreads.of(&model).await? });
+        opponents.push(Contestant {
+            behavior: model.behavior.clone(),
+            pose: pose(o.pose.as_ref(), at("pose"))?,
+            motion: motion(o.current.as_ref(), &format!("opponents[{i}]"))?,
+            spread_s: spreads.of(&model).await?,
+            model,
+        });
     }
     let scoring = match &r.target {
         Some(_) => {
@@ -100,8 +74,28 @@ pub async fn answer_reach(
         }
         None => Scoring::Uniform,
     };
-    let params = ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring };
-    let rule = if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic };
+    Ok(Situation {
+        agent,
+        opponents,
+        spec: map_spec(r.options.as_ref(), "options")?,
+        params: ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring },
+        rule: if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic },
+    })
+}
+
+/// The answer to one situation, at most `max_message_bytes` encoded.
+pub async fn answer_reach(
+    engine: &Engine,
+    r: &pb::ReachFirstRequest,
+    max_message_bytes: usize,
+) -> ServiceResult<pb::ReachFirstAnswer> {
+    let situation = situation(engine, r).await?;
+    let max_cells = engine.map_limits().max_cells_per_side;
+    let plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
+    let mut maps = Vec::with_capacity(plan.len());
+    for (model, request) in &plan {
+        maps.push(engine.map_now(model, request).await?.map);
+    }
     let (id, max_listed, png) = (r.id, r.max_cells as usize, r.png);
     // The contest is O(cells × opponents), up to 128 times that with noise,
     // and the picture O(cells): on the work pool, admitted and bounded like
@@ -109,10 +103,14 @@ pub async fn answer_reach(
     let answer = engine
         .pool()
         .run(move || {
-            let them: Vec<Noisy<'_>> = opponents.iter().map(Placed::noisy).collect();
-            let found = reach_first_noisy(me.noisy(), &them, &params, rule)
-                .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
-            let png = if png { picture(&me, &opponents, &found, rule)? } else { Vec::new() };
+            let maps: Vec<&CostMap> = maps.iter().map(|m| &m.outcome.map).collect();
+            let core = |e| ServiceError::from(crate::Error::from(e));
+            let found = situation.finish(&maps).map_err(core)?;
+            let png = if png {
+                reach_picture(&situation, &maps, &found).map_err(crate::Error::from)?
+            } else {
+                Vec::new()
+            };
             let best = found.best().map(reach_cell);
             let listed = if max_listed == 0 { found.cells.len() } else { max_listed };
             let cells = found.cells.iter().take(listed).map(reach_cell).collect();
@@ -127,42 +125,6 @@ pub async fn answer_reach(
         max_message_bytes as f64,
     )?;
     Ok(answer)
-}
-
-/// The CLI's picture of the answer: `p_first` under the probabilistic
-/// rule, who-gets-there-first with the qualifying cells boxed otherwise.
-fn picture(
-    me: &Placed,
-    opponents: &[Placed],
-    found: &ReachFirst,
-    rule: Rule,
-) -> ServiceResult<Vec<u8>> {
-    let mut bytes = Vec::new();
-    let title = format!("reach first, {} opponent(s)", opponents.len());
-    let rendered = match rule {
-        Rule::Probabilistic => {
-            let poses: Vec<GroundPose> = opponents.iter().map(|o| o.pose).collect();
-            let chance = ChanceMap::new(me.noisy().actor, &poses, found);
-            let panel = ChancePanel { title: &title, chance: &chance, obstacles: &[] };
-            render_chance(&panel, &mut bytes)
-        }
-        Rule::Deterministic => {
-            let actors: Vec<Actor<'_>> = opponents.iter().map(|o| o.noisy().actor).collect();
-            let diff = difference_map(me.noisy().actor, &actors)
-                .map_err(|e| ServiceError::from(crate::Error::from(e)))?;
-            let qualifying: Vec<(usize, usize)> =
-                found.cells.iter().map(|c| (c.col, c.row)).collect();
-            let panel = DifferencePanel {
-                title: &title,
-                diff: &diff,
-                qualifying: &qualifying,
-                obstacles: &[],
-            };
-            render_difference(&panel, &mut bytes)
-        }
-    };
-    rendered.map_err(|e| ServiceError::from(crate::Error::from(e)))?;
-    Ok(bytes)
 }
 
 fn reach_cell(c: &ReachCell) -> pb::ReachCell {

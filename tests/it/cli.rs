@@ -273,7 +273,7 @@ fn select_and_reach_answer_the_planning_questions() {
 }
 
 #[test]
-fn reach_with_sigma_lists_every_cell_with_p_first_and_draws_it() {
+fn reach_with_sigma_lists_every_reached_cell_with_p_first_and_draws_it() {
     let graph = soldier();
     let me = format!("{}:walk:0,0,0", s(graph));
     let them = format!("{}:run:6,1,180", s(graph));
@@ -286,12 +286,11 @@ fn reach_with_sigma_lists_every_cell_with_p_first_and_draws_it() {
     let map = json(&["costmap", s(graph), "--behavior", "walk", "--json"]);
     let grid: Vec<&Value> =
         map["seconds"].as_array().unwrap().iter().flat_map(|r| r.as_array().unwrap()).collect();
-    assert_eq!(all.len(), grid.len(), "every cell of the grid");
     let reached = grid.iter().filter(|v| !v.is_null()).count();
-    let (cells, unreached) = all.split_at(reached);
+    assert_eq!(all.len(), reached, "every cell the agent reaches, as the service lists them");
+    let cells = all.as_slice();
     let p = |c: &Value| c["p_first"].as_f64().unwrap();
-    assert!(cells.iter().all(|c| c["self_s"].is_number()), "the reached cells first");
-    assert!(unreached.iter().all(|c| c["self_s"].is_null() && p(c) == 0.0), "then the rest");
+    assert!(cells.iter().all(|c| c["self_s"].is_number()));
     assert!(cells.iter().all(|c| (0.0..=1.0).contains(&p(c))));
     assert!(cells.iter().any(|c| p(c) < 0.05) && cells.iter().any(|c| p(c) > 0.95), "contested");
     let ranked: Vec<f64> = cells.iter().map(|c| p(c) * c["score"].as_f64().unwrap()).collect();

@@ -179,6 +179,35 @@ async fn upload_build_map_and_query_match_the_local_commands() {
     .await;
     assert!(!reach["cells"].as_array().unwrap().is_empty(), "{reach}");
 
+    // Reach first has one implementation: a scene of several opponents
+    // gives the same answer locally, from the graph file, and from the
+    // server, under either rule, picture included.
+    let scene = |model: &str| {
+        let actor = |a: &str| format!("{model}:{a}");
+        let mut args = vec!["--self".to_string(), actor("run:0,0,0")];
+        for o in ["walk:6,0,180", "run:4,3,-90", "walk:-3,-2,45"] {
+            args.extend(["--opponent".to_string(), actor(o)]);
+        }
+        args.extend(["--target", "5,1", "--action-time", "0.3", "--json"].map(String::from));
+        args
+    };
+    for sigma in [None, Some("0.45")] {
+        let (remote_png, local_png) = (scratch.path().join("r.png"), scratch.path().join("l.png"));
+        let mut remote = client(&server, &["reach", "--png", &s(&remote_png)]);
+        let mut local = vec!["reach".to_string(), "--png".into(), s(&local_png)];
+        remote.extend(scene("soldier"));
+        local.extend(scene(&s(&graph)));
+        if let Some(sigma) = sigma {
+            remote.extend(["--sigma".to_string(), sigma.to_string()]);
+            local.extend(["--sigma".to_string(), sigma.to_string()]);
+        }
+        let (remote, local) = (json(&remote).await, json(&local).await);
+        assert!(remote["cells"].as_array().unwrap().len() >= 3, "{sigma:?}: {remote}");
+        assert_eq!(remote["cells"], local["cells"], "{sigma:?}");
+        assert_eq!(remote["best"], local["best"], "{sigma:?}");
+        assert_eq!(std::fs::read(&remote_png).unwrap(), std::fs::read(&local_png).unwrap());
+    }
+
     server.stop().await;
 }
 

@@ -1,14 +1,16 @@
 //! Several servers on one PostgreSQL database answer as one: what one
 //! stores the others serve, identical work asked of several is done once,
 //! a class change is seen at the next request, and work whose replica was
-//! killed is finished by another. Servers run in this process (so their
-//! work counts can be read) except where one must die by `kill -9`. Each
-//! test skips without `MOTIONCOST_TEST_POSTGRES`.
+//! killed is finished by another; and a PostgreSQL restart under them is
+//! ridden out. Servers run in this process (so their work counts can be
+//! read) except where one must die by `kill -9`. Each test is ignored
+//! without `MOTIONCOST_TEST_POSTGRES`.
 
 use std::process::Command;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use crate::support::postgres::PrivateCluster;
 use crate::support::process::Served;
 use crate::support::server::{
     Backend, TestServer, build, put_class, slow_map_options, upload_amcs,
@@ -233,4 +235,68 @@ async fn a_map_whose_replica_is_killed_is_finished_by_another() {
     assert!(killed.elapsed() >= Duration::from_secs(1), "B waited out A's claim");
     let after = map_claim_holder(&url);
     assert_ne!(after.as_deref(), Some(holder.as_str()), "A's claim is gone");
+}
+
+/// PostgreSQL stopped (`pg_ctl stop -m fast`) and started again under two
+/// replicas that serve and write: during the outage every call is
+/// UNAVAILABLE well within its deadline, a write is refused rather than
+/// acknowledged, and once the server is back both replicas serve again on
+/// their own, with everything acknowledged before. The cluster is the
+/// test's own, so no other test loses its server.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[cfg_attr(not(postgres_tests), ignore = "needs PostgreSQL: set MOTIONCOST_TEST_POSTGRES")]
+async fn replicas_ride_out_a_postgres_restart() {
+    let cluster = PrivateCluster::start();
+    let store = Backend::Postgres(cluster.url());
+    let (a, b) = (TestServer::on(&store).await, TestServer::on(&store).await);
+    let (ca, cb) = (a.channel().await, b.channel().await);
+    let ids = upload_walks(&ca).await;
+    put_class(&ca, "walker", &ids, vec![]).await;
+    build(&ca, "walker").await;
+    let before = cost_map(&cb, small_map()).await.expect("a map before the outage");
+
+    cluster.stop();
+    let deadline = Duration::from_secs(5);
+    let get_class = |channel: &Channel| {
+        let mut graphs = GraphServiceClient::new(channel.clone());
+        let mut request = tonic::Request::new(pb::GetClassRequest { name: "walker".into() });
+        request.set_timeout(deadline);
+        async move { graphs.get_class(request).await }
+    };
+    for channel in [&ca, &cb] {
+        let started = Instant::now();
+        let e = get_class(channel).await.expect_err("no store, no class");
+        assert_eq!(e.code(), Code::Unavailable, "{e:?}");
+        assert!(started.elapsed() < deadline, "answered in {:?}", started.elapsed());
+    }
+    let mut graphs = GraphServiceClient::new(cb.clone());
+    let changed = crate::support::server::class("walker", &ids[..2], vec![]);
+    let refused = graphs.put_class(pb::PutClassRequest { class: Some(changed) }).await;
+    assert_eq!(refused.expect_err("a write without a store").code(), Code::Unavailable);
+
+    cluster.start_again();
+    let back = Instant::now();
+    for channel in [&ca, &cb] {
+        loop {
+            match get_class(channel).await {
+                Ok(class) => {
+                    assert_eq!(class.into_inner().version, 1, "the refused write left nothing");
+                    break;
+                }
+                Err(e) => assert_eq!(e.code(), Code::Unavailable, "{e:?}"),
+            }
+            assert!(back.elapsed() < Duration::from_secs(30), "no recovery in 30 s");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+    eprintln!("replicas serve again {:?} after PostgreSQL is back", back.elapsed());
+    assert!(back.elapsed() < Duration::from_secs(10), "recovered in {:?}", back.elapsed());
+    // Everything acknowledged is there: the map comes from the store.
+    let after = cost_map(&ca, small_map()).await.expect("the map after the outage");
+    assert!(after.cached, "the stored map is served, not recomputed");
+    assert_eq!(after.seconds_f32, before.seconds_f32);
+    assert_eq!(after.cache_key, before.cache_key);
+    assert_eq!(graph_digests(&cb).await.len(), 1);
+    a.stop().await;
+    b.stop().await;
 }

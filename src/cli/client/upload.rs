@@ -17,9 +17,10 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
 
 use super::status::status_error;
-use crate::cli::clips::{ReadArgs, find_skeleton, sidecar_path};
+use crate::cli::clips::ReadArgs;
 use crate::cli::output::{Output, round, warn};
 use motioncost::mocap::Limits;
+use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::labels::{self, is_label};
 use motioncost::service::pb;
 use pb::clip_service_client::ClipServiceClient;

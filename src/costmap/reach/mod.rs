@@ -13,9 +13,11 @@
 //!
 //! [`chance`] is the probabilistic rule on the same contest: arrival times
 //! with noise, and per cell the probability `p_first` of getting there
-//! first; this module's [`reach_first`] is its σ = 0 case.
+//! first; this module's [`reach_first`] is its σ = 0 case. A whole
+//! situation (which maps it needs, then its answer) is a [`Situation`].
 
 mod chance;
+mod situation;
 
 use std::cmp::Ordering;
 
@@ -32,6 +34,7 @@ pub use chance::{
     Arrival, ChanceMap, DEFAULT_SPREAD_S, MAX_SPREAD_S, Noisy, Rule, check_spread, p_first,
     reach_first_noisy,
 };
+pub use situation::{Contestant, Situation};
 
 /// Someone on the field: their cost map and where they stand in the world.
 #[derive(Debug, Clone, Copy)]

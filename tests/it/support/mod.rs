@@ -21,6 +21,7 @@ use glam::{DMat3, DVec3};
 use motioncost::costmap::CostMap;
 use motioncost::graph::prune::restrict_to_behavior;
 use motioncost::graph::{EdgeKind, MotionGraph};
+use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::{
     AngleUnit, Axis, Channel, Clip, ClipFormat, ClipHeader, Joint, LengthUnit, Limits, Motion,
     OffsetFrame, ParseError, Skeleton, asf, labels, read_clip,
@@ -54,17 +55,13 @@ pub fn load_clip(path: &Path, unit: LengthUnit) -> Result<Clip, ParseError> {
     let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let format = ClipFormat::from_extension(extension).expect("a .bvh or .amc clip");
     let skeleton = (format == ClipFormat::Amc).then(|| {
-        let stem = path.file_stem().and_then(|s| s.to_str()).expect("clip name");
-        let subject = stem.split('_').next().expect("SUBJECT_TAKE");
-        let asf_path = path.with_file_name(format!("{subject}.asf"));
+        let asf_path = find_skeleton(path).expect("the skeleton beside the clip");
         asf::parse(read(&asf_path).as_slice(), &limits).expect("sample skeleton parses")
     });
     let name = path.file_name().expect("file name").to_string_lossy().into_owned();
     let header = ClipHeader { name, unit, skeleton: skeleton.as_ref(), ..ClipHeader::default() };
     let mut clip = read_clip(read(path).as_slice(), format, header, &limits)?;
-    let mut sidecar = path.as_os_str().to_owned();
-    sidecar.push(".labels");
-    if let Ok(text) = std::fs::read(&sidecar) {
+    if let Ok(text) = std::fs::read(sidecar_path(path)) {
         let found = labels::parse(text.as_slice(), clip.motion.frame_count(), &limits)?;
         clip.add_labels(found, &limits)?;
     }
@@ -86,10 +83,9 @@ pub fn sample_clips(folder: &str, behavior: Option<&str>) -> Vec<PathBuf> {
         .map(|entry| entry.expect("sample folder entry").path())
         .filter(|path| path.extension().is_some_and(|e| e == "amc" || e == "bvh"))
         .filter(|path| {
-            let mut sidecar = path.clone().into_os_string();
-            sidecar.push(".labels");
             behavior.is_none_or(|b| {
-                std::fs::read_to_string(&sidecar).is_ok_and(|l| l.lines().any(|l| l.trim() == b))
+                let text = std::fs::read_to_string(sidecar_path(path)).unwrap_or_default();
+                labels::names_in(&text, &Limits::default()).iter().any(|l| l == b)
             })
         })
         .collect();

@@ -186,8 +186,7 @@ pub fn file_upload(
 /// The header that uploads a file as `format`: its name, and the labels
 /// of its `.labels` sidecar if any.
 pub fn file_header(path: &Path, format: pb::ClipFormat, skeleton_id: &str) -> pb::UploadHeader {
-    let mut sidecar = path.as_os_str().to_owned();
-    sidecar.push(".labels");
+    let sidecar = motioncost::mocap::files::sidecar_path(path);
     pb::UploadHeader {
         name: path.file_name().unwrap().to_string_lossy().into_owned(),
         format: format as i32,
