@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 use super::chunks::CHUNK_BYTES;
 use super::migrate::MIGRATIONS;
 use super::*;
+use crate::digest::Digest;
+use crate::store::GraphRecord;
 use crate::store::tests::{amc, class, clip, noise};
 
 /// A fresh database's URL and a store on it.
