@@ -12,6 +12,8 @@ use motioncost::mocap::{AngleUnit, Axis, Channel, Joint, Motion, OffsetFrame, Sk
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::joint as bvh_joint;
+
 /// Global rotation of every joint in frame `f`, by the skeleton model's
 /// definition (written out again here, independently of the library's FK).
 pub fn global_rotations(motion: &Motion, f: usize) -> Vec<DMat3> {
@@ -53,26 +55,6 @@ pub fn euler_degrees(order: [Axis; 3], m: DMat3) -> [f64; 3] {
     let back = order[0].rotation(a) * order[1].rotation(b) * order[2].rotation(c);
     assert!((back - m).abs().to_cols_array().iter().all(|d| *d < 1e-9), "decomposition of {m}");
     [a.to_degrees(), b.to_degrees(), c.to_degrees()]
-}
-
-fn bvh_joint(name: &str, parent: Option<usize>, offset: DVec3, channels: Vec<Channel>) -> Joint {
-    let rotation_order = channels
-        .iter()
-        .filter_map(|c| match c {
-            Channel::Rotation(a) => Some(*a),
-            Channel::Translation(_) => None,
-        })
-        .collect();
-    Joint {
-        name: name.into(),
-        parent,
-        offset,
-        offset_frame: OffsetFrame::Parent,
-        axis: DMat3::IDENTITY,
-        end_site: channels.is_empty(),
-        channels,
-        rotation_order,
-    }
 }
 
 fn translations() -> [Channel; 3] {
