@@ -153,7 +153,6 @@ impl Engine {
             };
             let class = match claims.find_or_claim(claim, &control, current).await? {
                 Turn::Found(stored) => {
-                    let record = record.clone();
                     pool.run_admitted(admission, move || load_class(&record, stored)).await?
                 }
                 Turn::Mine(_claim) => {
