@@ -30,9 +30,10 @@ use crate::limit::LimitExceeded;
 /// Every map key and every stored map carries it, so that a map computed
 /// by other code is never served as this code's: bump it whenever the
 /// numbers a map holds for the same graph and request may change (an
-/// algorithm, a default, the lattice). Version 2 is the first bump: version
-/// 1 maps were keyed without it.
-pub const MAP_VERSION: u32 = 2;
+/// algorithm, a default, the lattice) or the stats stored beside them change
+/// shape. Version 2 is the first bump (version 1 maps were keyed without
+/// it); version 3 maps' exact stats report the search's memory.
+pub const MAP_VERSION: u32 = 3;
 
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -122,7 +123,7 @@ impl ValidMapRequest {
         self.behavior
     }
 
-    /// The digest of the graph's digest, the canonical request, the state
+    /// The digest of the graph's digest, the canonical request, the memory
     /// budget and [`MAP_VERSION`]: equal keys, equal maps (for
     /// reproducible runs).
     #[must_use]
@@ -187,7 +188,7 @@ impl MapRequest {
         }
         let body = postcard::to_allocvec(&request)
             .map_err(|e| CostMapError::invalid("request", e.to_string()))?;
-        let budget = (limits.max_states() as u64).to_le_bytes();
+        let budget = (limits.memory_bytes as u64).to_le_bytes();
         let version = MAP_VERSION.to_le_bytes();
         let key = Digest::of_parts(&[&graph_digest.0, &body, &budget, &version]);
         Ok(ValidMapRequest { request, behavior, limits: *limits, key })

@@ -29,15 +29,10 @@ pub struct MapLimits {
     pub max_blocked_cells: usize,
     /// Terrain zones (at most 64: zones are bits in the hot loop).
     pub max_zones: usize,
-    /// Memory one request may use, bytes: the exact search's states (about
-    /// [`STATE_BYTES`] each) are the large part.
+    /// Memory one request may use, bytes: the exact search's index and
+    /// queue are the large part (it drops new states past it).
     pub memory_bytes: usize,
 }
-
-/// Memory per exact-search state, bytes: the state, its hash-map entry
-/// (with the table's spare room) and its queue entries. Measured: 16.6M
-/// states peaked at 1.7 GB.
-pub const STATE_BYTES: usize = 100;
 
 impl Default for MapLimits {
     fn default() -> Self {
@@ -57,12 +52,6 @@ impl Default for MapLimits {
 }
 
 impl MapLimits {
-    /// The most states the exact search may store within the memory budget.
-    #[must_use]
-    pub fn max_states(&self) -> usize {
-        (self.memory_bytes / STATE_BYTES).max(1)
-    }
-
     /// `count` of `what` within `max` for `limit`.
     pub(crate) fn check(
         limit: &'static str,

@@ -135,8 +135,8 @@ pub struct Unroll {
     pub(crate) starts: Vec<Start>,
     pub(crate) env: Option<LocalEnvironment>,
     primary_labels: u64,
-    /// Most states the exact search may store, from the memory budget.
-    pub(crate) max_states: usize,
+    /// Most bytes the exact search may hold (the request's memory budget).
+    pub(crate) memory_bytes: usize,
 }
 
 impl Unroll {
@@ -181,7 +181,7 @@ impl Unroll {
             starts: Vec::new(),
             env,
             primary_labels,
-            max_states: limits.max_states(),
+            memory_bytes: limits.memory_bytes,
         };
         let mut out: Vec<Vec<u32>> = vec![Vec::new(); graph.nodes.len()];
         let (mut length, mut frames) = (0.0, 0u64);
@@ -332,6 +332,15 @@ impl Unroll {
         let h = g.cell_size_m;
         let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
         [-ox * h, (g.cells_x as f64 - ox) * h, -oy * h, (g.cells_y as f64 - oy) * h]
+    }
+
+    /// Where a root can be and still come back onto the grid within the
+    /// depth bound: the grid's extent widened by the depth at the largest
+    /// per-frame step. [`out_of_reach`](Self::out_of_reach) excludes the rest.
+    pub(crate) fn reach_extent(&self) -> [f64; 4] {
+        let margin = f64::from(self.depth) * self.max_step;
+        let [x0, x1, y0, y1] = self.extent();
+        [x0 - margin, x1 + margin, y0 - margin, y1 + margin]
     }
 
     /// Whether a root at local `(x, y)` is too far off the grid to come back

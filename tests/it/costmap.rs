@@ -7,7 +7,6 @@ use std::time::{Duration, Instant};
 
 use crate::support::mean_gap;
 use motioncost::costmap::embed::{QueryError, path_cost};
-use motioncost::costmap::limits::STATE_BYTES;
 use motioncost::costmap::reach::{Actor, ReachParams, reach_first};
 use motioncost::costmap::{
     Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
@@ -377,10 +376,12 @@ fn cancelling_from_another_thread_stops_long_runs_at_once() {
 }
 
 #[test]
-fn a_state_cap_truncates_exact_to_a_valid_upper_bound() {
+fn a_memory_cap_truncates_exact_to_a_valid_upper_bound() {
     let u = unroll(&turner(), GridSpec::square(10.0, 10));
-    let full = exact_map(&u);
-    let limits = MapLimits { memory_bytes: 50 * STATE_BYTES, ..MapLimits::default() };
+    let full = exact(&u, &ExactParams::default(), &Control::new()).expect("valid");
+    assert!(!full.stats.truncated);
+    let full = full.map;
+    let limits = MapLimits { memory_bytes: 64 << 10, ..MapLimits::default() };
     let tight = Unroll::new(&UnrollRequest {
         limits,
         ..UnrollRequest::new(&turner(), 0, GridSpec::square(10.0, 10))
@@ -388,7 +389,7 @@ fn a_state_cap_truncates_exact_to_a_valid_upper_bound() {
     .expect("valid request");
     let capped = exact(&tight, &ExactParams::default(), &Control::new()).expect("valid");
     assert!(capped.stats.truncated);
-    assert_eq!(capped.stats.states, 50);
+    assert!(capped.stats.states > 0);
     assert!(capped.map.reached() < full.reached());
     // Every value is a real walk's: no faster than top speed allows.
     let step = u.top_speed() / FPS;

@@ -1,61 +1,7 @@
-//! Exact unrolling (beyond the paper): best-first (Dijkstra) search over
-//! discretized states (graph node, lattice cell, heading bin) with frame
-//! costs, the same start states and depth bound as Monte Carlo. It gives
-//! the minimum for its discretization in one pass, where random walks
-//! only approach a minimum from above.
-//!
-//! Each state keeps the exact continuous pose of its cheapest arrival, and
-//! every cost it writes comes from placing real edges at that pose: each
-//! map value is the cost of an actual walk, so positions are never
-//! snapped and rounding does not drift along a path.
-//!
-//! # Discretization error
-//! Lattice cells are the grid's cells split `subdivision` times per side,
-//! but no smaller than `min_lattice_m` (side
-//! `h = max(cell_size / subdivision, min_lattice_m)`); headings fall in `heading_bins`
-//! bins of width `Δ = 2π / heading_bins`. Two arrivals at the same node in
-//! the same lattice cell and heading bin differ by at most `√2·h` in
-//! position and `Δ` in heading, and the search continues only the cheaper.
-//! Playing the same edges from both, the poses `d` meters of path later
-//! differ by at most `√2·h + d·Δ` (a heading error `Δ` swings a point `d`
-//! away by `2d·sin(Δ/2) ≤ d·Δ`), at the same frame costs. So where some
-//! walk reaches a cell at cost `T`, the search reaches, at cost `≤ T`, a
-//! point within `√2·h + d·Δ` of that walk's, `d` at most the rest of the
-//! depth bound at top speed. Each merge along a walk can add its own
-//! offset (after `n` edges the heading error is at most `n·Δ`), so the
-//! guarantee is a neighbourhood, not a per-cell one: the exact map `E` and
-//! any Monte Carlo map `M` satisfy `M(c) ≥ min E(c')` over cells `c'` near
-//! `c`, while `M(c)` alone may sit below `E(c)` where `c` is thin on
-//! paths. Measured (40-node synthetic graph, 32 bins): on a 10×10 map of
-//! 1.5 m cells the 3×3 block around `c` always suffices and the mean difference
-//! is under one frame; on a 100×100 map of 0.15 m cells a radius of 3 cells
-//! (0.45 m) does, and 1 cell with `subdivision: 2` or 128 bins. More bins
-//! shrink the swing term `d·Δ`, subdivision the offset term `√2·h`; states
-//! grow with both (at most `nodes × lattice cells × bins`).
-//!
-//! On real capture the defaults are coarser than that suggests: on the
-//! bundled CMU-16 run graph (paper grid, 10×10 of 1.524 m), Monte Carlo
-//! beats the default search by more than a frame on 60 of 100 cells (mean
-//! 3 frames); 128 bins bring that to 15 cells, 128 bins × subdivision 4 to
-//! none (at 1.2 s instead of 0.02 s). Both maps are costs of real walks,
-//! so both bound the true minimum from above; neither is a lower bound.
-//!
-//! `min_lattice_m` (default 0.5 m) matters on fine maps only. On the
-//! CMU-16 graphs at 100×100 cells of 0.15 m, a lattice as fine as the
-//! cells took 9.7M states and 7 s for run and overran 20M states for walk
-//! (a quarter of the cells missed); a 0.5 m lattice takes 1.2M states and
-//! 0.6 s for run, 17M and 21 s for walk, all cells reached, at costs 3%
-//! higher on average than the fine lattice's for run.
-//!
-//! # Complexity
-//! `O(S·F)` expected, for `S` states reached within the depth bound and
-//! `F` frames per edge (integer frame costs make the priority queue a
-//! ring of buckets, and states live in a hash map). It stops as soon as
-//! no pending state can lower any
-//! cell (every cell reached and the cheapest pending cost at least the
-//! map's maximum).
+//! The search as it was before levels ran in parallel: one thread, one
+//! hash map of every state. It is the reference the tests hold the
+//! parallel search to, cell for cell.
 
-use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
 use std::f64::consts::TAU;
@@ -63,55 +9,14 @@ use std::time::Instant;
 
 use foldhash::fast::FixedState;
 
-use super::grid::CostMap;
-use super::place::{CompiledEdge, Pose};
-use super::unroll::{CostMapError, Unroll};
-use crate::control::{Control, Interrupted, Phase};
+use super::{ExactOutcome, ExactParams, ExactStats};
+use crate::control::Control;
+use crate::costmap::grid::CostMap;
+use crate::costmap::place::{CompiledEdge, Pose};
+use crate::costmap::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
 
-/// Starts seeded or states expanded between checks of the control: a
-/// thousand of either take well under a millisecond.
 const CHECK_EVERY: usize = 1024;
-
-/// The search's discretization.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ExactParams {
-    /// Heading bins per full turn, 1..=1024.
-    pub heading_bins: u32,
-    /// Lattice cells per grid cell side, 1..=8.
-    pub subdivision: u32,
-    /// Lattice cells are never smaller than this, meters: on fine maps a
-    /// lattice as fine as the cells multiplies states past any budget (see
-    /// the module docs for what it costs in accuracy).
-    pub min_lattice_m: f64,
-}
-
-impl Default for ExactParams {
-    fn default() -> Self {
-        Self { heading_bins: 32, subdivision: 1, min_lattice_m: 0.5 }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExactStats {
-    /// Distinct states stored.
-    pub states: usize,
-    /// States expanded (popped and their out-edges played).
-    pub expansions: u64,
-    pub cells_reached: usize,
-    /// Why the search stopped early, if it did: the map is then partial.
-    pub interrupted: Option<Interrupted>,
-    /// The state budget (from the request's memory budget) was hit, so
-    /// some arrivals were dropped; the map is still a valid upper bound.
-    pub truncated: bool,
-    pub seconds: f64,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExactOutcome {
-    pub map: CostMap,
-    pub stats: ExactStats,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 struct Key {
@@ -179,32 +84,13 @@ struct Search<'u> {
     truncated: bool,
 }
 
-impl ExactParams {
-    /// Checks the discretization.
-    ///
-    /// # Errors
-    /// The first parameter out of range, by name.
-    pub fn validate(&self) -> Result<(), CostMapError> {
-        if !(1..=1024).contains(&self.heading_bins) {
-            return Err(CostMapError::invalid("heading_bins", "must be 1..=1024"));
-        }
-        if !(self.min_lattice_m.is_finite() && self.min_lattice_m >= 0.0) {
-            return Err(CostMapError::invalid("min_lattice_m", "must be finite and non-negative"));
-        }
-        if !(1..=8).contains(&self.subdivision) {
-            return Err(CostMapError::invalid("subdivision", "must be 1..=8"));
-        }
-        Ok(())
-    }
-}
-
 /// Runs the search to completion, or until `control` stops it (the map so
 /// far is returned, a valid upper bound, with the reason in its stats).
 /// At most the unroll's state budget of states is stored.
 ///
 /// # Errors
 /// Discretization parameters out of range.
-pub fn exact(
+pub(super) fn exact(
     unroll: &Unroll,
     params: &ExactParams,
     control: &Control,
@@ -224,15 +110,12 @@ pub fn exact(
     };
     let depth = unroll.depth_frames();
     let mut interrupted = control.check().err();
-    let mut seeding = control.phase(Phase::Seed);
-    let starts = unroll.starts.len().max(1) as f64;
-    for (i, start) in unroll.starts.iter().enumerate() {
+        for (i, start) in unroll.starts.iter().enumerate() {
         if i % CHECK_EVERY == 0 {
             interrupted = interrupted.or(control.check().err());
             if interrupted.is_some() {
                 break;
             }
-            seeding.update(i as f64 / starts);
         }
         let e = &unroll.edges[start.edge as usize];
         let take = (e.frames - start.frame).min(depth);
@@ -242,8 +125,6 @@ pub fn exact(
             s.arrive(e.to, start.pose.then(e), take);
         }
     }
-    seeding.update(1.0);
-    let mut searching = control.phase(Phase::Search);
     let mut expansions = 0u64;
     let mut max_cost = f64::INFINITY;
     let mut scratch = Vec::new();
@@ -263,7 +144,6 @@ pub fn exact(
             if interrupted.is_some() {
                 break;
             }
-            searching.update(f64::from(cost) / f64::from(depth.max(1)));
         }
         if s.unreached == 0 && (refresh || max_cost.is_infinite()) {
             max_cost = s.map.frames.iter().fold(0.0, |m: f64, &f| m.max(f));
@@ -281,15 +161,13 @@ pub fn exact(
             }
         }
     }
-    if interrupted.is_none() {
-        searching.update(1.0);
-    }
     let stats = ExactStats {
         states: s.states.len(),
         expansions,
         cells_reached: s.map.reached(),
         interrupted,
         truncated: s.truncated,
+        memory_bytes: 0,
         seconds: began.elapsed().as_secs_f64(),
     };
     Ok(ExactOutcome { map: s.map, stats })
@@ -351,7 +229,7 @@ impl Search<'_> {
                 let Ok(id) = u32::try_from(self.states.len()) else {
                     return;
                 };
-                if self.states.len() >= self.u.max_states {
+                if false {
                     self.truncated = true;
                     return;
                 }

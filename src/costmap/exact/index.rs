@@ -1,0 +1,394 @@
+//! Which discretized states the search has seen, kept small enough to
+//! stay in cache. A state is needed in full only while it waits in the
+//! queue: once expanded, every later arrival at it costs more than its
+//! cost (each edge plays at least one frame), so all the search must
+//! remember of it is one bit, "closed". The index is therefore two bits
+//! per state (seen, closed) in pages (one node's states over a square of
+//! lattice cells, every heading bin), found through a dense page table
+//! over the lattice the search can reach, and the queue, whose entries
+//! carry the arrivals' poses. No state's best cost is kept: the queue is
+//! taken cheapest first and in order of arrival, so the first entry of a
+//! state to be taken is the one a best-first search keeps.
+//!
+//! Pages are dealt to [`PARTITIONS`] parts, so that arrivals at different
+//! states can be applied on different threads. A fixed count (not one per
+//! thread) keeps the search's answers, truncation included, independent
+//! of the number of threads.
+
+use std::mem::size_of;
+use std::collections::BinaryHeap;
+
+use rayon::prelude::*;
+
+/// A discretized search state: graph node, lattice cell, heading bin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(super) struct Key {
+    pub node: u32,
+    pub lx: i32,
+    pub ly: i32,
+    pub bin: u32,
+}
+
+/// Parts of the index, each applied by one thread at a time.
+pub(super) const PARTITIONS: usize = 16;
+
+/// Pages are at least 2³ lattice cells a side...
+const MIN_PAGE_SHIFT: u32 = 3;
+/// ...and larger where the page tables would pass this many entries (16
+/// MiB): only lattices far finer than their maps need that.
+const MAX_TABLE: usize = 1 << 22;
+
+/// When an arrival happened, for breaking ties as the one-thread search
+/// did: by the level (cost) of the state it came from, that state's place
+/// in its level's order of expansion, and the edge's place among the
+/// state's out-edges. Starts are level 0, placed by start index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(super) struct Tag {
+    pub level: u32,
+    pub pos: u32,
+    pub ord: u32,
+}
+
+/// An arrival at a state: its exact root pose, node and tag, and where
+/// the state's bits are.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Entry {
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    pub tag: Tag,
+    pub node: u32,
+    /// While gathered, the state's bit within its page; once queued, its
+    /// seen bit's place in its part's bits (closed is one bitmap on).
+    pub bit: u64,
+}
+
+/// An arrival offered to the index: an entry, its cost in frames and its
+/// page.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Arrival {
+    pub entry: Entry,
+    pub cost: u32,
+    pub page: u32,
+}
+
+/// How states map to pages: the reachable lattice cut into squares of
+/// `2^shift` cells a side, for each node.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Layout {
+    shift: u32,
+    origin: [i64; 2],
+    pages: [usize; 2],
+    nodes: usize,
+    bins: u32,
+    /// Words of one page's bitmap (seen or closed).
+    words: usize,
+}
+
+/// Pages are at most 2¹¹ cells a side, so a state's bit in its page fits
+/// 32 bits.
+const MAX_PAGE_SHIFT: u32 = 11;
+
+impl Layout {
+    /// Pages over lattice cells `lx[0]..=lx[1]` × `ly[0]..=ly[1]`, or
+    /// `None` if even the largest pages would need tables past
+    /// [`MAX_TABLE`] entries (a lattice far finer than any map needs).
+    pub(super) fn new(nodes: usize, bins: u32, lx: [i64; 2], ly: [i64; 2]) -> Option<Self> {
+        let width = |r: [i64; 2]| r[1].saturating_sub(r[0]).saturating_add(1).max(1) as u64;
+        let (wx, wy) = (width(lx), width(ly));
+        let pages = |shift: u32| [wx.div_ceil(1 << shift), wy.div_ceil(1 << shift)];
+        let fits = |shift: u32| {
+            let [px, py] = pages(shift);
+            (nodes as u64).saturating_mul(px).saturating_mul(py) <= MAX_TABLE.max(nodes) as u64
+        };
+        let shift = (MIN_PAGE_SHIFT..=MAX_PAGE_SHIFT).find(|&s| fits(s))?;
+        let [px, py] = pages(shift);
+        Some(Self {
+            shift,
+            origin: [lx[0], ly[0]],
+            pages: [px as usize, py as usize],
+            nodes,
+            bins,
+            words: (1usize << (2 * shift)) * bins as usize / 64,
+        })
+    }
+
+    fn table_len(&self) -> usize {
+        self.nodes * self.pages[0] * self.pages[1]
+    }
+
+    /// The page of a key and the key's bit in it, or `None` off the
+    /// reachable lattice.
+    #[inline]
+    pub(super) fn place(&self, key: &Key) -> Option<(u32, u64)> {
+        let x = i64::from(key.lx) - self.origin[0];
+        let y = i64::from(key.ly) - self.origin[1];
+        if x < 0 || y < 0 {
+            return None;
+        }
+        let (px, py) = ((x >> self.shift) as usize, (y >> self.shift) as usize);
+        let node = key.node as usize;
+        if px >= self.pages[0] || py >= self.pages[1] || node >= self.nodes {
+            return None;
+        }
+        let page = (node * self.pages[1] + py) * self.pages[0] + px;
+        let mask = (1i64 << self.shift) - 1;
+        let cell = ((y & mask) << self.shift | (x & mask)) as u64;
+        // Fits: there are at most MAX_TABLE pages, or one per node.
+        Some((page as u32, cell * u64::from(self.bins) + u64::from(key.bin)))
+    }
+}
+
+/// Bytes the estimate charges per queued entry.
+const ENTRY_BYTES: usize = size_of::<Entry>();
+
+/// The index: the page layout and its parts.
+pub(super) struct Index {
+    layout: Layout,
+    parts: Vec<Partition>,
+}
+
+impl Index {
+    /// An empty index; each part may hold its share of `budget` bytes.
+    pub(super) fn new(layout: Layout, longest_edge: u32, budget: usize) -> Self {
+        let table = layout.table_len().div_ceil(PARTITIONS);
+        let share = budget.saturating_sub(table * PARTITIONS * size_of::<u32>()) / PARTITIONS;
+        let parts = (0..PARTITIONS).map(|_| Partition::new(table, longest_edge, share)).collect();
+        Self { layout, parts }
+    }
+
+    /// Applies arrivals gathered by tasks over consecutive states (each
+    /// task's lists by part: every part takes its own in task order, which
+    /// is the order they came), then takes the states to expand at `next`.
+    pub(super) fn settle(&mut self, gathered: &[Vec<Vec<Arrival>>], next: u32, parallel: bool) {
+        let layout = &self.layout;
+        let settle = |(p, part): (usize, &mut Partition)| {
+            for task in gathered {
+                for a in &task[p] {
+                    part.offer(layout, a);
+                }
+            }
+            part.take_level(layout, next);
+        };
+        if parallel {
+            self.parts.par_iter_mut().enumerate().for_each(settle);
+        } else {
+            self.parts.iter_mut().enumerate().for_each(settle);
+        }
+    }
+
+    /// The states taken by [`settle`](Self::settle), in the order the
+    /// one-thread search's queue gave them: last in, first out.
+    pub(super) fn taken(&mut self, level: &mut Vec<Entry>) {
+        level.clear();
+        let heads = self.parts.iter().enumerate();
+        let mut heap: BinaryHeap<(Tag, usize)> =
+            heads.filter_map(|(i, p)| p.taken.last().map(|e| (e.tag, i))).collect();
+        while let Some((_, i)) = heap.pop() {
+            let taken = &mut self.parts[i].taken;
+            level.extend(taken.pop());
+            if let Some(next) = taken.last() {
+                heap.push((next.tag, i));
+            }
+        }
+    }
+
+    /// Entries still queued, those of closed states included.
+    pub(super) fn queued(&self) -> usize {
+        self.parts.iter().map(|p| p.queued).sum()
+    }
+
+    /// Distinct states seen.
+    pub(super) fn states(&self) -> usize {
+        self.parts.iter().map(|p| p.states).sum()
+    }
+
+    /// Whether a new state was dropped for want of memory.
+    pub(super) fn truncated(&self) -> bool {
+        self.parts.iter().any(|p| p.truncated)
+    }
+
+    /// Bytes held now, by the containers' capacities.
+    pub(super) fn memory_bytes(&self) -> usize {
+        self.parts.iter().map(Partition::memory_bytes).sum()
+    }
+}
+
+/// One part of the index: the pages dealt to it (page `p` to part
+/// `p % PARTITIONS`) and the queue of their states.
+struct Partition {
+    /// Page `p`'s entry at `p / PARTITIONS`: 1 + its number here, or 0
+    /// while it has none.
+    table: Vec<u32>,
+    /// Each page's words: a bitmap of the states seen, then one of those
+    /// closed (expanded).
+    bits: Vec<u64>,
+    /// Dial's bucket queue on a ring: costs are whole frames and every
+    /// arrival lies at most one edge's frames past the level being
+    /// expanded, so `longest edge + 1` buckets suffice.
+    ring: Vec<Vec<Entry>>,
+    /// The level last taken, oldest arrival first.
+    taken: Vec<Entry>,
+    queued: usize,
+    /// Most bytes this part may hold, by the estimate.
+    budget: usize,
+    states: usize,
+    truncated: bool,
+}
+
+impl Partition {
+    fn new(table: usize, longest_edge: u32, budget: usize) -> Self {
+        Self {
+            table: vec![0; table],
+            bits: Vec::new(),
+            ring: vec![Vec::new(); longest_edge as usize + 1],
+            taken: Vec::new(),
+            queued: 0,
+            budget,
+            states: 0,
+            truncated: false,
+        }
+    }
+
+    /// The estimate the budget is held to.
+    fn estimate(&self) -> usize {
+        self.bits.len() * 8 + self.queued * ENTRY_BYTES
+    }
+
+    /// Queues an arrival at its cost, unless its state is closed (or new
+    /// and past the budget).
+    fn offer(&mut self, layout: &Layout, a: &Arrival) {
+        let page_words = 2 * layout.words;
+        let slot = a.page as usize / PARTITIONS;
+        let at = match self.table[slot] {
+            0 => {
+                if self.estimate() + page_words * 8 + ENTRY_BYTES > self.budget {
+                    self.truncated = true;
+                    return;
+                }
+                let at = self.bits.len();
+                let Ok(n) = u32::try_from(at / page_words + 1) else {
+                    self.truncated = true;
+                    return;
+                };
+                self.bits.resize(at + page_words, 0);
+                self.table[slot] = n;
+                at
+            }
+            n => (n as usize - 1) * page_words,
+        };
+        let bit = at as u64 * 64 + a.entry.bit;
+        let (word, mask) = ((bit / 64) as usize, 1 << (bit % 64));
+        if self.bits[word] & mask == 0 {
+            if self.estimate() + ENTRY_BYTES > self.budget {
+                self.truncated = true;
+                return;
+            }
+            self.bits[word] |= mask;
+            self.states += 1;
+        } else if self.bits[word + layout.words] & mask != 0 {
+            return;
+        }
+        let n = self.ring.len();
+        self.ring[a.cost as usize % n].push(Entry { bit, ..a.entry });
+        self.queued += 1;
+    }
+
+    /// Takes the states to expand at `cost`, in the order their entries
+    /// came, each closed as it is taken: later entries of a closed state
+    /// (a tie that came later, or one that lost to a cheaper arrival) are
+    /// dropped.
+    fn take_level(&mut self, layout: &Layout, cost: u32) {
+        let n = self.ring.len();
+        let bucket = &mut self.ring[cost as usize % n];
+        self.queued -= bucket.len();
+        self.taken.clear();
+        for e in bucket.drain(..) {
+            let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
+            if self.bits[word] & mask == 0 {
+                self.bits[word] |= mask;
+                self.taken.push(e);
+            }
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.table.capacity() * size_of::<u32>()
+            + self.bits.capacity() * 8
+            + (self.ring.iter().chain([&self.taken]))
+                .map(|b| b.capacity() * ENTRY_BYTES)
+                .sum::<usize>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn index(budget: usize) -> (Layout, Index) {
+        let layout = Layout::new(200, 32, [-20, 20], [-20, 20]).expect("fits");
+        (layout, Index::new(layout, 10, budget))
+    }
+
+    /// Offers one arrival, then takes level `next`.
+    fn offer(layout: &Layout, index: &mut Index, key: Key, cost: u32, pos: u32, next: u32) {
+        let tag = Tag { level: 0, pos, ord: 0 };
+        let mut lists = vec![Vec::new(); PARTITIONS];
+        if let Some((page, bit)) = layout.place(&key) {
+            let entry = Entry { x: 0.0, y: 0.0, heading: 0.0, tag, node: key.node, bit };
+            lists[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
+        }
+        index.settle(&[lists], next, false);
+    }
+
+    fn level(index: &mut Index) -> Vec<u32> {
+        let mut level = Vec::new();
+        index.taken(&mut level);
+        level.iter().map(|e| e.tag.pos).collect()
+    }
+
+    #[test]
+    fn a_state_is_taken_once_at_its_first_cheapest_arrival_then_closed() {
+        let (layout, mut index) = index(usize::MAX);
+        let key = Key { node: 3, lx: -9, ly: 17, bin: 31 };
+        offer(&layout, &mut index, key, 5, 0, 0);
+        offer(&layout, &mut index, key, 5, 1, 0); // a tie, later
+        offer(&layout, &mut index, key, 4, 2, 0); // cheaper
+        offer(&layout, &mut index, Key { ly: 16, ..key }, 4, 3, 0); // another state
+        offer(&layout, &mut index, Key { node: 150, ..key }, 4, 4, 4); // and another
+        assert_eq!(index.states(), 3);
+        // Last in, first out, whichever parts hold them.
+        assert_eq!(level(&mut index), [4, 3, 2]);
+        // Closed: its entries at 5 (the first and the tie) are dropped, and
+        // a later arrival is not queued.
+        offer(&layout, &mut index, key, 6, 5, 5);
+        assert!(level(&mut index).is_empty());
+        assert_eq!(index.queued(), 0);
+        // Off the lattice: nowhere to go.
+        assert!(layout.place(&Key { lx: 100, ..key }).is_none());
+        assert!(layout.place(&Key { node: 200, ..key }).is_none());
+    }
+
+    #[test]
+    fn past_its_budget_the_index_drops_new_states_and_says_so() {
+        let (layout, mut index) = index(PARTITIONS * 3000 + 200 * 36 * 4);
+        for node in 0..100 {
+            offer(&layout, &mut index, Key { node, lx: 0, ly: 0, bin: 0 }, 1, node, 0);
+        }
+        assert!(index.truncated());
+        assert!(index.states() < 100 && index.states() > 0);
+    }
+
+    #[test]
+    fn fine_lattices_take_larger_pages_not_larger_tables() {
+        let layout = Layout::new(4, 1024, [-1 << 18, 1 << 18], [-1 << 18, 1 << 18]);
+        let layout = layout.expect("fits with large pages");
+        assert!(layout.table_len() <= MAX_TABLE);
+        assert!(layout.shift > MIN_PAGE_SHIFT);
+        let key = Key { node: 3, lx: (1 << 18) - 1, ly: -1 << 18, bin: 1023 };
+        let (page, bit) = layout.place(&key).expect("on the lattice");
+        assert!((page as usize) < layout.table_len());
+        assert!(bit < layout.words as u64 * 64);
+        assert!(Layout::new(1 << 20, 32, [0, 1 << 30], [0, 1 << 30]).is_none());
+    }
+}

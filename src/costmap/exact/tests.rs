@@ -1,0 +1,201 @@
+//! The parallel search against the one-thread reference: the same cost in
+//! every cell (to the bit), no more states, on random graphs, grids,
+//! discretizations, `α`, walls and zones, on any number of threads, and
+//! on the bundled capture.
+
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::{ExactOutcome, ExactParams, reference, search};
+use crate::control::Control;
+use crate::costmap::compute::planning_graph;
+use crate::costmap::grid::GridSpec;
+use crate::costmap::obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+use crate::costmap::unroll::{Unroll, UnrollParams, UnrollRequest};
+use crate::graph::build::{BuildParams, build, prepare};
+use crate::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+use crate::mocap::files::{find_skeleton, sidecar_path};
+use crate::mocap::{ClipFormat, ClipHeader, LengthUnit, Limits, asf, labels, read_clip};
+
+const FPS: f64 = 30.0;
+
+/// An edge from `from` to `to` along an arc: `frames` frames at `speed`,
+/// turning `turn` radians in all.
+fn arc(from: u32, to: u32, frames: u32, speed: f64, turn: f64, labels: u64) -> Edge {
+    let length = speed * f64::from(frames) / FPS;
+    let path: Vec<GroundPose> = (0..=frames)
+        .map(|i| {
+            let u = f64::from(i) / f64::from(frames);
+            let phi = u * turn;
+            if turn.abs() < 1e-9 {
+                GroundPose::new(u * length, 0.0, 0.0)
+            } else {
+                let r = length / turn;
+                GroundPose::new(r * phi.sin(), r * (1.0 - phi.cos()), phi)
+            }
+        })
+        .collect();
+    Edge {
+        id: 0,
+        from,
+        to,
+        kind: EdgeKind::Clip,
+        frames,
+        delta: path[frames as usize],
+        path,
+        max_speed: speed,
+        turn_rate: 0.0,
+        labels,
+    }
+}
+
+/// A random strongly connected graph: a ring through every node, then
+/// random edges; two behaviors, the second on some edges only.
+fn random_graph(rng: &mut ChaCha8Rng) -> MotionGraph {
+    let nodes = rng.random_range(1..10u32);
+    let mut edges = Vec::new();
+    let mut edge = |rng: &mut ChaCha8Rng, from, to| {
+        let frames = rng.random_range(1..40);
+        let speed = rng.random_range(0.3..4.0);
+        let turn = if rng.random_bool(0.2) { 0.0 } else { rng.random_range(-PI..PI) };
+        let labels = if rng.random_bool(0.3) { 0b11 } else { 0b01 };
+        arc(from, to, frames, speed, turn, labels)
+    };
+    for n in 0..nodes {
+        edges.push(edge(rng, n, (n + 1) % nodes));
+    }
+    for _ in 0..rng.random_range(0..3 * nodes) {
+        let (from, to) = (rng.random_range(0..nodes), rng.random_range(0..nodes));
+        edges.push(edge(rng, from, to));
+    }
+    for (i, e) in edges.iter_mut().enumerate() {
+        e.id = i as u32;
+    }
+    MotionGraph {
+        class: "random".into(),
+        fps: FPS,
+        window: 10,
+        behaviors: vec!["walk".into(), "crawl".into()],
+        clips: vec![ClipInfo { name: "synthetic".into(), frames: 1000 }],
+        nodes: (0..nodes).map(|i| Node { clip: 0, frame: i }).collect(),
+        edges,
+    }
+}
+
+fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
+    Polygon { vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] }
+}
+
+/// Both searches on one request; the parallel one on `threads` threads.
+fn both(u: &Unroll, params: &ExactParams, threads: usize) -> (ExactOutcome, ExactOutcome) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+    let new = pool.install(|| search::run(u, params, &Control::new())).expect("valid");
+    let old = reference::exact(u, params, &Control::new()).expect("valid");
+    (new, old)
+}
+
+fn assert_same(new: &ExactOutcome, old: &ExactOutcome, what: &str) {
+    assert!(!new.stats.truncated && !old.stats.truncated, "{what}");
+    for (i, (a, b)) in new.map.frames.iter().zip(&old.map.frames).enumerate() {
+        assert_eq!(a.to_bits(), b.to_bits(), "{what}: cell {i}: {a} vs {b}");
+    }
+    // The reference notices it can stop only every thousand expansions,
+    // so it may reach (and count) more states after the map is final.
+    assert!(new.stats.states <= old.stats.states, "{what}: states");
+    assert!(new.stats.expansions <= old.stats.expansions, "{what}: expansions");
+}
+
+#[test]
+fn random_requests_give_the_references_maps_on_any_number_of_threads() {
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    for case in 0..120 {
+        let graph = random_graph(&mut rng);
+        let cells = rng.random_range(1..24);
+        let grid = GridSpec::square(rng.random_range(2.0..20.0), cells);
+        let params = ExactParams {
+            heading_bins: [1, 7, 16, 32, 64][rng.random_range(0..5)],
+            subdivision: rng.random_range(1..4),
+            min_lattice_m: [0.0, 0.25, 0.5][rng.random_range(0..3)],
+        };
+        let alpha = if rng.random_bool(0.25) { rng.random_range(0.0..2.0) } else { 0.0 };
+        let depth = rng.random_bool(0.5).then(|| rng.random_range(1..200));
+        let env = rng.random_bool(0.3).then(|| Environment {
+            start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
+            obstacles: vec![Obstacle::Polygon(rect(1.0, -4.0, 1.5, 4.0))],
+            zones: if rng.random_bool(0.5) {
+                vec![TerrainZone { polygon: rect(-3.0, 1.0, 3.0, 2.0), behaviors: vec!["crawl".into()] }]
+            } else {
+                Vec::new()
+            },
+        });
+        let request = UnrollRequest {
+            params: UnrollParams { alpha, max_depth_frames: depth },
+            environment: env.as_ref(),
+            ..UnrollRequest::new(&graph, 0, grid)
+        };
+        let u = Unroll::new(&request).expect("valid request");
+        let threads = rng.random_range(1..5);
+        let (new, old) = both(&u, &params, threads);
+        assert_same(&new, &old, &format!("case {case} ({threads} threads, {params:?})"));
+    }
+}
+
+/// The bundled soldier: every `samples/cmu-16` clip, labelled by its
+/// sidecar.
+fn soldier() -> MotionGraph {
+    let limits = Limits::default();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/cmu-16");
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("samples")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "amc"))
+        .collect();
+    paths.sort();
+    let read = |p: &Path| std::fs::read(p).expect("sample file");
+    let skeleton = asf::parse(read(&find_skeleton(&paths[0]).expect("asf")).as_slice(), &limits)
+        .expect("skeleton");
+    let clips: Vec<_> = paths
+        .iter()
+        .map(|p| {
+            let name = p.file_name().expect("name").to_string_lossy().into_owned();
+            let header = ClipHeader {
+                name,
+                unit: LengthUnit::Auto,
+                skeleton: Some(&skeleton),
+                ..ClipHeader::default()
+            };
+            let mut clip =
+                read_clip(read(p).as_slice(), ClipFormat::Amc, header, &limits).expect("clip");
+            let found = labels::parse(read(&sidecar_path(p)).as_slice(), clip.motion.frame_count(), &limits)
+                .expect("labels");
+            clip.add_labels(found, &limits).expect("labels fit");
+            (clip, Vec::new())
+        })
+        .collect();
+    let params = BuildParams { class: "soldier".into(), ..BuildParams::default() };
+    let valid = params.validate().expect("valid build params");
+    let (prepared, behaviors) = prepare(&clips, &valid).expect("prepare");
+    build(&prepared, behaviors, &valid, &Control::new()).expect("build").0
+}
+
+#[test]
+fn the_bundled_soldiers_maps_are_the_references() {
+    let graph = soldier();
+    for (behavior, cells, params) in [
+        ("walk", 10, ExactParams::default()),
+        ("run", 10, ExactParams::default()),
+        ("run", 10, ExactParams { heading_bins: 64, subdivision: 2, min_lattice_m: 0.0 }),
+        ("run", 41, ExactParams::default()),
+    ] {
+        let b = graph.behavior_index(behavior).expect("behavior");
+        let planning = planning_graph(&graph, b, None);
+        let grid = GridSpec::square(15.24, cells);
+        let u = Unroll::new(&UnrollRequest::new(&planning, b, grid)).expect("valid");
+        let (new, old) = both(&u, &params, 2);
+        assert_same(&new, &old, &format!("{behavior} {cells}x{cells} {params:?}"));
+        assert_eq!(new.map.reached(), cells * cells, "{behavior}");
+    }
+}
