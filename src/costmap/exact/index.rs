@@ -16,7 +16,6 @@
 //! of the number of threads.
 
 use std::mem::size_of;
-use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
@@ -139,6 +138,14 @@ impl Layout {
     }
 }
 
+/// A state taken to expand: its arrival's tag, and where its entry is.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Taken {
+    tag: Tag,
+    part: u32,
+    at: u32,
+}
+
 /// Bytes the estimate charges per queued entry.
 const ENTRY_BYTES: usize = size_of::<Entry>();
 
@@ -177,20 +184,23 @@ impl Index {
         }
     }
 
-    /// The states taken by [`settle`](Self::settle), in the order the
-    /// one-thread search's queue gave them: last in, first out.
-    pub(super) fn taken(&mut self, level: &mut Vec<Entry>) {
-        level.clear();
-        let heads = self.parts.iter().enumerate();
-        let mut heap: BinaryHeap<(Tag, usize)> =
-            heads.filter_map(|(i, p)| p.taken.last().map(|e| (e.tag, i))).collect();
-        while let Some((_, i)) = heap.pop() {
-            let taken = &mut self.parts[i].taken;
-            level.extend(taken.pop());
-            if let Some(next) = taken.last() {
-                heap.push((next.tag, i));
-            }
+    /// The order in which the one-thread search's queue gave the states
+    /// taken by [`settle`](Self::settle): last in, first out.
+    pub(super) fn order(&self, order: &mut Vec<Taken>) {
+        order.clear();
+        for (part, p) in self.parts.iter().enumerate() {
+            // Each part's are in the order they came, so reversed they are
+            // runs that the stable sort merges.
+            let taken = p.taken.iter().enumerate().rev();
+            order.extend(taken.map(|(i, e)| Taken { tag: e.tag, part: part as u32, at: i as u32 }));
         }
+        order.sort_by(|a, b| b.tag.cmp(&a.tag));
+    }
+
+    /// A state taken, as [`order`](Self::order) placed it.
+    #[inline]
+    pub(super) fn taken(&self, t: &Taken) -> &Entry {
+        &self.parts[t.part as usize].taken[t.at as usize]
     }
 
     /// Entries still queued, those of closed states included.
@@ -300,16 +310,18 @@ impl Partition {
     /// dropped.
     fn take_level(&mut self, layout: &Layout, cost: u32) {
         let n = self.ring.len();
-        let bucket = &mut self.ring[cost as usize % n];
-        self.queued -= bucket.len();
+        // The bucket becomes the level; the last level's vector, emptied,
+        // takes its place with its room.
         self.taken.clear();
-        for e in bucket.drain(..) {
+        std::mem::swap(&mut self.taken, &mut self.ring[cost as usize % n]);
+        self.queued -= self.taken.len();
+        let bits = &mut self.bits;
+        self.taken.retain(|e| {
             let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
-            if self.bits[word] & mask == 0 {
-                self.bits[word] |= mask;
-                self.taken.push(e);
-            }
-        }
+            let open = bits[word] & mask == 0;
+            bits[word] |= mask;
+            open
+        });
     }
 
     fn memory_bytes(&self) -> usize {
@@ -342,9 +354,9 @@ mod tests {
     }
 
     fn level(index: &mut Index) -> Vec<u32> {
-        let mut level = Vec::new();
-        index.taken(&mut level);
-        level.iter().map(|e| e.tag.pos).collect()
+        let mut order = Vec::new();
+        index.order(&mut order);
+        order.iter().map(|t| index.taken(t).tag.pos).collect()
     }
 
     #[test]

@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::index::{Arrival, Entry, Index, Key, Layout, PARTITIONS, Tag};
+use super::index::{Arrival, Entry, Index, Key, Layout, PARTITIONS, Tag, Taken};
 use crate::costmap::unroll::CostMapError;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
@@ -104,10 +104,19 @@ impl Lattice {
     fn key(&self, node: u32, x: f64, y: f64, heading: f64) -> Key {
         let bins = self.bins;
         let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
-        let lx = ((x + self.shift[0]) * self.per_m).floor() as i32;
-        let ly = ((y + self.shift[1]) * self.per_m).floor() as i32;
+        let lx = floor_i32((x + self.shift[0]) * self.per_m);
+        let ly = floor_i32((y + self.shift[1]) * self.per_m);
         Key { node, lx, ly, bin }
     }
+}
+
+/// `v.floor() as i32` (saturating, NaN to 0) without a libm call, which
+/// the baseline x86-64 target needs for `floor`.
+#[inline]
+fn floor_i32(v: f64) -> i32 {
+    let t = v as i64;
+    let floor = t.saturating_sub(i64::from(v < t as f64));
+    floor.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
 /// What every task reads: the request, the lattice and its pages, and
@@ -175,13 +184,15 @@ impl Ctx<'_> {
     /// Expands `states`, the level `cost`'s states from place `first` on.
     fn expand(
         &self,
+        index: &Index,
         cost: u32,
         first: usize,
-        states: &[Entry],
+        states: &[Taken],
         out: &mut Gathered,
     ) -> Result<(), Interrupted> {
         let mut scratch = Vec::new();
         for (i, state) in states.iter().enumerate() {
+            let state = index.taken(state);
             if i % CHECK_EVERY == CHECK_EVERY - 1 {
                 self.control.check()?;
             }
@@ -242,7 +253,7 @@ pub(super) fn run(
     let mut index = Index::new(layout, longest, u.memory_bytes);
     let ctx = Ctx { u, lattice, layout, marks: Marks::new(&map), depth, control };
     let mut pool: Vec<Gathered> = Vec::new();
-    let mut level: Vec<Entry> = Vec::new();
+    let mut level: Vec<Taken> = Vec::new();
     let mut memory = 0usize;
     let mut expansions = 0u64;
     let mut interrupted = control.check().err();
@@ -263,7 +274,7 @@ pub(super) fn run(
     let mut searching = control.phase(Phase::Search);
     let mut max_cost = f64::INFINITY;
     while interrupted.is_none() {
-        index.taken(&mut level);
+        index.order(&mut level);
         if level.is_empty() {
             if index.queued() == 0 {
                 break;
@@ -286,8 +297,9 @@ pub(super) fn run(
         let chunk = level.len().div_ceil(threads * 4).max(MIN_CHUNK);
         let tasks = level.len().div_ceil(chunk);
         lists(&mut pool, tasks);
-        let expand = |(t, (states, out)): (usize, (&[Entry], &mut Gathered))| {
-            ctx.expand(cost, t * chunk, states, out)
+        let index_ref = &index;
+        let expand = |(t, (states, out)): (usize, (&[Taken], &mut Gathered))| {
+            ctx.expand(index_ref, cost, t * chunk, states, out)
         };
         let outcome = if tasks > 1 {
             (level.par_chunks(chunk).zip(pool[..tasks].par_iter_mut()).enumerate())
@@ -307,7 +319,7 @@ pub(super) fn run(
         index.settle(&pool[..tasks], cost, arrivals >= MIN_CHUNK);
         let held = index.memory_bytes()
             + gathered_bytes(&pool)
-            + level.capacity() * std::mem::size_of::<Entry>();
+            + level.capacity() * std::mem::size_of::<Taken>();
         memory = memory.max(held);
         searching.update(f64::from(cost) / f64::from(depth.max(1)));
     }
@@ -325,4 +337,18 @@ pub(super) fn run(
         seconds: began.elapsed().as_secs_f64(),
     };
     Ok(ExactOutcome { map, stats })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::floor_i32;
+
+    #[test]
+    fn floor_is_the_saturating_cast_of_floor() {
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 3e9, -3e9, 0.0, -0.0];
+        let near = (-40..40).map(|i| f64::from(i) * 0.25).flat_map(|v| [v, v.next_up(), v.next_down()]);
+        for v in odd.into_iter().chain(near) {
+            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
+        }
+    }
 }
