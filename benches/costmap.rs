@@ -20,9 +20,11 @@ use motioncost::costmap::embed::Embedding;
 use motioncost::costmap::reach::{
     Actor, DEFAULT_SPREAD_S, Noisy, ReachParams, Rule, Scoring, reach_first, reach_first_noisy,
 };
+use motioncost::costmap::motion::MotionState;
 use motioncost::costmap::{
-    CostMap, ExactParams, GridSpec, MonteCarloParams, MonteCarloStats, Unroll, UnrollParams,
-    UnrollRequest, exact, grassfire, monte_carlo, planning_graph,
+    Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
+    MonteCarloStats, Unroll, UnrollParams, UnrollRequest, compute_map, exact, grassfire,
+    monte_carlo, planning_graph,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
@@ -109,6 +111,75 @@ fn exact_run(u: &Unroll, name: &str, params: &ExactParams) -> Run {
         seconds: s.seconds,
         detail: format!("{} states, {} expansions{truncated}", s.states, s.expansions),
     }
+}
+
+/// The exact search's figures (issue 19): the walk map on the paper's
+/// grid, 100 × 100 and 40 × 40 of 0.5 m, on every thread and on one, with
+/// the memory each held; then a reach-first on a 30 m field of 1 m cells
+/// whose agent (running) and opponent (walking) each move their own way,
+/// from nothing cached: two conditioned maps and their two floors.
+fn exact_rows(graph: &MotionGraph) {
+    let walk = graph.behavior_index("walk").expect("walk");
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    for (case, side_m, cells) in
+        [("walk paper grid", MAP_M, 10), ("walk 100x100", MAP_M, 100), ("walk 40x40 0.5 m", 20.0, 40)]
+    {
+        let planning = planning_graph(graph, walk, None);
+        let grid = GridSpec::square(side_m, cells);
+        let u = Unroll::new(&UnrollRequest::new(&planning, walk, grid)).expect("valid");
+        let params = ExactParams::default();
+        for threads in [rayon::current_num_threads(), 1] {
+            let run = || exact(&u, &params, &never()).expect("exact");
+            // The better of two runs: the first pays for the allocator's
+            // first touches.
+            let out = (0..2)
+                .map(|_| if threads == 1 { one.install(run) } else { run() })
+                .min_by(|a, b| a.stats.seconds.total_cmp(&b.stats.seconds))
+                .expect("runs");
+            let s = &out.stats;
+            let notes = format!(
+                "{threads} threads; {} states, {} expansions, {:.0} MB held{}",
+                s.states,
+                s.expansions,
+                s.memory_bytes as f64 / 1e6,
+                if s.truncated { ", TRUNCATED" } else { "" }
+            );
+            row("exact", case, format!("{:.3}", s.seconds), "s", &notes);
+        }
+    }
+    let started = Instant::now();
+    let field = GridSpec::square(30.0, 30);
+    let conditioned = |behavior: &str, speed_mps: f64| {
+        let request = MapRequest {
+            behavior: behavior.into(),
+            grid: field,
+            params: UnrollParams::default(),
+            algorithm: Algorithm::Exact(ExactParams::default()),
+            environment: None,
+            motion: Some(MotionState::at_speed(speed_mps)),
+        };
+        let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
+        compute_map(graph, &valid, &never()).expect("map").map
+    };
+    let (agent, opponent) = (conditioned("run", 3.5), conditioned("walk", 1.2));
+    let params = ReachParams {
+        action_s: 0.5,
+        margin_s: 0.2,
+        scoring: Scoring::NearTarget { x: 10.0, y: 0.0 },
+    };
+    let found = reach_first(
+        Actor { map: &agent, pose: GroundPose::default() },
+        &[Actor { map: &opponent, pose: GroundPose::new(6.0, 4.0, std::f64::consts::PI) }],
+        &params,
+    )
+    .expect("reach");
+    let notes = format!(
+        "agent run at 3.5 m/s, opponent walk at 1.2 m/s; 4 exact maps (2 conditioned, 2 floors); \
+         {} qualifying cells",
+        found.cells.len()
+    );
+    let secs = format!("{:.3}", started.elapsed().as_secs_f64());
+    row("reach first, first call", "30 m, 1 m cells", secs, "s", &notes);
 }
 
 /// Monte Carlo until `PATIENCE` walks improve nothing (or `limit` passes).
@@ -212,6 +283,10 @@ fn main() {
         }
     }
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "walk-rate") {
+        return;
+    }
+    exact_rows(&graph);
+    if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "exact") {
         return;
     }
 
@@ -320,7 +395,7 @@ fn main() {
 
     println!(
         "\nMC: seed 0, patience {PATIENCE} walks, 100x100 capped at {} s (TimeBudget = hit the \
-         cap). exact: default ExactParams (32 heading bins, subdivision 1, 20M states) unless \
+         cap). exact: default ExactParams (32 heading bins, subdivision 1, 2 GiB) unless \
          named. <=1 fr: cells within one frame of the reference; gap: mean (map - reference), \
          frames; best known: cell-wise minimum of the maps in the block.\ntotal {:.1} s",
         MC_100_LIMIT.as_secs(),

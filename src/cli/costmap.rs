@@ -309,6 +309,7 @@ pub fn map_json(outcome: &MapOutcome) -> Value {
             "states": s.states,
             "expansions": s.expansions,
             "truncated": s.truncated,
+            "memory_bytes": s.memory_bytes,
             "seconds": round(s.seconds, 4),
         }),
         MapStats::Grassfire { .. } => json!({ "algorithm": "grassfire" }),

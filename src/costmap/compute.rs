@@ -123,6 +123,16 @@ impl ValidMapRequest {
         self.behavior
     }
 
+    /// The request a conditioned map is clamped to (the same without its
+    /// motion), if this one has a floor to respect: a conditioned map
+    /// from an algorithm other than grassfire.
+    #[must_use]
+    pub fn unconditioned(&self) -> Option<MapRequest> {
+        let r = &self.request;
+        (r.motion.is_some() && !matches!(r.algorithm, Algorithm::Grassfire))
+            .then(|| MapRequest { motion: None, ..r.clone() })
+    }
+
     /// The digest of the graph's digest, the canonical request, the memory
     /// budget and [`MAP_VERSION`]: equal keys, equal maps (for
     /// reproducible runs).
@@ -305,7 +315,25 @@ pub fn compute_map(
     request: &ValidMapRequest,
     control: &Control,
 ) -> Result<MapOutcome, CostMapError> {
+    compute_map_over(graph, request, None, control)
+}
+
+/// [`compute_map`], given the floor of a conditioned request if the
+/// caller has it: the map of the same request without its motion
+/// ([`ValidMapRequest::unconditioned`]), which it would otherwise compute.
+///
+/// # Errors
+/// As [`compute_map`]; a floor on another grid.
+pub fn compute_map_over(
+    graph: &MotionGraph,
+    request: &ValidMapRequest,
+    floor: Option<&CostMap>,
+    control: &Control,
+) -> Result<MapOutcome, CostMapError> {
     let (behavior, req) = (request.behavior, &request.request);
+    if floor.is_some_and(|f| f.grid != req.grid || f.frames.len() != req.grid.len()) {
+        return Err(CostMapError::invalid("floor", "the floor map is on another grid"));
+    }
     if graph.behaviors.get(behavior) != Some(&req.behavior) {
         return Err(CostMapError::invalid(
             "behavior",
@@ -333,11 +361,19 @@ pub fn compute_map(
         // motion kept every start and the run was that map already.
         let free = Unroll::new(&UnrollRequest { motion: None, ..compiled })?;
         if free.start_states() > unroll.start_states() {
-            let (floor, _, also) = run(&free, &req.algorithm, control)?;
+            let computed;
+            let floor = match floor {
+                Some(floor) => floor,
+                None => {
+                    let (map, _, also) = run(&free, &req.algorithm, control)?;
+                    reproducible &= also;
+                    computed = map;
+                    &computed
+                }
+            };
             for (cost, &low) in map.frames.iter_mut().zip(&floor.frames) {
                 *cost = cost.max(low);
             }
-            reproducible &= also;
         }
     }
     let surrounded = |env: &&Environment| !(env.obstacles.is_empty() && env.zones.is_empty());

@@ -27,7 +27,7 @@ pub mod unroll;
 
 pub use compute::{
     Algorithm, MAP_VERSION, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map,
-    planning_graph,
+    compute_map_over, planning_graph,
 };
 pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
 pub use grassfire::grassfire;

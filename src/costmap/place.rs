@@ -131,8 +131,25 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) -> bool {
+        self.trace_with(Portable, e, from, to, pose, t0, mark)
+    }
+
+    /// [`trace`](Self::trace) with the cells of open maps from `kernel`
+    /// (the same cells, to the bit, from any kernel).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn trace_with<F: FnMut(usize, f64)>(
+        &self,
+        kernel: impl Kernel,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+        mark: &mut F,
+    ) -> bool {
         if self.is_open() {
-            self.trace_open(e, from, to, pose, t0, mark);
+            self.trace_open(kernel, e, from, to, pose, t0, mark);
             true
         } else {
             self.trace_guarded(e, from, to, pose, t0, mark)
@@ -148,8 +165,10 @@ impl Unroll {
     /// The common case, nothing to stop at: cells for up to `CHUNK`
     /// frames in one branch-free pass, then marks where the cell changed.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn trace_open<F: FnMut(usize, f64)>(
         &self,
+        kernel: impl Kernel,
         e: &CompiledEdge,
         from: u32,
         to: u32,
@@ -164,8 +183,8 @@ impl Unroll {
         while first < to {
             let last = to.min(first + CHUNK);
             let pts = self.frame_points(e, first, last);
-            Portable.cells(&grid, pose, pts, &mut cells[..pts.len()]);
-            mark_changes(Portable, &cells[..(last - first) as usize], t0 + first - from, mark);
+            kernel.cells(&grid, pose, pts, &mut cells[..pts.len()]);
+            mark_changes(kernel, &cells[..(last - first) as usize], t0 + first - from, mark);
             first = last;
         }
     }

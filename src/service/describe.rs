@@ -275,6 +275,7 @@ pub fn cost_map(served: &ServedMap, key: Digest, cached: bool, png: Vec<u8>) -> 
             stats.states = s.states as u64;
             stats.expansions = s.expansions;
             stats.truncated = s.truncated;
+            stats.memory_bytes = s.memory_bytes;
         }
         MapStats::Grassfire { .. } => stats.algorithm = "grassfire".into(),
     }

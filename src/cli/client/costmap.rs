@@ -134,6 +134,7 @@ fn map_json(map: &pb::CostMap, rows: &[Vec<Option<f64>>]) -> Value {
             "states": s.states,
             "expansions": s.expansions,
             "truncated": s.truncated,
+            "memory_bytes": s.memory_bytes,
             "seconds": round(s.compute_s, 4),
         }),
         _ => json!({ "algorithm": s.algorithm }),

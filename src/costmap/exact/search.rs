@@ -16,6 +16,8 @@ use super::index::{Arrival, Entry, Index, Key, Layout, PARTITIONS, Tag, Taken};
 use crate::costmap::unroll::CostMapError;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
+#[cfg(target_arch = "x86_64")]
+use crate::costmap::cells::Avx2;
 use crate::costmap::grid::CostMap;
 use crate::costmap::place::{CompiledEdge, Pose};
 use crate::costmap::unroll::Unroll;
@@ -125,6 +127,9 @@ struct Ctx<'a> {
     u: &'a Unroll,
     lattice: Lattice,
     layout: Layout,
+    /// The CPU's AVX2, if it has it, for placing frames.
+    #[cfg(target_arch = "x86_64")]
+    avx2: Option<Avx2>,
     marks: Marks,
     depth: u32,
     control: &'a Control,
@@ -138,7 +143,12 @@ impl Ctx<'_> {
     /// `t0 + 1`; false if an obstacle or zone stopped it.
     #[inline]
     fn play(&self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
-        self.u.trace(e, from, to, pose, t0, &mut |i, c| self.marks.lower(i, c))
+        let mark = &mut |i, c| self.marks.lower(i, c);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = self.avx2 {
+            return self.u.trace_with(avx2, e, from, to, pose, t0, mark);
+        }
+        self.u.trace(e, from, to, pose, t0, mark)
     }
 
     /// An arrival at `node` with `pose` after `cost` frames, unless it
@@ -251,7 +261,16 @@ pub(super) fn run(
         )
     })?;
     let mut index = Index::new(layout, longest, u.memory_bytes);
-    let ctx = Ctx { u, lattice, layout, marks: Marks::new(&map), depth, control };
+    let ctx = Ctx {
+        u,
+        lattice,
+        layout,
+        #[cfg(target_arch = "x86_64")]
+        avx2: Avx2::detect(),
+        marks: Marks::new(&map),
+        depth,
+        control,
+    };
     let mut pool: Vec<Gathered> = Vec::new();
     let mut level: Vec<Taken> = Vec::new();
     let mut memory = 0usize;
