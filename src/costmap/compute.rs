@@ -327,11 +327,11 @@ pub fn compute_map(
 pub fn compute_map_over(
     graph: &MotionGraph,
     request: &ValidMapRequest,
-    floor: Option<&CostMap>,
+    floor: Option<&MapOutcome>,
     control: &Control,
 ) -> Result<MapOutcome, CostMapError> {
     let (behavior, req) = (request.behavior, &request.request);
-    if floor.is_some_and(|f| f.grid != req.grid || f.frames.len() != req.grid.len()) {
+    if floor.is_some_and(|f| f.map.grid != req.grid || f.map.frames.len() != req.grid.len()) {
         return Err(CostMapError::invalid("floor", "the floor map is on another grid"));
     }
     if graph.behaviors.get(behavior) != Some(&req.behavior) {
@@ -363,7 +363,10 @@ pub fn compute_map_over(
         if free.start_states() > unroll.start_states() {
             let computed;
             let floor = match floor {
-                Some(floor) => floor,
+                Some(floor) => {
+                    reproducible &= floor.reproducible;
+                    &floor.map
+                }
                 None => {
                     let (map, _, also) = run(&free, &req.algorithm, control)?;
                     reproducible &= also;

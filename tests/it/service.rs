@@ -669,6 +669,10 @@ async fn conditioned_maps_and_queries_equal_the_library() {
     assert_same_map(&map, &library);
     let free = library_map(&base, &paper_request("run", exact_params));
     assert!(library.frames.iter().zip(&free.frames).any(|(c, f)| c > f), "conditioning tells");
+    // Its floor, the map from any state, went through the cache.
+    let (_, floor) = service_map(&channel, model("run", ""), exact()).await.unwrap();
+    assert!(floor.cached, "the floor is served from the cache");
+    assert_same_map(&floor, &free);
 
     let queries: Vec<pb::PathCostQuery> = [(-3.0, 0.0), (3.0, 0.0), (0.0, 4.0)]
         .iter()

@@ -138,6 +138,9 @@ impl Layout {
     }
 }
 
+/// Levels of at least this many states are ordered on every thread.
+const PARALLEL_SORT: usize = 1 << 14;
+
 /// A state taken to expand: its arrival's tag, and where its entry is.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Taken {
@@ -194,7 +197,13 @@ impl Index {
             let taken = p.taken.iter().enumerate().rev();
             order.extend(taken.map(|(i, e)| Taken { tag: e.tag, part: part as u32, at: i as u32 }));
         }
-        order.sort_by(|a, b| b.tag.cmp(&a.tag));
+        // Tags are distinct, so the parallel sort's order is the same.
+        let last_in_first = |a: &Taken, b: &Taken| b.tag.cmp(&a.tag);
+        if order.len() >= PARALLEL_SORT {
+            order.par_sort_by(last_in_first);
+        } else {
+            order.sort_by(last_in_first);
+        }
     }
 
     /// A state taken, as [`order`](Self::order) placed it.

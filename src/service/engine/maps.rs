@@ -8,7 +8,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use super::{Engine, Job, ModelRef, ServiceResult};
-use crate::costmap::{MapRequest, ValidMapRequest, compute_map};
+use crate::costmap::{MapRequest, ValidMapRequest, compute_map_over};
 use crate::digest::Digest;
 use crate::service::cache::ServedMap;
 use crate::service::classes::{BuiltClass, LoadedGraph};
@@ -68,7 +68,17 @@ impl Engine {
             self.maps.insert(key, Arc::clone(&map));
             return Ok(Job::Ready(FoundMap { map, key, cached: true }));
         }
-        Ok(Job::Running(self.compute(class, index, valid)?))
+        // A conditioned map is clamped to the map from any state: that one
+        // comes from the cache like any other, computed once for every
+        // motion.
+        let floor = match valid.unconditioned() {
+            Some(free) => {
+                let found = Box::pin(self.map_on(Arc::clone(&class), index, &free)).await?;
+                Some(found.finished().await?.map)
+            }
+            None => None,
+        };
+        Ok(Job::Running(self.compute(class, index, valid, floor)?))
     }
 
     fn compute(
@@ -76,6 +86,7 @@ impl Engine {
         class: Arc<BuiltClass>,
         index: usize,
         valid: ValidMapRequest,
+        floor: Option<Arc<ServedMap>>,
     ) -> ServiceResult<Ticket<FoundMap>> {
         let (store, cache, counts, claims, pool) = (
             self.store.clone(),
@@ -98,7 +109,9 @@ impl Engine {
                         .run_admitted(admission, move || {
                             counts.maps_computed.fetch_add(1, Ordering::Relaxed);
                             let started = Instant::now();
-                            let outcome = compute_map(&class.graphs[index].graph, &valid, &control)
+                            let graph = &class.graphs[index].graph;
+                            let floor = floor.as_ref().map(|f| &f.outcome);
+                            let outcome = compute_map_over(graph, &valid, floor, &control)
                                 .map_err(crate::Error::from)?;
                             let compute_s = started.elapsed().as_secs_f64();
                             let map = Arc::new(ServedMap { outcome, compute_s });
