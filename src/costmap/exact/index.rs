@@ -320,9 +320,12 @@ impl Partition {
     fn take_level(&mut self, layout: &Layout, cost: u32) {
         let n = self.ring.len();
         // The bucket becomes the level; the last level's vector, emptied,
-        // takes its place with its room.
+        // takes its place with about the room the next level there needs
+        // (sizes change slowly), so no bucket keeps the largest's room.
         self.taken.clear();
-        std::mem::swap(&mut self.taken, &mut self.ring[cost as usize % n]);
+        let slot = &mut self.ring[cost as usize % n];
+        std::mem::swap(&mut self.taken, slot);
+        slot.shrink_to(self.taken.len());
         self.queued -= self.taken.len();
         let bits = &mut self.bits;
         self.taken.retain(|e| {
