@@ -102,6 +102,26 @@ impl Error {
         }
     }
 
+    /// Why the work stopped early, when that is the error: cancelled, past
+    /// its deadline or over its budget, in whichever layer it stopped.
+    #[must_use]
+    pub fn interruption(&self) -> Option<Interrupted> {
+        match self {
+            Error::Interrupted(i)
+            | Error::CostMap(CostMapError::Interrupted(i))
+            | Error::Validation(
+                ValidationError::Interrupted(i)
+                | ValidationError::CostMap(CostMapError::Interrupted(i)),
+            ) => Some(*i),
+            Error::Build(e) | Error::Validation(ValidationError::Build(e)) => match e {
+                BuildError::Interrupted(i)
+                | BuildError::Distance(DistanceError::Interrupted(i)) => Some(*i),
+                _ => None,
+            },
+            _ => None,
+        }
+    }
+
     /// The request field or upload part at fault, where there is one
     /// (`grid.cells_x`, `fps`, `environment.obstacles[2]`).
     #[must_use]
@@ -155,6 +175,7 @@ fn interrupted(i: Interrupted) -> ErrorKind {
     match i {
         Interrupted::Cancelled => ErrorKind::Cancelled,
         Interrupted::DeadlineExceeded => ErrorKind::DeadlineExceeded,
+        Interrupted::OverBudget => ErrorKind::ResourceExhausted,
     }
 }
 

@@ -15,7 +15,7 @@
 //! - [`store`]: durable records of clips, classes, graphs and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
-//! - [`control`]: cancelling long work, deadlines, progress.
+//! - [`control`]: cancelling long work, deadlines, work budgets, progress.
 //! - [`limit`]: the error every configured bound raises.
 //! - [`digest`]: content names for graphs, requests and uploads.
 //! - [`stats`]: the one median and quantile.
@@ -34,7 +34,7 @@ pub mod stats;
 pub mod store;
 pub mod validation;
 
-pub use control::{Control, Interrupted, Phase, Progress};
+pub use control::{Control, Interrupted, Phase, Progress, WorkBudget};
 pub use digest::Digest;
 pub use error::{Error, ErrorKind, Result};
 pub use limit::LimitExceeded;

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::exact::{ExactParams, ExactStats, exact};
-use super::grassfire::grassfire;
+use super::grassfire::{grassfire, work_units};
 use super::grid::{CostMap, GridSpec};
 use super::limits::MapLimits;
 use super::monte_carlo::{MonteCarloParams, MonteCarloStats, StopReason, monte_carlo};
@@ -218,7 +218,7 @@ fn run(
             (outcome.map, MapStats::Exact(outcome.stats), true)
         }
         Algorithm::Grassfire => {
-            control.check()?;
+            control.spend(work_units(unroll))?;
             let speed = unroll.nominal_speed();
             (grassfire(unroll), MapStats::Grassfire { nominal_speed_mps: speed }, true)
         }
@@ -287,13 +287,16 @@ pub fn planning_graph(
 }
 
 /// Computes the map of a request validated against `graph`, checking
-/// `control` as it goes. A map with obstacles or zones records its start
-/// pose, and can only be read from there.
+/// `control` as it goes and charging its budget the work done (both runs
+/// of a map conditioned on motion that needs its floor; see
+/// [`crate::control`] for the units). A map with obstacles or zones records its start pose,
+/// and can only be read from there.
 ///
 /// # Errors
 /// [`CostMapError::Interrupted`] when `control` stops the run (a partial
-/// map is never an answer here); a graph other than the one the request
-/// was validated against; a behavior with no cycle.
+/// map is never an answer here), over budget among the reasons; a graph
+/// other than the one the request was validated against; a behavior with
+/// no cycle.
 #[tracing::instrument(skip_all, fields(
     class = %graph.class,
     behavior = %request.request.behavior,

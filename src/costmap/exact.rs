@@ -259,7 +259,7 @@ pub fn exact(
         expansions += 1;
         let refresh = expansions.is_multiple_of(CHECK_EVERY as u64);
         if refresh {
-            interrupted = control.check().err();
+            interrupted = control.spend(CHECK_EVERY as u64).err();
             if interrupted.is_some() {
                 break;
             }
@@ -280,6 +280,11 @@ pub fn exact(
                 s.arrive(e.to, pose.then(e), cost + take);
             }
         }
+    }
+    if interrupted.is_none() {
+        // The expansions since the last charge: a search costs exactly its
+        // expansions, one unit each.
+        interrupted = control.spend(expansions % CHECK_EVERY as u64).err();
     }
     if interrupted.is_none() {
         searching.update(1.0);

@@ -10,12 +10,25 @@
 //! speed, the mean root ground speed over its frames. Blocked: cells an
 //! obstacle covers, and cells a terrain zone covers unless the zone admits
 //! the behavior. No depth bound and no `α` term apply.
+//!
+//! Work: its cost follows from the grid alone, so it is charged up front,
+//! [`work_units`] of it (see [`crate::control`]).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use super::grid::CostMap;
 use super::unroll::Unroll;
+
+/// Cells per unit of work charged: settling a cell (a heap pop, eight
+/// neighbours tried) costs about a sixteenth of an exact-search expansion.
+pub const CELLS_PER_UNIT: u64 = 16;
+
+/// The units of work the grassfire of `unroll`'s grid costs.
+#[must_use]
+pub fn work_units(unroll: &Unroll) -> u64 {
+    (unroll.grid().len() as u64).div_ceil(CELLS_PER_UNIT)
+}
 
 /// A cell by its distance so far, ordered as a min-heap.
 #[derive(PartialEq)]

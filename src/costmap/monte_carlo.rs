@@ -16,6 +16,13 @@
 //! loop is compiled twice, for the target's baseline and for AVX2, and the
 //! CPU picks once per batch. Neither changes a map: the kernels agree to
 //! the bit, and a skipped mark could never have lowered its cell.
+//!
+//! Work: a run charges its control's budget one unit per
+//! [`FRAMES_PER_UNIT`] frames its walks play, once a round, for the
+//! batches merged into the map. So what a run costs follows from its seed
+//! and parameters like the map does, never from the thread count (the
+//! batches of a last round that ran past the stop rule are not charged:
+//! at most one round, a few milliseconds).
 
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -34,6 +41,11 @@ use crate::control::{Control, Interrupted, Phase};
 
 /// Walks per batch: the unit of parallel work, seeding and stop checks.
 pub const BATCH_WALKS: u64 = 1024;
+
+/// Frames walked per unit of work charged (see [`crate::control`]): a
+/// frame costs about 10 ns of one core, an exact-search expansion about
+/// 2 µs, so a unit is about the same work in both.
+pub const FRAMES_PER_UNIT: u64 = 256;
 
 /// When to stop walking; at least one of the three limits must be set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -143,6 +155,7 @@ pub fn monte_carlo_with_progress(
     let threads = rayon::current_num_threads().max(1);
     let round = (threads * 4).min((64 << 20) / (cells * 12)).max(threads);
     let mut batch = 0u64;
+    let mut charged = 0u64;
     while stats.stop.is_none() {
         let first = batch;
         let jobs: Vec<(u64, u64)> = (0..round as u64)
@@ -173,8 +186,16 @@ pub fn monte_carlo_with_progress(
         }
         stats.cells_reached = map.reached();
         stats.seconds = began.elapsed().as_secs_f64();
+        let units = stats.frames / FRAMES_PER_UNIT;
+        let spent = control.spend(units - charged);
+        charged = units;
+        if spent == Err(Interrupted::OverBudget) {
+            // Even a run that has just converged: whether a request fits
+            // its budget must not depend on where a round ended.
+            stats.stop = Some(StopReason::Interrupted(Interrupted::OverBudget));
+        }
         if stats.stop.is_none() {
-            if let Err(why) = control.check() {
+            if let Err(why) = spent {
                 stats.stop = Some(StopReason::Interrupted(why));
             } else if params.time_limit.is_some_and(|t| began.elapsed() >= t) {
                 stats.stop = Some(StopReason::TimeBudget);

@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 
 use crate::support::mean_gap;
 use motioncost::costmap::embed::{QueryError, path_cost};
+use motioncost::costmap::grassfire::CELLS_PER_UNIT;
 use motioncost::costmap::limits::STATE_BYTES;
+use motioncost::costmap::monte_carlo::FRAMES_PER_UNIT;
 use motioncost::costmap::reach::{Actor, ReachParams, reach_first};
 use motioncost::costmap::{
     Algorithm, CostMap, CostMapError, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
@@ -16,7 +18,7 @@ use motioncost::costmap::{
     monte_carlo_with_progress,
 };
 use motioncost::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
-use motioncost::{Control, Interrupted};
+use motioncost::{Control, ErrorKind, Interrupted, WorkBudget};
 
 const FPS: f64 = 30.0;
 
@@ -374,6 +376,59 @@ fn cancelling_from_another_thread_stops_long_runs_at_once() {
         // suite, which is the failure this guards against.
         eprintln!("{algorithm} stopped {:?} after the start", began.elapsed());
     }
+}
+
+/// A control charging a budget of `limit` units.
+fn budgeted(limit: u64) -> Control {
+    Control::new().with_budget(WorkBudget::new(limit))
+}
+
+fn spent(control: &Control) -> u64 {
+    control.budget().expect("a budget").spent()
+}
+
+/// Every algorithm charges its work in the units of `motioncost::control`,
+/// deterministically: a budget of exactly what a run did is enough, and
+/// one unit less stops it, wherever its periodic charges fell.
+#[test]
+fn a_map_costs_exactly_its_work_and_one_unit_less_stops_it() {
+    let g = turner();
+    let u = unroll(&g, GridSpec::square(20.0, 20));
+
+    let free = exact(&u, &ExactParams::default(), &Control::new()).expect("valid").stats;
+    assert!(free.expansions > 1024 && !free.expansions.is_multiple_of(1024), "{}", free.expansions);
+    let enough = budgeted(free.expansions);
+    let ex = exact(&u, &ExactParams::default(), &enough).expect("valid");
+    assert_eq!((ex.stats.interrupted, spent(&enough)), (None, free.expansions));
+    let short = budgeted(free.expansions - 1);
+    let ex = exact(&u, &ExactParams::default(), &short).expect("valid");
+    assert_eq!(ex.stats.interrupted, Some(Interrupted::OverBudget));
+
+    let params =
+        MonteCarloParams { seed: 3, patience: None, max_walks: Some(20_000), time_limit: None };
+    let walked = monte_carlo(&u, &params, &Control::new()).expect("valid").stats;
+    let units = walked.frames / FRAMES_PER_UNIT;
+    assert!(units > 1, "{walked:?}");
+    let enough = budgeted(units);
+    let mc = monte_carlo(&u, &params, &enough).expect("valid");
+    assert_eq!((mc.stats.stop, spent(&enough)), (Some(StopReason::WalkBudget), units));
+    assert_eq!(mc.map, walks(&u, 20_000, 3), "the budget changes nothing it allows");
+    let mc = monte_carlo(&u, &params, &budgeted(units - 1)).expect("valid");
+    assert_eq!(mc.stats.stop, Some(StopReason::Interrupted(Interrupted::OverBudget)));
+
+    // Through the one entry point: grassfire charges its grid up front, and
+    // a run over budget is no map at all, a ResourceExhausted error.
+    let fire = request(Algorithm::Grassfire).validate(&g, g.digest(), &MapLimits::default());
+    let fire = fire.expect("valid request");
+    let cells = 100u64.div_ceil(CELLS_PER_UNIT);
+    compute_map(&g, &fire, &budgeted(cells)).expect("a grassfire within its budget");
+    let over = compute_map(&g, &fire, &budgeted(cells - 1)).unwrap_err();
+    assert!(matches!(over, CostMapError::Interrupted(Interrupted::OverBudget)), "{over:?}");
+    assert_eq!(motioncost::Error::from(over).kind(), ErrorKind::ResourceExhausted);
+    eprintln!(
+        "a 20 m turner map: {} expansions, {} units of walks; a 10x10 grassfire: {cells}",
+        free.expansions, units
+    );
 }
 
 #[test]
