@@ -21,7 +21,7 @@ use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::{ClipFormat, LengthUnit};
 use motioncost::service::engine::Upload;
 use motioncost::service::observe::Exporter;
-use motioncost::service::{Config, Engine, Tokens};
+use motioncost::service::{Account, CallerId, Config, Engine, Tokens};
 use motioncost::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, PgStore, ThresholdSetting, VariantRecord,
 };
@@ -298,10 +298,11 @@ fn sample_classes() -> Vec<(&'static str, &'static str, Vec<VariantRecord>)> {
 }
 
 async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
+    let account = engine.account(CallerId::Server);
     for (class, folder, variants) in sample_classes() {
         let mut clips = Vec::new();
         for path in sample_clips(folder, None)? {
-            let id = upload_file(engine, &path).await?;
+            let id = upload_file(engine, &account, &path).await?;
             clips.push(ClassClip { clip_id: id, labels: Vec::new() });
         }
         let definition = ClassDefinition {
@@ -317,8 +318,9 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
             variants,
             arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
         };
-        engine.put_class(definition).await.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
-        let job = engine.build(class).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let stored = engine.put_class(&account, definition).await;
+        stored.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
+        let job = engine.build(&account, class).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         let built = job.finished().await.map_err(|e| anyhow::anyhow!("building {class}: {e}"))?;
         tracing::info!(class, version = built.version, "sample class built");
     }
@@ -327,7 +329,7 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
 
 /// Uploads a sample clip (and, for AMC, the skeleton beside it: see
 /// [`find_skeleton`]) with its `.labels` sidecar; returns the clip's id.
-async fn upload_file(engine: &Engine, path: &Path) -> anyhow::Result<String> {
+async fn upload_file(engine: &Engine, account: &Account, path: &Path) -> anyhow::Result<String> {
     let extension = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let format = match ClipFormat::from_extension(extension) {
         Some(format @ (ClipFormat::Bvh | ClipFormat::Amc)) => format,
@@ -338,15 +340,16 @@ async fn upload_file(engine: &Engine, path: &Path) -> anyhow::Result<String> {
             let Some(asf) = find_skeleton(path) else {
                 bail!("{}: no skeleton beside it", path.display());
             };
-            Some(upload(engine, &asf, ClipFormat::Asf, None).await?)
+            Some(upload(engine, account, &asf, ClipFormat::Asf, None).await?)
         }
         _ => None,
     };
-    upload(engine, path, format, skeleton_id).await
+    upload(engine, account, path, format, skeleton_id).await
 }
 
 async fn upload(
     engine: &Engine,
+    account: &Account,
     path: &Path,
     format: ClipFormat,
     skeleton_id: Option<String>,
@@ -365,7 +368,7 @@ async fn upload(
         accept_implausible: false,
     };
     let (record, _) = engine
-        .upload(upload, bytes)
+        .upload(account, upload, bytes)
         .await
         .with_context(|| format!("uploading {}", path.display()))?;
     Ok(record.id)

@@ -9,9 +9,9 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use clap::Args;
 
-use motioncost::service::Config;
-use motioncost::service::Options;
+use motioncost::service::engine::{DEFAULT_MAX_HEAVY_PER_CALLER, DEFAULT_MAX_REQUEST_WORK};
 use motioncost::service::stream::StreamLimits;
+use motioncost::service::{Config, Options};
 use tonic::transport::{Certificate, Identity, ServerTlsConfig};
 
 const MIB: u64 = 1 << 20;
@@ -38,6 +38,25 @@ pub struct LimitArgs {
     /// RESOURCE_EXHAUSTED at once.
     #[arg(long, default_value_t = 64)]
     pub queue_depth: usize,
+    /// Builds, maps and uploads one caller (a token; without --tokens, a
+    /// peer address) may have running or waiting at once; past it its
+    /// calls get RESOURCE_EXHAUSTED at once. However many it has, one
+    /// caller's work runs on every worker but one.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_MAX_HEAVY_PER_CALLER,
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..)
+    )]
+    pub max_heavy_per_caller: usize,
+    /// Work one request's maps may cost together, in units of about one
+    /// state the exact search expands (the README says what each algorithm
+    /// charges); past it the request gets RESOURCE_EXHAUSTED.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_MAX_REQUEST_WORK,
+        value_parser = clap::value_parser!(u64).range(1..)
+    )]
+    pub max_request_work: u64,
     /// Memory one cost-map request may use, MiB.
     #[arg(long, default_value_t = 2048, value_parser = clap::value_parser!(u64).range(1..=1 << 30))]
     pub map_memory_mb: u64,
@@ -94,6 +113,8 @@ impl LimitArgs {
     /// Sets the engine's limits in `config`.
     pub fn apply(&self, config: &mut Config) -> anyhow::Result<()> {
         config.queue_depth = self.queue_depth;
+        config.max_heavy_per_caller = self.max_heavy_per_caller;
+        config.max_request_work = self.max_request_work;
         config.map_limits.memory_bytes = usize::try_from(self.map_memory_mb * MIB)?;
         config.max_class_bytes = self.max_class_mb * MIB;
         Ok(())

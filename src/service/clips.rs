@@ -4,6 +4,7 @@ use std::time::Duration;
 
 use tonic::{Request, Response, Status, Streaming};
 
+use super::account::CallerId;
 use super::convert;
 use super::describe;
 use super::error::ServiceError;
@@ -72,6 +73,7 @@ impl ClipService for Clips {
         request: Request<Streaming<pb::UploadRequest>>,
     ) -> Result<Response<pb::UploadResponse>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let stream = Inbound::new(request.into_inner(), self.stream, deadline);
         let received = tokio::time::timeout(self.upload_timeout, self.receive(stream)).await;
         let (header, bytes) = received.map_err(|_| {
@@ -81,7 +83,8 @@ impl ClipService for Clips {
             ))
         })??;
         let upload = convert::upload(&header, &Limits::default())?;
-        let (record, created) = self.engine.get()?.upload(upload, bytes).await?;
+        let engine = self.engine.get()?;
+        let (record, created) = engine.upload(&engine.account(caller), upload, bytes).await?;
         tracing::info!(id = %record.id, name = %record.name, created, "clip uploaded");
         Ok(Response::new(pb::UploadResponse { clip: Some(describe::clip(&record)), created }))
     }

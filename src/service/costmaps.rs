@@ -1,10 +1,13 @@
 //! `CostMapService`: one behavior's map, streamed with its progress.
 
+use std::sync::Arc;
+
 use tonic::{Request, Response, Status};
 
+use super::account::CallerId;
 use super::convert::{map_request, model, required};
 use super::describe;
-use super::engine::{FoundMap, Job};
+use super::engine::FoundMap;
 use super::error::{ServiceError, ServiceResult};
 use super::pb::cost_map_service_server::CostMapService;
 use super::pb::{self, cost_map_event::Event};
@@ -26,31 +29,35 @@ impl CostMapService for CostMaps {
         request: Request<pb::ComputeCostMapRequest>,
     ) -> Result<Response<Self::ComputeCostMapStream>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let request = request.into_inner();
         let model = model(required(&request.model, "model")?, "model")?;
         let map = map_request(&model.behavior, request.options.as_ref(), "options")?;
         let engine = self.engine.get()?;
-        let job = engine.map(&model, &map).await?;
-        let pool = engine.pool().clone();
+        let account = engine.account(caller);
+        let (class, index) = engine.graph(&account, &model).await?;
+        // Started before the stream opens, so a full pool is refused at once.
+        let job = engine.map_on(&account, Arc::clone(&class), index, &map).await?;
         let (tx, events) = channel();
         tokio::spawn(async move {
-            let found = match job {
-                Job::Ready(found) => Ok(found),
-                Job::Running(ticket) => {
-                    let progress = |p| pb::CostMapEvent { event: Some(Event::Progress(p)) };
-                    follow(ticket, &tx, progress, deadline).await
-                }
+            let progress = |p| pb::CostMapEvent { event: Some(Event::Progress(p)) };
+            let following = |ticket| {
+                let tx = tx.clone();
+                async move { follow(ticket, &tx, progress, deadline).await }
             };
+            let found = engine.map_finished(&account, &class, index, &map, job, following).await;
             // Rendering and packing are O(cells): work for the pool, like
             // any other that could hold a thread.
             let message = match found {
                 Ok(found) => {
-                    pool.run(move || {
-                        let png = if request.png { png(&found, &map)? } else { Vec::new() };
-                        let map = describe::cost_map(&found.map, found.key, found.cached, png);
-                        Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
-                    })
-                    .await
+                    engine
+                        .pool()
+                        .run(&account.caller, move || {
+                            let png = if request.png { png(&found, &map)? } else { Vec::new() };
+                            let map = describe::cost_map(&found.map, found.key, found.cached, png);
+                            Ok(pb::CostMapEvent { event: Some(Event::Map(map)) })
+                        })
+                        .await
                 }
                 Err(e) => Err(e),
             };

@@ -10,7 +10,9 @@
 use tonic::{Code, Status};
 use tonic_types::{ErrorDetails, StatusExt};
 
+use super::account::CallerId;
 use super::auth::Refused;
+use crate::control::Interrupted;
 use crate::error::{Error, ErrorKind};
 use crate::limit::LimitExceeded;
 use crate::store::StoreError;
@@ -31,6 +33,20 @@ pub enum ServiceError {
         "the server is at capacity ({threads} heavy jobs running and {queued} waiting); retry later"
     )]
     Overloaded { threads: usize, queued: usize },
+    /// One caller already holds as many places in the work pool as one
+    /// caller may, so that it cannot crowd the others out.
+    #[error(
+        "{caller} already has {limit} heavy jobs running or waiting, the limit \
+         max_heavy_per_caller (--max-heavy-per-caller); retry when one ends"
+    )]
+    CallerBusy { caller: CallerId, limit: usize },
+    /// The request's maps cost more work than one request may spend.
+    #[error(
+        "the request's work is {spent} units, over the limit max_request_work = {limit} \
+         (--max-request-work; a unit is about one state the exact search expands); ask for \
+         fewer or smaller maps"
+    )]
+    OverBudget { limit: u64, spent: u64 },
     /// The call's deadline, or one of the server's timeouts, passed.
     #[error("{0}")]
     TimedOut(String),
@@ -60,12 +76,24 @@ impl ServiceError {
             Self::Invalid { .. } => Some(ErrorKind::InvalidArgument),
             Self::NotFound { .. } => Some(ErrorKind::NotFound),
             Self::NotBuilt { .. } => Some(ErrorKind::FailedPrecondition),
-            Self::Overloaded { .. } => Some(ErrorKind::ResourceExhausted),
+            Self::Overloaded { .. } | Self::CallerBusy { .. } | Self::OverBudget { .. } => {
+                Some(ErrorKind::ResourceExhausted)
+            }
             Self::TimedOut(_) => Some(ErrorKind::DeadlineExceeded),
             Self::Unavailable(_) => None,
             Self::Internal(_) => Some(ErrorKind::Internal),
             Self::Core(e) => Some(e.kind()),
             Self::Shared(e) => e.kind(),
+        }
+    }
+
+    /// Why the work behind this error stopped early, if that is what it
+    /// is (a single flight's error included).
+    pub fn interruption(&self) -> Option<Interrupted> {
+        match self {
+            Self::Core(e) => e.interruption(),
+            Self::Shared(e) => e.interruption(),
+            _ => None,
         }
     }
 

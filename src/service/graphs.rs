@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use tokio::sync::mpsc;
 use tonic::{Request, Response, Status};
 
+use super::account::CallerId;
 use super::capability;
 use super::convert::{class_definition, named, required};
 use super::describe;
@@ -29,12 +30,14 @@ impl GraphService for Graphs {
         &self,
         request: Request<pb::PutClassRequest>,
     ) -> Result<Response<pb::AgentClass>, Status> {
+        let caller = CallerId::of(&request);
         let request = request.into_inner();
         let definition = class_definition(required(&request.class, "class")?)?;
-        let record = self.engine.get()?.put_class(definition).await?;
+        let engine = self.engine.get()?;
+        let record = engine.put_class(&engine.account(caller), definition).await?;
         let name = &record.definition.name;
         tracing::info!(class = %name, version = record.version, "class stored");
-        Ok(Response::new(describe::class(&record, self.engine.get()?.built_version(name))))
+        Ok(Response::new(describe::class(&record, engine.built_version(name))))
     }
 
     async fn get_class(
@@ -67,10 +70,12 @@ impl GraphService for Graphs {
         request: Request<pb::BuildGraphRequest>,
     ) -> Result<Response<Self::BuildGraphStream>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let name = request.into_inner().class_name;
         named(&name, "class_name")?;
-        let job = self.engine.get()?.build(&name).await?;
-        let class_version = self.engine.get()?.class(&name).await?.version;
+        let engine = self.engine.get()?;
+        let job = engine.build(&engine.account(caller), &name).await?;
+        let class_version = engine.class(&name).await?.version;
         let (tx, events) = channel();
         tokio::spawn(async move {
             let built = match job {
@@ -98,16 +103,19 @@ impl GraphService for Graphs {
         request: Request<pb::ValidateClassRequest>,
     ) -> Result<Response<Self::ValidateClassStream>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let request = request.into_inner();
         let name = named(&request.class_name, "class_name")?.to_string();
         named(&request.behavior, "behavior")?;
         let engine = self.engine.get()?;
+        let account = engine.account(caller);
         let record = engine.class(&name).await?;
         let params = validation::params(&record, &request, engine.map_limits())?;
         // Admitted before the stream opens, so a full pool is refused at once.
-        let admission = engine.pool().admit()?;
+        let admission = engine.pool().admit(&account.caller)?;
         let (tx, events) = channel();
-        let control = Control::new();
+        // Every fold's maps, within the one budget.
+        let control = Control::new().with_budget(account.budget.clone());
         let control = match deadline {
             Some(d) => control.with_deadline(d),
             None => control,
@@ -136,6 +144,7 @@ impl GraphService for Graphs {
         let on_event = heard(tx.clone(), control.clone(), ids.clone(), &request, fold, folds);
         tokio::spawn(async move {
             let report = engine.validate(admission, record, params, control, on_event).await;
+            let report = report.map_err(|e| engine.refusal(&account, e));
             let message = report.map(|r| pb::ValidateClassEvent {
                 event: Some(Validation::Summary(pb::ValidationSummary {
                     folds: r.folds as u32,
@@ -156,6 +165,7 @@ impl GraphService for Graphs {
         &self,
         request: Request<pb::GetGraphRequest>,
     ) -> Result<Response<pb::Graph>, Status> {
+        let caller = CallerId::of(&request);
         let request = request.into_inner();
         let name = request.class_name;
         if request.capability_png && !request.capability {
@@ -166,11 +176,14 @@ impl GraphService for Graphs {
             .into());
         }
         let engine = self.engine.get()?;
-        let built = engine.latest_built(named(&name, "class_name")?).await?;
+        // One budget for every graph's report.
+        let account = engine.account(caller);
+        let built = engine.latest_built(&account, named(&name, "class_name")?).await?;
         let mut answer = describe::graph(&built, engine.class(&name).await?.version);
         if request.capability {
             for (index, summary) in answer.graphs.iter_mut().enumerate() {
-                let report = capability::report(&engine, &built, index, request.capability_png);
+                let png = request.capability_png;
+                let report = capability::report(&engine, &account, &built, index, png);
                 summary.capability = Some(report.await?);
             }
         }

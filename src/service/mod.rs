@@ -6,12 +6,14 @@
 //! then routes the call to its handler ([`clips`], [`graphs`],
 //! [`costmaps`], [`queries`] with [`reach`]; [`validation`] for
 //! `ValidateClass`'s work), which turns the request into library types
-//! ([`convert`]), asks the [`engine`] (store, built graphs, [`cache`],
+//! ([`convert`]), opens its [`account`] (its caller's share of the pool,
+//! its work budget), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
 //! [`describe`] and [`stream`] ([`capability`] gathers a report's maps
 //! through the engine). Errors become statuses in [`error`] only;
 //! [`observe`] counts, logs and ids every call.
 
+pub mod account;
 pub mod auth;
 pub mod cache;
 pub mod capability;
@@ -35,6 +37,7 @@ pub mod stream;
 pub mod upload;
 pub mod validation;
 
+pub use account::{Account, CallerId};
 pub use auth::Tokens;
 pub use engine::{Config, Engine};
 pub use server::{Options, Running, ServeError, start};

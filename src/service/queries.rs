@@ -1,10 +1,13 @@
 //! `QueryService`: path cost, reach first and behavior selection, answered
-//! from cached maps (a missing map is computed once, then cached).
+//! from cached maps (a missing map is computed once, then cached). Each
+//! path-cost batch, reach-first situation and selection is a request of
+//! its own, with its own work budget.
 
 use std::sync::Arc;
 
 use tonic::{Request, Response, Status, Streaming};
 
+use super::account::{Account, CallerId};
 use super::cache::ServedMap;
 use super::convert::{
     Element, in_message, map_request, map_spec, model, named, point, pose, required,
@@ -50,6 +53,7 @@ impl QueryService for Queries {
         request: Request<Streaming<pb::PathCostBatch>>,
     ) -> Result<Response<Self::PathCostStream>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let mut batches = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let (tx, answers) = channel();
@@ -63,7 +67,8 @@ impl QueryService for Queries {
                         break;
                     }
                 };
-                let answer = batches.within_deadline(answer_batch(&engine, &batch));
+                let account = engine.account(caller.clone());
+                let answer = batches.within_deadline(answer_batch(&engine, &account, &batch));
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
@@ -81,6 +86,7 @@ impl QueryService for Queries {
         request: Request<Streaming<pb::ReachFirstRequest>>,
     ) -> Result<Response<Self::ReachFirstStream>, Status> {
         let deadline = deadline(request.metadata());
+        let caller = CallerId::of(&request);
         let mut situations = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let max_message_bytes = self.max_message_bytes;
@@ -95,8 +101,9 @@ impl QueryService for Queries {
                         break;
                     }
                 };
-                let answer =
-                    situations.within_deadline(reach(&engine, &situation, max_message_bytes));
+                let account = engine.account(caller.clone());
+                let answer = reach(&engine, &account, &situation, max_message_bytes);
+                let answer = situations.within_deadline(answer);
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
@@ -112,6 +119,7 @@ impl QueryService for Queries {
         request: Request<pb::SelectBehaviorRequest>,
     ) -> Result<Response<pb::SelectBehaviorResponse>, Status> {
         let engine = self.engine.get()?;
+        let account = engine.account(CallerId::of(&request));
         let r = request.into_inner();
         named(&r.class_name, "class_name")?;
         at_most("behaviors", r.behaviors.len())?;
@@ -133,7 +141,7 @@ impl QueryService for Queries {
                 variant: r.variant.clone(),
                 behavior: request.behavior.clone(),
             };
-            maps.push(engine.map_now(&model, request).await?.map);
+            maps.push(engine.map_now(&account, &model, request).await?.map);
         }
         let named_maps: Vec<(&str, &CostMap)> = r
             .behaviors
@@ -161,6 +169,7 @@ impl QueryService for Queries {
 /// map lookup.
 async fn answer_batch(
     engine: &Engine,
+    account: &Account,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
     let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
@@ -174,7 +183,7 @@ async fn answer_batch(
                 let model = model(wire, at("model"))?;
                 let request: MapRequest =
                     map_request(&model.behavior, batch.options.as_ref(), "options")?;
-                maps.push((wire, engine.map_now(&model, &request).await?.map));
+                maps.push((wire, engine.map_now(account, &model, &request).await?.map));
                 maps.len() - 1
             }
         };
@@ -194,9 +203,10 @@ async fn answer_batch(
 /// A reach-first situation: the checks of every query, then its answer.
 async fn reach(
     engine: &Engine,
+    account: &Account,
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     at_most("opponents", r.opponents.len())?;
-    answer_reach(engine, r, max_message_bytes).await
+    answer_reach(engine, account, r, max_message_bytes).await
 }

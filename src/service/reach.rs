@@ -1,12 +1,14 @@
 //! One `ReachFirst` situation answered: the request spelled as the core's
 //! [`Situation`] (each actor's arrival spread its class's, or the
 //! request's override), the maps the core plans found or computed through
-//! the engine, and the core's finish and picture run on the work pool,
-//! the answer bounded to the message size. The command line's `reach` is
+//! the engine (all of them within the situation's one work budget), and
+//! the core's finish and picture run on the work pool, the answer bounded
+//! to the message size. The command line's `reach` is
 //! the same core over graph files.
 
 use prost::Message;
 
+use super::account::Account;
 use super::convert::{
     Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
 };
@@ -86,6 +88,7 @@ async fn situation(
 /// The answer to one situation, at most `max_message_bytes` encoded.
 pub async fn answer_reach(
     engine: &Engine,
+    account: &Account,
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
@@ -94,7 +97,7 @@ pub async fn answer_reach(
     let plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
     let mut maps = Vec::with_capacity(plan.len());
     for (model, request) in &plan {
-        maps.push(engine.map_now(model, request).await?.map);
+        maps.push(engine.map_now(account, model, request).await?.map);
     }
     let (id, max_listed, png) = (r.id, r.max_cells as usize, r.png);
     // The contest is O(cells × opponents), up to 128 times that with noise,
@@ -102,7 +105,7 @@ pub async fn answer_reach(
     // the maps, off the runtime's threads.
     let answer = engine
         .pool()
-        .run(move || {
+        .run(&account.caller, move || {
             let maps: Vec<&CostMap> = maps.iter().map(|m| &m.outcome.map).collect();
             let core = |e| ServiceError::from(crate::Error::from(e));
             let found = situation.finish(&maps).map_err(core)?;

@@ -32,3 +32,4 @@ mod service;
 mod service_edges;
 mod validation;
 mod validation_service;
+mod work_bounds;

@@ -114,6 +114,9 @@ fn listed(path: &str) -> Option<Access> {
 pub struct Caller {
     pub role: Role,
     pub label: String,
+    /// The token's SHA-256: the caller's identity for the limits per
+    /// caller (labels may repeat or be empty).
+    pub token: crate::digest::Digest,
 }
 
 /// Why the auth layer turned a call away.

@@ -183,7 +183,11 @@ impl Tokens {
         let mut found = None;
         for entry in entries.iter() {
             if bool::from(entry.hash.0.ct_eq(&presented.0)) {
-                found = Some(Caller { role: entry.role, label: entry.label.clone() });
+                found = Some(Caller {
+                    role: entry.role,
+                    label: entry.label.clone(),
+                    token: entry.hash,
+                });
             }
         }
         found
@@ -256,7 +260,8 @@ mod tests {
         let path = dir.path().join("tokens");
         std::fs::write(&path, format!("{}\n", TokenEntry::new(Role::Read, "old", "a"))).unwrap();
         let tokens = Tokens::load(&path).unwrap();
-        assert_eq!(tokens.check("old"), Some(Caller { role: Role::Read, label: "a".into() }));
+        let old = Caller { role: Role::Read, label: "a".into(), token: Digest::of(b"old") };
+        assert_eq!(tokens.check("old"), Some(old));
         assert_eq!(tokens.check("new"), None);
 
         std::fs::write(&path, format!("{}\n", TokenEntry::new(Role::Admin, "new", ""))).unwrap();

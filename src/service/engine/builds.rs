@@ -9,8 +9,10 @@ use std::time::Instant;
 use super::{Engine, Job, ModelRef, ServiceResult};
 use crate::control::Control;
 use crate::mocap::{Clip, Limits, READER_VERSION};
+use crate::service::account::Account;
 use crate::service::classes::{BuiltClass, StoredClip, build_class, load_class};
 use crate::service::error::ServiceError;
+use crate::service::pool::Admission;
 use crate::service::shared::Turn;
 use crate::store::{ClassRecord, Store};
 
@@ -66,16 +68,25 @@ pub(super) fn parse_clips(
 
 impl Engine {
     /// The graph a model names: its built class and the graph's index.
-    pub async fn graph(&self, model: &ModelRef) -> ServiceResult<(Arc<BuiltClass>, usize)> {
-        let class = self.built(&model.class).await?;
+    /// Loading or rebuilding it is `account`'s work.
+    pub async fn graph(
+        &self,
+        account: &Account,
+        model: &ModelRef,
+    ) -> ServiceResult<(Arc<BuiltClass>, usize)> {
+        let class = self.built(account, &model.class).await?;
         let index = class.graph(&model.variant)?;
         Ok((class, index))
     }
 
     /// The built graphs of the class's current version or, when it changed
     /// since, of the last version built while this server ran.
-    pub async fn latest_built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
-        match self.built(name).await {
+    pub async fn latest_built(
+        &self,
+        account: &Account,
+        name: &str,
+    ) -> ServiceResult<Arc<BuiltClass>> {
+        match self.built(account, name).await {
             Err(ServiceError::NotBuilt { class, version }) => match self.built.get(name) {
                 Some(older) => Ok(Arc::clone(&older)),
                 None => Err(ServiceError::NotBuilt { class, version }),
@@ -87,11 +98,11 @@ impl Engine {
     /// The built graphs of the class's current version, from memory or the
     /// store. A graph an older clip reader built ([`READER_VERSION`]) is
     /// rebuilt here, on first use, and waited for.
-    pub async fn built(&self, name: &str) -> ServiceResult<Arc<BuiltClass>> {
+    pub async fn built(&self, account: &Account, name: &str) -> ServiceResult<Arc<BuiltClass>> {
         let record = self.class(name).await?;
-        match self.built_for(&record).await? {
+        match self.built_for(account, &record).await? {
             Stored::Built(b) => Ok(b),
-            Stored::Stale => self.build(name).await?.finished().await,
+            Stored::Stale => self.build(account, name).await?.finished().await,
             Stored::Absent => {
                 Err(ServiceError::NotBuilt { class: name.to_string(), version: record.version })
             }
@@ -99,8 +110,12 @@ impl Engine {
     }
 
     /// The built graphs of `record`'s version, if built: from memory, or
-    /// loaded from the store.
-    pub(super) async fn built_for(&self, record: &ClassRecord) -> ServiceResult<Stored> {
+    /// loaded from the store (on the pool, in a place of `account`'s).
+    pub(super) async fn built_for(
+        &self,
+        account: &Account,
+        record: &ClassRecord,
+    ) -> ServiceResult<Stored> {
         let (name, version) = (&record.definition.name, record.version);
         if let Some(b) = self.built.get(name).filter(|b| b.version == version) {
             return Ok(Stored::Built(Arc::clone(&b)));
@@ -118,7 +133,8 @@ impl Engine {
             return Ok(Stored::Stale);
         }
         let record = record.clone();
-        let built = Arc::new(self.pool.run(move || load_class(&record, stored)).await?);
+        let load = move || load_class(&record, stored);
+        let built = Arc::new(self.pool.run(&account.caller, load).await?);
         self.built.insert(name.clone(), Arc::clone(&built));
         Ok(Stored::Built(built))
     }
@@ -127,10 +143,15 @@ impl Engine {
     /// replicas share the store, the build is claimed there first, and a
     /// build another replica is running is waited for rather than redone.
     /// The clips are read from the store before the build takes its place
-    /// on the pool.
-    pub async fn build(&self, name: &str) -> ServiceResult<Job<Arc<BuiltClass>>> {
+    /// on the pool, one of `account`'s caller's; a build spends no request's
+    /// budget (it is not a map, and those who wait for it share it).
+    pub async fn build(
+        &self,
+        account: &Account,
+        name: &str,
+    ) -> ServiceResult<Job<Arc<BuiltClass>>> {
         let record = self.class(name).await?;
-        if let Stored::Built(built) = self.built_for(&record).await? {
+        if let Stored::Built(built) = self.built_for(account, &record).await? {
             return Ok(Job::Ready(built));
         }
         let (store, limits, built, counts, claims, pool) = (
@@ -143,7 +164,7 @@ impl Engine {
         );
         let key = (name.to_string(), record.version);
         let claim = format!("graph/{}/{}", record.version, name);
-        let job = self.builds.start(key, &self.pool, move |control, admission| async move {
+        let work = move |control: Control, admission: Admission| async move {
             let (class, version) = (record.definition.name.clone(), record.version);
             // Another replica's build counts once it is of this reader.
             let (in_store, class) = (&store, &class);
@@ -175,7 +196,8 @@ impl Engine {
             let class = Arc::new(class);
             built.insert(class.name.clone(), Arc::clone(&class));
             Ok(class)
-        })?;
+        };
+        let job = self.builds.start(key, &self.pool, &account.caller, None, work)?;
         Ok(Job::Running(job))
     }
 }

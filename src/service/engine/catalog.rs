@@ -5,6 +5,7 @@ use super::builds::Stored;
 use super::{Engine, ServiceResult};
 use crate::graph::edit::{EditError, derive};
 use crate::mocap::labels;
+use crate::service::account::Account;
 use crate::service::classes::{edit, params};
 use crate::service::error::ServiceError;
 use crate::service::upload;
@@ -14,9 +15,11 @@ use crate::store::{ClassDefinition, ClassRecord, ClipRecord, EditRecord};
 impl Engine {
     /// Parses and stores an upload; a retried upload returns the stored
     /// clip with `false`. The skeleton an AMC names is read from the store
-    /// before the parse takes a place on the pool.
+    /// before the parse takes a place on the pool, one of `account`'s
+    /// caller's.
     pub async fn upload(
         &self,
+        account: &Account,
         upload: Upload,
         bytes: Vec<u8>,
     ) -> ServiceResult<(ClipRecord, bool)> {
@@ -33,7 +36,7 @@ impl Engine {
         let limits = self.limits;
         let (record, bytes) = self
             .pool
-            .run(move || {
+            .run(&account.caller, move || {
                 let parsed = upload::parse(&upload, &bytes, skeleton.as_deref(), &limits)?;
                 Ok((upload::record(&upload, id, bytes.len(), &parsed), bytes))
             })
@@ -58,13 +61,18 @@ impl Engine {
     /// Stores a class definition after checking it against its clips: each
     /// is motion (not a skeleton), they fit the class's byte budget, each
     /// disabled behavior is a label of them, and no variant's edits leave
-    /// nothing of the last build's graph.
-    pub async fn put_class(&self, definition: ClassDefinition) -> ServiceResult<ClassRecord> {
+    /// nothing of the last build's graph (checked on the pool, in a place
+    /// of `account`'s caller's).
+    pub async fn put_class(
+        &self,
+        account: &Account,
+        definition: ClassDefinition,
+    ) -> ServiceResult<ClassRecord> {
         let probe = ClassRecord { definition, version: 0 };
         params(&probe).validate().map_err(crate::Error::from)?;
         let definition = probe.definition;
         self.check_clips(&definition).await?;
-        self.check_variants(&definition).await?;
+        self.check_variants(account, &definition).await?;
         let record = self.store.put_class(&definition).await?;
         self.classes.insert(record.definition.name.clone(), record.clone());
         Ok(record)
@@ -116,17 +124,21 @@ impl Engine {
     /// class's last build already shows it: the definition keeps that
     /// build's clips and settings, so its base graph would be the same.
     /// Other variants are checked when the class is built.
-    async fn check_variants(&self, definition: &ClassDefinition) -> ServiceResult<()> {
+    async fn check_variants(
+        &self,
+        account: &Account,
+        definition: &ClassDefinition,
+    ) -> ServiceResult<()> {
         let Ok(current) = self.class(&definition.name).await else { return Ok(()) };
         let same_base = current.definition.clips == definition.clips
             && current.definition.build == definition.build;
         if !same_base {
             return Ok(());
         }
-        let Stored::Built(built) = self.built_for(&current).await? else { return Ok(()) };
+        let Stored::Built(built) = self.built_for(account, &current).await? else { return Ok(()) };
         let definition = definition.clone();
         self.pool
-            .run(move || {
+            .run(&account.caller, move || {
                 let base = &built.graphs[0].graph;
                 for (i, variant) in definition.variants.iter().enumerate() {
                     let name = format!("{}/{}", definition.name, variant.name);

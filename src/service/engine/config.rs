@@ -6,6 +6,18 @@ use std::time::Duration;
 use crate::costmap::MapLimits;
 use crate::store::StoreConfig;
 
+/// Units of work one request may spend by default: 100M, about 200
+/// seconds of one core. The largest request of the tests and benches, a
+/// reach-first contest on a 30 m field of 1 m cells with both maps
+/// conditioned on motion (a runner against a walker), costs 47.1M; no
+/// search expands more than the default map memory's 21.5M states, so
+/// even two conditioned maps (four searches) fit.
+pub const DEFAULT_MAX_REQUEST_WORK: u64 = 100_000_000;
+
+/// Heavy work one caller may have in the pool by default: a quarter of
+/// the default queue, so it takes four callers to fill it.
+pub const DEFAULT_MAX_HEAVY_PER_CALLER: usize = 16;
+
 /// How a server runs.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -20,6 +32,12 @@ pub struct Config {
     pub work_threads: usize,
     /// Heavy work waiting for a thread; more is refused at once.
     pub queue_depth: usize,
+    /// Heavy work (running or waiting) one caller may have in the pool;
+    /// more is refused at once.
+    pub max_heavy_per_caller: usize,
+    /// Units of work one request's maps may cost together (see
+    /// [`crate::control`] for the units).
+    pub max_request_work: u64,
     /// Bounds on one map request, memory among them.
     pub map_limits: MapLimits,
     /// Largest sum of a class's clip sizes, bytes.
@@ -36,6 +54,8 @@ impl Config {
             cache_bytes: 256 << 20,
             work_threads: threads,
             queue_depth: 64,
+            max_heavy_per_caller: DEFAULT_MAX_HEAVY_PER_CALLER,
+            max_request_work: DEFAULT_MAX_REQUEST_WORK,
             map_limits: MapLimits::default(),
             max_class_bytes: 2 << 30,
         }

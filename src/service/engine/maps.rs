@@ -2,19 +2,29 @@
 //! the memory cache, then the store, else computed once on the pool
 //! however many ask at the same time (and, over a shared store, by one
 //! replica of all), then stored and cached.
+//!
+//! A computed map is charged to the request that started it (its
+//! caller's place in the pool, its budget); a map found ready costs
+//! nothing, and neither does one joined while another request computes
+//! it. A map stopped for its budget is kept nowhere, and a request that
+//! was waiting for it with budget to spare asks again
+//! ([`ask_again`]).
 
+use std::future::Future;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use super::{Engine, Job, ModelRef, ServiceResult};
+use crate::control::Control;
 use crate::costmap::{MapRequest, ValidMapRequest, compute_map};
 use crate::digest::Digest;
+use crate::service::account::{Account, CallerId};
 use crate::service::cache::ServedMap;
 use crate::service::classes::{BuiltClass, LoadedGraph};
 use crate::service::error::ServiceError;
-use crate::service::flight::Ticket;
-use crate::service::pool::Pool;
+use crate::service::flight::{Ticket, ask_again};
+use crate::service::pool::{Admission, Pool};
 use crate::service::shared::Turn;
 use crate::store::Store;
 
@@ -27,27 +37,27 @@ pub struct FoundMap {
 }
 
 impl Engine {
-    /// The map of `request` on the model's graph: from the cache, the
-    /// store, or computed once however many ask at the same time.
-    pub async fn map(
+    /// The map of `request` on the model's graph, for `account`'s request,
+    /// waiting for it if it is being computed.
+    pub async fn map_now(
         &self,
+        account: &Account,
         model: &ModelRef,
         request: &MapRequest,
-    ) -> ServiceResult<Job<FoundMap>> {
-        let (class, index) = self.graph(model).await?;
-        self.map_on(class, index, request).await
-    }
-
-    /// The map, waiting for it if it is being computed.
-    pub async fn map_now(&self, model: &ModelRef, request: &MapRequest) -> ServiceResult<FoundMap> {
-        self.map(model, request).await?.finished().await
+    ) -> ServiceResult<FoundMap> {
+        let (class, index) = self.graph(account, model).await?;
+        let job = self.map_on(account, Arc::clone(&class), index, request).await?;
+        let wait = |ticket: Ticket<FoundMap>| async move { ticket.result().await };
+        self.map_finished(account, &class, index, request, job, wait).await
     }
 
     /// The map of `request` on graph `index` of `class` (a version this
-    /// server holds, the current one or not), as [`map`](Self::map) finds
-    /// or computes it.
+    /// server holds, the current one or not): from the cache, the store, or
+    /// computed once however many ask at the same time, charged to
+    /// `account` if this request starts it.
     pub async fn map_on(
         &self,
+        account: &Account,
         class: Arc<BuiltClass>,
         index: usize,
         request: &MapRequest,
@@ -64,15 +74,46 @@ impl Engine {
         if let Some(map) = self.maps.get(&key) {
             return Ok(Job::Ready(FoundMap { map, key, cached: true }));
         }
-        if let Some(map) = read_map(&self.store, &self.pool, key).await? {
+        if let Some(map) = read_map(&self.store, &self.pool, &account.caller, key).await? {
             self.maps.insert(key, Arc::clone(&map));
             return Ok(Job::Ready(FoundMap { map, key, cached: true }));
         }
-        Ok(Job::Running(self.compute(class, index, valid)?))
+        Ok(Job::Running(self.compute(account, class, index, valid)?))
+    }
+
+    /// The end of `job` (a [`map_on`](Self::map_on) of the same map), as
+    /// `wait` follows a computation in the air (plainly, or streaming its
+    /// progress). When the computation stopped for another request's
+    /// budget, this request asks again under its own; when for its own,
+    /// it is refused naming its budget.
+    pub async fn map_finished<F>(
+        &self,
+        account: &Account,
+        class: &Arc<BuiltClass>,
+        index: usize,
+        request: &MapRequest,
+        mut job: Job<FoundMap>,
+        mut wait: impl FnMut(Ticket<FoundMap>) -> F,
+    ) -> ServiceResult<FoundMap>
+    where
+        F: Future<Output = ServiceResult<FoundMap>>,
+    {
+        loop {
+            let result = match job {
+                Job::Ready(found) => return Ok(found),
+                Job::Running(ticket) => wait(ticket).await,
+            };
+            if !ask_again(&result, &account.budget) {
+                return result.map_err(|e| self.refusal(account, e));
+            }
+            tracing::debug!(caller = %account.caller, "another's budget stopped the map; again");
+            job = self.map_on(account, Arc::clone(class), index, request).await?;
+        }
     }
 
     fn compute(
         &self,
+        account: &Account,
         class: Arc<BuiltClass>,
         index: usize,
         valid: ValidMapRequest,
@@ -85,9 +126,10 @@ impl Engine {
             self.pool.clone(),
         );
         let key = valid.key();
-        self.computing.start(key, &self.pool, move |control, admission| async move {
-            let (in_store, on_pool) = (&store, &pool);
-            let stored = move || read_map(in_store, on_pool, key);
+        let caller = account.caller.clone();
+        let work = move |control: Control, admission: Admission| async move {
+            let (in_store, on_pool, by) = (&store, &pool, &caller);
+            let stored = move || read_map(in_store, on_pool, by, key);
             match claims.find_or_claim(format!("map/{}", key.hex()), &control, stored).await? {
                 Turn::Found(map) => {
                     cache.insert(key, Arc::clone(&map));
@@ -115,21 +157,23 @@ impl Engine {
                     Ok(FoundMap { map, key, cached: false })
                 }
             }
-        })
+        };
+        self.computing.start(key, &self.pool, &account.caller, Some(account.budget.clone()), work)
     }
 }
 
-/// The stored map of `key`, decoded on the pool (a map may be hundreds of
-/// megabytes). A map is derived data: one that another map version
-/// computed, or that no longer decodes, is computed again (and replaces
-/// it).
+/// The stored map of `key`, decoded on the pool in a place of `caller`'s
+/// (a map may be hundreds of megabytes). A map is derived data: one that
+/// another map version computed, or that no longer decodes, is computed
+/// again (and replaces it).
 async fn read_map(
     store: &Store,
     pool: &Pool,
+    caller: &CallerId,
     key: Digest,
 ) -> ServiceResult<Option<Arc<ServedMap>>> {
     let Some(bytes) = store.map(&key).await? else { return Ok(None) };
-    pool.run(move || match ServedMap::decode(&bytes) {
+    pool.run(caller, move || match ServedMap::decode(&bytes) {
         Ok(map) => Ok(Some(Arc::new(map))),
         Err(e) => {
             tracing::warn!(key = %key.hex(), error = %e, "stored map not served; recomputing");

@@ -17,21 +17,22 @@ mod config;
 mod maps;
 
 pub use catalog::Upload;
-pub use config::Config;
+pub use config::{Config, DEFAULT_MAX_HEAVY_PER_CALLER, DEFAULT_MAX_REQUEST_WORK};
 pub use maps::FoundMap;
 
 use std::sync::Arc;
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use dashmap::DashMap;
 
+use super::account::{Account, CallerId};
 use super::cache::{CacheStats, MapCache};
 use super::classes::BuiltClass;
-use super::error::ServiceResult;
+use super::error::{ServiceError, ServiceResult};
 use super::flight::{Flights, Ticket};
 use super::pool::{Admission, Pool};
 use super::shared::Claims;
-use crate::control::Control;
+use crate::control::{Control, Interrupted};
 use crate::costmap::MapLimits;
 use crate::digest::Digest;
 use crate::mocap::Limits;
@@ -53,6 +54,8 @@ pub struct ModelRef {
 pub struct Counts {
     pub maps_computed: AtomicU64,
     pub builds_run: AtomicU64,
+    /// Requests refused for passing their work budget.
+    pub over_budget: AtomicU64,
 }
 
 /// A snapshot of what the engine holds and does, for metrics.
@@ -62,8 +65,12 @@ pub struct Stats {
     /// Heavy work running on the pool, and waiting for it.
     pub work_running: usize,
     pub work_waiting: usize,
-    /// Heavy work the pool turned away, since the server started.
+    /// Heavy work the pool turned away, since the server started: because
+    /// the queue was full, because its caller held all its places.
     pub work_rejected: u64,
+    pub work_refused_per_caller: u64,
+    /// Requests refused for passing their work budget, since the start.
+    pub work_over_budget: u64,
     pub builds_in_flight: usize,
     pub maps_in_flight: usize,
     /// The store's size on disk.
@@ -86,6 +93,7 @@ pub struct Engine {
     maps: Arc<MapCache>,
     computing: Flights<Digest, FoundMap>,
     counts: Arc<Counts>,
+    max_request_work: u64,
 }
 
 /// A build or a map: done already, or running.
@@ -112,7 +120,7 @@ impl Engine {
             shared: store.leases().is_some(),
             claims: Claims::new(&store, config.lease),
             store,
-            pool: Pool::new(config.work_threads, config.queue_depth),
+            pool: Pool::new(config.work_threads, config.queue_depth, config.max_heavy_per_caller),
             limits: Limits::default(),
             map_limits: config.map_limits,
             max_class_bytes: config.max_class_bytes,
@@ -122,7 +130,25 @@ impl Engine {
             maps: Arc::new(MapCache::new(config.cache_bytes)),
             computing: Flights::default(),
             counts: Arc::default(),
+            max_request_work: config.max_request_work,
         })
+    }
+
+    /// A new request's account: `caller`'s, with a fresh budget of
+    /// `max_request_work` units.
+    pub fn account(&self, caller: CallerId) -> Account {
+        Account::new(caller, self.max_request_work)
+    }
+
+    /// The error a request answers with when its work failed with `e`:
+    /// its own refusal naming its budget (counted), when `e` is work that
+    /// stopped for that budget; else `e`.
+    pub fn refusal(&self, account: &Account, e: ServiceError) -> ServiceError {
+        if e.interruption() != Some(Interrupted::OverBudget) {
+            return e;
+        }
+        self.counts.over_budget.fetch_add(1, Ordering::Relaxed);
+        account.over_budget()
     }
 
     /// The name this replica's claims on shared work carry.
@@ -154,6 +180,8 @@ impl Engine {
             work_running: self.pool.running(),
             work_waiting: self.pool.waiting(),
             work_rejected: self.pool.rejected(),
+            work_refused_per_caller: self.pool.refused_per_caller(),
+            work_over_budget: self.counts.over_budget.load(Ordering::Relaxed),
             builds_in_flight: self.builds.len(),
             maps_in_flight: self.computing.len(),
             store_bytes,
@@ -173,8 +201,9 @@ impl Engine {
 
     /// Cross-validates `record`'s clips under `params`: the clips are read
     /// from the store first, then the work runs on the pool in the place
-    /// `admission` holds; `on_event` runs on the worker's thread. Nothing
-    /// is cached or stored: each fold's graph is throwaway.
+    /// `admission` holds, its maps charged to `control`'s budget;
+    /// `on_event` runs on the worker's thread. Nothing is cached or stored:
+    /// each fold's graph is throwaway.
     pub async fn validate(
         &self,
         admission: Admission,

@@ -22,7 +22,8 @@ use tokio::net::TcpListener;
 
 use super::{
     BUILDS_IN_FLIGHT, CACHE_BYTES, CACHE_EVICTIONS, CACHE_HITS, CACHE_MAPS, CACHE_MISSES,
-    MAPS_IN_FLIGHT, STORE_BYTES, WORK_QUEUED, WORK_REJECTED, WORK_RUNNING, describe,
+    MAPS_IN_FLIGHT, STORE_BYTES, WORK_OVER_BUDGET, WORK_QUEUED, WORK_REFUSED_PER_CALLER,
+    WORK_REJECTED, WORK_RUNNING, describe,
 };
 use crate::service::engine::Stats;
 use crate::service::server::EngineSlot;
@@ -146,6 +147,8 @@ fn sample(stats: &Stats) {
     gauge!(WORK_RUNNING).set(stats.work_running as f64);
     gauge!(WORK_QUEUED).set(stats.work_waiting as f64);
     counter!(WORK_REJECTED).absolute(stats.work_rejected);
+    counter!(WORK_REFUSED_PER_CALLER).absolute(stats.work_refused_per_caller);
+    counter!(WORK_OVER_BUDGET).absolute(stats.work_over_budget);
     gauge!(BUILDS_IN_FLIGHT).set(stats.builds_in_flight as f64);
     gauge!(MAPS_IN_FLIGHT).set(stats.maps_in_flight as f64);
     gauge!(STORE_BYTES).set(stats.store_bytes as f64);

@@ -28,6 +28,8 @@ pub const CACHE_MAPS: &str = "motioncost_cache_maps";
 pub const WORK_RUNNING: &str = "motioncost_work_running";
 pub const WORK_QUEUED: &str = "motioncost_work_queued";
 pub const WORK_REJECTED: &str = "motioncost_work_rejected_total";
+pub const WORK_REFUSED_PER_CALLER: &str = "motioncost_work_refused_per_caller_total";
+pub const WORK_OVER_BUDGET: &str = "motioncost_work_over_budget_total";
 pub const BUILDS_IN_FLIGHT: &str = "motioncost_builds_in_flight";
 pub const MAPS_IN_FLIGHT: &str = "motioncost_maps_in_flight";
 pub const BUILD_SECONDS: &str = "motioncost_build_seconds";
@@ -50,7 +52,15 @@ fn describe() {
     describe_gauge!(CACHE_MAPS, "cost maps in the memory cache");
     describe_gauge!(WORK_RUNNING, "heavy work (parsing, builds, maps) running");
     describe_gauge!(WORK_QUEUED, "heavy work waiting for a thread");
-    describe_counter!(WORK_REJECTED, "heavy work turned away");
+    describe_counter!(WORK_REJECTED, "heavy work turned away: the queue was full");
+    describe_counter!(
+        WORK_REFUSED_PER_CALLER,
+        "heavy work turned away: its caller held --max-heavy-per-caller places"
+    );
+    describe_counter!(
+        WORK_OVER_BUDGET,
+        "requests refused for spending more than --max-request-work"
+    );
     describe_gauge!(BUILDS_IN_FLIGHT, "graph builds running");
     describe_gauge!(MAPS_IN_FLIGHT, "cost maps being computed");
     describe_histogram!(BUILD_SECONDS, Unit::Seconds, "time a finished graph build took");

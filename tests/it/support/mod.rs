@@ -1,11 +1,13 @@
 //! Shared test helpers: tolerant float asserts, sample paths, a
 //! procedural walker whose motion is known exactly, a studio-sized mixed
 //! library ([`library`]), the process's peak memory, the server in
-//! process ([`server`]), the real binary as a child ([`process`]) and
-//! mixed traffic against it ([`soak`], through [`client`]), and fresh
+//! process ([`server`]) and two callers of it with tokens of their own
+//! ([`callers`]), the real binary as a child ([`process`]) and mixed
+//! traffic against it ([`soak`], through [`client`]), and fresh
 //! PostgreSQL databases ([`postgres`]).
 #![allow(dead_code)]
 
+pub mod callers;
 pub mod client;
 pub mod library;
 pub mod postgres;
