@@ -14,10 +14,13 @@
 //!   including parse and the durable commit, distinct bytes every run;
 //! - the round-trip p99 while a graph build runs (every bundled sample
 //!   and four more copies of each subject-16 clip), against the idle p99;
+//! - a second caller's new small map (exact, 11 × 11 run cells, a new
+//!   grid each time) while another caller floods the server with heavy
+//!   reach-first contests, against its time alone (two tokens);
 //! - replicas on PostgreSQL ([`replicas`]): answers/s and map requests/s
 //!   for 1-3 replicas, and a store miss on redb against PostgreSQL.
 //!
-//! Run: `cargo bench --bench service` (release profile). About a minute.
+//! Run: `cargo bench --bench service` (release profile). About two minutes.
 
 #[path = "service/replicas.rs"]
 mod replicas;
@@ -34,6 +37,7 @@ use motioncost::service::pb::{
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use support::callers::TwoCallers;
 use support::server::{TestServer, build, put_class, upload_amcs, upload_bytes, upload_file};
 use support::{sample, sample_clips};
 use tokio::sync::mpsc;
@@ -58,6 +62,12 @@ const TARGET_P99_MS: f64 = 1.0;
 const TARGET_MAP_MS: f64 = 2.0;
 const TARGET_UPLOAD_MB_S: f64 = 50.0;
 const TARGET_BUILD_RATIO: f64 = 2.0;
+/// Heavy reach-first contests the flooding caller keeps in the air, as
+/// in issue 19's measurement.
+const FLOOD_CONTESTS: usize = 3;
+/// Small maps timed alone, then again under the flood.
+const SMALL_MAPS: usize = 5;
+const TARGET_FLOOD_RATIO: f64 = 3.0;
 
 fn main() {
     let runtime =
@@ -148,6 +158,22 @@ async fn bench() {
     drop(stream);
     drop(channel);
     server.stop().await;
+
+    let (alone, median, worst, flood_s) = second_caller_under_flood().await;
+    let ratio = worst / alone;
+    rows.push(Row {
+        figure: "a second caller's new small map while another floods".into(),
+        value: format!("{worst:.3} s worst ({ratio:.1}× alone)"),
+        target: "≤ 3× its time alone".into(),
+        met: ratio <= TARGET_FLOOD_RATIO,
+        notes: format!(
+            "alone {alone:.3} s (median), flooded median {median:.3} s, of {SMALL_MAPS} new \
+             11×11 exact run maps each; the flood: {FLOOD_CONTESTS} reach-first contests on 30 m \
+             of 1 m cells, both maps conditioned on motion, {flood_s:.1} s in the air when cut; \
+             issue 19 measured 9.9 s (0.1 s alone)"
+        ),
+    });
+
     replicas::figures(&mut rows).await;
     print_table(&rows);
 
@@ -459,6 +485,98 @@ async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usiz
     builder.await.expect("build");
     let n = busy.len();
     (percentile_ms(&mut busy, 0.99), n, build_s)
+}
+
+/// A new small map the second caller asks for: exact, 11 × 11 run cells,
+/// on a grid a centimeter wider each time, so never one computed before.
+fn small_map(i: usize) -> pb::ComputeCostMapRequest {
+    pb::ComputeCostMapRequest {
+        model: Some(run_model()),
+        options: Some(pb::MapOptions {
+            grid: Some(pb::Grid { size_m: 15.24 + 0.01 * i as f64, cells: 11 }),
+            algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
+            ..Default::default()
+        }),
+        png: false,
+    }
+}
+
+/// A heavy contest: a runner at 3.5 m/s (0.1 m/s slower each time)
+/// against one at 3 m/s (a meter further off each time), so that every
+/// contest's two maps are new, on 30 m of 1 m cells: tens of seconds of
+/// search, within the default work budget.
+fn heavy_contest(i: usize) -> pb::ReachFirstRequest {
+    let actor = |pose, speed_mps| pb::Actor {
+        model: Some(run_model()),
+        pose: Some(pose),
+        current: Some(pb::MotionState { speed_mps, ..Default::default() }),
+    };
+    let opponent = pb::Pose { x_m: 6.0 + i as f64, y_m: 1.0, heading_rad: std::f64::consts::PI };
+    pb::ReachFirstRequest {
+        id: i as u64,
+        agent: Some(actor(pb::Pose::default(), 3.5 - 0.1 * i as f64)),
+        opponents: vec![actor(opponent, 3.0)],
+        action_time_s: 0.5,
+        margin_s: 0.2,
+        options: Some(pb::MapOptions {
+            grid: Some(pb::Grid { size_m: 30.0, cells: 30 }),
+            algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The second caller's small map `i`, timed from the call to the map.
+async fn timed_small_map(callers: &mut TwoCallers, i: usize) -> Duration {
+    let started = Instant::now();
+    let map = callers.second.map(small_map(i)).await.expect("the second caller's map");
+    assert!(!map.cached, "a new map");
+    started.elapsed()
+}
+
+/// Seconds of the second caller's small maps: their median alone, then
+/// their median and their worst while the first caller's
+/// [`FLOOD_CONTESTS`] heavy contests are in the air (the worst is the one
+/// that waits longest for a thread), and how long the flood was in the
+/// air before it was cut.
+async fn second_caller_under_flood() -> (f64, f64, f64, f64) {
+    let mut callers = TwoCallers::start(|_| {}).await;
+    let mut alone = Vec::with_capacity(SMALL_MAPS);
+    for i in 0..SMALL_MAPS {
+        alone.push(timed_small_map(&mut callers, i).await);
+    }
+    let flood: Vec<_> = (0..FLOOD_CONTESTS)
+        .map(|i| {
+            let mut queries = callers.first.queries.clone();
+            tokio::spawn(async move {
+                let situations = tokio_stream::iter([heavy_contest(i)]);
+                let mut answers = queries.reach_first(situations).await?.into_inner();
+                answers.message().await
+            })
+        })
+        .collect();
+    let flooding = Instant::now();
+    // Flooding once the first caller's maps are being computed.
+    while callers.server.engine().stats().await.maps_in_flight == 0 {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let mut flooded = Vec::with_capacity(SMALL_MAPS);
+    for i in SMALL_MAPS..2 * SMALL_MAPS {
+        flooded.push(timed_small_map(&mut callers, i).await);
+    }
+    let flood_s = flooding.elapsed().as_secs_f64();
+    for contest in &flood {
+        assert!(!contest.is_finished(), "the flood lasted the measurement");
+        contest.abort();
+    }
+    let pool = callers.server.engine().pool().clone();
+    while pool.running() + pool.waiting() > 0 {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    callers.server.stop().await;
+    let quantile = |samples: &mut Vec<Duration>, q| percentile_ms(samples, q) / 1e3;
+    (quantile(&mut alone, 0.5), quantile(&mut flooded, 0.5), quantile(&mut flooded, 1.0), flood_s)
 }
 
 /// The store alone, per backend: p50 and p99 over [`CALLS`] calls each of
