@@ -309,7 +309,8 @@ pub(super) fn run(
         if f64::from(cost) + 1.0 > max_cost {
             break;
         }
-        if let Err(why) = control.check() {
+        // A state expanded is a unit of work: the level is paid for first.
+        if let Err(why) = control.spend(level.len() as u64) {
             interrupted = Some(why);
             break;
         }
