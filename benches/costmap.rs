@@ -17,10 +17,10 @@ use std::time::{Duration, Instant};
 
 use motioncost::Control;
 use motioncost::costmap::embed::Embedding;
+use motioncost::costmap::motion::MotionState;
 use motioncost::costmap::reach::{
     Actor, DEFAULT_SPREAD_S, Noisy, ReachParams, Rule, Scoring, reach_first, reach_first_noisy,
 };
-use motioncost::costmap::motion::MotionState;
 use motioncost::costmap::{
     Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
     MonteCarloStats, Unroll, UnrollParams, UnrollRequest, compute_map, exact, grassfire,
@@ -121,9 +121,11 @@ fn exact_run(u: &Unroll, name: &str, params: &ExactParams) -> Run {
 fn exact_rows(graph: &MotionGraph) {
     let walk = graph.behavior_index("walk").expect("walk");
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
-    for (case, side_m, cells) in
-        [("walk paper grid", MAP_M, 10), ("walk 100x100", MAP_M, 100), ("walk 40x40 0.5 m", 20.0, 40)]
-    {
+    for (case, side_m, cells) in [
+        ("walk paper grid", MAP_M, 10),
+        ("walk 100x100", MAP_M, 100),
+        ("walk 40x40 0.5 m", 20.0, 40),
+    ] {
         let planning = planning_graph(graph, walk, None);
         let grid = GridSpec::square(side_m, cells);
         let u = Unroll::new(&UnrollRequest::new(&planning, walk, grid)).expect("valid");

@@ -110,7 +110,7 @@ pub(super) fn exact(
     };
     let depth = unroll.depth_frames();
     let mut interrupted = control.check().err();
-        for (i, start) in unroll.starts.iter().enumerate() {
+    for (i, start) in unroll.starts.iter().enumerate() {
         if i % CHECK_EVERY == 0 {
             interrupted = interrupted.or(control.check().err());
             if interrupted.is_some() {

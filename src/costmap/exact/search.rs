@@ -13,13 +13,13 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::index::{Arrival, Entry, Index, Key, Layout, PARTITIONS, Tag, Taken};
-use crate::costmap::unroll::CostMapError;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
 use crate::costmap::cells::Avx2;
 use crate::costmap::grid::CostMap;
 use crate::costmap::place::{CompiledEdge, Pose};
+use crate::costmap::unroll::CostMapError;
 use crate::costmap::unroll::Unroll;
 use crate::graph::GroundPose;
 
@@ -154,14 +154,7 @@ impl Ctx<'_> {
     /// An arrival at `node` with `pose` after `cost` frames, unless it
     /// cannot reach the grid in time.
     #[inline]
-    fn arrive(
-        &self,
-        out: &mut Gathered,
-        node: u32,
-        pose: Pose,
-        cost: u32,
-        tag: Tag,
-    ) {
+    fn arrive(&self, out: &mut Gathered, node: u32, pose: Pose, cost: u32, tag: Tag) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
             return;
         }
@@ -366,7 +359,8 @@ mod tests {
     #[test]
     fn floor_is_the_saturating_cast_of_floor() {
         let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 3e9, -3e9, 0.0, -0.0];
-        let near = (-40..40).map(|i| f64::from(i) * 0.25).flat_map(|v| [v, v.next_up(), v.next_down()]);
+        let near =
+            (-40..40).map(|i| f64::from(i) * 0.25).flat_map(|v| [v, v.next_up(), v.next_down()]);
         for v in odd.into_iter().chain(near) {
             assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
         }

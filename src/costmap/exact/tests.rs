@@ -57,7 +57,7 @@ fn arc(from: u32, to: u32, frames: u32, speed: f64, turn: f64, labels: u64) -> E
 fn random_graph(rng: &mut ChaCha8Rng) -> MotionGraph {
     let nodes = rng.random_range(1..10u32);
     let mut edges = Vec::new();
-    let mut edge = |rng: &mut ChaCha8Rng, from, to| {
+    let edge = |rng: &mut ChaCha8Rng, from, to| {
         let frames = rng.random_range(1..40);
         let speed = rng.random_range(0.3..4.0);
         let turn = if rng.random_bool(0.2) { 0.0 } else { rng.random_range(-PI..PI) };
@@ -126,7 +126,10 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
             start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
             obstacles: vec![Obstacle::Polygon(rect(1.0, -4.0, 1.5, 4.0))],
             zones: if rng.random_bool(0.5) {
-                vec![TerrainZone { polygon: rect(-3.0, 1.0, 3.0, 2.0), behaviors: vec!["crawl".into()] }]
+                vec![TerrainZone {
+                    polygon: rect(-3.0, 1.0, 3.0, 2.0),
+                    behaviors: vec!["crawl".into()],
+                }]
             } else {
                 Vec::new()
             },
@@ -169,8 +172,12 @@ fn soldier() -> MotionGraph {
             };
             let mut clip =
                 read_clip(read(p).as_slice(), ClipFormat::Amc, header, &limits).expect("clip");
-            let found = labels::parse(read(&sidecar_path(p)).as_slice(), clip.motion.frame_count(), &limits)
-                .expect("labels");
+            let found = labels::parse(
+                read(&sidecar_path(p)).as_slice(),
+                clip.motion.frame_count(),
+                &limits,
+            )
+            .expect("labels");
             clip.add_labels(found, &limits).expect("labels fit");
             (clip, Vec::new())
         })
