@@ -6,13 +6,14 @@ use std::time::Duration;
 use crate::costmap::MapLimits;
 use crate::store::StoreConfig;
 
-/// Units of work one request may spend by default: 100M, about 200
-/// seconds of one core. The largest request of the tests and benches, a
-/// reach-first contest on a 30 m field of 1 m cells with both maps
-/// conditioned on motion (a runner against a walker), costs 47.1M; no
-/// search expands more than the default map memory's 21.5M states, so
-/// even two conditioned maps (four searches) fit.
-pub const DEFAULT_MAX_REQUEST_WORK: u64 = 100_000_000;
+/// Units of work one request may spend by default: 250M, a minute or two
+/// of one core for exact maps (about 0.3 µs a state expanded on the
+/// bundled soldier). The exact search stops at its memory, not at a state
+/// count, so the largest legitimate maps cost what they expand: the
+/// soldier's walk map on a 30 m field of 1 m cells 17M, on a 60 m field
+/// 83M; a reach-first contest on a 30 m field with both actors' current
+/// motion (two conditioned maps and their floors) fits with room.
+pub const DEFAULT_MAX_REQUEST_WORK: u64 = 250_000_000;
 
 /// Heavy work one caller may have in the pool by default: a quarter of
 /// the default queue, so it takes four callers to fill it.
