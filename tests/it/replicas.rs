@@ -132,8 +132,7 @@ async fn eight_identical_maps_over_three_replicas_compute_once() {
     put_class(&first, "walker", &ids, vec![]).await;
     build(&first, "walker").await;
     // Slow enough that all eight are asked while the first is computed.
-    let options =
-        pb::MapOptions { grid: Some(pb::Grid { size_m: 40.0, cells: 120 }), ..slow_map_options() };
+    let options = slow_map_options();
     let mut calls = Vec::new();
     for i in 0..8 {
         let channel = servers[i % 3].channel().await;

@@ -103,13 +103,13 @@ async fn a_second_caller_is_served_while_the_first_floods() {
     // Two workers, whatever the machine: one caller may run on one.
     let mut callers = TwoCallers::start(|config| config.work_threads = 2).await;
     let per_caller = motioncost::service::engine::DEFAULT_MAX_HEAVY_PER_CALLER;
-    // Heavy maps, each new (a grid of its own) and tens of seconds long,
-    // all asked at once.
+    // Heavy maps, each new (a grid of its own) and seconds long, all asked
+    // at once.
     let flood: Vec<_> = (0..per_caller as u32 + 4)
         .map(|i| {
             let mut maps = callers.first.maps.clone();
             let options = pb::MapOptions {
-                grid: Some(pb::Grid { size_m: 60.0, cells: 240 - i }),
+                grid: Some(pb::Grid { size_m: 30.0, cells: 30 + i }),
                 ..slow_map_options()
             };
             let request = map_request("soldier", "walk", options);

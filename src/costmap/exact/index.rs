@@ -149,8 +149,12 @@ pub(super) struct Taken {
     at: u32,
 }
 
-/// Bytes the estimate charges per queued entry.
-const ENTRY_BYTES: usize = size_of::<Entry>();
+/// Bytes the estimate charges per queued entry: three entries' worth, its
+/// own, the spare room of a bucket that grew by doubling, and its share
+/// of the level's arrivals gathered before they are queued (and of the
+/// level's order), so that what the search holds stays within its
+/// budget.
+const ENTRY_BYTES: usize = 3 * size_of::<Entry>();
 
 /// The index: the page layout and its parts.
 pub(super) struct Index {
@@ -340,7 +344,7 @@ impl Partition {
         self.table.capacity() * size_of::<u32>()
             + self.bits.capacity() * 8
             + (self.ring.iter().chain([&self.taken]))
-                .map(|b| b.capacity() * ENTRY_BYTES)
+                .map(|b| b.capacity() * size_of::<Entry>())
                 .sum::<usize>()
     }
 }

@@ -301,15 +301,13 @@ pub fn wounded() -> pb::Variant {
     }
 }
 
-/// Map options that take seconds to compute: an exact 240² map over 60 m
-/// with subdivided moves.
+/// Map options that take seconds to compute: an exact walk map over a
+/// 30 m field of 1 m cells (about 17M states expanded, within the default
+/// work budget).
 pub fn slow_map_options() -> pb::MapOptions {
     pb::MapOptions {
-        grid: Some(pb::Grid { size_m: 60.0, cells: 240 }),
-        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact {
-            subdivision: Some(2),
-            ..Default::default()
-        })),
+        grid: Some(pb::Grid { size_m: 30.0, cells: 30 }),
+        algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
         ..Default::default()
     }
 }
