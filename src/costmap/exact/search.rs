@@ -19,8 +19,7 @@ use crate::control::{Control, Interrupted, Phase};
 use crate::costmap::cells::Avx2;
 use crate::costmap::grid::CostMap;
 use crate::costmap::place::{CompiledEdge, Pose};
-use crate::costmap::unroll::CostMapError;
-use crate::costmap::unroll::Unroll;
+use crate::costmap::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
 
 /// States expanded (or starts seeded) between checks of the control.
