@@ -306,7 +306,7 @@ pub(super) fn run(
             interrupted = Some(why);
             break;
         }
-        let chunk = level.len().div_ceil(threads * 4).max(MIN_CHUNK);
+        let chunk = level.len().div_ceil(threads).max(MIN_CHUNK);
         let tasks = level.len().div_ceil(chunk);
         lists(&mut pool, tasks);
         let index_ref = &index;
