@@ -48,7 +48,7 @@ const PATIENCE: u64 = 100_000;
 const MC_100_LIMIT: Duration = Duration::from_secs(15);
 /// A finer discretization than the default, to show what exact needs to
 /// reach Monte Carlo's converged map on the real graph. Only run: walk
-/// needs over 21M states (the default 2 GiB budget) at this setting.
+/// at this setting takes minutes.
 const FINE: ExactParams = ExactParams { heading_bins: 128, subdivision: 4, min_lattice_m: 0.0 };
 
 /// The soldier graph: every `samples/cmu-16` clip, labelled by its sidecar.

@@ -37,15 +37,15 @@
 //! bundled CMU-16 run graph (paper grid, 10×10 of 1.524 m), Monte Carlo
 //! beats the default search by more than a frame on 60 of 100 cells (mean
 //! 3 frames); 128 bins bring that to 15 cells, 128 bins × subdivision 4 to
-//! none (at 1.2 s instead of 0.02 s). Both maps are costs of real walks,
+//! none (at 60 times the time). Both maps are costs of real walks,
 //! so both bound the true minimum from above; neither is a lower bound.
 //!
 //! `min_lattice_m` (default 0.5 m) matters on fine maps only. On the
 //! CMU-16 graphs at 100×100 cells of 0.15 m, a lattice as fine as the
-//! cells took 9.7M states and 7 s for run and overran 20M states for walk
-//! (a quarter of the cells missed); a 0.5 m lattice takes 1.2M states and
-//! 0.6 s for run, 17M and 21 s for walk, all cells reached, at costs 3%
-//! higher on average than the fine lattice's for run.
+//! cells takes 9.7M states for run and far more for walk; a 0.5 m lattice
+//! takes 1.2M states for run and 16.4M for walk (2.7 s on two cores), all
+//! cells reached, at costs 3% higher on average than the fine lattice's
+//! for run.
 //!
 //! # How it runs
 //! States live in [`index`]: a bit for every state seen, the best cost
