@@ -104,7 +104,7 @@ struct Run {
 fn exact_run(u: &Unroll, name: &str, params: &ExactParams) -> Run {
     let out = exact(u, params, &never()).expect("exact");
     let s = out.stats;
-    let truncated = if s.truncated { ", TRUNCATED at the state budget" } else { "" };
+    let truncated = if s.truncated { ", TRUNCATED at the memory budget" } else { "" };
     Run {
         name: name.into(),
         map: out.map,

@@ -91,7 +91,7 @@ pub struct BehaviorReport {
     pub reach: Vec<ReachArea>,
     /// The map the areas come from.
     pub reach_map: Option<CostMap>,
-    /// The exact search hit its state budget: the maps are upper bounds
+    /// The exact search hit its memory budget: the maps are upper bounds
     /// on cost, so the areas are lower bounds.
     pub truncated: bool,
     /// Seconds to [`ASYMMETRY_M`] behind and ahead; `None` where

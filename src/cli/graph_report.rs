@@ -157,7 +157,7 @@ fn table(report: &GraphReport) -> String {
         "\nspeed and turn rate over {WINDOW_S} s windows, turn left +; reach `+`: touches the map's edge (a lower bound)\n"
     ));
     if report.behaviors.iter().any(|b| b.truncated) {
-        out.push_str("some maps hit the search's state budget: their areas are lower bounds\n");
+        out.push_str("some maps hit the search's memory budget: their areas are lower bounds\n");
     }
     for b in report.behaviors.iter().filter(|b| !b.dropped_clips.is_empty()) {
         out.push_str(&format!(

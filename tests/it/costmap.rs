@@ -620,7 +620,7 @@ fn a_validated_request_keys_everything_that_determines_its_map() {
     keys.push(key(&exact));
     let distinct: std::collections::HashSet<_> = keys.iter().collect();
     assert_eq!(distinct.len(), keys.len(), "every change gives its own key");
-    // The graph and the state budget determine the map too.
+    // The graph and the memory budget determine the map too.
     let mut other = g.clone();
     other.edges.pop();
     assert_ne!(exact.validate(&other, other.digest(), &limits).expect("valid").key(), key(&exact));

@@ -86,7 +86,7 @@ struct Search<'u> {
 
 /// Runs the search to completion, or until `control` stops it (the map so
 /// far is returned, a valid upper bound, with the reason in its stats).
-/// At most the unroll's state budget of states is stored.
+/// It stores every state (no budget: the tests' reference).
 ///
 /// # Errors
 /// Discretization parameters out of range.
