@@ -343,6 +343,12 @@ impl Unroll {
         [x0 - margin, x1 + margin, y0 - margin, y1 + margin]
     }
 
+    /// The largest root step of one frame over the edges a walk may take,
+    /// meters.
+    pub(crate) fn max_step(&self) -> f64 {
+        self.max_step
+    }
+
     /// Whether a root at local `(x, y)` is too far off the grid to come back
     /// onto it within `frames_left` frames at the largest per-frame step.
     #[inline]

@@ -347,14 +347,21 @@ fn a_wall_ahead_delays_what_lies_behind_it_and_the_start_cannot_be_inside_one() 
             }
         }
         assert!(around > 0, "{behavior}: nothing gets around a 4.6 m wall");
-        // The half behind the agent is untouched: a wall placed in the
-        // wrong frame (mirrored, unrotated) would show there.
+        // The half behind the agent is all but untouched: a wall placed in
+        // the wrong frame (mirrored, unrotated) would show there. Not quite
+        // untouched: a walk the wall stops no longer claims its discretized
+        // states, whose least-pose arrival may then be another's, a few
+        // frames away (the search's discretization, module docs).
+        let mut same = 0;
         for row in 0..grid.cells_y {
             for col in 0..o[0] {
                 let (b, f) = (frames(&blocked, col, row), frames(open, col, row));
-                assert_eq!(b, f, "{behavior} ({col}, {row}) behind the agent");
+                assert!((b - f).abs() <= 0.03 * f, "{behavior} ({col}, {row}) behind: {b} vs {f}");
+                same += usize::from(b == f);
             }
         }
+        let behind = grid.cells_y * o[0];
+        assert!(10 * same >= 9 * behind, "{behavior}: {same} of {behind} behind unchanged");
         let ahead = |m: &CostMap| m.seconds_at(4.572, 0.0).unwrap_or(f64::INFINITY);
         eprintln!(
             "{behavior} 4.6 m ahead: open {:.2} s, behind the wall {:.2} s",

@@ -7,8 +7,13 @@
 //! lattice cells, every heading bin), found through a dense page table
 //! over the lattice the search can reach, and the queue, whose entries
 //! carry the arrivals' poses. No state's best cost is kept: the queue is
-//! taken cheapest first and in order of arrival, so the first entry of a
-//! state to be taken is the one a best-first search keeps.
+//! taken cheapest first, and of a state's entries at the cost it is taken
+//! at, the one with the least pose is kept.
+//!
+//! That rule (least cost, then least pose, never "first come") is what
+//! makes the search's answer a function of the request alone: not of the
+//! order arrivals come in, so not of threads, and not of the order in
+//! which a goal-directed search (`super::goal`) visits states.
 //!
 //! Pages are dealt to [`PARTITIONS`] parts, so that arrivals at different
 //! states can be applied on different threads. A fixed count (not one per
@@ -20,7 +25,7 @@ use std::mem::size_of;
 use rayon::prelude::*;
 
 /// A discretized search state: graph node, lattice cell, heading bin.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub(super) struct Key {
     pub node: u32,
     pub lx: i32,
@@ -37,29 +42,28 @@ const MIN_PAGE_SHIFT: u32 = 3;
 /// MiB): only lattices far finer than their maps need that.
 const MAX_TABLE: usize = 1 << 22;
 
-/// When an arrival happened, for breaking ties as the one-thread search
-/// did: by the level (cost) of the state it came from, that state's place
-/// in its level's order of expansion, and the edge's place among the
-/// state's out-edges. Starts are level 0, placed by start index.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub(super) struct Tag {
-    pub level: u32,
-    pub pos: u32,
-    pub ord: u32,
-}
-
-/// An arrival at a state: its exact root pose, node and tag, and where
-/// the state's bits are.
+/// An arrival at a state: its exact root pose and node, and where the
+/// state's bits are.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Entry {
     pub x: f64,
     pub y: f64,
     pub heading: f64,
-    pub tag: Tag,
     pub node: u32,
     /// While gathered, the state's bit within its page; once queued, its
     /// seen bit's place in its part's bits (closed is one bitmap on).
     pub bit: u64,
+}
+
+impl Entry {
+    /// The order that picks one of a state's arrivals of equal cost: by
+    /// root pose, whichever came first.
+    #[inline]
+    fn pose_order(&self, other: &Self) -> std::cmp::Ordering {
+        (self.x.total_cmp(&other.x))
+            .then(self.y.total_cmp(&other.y))
+            .then(self.heading.total_cmp(&other.heading))
+    }
 }
 
 /// An arrival offered to the index: an entry, its cost in frames and its
@@ -138,22 +142,11 @@ impl Layout {
     }
 }
 
-/// Levels of at least this many states are ordered on every thread.
-const PARALLEL_SORT: usize = 1 << 14;
-
-/// A state taken to expand: its arrival's tag, and where its entry is.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Taken {
-    tag: Tag,
-    part: u32,
-    at: u32,
-}
-
 /// Bytes the estimate charges per queued entry: three entries' worth, its
 /// own, the spare room of a bucket that grew by doubling, and its share
 /// of the level's arrivals gathered before they are queued (and of the
-/// level's order), so that what the search holds stays within its
-/// budget.
+/// level's copy for expansion), so that what the search holds stays
+/// within its budget.
 const ENTRY_BYTES: usize = 3 * size_of::<Entry>();
 
 /// The index: the page layout and its parts.
@@ -172,9 +165,17 @@ impl Index {
     }
 
     /// Applies arrivals gathered by tasks over consecutive states (each
-    /// task's lists by part: every part takes its own in task order, which
-    /// is the order they came), then takes the states to expand at `next`.
-    pub(super) fn settle(&mut self, gathered: &[Vec<Vec<Arrival>>], next: u32, parallel: bool) {
+    /// task's lists by part: every part takes its own in task order, so
+    /// that which new states a full budget drops does not depend on the
+    /// split), then takes the states to expand at `next` into `level`:
+    /// part by part, each part's by state.
+    pub(super) fn settle(
+        &mut self,
+        gathered: &[Vec<Vec<Arrival>>],
+        next: u32,
+        parallel: bool,
+        level: &mut Vec<Entry>,
+    ) {
         let layout = &self.layout;
         let settle = |(p, part): (usize, &mut Partition)| {
             for task in gathered {
@@ -189,31 +190,26 @@ impl Index {
         } else {
             self.parts.iter_mut().enumerate().for_each(settle);
         }
-    }
-
-    /// The order in which the one-thread search's queue gave the states
-    /// taken by [`settle`](Self::settle): last in, first out.
-    pub(super) fn order(&self, order: &mut Vec<Taken>) {
-        order.clear();
-        for (part, p) in self.parts.iter().enumerate() {
-            // Each part's are in the order they came, so reversed they are
-            // runs that the stable sort merges.
-            let taken = p.taken.iter().enumerate().rev();
-            order.extend(taken.map(|(i, e)| Taken { tag: e.tag, part: part as u32, at: i as u32 }));
-        }
-        // Tags are distinct, so the parallel sort's order is the same.
-        let last_in_first = |a: &Taken, b: &Taken| b.tag.cmp(&a.tag);
-        if order.len() >= PARALLEL_SORT {
-            order.par_sort_by(last_in_first);
-        } else {
-            order.sort_by(last_in_first);
+        level.clear();
+        for part in &self.parts {
+            level.extend_from_slice(&part.taken);
         }
     }
 
-    /// A state taken, as [`order`](Self::order) placed it.
+    /// Whether the state at `bit` of page `page` (as [`Layout::place`]
+    /// gives them) has been expanded: an arrival there is then dropped
+    /// anyway, so the search need not gather it.
     #[inline]
-    pub(super) fn taken(&self, t: &Taken) -> &Entry {
-        &self.parts[t.part as usize].taken[t.at as usize]
+    pub(super) fn closed(&self, page: u32, bit: u64) -> bool {
+        let part = &self.parts[page as usize % PARTITIONS];
+        match part.table[page as usize / PARTITIONS] {
+            0 => false,
+            n => {
+                let words = self.layout.words;
+                let word = (n as usize - 1) * 2 * words + words + (bit / 64) as usize;
+                part.bits[word] & (1 << (bit % 64)) != 0
+            }
+        }
     }
 
     /// Entries still queued, those of closed states included.
@@ -317,9 +313,9 @@ impl Partition {
         self.queued += 1;
     }
 
-    /// Takes the states to expand at `cost`, in the order their entries
-    /// came, each closed as it is taken: later entries of a closed state
-    /// (a tie that came later, or one that lost to a cheaper arrival) are
+    /// Takes the states to expand at `cost`, ordered by state, each
+    /// closed as it is taken: of its entries there, the one with the least
+    /// pose is kept; later entries of a closed state (costlier ones) are
     /// dropped.
     fn take_level(&mut self, layout: &Layout, cost: u32) {
         let n = self.ring.len();
@@ -331,13 +327,27 @@ impl Partition {
         std::mem::swap(&mut self.taken, slot);
         slot.shrink_to(self.taken.len());
         self.queued -= self.taken.len();
-        let bits = &mut self.bits;
-        self.taken.retain(|e| {
+        self.taken.sort_unstable_by_key(|e| e.bit);
+        // Each state's entries are now together: keep the least pose of
+        // an open state's, in the place of its first.
+        let (bits, taken) = (&mut self.bits, &mut self.taken);
+        let mut kept = 0;
+        for i in 0..taken.len() {
+            let e = taken[i];
+            if kept > 0 && taken[kept - 1].bit == e.bit {
+                if e.pose_order(&taken[kept - 1]).is_lt() {
+                    taken[kept - 1] = e;
+                }
+                continue;
+            }
             let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
-            let open = bits[word] & mask == 0;
-            bits[word] |= mask;
-            open
-        });
+            if bits[word] & mask == 0 {
+                bits[word] |= mask;
+                taken[kept] = e;
+                kept += 1;
+            }
+        }
+        taken.truncate(kept);
     }
 
     fn memory_bytes(&self) -> usize {
@@ -358,40 +368,44 @@ mod tests {
         (layout, Index::new(layout, 10, budget))
     }
 
-    /// Offers one arrival, then takes level `next`.
-    fn offer(layout: &Layout, index: &mut Index, key: Key, cost: u32, pos: u32, next: u32) {
-        let tag = Tag { level: 0, pos, ord: 0 };
+    /// Offers one arrival, its pose `x` = `id`, then takes level `next`;
+    /// the ids of the level's states.
+    fn offer(
+        layout: &Layout,
+        index: &mut Index,
+        key: Key,
+        cost: u32,
+        id: u32,
+        next: u32,
+    ) -> Vec<u32> {
         let mut lists = vec![Vec::new(); PARTITIONS];
         if let Some((page, bit)) = layout.place(&key) {
-            let entry = Entry { x: 0.0, y: 0.0, heading: 0.0, tag, node: key.node, bit };
+            let entry = Entry { x: f64::from(id), y: 0.0, heading: 0.0, node: key.node, bit };
             lists[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
         }
-        index.settle(&[lists], next, false);
-    }
-
-    fn level(index: &mut Index) -> Vec<u32> {
-        let mut order = Vec::new();
-        index.order(&mut order);
-        order.iter().map(|t| index.taken(t).tag.pos).collect()
+        let mut level = Vec::new();
+        index.settle(&[lists], next, false, &mut level);
+        level.iter().map(|e| e.x as u32).collect()
     }
 
     #[test]
-    fn a_state_is_taken_once_at_its_first_cheapest_arrival_then_closed() {
+    fn a_state_is_taken_once_at_its_cheapest_least_pose_arrival_then_closed() {
         let (layout, mut index) = index(usize::MAX);
         let key = Key { node: 3, lx: -9, ly: 17, bin: 31 };
-        offer(&layout, &mut index, key, 5, 0, 0);
-        offer(&layout, &mut index, key, 5, 1, 0); // a tie, later
-        offer(&layout, &mut index, key, 4, 2, 0); // cheaper
+        offer(&layout, &mut index, key, 5, 7, 0);
+        offer(&layout, &mut index, key, 4, 8, 0); // cheaper
+        offer(&layout, &mut index, key, 4, 2, 0); // a tie, later, with a lesser pose
         offer(&layout, &mut index, Key { ly: 16, ..key }, 4, 3, 0); // another state
-        offer(&layout, &mut index, Key { node: 150, ..key }, 4, 4, 4); // and another
+        let mut level = offer(&layout, &mut index, Key { node: 150, ..key }, 4, 4, 4);
         assert_eq!(index.states(), 3);
-        // Last in, first out, whichever parts hold them.
-        assert_eq!(level(&mut index), [4, 3, 2]);
-        // Closed: its entries at 5 (the first and the tie) are dropped, and
-        // a later arrival is not queued.
-        offer(&layout, &mut index, key, 6, 5, 5);
-        assert!(level(&mut index).is_empty());
+        level.sort_unstable();
+        assert_eq!(level, [2, 3, 4]);
+        // Closed: its entry at 5 is dropped, and a later arrival is not
+        // queued.
+        assert!(offer(&layout, &mut index, key, 6, 5, 5).is_empty());
         assert_eq!(index.queued(), 0);
+        let (page, bit) = layout.place(&key).expect("on the lattice");
+        assert!(index.closed(page, bit));
         // Off the lattice: nowhere to go.
         assert!(layout.place(&Key { lx: 100, ..key }).is_none());
         assert!(layout.place(&Key { node: 200, ..key }).is_none());

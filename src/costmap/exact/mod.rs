@@ -48,15 +48,25 @@
 //! for run.
 //!
 //! # How it runs
-//! States live in [`index`]: a bit for every state seen, the best cost
-//! of those still waiting, and a bucket queue of their exact poses.
-//! Expanded states are only bits, so memory grows with the waiting
-//! frontier, not with every state ever reached. [`search`] expands one
-//! level (one frame of cost) at a time, its states in parallel, and
-//! applies their arrivals in the order a one-thread best-first search
-//! would have made them, so the map is the same on any number of threads
-//! and the same, cell for cell, as that search's (kept in `reference`
-//! for the tests).
+//! States live in [`index`]: a bit for every state seen, and a bucket
+//! queue of the exact poses of arrivals still waiting. Expanded states are
+//! only bits, so memory grows with the waiting frontier, not with every
+//! state ever reached. [`search`] expands one level (one frame of cost)
+//! at a time, its states in parallel. A state keeps its cheapest arrival
+//! and, of equal ones, the least pose (x, then y, then heading, compared
+//! as numbers): a rule of the arrivals alone, not of the order they come
+//! in, so the map is the same on any number of threads and the same, cell
+//! for cell, as a one-thread best-first search's (kept in `reference` for
+//! the tests).
+//!
+//! Until map version 4 the first arrival of equal cost won. Ties are
+//! common (costs are whole frames), so the two rules keep different poses
+//! in many states; the maps differ within the discretization's bound
+//! above, in both directions. On the bundled soldier (paper grid, 10×10
+//! and 41×41) 26–48% of cells moved, by at most 0.4 s, 0.003–0.012 s
+//! lower on average: neither rule is the more accurate, but only this one
+//! lets a goal-directed search, which visits states in another order,
+//! give the same answers.
 //!
 //! # Complexity
 //! `O(S·F)` for `S` states reached within the depth bound and `F` frames
@@ -68,13 +78,16 @@
 //! held within the request's memory budget (past it new states are
 //! dropped, and the map, still a valid upper bound, says `truncated`).
 
+mod goal;
 mod index;
+mod lattice;
 #[cfg(test)]
 mod reference;
 mod search;
 #[cfg(test)]
 mod tests;
 
+pub use goal::{GoalOutcome, GoalStats, exact_at};
 use serde::{Deserialize, Serialize};
 
 use super::grid::CostMap;

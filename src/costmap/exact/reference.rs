@@ -1,5 +1,7 @@
-//! The search as it was before levels ran in parallel: one thread, one
-//! hash map of every state. It is the reference the tests hold the
+//! The search as it was before levels ran in parallel (one thread, one
+//! hash map of every state), with the rule the parallel search keeps: a
+//! state keeps its cheapest arrival and, of equal ones, the least pose
+//! (before, the first to come). It is the reference the tests hold the
 //! parallel search to, cell for cell.
 
 use std::collections::HashMap;
@@ -203,7 +205,8 @@ impl Search<'_> {
     }
 
     /// Records an arrival at `node` with `pose` after `cost` frames, unless
-    /// a cheaper one holds its state or it cannot reach the grid in time.
+    /// a cheaper one, or an equal one with a lesser pose, holds its state,
+    /// or it cannot reach the grid in time.
     fn arrive(&mut self, node: u32, pose: Pose, cost: u32) {
         let u = self.u;
         let depth = u.depth_frames();
@@ -218,11 +221,22 @@ impl Search<'_> {
         let id = match self.index.entry(key) {
             Entry::Occupied(mut slot) => {
                 let (best, id) = *slot.get();
-                if best <= cost {
+                let held = &mut self.states[id as usize];
+                let lesser = (state.x.total_cmp(&held.x))
+                    .then(state.y.total_cmp(&held.y))
+                    .then(state.heading.total_cmp(&held.heading))
+                    .is_lt();
+                if best < cost || (best == cost && !lesser) {
+                    return;
+                }
+                *held = state;
+                if best == cost {
+                    // Already queued at this cost, and not yet expanded:
+                    // every arrival at a cost comes before that cost's
+                    // level is taken.
                     return;
                 }
                 slot.insert((cost, id));
-                self.states[id as usize] = state;
                 id
             }
             Entry::Vacant(slot) => {

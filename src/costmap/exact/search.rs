@@ -1,18 +1,19 @@
 //! The search itself, a level (one frame of cost) at a time. Costs are
 //! whole frames and every edge plays at least one, so the states of one
 //! level cannot reach each other: they are expanded in parallel, and
-//! their arrivals, gathered per part of the index, are applied in the
-//! order the one-thread search would have made them (their [`Tag`]s).
-//! The states kept, the poses they keep and so every cost written are the
-//! same on any number of threads, and the same as that search's.
+//! their arrivals, gathered per part of the index, are applied there.
+//! A state keeps its cheapest arrival and, of equal ones, the least pose
+//! (see [`index`](super::index)), so the states kept, the poses they keep
+//! and every cost written are the same in whatever order arrivals come:
+//! on any number of threads, and as the one-thread reference's.
 
-use std::f64::consts::TAU;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::index::{Arrival, Entry, Index, Key, Layout, PARTITIONS, Tag, Taken};
+use super::index::{Arrival, Entry, Index, Layout, PARTITIONS};
+use super::lattice::Lattice;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
@@ -73,51 +74,43 @@ impl Marks {
     }
 }
 
-/// Root poses to lattice cells and heading bins.
-struct Lattice {
-    per_m: f64,
-    shift: [f64; 2],
-    bins: u32,
+/// Plays edges with the fastest kernel the CPU has (the same cells from
+/// any).
+#[derive(Clone, Copy)]
+pub(super) struct Player {
+    #[cfg(target_arch = "x86_64")]
+    avx2: Option<Avx2>,
 }
 
-impl Lattice {
-    fn new(u: &Unroll, params: &ExactParams) -> Self {
-        let grid = u.grid();
-        let side = (grid.cell_size_m / f64::from(params.subdivision)).max(params.min_lattice_m);
-        // Lattice lines through the grid's lower-left corner.
-        let shift = grid.origin.map(|o| (o as f64 + 0.5) * grid.cell_size_m);
-        Self { per_m: 1.0 / side, shift, bins: params.heading_bins }
+impl Player {
+    pub(super) fn new() -> Self {
+        Self {
+            #[cfg(target_arch = "x86_64")]
+            avx2: Avx2::detect(),
+        }
     }
 
-    /// Pages over every lattice cell a state can be in (see
-    /// [`Unroll::reach_extent`]), a cell of slack each way.
-    fn layout(&self, u: &Unroll, nodes: usize) -> Option<Layout> {
-        let [x0, x1, y0, y1] = u.reach_extent();
-        let cell = |v: f64, axis: usize| ((v + self.shift[axis]) * self.per_m).floor() as i64;
-        let lx = [cell(x0, 0) - 1, cell(x1, 0) + 1];
-        let ly = [cell(y0, 1) - 1, cell(y1, 1) + 1];
-        Layout::new(nodes, self.bins, lx, ly)
-    }
-
-    /// Saturating casts: a far-off pose lands on the lattice's rim, which
-    /// the reach check has already excluded.
+    /// Plays frames `from + 1 ..= to` of `e` at `pose`, the first timed
+    /// `t0 + 1`, marking each frame's cell; false if an obstacle or zone
+    /// stopped it.
     #[inline]
-    fn key(&self, node: u32, x: f64, y: f64, heading: f64) -> Key {
-        let bins = self.bins;
-        let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
-        let lx = floor_i32((x + self.shift[0]) * self.per_m);
-        let ly = floor_i32((y + self.shift[1]) * self.per_m);
-        Key { node, lx, ly, bin }
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn play<F: FnMut(usize, f64)>(
+        self,
+        u: &Unroll,
+        e: &CompiledEdge,
+        from: u32,
+        to: u32,
+        pose: &Pose,
+        t0: u32,
+        mark: &mut F,
+    ) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = self.avx2 {
+            return u.trace_with(avx2, e, from, to, pose, t0, mark);
+        }
+        u.trace(e, from, to, pose, t0, mark)
     }
-}
-
-/// `v.floor() as i32` (saturating, NaN to 0) without a libm call, which
-/// the baseline x86-64 target needs for `floor`.
-#[inline]
-fn floor_i32(v: f64) -> i32 {
-    let t = v as i64;
-    let floor = t.saturating_sub(i64::from(v < t as f64));
-    floor.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
 /// What every task reads: the request, the lattice and its pages, and
@@ -126,9 +119,7 @@ struct Ctx<'a> {
     u: &'a Unroll,
     lattice: Lattice,
     layout: Layout,
-    /// The CPU's AVX2, if it has it, for placing frames.
-    #[cfg(target_arch = "x86_64")]
-    avx2: Option<Avx2>,
+    player: Player,
     marks: Marks,
     depth: u32,
     control: &'a Control,
@@ -143,29 +134,28 @@ impl Ctx<'_> {
     #[inline]
     fn play(&self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
         let mark = &mut |i, c| self.marks.lower(i, c);
-        #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = self.avx2 {
-            return self.u.trace_with(avx2, e, from, to, pose, t0, mark);
-        }
-        self.u.trace(e, from, to, pose, t0, mark)
+        self.player.play(self.u, e, from, to, pose, t0, mark)
     }
 
     /// An arrival at `node` with `pose` after `cost` frames, unless it
-    /// cannot reach the grid in time.
+    /// cannot reach the grid in time or its state is closed (`index` is
+    /// not written while a level expands, so that can be read here).
     #[inline]
-    fn arrive(&self, out: &mut Gathered, node: u32, pose: Pose, cost: u32, tag: Tag) {
+    fn arrive(&self, index: &Index, out: &mut Gathered, node: u32, pose: Pose, cost: u32) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if let Some((page, bit)) = self.layout.place(&key) {
-            let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, tag, node, bit };
+        if let Some((page, bit)) = self.layout.place(&key)
+            && !index.closed(page, bit)
+        {
+            let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, bit };
             out[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
         }
     }
 
     /// Plays the rest of each start's edge (starts `first..` of `starts`).
-    fn seed(&self, first: usize, out: &mut Gathered) -> Result<(), Interrupted> {
+    fn seed(&self, index: &Index, first: usize, out: &mut Gathered) -> Result<(), Interrupted> {
         let starts = &self.u.starts[first..(first + CHUNK_STARTS).min(self.u.starts.len())];
         for (i, start) in starts.iter().enumerate() {
             if i % CHECK_EVERY == 0 {
@@ -176,37 +166,32 @@ impl Ctx<'_> {
             if self.play(e, start.frame, start.frame + take, &start.pose, 0)
                 && take == e.frames - start.frame
             {
-                let tag = Tag { level: 0, pos: (first + i) as u32, ord: 0 };
-                self.arrive(out, e.to, start.pose.then(e), take, tag);
+                self.arrive(index, out, e.to, start.pose.then(e), take);
             }
         }
         Ok(())
     }
 
-    /// Expands `states`, the level `cost`'s states from place `first` on.
+    /// Expands `states`, some of the level `cost`'s.
     fn expand(
         &self,
         index: &Index,
         cost: u32,
-        first: usize,
-        states: &[Taken],
+        states: &[Entry],
         out: &mut Gathered,
     ) -> Result<(), Interrupted> {
         let mut scratch = Vec::new();
         for (i, state) in states.iter().enumerate() {
-            let state = index.taken(state);
             if i % CHECK_EVERY == CHECK_EVERY - 1 {
                 self.control.check()?;
             }
             let node = state.node;
             let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
-            let pos = (first + i) as u32;
-            for (ord, &ei) in self.u.candidates(node, &pose, &mut scratch).iter().enumerate() {
+            for &ei in self.u.candidates(node, &pose, &mut scratch) {
                 let e = &self.u.edges[ei as usize];
                 let take = e.frames.min(self.depth - cost);
                 if self.play(e, 0, take, &pose, cost) && take == e.frames {
-                    let tag = Tag { level: cost, pos, ord: ord as u32 };
-                    self.arrive(out, e.to, pose.then(e), cost + take, tag);
+                    self.arrive(index, out, e.to, pose.then(e), cost + take);
                 }
             }
         }
@@ -253,18 +238,10 @@ pub(super) fn run(
         )
     })?;
     let mut index = Index::new(layout, longest, u.memory_bytes);
-    let ctx = Ctx {
-        u,
-        lattice,
-        layout,
-        #[cfg(target_arch = "x86_64")]
-        avx2: Avx2::detect(),
-        marks: Marks::new(&map),
-        depth,
-        control,
-    };
+    let ctx =
+        Ctx { u, lattice, layout, player: Player::new(), marks: Marks::new(&map), depth, control };
     let mut pool: Vec<Gathered> = Vec::new();
-    let mut level: Vec<Taken> = Vec::new();
+    let mut level: Vec<Entry> = Vec::new();
     let mut memory = 0usize;
     let mut expansions = 0u64;
     let mut interrupted = control.check().err();
@@ -274,24 +251,24 @@ pub(super) fn run(
     if interrupted.is_none() {
         let tasks = u.starts.len().div_ceil(CHUNK_STARTS);
         lists(&mut pool, tasks);
+        let index_ref = &index;
         interrupted = (pool[..tasks].par_iter_mut().enumerate())
-            .map(|(t, out)| ctx.seed(t * CHUNK_STARTS, out))
+            .map(|(t, out)| ctx.seed(index_ref, t * CHUNK_STARTS, out))
             .find_any(Result::is_err)
             .and_then(Result::err);
-        index.settle(&pool[..tasks], cost, tasks > 1);
+        index.settle(&pool[..tasks], cost, tasks > 1, &mut level);
     }
     seeding.update(1.0);
 
     let mut searching = control.phase(Phase::Search);
     let mut max_cost = f64::INFINITY;
     while interrupted.is_none() {
-        index.order(&mut level);
         if level.is_empty() {
             if index.queued() == 0 {
                 break;
             }
             cost += 1;
-            index.settle(&[], cost, false);
+            index.settle(&[], cost, false, &mut level);
             continue;
         }
         if ctx.marks.unreached() == 0 {
@@ -310,16 +287,15 @@ pub(super) fn run(
         let tasks = level.len().div_ceil(chunk);
         lists(&mut pool, tasks);
         let index_ref = &index;
-        let expand = |(t, (states, out)): (usize, (&[Taken], &mut Gathered))| {
-            ctx.expand(index_ref, cost, t * chunk, states, out)
-        };
+        let expand =
+            |(states, out): (&[Entry], &mut Gathered)| ctx.expand(index_ref, cost, states, out);
         let outcome = if tasks > 1 {
-            (level.par_chunks(chunk).zip(pool[..tasks].par_iter_mut()).enumerate())
+            (level.par_chunks(chunk).zip(pool[..tasks].par_iter_mut()))
                 .map(expand)
                 .find_any(Result::is_err)
                 .and_then(Result::err)
         } else {
-            expand((0, (&level[..], &mut pool[0]))).err()
+            expand((&level[..], &mut pool[0])).err()
         };
         if let Some(why) = outcome {
             interrupted = Some(why);
@@ -328,10 +304,10 @@ pub(super) fn run(
         expansions += level.len() as u64;
         let arrivals: usize = pool[..tasks].iter().flatten().map(Vec::len).sum();
         cost += 1;
-        index.settle(&pool[..tasks], cost, arrivals >= MIN_CHUNK);
+        index.settle(&pool[..tasks], cost, arrivals >= MIN_CHUNK, &mut level);
         let held = index.memory_bytes()
             + gathered_bytes(&pool)
-            + level.capacity() * std::mem::size_of::<Taken>();
+            + level.capacity() * std::mem::size_of::<Entry>();
         memory = memory.max(held);
         searching.update(f64::from(cost) / f64::from(depth.max(1)));
     }
@@ -349,19 +325,4 @@ pub(super) fn run(
         seconds: began.elapsed().as_secs_f64(),
     };
     Ok(ExactOutcome { map, stats })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::floor_i32;
-
-    #[test]
-    fn floor_is_the_saturating_cast_of_floor() {
-        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 3e9, -3e9, 0.0, -0.0];
-        let near =
-            (-40..40).map(|i| f64::from(i) * 0.25).flat_map(|v| [v, v.next_up(), v.next_down()]);
-        for v in odd.into_iter().chain(near) {
-            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
-        }
-    }
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{ExactOutcome, ExactParams, reference, search};
+use super::{ExactOutcome, ExactParams, exact_at, reference, search};
 use crate::control::Control;
 use crate::costmap::compute::planning_graph;
 use crate::costmap::grid::GridSpec;
@@ -146,6 +146,72 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
     }
 }
 
+/// The goal-directed search's value at `cells` random cells (and the
+/// origin's), against the full map's, to the bit.
+fn assert_goal_agrees(
+    u: &Unroll,
+    params: &ExactParams,
+    full: &ExactOutcome,
+    rng: &mut ChaCha8Rng,
+    cells: usize,
+    what: &str,
+) -> u64 {
+    let n = full.map.frames.len();
+    let origin = u.grid().index(u.grid().origin[0], u.grid().origin[1]);
+    let mut expansions = 0;
+    for cell in (0..cells).map(|_| rng.random_range(0..n)).chain([origin]) {
+        let goal = exact_at(u, params, cell, &Control::new()).expect("valid");
+        assert!(!goal.stats.truncated, "{what}");
+        let want = full.map.frames[cell];
+        assert_eq!(
+            goal.frames.to_bits(),
+            want.to_bits(),
+            "{what}: cell {cell}: {} vs {want}",
+            goal.frames
+        );
+        expansions += goal.stats.expansions;
+    }
+    expansions
+}
+
+#[test]
+fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked() {
+    let mut rng = ChaCha8Rng::seed_from_u64(20);
+    for case in 0..80 {
+        let graph = random_graph(&mut rng);
+        let cells = rng.random_range(1..16);
+        let grid = GridSpec::square(rng.random_range(2.0..16.0), cells);
+        let params = ExactParams {
+            heading_bins: [1, 7, 16, 32][rng.random_range(0..4)],
+            subdivision: rng.random_range(1..3),
+            min_lattice_m: [0.0, 0.25, 0.5][rng.random_range(0..3)],
+        };
+        let alpha = if rng.random_bool(0.2) { rng.random_range(0.0..2.0) } else { 0.0 };
+        let depth = rng.random_bool(0.5).then(|| rng.random_range(1..150));
+        let x = rng.random_range(0.5..2.5);
+        let env = rng.random_bool(0.5).then(|| Environment {
+            start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
+            obstacles: vec![Obstacle::Polygon(rect(x, -4.0, x + 0.5, 4.0))],
+            zones: if rng.random_bool(0.4) {
+                vec![TerrainZone {
+                    polygon: rect(-3.0, 1.0, 3.0, 2.0),
+                    behaviors: vec!["crawl".into()],
+                }]
+            } else {
+                Vec::new()
+            },
+        });
+        let request = UnrollRequest {
+            params: UnrollParams { alpha, max_depth_frames: depth },
+            environment: env.as_ref(),
+            ..UnrollRequest::new(&graph, 0, grid)
+        };
+        let u = Unroll::new(&request).expect("valid request");
+        let full = reference::exact(&u, &params, &Control::new()).expect("valid");
+        assert_goal_agrees(&u, &params, &full, &mut rng, 6, &format!("case {case} ({params:?})"));
+    }
+}
+
 /// The bundled soldier: every `samples/cmu-16` clip, labelled by its
 /// sidecar.
 fn soldier() -> MotionGraph {
@@ -202,7 +268,14 @@ fn the_bundled_soldiers_maps_are_the_references() {
         let grid = GridSpec::square(15.24, cells);
         let u = Unroll::new(&UnrollRequest::new(&planning, b, grid)).expect("valid");
         let (new, old) = both(&u, &params, 2);
-        assert_same(&new, &old, &format!("{behavior} {cells}x{cells} {params:?}"));
+        let what = format!("{behavior} {cells}x{cells} {params:?}");
+        assert_same(&new, &old, &what);
         assert_eq!(new.map.reached(), cells * cells, "{behavior}");
+        if cells == 10 {
+            let mut rng = ChaCha8Rng::seed_from_u64(cells as u64);
+            let goal = assert_goal_agrees(&u, &params, &new, &mut rng, 8, &what);
+            // Toward one cell, it expands far fewer states than the map.
+            assert!(goal < 9 * new.stats.expansions / 2, "{what}: {goal} expansions for 9 cells");
+        }
     }
 }

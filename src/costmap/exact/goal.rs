@@ -1,0 +1,301 @@
+//! The exact map's value at one cell, without the rest of the map: a
+//! best-first search toward that cell (A*), for path costs from poses no
+//! map was made at (in a world, every query has its own start).
+//!
+//! It must give the full map's value to the bit, so it keeps the states
+//! that search keeps, with the same poses. Two things make that possible.
+//!
+//! - **The tie rule.** A state keeps its cheapest arrival and, of equal
+//!   ones, the least pose (see [`index`](super::index)): a rule of the
+//!   arrivals, not of the order they come in.
+//! - **A heuristic of the state, not of its pose**, and consistent. `h(s)`
+//!   is `⌊κ · max(0, d(c_s, T) − r)⌋` frames: `c_s` the centre of the
+//!   state's lattice cell, `r` half its diagonal, `T` the target cell's
+//!   square, and `κ = min(1/σ, min_e n_e / (L_e + 2r))` frames per meter,
+//!   with `σ` the largest root step of one frame and `n_e`, `L_e` edge
+//!   `e`'s frames and its root's displacement.
+//!   - Admissible: a frame `k` frames after a state's pose `p` lies within
+//!     `k·σ` of `p`, and `p` within `r` of `c_s`, so reaching `T` takes at
+//!     least `(d(c_s, T) − r)/σ ≥ h(s)` frames.
+//!   - Consistent: an edge from `s` to `s'` moves the root `L_e`, so the
+//!     centres are at most `L_e + 2r` apart, and `d(·, T)` is 1-Lipschitz:
+//!     `h(s) ≤ n_e + h(s')` (the floor keeps it, `n_e` being whole).
+//!
+//! Entries are taken by `f = g + h(s)`, then `g`, then state and pose.
+//! Every arrival at a state has the same `h`, so a state's first entry
+//! taken is its cheapest, and the least pose of those. By consistency each
+//! parent of an arrival was taken before it (`f` no greater, `g` smaller),
+//! with the full search's pose (by induction), so the state gets every
+//! cheapest arrival that search gives it and no other: the same pose. Any
+//! frame a state plays costs at least its `f`, so once the next entry's
+//! `f` reaches the cell's best, nothing left can lower it: that best is
+//! the map's value. States past the depth bound or out of reach of the
+//! grid are dropped as that search drops them, which bounds a search for
+//! an unreachable cell by the same depth.
+//!
+//! The search is on one thread: queries run side by side on the pool.
+
+use std::cmp::{Ordering, Reverse};
+use std::collections::{BinaryHeap, HashSet};
+use std::mem::size_of;
+use std::time::Instant;
+
+use foldhash::fast::FixedState;
+
+use super::ExactParams;
+use super::index::Key;
+use super::lattice::Lattice;
+use super::search::Player;
+use crate::control::{Control, Interrupted};
+use crate::costmap::place::{CompiledEdge, Pose};
+use crate::costmap::unroll::{CostMapError, Unroll};
+use crate::graph::GroundPose;
+
+/// Expansions between checks of the control (and payments to its budget).
+const CHECK_EVERY: u32 = 256;
+
+/// The search's figures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalStats {
+    /// Distinct states expanded.
+    pub expansions: u64,
+    /// Entries queued.
+    pub queued: u64,
+    /// Most bytes held at once (closed states and queue).
+    pub memory_bytes: u64,
+    /// New states were dropped for want of memory: the cost is then an
+    /// upper bound, not the map's value.
+    pub truncated: bool,
+    pub seconds: f64,
+}
+
+/// The cost of one cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalOutcome {
+    /// Frames (fractional with `α`), infinite where no walk reaches it.
+    pub frames: f64,
+    pub stats: GoalStats,
+}
+
+/// An arrival waiting: its order is the order of taking.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    f: u32,
+    g: u32,
+    key: Key,
+    x: f64,
+    y: f64,
+    heading: f64,
+}
+
+impl Ord for Pending {
+    fn cmp(&self, other: &Self) -> Ordering {
+        (self.f, self.g, self.key)
+            .cmp(&(other.f, other.g, other.key))
+            .then(self.x.total_cmp(&other.x))
+            .then(self.y.total_cmp(&other.y))
+            .then(self.heading.total_cmp(&other.heading))
+    }
+}
+
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+
+impl Eq for Pending {}
+
+/// The lower bound of frames from a state to the target (module docs).
+struct Heuristic {
+    /// The target cell's square, `[x0, x1, y0, y1]` local meters.
+    target: [f64; 4],
+    radius: f64,
+    per_m: f64,
+}
+
+impl Heuristic {
+    fn new(u: &Unroll, lattice: &Lattice, cell: usize) -> Self {
+        let g = u.grid();
+        let h = g.cell_size_m;
+        let (col, row) = (cell % g.cells_x, cell / g.cells_x);
+        let x0 = (col as f64 - g.origin[0] as f64 - 0.5) * h;
+        let y0 = (row as f64 - g.origin[1] as f64 - 0.5) * h;
+        let radius = lattice.side() * std::f64::consts::FRAC_1_SQRT_2;
+        let mut per_m = 1.0 / u.max_step();
+        for e in &u.edges {
+            let moved = e.end[0].hypot(e.end[1]);
+            per_m = per_m.min(f64::from(e.frames) / (moved + 2.0 * radius));
+        }
+        // A hair under the bound, for the rounding of placed points.
+        Self { target: [x0, x0 + h, y0, y0 + h], radius, per_m: per_m * (1.0 - 1e-9) }
+    }
+
+    #[inline]
+    fn frames(&self, centre: [f64; 2]) -> u32 {
+        let [x0, x1, y0, y1] = self.target;
+        let dx = (x0 - centre[0]).max(centre[0] - x1).max(0.0);
+        let dy = (y0 - centre[1]).max(centre[1] - y1).max(0.0);
+        let d = (dx.hypot(dy) - self.radius).max(0.0);
+        // Saturating: a bound past any depth prunes as well as the exact one.
+        (d * self.per_m) as u32
+    }
+}
+
+/// The search's state.
+struct Search<'a> {
+    u: &'a Unroll,
+    lattice: Lattice,
+    heuristic: Heuristic,
+    player: Player,
+    cell: usize,
+    depth: u32,
+    best: f64,
+    queue: BinaryHeap<Reverse<Pending>>,
+    closed: HashSet<Key, FixedState>,
+    queued: u64,
+    truncated: bool,
+}
+
+/// Bytes one closed state costs in its set (key and the table's spare
+/// room), for the memory estimate.
+const CLOSED_BYTES: usize = 2 * size_of::<Key>() + 8;
+
+impl Search<'_> {
+    fn bytes(&self) -> usize {
+        self.closed.len() * CLOSED_BYTES + self.queue.len() * size_of::<Pending>()
+    }
+
+    fn play(&mut self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
+        let (cell, best) = (self.cell, &mut self.best);
+        let mark = &mut |i, c: f64| {
+            if i == cell && c < *best {
+                *best = c;
+            }
+        };
+        self.player.play(self.u, e, from, to, pose, t0, mark)
+    }
+
+    /// Queues an arrival, unless the full search would drop it, its state
+    /// is closed, or it cannot lower the best.
+    fn arrive(&mut self, node: u32, pose: Pose, g: u32) {
+        if g >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - g) {
+            return;
+        }
+        let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
+        if self.closed.contains(&key) {
+            return;
+        }
+        let f = g.saturating_add(self.heuristic.frames(self.lattice.centre(&key)));
+        if f64::from(f) >= self.best {
+            return;
+        }
+        if self.bytes() + size_of::<Pending>() > self.u.memory_bytes {
+            self.truncated = true;
+            return;
+        }
+        let (x, y, heading) = (pose.x, pose.y, pose.heading);
+        self.queue.push(Reverse(Pending { f, g, key, x, y, heading }));
+        self.queued += 1;
+    }
+}
+
+/// The value at cell `cell` of the map `exact(unroll, params, control)`
+/// makes, in frames. Every state expanded is a unit of `control`'s budget.
+///
+/// # Errors
+/// Discretization parameters out of range, a cell off the grid, or a
+/// lattice too fine to page (as the full search would refuse it);
+/// [`CostMapError::Interrupted`] when `control` stops the search (over
+/// budget among the reasons).
+pub fn exact_at(
+    unroll: &Unroll,
+    params: &ExactParams,
+    cell: usize,
+    control: &Control,
+) -> Result<GoalOutcome, CostMapError> {
+    params.validate()?;
+    let grid = unroll.grid();
+    if cell >= grid.len() {
+        return Err(CostMapError::invalid("cell", "is off the grid"));
+    }
+    let began = Instant::now();
+    let lattice = Lattice::new(unroll, params);
+    // The full search refuses a lattice it cannot page; so must this one.
+    let nodes = unroll.edges.iter().map(|e| e.to as usize + 1).max().unwrap_or(0);
+    if lattice.layout(unroll, nodes).is_none() {
+        return Err(CostMapError::invalid(
+            "min_lattice_m",
+            "the search lattice is too fine for this map: raise min_lattice_m or lower subdivision",
+        ));
+    }
+    let heuristic = Heuristic::new(unroll, &lattice, cell);
+    let mut s = Search {
+        u: unroll,
+        lattice,
+        heuristic,
+        player: Player::new(),
+        cell,
+        depth: unroll.depth_frames(),
+        best: unroll.initial_map().frames[cell],
+        queue: BinaryHeap::new(),
+        closed: HashSet::with_hasher(FixedState::default()),
+        queued: 0,
+        truncated: false,
+    };
+    let interrupted = |why: Interrupted| CostMapError::Interrupted(why);
+    control.check().map_err(interrupted)?;
+    let starts = if s.best == 0.0 { &[][..] } else { &unroll.starts[..] };
+    for start in starts {
+        let e = &unroll.edges[start.edge as usize];
+        let take = (e.frames - start.frame).min(s.depth);
+        if s.play(e, start.frame, start.frame + take, &start.pose, 0)
+            && take == e.frames - start.frame
+        {
+            s.arrive(e.to, start.pose.then(e), take);
+        }
+    }
+    let mut memory = s.bytes();
+    let (mut expansions, mut since_check) = (0u64, 0u32);
+    let mut scratch = Vec::new();
+    while let Some(Reverse(next)) = s.queue.pop() {
+        if f64::from(next.f) >= s.best {
+            break;
+        }
+        if !s.closed.insert(next.key) {
+            continue;
+        }
+        expansions += 1;
+        since_check += 1;
+        if since_check == CHECK_EVERY {
+            control.spend(u64::from(since_check)).map_err(interrupted)?;
+            control.check().map_err(interrupted)?;
+            since_check = 0;
+            memory = memory.max(s.bytes());
+        }
+        let pose = Pose::from_ground(GroundPose::new(next.x, next.y, next.heading));
+        let g = next.g;
+        for &ei in unroll.candidates(next.key.node, &pose, &mut scratch) {
+            let e = &unroll.edges[ei as usize];
+            let take = e.frames.min(s.depth - g);
+            if s.play(e, 0, take, &pose, g) && take == e.frames {
+                s.arrive(e.to, pose.then(e), g + take);
+            }
+        }
+    }
+    control.spend(u64::from(since_check)).map_err(interrupted)?;
+    let stats = GoalStats {
+        expansions,
+        queued: s.queued,
+        memory_bytes: memory.max(s.bytes()) as u64,
+        truncated: s.truncated,
+        seconds: began.elapsed().as_secs_f64(),
+    };
+    Ok(GoalOutcome { frames: s.best, stats })
+}
