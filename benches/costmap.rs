@@ -22,9 +22,9 @@ use motioncost::costmap::reach::{
     Actor, DEFAULT_SPREAD_S, Noisy, ReachParams, Rule, Scoring, reach_first, reach_first_noisy,
 };
 use motioncost::costmap::{
-    Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, MonteCarloParams,
-    MonteCarloStats, Unroll, UnrollParams, UnrollRequest, compute_map, exact, grassfire,
-    monte_carlo, planning_graph,
+    Algorithm, CostMap, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
+    MonteCarloParams, MonteCarloStats, Obstacle, Polygon, Unroll, UnrollParams, UnrollRequest,
+    compute_map, exact, exact_at, grassfire, monte_carlo, planning_graph,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{GroundPose, MotionGraph};
@@ -184,6 +184,85 @@ fn exact_rows(graph: &MotionGraph) {
     row("reach first, first call", "30 m, 1 m cells", secs, "s", &notes);
 }
 
+/// The goal-directed search (issue 20): one cell's exact cost from a pose
+/// of its own, for targets 2–12 m away on a 30 m map of 1 m cells, on
+/// open ground and among 100 random boxes; one query per thread at a
+/// time, as a stream's queries run.
+fn goal_rows(graph: &MotionGraph) {
+    let mut rng = ChaCha8Rng::seed_from_u64(20);
+    let boxes: Vec<Obstacle> = (0..100)
+        .map(|_| {
+            let (x, y) = (rng.random_range(-25.0..25.0), rng.random_range(-25.0..25.0));
+            let (w, h) = (rng.random_range(0.3..3.0), rng.random_range(0.3..3.0));
+            Obstacle::Polygon(Polygon {
+                vertices: vec![[x, y], [x + w, y], [x + w, y + h], [x, y + h]],
+            })
+        })
+        .collect();
+    let grid = GridSpec::square(30.0, 30);
+    for behavior in BEHAVIORS {
+        let b = graph.behavior_index(behavior).expect("behavior");
+        for walls in [false, true] {
+            let planning = planning_graph(graph, b, None);
+            let queries: Vec<(GroundPose, [f64; 2])> = (0..200)
+                .map(|_| {
+                    let start = GroundPose::new(
+                        rng.random_range(-20.0..20.0),
+                        rng.random_range(-20.0..20.0),
+                        rng.random_range(-3.14..3.14),
+                    );
+                    let (d, a) = (rng.random_range(2.0..12.0), rng.random_range(-3.14..3.14f64));
+                    (start, [d * a.cos(), d * a.sin()])
+                })
+                .collect();
+            let started = Instant::now();
+            let mut runs: Vec<(f64, u64, bool)> = queries
+                .par_iter()
+                .map(|(start, [dx, dy])| {
+                    let env = Environment {
+                        start: *start,
+                        obstacles: if walls { boxes.clone() } else { Vec::new() },
+                        zones: Vec::new(),
+                    };
+                    let began = Instant::now();
+                    let request = UnrollRequest {
+                        environment: walls.then_some(&env),
+                        ..UnrollRequest::new(&planning, b, grid)
+                    };
+                    let Ok(u) = Unroll::new(&request) else {
+                        return (0.0, 0, false); // a start inside a box
+                    };
+                    // The target in the map's frame: the start's heading is +x.
+                    let (s, c) = start.heading.sin_cos();
+                    let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+                    let Some((col, row)) = grid.cell_of(lx, ly) else {
+                        return (0.0, 0, false);
+                    };
+                    let cell = grid.index(col, row);
+                    let out = exact_at(&u, &ExactParams::default(), cell, &never()).expect("goal");
+                    (began.elapsed().as_secs_f64(), out.stats.expansions, out.frames.is_finite())
+                })
+                .filter(|r| r.0 > 0.0)
+                .collect();
+            let wall = started.elapsed().as_secs_f64();
+            runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let pct = |p: f64| runs[((runs.len() - 1) as f64 * p) as usize].0 * 1e3;
+            let expansions: u64 = runs.iter().map(|r| r.1).sum();
+            let notes = format!(
+                "{} queries, {:.0} answers/s on {} threads, p90 {:.1} ms, {} expansions/query, {} unreachable",
+                runs.len(),
+                runs.len() as f64 / wall,
+                rayon::current_num_threads(),
+                pct(0.9),
+                expansions / runs.len().max(1) as u64,
+                runs.iter().filter(|r| !r.2).count()
+            );
+            let case = format!("{behavior}, {}", if walls { "100 boxes" } else { "open" });
+            row("path cost p50, 2-12 m", &case, format!("{:.2}", pct(0.5)), "ms", &notes);
+        }
+    }
+}
+
 /// Monte Carlo until `PATIENCE` walks improve nothing (or `limit` passes).
 fn converged_run(u: &Unroll, limit: Option<Duration>) -> Run {
     let params = MonteCarloParams {
@@ -287,10 +366,15 @@ fn main() {
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "walk-rate") {
         return;
     }
+    if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "goal") {
+        goal_rows(&graph);
+        return;
+    }
     exact_rows(&graph);
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "exact") {
         return;
     }
+    goal_rows(&graph);
 
     let mut maps100 = Vec::new();
     for name in BEHAVIORS {

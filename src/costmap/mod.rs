@@ -29,7 +29,7 @@ pub use compute::{
     Algorithm, MAP_VERSION, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map,
     compute_map_over, planning_graph,
 };
-pub use exact::{ExactOutcome, ExactParams, ExactStats, exact};
+pub use exact::{ExactOutcome, ExactParams, ExactStats, GoalOutcome, GoalStats, exact, exact_at};
 pub use grassfire::grassfire;
 pub use grid::{CostMap, GridSpec};
 pub use limits::MapLimits;
