@@ -77,7 +77,7 @@ fn left_walker() -> MotionGraph {
     graph(&["walk"], vec![straight(30, 1.5, 1), arc(30, 1.0, FRAC_PI_2, 1)])
 }
 
-fn turner() -> MotionGraph {
+pub(crate) fn turner() -> MotionGraph {
     let mut g = left_walker();
     g.edges.push(arc(30, 1.0, -FRAC_PI_2, 1));
     g.edges.push(arc(20, 0.6, PI, 1));

@@ -32,4 +32,5 @@ mod service;
 mod service_edges;
 mod validation;
 mod validation_service;
+mod walls;
 mod work_bounds;

@@ -9,6 +9,7 @@
 
 pub mod callers;
 pub mod client;
+pub mod geodesic;
 pub mod library;
 pub mod postgres;
 pub mod process;
