@@ -32,8 +32,10 @@ use crate::limit::LimitExceeded;
 /// numbers a map holds for the same graph and request may change (an
 /// algorithm, a default, the lattice) or the stats stored beside them change
 /// shape. Version 2 is the first bump (version 1 maps were keyed without
-/// it); version 3 maps' exact stats report the search's memory.
-pub const MAP_VERSION: u32 = 3;
+/// it); version 3 maps' exact stats report the search's memory; version 4
+/// stops a step at any blocked cell it crosses, not only the one it lands
+/// in.
+pub const MAP_VERSION: u32 = 4;
 
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

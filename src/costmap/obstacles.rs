@@ -11,7 +11,9 @@
 //! a path that enters a terrain zone is allowed only on an edge carrying
 //! one of the zone's behaviors (a chasm only `jump` crosses). "Enters" is
 //! tested per frame on the segment between consecutive root samples, so a
-//! wall thinner than one frame's step still stops a walk.
+//! wall thinner than one frame's step still stops a walk: a polygon's, and
+//! a wall of blocked cells finer than a step (each cell the segment
+//! touches counts, not only the one it lands in).
 
 use super::grid::GridSpec;
 use super::limits::MapLimits;
@@ -105,6 +107,8 @@ pub(crate) struct LocalEnvironment {
     obstacles: Vec<LocalPolygon>,
     /// Per grid cell; empty when no cells are blocked.
     blocked: Vec<bool>,
+    /// The grid the blocked cells are on.
+    grid: GridSpec,
     /// Each zone's polygon and the label bits that may enter it.
     zones: Vec<(LocalPolygon, u64)>,
 }
@@ -160,7 +164,7 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self { obstacles, blocked, zones })
+        Ok(Self { obstacles, blocked, grid: *grid, zones })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -189,7 +193,49 @@ impl LocalEnvironment {
         {
             return true;
         }
-        self.obstacles.iter().any(|p| p.hit_by(a, b))
+        self.crosses_blocked(a, b) || self.obstacles.iter().any(|p| p.hit_by(a, b))
+    }
+
+    /// Whether the step from `a` to `b` meets a blocked cell anywhere
+    /// along it, not only where it lands: on cells finer than a frame's
+    /// step, a root would otherwise hop over a wall of blocked cells.
+    /// Cells count as closed squares (touching one counts, as for
+    /// polygons), found column by column over the step's span.
+    fn crosses_blocked(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        if self.blocked.is_empty() {
+            return false;
+        }
+        let g = &self.grid;
+        let inv = 1.0 / g.cell_size_m;
+        // Cell coordinates: cell (c, r) spans [c, c + 1) × [r, r + 1).
+        let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
+        let (ax, ay) = (a[0] * inv + ox, a[1] * inv + oy);
+        let (bx, by) = (b[0] * inv + ox, b[1] * inv + oy);
+        let (nx, ny) = (g.cells_x as f64, g.cells_y as f64);
+        let (x0, x1) = (ax.min(bx), ax.max(bx));
+        // Closed cells: a step ending on a column's edge touches the
+        // column on either side, so start one back when x0 is whole.
+        let mut col = (x0.ceil() - 1.0).max(0.0);
+        let last = x1.floor().min(nx - 1.0);
+        while col <= last {
+            // The step's y over this column's closed slab [col, col + 1].
+            let (ya, yb) = if bx == ax {
+                (ay, by)
+            } else {
+                let y_at = |x: f64| ay + (by - ay) * (x - ax) / (bx - ax);
+                (y_at(col.max(x0)), y_at((col + 1.0).min(x1)))
+            };
+            let mut row = (ya.min(yb).ceil() - 1.0).max(0.0);
+            let top = ya.max(yb).floor().min(ny - 1.0);
+            while row <= top {
+                if self.blocked[row as usize * g.cells_x + col as usize] {
+                    return true;
+                }
+                row += 1.0;
+            }
+            col += 1.0;
+        }
+        false
     }
 
     /// The zones (bits by index) the step from `a` to `b` enters.
@@ -328,6 +374,34 @@ mod tests {
         assert!(wall.hit_by([0.9, 0.0], [1.1, 0.0]));
         assert!(!wall.hit_by([0.5, 0.0], [0.9, 0.0]));
         assert!(!wall.hit_by([0.9, 1.5], [1.1, 1.5]));
+    }
+
+    #[test]
+    fn a_step_over_a_blocked_cell_finer_than_it_is_blocked() {
+        // Cells of 0.05 m, a wall of them 0.6 m ahead; steps of 0.15 m.
+        let grid = GridSpec::square(2.4, 48);
+        let wall = (0..48).map(|r| [24 + 12, r]).collect();
+        let env = Environment { obstacles: vec![Obstacle::Cells(wall)], ..Environment::default() };
+        let graph = MotionGraph {
+            class: "none".into(),
+            fps: 30.0,
+            window: 10,
+            behaviors: Vec::new(),
+            clips: Vec::new(),
+            nodes: Vec::new(),
+            edges: Vec::new(),
+        };
+        let local = LocalEnvironment::new(&env, &grid, &graph, &MapLimits::default())
+            .expect("valid environment");
+        let cell = |p: [f64; 2]| grid.cell_of(p[0], p[1]).map(|(c, r)| grid.index(c, r));
+        let step = |a: [f64; 2], b: [f64; 2]| local.blocks(a, b, cell(b));
+        assert!(step([0.52, 0.1], [0.67, 0.1]), "hopped over the wall");
+        assert!(step([0.67, 0.1], [0.52, 0.1]), "hopped back over it");
+        assert!(step([0.52, -0.3], [0.66, 0.2]), "hopped over it slanting");
+        assert!(!step([0.40, 0.1], [0.55, 0.1]), "stopped short of the wall");
+        assert!(!step([0.70, -0.2], [0.70, 0.3]), "beside the wall, along it");
+        // Off the grid there are no cells to block.
+        assert!(!step([0.52, 1.3], [0.67, 1.3]));
     }
 
     #[test]
