@@ -272,7 +272,9 @@ fn check_world(
     for (name, algorithm) in
         [("exact", exact()), ("walks", walks(7, 3_000)), ("grassfire", Algorithm::Grassfire)]
     {
+        let began = Instant::now();
         let outcome = map_of(graph, behavior, grid, &env, algorithm, depth);
+        eprintln!("{what}, {behavior}, {name}: {:?}", began.elapsed());
         assert!(
             outcome.top_speed_mps >= top * (1.0 - 1e-12),
             "{what}: the map's top speed {} is below its frames' {top}",
@@ -585,16 +587,18 @@ fn a_u_trap_makes_the_cells_behind_its_closed_end_wait_for_the_way_round() {
         assert!(oracle.to_convex(&square) > line + 4.0, "the way round is long");
     }
     let turner = crate::costmap::turner();
-    // A run cannot turn round in the U within its depth: its cells behind
-    // stay unreachable, which is later still.
+    // The soldier's walk and run cannot come round at the default depth
+    // (the walk can at 420 frames, but that search takes 8 s): their cells
+    // behind stay unreachable, later still. The turner comes round.
     let cases = [
-        (soldier(), "walk", 600, true),
-        (soldier(), "run", 450, false),
-        (&turner, "walk", 600, true),
+        (soldier(), "walk", None, false),
+        (soldier(), "run", None, false),
+        (&turner, "walk", Some(420), true),
     ];
     for (graph, behavior, depth, comes_round) in cases {
-        let maps = check_world("U trap", graph, behavior, &world, grid, Some(depth));
-        let free = map_of(graph, behavior, grid, &open.environment(), exact(), Some(depth)).map;
+        let maps = check_world("U trap", graph, behavior, &world, grid, depth);
+        // Open ground at the default depth reaches them straight ahead.
+        let free = map_of(graph, behavior, grid, &open.environment(), exact(), None).map;
         let trapped = &maps[0].1.map;
         let mut reached = 0;
         for &(col, row) in &behind {
@@ -611,7 +615,7 @@ fn a_u_trap_makes_the_cells_behind_its_closed_end_wait_for_the_way_round() {
         let n = behind.len();
         eprintln!("U trap {class} {behavior}: {reached} of {n} behind reached, {:?}", maps[0].0);
         if comes_round {
-            assert!(reached > 0, "{class} {behavior}: nothing behind the U in {depth} frames");
+            assert!(reached > 0, "{class} {behavior}: nothing behind the U in {depth:?} frames");
         }
     }
 }
@@ -730,7 +734,8 @@ fn walls_thinner_than_a_frame_step_still_stop_a_run() {
         for (checked, outcome) in check_world(what, graph, "run", &world, grid, None) {
             let map = &outcome.map;
             let reached = beyond.iter().filter(|&&(c, r)| map.seconds(c, r).is_some()).count();
-            eprintln!("{what}: {reached} cells beyond reached, {checked:?}");
+            // Too shallow a map to go round the wall's ends off the grid.
+            assert_eq!(reached, 0, "{what}: {reached} cells beyond the wall reached, {checked:?}");
         }
     }
 }
