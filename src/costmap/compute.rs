@@ -33,7 +33,8 @@ use crate::limit::LimitExceeded;
 /// algorithm, a default, the lattice) or the stats stored beside them change
 /// shape. Version 2 is the first bump (version 1 maps were keyed without
 /// it); version 3 maps' exact stats report the search's memory; version 4
-/// exact maps break ties between arrivals by pose, not by order.
+/// exact maps break ties between arrivals by pose, not by order, and stop
+/// a step at any blocked cell it crosses, not only the one it lands in.
 pub const MAP_VERSION: u32 = 4;
 
 /// How to unroll.
