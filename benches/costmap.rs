@@ -12,6 +12,7 @@
 #[path = "../tests/it/support/mod.rs"]
 mod support;
 
+use std::f64::consts::PI;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -171,7 +172,7 @@ fn exact_rows(graph: &MotionGraph) {
     };
     let found = reach_first(
         Actor { map: &agent, pose: GroundPose::default() },
-        &[Actor { map: &opponent, pose: GroundPose::new(6.0, 4.0, std::f64::consts::PI) }],
+        &[Actor { map: &opponent, pose: GroundPose::new(6.0, 4.0, PI) }],
         &params,
     )
     .expect("reach");
@@ -204,14 +205,14 @@ fn goal_rows(graph: &MotionGraph) {
         let b = graph.behavior_index(behavior).expect("behavior");
         for walls in [false, true] {
             let planning = planning_graph(graph, b, None);
-            let queries: Vec<(GroundPose, [f64; 2])> = (0..200)
+            let queries: Vec<(GroundPose, [f64; 2])> = (0..40)
                 .map(|_| {
                     let start = GroundPose::new(
                         rng.random_range(-20.0..20.0),
                         rng.random_range(-20.0..20.0),
-                        rng.random_range(-3.14..3.14),
+                        rng.random_range(-PI..PI),
                     );
-                    let (d, a) = (rng.random_range(2.0..12.0), rng.random_range(-3.14..3.14f64));
+                    let (d, a) = (rng.random_range(2.0..12.0), rng.random_range(-PI..PI));
                     (start, [d * a.cos(), d * a.sin()])
                 })
                 .collect();
@@ -410,7 +411,7 @@ fn main() {
     let [walk_map, run_map] = &maps100[..] else { unreachable!("two behaviors") };
     let agent = Actor { map: run_map, pose: GroundPose::default() };
     let poses = [
-        GroundPose::new(4.0, 1.0, std::f64::consts::PI),
+        GroundPose::new(4.0, 1.0, PI),
         GroundPose::new(-3.0, 3.0, -1.0),
         GroundPose::new(2.0, -5.0, 2.0),
     ];

@@ -125,6 +125,12 @@ impl ValidMapRequest {
         self.behavior
     }
 
+    /// The limits the request was validated within.
+    #[must_use]
+    pub fn limits(&self) -> MapLimits {
+        self.limits
+    }
+
     /// The request a conditioned map is clamped to (the same without its
     /// motion), if this one has a floor to respect: a conditioned map
     /// from an algorithm other than grassfire.

@@ -9,7 +9,8 @@
 //! walks), [`exact`](mod@exact) (best-first search) or
 //! [`grassfire`](mod@grassfire) (the baseline)
 //! → queries over finished maps: [`embed`] (path cost at any pose),
-//! [`reach`] (reach first), [`select`] (cheapest behavior) and [`render`]
+//! [`reach`] (reach first), [`select`] (cheapest behavior), [`pose_cost`]
+//! (one cell's exact cost from a pose of its own, around obstacles) and [`render`]
 //! (PNG heat maps).
 
 mod cells;
@@ -22,6 +23,7 @@ pub mod monte_carlo;
 pub mod motion;
 pub mod obstacles;
 mod place;
+pub mod pose_cost;
 pub mod spec;
 pub mod unroll;
 
@@ -39,6 +41,7 @@ pub use monte_carlo::{
 };
 pub use motion::MotionState;
 pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+pub use pose_cost::{PoseCostStats, pose_cost};
 pub use spec::{AlgorithmSpec, MapSpec};
 pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 

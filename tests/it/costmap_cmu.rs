@@ -669,3 +669,64 @@ fn a_dribbler_against_a_runner_has_chances_where_eq_3_has_none() {
     }
     assert!(checked > 0, "some cells are contested");
 }
+
+/// In a world of walls, one query's cost from its own pose is the value at
+/// the target's cell of the map computed at that pose: the goal-directed
+/// search against the full map, to the bit, on random poses and targets,
+/// for walk and run, with and without the agent's current motion.
+#[test]
+fn a_path_cost_from_any_pose_among_walls_is_the_full_maps_value_there() {
+    use motioncost::costmap::pose_cost;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+    let walls: Vec<Obstacle> = (0..12)
+        .map(|_| {
+            let (x, y) = (rng.random_range(-12.0..12.0), rng.random_range(-12.0..12.0));
+            let (w, h) = (rng.random_range(0.2..4.0), rng.random_range(0.2..4.0));
+            Obstacle::Polygon(Polygon {
+                vertices: vec![[x, y], [x + w, y], [x + w, y + h], [x, y + h]],
+            })
+        })
+        .collect();
+    let grid = GridSpec::square(12.0, 12);
+    let (mut asked, mut unreachable, mut expansions) = (0, 0, 0u64);
+    for case in 0..6 {
+        let (behavior, graph) = if case % 2 == 0 { ("walk", walker()) } else { ("run", runner()) };
+        let start = GroundPose::new(
+            rng.random_range(-10.0..10.0),
+            rng.random_range(-10.0..10.0),
+            rng.random_range(-PI..PI),
+        );
+        let motion = (case % 3 == 1).then(|| MotionState::at_speed(3.5));
+        let req = MapRequest {
+            environment: Some(Environment { start, obstacles: walls.clone(), zones: vec![] }),
+            motion,
+            ..request(behavior, grid, Algorithm::Exact(ExactParams::default()))
+        };
+        let Ok(valid) = req.validate(graph, graph.digest(), &MapLimits::default()) else {
+            continue;
+        };
+        let Ok(full) = compute_map(graph, &valid, &Control::new()) else {
+            continue; // a start inside a wall: refused alike below
+        };
+        let full = full.map;
+        for _ in 0..6 {
+            let (d, a) = (rng.random_range(0.0..6.0), rng.random_range(-PI..PI));
+            let target = (start.x + d * a.cos(), start.y + d * a.sin());
+            let (seconds, stats) =
+                pose_cost(graph, &valid, target, &Control::new()).expect("valid");
+            let want = path_cost(&full, start, target).expect("at its anchor");
+            assert_eq!(
+                seconds.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "case {case} {behavior} from {start:?} to {target:?}"
+            );
+            assert!(!stats.truncated);
+            asked += 1;
+            unreachable += usize::from(seconds.is_none());
+            expansions += stats.expansions;
+        }
+    }
+    eprintln!("{asked} path costs, {unreachable} unreachable, {expansions} expansions");
+    assert!(asked >= 18 && unreachable < asked, "{asked} asked, {unreachable} unreachable");
+}
