@@ -16,6 +16,7 @@ use crate::limit::LimitExceeded;
 use crate::mocap::{ParseError, ParseErrorKind};
 use crate::store::StoreError;
 use crate::validation::ValidationError;
+use crate::world::WorldError;
 
 /// What a caller can do about an error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -64,6 +65,8 @@ pub enum Error {
     Store(#[from] StoreError),
     #[error(transparent)]
     Validation(#[from] ValidationError),
+    #[error(transparent)]
+    World(#[from] WorldError),
 }
 
 impl Error {
@@ -99,6 +102,10 @@ impl Error {
                 ValidationError::CostMap(e) => cost_map_kind(e),
                 ValidationError::Interrupted(i) => interrupted(*i),
             },
+            Error::World(e) => match e {
+                WorldError::Limit { .. } => K::ResourceExhausted,
+                WorldError::Invalid { .. } | WorldError::File { .. } => K::InvalidArgument,
+            },
         }
     }
 
@@ -131,6 +138,7 @@ impl Error {
             Error::CostMap(e) | Error::Validation(ValidationError::CostMap(e)) => cost_map_field(e),
             Error::Validation(ValidationError::InvalidParameter { field, .. }) => Some(field),
             Error::Parse(e) => e.file.as_deref(),
+            Error::World(e) => e.field(),
             _ => None,
         }
     }

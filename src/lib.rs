@@ -12,7 +12,9 @@
 //!   kept and dropped, reachable area, asymmetry), from its cost maps.
 //! - [`validation`]: cost maps against held-out human motion
 //!   (cross-validation over a class's clips, with grassfire beside).
-//! - [`store`]: durable records of clips, classes, graphs and maps.
+//! - [`world`]: named worlds (obstacles, zones, ROS occupancy maps) that
+//!   maps are computed in.
+//! - [`store`]: durable records of clips, classes, graphs, worlds and maps.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
 //! - [`control`]: cancelling long work, deadlines, work budgets, progress.
@@ -33,6 +35,7 @@ pub mod service;
 pub mod stats;
 pub mod store;
 pub mod validation;
+pub mod world;
 
 pub use control::{Control, Interrupted, Phase, Progress, WorkBudget};
 pub use digest::Digest;

@@ -239,7 +239,7 @@ pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
     let request = args.map.request(&args.behavior, environment)?;
     let outcome = compute(&graph, &request)?;
     if let Some(png) = &args.png {
-        let outlines = outlines(request.environment.as_ref());
+        let outlines = outlines(request.environment.as_ref(), &request.grid);
         let title = format!("{} {}", args.behavior, request.algorithm.name());
         write_png(png, &[Panel { title: &title, map: &outcome.map, obstacles: &outlines }])?;
     }

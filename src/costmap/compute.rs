@@ -261,7 +261,7 @@ fn canonicalize(request: &mut MapRequest, limits: &MapLimits) {
         zero(&mut env.start.heading);
         let polygons = env.obstacles.iter_mut().filter_map(|o| match o {
             super::obstacles::Obstacle::Polygon(p) => Some(p),
-            super::obstacles::Obstacle::Cells(_) => None,
+            super::obstacles::Obstacle::Cells(_) | super::obstacles::Obstacle::Raster(_) => None,
         });
         for polygon in polygons.chain(env.zones.iter_mut().map(|z| &mut z.polygon)) {
             polygon.vertices.iter_mut().flatten().for_each(zero);

@@ -22,6 +22,7 @@ pub mod monte_carlo;
 pub mod motion;
 pub mod obstacles;
 mod place;
+pub mod raster;
 pub mod spec;
 pub mod unroll;
 
@@ -39,6 +40,7 @@ pub use monte_carlo::{
 };
 pub use motion::MotionState;
 pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+pub use raster::{Occupancy, RasterError};
 pub use spec::{AlgorithmSpec, MapSpec};
 pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 

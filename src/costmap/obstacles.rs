@@ -15,6 +15,7 @@
 
 use super::grid::GridSpec;
 use super::limits::MapLimits;
+use super::raster::{LocalRaster, Occupancy};
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
 use serde::{Deserialize, Serialize};
@@ -32,6 +33,9 @@ pub enum Obstacle {
     Polygon(Polygon),
     /// Grid cells `[col, row]` of the request's grid (local frame).
     Cells(Vec<[usize; 2]>),
+    /// An occupancy raster in world coordinates (a ROS map): no step may
+    /// touch one of its occupied cells.
+    Raster(Occupancy),
 }
 
 /// Ground that only some behaviors may cross: a polygon in world
@@ -61,7 +65,8 @@ impl Environment {
     /// The limit on obstacles, vertices, blocked cells or zones it exceeds,
     /// or a zone naming more behaviors than a graph can hold.
     pub fn check_size(&self, limits: &MapLimits) -> Result<(), CostMapError> {
-        let obstacles = self.obstacles.len();
+        // A raster is bounded by its own cells, not as one more polygon.
+        let obstacles = self.obstacles.iter().filter(|o| !matches!(o, Obstacle::Raster(_))).count();
         MapLimits::check(
             "max_obstacles",
             "environment.obstacles",
@@ -75,6 +80,8 @@ impl Environment {
             match obstacle {
                 Obstacle::Polygon(p) => vertices = vertices.saturating_add(p.vertices.len()),
                 Obstacle::Cells(c) => cells = cells.saturating_add(c.len()),
+                // Bounded when it was made (a world's `max_raster_cells`).
+                Obstacle::Raster(_) => {}
             }
         }
         for (i, zone) in self.zones.iter().enumerate() {
@@ -105,6 +112,8 @@ pub(crate) struct LocalEnvironment {
     obstacles: Vec<LocalPolygon>,
     /// Per grid cell; empty when no cells are blocked.
     blocked: Vec<bool>,
+    /// Occupancy rasters, each with its map from local meters to cells.
+    rasters: Vec<LocalRaster>,
     /// Each zone's polygon and the label bits that may enter it.
     zones: Vec<(LocalPolygon, u64)>,
 }
@@ -123,6 +132,7 @@ impl LocalEnvironment {
         env.check_size(limits)?;
         let mut obstacles = Vec::new();
         let mut blocked = Vec::new();
+        let mut rasters = Vec::new();
         for (i, obstacle) in env.obstacles.iter().enumerate() {
             let field = format!("environment.obstacles[{i}]");
             match obstacle {
@@ -145,6 +155,13 @@ impl LocalEnvironment {
                         blocked[grid.index(col, row)] = true;
                     }
                 }
+                Obstacle::Raster(raster) => {
+                    let local = LocalRaster::new(raster, s);
+                    if local.occupied_at([0.0, 0.0]) {
+                        return Err(CostMapError::StartInsideObstacle { obstacle: i });
+                    }
+                    rasters.push(local);
+                }
             }
         }
         let mut zones = Vec::new();
@@ -160,7 +177,7 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self { obstacles, blocked, zones })
+        Ok(Self { obstacles, blocked, rasters, zones })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -189,7 +206,7 @@ impl LocalEnvironment {
         {
             return true;
         }
-        self.obstacles.iter().any(|p| p.hit_by(a, b))
+        self.obstacles.iter().any(|p| p.hit_by(a, b)) || self.rasters.iter().any(|r| r.hit_by(a, b))
     }
 
     /// The zones (bits by index) the step from `a` to `b` enters.
@@ -215,7 +232,8 @@ impl LocalEnvironment {
                 let (x, y) = grid.cell_center(col, row);
                 let (lo, hi) = ([x - half, y - half], [x + half, y + half]);
                 out[i] = self.blocked.get(i).copied().unwrap_or(false)
-                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi));
+                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi))
+                    || self.rasters.iter().any(|r| r.overlaps_rect(lo, hi));
             }
         }
         out

@@ -29,6 +29,7 @@ use thiserror::Error;
 use super::embed::{QueryError, check_map, local_point};
 use super::grid::{CostMap, GridSpec};
 use super::obstacles::{Environment, Obstacle};
+use super::raster::LocalRaster;
 use super::reach::DifferenceMap;
 use canvas::Canvas;
 pub use canvas::{MAX_SIDE_PX, Rgb};
@@ -361,18 +362,33 @@ impl Sheet {
     }
 }
 
+/// Most occupied raster cells a picture outlines: a wall of a ROS map is
+/// drawn cell by cell, and a picture needs no more than fill its panel.
+const MAX_RASTER_OUTLINES: usize = 40_000;
+
 /// Obstacle and terrain-zone outlines in the agent's local frame, for
-/// pictures.
+/// pictures of maps on `grid`: polygons, zones, and the occupied cells of
+/// any raster that lie on the grid (or near it).
 #[must_use]
-pub fn outlines(environment: Option<&Environment>) -> Vec<Vec<(f64, f64)>> {
+pub fn outlines(environment: Option<&Environment>, grid: &GridSpec) -> Vec<Vec<(f64, f64)>> {
     let Some(env) = environment else { return Vec::new() };
     let local = |p: &[f64; 2]| local_point(env.start, (p[0], p[1]));
     let obstacles = env.obstacles.iter().filter_map(|o| match o {
         Obstacle::Polygon(poly) => Some(poly),
-        Obstacle::Cells(_) => None,
+        Obstacle::Cells(_) | Obstacle::Raster(_) => None,
     });
-    obstacles
+    let mut out: Vec<Vec<(f64, f64)>> = obstacles
         .chain(env.zones.iter().map(|z| &z.polygon))
         .map(|poly| poly.vertices.iter().map(local).collect())
-        .collect()
+        .collect();
+    // The farthest a grid corner is from the agent, whatever its cell.
+    let side = grid.cells_x.max(grid.cells_y) as f64 * grid.cell_size_m;
+    for o in &env.obstacles {
+        if let Obstacle::Raster(raster) = o {
+            let room = MAX_RASTER_OUTLINES.saturating_sub(out.len());
+            let near = LocalRaster::new(raster, env.start).outlines(env.start, side * 1.5, room);
+            out.extend(near);
+        }
+    }
+    out
 }

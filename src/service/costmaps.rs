@@ -70,7 +70,7 @@ impl CostMapService for CostMaps {
 /// The CLI's picture of the map: one panel titled by behavior and
 /// algorithm, obstacles outlined.
 fn png(found: &FoundMap, request: &MapRequest) -> ServiceResult<Vec<u8>> {
-    let outlines = outlines(request.environment.as_ref());
+    let outlines = outlines(request.environment.as_ref(), &request.grid);
     let title = format!("{} {}", request.behavior, request.algorithm.name());
     let mut bytes = Vec::new();
     let panel = Panel { title: &title, map: &found.map.outcome.map, obstacles: &outlines };

@@ -16,8 +16,9 @@ use redb::{
 };
 
 use super::records::{decode, encode};
-use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError};
+use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError, WorldRecord};
 use crate::digest::Digest;
+use crate::world::World;
 
 /// The database file inside the data directory.
 const FILE: &str = "motioncost.redb";
@@ -29,6 +30,7 @@ const CLIP_BYTES_NAME: &str = "clip_bytes";
 const CLASSES_NAME: &str = "classes";
 const GRAPHS_NAME: &str = "graphs";
 const MAPS_NAME: &str = "maps";
+const WORLDS_NAME: &str = "worlds";
 
 /// Every table maps its key to encoded bytes.
 type Def<K> = TableDefinition<'static, K, &'static [u8]>;
@@ -39,6 +41,8 @@ const CLASSES: Def<&str> = TableDefinition::new(CLASSES_NAME);
 /// Keyed by (class, version): tuples order by class, then version.
 const GRAPHS: Def<(&str, u64)> = TableDefinition::new(GRAPHS_NAME);
 const MAPS: Def<&[u8; 32]> = TableDefinition::new(MAPS_NAME);
+/// Keyed by (world, version), as graphs are.
+const WORLDS: Def<(&str, u64)> = TableDefinition::new(WORLDS_NAME);
 
 /// Records in a redb file.
 pub struct RedbStore {
@@ -98,6 +102,7 @@ impl RedbStore {
         }
         txn.open_table(GRAPHS).ctx(OP, GRAPHS_NAME)?;
         txn.open_table(MAPS).ctx(OP, MAPS_NAME)?;
+        txn.open_table(WORLDS).ctx(OP, WORLDS_NAME)?;
         commit(txn, OP)?;
         Ok(store)
     }
@@ -281,6 +286,89 @@ impl RedbStore {
         bytes.map(|b| decode(GRAPHS_NAME, &key, &b)).transpose()
     }
 
+    pub fn put_world(&self, name: &str, world: &World) -> Result<WorldRecord, StoreError> {
+        const OP: &str = "put_world";
+        let id = world.id().hex();
+        let txn = self.write(OP)?;
+        let record = {
+            let mut table = txn.open_table(WORLDS).ctx(OP, WORLDS_NAME)?;
+            let current = latest(&table, name, OP)?;
+            let version = match current {
+                // A retried request must not bump the version.
+                Some(c) if c.id == id => return Ok(c),
+                Some(c) => c.version + 1,
+                None => 1,
+            };
+            let record = WorldRecord { name: name.to_owned(), version, id, world: world.clone() };
+            table.insert((name, version), encode(&record)?.as_slice()).ctx(OP, WORLDS_NAME)?;
+            record
+        };
+        commit(txn, OP)?;
+        Ok(record)
+    }
+
+    pub fn world(
+        &self,
+        name: &str,
+        version: Option<u64>,
+    ) -> Result<Option<WorldRecord>, StoreError> {
+        const OP: &str = "world";
+        let txn = self.read(OP)?;
+        let table = txn.open_table(WORLDS).ctx(OP, WORLDS_NAME)?;
+        match version {
+            None => latest(&table, name, OP),
+            Some(v) => {
+                let value = table.get((name, v)).ctx(OP, WORLDS_NAME)?;
+                let key = format!("{name} v{v}");
+                value.map(|b| decode(WORLDS_NAME, &key, b.value())).transpose()
+            }
+        }
+    }
+
+    pub fn worlds(&self) -> Result<Vec<WorldRecord>, StoreError> {
+        const OP: &str = "worlds";
+        let txn = self.read(OP)?;
+        let table = txn.open_table(WORLDS).ctx(OP, WORLDS_NAME)?;
+        // Keys sort by name, then version: a name's last entry is current.
+        let mut out: Vec<WorldRecord> = Vec::new();
+        let mut last: Option<(String, u64, Vec<u8>)> = None;
+        for entry in table.iter().ctx(OP, WORLDS_NAME)? {
+            let (key, value) = entry.ctx(OP, WORLDS_NAME)?;
+            let (name, version) = key.value();
+            if let Some((n, v, bytes)) = last.take_if(|l| l.0 != name) {
+                out.push(decode(WORLDS_NAME, &format!("{n} v{v}"), &bytes)?);
+            }
+            last = Some((name.to_owned(), version, value.value().to_vec()));
+        }
+        if let Some((n, v, bytes)) = last {
+            out.push(decode(WORLDS_NAME, &format!("{n} v{v}"), &bytes)?);
+        }
+        Ok(out)
+    }
+
+    pub fn delete_world(&self, name: &str) -> Result<u64, StoreError> {
+        const OP: &str = "delete_world";
+        let txn = self.write(OP)?;
+        let removed = {
+            let mut table = txn.open_table(WORLDS).ctx(OP, WORLDS_NAME)?;
+            let versions: Vec<u64> = table
+                .range((name, 0)..=(name, u64::MAX))
+                .ctx(OP, WORLDS_NAME)?
+                .map(|e| e.map(|(k, _)| k.value().1))
+                .collect::<Result<_, _>>()
+                .ctx(OP, WORLDS_NAME)?;
+            if versions.is_empty() {
+                return Err(StoreError::NotFound { what: "world", id: name.to_owned() });
+            }
+            for v in &versions {
+                table.remove((name, *v)).ctx(OP, WORLDS_NAME)?;
+            }
+            versions.len() as u64
+        };
+        commit(txn, OP)?;
+        Ok(removed)
+    }
+
     pub fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {
         self.put("put_map", MAPS, MAPS_NAME, &key.0, bytes)
     }
@@ -295,6 +383,19 @@ impl RedbStore {
             StoreError::Database(format!("size_bytes (stat {}): {e}", self.path.display()))
         })
     }
+}
+
+/// The current (highest) version of world `name` in `table`.
+fn latest(
+    table: &impl ReadableTable<(&'static str, u64), &'static [u8]>,
+    name: &str,
+    op: &str,
+) -> Result<Option<WorldRecord>, StoreError> {
+    let mut range = table.range((name, 0)..=(name, u64::MAX)).ctx(op, WORLDS_NAME)?;
+    let Some(entry) = range.next_back() else { return Ok(None) };
+    let (key, value) = entry.ctx(op, WORLDS_NAME)?;
+    let key = format!("{name} v{}", key.value().1);
+    decode(WORLDS_NAME, &key, value.value()).map(Some)
 }
 
 #[cfg(test)]

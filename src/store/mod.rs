@@ -1,4 +1,5 @@
-//! Durable records of clips, class definitions, built graphs and cost maps.
+//! Durable records of clips, class definitions, built graphs, worlds and
+//! cost maps.
 //!
 //! One [`Store`] handle, so that the service never names an engine: the
 //! default is [`RedbStore`], an embedded `redb` file under a data
@@ -24,7 +25,7 @@ pub use embedded::{DEFAULT_CACHE_BYTES, RedbStore};
 pub use postgres::PgStore;
 pub use records::{
     BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
-    ThresholdSetting, VariantRecord,
+    ThresholdSetting, VariantRecord, WorldRecord,
 };
 
 use std::path::{Path, PathBuf};
@@ -32,6 +33,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::digest::Digest;
+use crate::world::World;
 
 /// What a store operation can get wrong.
 #[derive(Debug, thiserror::Error)]
@@ -258,6 +260,56 @@ impl Store {
         match self {
             Store::Embedded(s) => embedded(s, RedbStore::classes).await,
             Store::Postgres(s) => s.classes().await,
+        }
+    }
+
+    /// Stores a world under `name`. The same content as the current
+    /// version returns that record unchanged (a retried request does not
+    /// bump the version); new or changed content gets the next version
+    /// (the first is 1). Every version stays readable until the world is
+    /// deleted.
+    pub async fn put_world(&self, name: &str, world: &World) -> Result<WorldRecord, StoreError> {
+        match self {
+            Store::Embedded(s) => {
+                let (name, world) = (name.to_owned(), world.clone());
+                embedded(s, move |s| s.put_world(&name, &world)).await
+            }
+            Store::Postgres(s) => s.put_world(name, world).await,
+        }
+    }
+
+    /// Version `version` of world `name`, or its current one.
+    pub async fn world(
+        &self,
+        name: &str,
+        version: Option<u64>,
+    ) -> Result<Option<WorldRecord>, StoreError> {
+        match self {
+            Store::Embedded(s) => {
+                let name = name.to_owned();
+                embedded(s, move |s| s.world(&name, version)).await
+            }
+            Store::Postgres(s) => s.world(name, version).await,
+        }
+    }
+
+    /// The current version of every world, by name.
+    pub async fn worlds(&self) -> Result<Vec<WorldRecord>, StoreError> {
+        match self {
+            Store::Embedded(s) => embedded(s, RedbStore::worlds).await,
+            Store::Postgres(s) => s.worlds().await,
+        }
+    }
+
+    /// Deletes every version of world `name`, returning how many there
+    /// were; [`StoreError::NotFound`] if none.
+    pub async fn delete_world(&self, name: &str) -> Result<u64, StoreError> {
+        match self {
+            Store::Embedded(s) => {
+                let name = name.to_owned();
+                embedded(s, move |s| s.delete_world(&name)).await
+            }
+            Store::Postgres(s) => s.delete_world(name).await,
         }
     }
 

@@ -8,7 +8,8 @@
 //! version, and made every field the library's own type (a clip's format,
 //! a graph's build report) rather than a string or protobuf bytes, so that
 //! a change of the wire format is never a migration. Records of versions 1
-//! and 2 still read (see [`Record`]).
+//! and 2 still read (see [`Record`]). World records came later, in version
+//! 3's encoding, and have no older layout.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -16,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::StoreError;
 use crate::graph::build::BuildReport;
 use crate::mocap::ClipFormat;
+use crate::world::World;
 
 /// An uploaded clip: what was asked for, and what parsing it found.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -120,6 +122,17 @@ pub struct GraphRecord {
     pub reader_version: u32,
 }
 
+/// One version of a named world: its content and the content's id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldRecord {
+    pub name: String,
+    /// 1 for the first, one more for each change.
+    pub version: u64,
+    /// [`World::id`], hex.
+    pub id: String,
+    pub world: World,
+}
+
 /// The first byte of every encoded record.
 const FORMAT_VERSION: u8 = 3;
 
@@ -213,6 +226,8 @@ impl Record for ClassRecord {
         Ok((ClassRecord { definition, version: old.version }, rest))
     }
 }
+
+impl Record for WorldRecord {}
 
 /// Format versions 1 and 2's layouts of the clip and graph records, which
 /// version 3 changed: a clip's format became an enum and it gained its

@@ -106,7 +106,45 @@ on_every_backend!(
     everything_survives_reopening,
     garbage_records_are_corrupt_not_panics,
     size_grows_with_data,
+    world_versions_round_trip_and_delete,
 );
+
+fn world(side: f64, raster: bool) -> crate::world::World {
+    use crate::costmap::{Occupancy, Polygon};
+    let square = Polygon { vertices: vec![[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]] };
+    let raster = raster.then(|| {
+        Occupancy::new(100, 50, 0.05, [-1.0, -2.0], 0.1, noise(625, 7)).expect("a raster")
+    });
+    crate::world::World { obstacles: vec![square], zones: Vec::new(), raster }
+}
+
+async fn world_versions_round_trip_and_delete(b: &mut impl Backend) {
+    let store = b.store();
+    let first = store.put_world("town", &world(1.0, true)).await.unwrap();
+    assert_eq!((first.version, first.id.clone()), (1, world(1.0, true).id().hex()));
+    // The same content keeps its version; a change makes the next.
+    assert_eq!(store.put_world("town", &world(1.0, true)).await.unwrap(), first);
+    let second = store.put_world("town", &world(2.0, false)).await.unwrap();
+    assert_eq!(second.version, 2);
+    store.put_world("arena", &world(3.0, false)).await.unwrap();
+    assert_eq!(store.world("town", None).await.unwrap(), Some(second.clone()));
+    assert_eq!(store.world("town", Some(1)).await.unwrap(), Some(first.clone()));
+    assert_eq!(store.world("town", Some(3)).await.unwrap(), None);
+    assert_eq!(store.world("nowhere", None).await.unwrap(), None);
+    let listed: Vec<_> =
+        store.worlds().await.unwrap().into_iter().map(|w| (w.name, w.version)).collect();
+    assert_eq!(listed, [("arena".to_string(), 1), ("town".to_string(), 2)]);
+    b.reopen().await;
+    let store = b.store();
+    assert_eq!(store.world("town", Some(1)).await.unwrap(), Some(first));
+    assert_eq!(store.delete_world("town").await.unwrap(), 2);
+    assert_eq!(store.world("town", None).await.unwrap(), None);
+    let err = store.delete_world("town").await.unwrap_err();
+    assert!(matches!(err, StoreError::NotFound { what: "world", .. }), "{err}");
+    // After a delete, the name starts again at version 1.
+    assert_eq!(store.put_world("town", &world(2.0, false)).await.unwrap().version, 1);
+    assert_eq!(store.worlds().await.unwrap().len(), 2);
+}
 
 pub(super) fn clip(id: &str) -> ClipRecord {
     ClipRecord {

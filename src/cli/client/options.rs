@@ -104,6 +104,7 @@ fn environment_message(environment: &Environment) -> anyhow::Result<pb::Environm
         .map(|o| match o {
             Obstacle::Polygon(p) => Ok(polygon(p)),
             Obstacle::Cells(_) => bail!("cell obstacles cannot be sent; use polygons"),
+            Obstacle::Raster(_) => bail!("a raster cannot be sent inline; put it in a world"),
         })
         .collect::<anyhow::Result<_>>()?;
     let zones = environment

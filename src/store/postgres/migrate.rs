@@ -21,11 +21,18 @@ pub(super) struct Migration {
 }
 
 /// Every migration, in version order.
-pub(super) const MIGRATIONS: &[Migration] = &[Migration {
-    version: 1,
-    name: "initial",
-    sql: include_str!("../../../migrations/postgres/0001_initial.sql"),
-}];
+pub(super) const MIGRATIONS: &[Migration] = &[
+    Migration {
+        version: 1,
+        name: "initial",
+        sql: include_str!("../../../migrations/postgres/0001_initial.sql"),
+    },
+    Migration {
+        version: 2,
+        name: "worlds",
+        sql: include_str!("../../../migrations/postgres/0002_worlds.sql"),
+    },
+];
 
 /// The `pg_advisory_lock` key held while migrating: "moti" "on" in ASCII,
 /// then 1, unlikely to be any other application's.

@@ -37,8 +37,9 @@ use super::StoreError;
 const TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The `pg_advisory_xact_lock` key that every catalog write (`put_clip`,
-/// `delete_clip`, `put_class`) takes first: "moti" "on" in ASCII, then 2
-/// (1 is the migrations' key), unlikely to be any other application's.
+/// `delete_clip`, `put_class`, `put_world`, `delete_world`) takes first:
+/// "moti" "on" in ASCII, then 2 (1 is the migrations' key), unlikely to be
+/// any other application's.
 ///
 /// Those writes check other rows than the ones they change (a class's
 /// clips exist, a clip is not listed by any class), which row locks alone
@@ -52,7 +53,7 @@ const TIMEOUT: Duration = Duration::from_secs(10);
 const CATALOG_LOCK: i64 = 0x6d6f_7469_6f6e_0002;
 
 /// Every table of ours, for [`Store::size_bytes`].
-const TABLES: [&str; 9] = [
+const TABLES: [&str; 10] = [
     "schema_migrations",
     "clips",
     "clip_chunks",
@@ -62,6 +63,7 @@ const TABLES: [&str; 9] = [
     "maps",
     "map_chunks",
     "leases",
+    "worlds",
 ];
 
 /// A [`Store`] in a PostgreSQL database, shared by every replica.

@@ -10,7 +10,10 @@ use super::{
 };
 use crate::digest::Digest;
 use crate::store::records::{decode, encode};
-use crate::store::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError};
+use crate::store::{
+    ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError, WorldRecord,
+};
+use crate::world::World;
 
 /// The operations of [`Store`](super::Store).
 impl PgStore {
@@ -206,6 +209,90 @@ impl PgStore {
         }
         .await?;
         record.map(|b| decode("graphs", &key(), &b)).transpose()
+    }
+
+    pub async fn put_world(&self, name: &str, world: &World) -> Result<WorldRecord, StoreError> {
+        const OP: &str = "put_world";
+        let id = world.id().hex();
+        async {
+            let mut client = self.client(OP).await?;
+            // Under the catalog lock, so two replicas putting one name
+            // cannot both choose the next version.
+            let txn = catalog_transaction(&mut client, OP).await?;
+            let sql = "SELECT version, record FROM worlds WHERE name = $1 \
+                       ORDER BY version DESC LIMIT 1";
+            let current = query_opt(&txn, OP, sql, &[&name]).await?;
+            let current: Option<WorldRecord> = current
+                .map(|r| decode("worlds", &format!("{name} v{}", r.get::<_, i64>(0)), r.get(1)))
+                .transpose()?;
+            let version = match current {
+                // A retried request must not bump the version.
+                Some(c) if c.id == id => return Ok(c),
+                Some(c) => c.version + 1,
+                None => 1,
+            };
+            let record = WorldRecord { name: name.to_owned(), version, id, world: world.clone() };
+            let sql = "INSERT INTO worlds (name, version, record) VALUES ($1, $2, $3)";
+            execute(&txn, OP, sql, &[&name, &sql_version(version)?, &encode(&record)?]).await?;
+            txn.commit().await.ctx(OP)?;
+            Ok(record)
+        }
+        .await
+    }
+
+    pub async fn world(
+        &self,
+        name: &str,
+        version: Option<u64>,
+    ) -> Result<Option<WorldRecord>, StoreError> {
+        const OP: &str = "world";
+        let version = match version.map(i64::try_from) {
+            None => None,
+            Some(Ok(v)) => Some(v),
+            Some(Err(_)) => return Ok(None),
+        };
+        let row = async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT version, record FROM worlds \
+                       WHERE name = $1 AND ($2::bigint IS NULL OR version = $2) \
+                       ORDER BY version DESC LIMIT 1";
+            query_opt(&client, OP, sql, &[&name, &version]).await
+        }
+        .await?;
+        row.map(|r| decode("worlds", &format!("{name} v{}", r.get::<_, i64>(0)), r.get(1)))
+            .transpose()
+    }
+
+    pub async fn worlds(&self) -> Result<Vec<WorldRecord>, StoreError> {
+        const OP: &str = "worlds";
+        let rows = async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT DISTINCT ON (name) name, version, record FROM worlds \
+                       ORDER BY name, version DESC";
+            query(&client, OP, sql, &[]).await
+        }
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let key = format!("{} v{}", r.get::<_, &str>(0), r.get::<_, i64>(1));
+                decode("worlds", &key, r.get(2))
+            })
+            .collect()
+    }
+
+    pub async fn delete_world(&self, name: &str) -> Result<u64, StoreError> {
+        const OP: &str = "delete_world";
+        async {
+            let mut client = self.client(OP).await?;
+            let txn = catalog_transaction(&mut client, OP).await?;
+            let removed = execute(&txn, OP, "DELETE FROM worlds WHERE name = $1", &[&name]).await?;
+            if removed == 0 {
+                return Err(StoreError::NotFound { what: "world", id: name.to_owned() });
+            }
+            txn.commit().await.ctx(OP)?;
+            Ok(removed)
+        }
+        .await
     }
 
     pub async fn put_map(&self, key: &Digest, bytes: &[u8]) -> Result<(), StoreError> {

@@ -1,0 +1,477 @@
+//! An occupancy raster as an obstacle: the grid of blocked cells a ROS
+//! `map_server` map (or any other occupancy grid) describes, laid on the
+//! world's ground plane, and the test of a walk's step against it.
+//!
+//! It lives here, beside the polygons, because the map search honours it
+//! the same way: a step between consecutive root samples that touches an
+//! occupied cell stops the walk. The test walks the raster cells the step
+//! crosses (Amanatides & Woo's traversal, a handful of cells for a frame's
+//! step), after rejecting a step whose box misses the raster altogether,
+//! so it costs little in the inner loop of every guarded trace, and it
+//! needs no memory beyond the raster itself, which every request of a
+//! world shares (the bits sit behind an `Arc`).
+//!
+//! Geometry (ROS conventions): cell `(col, row)` here counts rows from the
+//! *bottom* (row 0 has the smallest y before rotation; an image's last
+//! row). Its centre is `origin + R(yaw) · resolution · (col + ½, row + ½)`.
+
+use std::fmt;
+use std::sync::Arc;
+
+use serde::ser::SerializeStruct;
+use serde::{Deserialize, Serialize};
+
+use crate::graph::GroundPose;
+
+/// Cells an occupancy raster may hold at most, whatever a caller's limits
+/// say: 2^28 bits are 32 MiB. Callers bound it far lower (a world's
+/// `max_raster_cells`); this keeps the type itself from ever being sized
+/// by unchecked input.
+pub const MAX_RASTER_CELLS: u64 = 1 << 28;
+
+/// An occupancy raster on the ground: a bit per cell, set where occupied.
+#[derive(Clone, PartialEq)]
+pub struct Occupancy {
+    cols: u32,
+    rows: u32,
+    resolution_m: f64,
+    /// World position of the corner of cell (0, 0): the image's bottom
+    /// left.
+    origin: [f64; 2],
+    /// Rotation of the raster about `origin`, radians counter-clockwise.
+    yaw: f64,
+    /// Row-major from the bottom row, least significant bit first.
+    bits: Arc<[u8]>,
+}
+
+/// Why a raster cannot be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RasterError {
+    #[error("{field}: {reason}")]
+    Invalid { field: &'static str, reason: String },
+}
+
+fn invalid(field: &'static str, reason: impl Into<String>) -> RasterError {
+    RasterError::Invalid { field, reason: reason.into() }
+}
+
+impl Occupancy {
+    /// A raster of `cols × rows` cells of `resolution_m` with its corner at
+    /// `origin` and rotated by `yaw`, occupied where `bits` (row-major
+    /// from the bottom row, least significant bit first) is set.
+    ///
+    /// # Errors
+    /// A non-positive or non-finite resolution, non-finite origin or yaw,
+    /// zero or more than [`MAX_RASTER_CELLS`] cells, or `bits` of another
+    /// length than `⌈cols·rows/8⌉`.
+    pub fn new(
+        cols: u32,
+        rows: u32,
+        resolution_m: f64,
+        origin: [f64; 2],
+        yaw: f64,
+        bits: Vec<u8>,
+    ) -> Result<Self, RasterError> {
+        if !(resolution_m.is_finite() && resolution_m > 0.0) {
+            return Err(invalid("resolution", format!("{resolution_m} is not a positive size")));
+        }
+        if !(origin.iter().all(|v| v.is_finite()) && yaw.is_finite()) {
+            return Err(invalid("origin", "must be finite"));
+        }
+        let cells = Self::cells_of(cols, rows)?;
+        let expected = cells.div_ceil(8);
+        if bits.len() as u64 != expected {
+            return Err(invalid(
+                "occupied",
+                format!("{cols} × {rows} cells need {expected} bytes of bits, not {}", bits.len()),
+            ));
+        }
+        let mut bits = bits;
+        // Bits past the last cell are not content: clear them, so that equal
+        // rasters encode (and hash) equally.
+        let spare = (expected * 8 - cells) as u32;
+        if let Some(last) = bits.last_mut()
+            && spare > 0
+        {
+            *last &= 0xff >> spare;
+        }
+        let zero = |v: f64| v + 0.0;
+        Ok(Self {
+            cols,
+            rows,
+            resolution_m,
+            origin: [zero(origin[0]), zero(origin[1])],
+            yaw: zero(yaw),
+            bits: bits.into(),
+        })
+    }
+
+    /// `cols × rows` if it is a number of cells a raster may have.
+    ///
+    /// # Errors
+    /// No cells, or more than [`MAX_RASTER_CELLS`].
+    pub fn cells_of(cols: u32, rows: u32) -> Result<u64, RasterError> {
+        let cells = u64::from(cols) * u64::from(rows);
+        if cells == 0 {
+            return Err(invalid("size", "a raster needs at least one cell"));
+        }
+        if cells > MAX_RASTER_CELLS {
+            return Err(invalid(
+                "size",
+                format!(
+                    "{cols} × {rows} cells is over the most any raster holds, {MAX_RASTER_CELLS}"
+                ),
+            ));
+        }
+        Ok(cells)
+    }
+
+    #[must_use]
+    pub fn cols(&self) -> u32 {
+        self.cols
+    }
+
+    #[must_use]
+    pub fn rows(&self) -> u32 {
+        self.rows
+    }
+
+    #[must_use]
+    pub fn resolution_m(&self) -> f64 {
+        self.resolution_m
+    }
+
+    /// The corner of cell (0, 0) and the raster's rotation: ROS's
+    /// `origin: [x, y, yaw]`.
+    #[must_use]
+    pub fn origin(&self) -> GroundPose {
+        GroundPose::new(self.origin[0], self.origin[1], self.yaw)
+    }
+
+    /// The bits, row-major from the bottom row, least significant first.
+    #[must_use]
+    pub fn bits(&self) -> &[u8] {
+        &self.bits
+    }
+
+    /// Every cell, occupied or not.
+    #[must_use]
+    pub fn cells(&self) -> u64 {
+        u64::from(self.cols) * u64::from(self.rows)
+    }
+
+    /// Cells that are occupied.
+    #[must_use]
+    pub fn occupied_cells(&self) -> u64 {
+        self.bits.iter().map(|b| u64::from(b.count_ones())).sum()
+    }
+
+    /// Whether cell `(col, row)` (row from the bottom) is occupied; false
+    /// off the raster.
+    #[must_use]
+    #[inline]
+    pub fn occupied(&self, col: i64, row: i64) -> bool {
+        if col < 0 || row < 0 || col >= i64::from(self.cols) || row >= i64::from(self.rows) {
+            return false;
+        }
+        let i = row as usize * self.cols as usize + col as usize;
+        self.bits[i >> 3] >> (i & 7) & 1 == 1
+    }
+
+    /// The world corners of cell `(col, row)`, counter-clockwise.
+    #[must_use]
+    pub fn cell_corners(&self, col: u32, row: u32) -> [[f64; 2]; 4] {
+        let o = self.origin();
+        let r = self.resolution_m;
+        let at = |i: f64, j: f64| {
+            let p = o.compose(GroundPose::new(i * r, j * r, 0.0));
+            [p.x, p.y]
+        };
+        let (i, j) = (f64::from(col), f64::from(row));
+        [at(i, j), at(i + 1.0, j), at(i + 1.0, j + 1.0), at(i, j + 1.0)]
+    }
+}
+
+impl fmt::Debug for Occupancy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Occupancy")
+            .field("cols", &self.cols)
+            .field("rows", &self.rows)
+            .field("resolution_m", &self.resolution_m)
+            .field("origin", &self.origin)
+            .field("yaw", &self.yaw)
+            .field("occupied", &self.occupied_cells())
+            .finish()
+    }
+}
+
+/// The bits as one byte string, not a sequence of numbers, so that
+/// postcard writes them as they are.
+struct Bytes<'a>(&'a [u8]);
+
+impl Serialize for Bytes<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(self.0)
+    }
+}
+
+impl Serialize for Occupancy {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut st = s.serialize_struct("Occupancy", 6)?;
+        st.serialize_field("cols", &self.cols)?;
+        st.serialize_field("rows", &self.rows)?;
+        st.serialize_field("resolution_m", &self.resolution_m)?;
+        st.serialize_field("origin", &self.origin)?;
+        st.serialize_field("yaw", &self.yaw)?;
+        st.serialize_field("occupied", &Bytes(&self.bits))?;
+        st.end()
+    }
+}
+
+/// What [`Occupancy`] serializes as: postcard reads a byte string as a
+/// sequence of bytes, JSON as an array of numbers.
+#[derive(Deserialize)]
+struct Repr {
+    cols: u32,
+    rows: u32,
+    resolution_m: f64,
+    origin: [f64; 2],
+    yaw: f64,
+    occupied: Vec<u8>,
+}
+
+impl<'de> Deserialize<'de> for Occupancy {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let r = Repr::deserialize(d)?;
+        Occupancy::new(r.cols, r.rows, r.resolution_m, r.origin, r.yaw, r.occupied)
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+/// A raster seen from an agent's local frame: the affine map from local
+/// meters to raster cell coordinates, computed once per request.
+#[derive(Debug, Clone)]
+pub(crate) struct LocalRaster {
+    raster: Occupancy,
+    /// `[u, v] = m · [x, y] + t`, in cells.
+    m: [[f64; 2]; 2],
+    t: [f64; 2],
+}
+
+impl LocalRaster {
+    pub(crate) fn new(raster: &Occupancy, start: GroundPose) -> Self {
+        // local → world: start ∘ p; world → raster: origin⁻¹, then / r.
+        let o = raster.origin();
+        let r = raster.resolution_m;
+        let to_raster = |x: f64, y: f64| {
+            let w = start.compose(GroundPose::new(x, y, 0.0));
+            let q = o.relative(w);
+            [q.x / r, q.y / r]
+        };
+        let t = to_raster(0.0, 0.0);
+        let ex = to_raster(1.0, 0.0);
+        let ey = to_raster(0.0, 1.0);
+        let m = [[ex[0] - t[0], ey[0] - t[0]], [ex[1] - t[1], ey[1] - t[1]]];
+        Self { raster: raster.clone(), m, t }
+    }
+
+    #[inline]
+    fn uv(&self, p: [f64; 2]) -> [f64; 2] {
+        [
+            self.m[0][0] * p[0] + self.m[0][1] * p[1] + self.t[0],
+            self.m[1][0] * p[0] + self.m[1][1] * p[1] + self.t[1],
+        ]
+    }
+
+    /// Whether local point `p` is in an occupied cell.
+    pub(crate) fn occupied_at(&self, p: [f64; 2]) -> bool {
+        let [u, v] = self.uv(p);
+        self.raster.occupied(u.floor() as i64, v.floor() as i64)
+    }
+
+    /// Whether the step from `a` to `b` (local meters) touches an
+    /// occupied cell: every cell the segment passes through is tested.
+    ///
+    /// # Complexity
+    /// O(1) for a step whose box misses the raster, else one test per
+    /// raster cell crossed.
+    #[inline]
+    pub(crate) fn hit_by(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let (p, q) = (self.uv(a), self.uv(b));
+        let (w, h) = (f64::from(self.raster.cols), f64::from(self.raster.rows));
+        if p[0].max(q[0]) < 0.0
+            || p[0].min(q[0]) >= w
+            || p[1].max(q[1]) < 0.0
+            || p[1].min(q[1]) >= h
+        {
+            return false;
+        }
+        self.traverse(p, q)
+    }
+
+    /// Amanatides & Woo: the cells from `p`'s to `q`'s, in order.
+    fn traverse(&self, p: [f64; 2], q: [f64; 2]) -> bool {
+        if !(p.iter().chain(&q).all(|v| v.is_finite())) {
+            return false;
+        }
+        let (mut i, mut j) = (p[0].floor() as i64, p[1].floor() as i64);
+        let (ei, ej) = (q[0].floor() as i64, q[1].floor() as i64);
+        let (du, dv) = (q[0] - p[0], q[1] - p[1]);
+        let step_i = if du > 0.0 { 1 } else { -1 };
+        let step_j = if dv > 0.0 { 1 } else { -1 };
+        let next = |x: f64, d: f64, cell: i64| {
+            if d > 0.0 {
+                (cell as f64 + 1.0 - x) / d
+            } else if d < 0.0 {
+                (x - cell as f64) / -d
+            } else {
+                f64::INFINITY
+            }
+        };
+        let mut t_i = next(p[0], du, i);
+        let mut t_j = next(p[1], dv, j);
+        let d_i = if du == 0.0 { f64::INFINITY } else { 1.0 / du.abs() };
+        let d_j = if dv == 0.0 { f64::INFINITY } else { 1.0 / dv.abs() };
+        // Never more cells than the Manhattan distance between the ends.
+        let steps = (ei - i).unsigned_abs() + (ej - j).unsigned_abs();
+        if self.raster.occupied(i, j) {
+            return true;
+        }
+        for _ in 0..steps {
+            if t_i < t_j {
+                i += step_i;
+                t_i += d_i;
+            } else {
+                j += step_j;
+                t_j += d_j;
+            }
+            if self.raster.occupied(i, j) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether any occupied cell overlaps the local axis-aligned box
+    /// `lo`–`hi` (conservatively: every cell of the raster box that holds
+    /// the local box's corners).
+    pub(crate) fn overlaps_rect(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]].map(|c| self.uv(c));
+        let (mut umin, mut vmin) = (f64::INFINITY, f64::INFINITY);
+        let (mut umax, mut vmax) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for [u, v] in corners {
+            (umin, umax, vmin, vmax) = (umin.min(u), umax.max(u), vmin.min(v), vmax.max(v));
+        }
+        let (w, h) = (i64::from(self.raster.cols), i64::from(self.raster.rows));
+        let clamp = |x: f64, n: i64| (x.floor() as i64).clamp(0, n - 1);
+        if umax < 0.0 || vmax < 0.0 || umin >= w as f64 || vmin >= h as f64 {
+            return false;
+        }
+        let (i0, i1, j0, j1) = (clamp(umin, w), clamp(umax, w), clamp(vmin, h), clamp(vmax, h));
+        (j0..=j1).any(|j| (i0..=i1).any(|i| self.raster.occupied(i, j)))
+    }
+
+    /// The occupied cells within `radius` meters of the agent, as local
+    /// outlines (for pictures), at most `max` of them.
+    pub(crate) fn outlines(
+        &self,
+        start: GroundPose,
+        radius: f64,
+        max: usize,
+    ) -> Vec<Vec<(f64, f64)>> {
+        let r = &self.raster;
+        let c = self.uv([0.0, 0.0]);
+        let span = (radius / r.resolution_m).ceil();
+        let (w, h) = (i64::from(r.cols), i64::from(r.rows));
+        let range = |x: f64, n: i64| {
+            let lo = ((x - span).floor() as i64).clamp(0, n);
+            let hi = ((x + span).ceil() as i64).clamp(0, n);
+            lo..hi
+        };
+        let mut out = Vec::new();
+        for j in range(c[1], h) {
+            for i in range(c[0], w) {
+                if !r.occupied(i, j) {
+                    continue;
+                }
+                if out.len() >= max {
+                    return out;
+                }
+                let corners = r.cell_corners(i as u32, j as u32);
+                out.push(
+                    corners
+                        .iter()
+                        .map(|&[x, y]| {
+                            let l = start.relative(GroundPose::new(x, y, 0.0));
+                            (l.x, l.y)
+                        })
+                        .collect(),
+                );
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 10 × 10 raster of 0.5 m cells from (0, 0), occupied in column 4.
+    fn wall() -> Occupancy {
+        let mut bits = vec![0u8; 13];
+        for row in 0..10 {
+            let i = row * 10 + 4;
+            bits[i / 8] |= 1 << (i % 8);
+        }
+        Occupancy::new(10, 10, 0.5, [0.0, 0.0], 0.0, bits).unwrap()
+    }
+
+    #[test]
+    fn a_step_over_an_occupied_column_is_stopped() {
+        let local = LocalRaster::new(&wall(), GroundPose::default());
+        // Column 4 spans x in [2, 2.5).
+        assert!(local.hit_by([1.9, 1.0], [2.6, 1.0]));
+        assert!(local.hit_by([2.2, 1.0], [2.2, 1.1]));
+        assert!(!local.hit_by([1.0, 1.0], [1.9, 1.3]));
+        assert!(!local.hit_by([-5.0, -5.0], [-4.0, -4.0]));
+        // Off the raster's top: free.
+        assert!(!local.hit_by([1.9, 5.5], [2.6, 5.5]));
+        assert!(local.occupied_at([2.25, 4.9]));
+    }
+
+    #[test]
+    fn the_agent_frame_and_the_raster_yaw_compose() {
+        // Agent at (0, 1) facing +y: its right (-y) is world +x.
+        let start = GroundPose::new(0.0, 1.0, std::f64::consts::FRAC_PI_2);
+        let local = LocalRaster::new(&wall(), start);
+        // World (2.25, 1) is 2.25 m to the agent's right.
+        assert!(local.occupied_at([0.0, -2.25]));
+        assert!(!local.occupied_at([0.0, 2.25]));
+        // The raster rotated a quarter turn about its origin: column 4 now
+        // spans y in [2, 2.5), at negative x.
+        let bits = wall().bits().to_vec();
+        let turned =
+            Occupancy::new(10, 10, 0.5, [0.0, 0.0], std::f64::consts::FRAC_PI_2, bits).unwrap();
+        let local = LocalRaster::new(&turned, GroundPose::default());
+        assert!(local.occupied_at([-1.0, 2.25]));
+        assert!(!local.occupied_at([2.25, 1.0]));
+    }
+
+    #[test]
+    fn bad_rasters_are_refused_and_spare_bits_cleared() {
+        assert!(Occupancy::new(3, 3, 0.0, [0.0, 0.0], 0.0, vec![0, 0]).is_err());
+        assert!(Occupancy::new(3, 3, 1.0, [f64::NAN, 0.0], 0.0, vec![0, 0]).is_err());
+        assert!(Occupancy::new(3, 3, 1.0, [0.0, 0.0], 0.0, vec![0]).is_err());
+        assert!(Occupancy::new(0, 3, 1.0, [0.0, 0.0], 0.0, vec![]).is_err());
+        assert!(Occupancy::cells_of(1 << 16, 1 << 16).is_err());
+        let a = Occupancy::new(3, 3, 1.0, [0.0, 0.0], 0.0, vec![0xff, 0xff]).unwrap();
+        let b = Occupancy::new(3, 3, 1.0, [-0.0, 0.0], 0.0, vec![0xff, 0x01]).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.occupied_cells(), 9);
+        let bytes = postcard::to_allocvec(&a).unwrap();
+        assert_eq!(postcard::from_bytes::<Occupancy>(&bytes).unwrap(), a);
+        let json = serde_json::to_string(&a).unwrap();
+        assert_eq!(serde_json::from_str::<Occupancy>(&json).unwrap(), a);
+    }
+}
