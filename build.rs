@@ -5,12 +5,13 @@
 
 use std::path::PathBuf;
 
-const PROTOS: [&str; 5] = [
+const PROTOS: [&str; 6] = [
     "proto/motioncost/v1/common.proto",
     "proto/motioncost/v1/clips.proto",
     "proto/motioncost/v1/graphs.proto",
     "proto/motioncost/v1/costmaps.proto",
     "proto/motioncost/v1/queries.proto",
+    "proto/motioncost/v1/worlds.proto",
 ];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

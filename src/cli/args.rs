@@ -33,14 +33,34 @@ pub fn parse_rectangle(text: &str) -> anyhow::Result<Obstacle> {
     Ok(Obstacle::Polygon(Polygon { vertices }))
 }
 
-/// Parses `x0,y0,x1,y1=BEHAVIOR[,BEHAVIOR…]`: a rectangle of terrain only
-/// those behaviors may cross (a chasm only `jump` crosses).
+/// Parses `x,y;x,y;x,y[;…]`: a polygon's vertices in world meters, in
+/// order (either winding).
+pub fn parse_polygon(text: &str) -> anyhow::Result<Polygon> {
+    let vertices = text
+        .split(';')
+        .map(|p| parse_point(p.trim()).map(|(x, y)| [x, y]))
+        .collect::<anyhow::Result<Vec<_>>>()
+        .with_context(|| format!("polygon {text:?}: expected x,y;x,y;x,y[;…]"))?;
+    if vertices.len() < 3 {
+        bail!("polygon {text:?} needs at least 3 vertices");
+    }
+    Ok(Polygon { vertices })
+}
+
+/// Parses `POLY=BEHAVIOR[,BEHAVIOR…]`, `POLY` a rectangle `x0,y0,x1,y1`
+/// or a polygon `x,y;x,y;…`: terrain only those behaviors may cross (a
+/// chasm only `jump` crosses).
 pub fn parse_zone(text: &str) -> anyhow::Result<TerrainZone> {
-    let Some((rect, behaviors)) = text.split_once('=') else {
-        bail!("{text:?}: expected x0,y0,x1,y1=BEHAVIOR[,BEHAVIOR…]");
+    let Some((shape, behaviors)) = text.split_once('=') else {
+        bail!("{text:?}: expected x0,y0,x1,y1=BEHAVIOR[,BEHAVIOR…] or x,y;x,y;…=BEHAVIOR[,…]");
     };
-    let Obstacle::Polygon(polygon) = parse_rectangle(rect)? else {
-        bail!("{text:?}: not a rectangle");
+    let polygon = if shape.contains(';') {
+        parse_polygon(shape)?
+    } else {
+        let Obstacle::Polygon(polygon) = parse_rectangle(shape)? else {
+            bail!("{text:?}: not a rectangle");
+        };
+        polygon
     };
     let behaviors: Vec<String> = behaviors.split(',').map(str::to_string).collect();
     if behaviors.iter().any(String::is_empty) {

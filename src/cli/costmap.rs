@@ -19,6 +19,7 @@ use motioncost::costmap::{
     MapSpec, MapStats, MotionState, compute_map,
 };
 use motioncost::graph::MotionGraph;
+use motioncost::world::{World, WorldLimits};
 
 /// The paper's map: 50 ft square, 10 × 10 cells (the library's defaults).
 pub use motioncost::costmap::spec::{DEFAULT_CELLS as PAPER_CELLS, DEFAULT_SIZE_M as PAPER_SIZE_M};
@@ -193,8 +194,9 @@ pub struct EnvironmentArgs {
     /// An obstacle rectangle `x0,y0,x1,y1` in world meters (repeatable).
     #[arg(long, allow_hyphen_values = true)]
     pub obstacle: Vec<String>,
-    /// Terrain only some behaviors cross, `x0,y0,x1,y1=BEHAVIOR[,…]` in
-    /// world meters (repeatable; the graph must hold those behaviors).
+    /// Terrain only some behaviors cross, `x0,y0,x1,y1=BEHAVIOR[,…]` or
+    /// `x,y;x,y;…=BEHAVIOR[,…]` in world meters (repeatable; the graph must
+    /// hold those behaviors).
     #[arg(long, allow_hyphen_values = true)]
     pub zone: Vec<String>,
 }
@@ -203,15 +205,44 @@ impl EnvironmentArgs {
     /// The environment these flags describe; `None` for an open map (no
     /// obstacles and no zones), which holds at any pose.
     pub fn environment(&self) -> anyhow::Result<Option<Environment>> {
+        self.environment_in(None)
+    }
+
+    /// The environment these flags describe within `world` (its obstacles,
+    /// zones and raster besides the flags'); `None` for an open map.
+    pub fn environment_in(&self, world: Option<&World>) -> anyhow::Result<Option<Environment>> {
         let start = parse_pose(&self.from).context("--from")?;
-        let obstacles =
-            self.obstacle.iter().map(|o| parse_rectangle(o)).collect::<anyhow::Result<Vec<_>>>()?;
-        let zones = self.zone.iter().map(|z| parse_zone(z)).collect::<anyhow::Result<Vec<_>>>()?;
-        Ok((!obstacles.is_empty() || !zones.is_empty()).then_some(Environment {
-            start,
-            obstacles,
-            zones,
-        }))
+        let mut env = world.map_or_else(
+            || Environment { start, ..Environment::default() },
+            |w| w.environment(start),
+        );
+        for o in &self.obstacle {
+            env.obstacles.push(parse_rectangle(o)?);
+        }
+        for z in &self.zone {
+            env.zones.push(parse_zone(z)?);
+        }
+        Ok((!env.obstacles.is_empty() || !env.zones.is_empty()).then_some(env))
+    }
+}
+
+/// `--world FILE`: a world read from a file, JSON of the world's shape or a
+/// ROS map's YAML (its image beside it), for the local commands.
+#[derive(Debug, Clone, Args)]
+pub struct WorldFileArg {
+    /// A world file: JSON (`{"obstacles": [{"vertices": [[x, y], …]}],
+    /// "zones": […]}`) or a ROS map_server YAML with its PGM or PNG.
+    #[arg(long, value_name = "FILE")]
+    pub world: Option<PathBuf>,
+}
+
+impl WorldFileArg {
+    /// The world the file holds, checked against the default limits.
+    pub fn world(&self) -> anyhow::Result<Option<World>> {
+        let Some(path) = &self.world else { return Ok(None) };
+        let world = World::from_file(path, &WorldLimits::default())
+            .with_context(|| format!("--world {}", path.display()))?;
+        Ok(Some(world))
     }
 }
 
@@ -226,6 +257,8 @@ pub struct CostmapArgs {
     pub map: MapOptions,
     #[command(flatten)]
     pub environment: EnvironmentArgs,
+    #[command(flatten)]
+    pub world: WorldFileArg,
     /// Write a PNG heat map.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -235,7 +268,8 @@ pub struct CostmapArgs {
 
 pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
     let graph = read_graph(&args.graph)?;
-    let environment = args.environment.environment()?;
+    let world = args.world.world()?;
+    let environment = args.environment.environment_in(world.as_ref())?;
     let request = args.map.request(&args.behavior, environment)?;
     let outcome = compute(&graph, &request)?;
     if let Some(png) = &args.png {

@@ -124,6 +124,18 @@ impl MapCache {
         }
     }
 
+    /// Drops the map of `key`, if held: whether it was.
+    pub fn remove(&self, key: &Digest) -> bool {
+        let mut lru = self.lock();
+        match lru.maps.pop(key) {
+            Some(old) => {
+                lru.bytes -= old.bytes();
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Maps held and their bytes.
     pub fn usage(&self) -> (usize, usize) {
         let lru = self.lock();

@@ -13,13 +13,14 @@ use crate::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE
 use crate::costmap::reach::{DEFAULT_SPREAD_S, check_spread};
 use crate::costmap::{
     AlgorithmSpec, CostMapError, Environment, ExactParams, MapRequest, MapSpec, MotionState,
-    Obstacle, Polygon, TerrainZone,
+    Obstacle, Occupancy, Polygon, TerrainZone,
 };
 use crate::graph::GroundPose;
 use crate::mocap::{ClipFormat, LengthUnit, Limits};
 use crate::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
 };
+use crate::world::{World, WorldError, WorldLimits};
 
 /// The model a request names, checked: `field` is the message holding it
 /// (`model`, `queries[3].model`), which errors name.
@@ -209,15 +210,15 @@ pub fn motion(
 fn environment(env: &pb::Environment, field: &str) -> ServiceResult<Environment> {
     let start = pose(env.start.as_ref(), format!("{field}.start"))?;
     let obstacles = env.obstacles.iter().map(|p| Obstacle::Polygon(polygon(p))).collect();
-    let zones = env
-        .zones
-        .iter()
-        .map(|z| TerrainZone {
-            polygon: z.polygon.as_ref().map(polygon).unwrap_or(Polygon { vertices: Vec::new() }),
-            behaviors: z.behaviors.clone(),
-        })
-        .collect();
+    let zones = env.zones.iter().map(zone).collect();
     Ok(Environment { start, obstacles, zones })
+}
+
+fn zone(z: &pb::TerrainZone) -> TerrainZone {
+    TerrainZone {
+        polygon: z.polygon.as_ref().map(polygon).unwrap_or(Polygon { vertices: Vec::new() }),
+        behaviors: z.behaviors.clone(),
+    }
 }
 
 fn polygon(p: &pb::Polygon) -> Polygon {
@@ -227,13 +228,7 @@ fn polygon(p: &pb::Polygon) -> Polygon {
 /// A class definition as the store keeps it, checked: names, clip ids,
 /// finite settings, known edits.
 pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition> {
-    let name = named(&class.name, "class.name")?;
-    if name.len() > 128 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
-        return Err(ServiceError::invalid(
-            "class.name",
-            format!("{name:?} is not 1–128 letters, digits, '_', '-' or '.'"),
-        ));
-    }
+    let name = stored_name(&class.name, "class.name")?;
     if class.clips.is_empty() {
         return Err(ServiceError::invalid("class.clips", "a class needs at least one clip"));
     }
@@ -282,6 +277,106 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
     let spread = class.arrival_spread_s.unwrap_or(DEFAULT_SPREAD_S);
     let arrival_spread_s = arrival_spread(spread, "class.arrival_spread_s")?;
     Ok(ClassDefinition { name: name.to_string(), clips, build, variants, arrival_spread_s })
+}
+
+/// A name things are stored under: 1–128 letters, digits, `_`, `-`, `.`.
+pub fn stored_name<'a>(name: &'a str, field: &str) -> ServiceResult<&'a str> {
+    let name = named(name, field)?;
+    if name.len() > 128 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) {
+        return Err(ServiceError::invalid(
+            field,
+            format!("{name:?} is not 1–128 letters, digits, '_', '-' or '.'"),
+        ));
+    }
+    Ok(name)
+}
+
+/// The world a PutWorld sends, checked against `limits`: its polygons and
+/// zones, and its raster decoded (a ROS map's YAML and image, or the bits
+/// as sent). Sizes are checked from counts and headers before anything is
+/// allocated for them. CPU work for a large raster: call it on the pool.
+pub fn world(request: &pb::PutWorldRequest, limits: &WorldLimits) -> ServiceResult<World> {
+    let in_content = |e: WorldError| match e {
+        WorldError::Invalid { field, reason } => {
+            ServiceError::invalid(format!("content.{field}"), reason)
+        }
+        WorldError::Limit { field, source } => {
+            ServiceError::from(crate::Error::from(WorldError::Limit {
+                field: format!("content.{field}"),
+                source,
+            }))
+        }
+        other => ServiceError::from(crate::Error::from(other)),
+    };
+    let content = request.content.clone().unwrap_or_default();
+    let raster = match (&content.raster, &request.ros_map) {
+        (Some(_), Some(_)) => {
+            let reason = "send the raster as content.raster or as ros_map, not both";
+            return Err(ServiceError::invalid("ros_map", reason));
+        }
+        (Some(o), None) => Some(occupancy(o, limits).map_err(in_content)?),
+        (None, Some(ros)) => Some(
+            crate::world::ros::ros_map(&ros.yaml, &ros.image, limits)
+                .map_err(|e| in_message_world("ros_map", e))?,
+        ),
+        (None, None) => None,
+    };
+    let world = World {
+        obstacles: content.obstacles.iter().map(polygon).collect(),
+        zones: content.zones.iter().map(zone).collect(),
+        raster,
+    };
+    world.check(limits).map_err(in_content)?;
+    Ok(world)
+}
+
+/// A world error, its field named within the request message `field`.
+fn in_message_world(field: &str, e: WorldError) -> ServiceError {
+    let e = match e {
+        WorldError::Invalid { field: inner, reason } => {
+            WorldError::Invalid { field: format!("{field}.{inner}"), reason }
+        }
+        WorldError::Limit { field: inner, source } => {
+            WorldError::Limit { field: format!("{field}.{inner}"), source }
+        }
+        other => other,
+    };
+    ServiceError::from(crate::Error::from(e))
+}
+
+/// A decoded raster as sent, its size checked before its bits are read.
+fn occupancy(o: &pb::Occupancy, limits: &WorldLimits) -> Result<Occupancy, WorldError> {
+    let cells = u64::from(o.cols) * u64::from(o.rows);
+    let what = format!("raster cells ({} × {})", o.cols, o.rows);
+    WorldError::check("max_raster_cells", "raster", &what, cells, limits.max_raster_cells)?;
+    let origin = o.origin.unwrap_or_default();
+    Occupancy::new(
+        o.cols,
+        o.rows,
+        o.resolution_m,
+        [origin.x_m, origin.y_m],
+        origin.heading_rad,
+        o.occupied.clone(),
+    )
+    .map_err(|e| WorldError::invalid("raster", e.to_string()))
+}
+
+/// A world reference: its name and, if given, its version.
+pub fn world_ref(r: &pb::WorldRef, field: &str) -> ServiceResult<(String, Option<u64>)> {
+    let name = named(&r.name, format_args!("{field}.name"))?;
+    if r.version == Some(0) {
+        return Err(ServiceError::invalid(format!("{field}.version"), "versions start at 1"));
+    }
+    Ok((name.to_string(), r.version))
+}
+
+/// Refuses map options that name a world, for the requests not yet
+/// answered in one (`what`: `PathCost`, `ReachFirst`, `SelectBehavior`).
+pub fn no_world(options: Option<&pb::MapOptions>, what: &str) -> ServiceResult<()> {
+    if options.is_some_and(|o| o.world.is_some()) {
+        return Err(ServiceError::invalid("options.world", format!("{what} in a world: not yet")));
+    }
+    Ok(())
 }
 
 /// A spread of arrival times, seconds, in `[0, MAX_SPREAD_S]`.

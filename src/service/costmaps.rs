@@ -5,8 +5,9 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status};
 
 use super::account::CallerId;
-use super::convert::{map_request, model, required};
+use super::convert::{in_message, map_request, map_spec, model, pose, required, world_ref};
 use super::describe;
+use super::engine::Engine;
 use super::engine::FoundMap;
 use super::error::{ServiceError, ServiceResult};
 use super::pb::cost_map_service_server::CostMapService;
@@ -32,8 +33,8 @@ impl CostMapService for CostMaps {
         let caller = CallerId::of(&request);
         let request = request.into_inner();
         let model = model(required(&request.model, "model")?, "model")?;
-        let map = map_request(&model.behavior, request.options.as_ref(), "options")?;
         let engine = self.engine.get()?;
+        let (map, world) = in_world(&engine, &model.behavior, &request).await?;
         let account = engine.account(caller);
         let (class, index) = engine.graph(&account, &model).await?;
         // Started before the stream opens, so a full pool is refused at once.
@@ -50,6 +51,9 @@ impl CostMapService for CostMaps {
             // any other that could hold a thread.
             let message = match found {
                 Ok(found) => {
+                    if let Some(world) = &world {
+                        engine.note_world_map(world, found.key);
+                    }
                     engine
                         .pool()
                         .run(&account.caller, move || {
@@ -65,6 +69,37 @@ impl CostMapService for CostMaps {
         });
         Ok(Response::new(events))
     }
+}
+
+/// The map a request asks for, and the world it is in if it names one:
+/// then the map is the one of the world's obstacles, zones and raster at
+/// the request's start pose, exactly as if they had been sent inline (its
+/// key is the digest of that content, so the world's id is in it).
+async fn in_world(
+    engine: &Engine,
+    behavior: &str,
+    request: &pb::ComputeCostMapRequest,
+) -> ServiceResult<(MapRequest, Option<String>)> {
+    let options = request.options.as_ref();
+    let Some(wire) = options.and_then(|o| o.world.as_ref()) else {
+        if request.start.is_some() {
+            let reason = "a start pose is for a map in a world (options.world); an inline \
+                          environment carries its own";
+            return Err(ServiceError::invalid("start", reason));
+        }
+        return Ok((map_request(behavior, options, "options")?, None));
+    };
+    if options.is_some_and(|o| o.environment.is_some()) {
+        let reason = "name a world or send an environment, not both";
+        return Err(ServiceError::invalid("options.world", reason));
+    }
+    let (name, version) = world_ref(wire, "options.world")?;
+    let start = pose(request.start.as_ref(), "start")?;
+    let record = engine.world(&name, version).await?;
+    let mut spec = map_spec(options, "options")?;
+    spec.environment = Some(record.world.environment(start));
+    let map = spec.request(behavior).map_err(|e| in_message("options", e))?;
+    Ok((map, Some(name)))
 }
 
 /// The CLI's picture of the map: one panel titled by behavior and

@@ -5,12 +5,13 @@ use super::classes::BuiltClass;
 use super::pb;
 use crate::capability::{BehaviorReport, Envelope, GraphReport};
 use crate::costmap::MapStats;
+use crate::costmap::{Polygon, TerrainZone};
 use crate::digest::Digest;
 use crate::graph::build::BuildReport;
 use crate::graph::coverage::{Coverage, FramesKept};
 use crate::graph::{EdgeKind, GroundPose, MotionGraph};
 use crate::mocap::ClipFormat;
-use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting};
+use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting, WorldRecord};
 use crate::validation::Tally;
 
 pub fn clip(r: &ClipRecord) -> pb::Clip {
@@ -231,6 +232,40 @@ pub fn capability(report: &GraphReport, png: Vec<u8>) -> pb::CapabilityReport {
         envelope_window_s: crate::capability::envelope::WINDOW_S,
         asymmetry_m: crate::capability::report::ASYMMETRY_M,
         png,
+    }
+}
+
+/// A world's summary, and with `content` its polygons, zones and raster.
+pub fn world(r: &WorldRecord, content: bool) -> pb::World {
+    let w = &r.world;
+    let raster = w.raster.as_ref();
+    let polygon = |p: &Polygon| pb::Polygon {
+        vertices: p.vertices.iter().map(|&[x_m, y_m]| pb::Point { x_m, y_m }).collect(),
+    };
+    let zone = |z: &TerrainZone| pb::TerrainZone {
+        polygon: Some(polygon(&z.polygon)),
+        behaviors: z.behaviors.clone(),
+    };
+    let content = content.then(|| pb::WorldContent {
+        obstacles: w.obstacles.iter().map(polygon).collect(),
+        zones: w.zones.iter().map(zone).collect(),
+        raster: raster.map(|o| pb::Occupancy {
+            cols: o.cols(),
+            rows: o.rows(),
+            resolution_m: o.resolution_m(),
+            origin: Some(pose(o.origin())),
+            occupied: o.bits().to_vec(),
+        }),
+    });
+    pb::World {
+        name: r.name.clone(),
+        version: r.version,
+        id: r.id.clone(),
+        obstacles: w.obstacles.len() as u32,
+        zones: w.zones.len() as u32,
+        raster_cells: raster.map_or(0, |o| o.cells()),
+        occupied_cells: raster.map_or(0, |o| o.occupied_cells()),
+        content,
     }
 }
 

@@ -1,10 +1,10 @@
 //! The gRPC service (DESIGN.md §5): ClipService, GraphService,
-//! CostMapService and QueryService over the library, with the store
-//! beneath.
+//! CostMapService, QueryService and WorldService over the library, with
+//! the store beneath.
 //!
 //! Data flows one way: [`server`] checks the caller's token ([`auth`]),
 //! then routes the call to its handler ([`clips`], [`graphs`],
-//! [`costmaps`], [`queries`] with [`reach`]; [`validation`] for
+//! [`costmaps`], [`queries`] with [`reach`], [`worlds`]; [`validation`] for
 //! `ValidateClass`'s work), which turns the request into library types
 //! ([`convert`]), opens its [`account`] (its caller's share of the pool,
 //! its work budget), asks the [`engine`] (store, built graphs, [`cache`],
@@ -36,6 +36,7 @@ pub mod shared;
 pub mod stream;
 pub mod upload;
 pub mod validation;
+pub mod worlds;
 
 pub use account::{Account, CallerId};
 pub use auth::Tokens;

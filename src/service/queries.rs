@@ -10,7 +10,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::account::{Account, CallerId};
 use super::cache::ServedMap;
 use super::convert::{
-    Element, in_message, map_request, map_spec, model, named, point, pose, required,
+    Element, in_message, map_request, map_spec, model, named, no_world, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
@@ -125,6 +125,7 @@ impl QueryService for Queries {
         at_most("behaviors", r.behaviors.len())?;
         let start = pose(r.start.as_ref(), "start")?;
         let goal = point(r.goal.as_ref(), "goal")?;
+        no_world(r.options.as_ref(), "SelectBehavior")?;
         let spec = map_spec(r.options.as_ref(), "options")?;
         let max_cells = engine.map_limits().max_cells_per_side;
         let plan =
@@ -172,6 +173,7 @@ async fn answer_batch(
     account: &Account,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
+    no_world(batch.options.as_ref(), "PathCost")?;
     let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
     let mut answers = Vec::with_capacity(batch.queries.len());
     for (index, q) in batch.queries.iter().enumerate() {

@@ -10,7 +10,7 @@ use prost::Message;
 
 use super::account::Account;
 use super::convert::{
-    Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
+    Element, arrival_spread, in_message, map_spec, model, motion, no_world, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
@@ -79,7 +79,10 @@ async fn situation(
     Ok(Situation {
         agent,
         opponents,
-        spec: map_spec(r.options.as_ref(), "options")?,
+        spec: {
+            no_world(r.options.as_ref(), "ReachFirst")?;
+            map_spec(r.options.as_ref(), "options")?
+        },
         params: ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring },
         rule: if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic },
     })

@@ -1,4 +1,4 @@
-//! The server: the four motioncost services, standard health (per
+//! The server: the five motioncost services, standard health (per
 //! service, NOT_SERVING until the store is open) and reflection, behind
 //! the observing layer (a tracing span, metrics and a request id per
 //! call) and the token check of [`auth`](super::auth), on a listener the
@@ -26,6 +26,7 @@ use super::observe::{Methods, ObserveLayer};
 use super::pb;
 use super::queries::Queries;
 use super::stream::StreamLimits;
+use super::worlds::Worlds;
 
 /// Where handlers find the engine once the store is open.
 #[derive(Clone, Default)]
@@ -38,11 +39,12 @@ impl EngineSlot {
 }
 
 /// The services health reports on, by their full proto names.
-pub const SERVICES: [&str; 4] = [
+pub const SERVICES: [&str; 5] = [
     "motioncost.v1.ClipService",
     "motioncost.v1.GraphService",
     "motioncost.v1.CostMapService",
     "motioncost.v1.QueryService",
+    "motioncost.v1.WorldService",
 ];
 
 /// What a server accepts and how it is reached; [`Default`] is what
@@ -241,6 +243,11 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
             })
             .max_decoding_message_size(options.max_message_bytes)
             .max_encoding_message_size(options.max_message_bytes),
+        )
+        .add_service(
+            pb::world_service_server::WorldServiceServer::new(Worlds { engine: slot.clone() })
+                .max_decoding_message_size(options.max_message_bytes)
+                .max_encoding_message_size(options.max_message_bytes),
         );
     // Answers are small frames on long-lived streams: without TCP_NODELAY,
     // Nagle holds a reply's last segment for the peer's delayed ACK (~40 ms).

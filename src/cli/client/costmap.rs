@@ -10,9 +10,10 @@ use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::options::{ModelArgs, map_options};
+use super::options::{ModelArgs, map_options, pose, world_ref};
 use super::progress::Progress;
 use super::status::status_error;
+use crate::cli::args::parse_pose;
 use crate::cli::costmap::{EnvironmentArgs, MapOptions, print_seconds, seconds_json};
 use crate::cli::output::{Output, round};
 use motioncost::service::pb;
@@ -30,6 +31,10 @@ pub struct CostmapArgs {
     pub map: MapOptions,
     #[command(flatten)]
     pub environment: EnvironmentArgs,
+    /// A stored world, `NAME[@VERSION]`: the map is computed at --from in
+    /// it (instead of --obstacle and --zone).
+    #[arg(long, value_name = "NAME[@VERSION]")]
+    pub world: Option<String>,
     /// Write the server's PNG heat map here.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -38,12 +43,7 @@ pub struct CostmapArgs {
 }
 
 pub async fn run(channel: Channel, args: &CostmapArgs) -> anyhow::Result<()> {
-    let environment = args.environment.environment()?;
-    let request = pb::ComputeCostMapRequest {
-        model: Some(args.model.model()),
-        options: Some(map_options(&args.map, environment.as_ref())?),
-        png: args.png.is_some(),
-    };
+    let request = request(args)?;
     let context =
         || format!("cost map of {:?} for class {:?}", args.model.behavior, args.model.class);
     let mut client = CostMapServiceClient::new(channel).max_decoding_message_size(MAX_MAP_BYTES);
@@ -87,6 +87,32 @@ pub async fn run(channel: Channel, args: &CostmapArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The request: inline obstacles and zones around --from, or a stored
+/// world and --from in it.
+fn request(args: &CostmapArgs) -> anyhow::Result<pb::ComputeCostMapRequest> {
+    let Some(world) = &args.world else {
+        let environment = args.environment.environment()?;
+        return Ok(pb::ComputeCostMapRequest {
+            model: Some(args.model.model()),
+            options: Some(map_options(&args.map, environment.as_ref())?),
+            png: args.png.is_some(),
+            start: None,
+        });
+    };
+    if !(args.environment.obstacle.is_empty() && args.environment.zone.is_empty()) {
+        bail!("--world names the obstacles and zones: put any others in the world");
+    }
+    let start = parse_pose(&args.environment.from).context("--from")?;
+    let mut options = map_options(&args.map, None)?;
+    options.world = Some(world_ref(world).context("--world")?);
+    Ok(pb::ComputeCostMapRequest {
+        model: Some(args.model.model()),
+        options: Some(options),
+        png: args.png.is_some(),
+        start: Some(pose(start)),
+    })
 }
 
 /// Seconds per cell, rows by increasing y: the little-endian f32 seconds

@@ -20,6 +20,7 @@ mod progress;
 mod query;
 mod status;
 mod upload;
+mod worlds;
 
 use std::path::{Path, PathBuf};
 
@@ -70,6 +71,11 @@ pub enum ClientCommand {
     Costmap(costmap::CostmapArgs),
     /// Seconds from many start poses to targets, from a CSV file.
     PathCost(path_cost::PathCostArgs),
+    /// List the stored worlds.
+    Worlds(classes::ListArgs),
+    /// Store and show worlds: obstacles, zones, ROS maps.
+    #[command(subcommand)]
+    World(worlds::WorldCommand),
     /// Where the agent gets before every opponent, as `motioncost reach`.
     Reach(query::ReachArgs),
     /// The cheapest behavior from a pose to a goal, as `motioncost select`.
@@ -95,6 +101,8 @@ async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
         ClientCommand::Build(a) => build::run(channel, &a).await,
         ClientCommand::Costmap(a) => costmap::run(channel, &a).await,
         ClientCommand::PathCost(a) => path_cost::run(channel, &a).await,
+        ClientCommand::Worlds(a) => worlds::run_worlds(channel, &a).await,
+        ClientCommand::World(c) => worlds::run_world(channel, c).await,
         ClientCommand::Reach(a) => query::run_reach(channel, &a).await,
         ClientCommand::Select(a) => query::run_select(channel, &a).await,
     }

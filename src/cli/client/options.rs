@@ -42,6 +42,22 @@ pub fn model(class: &str, variant: &str, behavior: &str) -> pb::ModelRef {
     }
 }
 
+/// Parses `NAME[@VERSION]`: a stored world, its current version or the
+/// one named.
+pub fn world_ref(text: &str) -> anyhow::Result<pb::WorldRef> {
+    let (name, version) = match text.split_once('@') {
+        None => (text, None),
+        Some((name, v)) => match v.parse::<u64>() {
+            Ok(v) if v > 0 => (name, Some(v)),
+            _ => bail!("{text:?}: expected NAME[@VERSION], the version a whole number from 1"),
+        },
+    };
+    if name.is_empty() {
+        bail!("{text:?}: the world needs a name");
+    }
+    Ok(pb::WorldRef { name: name.to_string(), version })
+}
+
 /// Splits `CLASS[/VARIANT]`.
 #[must_use]
 pub fn class_and_variant(text: &str) -> (&str, &str) {
@@ -84,6 +100,7 @@ pub fn map_options(
         max_depth_frames: spec.max_depth_frames,
         environment: spec.environment.as_ref().map(environment_message).transpose()?,
         current: spec.motion.as_ref().map(motion_message),
+        world: None,
     })
 }
 
@@ -118,7 +135,8 @@ fn environment_message(environment: &Environment) -> anyhow::Result<pb::Environm
     Ok(pb::Environment { start: Some(pose(environment.start)), obstacles, zones })
 }
 
-fn polygon(polygon: &Polygon) -> pb::Polygon {
+#[must_use]
+pub fn polygon(polygon: &Polygon) -> pb::Polygon {
     pb::Polygon { vertices: polygon.vertices.iter().map(|&[x, y]| point((x, y))).collect() }
 }
 
@@ -172,6 +190,15 @@ mod tests {
         let env = m.environment.unwrap();
         assert_eq!(env.start.unwrap().heading_rad, 0.5);
         assert_eq!(env.obstacles[0].vertices.len(), 4);
+    }
+
+    #[test]
+    fn world_refs() {
+        assert_eq!(world_ref("town").unwrap(), pb::WorldRef { name: "town".into(), version: None });
+        assert_eq!(world_ref("town@3").unwrap().version, Some(3));
+        for bad in ["", "@2", "town@", "town@0", "town@x"] {
+            assert!(world_ref(bad).is_err(), "{bad:?}");
+        }
     }
 
     #[test]

@@ -96,13 +96,16 @@ fn listed(path: &str) -> Option<Access> {
         | "CostMapService/ComputeCostMap"
         | "QueryService/PathCost"
         | "QueryService/ReachFirst"
-        | "QueryService/SelectBehavior" => Role::Read,
+        | "QueryService/SelectBehavior"
+        | "WorldService/GetWorld"
+        | "WorldService/ListWorlds" => Role::Read,
         // Validation builds graphs (throwaway ones): as heavy as a build.
         "ClipService/Upload"
         | "GraphService/PutClass"
         | "GraphService/BuildGraph"
-        | "GraphService/ValidateClass" => Role::Write,
-        "ClipService/DeleteClip" => Role::Admin,
+        | "GraphService/ValidateClass"
+        | "WorldService/PutWorld" => Role::Write,
+        "ClipService/DeleteClip" | "WorldService/DeleteWorld" => Role::Admin,
         _ => return None,
     };
     Some(Access::Needs(role))

@@ -43,6 +43,8 @@ pub struct Config {
     pub map_limits: MapLimits,
     /// Largest sum of a class's clip sizes, bytes.
     pub max_class_bytes: u64,
+    /// Bounds on a stored world.
+    pub world_limits: crate::world::WorldLimits,
 }
 
 impl Config {
@@ -59,6 +61,7 @@ impl Config {
             max_request_work: DEFAULT_MAX_REQUEST_WORK,
             map_limits: MapLimits::default(),
             max_class_bytes: 2 << 30,
+            world_limits: crate::world::WorldLimits::default(),
         }
     }
 }

@@ -9,12 +9,14 @@
 //! - [`catalog`]: uploads, clips and class definitions;
 //! - [`builds`]: a class version's graphs, loaded or built once;
 //! - [`maps`]: cost maps from the cache, the store or the pool;
+//! - [`worlds`]: named worlds, and the maps computed in each;
 //! - [`config`]: how a server runs.
 
 mod builds;
 mod catalog;
 mod config;
 mod maps;
+mod worlds;
 
 pub use catalog::Upload;
 pub use config::{Config, DEFAULT_MAX_HEAVY_PER_CALLER, DEFAULT_MAX_REQUEST_WORK};
@@ -94,6 +96,13 @@ pub struct Engine {
     computing: Flights<Digest, FoundMap>,
     counts: Arc<Counts>,
     max_request_work: u64,
+    world_limits: crate::world::WorldLimits,
+    /// The current version of each world this replica has seen (used
+    /// only when it alone writes the store).
+    current_worlds: DashMap<String, u64>,
+    world_records: std::sync::Mutex<worlds::WorldCache>,
+    /// The keys of the maps computed in each world, for DeleteWorld.
+    world_maps: DashMap<String, Vec<Digest>>,
 }
 
 /// A build or a map: done already, or running.
@@ -131,6 +140,13 @@ impl Engine {
             computing: Flights::default(),
             counts: Arc::default(),
             max_request_work: config.max_request_work,
+            world_limits: config.world_limits,
+            current_worlds: DashMap::new(),
+            world_records: std::sync::Mutex::new(lru::LruCache::new(
+                std::num::NonZeroUsize::new(worlds::WORLDS_IN_MEMORY)
+                    .unwrap_or(std::num::NonZeroUsize::MIN),
+            )),
+            world_maps: DashMap::new(),
         })
     }
 
