@@ -46,6 +46,7 @@ async fn situation(
     engine: &Engine,
     r: &pb::ReachFirstRequest,
 ) -> ServiceResult<Situation<ModelRef>> {
+    no_world(r.options.as_ref(), "ReachFirst")?;
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
     let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
     let agent = required(&r.agent, "agent")?;
@@ -79,10 +80,7 @@ async fn situation(
     Ok(Situation {
         agent,
         opponents,
-        spec: {
-            no_world(r.options.as_ref(), "ReachFirst")?;
-            map_spec(r.options.as_ref(), "options")?
-        },
+        spec: map_spec(r.options.as_ref(), "options")?,
         params: ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring },
         rule: if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic },
     })

@@ -23,7 +23,7 @@ fn map_request(class_name: &str, behavior: &str) -> pb::ComputeCostMapRequest {
         variant: String::new(),
         behavior: behavior.into(),
     };
-    pb::ComputeCostMapRequest { model: Some(model), options: None, png: false }
+    pb::ComputeCostMapRequest { model: Some(model), options: None, png: false, start: None }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -33,3 +33,4 @@ mod service_edges;
 mod validation;
 mod validation_service;
 mod work_bounds;
+mod worlds;

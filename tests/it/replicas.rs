@@ -42,7 +42,12 @@ fn walk() -> pb::ModelRef {
 }
 
 fn map_request(options: pb::MapOptions) -> pb::ComputeCostMapRequest {
-    pb::ComputeCostMapRequest { model: Some(walk()), options: Some(options), png: false }
+    pb::ComputeCostMapRequest {
+        model: Some(walk()),
+        options: Some(options),
+        png: false,
+        start: None,
+    }
 }
 
 /// A map quick to compute (grassfire), for tests about who computes it.

@@ -100,8 +100,12 @@ async fn service_map(
 ) -> Result<(Vec<pb::Progress>, pb::CostMap), tonic::Status> {
     use pb::cost_map_event::Event;
     let mut client = CostMapServiceClient::new(channel.clone());
-    let request =
-        pb::ComputeCostMapRequest { model: Some(model), options: Some(options), png: false };
+    let request = pb::ComputeCostMapRequest {
+        model: Some(model),
+        options: Some(options),
+        png: false,
+        start: None,
+    };
     let mut events = client.compute_cost_map(request).await?.into_inner();
     let mut progress = Vec::new();
     while let Some(event) = events.message().await? {

@@ -151,6 +151,7 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         model: Some(model),
         options: Some(options),
         png: false,
+        start: None,
     };
     let e =
         maps.compute_cost_map(request(model("run"), pb::MapOptions::default())).await.unwrap_err();
@@ -292,8 +293,12 @@ async fn a_cancelled_build_and_a_cancelled_map_stop(store: Backend) {
         behavior: "walk".into(),
     };
     let mut maps = CostMapServiceClient::new(channel.clone());
-    let request =
-        pb::ComputeCostMapRequest { model: Some(model), options: Some(options), png: false };
+    let request = pb::ComputeCostMapRequest {
+        model: Some(model),
+        options: Some(options),
+        png: false,
+        start: None,
+    };
     let mut events = maps.compute_cost_map(request).await.unwrap().into_inner();
     let first = first_event_then(&mut events).await;
     assert!(
@@ -329,6 +334,7 @@ async fn eight_identical_requests_compute_once(store: Backend) {
                 model: Some(model),
                 options: Some(options),
                 png: false,
+                start: None,
             };
             let mut events = maps.compute_cost_map(request).await.unwrap().into_inner();
             while let Some(event) = events.message().await.unwrap() {

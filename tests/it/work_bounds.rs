@@ -22,7 +22,12 @@ fn map_request(class: &str, behavior: &str, options: pb::MapOptions) -> pb::Comp
         variant: String::new(),
         behavior: behavior.into(),
     };
-    pb::ComputeCostMapRequest { model: Some(model), options: Some(options), png: false }
+    pb::ComputeCostMapRequest {
+        model: Some(model),
+        options: Some(options),
+        png: false,
+        start: None,
+    }
 }
 
 fn exact(size_m: f64, cells: u32) -> pb::MapOptions {

@@ -176,7 +176,8 @@ async fn write_uploads_and_builds_and_read_queries_but_cannot_write() {
         variant: String::new(),
         behavior: "walk".into(),
     };
-    let request = pb::ComputeCostMapRequest { model: Some(model), options: None, png: false };
+    let request =
+        pb::ComputeCostMapRequest { model: Some(model), options: None, png: false, start: None };
     let mut maps = CostMapServiceClient::new(read.clone());
     let mut events = maps.compute_cost_map(request).await.expect("read maps").into_inner();
     let mut cells = 0;

@@ -232,8 +232,12 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
 
     let environment = pb::Environment { start: pose(0.0, 0.0, nan), ..Default::default() };
     let options = pb::MapOptions { environment: Some(environment), ..Default::default() };
-    let request =
-        pb::ComputeCostMapRequest { model: Some(walk()), options: Some(options), png: false };
+    let request = pb::ComputeCostMapRequest {
+        model: Some(walk()),
+        options: Some(options),
+        png: false,
+        start: None,
+    };
     let status = client.map(request).await.unwrap_err();
     assert_eq!(
         code_and_field(&status),
@@ -258,8 +262,12 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
         (pb::MapOptions { alpha: nan, ..Default::default() }, "alpha"),
         (pb::MapOptions { environment: Some(obstacle), ..Default::default() }, "obstacles[0]"),
     ] {
-        let request =
-            pb::ComputeCostMapRequest { model: Some(walk()), options: Some(options), png: false };
+        let request = pb::ComputeCostMapRequest {
+            model: Some(walk()),
+            options: Some(options),
+            png: false,
+            start: None,
+        };
         let (code, named) = code_and_field(&client.map(request).await.unwrap_err());
         assert_eq!(code, Code::InvalidArgument);
         assert!(named.as_deref().is_some_and(|n| n.ends_with(field)), "{named:?} names {field}");
@@ -275,6 +283,7 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
         model: Some(walk()),
         options: Some(billion.clone()),
         png: false,
+        start: None,
     };
     let map_status = client.map(request).await.unwrap_err();
     let query = pb::PathCostQuery {

@@ -45,7 +45,12 @@ async fn walker(channel: &Channel) {
 /// A map request that takes many seconds (an exact search on a big grid).
 pub fn slow_map() -> pb::ComputeCostMapRequest {
     let options = slow_map_options();
-    pb::ComputeCostMapRequest { model: Some(walk_model()), options: Some(options), png: false }
+    pb::ComputeCostMapRequest {
+        model: Some(walk_model()),
+        options: Some(options),
+        png: false,
+        start: None,
+    }
 }
 
 fn grassfire(cells: u32) -> pb::ComputeCostMapRequest {
@@ -54,7 +59,12 @@ fn grassfire(cells: u32) -> pb::ComputeCostMapRequest {
         algorithm: Some(pb::map_options::Algorithm::Grassfire(pb::Grassfire {})),
         ..Default::default()
     };
-    pb::ComputeCostMapRequest { model: Some(walk_model()), options: Some(options), png: false }
+    pb::ComputeCostMapRequest {
+        model: Some(walk_model()),
+        options: Some(options),
+        png: false,
+        start: None,
+    }
 }
 
 /// The map's first event, or the call's status.

@@ -63,7 +63,8 @@ fn walk() -> pb::ModelRef {
 
 /// The walker's default cost map, to the end of its stream.
 async fn walk_map(channel: &Channel) -> pb::CostMap {
-    let request = pb::ComputeCostMapRequest { model: Some(walk()), options: None, png: false };
+    let request =
+        pb::ComputeCostMapRequest { model: Some(walk()), options: None, png: false, start: None };
     let mut client = CostMapServiceClient::new(channel.clone());
     let mut events = client.compute_cost_map(request).await.expect("map starts").into_inner();
     let mut map = None;

@@ -539,7 +539,7 @@ fn model(variant: &str, behavior: &str) -> pb::ModelRef {
 }
 
 fn map_request(model: pb::ModelRef, options: Option<pb::MapOptions>) -> pb::ComputeCostMapRequest {
-    pb::ComputeCostMapRequest { model: Some(model), options, png: false }
+    pb::ComputeCostMapRequest { model: Some(model), options, png: false, start: None }
 }
 
 fn grid(size_m: f64, cells: u32) -> pb::MapOptions {
