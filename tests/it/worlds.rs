@@ -377,3 +377,93 @@ async fn queries_in_a_world_are_refused_for_now() {
     };
     not_yet(queries.select_behavior(select).await.unwrap_err(), "SelectBehavior");
 }
+
+/// Runs the binary off the runtime's threads (the server runs on them),
+/// and reads its JSON.
+async fn cli_json(args: Vec<String>) -> serde_json::Value {
+    let out = tokio::task::spawn_blocking(move || {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_motioncost"))
+            .args(&args)
+            .output()
+            .expect("runs");
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        out
+    })
+    .await
+    .expect("joins");
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+fn args(list: &[&str]) -> Vec<String> {
+    list.iter().map(|a| a.to_string()).collect()
+}
+
+/// `client world put/get`, `client worlds`, `client costmap --world`, and
+/// the local `costmap --world FILE` on the same ROS map: the same map.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_cli_puts_lists_and_maps_in_worlds_as_the_local_command_does() {
+    let (server, _channel) = walker_server(&Backend::Redb, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let yaml = dir.path().join("map.yaml");
+    let ros = wall_map();
+    std::fs::write(&yaml, &ros.yaml).unwrap();
+    std::fs::write(dir.path().join("map.pgm"), &ros.image).unwrap();
+    let yaml = yaml.to_str().unwrap().to_string();
+    let url = server.url();
+    let client = |rest: &[&str]| {
+        let mut all = args(&["client", "--server", &url]);
+        all.extend(args(rest));
+        all
+    };
+    let put = cli_json(client(&[
+        "world",
+        "put",
+        "yard",
+        "--obstacle",
+        "1,1,2,2",
+        "--polygon",
+        "4,0;5,0;4.5,1",
+        "--zone",
+        "-2,1;0,1;0,2;-2,2=walk",
+        "--json",
+    ]))
+    .await;
+    let keys: Vec<&str> = put.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(keys, ["id", "name", "obstacles", "raster_cells", "version", "zones"]);
+    assert_eq!(
+        (&put["name"], &put["version"], &put["obstacles"]),
+        (&"yard".into(), &1.into(), &2.into())
+    );
+    assert_eq!(put["zones"], 1);
+    let ros_put = cli_json(client(&["world", "put", "ros", "--ros-map", &yaml, "--json"])).await;
+    assert_eq!((&ros_put["raster_cells"], &ros_put["version"]), (&10_000.into(), &1.into()));
+    let listed = cli_json(client(&["worlds", "--json"])).await;
+    let names: Vec<_> =
+        listed["worlds"].as_array().unwrap().iter().map(|w| w["name"].clone()).collect();
+    assert_eq!(names, ["ros", "yard"]);
+    let got = cli_json(client(&["world", "get", "ros@1", "--json"])).await;
+    assert_eq!((&got["id"], &got["occupied_cells"]), (&ros_put["id"], &(4 * 40).into()));
+
+    let png = dir.path().join("ros.png");
+    let map_args = ["--behavior", "walk", "--size-m", "10", "--cells", "20", "--from", "0,0,0"];
+    let mut remote = client(&["costmap", "walker", "--world", "ros", "--json", "--png"]);
+    remote.push(png.to_str().unwrap().into());
+    remote.extend(args(&map_args));
+    let remote = cli_json(remote).await;
+    assert!(std::fs::metadata(&png).unwrap().len() > 0, "the picture is written");
+    let graph = dir.path().join("walker.mcgraph");
+    let graph = graph.to_str().unwrap();
+    let mut build = args(&["graph", "build", "--class", "walker", "--json", "--out", graph]);
+    for t in ["15", "16"] {
+        build.push(sample(&format!("cmu-16/16_{t}.amc")).to_str().unwrap().into());
+    }
+    cli_json(build).await;
+    let mut local = args(&["costmap", graph, "--world", &yaml, "--json"]);
+    local.extend(args(&map_args));
+    let local = cli_json(local).await;
+    assert_eq!(
+        remote["seconds"], local["seconds"],
+        "the server's map in the world is the local one"
+    );
+    assert_eq!(remote["stats"]["cells_reached"], local["stats"]["cells_reached"]);
+}
