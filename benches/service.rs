@@ -17,6 +17,8 @@
 //! - a second caller's new small map (exact, 11 × 11 run cells, a new
 //!   grid each time) while another caller floods the server with heavy
 //!   reach-first contests, against its time alone (two tokens);
+//! - PutWorld of a 1000 × 1000 ROS raster (PGM and YAML decoded on the
+//!   server, stored durably), a new version each time, median of 5;
 //! - replicas on PostgreSQL ([`replicas`]): answers/s and map requests/s
 //!   for 1-3 replicas, and a store miss on redb against PostgreSQL.
 //!
@@ -33,7 +35,7 @@ use std::time::{Duration, Instant, SystemTime};
 
 use motioncost::service::pb::{
     self, cost_map_service_client::CostMapServiceClient, graph_service_client::GraphServiceClient,
-    query_service_client::QueryServiceClient,
+    query_service_client::QueryServiceClient, world_service_client::WorldServiceClient,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -68,6 +70,9 @@ const FLOOD_CONTESTS: usize = 3;
 /// Small maps timed alone, then again under the flood.
 const SMALL_MAPS: usize = 5;
 const TARGET_FLOOD_RATIO: f64 = 3.0;
+/// PutWorld calls timed, each of a raster with one more wall.
+const WORLD_PUTS: usize = 5;
+const TARGET_PUT_WORLD_MS: f64 = 200.0;
 
 fn main() {
     let runtime =
@@ -143,6 +148,19 @@ async fn bench() {
         target: "≥ 50 MB/s".into(),
         met: mb_s >= TARGET_UPLOAD_MB_S,
         notes: format!("best of {RUNS} ({} MB/s); {mb:.0} MB AMC", runs.join(", ")),
+    });
+
+    let (median_ms, best_ms, bytes) = put_world_raster(&channel).await;
+    rows.push(Row {
+        figure: "PutWorld of a 1000 × 1000 ROS raster".into(),
+        value: format!("{median_ms:.1} ms"),
+        target: "≤ 200 ms".into(),
+        met: median_ms <= TARGET_PUT_WORLD_MS,
+        notes: format!(
+            "median of {WORLD_PUTS} (best {best_ms:.1} ms); a {:.1} MB PGM and its YAML, decoded, \
+             checked and durably stored, each a new version",
+            bytes as f64 / 1e6
+        ),
     });
 
     let (busy_p99, samples, build_s) = p99_under_build(&channel, &mut stream).await;
@@ -420,6 +438,52 @@ async fn upload_rate(channel: &Channel) -> (f64, Vec<f64>, f64) {
 /// Round-trip p99 (ms) while a class of every bundled sample and
 /// [`COPIES`] more of each subject-16 clip builds, the
 /// samples taken, and the build's seconds.
+/// A 1000 × 1000 PGM of 5 cm cells: a grid of walls every 2 m, with
+/// `extra` more wall columns so that each call stores new content.
+fn raster_pgm(extra: usize) -> Vec<u8> {
+    let n = 1000;
+    let mut bytes = format!("P5\n{n} {n}\n255\n").into_bytes();
+    for j in 0..n {
+        for i in 0..n {
+            let wall = i % 40 == 0 || (j % 40 == 0 && i % 40 > 8) || i == 500 + extra;
+            bytes.push(if wall { 0 } else { 254 });
+        }
+    }
+    bytes
+}
+
+/// PutWorld round trips of a 1000 × 1000 ROS map: median and best, ms,
+/// and the image's bytes.
+async fn put_world_raster(channel: &Channel) -> (f64, f64, usize) {
+    let mut client = WorldServiceClient::new(channel.clone())
+        .max_encoding_message_size(64 << 20)
+        .max_decoding_message_size(64 << 20);
+    let yaml = "image: arena.pgm\nresolution: 0.05\norigin: [-25.0, -25.0, 0.0]\n\
+                occupied_thresh: 0.65\nfree_thresh: 0.196\nnegate: 0\n";
+    let mut times = Vec::new();
+    let mut bytes = 0;
+    for k in 0..=WORLD_PUTS {
+        let image = raster_pgm(k);
+        bytes = image.len();
+        let request = pb::PutWorldRequest {
+            name: "arena".into(),
+            content: None,
+            ros_map: Some(pb::RosMap { yaml: yaml.into(), image }),
+        };
+        let started = Instant::now();
+        let world = client.put_world(request).await.expect("PutWorld").into_inner();
+        let elapsed = started.elapsed();
+        assert_eq!((world.raster_cells, world.version), (1_000_000, k as u64 + 1));
+        // The first call warms the connection and the store's tables.
+        if k > 0 {
+            times.push(elapsed);
+        }
+    }
+    let median = percentile_ms(&mut times, 0.5);
+    let best = times.iter().min().map_or(0.0, |d| d.as_secs_f64() * 1e3);
+    (median, best, bytes)
+}
+
 async fn p99_under_build(channel: &Channel, stream: &mut OneByOne) -> (f64, usize, f64) {
     let mut ids =
         upload_amcs(channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
