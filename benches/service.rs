@@ -100,6 +100,22 @@ async fn bench() {
 
     let mut rows = Vec::new();
 
+    let (median_ms, best_ms, bytes) = put_world_raster(&channel).await;
+    eprintln!(
+        "PutWorld of a 1000 × 1000 ROS raster: {median_ms:.1} ms median, {best_ms:.1} ms best"
+    );
+    rows.push(Row {
+        figure: "PutWorld of a 1000 × 1000 ROS raster".into(),
+        value: format!("{median_ms:.1} ms"),
+        target: "≤ 200 ms".into(),
+        met: median_ms <= TARGET_PUT_WORLD_MS,
+        notes: format!(
+            "median of {WORLD_PUTS} (best {best_ms:.1} ms); a {:.1} MB PGM and its YAML, decoded, \
+             checked and durably stored, each a new version",
+            bytes as f64 / 1e6
+        ),
+    });
+
     let rates = answer_rates(&channel).await;
     let best = rates.iter().copied().fold(0.0, f64::max);
     let runs: Vec<String> = rates.iter().map(|r| format!("{:.2}M", r / 1e6)).collect();
@@ -148,19 +164,6 @@ async fn bench() {
         target: "≥ 50 MB/s".into(),
         met: mb_s >= TARGET_UPLOAD_MB_S,
         notes: format!("best of {RUNS} ({} MB/s); {mb:.0} MB AMC", runs.join(", ")),
-    });
-
-    let (median_ms, best_ms, bytes) = put_world_raster(&channel).await;
-    rows.push(Row {
-        figure: "PutWorld of a 1000 × 1000 ROS raster".into(),
-        value: format!("{median_ms:.1} ms"),
-        target: "≤ 200 ms".into(),
-        met: median_ms <= TARGET_PUT_WORLD_MS,
-        notes: format!(
-            "median of {WORLD_PUTS} (best {best_ms:.1} ms); a {:.1} MB PGM and its YAML, decoded, \
-             checked and durably stored, each a new version",
-            bytes as f64 / 1e6
-        ),
     });
 
     let (busy_p99, samples, build_s) = p99_under_build(&channel, &mut stream).await;
@@ -335,6 +338,7 @@ fn map_request() -> pb::ComputeCostMapRequest {
             ..Default::default()
         }),
         png: false,
+        start: None,
     }
 }
 
@@ -562,6 +566,7 @@ fn small_map(i: usize) -> pb::ComputeCostMapRequest {
             ..Default::default()
         }),
         png: false,
+        start: None,
     }
 }
 
