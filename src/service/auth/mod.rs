@@ -288,7 +288,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(methods, 14);
+        assert_eq!(methods, 18);
     }
 
     #[test]
