@@ -24,6 +24,7 @@ pub mod motion;
 pub mod obstacles;
 mod place;
 pub mod pose_cost;
+pub mod raster;
 pub mod spec;
 pub mod unroll;
 
@@ -42,6 +43,7 @@ pub use monte_carlo::{
 pub use motion::MotionState;
 pub use obstacles::{Environment, Obstacle, Polygon, TerrainZone};
 pub use pose_cost::{PoseCostStats, pose_cost};
+pub use raster::{Occupancy, RasterError};
 pub use spec::{AlgorithmSpec, MapSpec};
 pub use unroll::{CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name};
 

@@ -17,6 +17,7 @@
 
 use super::grid::GridSpec;
 use super::limits::MapLimits;
+use super::raster::{LocalRaster, Occupancy};
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
 use serde::{Deserialize, Serialize};
@@ -34,6 +35,9 @@ pub enum Obstacle {
     Polygon(Polygon),
     /// Grid cells `[col, row]` of the request's grid (local frame).
     Cells(Vec<[usize; 2]>),
+    /// An occupancy raster in world coordinates (a ROS map): no step may
+    /// touch one of its occupied cells.
+    Raster(Occupancy),
 }
 
 /// Ground that only some behaviors may cross: a polygon in world
@@ -63,7 +67,8 @@ impl Environment {
     /// The limit on obstacles, vertices, blocked cells or zones it exceeds,
     /// or a zone naming more behaviors than a graph can hold.
     pub fn check_size(&self, limits: &MapLimits) -> Result<(), CostMapError> {
-        let obstacles = self.obstacles.len();
+        // A raster is bounded by its own cells, not as one more polygon.
+        let obstacles = self.obstacles.iter().filter(|o| !matches!(o, Obstacle::Raster(_))).count();
         MapLimits::check(
             "max_obstacles",
             "environment.obstacles",
@@ -77,6 +82,8 @@ impl Environment {
             match obstacle {
                 Obstacle::Polygon(p) => vertices = vertices.saturating_add(p.vertices.len()),
                 Obstacle::Cells(c) => cells = cells.saturating_add(c.len()),
+                // Bounded when it was made (a world's `max_raster_cells`).
+                Obstacle::Raster(_) => {}
             }
         }
         for (i, zone) in self.zones.iter().enumerate() {
@@ -109,6 +116,8 @@ pub(crate) struct LocalEnvironment {
     blocked: Vec<bool>,
     /// The grid the blocked cells are on.
     grid: GridSpec,
+    /// Occupancy rasters, each with its map from local meters to cells.
+    rasters: Vec<LocalRaster>,
     /// Each zone's polygon and the label bits that may enter it.
     zones: Vec<(LocalPolygon, u64)>,
 }
@@ -127,6 +136,7 @@ impl LocalEnvironment {
         env.check_size(limits)?;
         let mut obstacles = Vec::new();
         let mut blocked = Vec::new();
+        let mut rasters = Vec::new();
         for (i, obstacle) in env.obstacles.iter().enumerate() {
             let field = format!("environment.obstacles[{i}]");
             match obstacle {
@@ -149,6 +159,13 @@ impl LocalEnvironment {
                         blocked[grid.index(col, row)] = true;
                     }
                 }
+                Obstacle::Raster(raster) => {
+                    let local = LocalRaster::new(raster, s);
+                    if local.occupied_at([0.0, 0.0]) {
+                        return Err(CostMapError::StartInsideObstacle { obstacle: i });
+                    }
+                    rasters.push(local);
+                }
             }
         }
         let mut zones = Vec::new();
@@ -164,7 +181,7 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self { obstacles, blocked, grid: *grid, zones })
+        Ok(Self { obstacles, blocked, grid: *grid, rasters, zones })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -193,7 +210,9 @@ impl LocalEnvironment {
         {
             return true;
         }
-        self.crosses_blocked(a, b) || self.obstacles.iter().any(|p| p.hit_by(a, b))
+        self.crosses_blocked(a, b)
+            || self.obstacles.iter().any(|p| p.hit_by(a, b))
+            || self.rasters.iter().any(|r| r.hit_by(a, b))
     }
 
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
@@ -261,7 +280,8 @@ impl LocalEnvironment {
                 let (x, y) = grid.cell_center(col, row);
                 let (lo, hi) = ([x - half, y - half], [x + half, y + half]);
                 out[i] = self.blocked.get(i).copied().unwrap_or(false)
-                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi));
+                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi))
+                    || self.rasters.iter().any(|r| r.overlaps_rect(lo, hi));
             }
         }
         out

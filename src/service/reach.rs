@@ -10,7 +10,7 @@ use prost::Message;
 
 use super::account::Account;
 use super::convert::{
-    Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
+    Element, arrival_spread, in_message, map_spec, model, motion, no_world, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
@@ -46,6 +46,7 @@ async fn situation(
     engine: &Engine,
     r: &pb::ReachFirstRequest,
 ) -> ServiceResult<Situation<ModelRef>> {
+    no_world(r.options.as_ref(), "ReachFirst")?;
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
     let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
     let agent = required(&r.agent, "agent")?;

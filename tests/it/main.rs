@@ -34,3 +34,4 @@ mod validation;
 mod validation_service;
 mod walls;
 mod work_bounds;
+mod worlds;

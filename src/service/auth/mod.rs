@@ -96,13 +96,16 @@ fn listed(path: &str) -> Option<Access> {
         | "CostMapService/ComputeCostMap"
         | "QueryService/PathCost"
         | "QueryService/ReachFirst"
-        | "QueryService/SelectBehavior" => Role::Read,
+        | "QueryService/SelectBehavior"
+        | "WorldService/GetWorld"
+        | "WorldService/ListWorlds" => Role::Read,
         // Validation builds graphs (throwaway ones): as heavy as a build.
         "ClipService/Upload"
         | "GraphService/PutClass"
         | "GraphService/BuildGraph"
-        | "GraphService/ValidateClass" => Role::Write,
-        "ClipService/DeleteClip" => Role::Admin,
+        | "GraphService/ValidateClass"
+        | "WorldService/PutWorld" => Role::Write,
+        "ClipService/DeleteClip" | "WorldService/DeleteWorld" => Role::Admin,
         _ => return None,
     };
     Some(Access::Needs(role))
@@ -254,6 +257,10 @@ mod tests {
             ("/motioncost.v1.GraphService/BuildGraph", Access::Needs(Role::Write)),
             ("/motioncost.v1.GraphService/ValidateClass", Access::Needs(Role::Write)),
             ("/motioncost.v1.ClipService/DeleteClip", Access::Needs(Role::Admin)),
+            ("/motioncost.v1.WorldService/GetWorld", Access::Needs(Role::Read)),
+            ("/motioncost.v1.WorldService/ListWorlds", Access::Needs(Role::Read)),
+            ("/motioncost.v1.WorldService/PutWorld", Access::Needs(Role::Write)),
+            ("/motioncost.v1.WorldService/DeleteWorld", Access::Needs(Role::Admin)),
             ("/motioncost.v1.GraphService/DeleteClass", Access::Needs(Role::Admin)),
             ("/motioncost.v1.ClipService/Upload/x", Access::Needs(Role::Admin)),
             ("/other.Service/Get", Access::Needs(Role::Admin)),
@@ -281,7 +288,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(methods, 14);
+        assert_eq!(methods, 18);
     }
 
     #[test]
