@@ -5,7 +5,7 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status};
 
 use super::account::CallerId;
-use super::convert::{in_message, map_request, map_spec, model, pose, required, world_ref};
+use super::convert::{map_request, model, pose, required};
 use super::describe;
 use super::engine::Engine;
 use super::engine::FoundMap;
@@ -14,6 +14,7 @@ use super::pb::cost_map_service_server::CostMapService;
 use super::pb::{self, cost_map_event::Event};
 use super::server::EngineSlot;
 use super::stream::{EventStream, channel, deadline, follow};
+use super::worlds::{at_pose, named_world};
 use crate::costmap::MapRequest;
 use crate::costmap::render::{Panel, outlines, render_panels};
 
@@ -81,7 +82,7 @@ async fn in_world(
     request: &pb::ComputeCostMapRequest,
 ) -> ServiceResult<(MapRequest, Option<String>)> {
     let options = request.options.as_ref();
-    let Some(wire) = options.and_then(|o| o.world.as_ref()) else {
+    let Some(record) = named_world(engine, options).await? else {
         if request.start.is_some() {
             let reason = "a start pose is for a map in a world (options.world); an inline \
                           environment carries its own";
@@ -89,17 +90,9 @@ async fn in_world(
         }
         return Ok((map_request(behavior, options, "options")?, None));
     };
-    if options.is_some_and(|o| o.environment.is_some()) {
-        let reason = "name a world or send an environment, not both";
-        return Err(ServiceError::invalid("options.world", reason));
-    }
-    let (name, version) = world_ref(wire, "options.world")?;
     let start = pose(request.start.as_ref(), "start")?;
-    let record = engine.world(&name, version).await?;
-    let mut spec = map_spec(options, "options")?;
-    spec.environment = Some(record.world.environment(start));
-    let map = spec.request(behavior).map_err(|e| in_message("options", e))?;
-    Ok((map, Some(name)))
+    let map = at_pose(&record, options, behavior, start)?;
+    Ok((map, Some(record.name.clone())))
 }
 
 /// The CLI's picture of the map: one panel titled by behavior and

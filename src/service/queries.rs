@@ -19,9 +19,11 @@ use super::pb::query_service_server::QueryService;
 use super::reach::answer_reach;
 use super::server::EngineSlot;
 use super::stream::{EventStream, Inbound, StreamLimits, channel, deadline};
+use super::worlds::{at_pose, named_world};
 use crate::costmap::embed::path_cost;
 use crate::costmap::select::{plan_select, select_behavior};
 use crate::costmap::{CostMap, CostMapError, MapRequest};
+use crate::store::WorldRecord;
 
 pub struct Queries {
     pub engine: EngineSlot,
@@ -173,7 +175,9 @@ async fn answer_batch(
     account: &Account,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
-    no_world(batch.options.as_ref(), "PathCost")?;
+    if let Some(world) = named_world(engine, batch.options.as_ref()).await? {
+        return answer_in_world(engine, account, batch, &world).await;
+    }
     let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
     let mut answers = Vec::with_capacity(batch.queries.len());
     for (index, q) in batch.queries.iter().enumerate() {
@@ -193,6 +197,32 @@ async fn answer_batch(
         let target = point(q.target.as_ref(), at("target"))?;
         let seconds = path_cost(&maps[index_of_map].1.outcome.map, start, target)
             .map_err(|e| ServiceError::invalid(at("start").to_string(), e.to_string()))?;
+        answers.push(pb::PathCostAnswer {
+            id: q.id,
+            seconds: seconds.unwrap_or(0.0),
+            reachable: seconds.is_some(),
+        });
+    }
+    Ok(pb::PathCostAnswers { answers })
+}
+
+/// One batch's answers in a world: each query from its own start pose, the
+/// value at its target of the map the options would make there.
+async fn answer_in_world(
+    engine: &Engine,
+    account: &Account,
+    batch: &pb::PathCostBatch,
+    world: &WorldRecord,
+) -> ServiceResult<pb::PathCostAnswers> {
+    let options = batch.options.as_ref();
+    let mut answers = Vec::with_capacity(batch.queries.len());
+    for (index, q) in batch.queries.iter().enumerate() {
+        let at = |field| Element { list: "queries", index, field };
+        let model = model(required(&q.model, at("model"))?, at("model"))?;
+        let start = pose(q.start.as_ref(), at("start"))?;
+        let target = point(q.target.as_ref(), at("target"))?;
+        let request = at_pose(world, options, &model.behavior, start)?;
+        let seconds = engine.path_cost_at(account, &model, &request, target).await?;
         answers.push(pb::PathCostAnswer {
             id: q.id,
             seconds: seconds.unwrap_or(0.0),

@@ -2,17 +2,52 @@
 //! deleted. A ROS map's image is decoded on the work pool (a 1000 × 1000
 //! raster is a million pixels), never on the async runtime's threads.
 
+use std::sync::Arc;
+
 use tonic::{Request, Response, Status};
 
 use super::account::CallerId;
-use super::convert::{named, required, stored_name, world, world_ref};
+use super::convert::{in_message, map_spec, named, required, stored_name, world, world_ref};
 use super::describe;
+use super::engine::Engine;
+use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::world_service_server::WorldService;
 use super::server::EngineSlot;
+use crate::costmap::MapRequest;
+use crate::graph::GroundPose;
+use crate::store::WorldRecord;
 
 pub struct Worlds {
     pub engine: EngineSlot,
+}
+
+/// The world map options name, if they name one (never with an inline
+/// environment as well).
+pub(super) async fn named_world(
+    engine: &Engine,
+    options: Option<&pb::MapOptions>,
+) -> ServiceResult<Option<Arc<WorldRecord>>> {
+    let Some(wire) = options.and_then(|o| o.world.as_ref()) else { return Ok(None) };
+    if options.is_some_and(|o| o.environment.is_some()) {
+        let reason = "name a world or send an environment, not both";
+        return Err(ServiceError::invalid("options.world", reason));
+    }
+    let (name, version) = world_ref(wire, "options.world")?;
+    Ok(Some(engine.world(&name, version).await?))
+}
+
+/// The map options would make at `start` in `world`: its obstacles, zones
+/// and raster, exactly as if they had been sent inline.
+pub(super) fn at_pose(
+    world: &WorldRecord,
+    options: Option<&pb::MapOptions>,
+    behavior: &str,
+    start: GroundPose,
+) -> ServiceResult<MapRequest> {
+    let mut spec = map_spec(options, "options")?;
+    spec.environment = Some(world.world.environment(start));
+    spec.request(behavior).map_err(|e| in_message("options", e))
 }
 
 #[tonic::async_trait]

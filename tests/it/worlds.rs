@@ -286,6 +286,53 @@ async fn a_map_in_a_world_is_the_inline_map_and_delete_evicts_it(store: Backend)
     assert_eq!(e.code(), Code::NotFound, "{e:?}");
 }
 
+/// A path cost in a world is the value at its target's cell of the map the
+/// options make at the query's own start there: each query of one batch
+/// from a different pose, against ComputeCostMap at that pose.
+#[tokio::test]
+async fn a_path_cost_in_a_world_is_the_map_at_its_own_start() {
+    use motioncost::costmap::GridSpec;
+    use motioncost::costmap::embed::local_point;
+    use motioncost::graph::GroundPose;
+    let (_server, channel) = walker_server(&Backend::Redb, false).await;
+    let mut worlds = WorldServiceClient::new(channel.clone());
+    let obstacles =
+        vec![rect(1.0, -2.0, 1.5, 2.0), rect(-3.0, 1.5, 0.5, 2.0), rect(-2.0, -3.0, -1.5, -0.5)];
+    let content = pb::WorldContent { obstacles, zones: vec![], raster: None };
+    worlds.put_world(put("town", content, None)).await.unwrap();
+    let grid = GridSpec::square(10.0, 20);
+    let (mut queries, mut want) = (Vec::new(), Vec::new());
+    for i in 0..8u32 {
+        let f = f64::from(i);
+        let start =
+            pb::Pose { x_m: -1.0 + 0.37 * f, y_m: 0.8 - 0.29 * f, heading_rad: 0.9 * f - 3.0 };
+        let Ok(there) = map(&channel, request(in_world("town"), Some(start))).await else {
+            continue; // a start inside a wall
+        };
+        let cells = seconds(&there);
+        for (j, (tx, ty)) in [(3.0, 0.5), (-2.5, 2.5), (0.5, -3.5)].into_iter().enumerate() {
+            let pose = GroundPose::new(start.x_m, start.y_m, start.heading_rad);
+            let (x, y) = local_point(pose, (tx, ty));
+            let (col, row) = grid.cell_of(x, y).expect("on the map");
+            want.push(cells[grid.index(col, row)]);
+            let id = u64::from(i) * 10 + j as u64;
+            let target = Some(pb::Point { x_m: tx, y_m: ty });
+            queries.push(pb::PathCostQuery { id, model: Some(walk()), start: Some(start), target });
+        }
+    }
+    assert!(queries.len() >= 15, "{} queries", queries.len());
+    let batch = pb::PathCostBatch { queries, options: Some(in_world("town")) };
+    let mut client = QueryServiceClient::new(channel);
+    let mut answers = client.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
+    let answers = answers.message().await.unwrap().expect("answers").answers;
+    assert_eq!(answers.len(), want.len());
+    for (a, w) in answers.iter().zip(&want) {
+        let got = a.reachable.then_some(a.seconds as f32);
+        assert_eq!(got, *w, "query {}", a.id);
+    }
+    assert!(want.iter().any(Option::is_some));
+}
+
 on_both_stores!(
     put_get_list_delete_with_versions,
     oversized_and_broken_worlds_are_refused,
@@ -330,7 +377,7 @@ async fn a_ros_map_wall_blocks_like_its_polygon_and_makes_the_detour() {
 /// PathCost, ReachFirst and SelectBehavior in a world are not answered
 /// yet: each refuses, naming the field.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn queries_in_a_world_are_refused_for_now() {
+async fn reach_first_and_select_in_a_world_are_refused_for_now() {
     let server = TestServer::start().await;
     let channel = server.channel().await;
     let mut queries = QueryServiceClient::new(channel);
@@ -339,20 +386,6 @@ async fn queries_in_a_world_are_refused_for_now() {
         assert_eq!(field_of(&e).as_deref(), Some("options.world"));
         assert!(e.message().contains(&format!("{what} in a world: not yet")), "{}", e.message());
     };
-    let batch = pb::PathCostBatch {
-        queries: vec![pb::PathCostQuery {
-            id: 1,
-            model: Some(walk()),
-            start: Some(pb::Pose::default()),
-            target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
-        }],
-        options: Some(in_world("town")),
-    };
-    let e = match queries.path_cost(tokio_stream::iter(vec![batch])).await {
-        Err(e) => e,
-        Ok(answers) => answers.into_inner().message().await.unwrap_err(),
-    };
-    not_yet(e, "PathCost");
     let situation = pb::ReachFirstRequest {
         agent: Some(pb::Actor {
             model: Some(walk()),

@@ -17,7 +17,8 @@ use std::time::Instant;
 
 use super::{Engine, Job, ModelRef, ServiceResult};
 use crate::control::Control;
-use crate::costmap::{MapRequest, ValidMapRequest, compute_map_over};
+use crate::costmap::embed::path_cost;
+use crate::costmap::{Algorithm, MapRequest, ValidMapRequest, compute_map_over, pose_cost};
 use crate::digest::Digest;
 use crate::service::account::{Account, CallerId};
 use crate::service::cache::ServedMap;
@@ -121,6 +122,44 @@ impl Engine {
             tracing::debug!(caller = %account.caller, "another's budget stopped the map; again");
             job = self.map_on(account, Arc::clone(class), index, request).await?;
         }
+    }
+
+    /// Seconds from `request`'s start (its environment's, a query's own
+    /// pose in a world) to world point `target`, on the map `request`
+    /// would make there: `None` off the grid or where no walk reaches. An
+    /// exact map's value comes from the goal-directed search on the pool,
+    /// charged to `account` (nothing to cache: no other query shares a
+    /// start and a target); any other algorithm's from its map at that
+    /// pose, cached like any map, so a still agent's map serves every
+    /// target it is asked for.
+    pub async fn path_cost_at(
+        &self,
+        account: &Account,
+        model: &ModelRef,
+        request: &MapRequest,
+        target: (f64, f64),
+    ) -> ServiceResult<Option<f64>> {
+        let start = request.environment.as_ref().map(|e| e.start).unwrap_or_default();
+        if !matches!(request.algorithm, Algorithm::Exact(_)) {
+            let found = self.map_now(account, model, request).await?;
+            return path_cost(&found.map.outcome.map, start, target)
+                .map_err(|e| ServiceError::invalid("start", e.to_string()));
+        }
+        let (class, index) = self.graph(account, model).await?;
+        let LoadedGraph { graph, digest, .. } = &class.graphs[index];
+        let valid =
+            request.validate(graph, *digest, &self.map_limits).map_err(crate::Error::from)?;
+        let control = Control::new().with_budget(account.budget.clone());
+        let seconds = self
+            .pool
+            .run(&account.caller, move || {
+                let graph = &class.graphs[index].graph;
+                let (seconds, _) =
+                    pose_cost(graph, &valid, target, &control).map_err(crate::Error::from)?;
+                Ok(seconds)
+            })
+            .await;
+        seconds.map_err(|e| self.refusal(account, e))
     }
 
     fn compute(
