@@ -370,15 +370,6 @@ pub fn world_ref(r: &pb::WorldRef, field: &str) -> ServiceResult<(String, Option
     Ok((name.to_string(), r.version))
 }
 
-/// Refuses map options that name a world, for the requests not yet
-/// answered in one (`what`: `PathCost`, `ReachFirst`, `SelectBehavior`).
-pub fn no_world(options: Option<&pb::MapOptions>, what: &str) -> ServiceResult<()> {
-    if options.is_some_and(|o| o.world.is_some()) {
-        return Err(ServiceError::invalid("options.world", format!("{what} in a world: not yet")));
-    }
-    Ok(())
-}
-
 /// A spread of arrival times, seconds, in `[0, MAX_SPREAD_S]`.
 pub fn arrival_spread(spread_s: f64, field: &str) -> ServiceResult<f64> {
     check_spread("the arrival spread", spread_s)

@@ -10,7 +10,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::account::{Account, CallerId};
 use super::cache::ServedMap;
 use super::convert::{
-    Element, in_message, map_request, map_spec, model, named, no_world, point, pose, required,
+    Element, in_message, map_request, map_spec, model, named, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
@@ -127,7 +127,7 @@ impl QueryService for Queries {
         at_most("behaviors", r.behaviors.len())?;
         let start = pose(r.start.as_ref(), "start")?;
         let goal = point(r.goal.as_ref(), "goal")?;
-        no_world(r.options.as_ref(), "SelectBehavior")?;
+        let world = named_world(&engine, r.options.as_ref()).await?;
         let spec = map_spec(r.options.as_ref(), "options")?;
         let max_cells = engine.map_limits().max_cells_per_side;
         let plan =
@@ -137,6 +137,14 @@ impl QueryService for Queries {
                 }
                 e => in_message("options", e),
             })?;
+        // In a world each behavior's map is the one at the start there.
+        let plan: Vec<MapRequest> = plan
+            .into_iter()
+            .map(|mut request| {
+                request.environment = world.as_ref().map(|w| w.world.environment(start));
+                request
+            })
+            .collect();
         let mut maps = Vec::with_capacity(plan.len());
         for request in &plan {
             let model = ModelRef {

@@ -10,11 +10,12 @@ use prost::Message;
 
 use super::account::Account;
 use super::convert::{
-    Element, arrival_spread, in_message, map_spec, model, motion, no_world, point, pose, required,
+    Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
+use super::worlds::named_world;
 use crate::LimitExceeded;
 use crate::costmap::CostMap;
 use crate::costmap::reach::{Contestant, ReachCell, ReachParams, Rule, Scoring, Situation};
@@ -46,7 +47,6 @@ async fn situation(
     engine: &Engine,
     r: &pb::ReachFirstRequest,
 ) -> ServiceResult<Situation<ModelRef>> {
-    no_world(r.options.as_ref(), "ReachFirst")?;
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
     let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
     let agent = required(&r.agent, "agent")?;
@@ -93,9 +93,19 @@ pub async fn answer_reach(
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
+    let world = named_world(engine, r.options.as_ref()).await?;
     let situation = situation(engine, r).await?;
     let max_cells = engine.map_limits().max_cells_per_side;
-    let plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
+    let mut plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
+    // In a world every actor's map is the one at its own pose there (cached
+    // by the world's content and that pose, so a still opponent's serves
+    // every tick).
+    if let Some(world) = &world {
+        let poses = std::iter::once(&situation.agent).chain(&situation.opponents).map(|c| c.pose);
+        for ((_, request), pose) in plan.iter_mut().zip(poses) {
+            request.environment = Some(world.world.environment(pose));
+        }
+    }
     let mut maps = Vec::with_capacity(plan.len());
     for (model, request) in &plan {
         maps.push(engine.map_now(account, model, request).await?.map);

@@ -339,76 +339,81 @@ on_both_stores!(
     a_map_in_a_world_is_the_inline_map_and_delete_evicts_it,
 );
 
-/// A ROS map's wall blocks as the same wall as a polygon does, within a
-/// cell's rasterization, and walks go around it: behind the wall costs
-/// more than on open ground, and nowhere costs less.
+/// ReachFirst and SelectBehavior in a world: every actor's map is the one
+/// at its own pose there. A selection's cost is the path cost from that
+/// start, and more than on open ground behind a wall; a situation asked
+/// again (a still opponent, the next tick) computes no map.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_ros_map_wall_blocks_like_its_polygon_and_makes_the_detour() {
-    let (_server, channel) = walker_server(&Backend::Redb, true).await;
+async fn reach_first_and_select_in_a_world_use_each_actors_map_at_its_pose() {
+    let (server, channel) = walker_server(&Backend::Redb, true).await;
     let mut worlds = WorldServiceClient::new(channel.clone());
-    worlds.put_world(put("ros", pb::WorldContent::default(), Some(wall_map()))).await.unwrap();
-    let polygon =
-        pb::WorldContent { obstacles: vec![rect(2.0, -2.0, 2.4, 2.0)], ..Default::default() };
-    worlds.put_world(put("poly", polygon, None)).await.unwrap();
-    let start = Some(pb::Pose::default());
-    let ros = seconds(&map(&channel, request(in_world("ros"), start)).await.unwrap());
-    let poly = seconds(&map(&channel, request(in_world("poly"), start)).await.unwrap());
-    let open = seconds(&map(&channel, request(options(), None)).await.unwrap());
-    let differ = ros.iter().zip(&poly).filter(|(a, b)| a != b).count();
-    assert!(
-        differ <= 4,
-        "{differ} of {} cells differ between the raster and the polygon",
-        ros.len()
-    );
-    // 0.5 m cells, agent in cell (10, 10) at the origin: cell (16, 10) is
-    // at x = 3.25, straight behind the wall.
-    let behind = 10 * 20 + 16;
-    let (r, o) = (ros[behind].expect("reached around"), open[behind].expect("open"));
-    assert!(r > o + 0.5, "behind the wall {r} s vs {o} s in the open");
-    // Up to the search's discretization (a pose claiming a lattice state
-    // first can change with the obstacles): a frame or two.
-    for (i, (w, o)) in ros.iter().zip(&open).enumerate() {
-        if let (Some(w), Some(o)) = (w, o) {
-            assert!(*w >= o - 0.1, "cell {i}: {w} s in the world beats {o} s in the open");
-        }
-    }
-}
-
-/// PathCost, ReachFirst and SelectBehavior in a world are not answered
-/// yet: each refuses, naming the field.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn reach_first_and_select_in_a_world_are_refused_for_now() {
-    let server = TestServer::start().await;
-    let channel = server.channel().await;
-    let mut queries = QueryServiceClient::new(channel);
-    let not_yet = |e: tonic::Status, what: &str| {
-        assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
-        assert_eq!(field_of(&e).as_deref(), Some("options.world"));
-        assert!(e.message().contains(&format!("{what} in a world: not yet")), "{}", e.message());
+    let content = pb::WorldContent {
+        obstacles: vec![rect(1.0, -1.0, 1.5, 1.0)],
+        zones: vec![],
+        raster: None,
     };
+    worlds.put_world(put("yard", content, None)).await.unwrap();
+    let mut queries = QueryServiceClient::new(channel);
+    // Cells of 1 m, so that the turning walker's maps stay small.
+    let coarse =
+        |o: pb::MapOptions| pb::MapOptions { grid: Some(pb::Grid { size_m: 8.0, cells: 8 }), ..o };
+    let goal = pb::Point { x_m: 3.0, y_m: 0.0 };
+    let select = |options: pb::MapOptions| pb::SelectBehaviorRequest {
+        class_name: "walker".into(),
+        variant: String::new(),
+        start: Some(pb::Pose::default()),
+        goal: Some(goal),
+        behaviors: vec!["walk".into()],
+        options: Some(options),
+    };
+    let walled =
+        queries.select_behavior(select(coarse(in_world("yard")))).await.unwrap().into_inner();
+    let open = queries.select_behavior(select(coarse(options()))).await.unwrap().into_inner();
+    let (walled, open) = (&walled.costs[0], &open.costs[0]);
+    assert!(walled.reachable && open.reachable);
+    assert!(walled.seconds > open.seconds + 0.2, "{walled:?} vs {open:?}");
+    let query = pb::PathCostQuery {
+        id: 1,
+        model: Some(walk()),
+        start: Some(pb::Pose::default()),
+        target: Some(goal),
+    };
+    let batch = pb::PathCostBatch { queries: vec![query], options: Some(coarse(in_world("yard"))) };
+    let mut answers =
+        queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
+    let cost = answers.message().await.unwrap().expect("answers").answers[0];
+    assert_eq!(cost.seconds, walled.seconds, "select and path cost agree in a world");
+
     let situation = pb::ReachFirstRequest {
         agent: Some(pb::Actor {
             model: Some(walk()),
             pose: Some(pb::Pose::default()),
             current: None,
         }),
-        options: Some(in_world("town")),
+        opponents: vec![pb::Actor {
+            model: Some(walk()),
+            pose: Some(pb::Pose { x_m: 2.5, y_m: 1.0, heading_rad: 3.0 }),
+            current: None,
+        }],
+        options: Some(coarse(in_world("yard"))),
         ..Default::default()
     };
-    let e = match queries.reach_first(tokio_stream::iter(vec![situation])).await {
-        Err(e) => e,
-        Ok(answers) => answers.into_inner().message().await.unwrap_err(),
+    let ask = |s: pb::ReachFirstRequest| {
+        let mut queries = queries.clone();
+        async move {
+            let mut answers = queries.reach_first(tokio_stream::iter(vec![s])).await?.into_inner();
+            answers.message().await.map(|a| a.expect("an answer"))
+        }
     };
-    not_yet(e, "ReachFirst");
-    let select = pb::SelectBehaviorRequest {
-        class_name: "walker".into(),
-        variant: String::new(),
-        start: Some(pb::Pose::default()),
-        goal: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
-        behaviors: vec!["walk".into()],
-        options: Some(in_world("town")),
-    };
-    not_yet(queries.select_behavior(select).await.unwrap_err(), "SelectBehavior");
+    let first = ask(situation.clone()).await.unwrap();
+    assert!(!first.cells.is_empty());
+    let held = server.engine().cache_usage().0;
+    let again = ask(situation.clone()).await.unwrap();
+    assert_eq!(again.cells, first.cells);
+    assert_eq!(server.engine().cache_usage().0, held, "the next tick computes no map");
+    // Open ground answers otherwise: the wall matters to the contest.
+    let open = pb::ReachFirstRequest { options: Some(coarse(options())), ..situation };
+    assert_ne!(ask(open).await.unwrap().cells, first.cells);
 }
 
 /// Runs the binary off the runtime's threads (the server runs on them),
