@@ -1,7 +1,9 @@
 //! `QueryService`: path cost, reach first and behavior selection, answered
-//! from cached maps (a missing map is computed once, then cached). Each
-//! path-cost batch, reach-first situation and selection is a request of
-//! its own, with its own work budget.
+//! from cached maps (a missing map is computed once, then cached). In a
+//! world the maps are those at each actor's own pose, and an exact path
+//! cost comes from a search toward its target alone
+//! ([`Engine::path_cost_at`]). Each path-cost batch, reach-first situation
+//! and selection is a request of its own, with its own work budget.
 
 use std::sync::Arc;
 
