@@ -39,14 +39,12 @@ pub fn pose_cost(
     control: &Control,
 ) -> Result<(Option<f64>, PoseCostStats), CostMapError> {
     let req = request.request();
-    let Algorithm::Exact(params) = req.algorithm else {
-        let map = compute_map(graph, request, control)?.map;
-        let start = req.environment.as_ref().map(|e| e.start).unwrap_or_default();
-        let (x, y) = local_point(start, target);
-        return Ok((map.seconds_at(x, y), PoseCostStats::default()));
-    };
     let start = req.environment.as_ref().map(|e| e.start).unwrap_or_default();
     let (x, y) = local_point(start, target);
+    let Algorithm::Exact(params) = req.algorithm else {
+        let map = compute_map(graph, request, control)?.map;
+        return Ok((map.seconds_at(x, y), PoseCostStats::default()));
+    };
     let Some((col, row)) = req.grid.cell_of(x, y) else {
         return Ok((None, PoseCostStats::default()));
     };

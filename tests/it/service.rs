@@ -6,7 +6,8 @@ use std::f64::consts::PI;
 use std::time::Duration;
 
 use crate::support::server::{
-    Backend, TestServer, build as build_class, class, field_of, put_class, upload_amcs, wounded,
+    Backend, TestServer, build as build_class, class, field_of, put_class, seconds, upload_amcs,
+    wounded,
 };
 use crate::support::{load_clip, sample, sample_clips};
 use motioncost::Control;
@@ -116,18 +117,6 @@ async fn service_map(
         }
     }
     panic!("map stream ended without a map")
-}
-
-/// Seconds per cell as the service sent them: `None` where unreachable.
-fn seconds(map: &pb::CostMap) -> Vec<Option<f32>> {
-    map.seconds_f32
-        .chunks_exact(4)
-        .enumerate()
-        .map(|(i, b)| {
-            let reachable = map.reachable[i / 8] & (1 << (i % 8)) != 0;
-            reachable.then(|| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        })
-        .collect()
 }
 
 fn library_seconds(map: &CostMap) -> Vec<Option<f32>> {

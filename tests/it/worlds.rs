@@ -4,7 +4,9 @@
 //! oversized or broken worlds refused with the limit or field at fault.
 
 use crate::on_both_stores;
-use crate::support::server::{Backend, TestServer, build, field_of, put_class, upload_amcs};
+use crate::support::server::{
+    Backend, TestServer, build, field_of, put_class, seconds, upload_amcs,
+};
 use crate::support::{sample, sample_clips};
 use motioncost::service::pb::{
     self, cost_map_service_client::CostMapServiceClient, query_service_client::QueryServiceClient,
@@ -115,18 +117,6 @@ async fn map(
 
 fn request(options: pb::MapOptions, start: Option<pb::Pose>) -> pb::ComputeCostMapRequest {
     pb::ComputeCostMapRequest { model: Some(walk()), options: Some(options), png: false, start }
-}
-
-/// Seconds per cell, `None` where unreachable.
-fn seconds(map: &pb::CostMap) -> Vec<Option<f32>> {
-    map.seconds_f32
-        .chunks_exact(4)
-        .enumerate()
-        .map(|(i, b)| {
-            let reachable = map.reachable[i / 8] & (1 << (i % 8)) != 0;
-            reachable.then(|| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        })
-        .collect()
 }
 
 async fn put_get_list_delete_with_versions(store: Backend) {

@@ -89,6 +89,19 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
     Polygon { vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] }
 }
 
+/// A random heading among a wall 0.5 m thick from `x` on, across the
+/// agent's way, and (with chance `zone`) a strip only crawling crosses.
+fn walled(rng: &mut ChaCha8Rng, x: f64, zone: f64) -> Environment {
+    let start = GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI));
+    let strip =
+        || TerrainZone { polygon: rect(-3.0, 1.0, 3.0, 2.0), behaviors: vec!["crawl".into()] };
+    Environment {
+        start,
+        obstacles: vec![Obstacle::Polygon(rect(x, -4.0, x + 0.5, 4.0))],
+        zones: if rng.random_bool(zone) { vec![strip()] } else { Vec::new() },
+    }
+}
+
 /// Both searches on one request; the parallel one on `threads` threads.
 fn both(u: &Unroll, params: &ExactParams, threads: usize) -> (ExactOutcome, ExactOutcome) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
@@ -122,18 +135,7 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
         };
         let alpha = if rng.random_bool(0.25) { rng.random_range(0.0..2.0) } else { 0.0 };
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..200));
-        let env = rng.random_bool(0.3).then(|| Environment {
-            start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
-            obstacles: vec![Obstacle::Polygon(rect(1.0, -4.0, 1.5, 4.0))],
-            zones: if rng.random_bool(0.5) {
-                vec![TerrainZone {
-                    polygon: rect(-3.0, 1.0, 3.0, 2.0),
-                    behaviors: vec!["crawl".into()],
-                }]
-            } else {
-                Vec::new()
-            },
-        });
+        let env = rng.random_bool(0.3).then(|| walled(&mut rng, 1.0, 0.5));
         let request = UnrollRequest {
             params: UnrollParams { alpha, max_depth_frames: depth },
             environment: env.as_ref(),
@@ -189,18 +191,7 @@ fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked(
         let alpha = if rng.random_bool(0.2) { rng.random_range(0.0..2.0) } else { 0.0 };
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..150));
         let x = rng.random_range(0.5..2.5);
-        let env = rng.random_bool(0.5).then(|| Environment {
-            start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
-            obstacles: vec![Obstacle::Polygon(rect(x, -4.0, x + 0.5, 4.0))],
-            zones: if rng.random_bool(0.4) {
-                vec![TerrainZone {
-                    polygon: rect(-3.0, 1.0, 3.0, 2.0),
-                    behaviors: vec!["crawl".into()],
-                }]
-            } else {
-                Vec::new()
-            },
-        });
+        let env = rng.random_bool(0.5).then(|| walled(&mut rng, x, 0.4));
         let request = UnrollRequest {
             params: UnrollParams { alpha, max_depth_frames: depth },
             environment: env.as_ref(),

@@ -249,6 +249,18 @@ pub async fn put_class(
 }
 
 /// The field an INVALID_ARGUMENT status names, if any.
+/// Seconds per cell as the service sent them: `None` where unreachable.
+pub fn seconds(map: &pb::CostMap) -> Vec<Option<f32>> {
+    map.seconds_f32
+        .chunks_exact(4)
+        .enumerate()
+        .map(|(i, b)| {
+            let reachable = map.reachable[i / 8] & (1 << (i % 8)) != 0;
+            reachable.then(|| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        })
+        .collect()
+}
+
 pub fn field_of(status: &tonic::Status) -> Option<String> {
     use tonic_types::StatusExt;
     status
