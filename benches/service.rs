@@ -19,10 +19,14 @@
 //!   reach-first contests, against its time alone (two tokens);
 //! - PutWorld of a 1000 × 1000 ROS raster (PGM and YAML decoded on the
 //!   server, stored durably), a new version each time, median of 5;
+//! - ReachFirst in a world of 100 boxes, an agent and three opponents
+//!   that all move every tick (so every map is new), and a tick where
+//!   nobody moved (every map from the cache), per situation;
 //! - replicas on PostgreSQL ([`replicas`]): answers/s and map requests/s
 //!   for 1-3 replicas, and a store miss on redb against PostgreSQL.
 //!
-//! Run: `cargo bench --bench service` (release profile). About two minutes.
+//! Run: `cargo bench --bench service` (release profile). About two minutes;
+//! `SERVICE_BENCH=world` stops after the two world figures.
 
 #[path = "service/replicas.rs"]
 mod replicas;
@@ -73,6 +77,10 @@ const TARGET_FLOOD_RATIO: f64 = 3.0;
 /// PutWorld calls timed, each of a raster with one more wall.
 const WORLD_PUTS: usize = 5;
 const TARGET_PUT_WORLD_MS: f64 = 200.0;
+/// Situations timed in a world, everyone moving on each.
+const WORLD_TICKS: usize = 3;
+const TARGET_WORLD_REACH_MS: f64 = 100.0;
+const TARGET_WORLD_REACH_P99_MS: f64 = 250.0;
 
 fn main() {
     let runtime =
@@ -115,6 +123,26 @@ async fn bench() {
             bytes as f64 / 1e6
         ),
     });
+
+    let (moving, still) = reach_first_in_world(&channel).await;
+    let (p50, p99) =
+        (percentile_ms(&mut moving.clone(), 0.5), percentile_ms(&mut moving.clone(), 0.99));
+    rows.push(Row {
+        figure: "ReachFirst in a world of 100 boxes, 1 agent and 3 opponents moving".into(),
+        value: format!("{p50:.0} ms p50, {p99:.0} ms p99"),
+        target: "≤ 100 ms, p99 ≤ 250 ms".into(),
+        met: p50 <= TARGET_WORLD_REACH_MS && p99 <= TARGET_WORLD_REACH_P99_MS,
+        notes: format!(
+            "{WORLD_TICKS} ticks, run against run, 30 m of 1 m cells, exact; everyone 0.4 m on \
+             each tick, so each tick makes 4 new maps at their poses; a tick where nobody moved: \
+             {:.1} ms (all 4 maps cached)",
+            still.as_secs_f64() * 1e3
+        ),
+    });
+
+    if std::env::var("SERVICE_BENCH").is_ok_and(|v| v == "world") {
+        return print_table(&rows);
+    }
 
     let rates = answer_rates(&channel).await;
     let best = rates.iter().copied().fold(0.0, f64::max);
@@ -454,6 +482,78 @@ fn raster_pgm(extra: usize) -> Vec<u8> {
         }
     }
     bytes
+}
+
+/// A world of 100 random boxes of 0.3-3 m over 50 m, as the costmap
+/// bench's path-cost rows have it, stored as `boxes`.
+async fn put_boxes(channel: &Channel) {
+    let mut rng = ChaCha8Rng::seed_from_u64(20);
+    let obstacles = (0..100)
+        .map(|_| {
+            let (x, y) = (rng.random_range(-25.0..25.0), rng.random_range(-25.0..25.0));
+            let (w, h) = (rng.random_range(0.3..3.0), rng.random_range(0.3..3.0));
+            let corners = [[x, y], [x + w, y], [x + w, y + h], [x, y + h]];
+            pb::Polygon { vertices: corners.map(|[x_m, y_m]| pb::Point { x_m, y_m }).to_vec() }
+        })
+        .collect();
+    let request = pb::PutWorldRequest {
+        name: "boxes".into(),
+        content: Some(pb::WorldContent { obstacles, ..Default::default() }),
+        ros_map: None,
+    };
+    WorldServiceClient::new(channel.clone()).put_world(request).await.expect("PutWorld");
+}
+
+/// ReachFirst in the world of boxes: the round trip of each of
+/// [`WORLD_TICKS`] situations where all four actors moved, then of one
+/// where nobody did.
+async fn reach_first_in_world(channel: &Channel) -> (Vec<Duration>, Duration) {
+    put_boxes(channel).await;
+    let mut client = QueryServiceClient::new(channel.clone());
+    // Starts in the open between the boxes (a start inside one is refused).
+    let starts = [[-14.0, -2.0, 0.3], [0.0, 9.0, -1.6], [9.0, -6.0, 2.5], [-6.0, -11.0, 1.2]];
+    let situation = |tick: usize| {
+        let actor = |[x, y, heading]: [f64; 3]| {
+            let moved = 0.4 * tick as f64;
+            pb::Actor {
+                model: Some(run_model()),
+                pose: Some(pb::Pose {
+                    x_m: x + moved * heading.cos(),
+                    y_m: y + moved * heading.sin(),
+                    heading_rad: heading,
+                }),
+                current: None,
+            }
+        };
+        pb::ReachFirstRequest {
+            id: tick as u64,
+            agent: Some(actor(starts[0])),
+            opponents: starts[1..].iter().map(|&s| actor(s)).collect(),
+            action_time_s: 0.5,
+            margin_s: 0.2,
+            options: Some(pb::MapOptions {
+                grid: Some(pb::Grid { size_m: 30.0, cells: 30 }),
+                world: Some(pb::WorldRef { name: "boxes".into(), version: None }),
+                ..Default::default()
+            }),
+            ..Default::default()
+        }
+    };
+    let mut timed = async |tick| {
+        let began = Instant::now();
+        let requests = tokio_stream::iter(vec![situation(tick)]);
+        let mut answers = client.reach_first(requests).await.expect("ReachFirst").into_inner();
+        let answer = answers.message().await.expect("ReachFirst in a world").expect("an answer");
+        assert_eq!(answer.id, tick as u64);
+        began.elapsed()
+    };
+    let mut moving = Vec::with_capacity(WORLD_TICKS);
+    for tick in 0..WORLD_TICKS {
+        moving.push(timed(tick).await);
+        eprintln!("ReachFirst in a world, tick {tick}: {:?}", moving[tick]);
+    }
+    let still = timed(WORLD_TICKS - 1).await;
+    (moving, still)
 }
 
 /// PutWorld round trips of a 1000 × 1000 ROS map: median and best, ms,

@@ -192,7 +192,10 @@ fn exact_request(behavior: &str, fps: f64, grid: GridSpec) -> MapRequest {
     MapRequest {
         behavior: behavior.to_string(),
         grid,
-        params: UnrollParams { alpha: 0.0, max_depth_frames: Some(depth_frames(fps)) },
+        params: UnrollParams {
+            max_depth_frames: Some(depth_frames(fps)),
+            ..UnrollParams::default()
+        },
         algorithm: Algorithm::Exact(ExactParams::default()),
         environment: None,
         motion: None,

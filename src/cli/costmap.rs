@@ -12,6 +12,7 @@ use super::graph::read_graph;
 use super::output::{Output, round};
 use motioncost::Control;
 use motioncost::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
+use motioncost::costmap::obstacles::DEFAULT_CLEARANCE_M;
 use motioncost::costmap::render::{Panel, outlines, render_panels};
 use motioncost::costmap::spec::DEFAULT_TIME_LIMIT_S;
 use motioncost::costmap::{
@@ -25,10 +26,11 @@ use motioncost::world::{World, WorldLimits};
 pub use motioncost::costmap::spec::{DEFAULT_CELLS as PAPER_CELLS, DEFAULT_SIZE_M as PAPER_SIZE_M};
 
 /// The flag of each map-spec field, so an error names what was typed.
-const FLAGS: [(&str, &str); 14] = [
+const FLAGS: [(&str, &str); 15] = [
     ("grid.size_m", "--size-m"),
     ("grid.cells", "--cells"),
     ("alpha", "--alpha"),
+    ("clearance_m", "--clearance-m"),
     ("max_depth_frames", "--max-depth-frames"),
     ("exact.heading_bins", "--heading-bins"),
     ("exact.subdivision", "--subdivision"),
@@ -102,6 +104,10 @@ pub struct MapOptions {
     /// Cost weight of the squared root-to-cell-centre distance, frames/m².
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub alpha: f64,
+    /// How close the agent's root may come to an obstacle, meters (half its
+    /// body's width: a doorway narrower than twice this is closed).
+    #[arg(long, default_value_t = DEFAULT_CLEARANCE_M, allow_hyphen_values = true)]
+    pub clearance_m: f64,
     #[command(flatten)]
     pub motion: MotionArgs,
 }
@@ -169,6 +175,7 @@ impl MapOptions {
             algorithm,
             alpha: self.alpha,
             max_depth_frames: self.max_depth_frames,
+            clearance_m: self.clearance_m,
             environment,
             motion: self.motion.state()?,
         })

@@ -18,6 +18,7 @@ use super::inspect::summary;
 use super::output::{Output, round};
 use super::query::{reach, reach_json, situation, write_reach_png};
 use super::samples_dir;
+use motioncost::costmap::obstacles::DEFAULT_CLEARANCE_M;
 use motioncost::costmap::reach::{DEFAULT_SPREAD_S, ReachParams, Rule, Scoring};
 use motioncost::costmap::render::Panel;
 use motioncost::costmap::{CostMap, ExactParams, MapRequest};
@@ -72,6 +73,7 @@ fn options(algorithm: super::costmap::AlgorithmName) -> MapOptions {
         lattice_m: ExactParams::default().min_lattice_m,
         max_depth_frames: None,
         alpha: 0.0,
+        clearance_m: DEFAULT_CLEARANCE_M,
         motion: MotionArgs::default(),
     }
 }

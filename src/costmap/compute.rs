@@ -34,8 +34,9 @@ use crate::limit::LimitExceeded;
 /// shape. Version 2 is the first bump (version 1 maps were keyed without
 /// it); version 3 maps' exact stats report the search's memory; version 4
 /// exact maps break ties between arrivals by pose, not by order, and stop
-/// a step at any blocked cell it crosses, not only the one it lands in.
-pub const MAP_VERSION: u32 = 4;
+/// a step at any blocked cell it crosses, not only the one it lands in;
+/// version 5 keeps the root its clearance (half a body) off obstacles.
+pub const MAP_VERSION: u32 = 5;
 
 /// How to unroll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -202,7 +203,7 @@ impl MapRequest {
         if let Some(env) = &request.environment {
             // Builds the local environment once to check it, then drops it:
             // cheap next to any run, and it catches a start inside a wall.
-            LocalEnvironment::new(env, &request.grid, graph, limits)?;
+            LocalEnvironment::new(env, request.params.clearance_m, &request.grid, graph, limits)?;
         }
         let body = postcard::to_allocvec(&request)
             .map_err(|e| CostMapError::invalid("request", e.to_string()))?;

@@ -14,6 +14,17 @@
 //! wall thinner than one frame's step still stops a walk: a polygon's, and
 //! a wall of blocked cells finer than a step (each cell the segment
 //! touches counts, not only the one it lands in).
+//!
+//! The agent is not a point: its root keeps its clearance (half its body's
+//! width, [`DEFAULT_CLEARANCE_M`] unless a request says otherwise) from
+//! every obstacle, so a step is stopped when its segment comes that close
+//! to one, and a doorway narrower than twice the clearance is closed. A
+//! step is the capsule of that radius around the segment; it meets a
+//! polygon, a blocked cell or an occupied raster cell when the segment's
+//! distance to it is at most the clearance (for convex shapes that
+//! distance is 0 if they meet, else the least distance from a vertex of one
+//! to the other, so four point-to-segment distances per pair of segments).
+//! Terrain zones are ground, not walls: they take no clearance.
 
 use super::grid::GridSpec;
 use super::limits::MapLimits;
@@ -55,6 +66,15 @@ pub struct Environment {
     pub obstacles: Vec<Obstacle>,
     pub zones: Vec<TerrainZone>,
 }
+
+/// Half the width of a person's shoulders, meters: the root of a walk keeps
+/// this far from obstacles unless the request names another clearance.
+/// Shoulder breadth (biacromial) is 0.36-0.41 m for adult men and 0.33-0.37
+/// m for women (ANSUR II, 2012), and a moving body sways; 0.25 m closes a
+/// 0.4 m gap and passes a 0.6 m one.
+pub const DEFAULT_CLEARANCE_M: f64 = 0.25;
+/// Largest clearance a request may ask for, meters.
+pub const MAX_CLEARANCE_M: f64 = 2.0;
 
 /// Most zones any request may hold: a zone is one bit of a `u64`.
 const ZONE_BITS: usize = 64;
@@ -120,11 +140,21 @@ pub(crate) struct LocalEnvironment {
     rasters: Vec<LocalRaster>,
     /// Each zone's polygon and the label bits that may enter it.
     zones: Vec<(LocalPolygon, u64)>,
+    /// How close the root may come to an obstacle, meters.
+    clearance: f64,
 }
 
 impl LocalEnvironment {
+    /// The environment seen by an agent `clearance` meters wide each side
+    /// of its root, starting at `env.start`.
+    ///
+    /// # Errors
+    /// A start that is not finite, inside an obstacle or closer to one
+    /// than `clearance`; an environment over `limits`; a bad polygon or
+    /// zone.
     pub(crate) fn new(
         env: &Environment,
+        clearance: f64,
         grid: &GridSpec,
         graph: &MotionGraph,
         limits: &MapLimits,
@@ -133,7 +163,9 @@ impl LocalEnvironment {
         if !(s.x.is_finite() && s.y.is_finite() && s.heading.is_finite()) {
             return Err(CostMapError::invalid("environment.start", "must be finite"));
         }
+        check_clearance(clearance)?;
         env.check_size(limits)?;
+        let (origin, r2) = ([0.0, 0.0], clearance * clearance);
         let mut obstacles = Vec::new();
         let mut blocked = Vec::new();
         let mut rasters = Vec::new();
@@ -142,7 +174,7 @@ impl LocalEnvironment {
             match obstacle {
                 Obstacle::Polygon(p) => {
                     let local = LocalPolygon::new(p, s, &field)?;
-                    if local.contains([0.0, 0.0]) {
+                    if local.hit_by(origin, origin, r2) {
                         return Err(CostMapError::StartInsideObstacle { obstacle: i });
                     }
                     obstacles.push(local);
@@ -153,15 +185,20 @@ impl LocalEnvironment {
                         if col >= grid.cells_x || row >= grid.cells_y {
                             return Err(CostMapError::invalid(field, "cell outside the grid"));
                         }
-                        if [col, row] == grid.origin {
-                            return Err(CostMapError::StartInsideObstacle { obstacle: i });
-                        }
                         blocked[grid.index(col, row)] = true;
+                    }
+                    // This obstacle's cells alone, to name it.
+                    let mine = |c: i64, r: i64| {
+                        c >= 0 && r >= 0 && cells.contains(&[c as usize, r as usize])
+                    };
+                    let start = grid_units(grid, origin);
+                    if squares_near(start, start, clearance / grid.cell_size_m, mine) {
+                        return Err(CostMapError::StartInsideObstacle { obstacle: i });
                     }
                 }
                 Obstacle::Raster(raster) => {
                     let local = LocalRaster::new(raster, s);
-                    if local.occupied_at([0.0, 0.0]) {
+                    if local.hit_by(origin, origin, clearance) {
                         return Err(CostMapError::StartInsideObstacle { obstacle: i });
                     }
                     rasters.push(local);
@@ -181,7 +218,7 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self { obstacles, blocked, grid: *grid, rasters, zones })
+        Ok(Self { obstacles, blocked, grid: *grid, rasters, zones, clearance })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -210,9 +247,10 @@ impl LocalEnvironment {
         {
             return true;
         }
+        let r = self.clearance;
         self.crosses_blocked(a, b)
-            || self.obstacles.iter().any(|p| p.hit_by(a, b))
-            || self.rasters.iter().any(|r| r.hit_by(a, b))
+            || self.obstacles.iter().any(|p| p.hit_by(a, b, r * r))
+            || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
     }
 
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
@@ -225,6 +263,16 @@ impl LocalEnvironment {
             return false;
         }
         let g = &self.grid;
+        if self.clearance > 0.0 {
+            let (n, row_len) = ([g.cells_x as i64, g.cells_y as i64], g.cells_x);
+            let set = |c: i64, r: i64| {
+                (0..n[0]).contains(&c)
+                    && (0..n[1]).contains(&r)
+                    && self.blocked[r as usize * row_len + c as usize]
+            };
+            let k = self.clearance / g.cell_size_m;
+            return squares_near(grid_units(g, a), grid_units(g, b), k, set);
+        }
         let inv = 1.0 / g.cell_size_m;
         // Cell coordinates: cell (c, r) spans [c, c + 1) × [r, r + 1).
         let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
@@ -262,7 +310,7 @@ impl LocalEnvironment {
         self.zones
             .iter()
             .enumerate()
-            .filter(|(_, z)| z.0.hit_by(a, b))
+            .filter(|(_, z)| z.0.hit_by(a, b, 0.0))
             .fold(0, |m, (i, _)| m | 1 << i)
     }
 
@@ -271,17 +319,21 @@ impl LocalEnvironment {
     /// `labels` may not enter.
     pub(crate) fn blocked_cells(&self, grid: &GridSpec, labels: u64) -> Vec<bool> {
         let half = grid.cell_size_m / 2.0;
+        let r = self.clearance;
         let forbidden = self.zones.iter().filter(|z| z.1 & labels == 0).map(|z| &z.0);
-        let polygons: Vec<&LocalPolygon> = self.obstacles.iter().chain(forbidden).collect();
         let mut out = vec![false; grid.len()];
         for row in 0..grid.cells_y {
             for col in 0..grid.cells_x {
                 let i = grid.index(col, row);
                 let (x, y) = grid.cell_center(col, row);
                 let (lo, hi) = ([x - half, y - half], [x + half, y + half]);
+                // The cell with the agent's clearance round it, for walls;
+                // zones are ground and take none.
+                let (wlo, whi) = ([lo[0] - r, lo[1] - r], [hi[0] + r, hi[1] + r]);
                 out[i] = self.blocked.get(i).copied().unwrap_or(false)
-                    || polygons.iter().any(|p| p.overlaps_rect(lo, hi))
-                    || self.rasters.iter().any(|r| r.overlaps_rect(lo, hi));
+                    || self.obstacles.iter().any(|p| p.overlaps_rect(wlo, whi))
+                    || forbidden.clone().any(|p| p.overlaps_rect(lo, hi))
+                    || self.rasters.iter().any(|raster| raster.overlaps_rect(wlo, whi));
             }
         }
         out
@@ -334,10 +386,13 @@ impl LocalPolygon {
         inside
     }
 
-    /// Whether a step ending at `b` lands inside or crosses the boundary.
-    fn hit_by(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        let outside = (0..2).any(|k| a[k].max(b[k]) < self.min[k] || a[k].min(b[k]) > self.max[k]);
-        !outside && (self.contains(b) || self.edges().any(|(p, q)| segments_meet(a, b, p, q)))
+    /// Whether a step ending at `b` lands inside, or comes within `√r2`
+    /// of the boundary (crossing it among the ways).
+    fn hit_by(&self, a: [f64; 2], b: [f64; 2], r2: f64) -> bool {
+        let r = r2.sqrt();
+        let outside =
+            (0..2).any(|k| a[k].max(b[k]) < self.min[k] - r || a[k].min(b[k]) > self.max[k] + r);
+        !outside && (self.contains(b) || self.edges().any(|(p, q)| segments_within(a, b, p, q, r2)))
     }
 
     fn overlaps_rect(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
@@ -356,6 +411,94 @@ impl LocalPolygon {
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// `q`'s squared distance to the closed segment `ab`.
+fn point_segment_d2(q: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (ex, ey) = (a[0] + t * dx - q[0], a[1] + t * dy - q[1]);
+    ex * ex + ey * ey
+}
+
+/// Closed segments `ab` and `pq` come within `√r2` of each other: they
+/// meet, or an end of one is that close to the other.
+fn segments_within(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2], r2: f64) -> bool {
+    segments_meet(a, b, p, q)
+        || (r2 > 0.0
+            && (point_segment_d2(a, p, q) <= r2
+                || point_segment_d2(b, p, q) <= r2
+                || point_segment_d2(p, a, b) <= r2
+                || point_segment_d2(q, a, b) <= r2))
+}
+
+/// Whether the segment `ab`, in units where squares are whole cells
+/// (`(c, r)` spans `[c, c + 1] × [r, r + 1]`), comes within `k` of a
+/// square that `set` holds: every square in the capsule's box is tested.
+pub(crate) fn squares_near(
+    a: [f64; 2],
+    b: [f64; 2],
+    k: f64,
+    set: impl Fn(i64, i64) -> bool,
+) -> bool {
+    if !(a.iter().chain(&b).all(|v| v.is_finite())) {
+        return false;
+    }
+    // Saturating casts: a far-off step spans no cell `set` holds.
+    let span = |k0: usize| {
+        let lo = (a[k0].min(b[k0]) - k).floor() as i64;
+        let hi = (a[k0].max(b[k0]) + k).floor() as i64;
+        (lo, hi)
+    };
+    let ((c0, c1), (r0, r1)) = (span(0), span(1));
+    let k2 = k * k;
+    (r0..=r1).any(|r| {
+        (c0..=c1).any(|c| {
+            set(c, r) && {
+                let (lo, hi) = ([c as f64, r as f64], [c as f64 + 1.0, r as f64 + 1.0]);
+                segment_square_d2(a, b, lo, hi) <= k2
+            }
+        })
+    })
+}
+
+/// The squared distance from segment `ab` to the closed square `lo`–`hi`.
+fn segment_square_d2(a: [f64; 2], b: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> f64 {
+    let inside = |p: [f64; 2]| (0..2).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+    let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
+    let sides = (0..4).map(|i| (corners[i], corners[(i + 1) % 4]));
+    if inside(a) || inside(b) || sides.clone().any(|(p, q)| segments_meet(a, b, p, q)) {
+        return 0.0;
+    }
+    // Apart, two convex shapes are nearest at a vertex of one of them.
+    sides
+        .map(|(p, q)| point_segment_d2(a, p, q).min(point_segment_d2(b, p, q)))
+        .chain(corners.iter().map(|&c| point_segment_d2(c, a, b)))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Local meters to grid-cell units (cell `(c, r)` spans `[c, c + 1]`).
+fn grid_units(g: &GridSpec, p: [f64; 2]) -> [f64; 2] {
+    let inv = 1.0 / g.cell_size_m;
+    [p[0] * inv + g.origin[0] as f64 + 0.5, p[1] * inv + g.origin[1] as f64 + 0.5]
+}
+
+/// A clearance a request may ask for.
+///
+/// # Errors
+/// Not a number of meters in `[0, MAX_CLEARANCE_M]`.
+pub fn check_clearance(clearance: f64) -> Result<(), CostMapError> {
+    if (0.0..=MAX_CLEARANCE_M).contains(&clearance) {
+        Ok(())
+    } else {
+        let reason = format!("{clearance} is not a number of meters in [0, {MAX_CLEARANCE_M}]");
+        Err(CostMapError::invalid("clearance_m", reason))
+    }
 }
 
 /// Closed segments `ab` and `pq` share a point (touching counts).
@@ -378,6 +521,70 @@ fn segments_meet(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2]) -> bool {
 mod tests {
     use super::*;
 
+    fn no_graph() -> MotionGraph {
+        MotionGraph {
+            class: "none".into(),
+            fps: 30.0,
+            window: 10,
+            behaviors: Vec::new(),
+            clips: Vec::new(),
+            nodes: Vec::new(),
+            edges: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_clearance_keeps_the_root_off_every_kind_of_obstacle() {
+        // A wall from x = 0.75 m (a polygon, a column of the grid's 0.5 m
+        // cells, or raster cells), and steps along it 0.2 m and 0.4 m off.
+        let grid = GridSpec::square(5.0, 10);
+        let corners = vec![[0.75, -2.0], [1.25, -2.0], [1.25, 2.0], [0.75, 2.0]];
+        let polygon = Obstacle::Polygon(Polygon { vertices: corners });
+        let cells = Obstacle::Cells((0..10).map(|r| [7, r]).collect());
+        // Two columns of 0.5 m, the first occupied.
+        let column = vec![0b0101_0101, 0b0101_0101];
+        let raster = Occupancy::new(2, 8, 0.5, [0.75, -2.0], 0.0, column).expect("a raster");
+        let limits = MapLimits::default();
+        for obstacle in [polygon, cells, Obstacle::Raster(raster)] {
+            let env = Environment { obstacles: vec![obstacle.clone()], ..Environment::default() };
+            let seen = |env: &Environment, clearance| {
+                LocalEnvironment::new(env, clearance, &grid, &no_graph(), &limits)
+            };
+            let (point, body) = (seen(&env, 0.0).expect("valid"), seen(&env, 0.25).expect("valid"));
+            let cell = |p: [f64; 2]| grid.cell_of(p[0], p[1]).map(|(c, r)| grid.index(c, r));
+            let near = ([0.55, -0.5], [0.55, 0.5]);
+            let far = ([0.35, -0.5], [0.35, 0.5]);
+            for (a, b) in [near, far] {
+                assert!(!point.blocks(a, b, cell(b)), "{obstacle:?}: a point stopped off it");
+            }
+            assert!(body.blocks(near.0, near.1, cell(near.1)), "{obstacle:?}: 0.2 m off it");
+            assert!(!body.blocks(far.0, far.1, cell(far.1)), "{obstacle:?}: 0.4 m off it");
+            // A start 0.2 m off the wall: a point may stand there, a body
+            // may not (blocked cells are the grid's own, round any start).
+            if !matches!(obstacle, Obstacle::Cells(_)) {
+                let start = Environment { start: GroundPose::new(0.55, 0.0, 0.0), ..env.clone() };
+                assert!(seen(&start, 0.0).is_ok());
+                assert!(matches!(
+                    seen(&start, 0.25),
+                    Err(CostMapError::StartInsideObstacle { obstacle: 0 })
+                ));
+            }
+        }
+    }
+
+    #[test]
+    fn segment_distances_are_the_nearest_points() {
+        assert_eq!(point_segment_d2([0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]), 1.0);
+        assert_eq!(point_segment_d2([3.0, 0.0], [-1.0, 0.0], [1.0, 0.0]), 4.0);
+        assert_eq!(segment_square_d2([0.0, 2.0], [3.0, 2.0], [1.0, 0.0], [2.0, 1.0]), 1.0);
+        assert_eq!(segment_square_d2([0.0, 0.5], [3.0, 0.5], [1.0, 0.0], [2.0, 1.0]), 0.0);
+        // Slanting past a corner: the corner is nearest.
+        let d2 = segment_square_d2([0.0, 2.0], [2.0, 0.0], [1.5, 1.5], [2.5, 2.5]);
+        assert!((d2 - 0.5).abs() < 1e-12, "{d2}");
+        assert!(check_clearance(-0.1).is_err() && check_clearance(f64::NAN).is_err());
+        assert!(check_clearance(MAX_CLEARANCE_M + 0.1).is_err() && check_clearance(0.0).is_ok());
+    }
+
     fn square(lo: f64, hi: f64) -> LocalPolygon {
         let p = Polygon { vertices: vec![[lo, lo], [hi, lo], [hi, hi], [lo, hi]] };
         LocalPolygon::new(&p, GroundPose::default(), "p").expect("valid square")
@@ -391,9 +598,9 @@ mod tests {
             "w",
         )
         .expect("valid wall");
-        assert!(wall.hit_by([0.9, 0.0], [1.1, 0.0]));
-        assert!(!wall.hit_by([0.5, 0.0], [0.9, 0.0]));
-        assert!(!wall.hit_by([0.9, 1.5], [1.1, 1.5]));
+        assert!(wall.hit_by([0.9, 0.0], [1.1, 0.0], 0.0));
+        assert!(!wall.hit_by([0.5, 0.0], [0.9, 0.0], 0.0));
+        assert!(!wall.hit_by([0.9, 1.5], [1.1, 1.5], 0.0));
     }
 
     #[test]
@@ -402,16 +609,7 @@ mod tests {
         let grid = GridSpec::square(2.4, 48);
         let wall = (0..48).map(|r| [24 + 12, r]).collect();
         let env = Environment { obstacles: vec![Obstacle::Cells(wall)], ..Environment::default() };
-        let graph = MotionGraph {
-            class: "none".into(),
-            fps: 30.0,
-            window: 10,
-            behaviors: Vec::new(),
-            clips: Vec::new(),
-            nodes: Vec::new(),
-            edges: Vec::new(),
-        };
-        let local = LocalEnvironment::new(&env, &grid, &graph, &MapLimits::default())
+        let local = LocalEnvironment::new(&env, 0.0, &grid, &no_graph(), &MapLimits::default())
             .expect("valid environment");
         let cell = |p: [f64; 2]| grid.cell_of(p[0], p[1]).map(|(c, r)| grid.index(c, r));
         let step = |a: [f64; 2], b: [f64; 2]| local.blocks(a, b, cell(b));

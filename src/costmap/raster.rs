@@ -21,6 +21,7 @@ use std::sync::Arc;
 use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize};
 
+use super::obstacles::squares_near;
 use crate::graph::GroundPose;
 
 /// Cells an occupancy raster may hold at most, whatever a caller's limits
@@ -283,28 +284,29 @@ impl LocalRaster {
         ]
     }
 
-    /// Whether local point `p` is in an occupied cell.
-    pub(crate) fn occupied_at(&self, p: [f64; 2]) -> bool {
-        let [u, v] = self.uv(p);
-        self.raster.occupied(u.floor() as i64, v.floor() as i64)
-    }
-
-    /// Whether the step from `a` to `b` (local meters) touches an
-    /// occupied cell: every cell the segment passes through is tested.
+    /// Whether the step from `a` to `b` (local meters) comes within
+    /// `clearance` meters of an occupied cell: with none, every cell the
+    /// segment passes through is tested; with some, every cell in the box
+    /// of its capsule.
     ///
     /// # Complexity
     /// O(1) for a step whose box misses the raster, else one test per
-    /// raster cell crossed.
+    /// raster cell crossed, or per cell of the capsule's box.
     #[inline]
-    pub(crate) fn hit_by(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+    pub(crate) fn hit_by(&self, a: [f64; 2], b: [f64; 2], clearance: f64) -> bool {
         let (p, q) = (self.uv(a), self.uv(b));
+        // `uv` is a rotation and a scaling by 1 / resolution.
+        let k = clearance / self.raster.resolution_m;
         let (w, h) = (f64::from(self.raster.cols), f64::from(self.raster.rows));
-        if p[0].max(q[0]) < 0.0
-            || p[0].min(q[0]) >= w
-            || p[1].max(q[1]) < 0.0
-            || p[1].min(q[1]) >= h
+        if p[0].max(q[0]) + k < 0.0
+            || p[0].min(q[0]) - k >= w
+            || p[1].max(q[1]) + k < 0.0
+            || p[1].min(q[1]) - k >= h
         {
             return false;
+        }
+        if k > 0.0 {
+            return squares_near(p, q, k, |i, j| self.raster.occupied(i, j));
         }
         self.traverse(p, q)
     }
@@ -431,13 +433,13 @@ mod tests {
     fn a_step_over_an_occupied_column_is_stopped() {
         let local = LocalRaster::new(&wall(), GroundPose::default());
         // Column 4 spans x in [2, 2.5).
-        assert!(local.hit_by([1.9, 1.0], [2.6, 1.0]));
-        assert!(local.hit_by([2.2, 1.0], [2.2, 1.1]));
-        assert!(!local.hit_by([1.0, 1.0], [1.9, 1.3]));
-        assert!(!local.hit_by([-5.0, -5.0], [-4.0, -4.0]));
+        assert!(local.hit_by([1.9, 1.0], [2.6, 1.0], 0.0));
+        assert!(local.hit_by([2.2, 1.0], [2.2, 1.1], 0.0));
+        assert!(!local.hit_by([1.0, 1.0], [1.9, 1.3], 0.0));
+        assert!(!local.hit_by([-5.0, -5.0], [-4.0, -4.0], 0.0));
         // Off the raster's top: free.
-        assert!(!local.hit_by([1.9, 5.5], [2.6, 5.5]));
-        assert!(local.occupied_at([2.25, 4.9]));
+        assert!(!local.hit_by([1.9, 5.5], [2.6, 5.5], 0.0));
+        assert!(local.hit_by([2.25, 4.9], [2.25, 4.9], 0.0));
     }
 
     #[test]
@@ -446,16 +448,16 @@ mod tests {
         let start = GroundPose::new(0.0, 1.0, std::f64::consts::FRAC_PI_2);
         let local = LocalRaster::new(&wall(), start);
         // World (2.25, 1) is 2.25 m to the agent's right.
-        assert!(local.occupied_at([0.0, -2.25]));
-        assert!(!local.occupied_at([0.0, 2.25]));
+        assert!(local.hit_by([0.0, -2.25], [0.0, -2.25], 0.0));
+        assert!(!local.hit_by([0.0, 2.25], [0.0, 2.25], 0.0));
         // The raster rotated a quarter turn about its origin: column 4 now
         // spans y in [2, 2.5), at negative x.
         let bits = wall().bits().to_vec();
         let turned =
             Occupancy::new(10, 10, 0.5, [0.0, 0.0], std::f64::consts::FRAC_PI_2, bits).unwrap();
         let local = LocalRaster::new(&turned, GroundPose::default());
-        assert!(local.occupied_at([-1.0, 2.25]));
-        assert!(!local.occupied_at([2.25, 1.0]));
+        assert!(local.hit_by([-1.0, 2.25], [-1.0, 2.25], 0.0));
+        assert!(!local.hit_by([2.25, 1.0], [2.25, 1.0], 0.0));
     }
 
     #[test]

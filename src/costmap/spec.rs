@@ -15,7 +15,7 @@ use super::exact::ExactParams;
 use super::grid::GridSpec;
 use super::monte_carlo::MonteCarloParams;
 use super::motion::MotionState;
-use super::obstacles::Environment;
+use super::obstacles::{DEFAULT_CLEARANCE_M, Environment, check_clearance};
 use super::unroll::{CostMapError, UnrollParams};
 
 /// The paper's map: 50 ft square.
@@ -77,6 +77,8 @@ pub struct MapSpec {
     /// Longest walk or search path, frames; `None` from the map's size and
     /// the behavior's top speed.
     pub max_depth_frames: Option<u32>,
+    /// How close the root may come to an obstacle, meters.
+    pub clearance_m: f64,
     /// Obstacles and terrain around a start pose; `None` for open ground.
     pub environment: Option<Environment>,
     /// The agent's current motion; `None` for a map from any state.
@@ -92,6 +94,7 @@ impl Default for MapSpec {
             algorithm: AlgorithmSpec::default(),
             alpha: 0.0,
             max_depth_frames: None,
+            clearance_m: DEFAULT_CLEARANCE_M,
             environment: None,
             motion: None,
         }
@@ -116,6 +119,7 @@ impl MapSpec {
         if !(self.alpha.is_finite() && self.alpha >= 0.0) {
             return Err(CostMapError::invalid("alpha", "must be finite and non-negative"));
         }
+        check_clearance(self.clearance_m)?;
         if self.max_depth_frames == Some(0) {
             return Err(CostMapError::invalid("max_depth_frames", "must be at least 1"));
         }
@@ -165,7 +169,11 @@ impl MapSpec {
         Ok(MapRequest {
             behavior: behavior.to_string(),
             grid: GridSpec::square(self.size_m, self.cells),
-            params: UnrollParams { alpha: self.alpha, max_depth_frames: self.max_depth_frames },
+            params: UnrollParams {
+                alpha: self.alpha,
+                max_depth_frames: self.max_depth_frames,
+                clearance_m: self.clearance_m,
+            },
             algorithm: self.algorithm(),
             environment: self.environment.clone(),
             motion: self.motion,

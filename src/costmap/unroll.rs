@@ -20,7 +20,7 @@ use super::cells::OVERRUN;
 use super::grid::{CostMap, GridSpec};
 use super::limits::MapLimits;
 use super::motion::MotionState;
-use super::obstacles::{Environment, LocalEnvironment};
+use super::obstacles::{DEFAULT_CLEARANCE_M, Environment, LocalEnvironment};
 use super::place::{CompiledEdge, Pose, Start};
 use crate::graph::{GroundPose, MotionGraph};
 use crate::limit::LimitExceeded;
@@ -41,7 +41,9 @@ pub enum CostMapError {
     EmptyBehavior(String),
     #[error("invalid graph: edge {edge}: {reason}")]
     InvalidGraph { edge: usize, reason: String },
-    #[error("the start pose is inside obstacle {obstacle}")]
+    #[error(
+        "the start pose is inside obstacle {obstacle}, or nearer to it than the agent's clearance (clearance_m)"
+    )]
     StartInsideObstacle { obstacle: usize },
     #[error(transparent)]
     Limit(#[from] crate::limit::LimitExceeded),
@@ -71,11 +73,14 @@ pub struct UnrollParams {
     /// Most frames per walk or search path; `None` estimates it (see
     /// [`DEPTH_SAFETY`]).
     pub max_depth_frames: Option<u32>,
+    /// How close the root may come to an obstacle, meters (half the body's
+    /// width; see [`obstacles`](super::obstacles)).
+    pub clearance_m: f64,
 }
 
 impl Default for UnrollParams {
     fn default() -> Self {
-        Self { alpha: 0.0, max_depth_frames: None }
+        Self { alpha: 0.0, max_depth_frames: None, clearance_m: DEFAULT_CLEARANCE_M }
     }
 }
 
@@ -159,8 +164,10 @@ impl Unroll {
                 known: graph.behaviors.clone(),
             });
         };
-        let env =
-            req.environment.map(|e| LocalEnvironment::new(e, &grid, graph, limits)).transpose()?;
+        let env = req
+            .environment
+            .map(|e| LocalEnvironment::new(e, params.clearance_m, &grid, graph, limits))
+            .transpose()?;
         let zone_labels = env.as_ref().map_or(0, LocalEnvironment::zone_labels);
         let primary_labels = 1u64 << req.behavior;
 

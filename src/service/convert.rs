@@ -170,6 +170,7 @@ pub fn map_spec(options: Option<&pb::MapOptions>, field: &str) -> ServiceResult<
         algorithm,
         alpha: options.alpha,
         max_depth_frames: options.max_depth_frames,
+        clearance_m: options.clearance_m.unwrap_or(defaults.clearance_m),
         environment: environment.transpose()?,
         motion: options.current.as_ref().map(motion_state),
     })

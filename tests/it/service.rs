@@ -78,7 +78,7 @@ fn paper_request(behavior: &str, algorithm: Algorithm) -> MapRequest {
     MapRequest {
         behavior: behavior.into(),
         grid: GridSpec::square(15.24, 10),
-        params: UnrollParams { alpha: 0.0, max_depth_frames: None },
+        params: UnrollParams::default(),
         algorithm,
         environment: None,
         motion: None,

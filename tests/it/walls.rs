@@ -2,7 +2,8 @@
 //! reaches a cell sooner than the shortest way around the obstacles at the
 //! behavior's top speed allows, held against the independent geodesic
 //! oracle of [`crate::support::geodesic`] on random worlds, a corridor, a
-//! U-shaped trap, doorways and a sealed room, for the exact search, Monte
+//! U-shaped trap, doorways (one narrower than the body, which only a point
+//! passes) and a sealed room, for the exact search, Monte
 //! Carlo walks and the grassfire baseline, on the bundled CMU soldier and
 //! on a synthetic turner.
 //!
@@ -171,18 +172,23 @@ fn map_of(
     grid: GridSpec,
     env: &Environment,
     algorithm: Algorithm,
-    depth: Option<u32>,
+    params: UnrollParams,
 ) -> MapOutcome {
     let request = MapRequest {
         behavior: behavior.into(),
         grid,
-        params: UnrollParams { max_depth_frames: depth, ..UnrollParams::default() },
+        params,
         algorithm,
         environment: Some(env.clone()),
         motion: None,
     };
     let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
     compute_map(graph, &valid, &Control::new()).expect("map")
+}
+
+/// The default parameters: a body of the default clearance.
+fn body() -> UnrollParams {
+    UnrollParams::default()
 }
 
 fn exact() -> Algorithm {
@@ -263,7 +269,7 @@ fn check_world(
     behavior: &str,
     world: &World,
     grid: GridSpec,
-    depth: Option<u32>,
+    params: UnrollParams,
 ) -> Vec<(Checked, MapOutcome)> {
     let env = world.environment();
     let oracle = world.oracle(&grid);
@@ -273,7 +279,7 @@ fn check_world(
         [("exact", exact()), ("walks", walks(7, 3_000)), ("grassfire", Algorithm::Grassfire)]
     {
         let began = Instant::now();
-        let outcome = map_of(graph, behavior, grid, &env, algorithm, depth);
+        let outcome = map_of(graph, behavior, grid, &env, algorithm, params);
         eprintln!("{what}, {behavior}, {name}: {:?}", began.elapsed());
         assert!(
             outcome.top_speed_mps >= top * (1.0 - 1e-12),
@@ -515,7 +521,7 @@ fn random_worlds(
         let count = rng.random_range(4..=8);
         let world = World::local(start, &random_shapes(&mut rng, count, reach));
         let began = Instant::now();
-        for (c, _) in check_world(&format!("world {w}"), graph, behavior, &world, grid, None) {
+        for (c, _) in check_world(&format!("world {w}"), graph, behavior, &world, grid, body()) {
             total.reached += c.reached;
             total.detoured += c.detoured;
             total.walled_off += c.walled_off;
@@ -535,7 +541,7 @@ fn random_worlds_never_beat_the_geodesic_on_the_cmu_soldier() {
         eprintln!("{behavior}: {total:?}");
         // Not vacuous: many cells reached, many of them behind obstacles.
         assert!(total.reached > 4 * 3 * 120, "{behavior}: {total:?}");
-        assert!(total.detoured > 30, "{behavior}: {total:?}");
+        assert!(total.detoured > 15, "{behavior}: {total:?}");
     }
 }
 
@@ -596,9 +602,10 @@ fn a_u_trap_makes_the_cells_behind_its_closed_end_wait_for_the_way_round() {
         (&turner, "walk", Some(420), true),
     ];
     for (graph, behavior, depth, comes_round) in cases {
-        let maps = check_world("U trap", graph, behavior, &world, grid, depth);
+        let deep = UnrollParams { max_depth_frames: depth, ..body() };
+        let maps = check_world("U trap", graph, behavior, &world, grid, deep);
         // Open ground at the default depth reaches them straight ahead.
-        let free = map_of(graph, behavior, grid, &open.environment(), exact(), None).map;
+        let free = map_of(graph, behavior, grid, &open.environment(), exact(), body()).map;
         let trapped = &maps[0].1.map;
         let mut reached = 0;
         for &(col, row) in &behind {
@@ -629,7 +636,7 @@ fn a_corridor_reaches_the_cells_beside_it_only_by_its_ends() {
     let walls = [rect(-1.0, 0.6, 3.0, 0.8), rect(-1.0, -0.8, 3.0, -0.6)];
     let world = World::local(start, &walls);
     for behavior in ["walk", "run"] {
-        let maps = check_world("corridor", graph, behavior, &world, grid, None);
+        let maps = check_world("corridor", graph, behavior, &world, grid, body());
         let (exact_check, _) = maps[0];
         eprintln!("corridor {behavior}: {exact_check:?}");
         assert!(exact_check.detoured > 10, "{behavior}: {exact_check:?}");
@@ -650,29 +657,41 @@ fn doorway(start: GroundPose, width: f64) -> World {
 }
 
 #[test]
-fn doorways_are_the_only_way_through_and_a_sealed_wall_is_none() {
+fn doorways_are_the_only_way_through_and_one_narrower_than_the_body_is_none() {
     let graph = soldier();
     let grid = GridSpec::square(8.0, 16);
     let start = GroundPose::new(12.0, 1.0, 2.5);
     let beyond = cells_within(&grid, [2.2, 4.0], [-4.0, 4.0]);
+    let reached_beyond = |outcome: &MapOutcome| {
+        beyond.iter().filter(|&&(c, r)| outcome.map.seconds(c, r).is_some()).count()
+    };
+    let body_m = 2.0 * body().clearance_m;
+    let narrow = 0.4;
+    assert!(narrow < body_m, "the narrow door is narrower than the body");
     for behavior in ["walk", "run"] {
         let mut through = Vec::new();
-        for width in [0.8, 0.3, 0.0] {
+        for width in [1.2, narrow, 0.0] {
             let world = doorway(start, width);
-            let maps = check_world(&format!("door {width} m"), graph, behavior, &world, grid, None);
+            let maps =
+                check_world(&format!("door {width} m"), graph, behavior, &world, grid, body());
             for (checked, outcome) in &maps {
-                let map = &outcome.map;
-                let reached = beyond.iter().filter(|&&(c, r)| map.seconds(c, r).is_some()).count();
-                if width == 0.0 {
-                    assert_eq!(reached, 0, "{behavior}: through a sealed wall ({checked:?})");
+                let reached = reached_beyond(outcome);
+                if width < body_m {
+                    assert_eq!(reached, 0, "{behavior}: through a {width} m door ({checked:?})");
                 }
                 through.push((width, reached));
             }
         }
         eprintln!("doors, {behavior}: (width, cells beyond reached) per algorithm {through:?}");
-        // The 0.8 m door lets the exact search through.
+        // The wide door lets the exact search through.
         assert!(through[0].1 > 0, "{behavior}: nothing through the door");
     }
+    // The narrow door closes for the body, not for a point: a point's walk
+    // goes through it.
+    let world = doorway(start, narrow);
+    let point = UnrollParams { clearance_m: 0.0, ..body() };
+    let maps = check_world("door for a point", graph, "walk", &world, grid, point);
+    assert!(reached_beyond(&maps[0].1) > 0, "a point's walk does not pass the narrow door");
 }
 
 #[test]
@@ -699,7 +718,7 @@ fn a_sealed_room_keeps_every_cell_outside_unreachable_never_zero() {
         .collect();
     assert!(outside.len() > 50 && inside.len() > 50);
     for behavior in ["walk", "run"] {
-        for (checked, outcome) in check_world("room", graph, behavior, &world, grid, None) {
+        for (checked, outcome) in check_world("room", graph, behavior, &world, grid, body()) {
             let map = &outcome.map;
             let reached_inside =
                 inside.iter().filter(|&&(c, r)| map.seconds(c, r).is_some()).count();
@@ -731,7 +750,7 @@ fn walls_thinner_than_a_frame_step_still_stop_a_run() {
     cells.cells = (0..grid.cells_y).map(|row| [grid.origin[0] + 12, row]).collect();
     let beyond = cells_within(&grid, [x0 + 0.01, 1.2], [-1.2, 1.2]);
     for (what, world) in [("thin polygon wall", thin), ("wall of blocked cells", cells)] {
-        for (checked, outcome) in check_world(what, graph, "run", &world, grid, None) {
+        for (checked, outcome) in check_world(what, graph, "run", &world, grid, body()) {
             let map = &outcome.map;
             let reached = beyond.iter().filter(|&&(c, r)| map.seconds(c, r).is_some()).count();
             // Too shallow a map to go round the wall's ends off the grid.

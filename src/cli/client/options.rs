@@ -101,6 +101,7 @@ pub fn map_options(
         environment: spec.environment.as_ref().map(environment_message).transpose()?,
         current: spec.motion.as_ref().map(motion_message),
         world: None,
+        clearance_m: Some(spec.clearance_m),
     })
 }
 

@@ -137,7 +137,7 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..200));
         let env = rng.random_bool(0.3).then(|| walled(&mut rng, 1.0, 0.5));
         let request = UnrollRequest {
-            params: UnrollParams { alpha, max_depth_frames: depth },
+            params: UnrollParams { alpha, max_depth_frames: depth, ..UnrollParams::default() },
             environment: env.as_ref(),
             ..UnrollRequest::new(&graph, 0, grid)
         };
@@ -193,7 +193,7 @@ fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked(
         let x = rng.random_range(0.5..2.5);
         let env = rng.random_bool(0.5).then(|| walled(&mut rng, x, 0.4));
         let request = UnrollRequest {
-            params: UnrollParams { alpha, max_depth_frames: depth },
+            params: UnrollParams { alpha, max_depth_frames: depth, ..UnrollParams::default() },
             environment: env.as_ref(),
             ..UnrollRequest::new(&graph, 0, grid)
         };

@@ -260,6 +260,9 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
     };
     for (options, field) in [
         (pb::MapOptions { alpha: nan, ..Default::default() }, "alpha"),
+        (pb::MapOptions { clearance_m: Some(nan), ..Default::default() }, "clearance_m"),
+        (pb::MapOptions { clearance_m: Some(-0.1), ..Default::default() }, "clearance_m"),
+        (pb::MapOptions { clearance_m: Some(1e9), ..Default::default() }, "clearance_m"),
         (pb::MapOptions { environment: Some(obstacle), ..Default::default() }, "obstacles[0]"),
     ] {
         let request = pb::ComputeCostMapRequest {
