@@ -9,7 +9,7 @@ use serde_json::{Value, json};
 
 use super::args::{parse_pose, parse_rectangle, parse_zone};
 use super::graph::read_graph;
-use super::output::{Output, round};
+use super::output::{Output, emit, round};
 use motioncost::Control;
 use motioncost::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use motioncost::costmap::render::{Panel, outlines, render_panels};
@@ -284,17 +284,21 @@ pub fn run(args: &CostmapArgs) -> anyhow::Result<()> {
         Output::Text => {
             output.print(
                 &json!({ "cell_size_m": summary["cell_size_m"], "stats": summary["stats"] }),
-            );
-            print_seconds(&outcome.map.seconds_rows(), outcome.map.grid.origin);
+            )?;
+            emit(&seconds_text(&outcome.map.seconds_rows(), outcome.map.grid.origin))
         }
     }
-    Ok(())
 }
 
 /// A map as a table of seconds, +y (the agent's left) at the top, the
 /// agent's cell (`origin`, `[col, row]`) in brackets, `--` where
-/// unreachable. `rows` are by increasing y, each by increasing x.
-pub fn print_seconds(rows: &[Vec<Option<f64>>], origin: [usize; 2]) {
+/// unreachable. `rows` are by increasing y, each by increasing x. A line
+/// above says so.
+#[must_use]
+pub fn seconds_text(rows: &[Vec<Option<f64>>], origin: [usize; 2]) -> String {
+    let mut out = String::from(
+        "seconds to each cell (+x right, +y up; [the agent's cell], -- unreachable):\n",
+    );
     for (row, cells) in rows.iter().enumerate().rev() {
         let line: Vec<String> = cells
             .iter()
@@ -304,8 +308,10 @@ pub fn print_seconds(rows: &[Vec<Option<f64>>], origin: [usize; 2]) {
                 if [col, row] == origin { format!("[{text:>4}]") } else { format!(" {text:>4} ") }
             })
             .collect();
-        println!("{}", line.join(""));
+        out.push_str(line.join("").trim_end());
+        out.push('\n');
     }
+    out
 }
 
 /// Validates and computes a map, with the graph's name in any error.

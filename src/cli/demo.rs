@@ -216,9 +216,11 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", summary_path.display()))?;
     match Output::from_flag(args.json) {
         Output::Json => Output::Json.print(&result),
-        Output::Text => print_story(&result, &summary_path),
+        Output::Text => {
+            print_story(&result, &summary_path);
+            Ok(())
+        }
     }
-    Ok(())
 }
 
 fn print_story(result: &Value, summary_path: &Path) {

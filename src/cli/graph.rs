@@ -71,11 +71,11 @@ pub fn run(command: GraphCommand) -> anyhow::Result<()> {
     match command {
         GraphCommand::Build(args) => {
             let summary = build_command(&args)?;
-            Output::from_flag(args.json).print(&summary);
+            Output::from_flag(args.json).print(&summary)?;
         }
         GraphCommand::Show(args) => {
             let graph = read_graph(&args.graph)?;
-            Output::from_flag(args.json).print(&describe(&graph));
+            Output::from_flag(args.json).print(&describe(&graph))?;
         }
         GraphCommand::Report(args) => super::graph_report::run(&args)?,
     }

@@ -9,7 +9,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::graph::read_graph;
-use super::output::{Output, round};
+use super::output::{Output, emit, round};
 use motioncost::Control;
 use motioncost::capability::envelope::{Envelope, WINDOW_S};
 use motioncost::capability::render_sheet;
@@ -46,11 +46,10 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     if args.json {
         let mut value = report_json(&report);
         value["seconds"] = json!(round(seconds, 3));
-        Output::Json.print(&value);
+        Output::Json.print(&value)
     } else {
-        print!("{}", table(&report));
+        emit(&table(&report))
     }
-    Ok(())
 }
 
 fn envelope(e: Option<Envelope>) -> Value {

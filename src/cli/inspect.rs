@@ -36,8 +36,7 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     }
     let warnings: Vec<String> = clip.warnings().iter().map(ToString::to_string).collect();
     warn(&clip.name, &warnings);
-    Output::from_flag(args.json).print(&summary(&clip));
-    Ok(())
+    Output::from_flag(args.json).print(&summary(&clip))
 }
 
 /// The figures `inspect` prints for a clip.

@@ -13,6 +13,7 @@ mod output;
 mod query;
 mod serve;
 mod serve_options;
+mod table;
 mod token;
 mod validate;
 
@@ -22,6 +23,7 @@ use clap::{Parser, Subcommand};
 use motioncost::mocap::Limits;
 use motioncost::mocap::files::sidecar_path;
 use motioncost::mocap::labels::names_in;
+pub use output::is_broken_pipe;
 pub use serve::LogFormat;
 
 /// motioncost: physical-capability models from motion capture.

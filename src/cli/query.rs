@@ -134,8 +134,7 @@ pub fn run_reach(args: &ReachArgs) -> anyhow::Result<()> {
     if let Some(png) = &args.png {
         write_reach_png(png, &situation, &maps, &result)?;
     }
-    Output::from_flag(args.json).print(&reach_json(&result));
-    Ok(())
+    Output::from_flag(args.json).print(&reach_json(&result))
 }
 
 /// The situation the flags describe: the core's, over graph files.
@@ -239,8 +238,7 @@ pub fn run_select(args: &SelectArgs) -> anyhow::Result<()> {
     let named: Vec<(&str, &CostMap)> =
         args.behaviors.iter().map(String::as_str).zip(&maps).collect();
     let selection = select_behavior(&named, from, to)?;
-    Output::from_flag(args.json).print(&select_json(&selection));
-    Ok(())
+    Output::from_flag(args.json).print(&select_json(&selection))
 }
 
 /// What `select` prints.

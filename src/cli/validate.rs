@@ -9,7 +9,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::clips::{ClipArg, ReadArgs, load_all};
-use super::output::{Output, round};
+use super::output::{Output, emit, round};
 use motioncost::Control;
 use motioncost::costmap::{Algorithm, ExactParams};
 use motioncost::validation::{
@@ -102,12 +102,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
         return Err(e);
     }
     let summary = report_json(&args.behavior, &report, &pictures);
-    if args.json {
-        Output::Json.print(&summary);
-    } else {
-        print!("{}", table(&report));
-    }
-    Ok(())
+    if args.json { Output::Json.print(&summary) } else { emit(&table(&report)) }
 }
 
 /// The validation these flags describe.

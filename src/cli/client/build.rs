@@ -36,8 +36,7 @@ pub async fn run(channel: Channel, args: &BuildArgs) -> anyhow::Result<()> {
                 progress.finish();
                 let warnings = graph.report.as_ref().map(|r| r.warnings.as_slice()).unwrap_or(&[]);
                 warn(&format!("class {}", args.name), warnings);
-                Output::from_flag(args.json).print(&build_json(&graph)?);
-                return Ok(());
+                return Output::from_flag(args.json).print(&build_json(&graph)?);
             }
             None => {}
         }

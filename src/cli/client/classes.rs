@@ -16,7 +16,8 @@ use serde_json::{Value, json};
 use super::status::status_error;
 use super::upload::print_clips;
 use crate::cli::clips::split_labelled;
-use crate::cli::output::Output;
+use crate::cli::output::{Output, emit};
+use crate::cli::table::Table;
 use motioncost::mocap::labels::is_label;
 use motioncost::service::pb;
 use pb::clip_service_client::ClipServiceClient;
@@ -85,8 +86,7 @@ pub async fn run_clips(channel: Channel, args: &ListArgs) -> anyhow::Result<()> 
         }
         page_token = page.next_page_token;
     }
-    print_clips(&clips, Output::from_flag(args.json));
-    Ok(())
+    print_clips(&clips, Output::from_flag(args.json))
 }
 
 pub async fn run_classes(channel: Channel, args: &ListArgs) -> anyhow::Result<()> {
@@ -97,27 +97,26 @@ pub async fn run_classes(channel: Channel, args: &ListArgs) -> anyhow::Result<()
         .map_err(status_error)?
         .into_inner()
         .classes;
-    match Output::from_flag(args.json) {
-        output @ Output::Json => {
-            let classes: Vec<Value> = classes.iter().map(class_json).collect();
-            output.print(&json!({ "classes": classes }));
-        }
-        Output::Text => {
-            println!("{:<16} {:>7} {:>7} {:>5}  variants", "class", "version", "built", "clips");
-            for c in &classes {
-                let variants: Vec<&str> = c.variants.iter().map(|v| v.name.as_str()).collect();
-                println!(
-                    "{:<16} {:>7} {:>7} {:>5}  {}",
-                    c.name,
-                    c.version,
-                    c.built_version,
-                    c.clips.len(),
-                    variants.join(",")
-                );
-            }
-        }
+    let output = Output::from_flag(args.json);
+    if output == Output::Json {
+        let classes: Vec<Value> = classes.iter().map(class_json).collect();
+        return output.print(&json!({ "classes": classes }));
     }
-    Ok(())
+    let mut table = Table::new(["class", "version", "built", "clips", "variants"]);
+    for c in &classes {
+        let variants: Vec<&str> = c.variants.iter().map(|v| v.name.as_str()).collect();
+        let variants = if variants.is_empty() { "-".to_string() } else { variants.join(",") };
+        let built =
+            if c.built_version == 0 { "-".to_string() } else { c.built_version.to_string() };
+        table.row([
+            c.name.clone(),
+            c.version.to_string(),
+            built,
+            c.clips.len().to_string(),
+            variants,
+        ]);
+    }
+    emit(&table.to_string())
 }
 
 pub async fn run_class(channel: Channel, command: ClassCommand) -> anyhow::Result<()> {
@@ -130,8 +129,7 @@ pub async fn run_class(channel: Channel, command: ClassCommand) -> anyhow::Resul
         .map_err(status_error)
         .with_context(|| format!("putting class {:?}", args.name))?
         .into_inner();
-    Output::from_flag(args.json).print(&class_json(&stored));
-    Ok(())
+    Output::from_flag(args.json).print(&class_json(&stored))
 }
 
 /// The class `class put` sends.

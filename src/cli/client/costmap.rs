@@ -14,8 +14,8 @@ use super::options::{ModelArgs, map_options, pose, world_ref};
 use super::progress::Progress;
 use super::status::status_error;
 use crate::cli::args::parse_pose;
-use crate::cli::costmap::{EnvironmentArgs, MapOptions, print_seconds, seconds_json};
-use crate::cli::output::{Output, round};
+use crate::cli::costmap::{EnvironmentArgs, MapOptions, seconds_json, seconds_text};
+use crate::cli::output::{Output, emit, round};
 use motioncost::service::pb;
 use pb::cost_map_event::Event;
 use pb::cost_map_service_client::CostMapServiceClient;
@@ -82,11 +82,10 @@ pub async fn run(channel: Channel, args: &CostmapArgs) -> anyhow::Result<()> {
                 "cell_size_m": summary["cell_size_m"],
                 "cached": summary["cached"],
                 "stats": summary["stats"],
-            }));
-            print_seconds(&rows, [map.origin_col as usize, map.origin_row as usize]);
+            }))?;
+            emit(&seconds_text(&rows, [map.origin_col as usize, map.origin_row as usize]))
         }
     }
-    Ok(())
 }
 
 /// The request: inline obstacles and zones around --from, or a stored

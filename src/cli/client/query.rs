@@ -104,8 +104,7 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
     if let Some(path) = &args.png {
         std::fs::write(path, &answer.png).with_context(|| format!("writing {}", path.display()))?;
     }
-    Output::from_flag(args.json).print(&reach_json(&reach_first(&answer)));
-    Ok(())
+    Output::from_flag(args.json).print(&reach_json(&reach_first(&answer)))
 }
 
 /// The server's answer as the library's, for the local `reach` JSON.
@@ -138,8 +137,7 @@ pub async fn run_select(channel: Channel, args: &SelectArgs) -> anyhow::Result<(
     };
     let mut client = QueryServiceClient::new(channel);
     let response = client.select_behavior(request).await.map_err(status_error)?.into_inner();
-    Output::from_flag(args.json).print(&select_json(&selection(&response)));
-    Ok(())
+    Output::from_flag(args.json).print(&select_json(&selection(&response)))
 }
 
 /// The server's answer as the library's, for the local `select` JSON.

@@ -18,7 +18,8 @@ use tokio_stream::wrappers::ReceiverStream;
 
 use super::status::status_error;
 use crate::cli::clips::ReadArgs;
-use crate::cli::output::{Output, round, warn};
+use crate::cli::output::{Output, emit, round, warn};
+use crate::cli::table::Table;
 use motioncost::mocap::Limits;
 use motioncost::mocap::files::{find_skeleton, sidecar_path};
 use motioncost::mocap::labels::{self, is_label};
@@ -95,8 +96,7 @@ pub async fn run(channel: Channel, args: &UploadArgs) -> anyhow::Result<()> {
         };
         clips.push(clip);
     }
-    print_clips(&clips, Output::from_flag(args.json));
-    Ok(())
+    print_clips(&clips, Output::from_flag(args.json))
 }
 
 /// The client and the skeletons uploaded so far (by path, so an ASF beside
@@ -221,34 +221,31 @@ fn labels_of(clip: &pb::Clip) -> Vec<String> {
     labels.names().into_iter().map(str::to_string).collect()
 }
 
-/// `{"clips": [...]}` as JSON, or one line per clip.
-pub fn print_clips(clips: &[pb::Clip], output: Output) {
-    match output {
-        Output::Json => {
-            let clips: Vec<Value> = clips.iter().map(clip_json).collect();
-            output.print(&json!({ "clips": clips }));
-        }
-        Output::Text => {
-            println!(
-                "{:<64}  {:<16} {:>7} {:>6} {:>8}  labels",
-                "id", "name", "frames", "fps", "s"
-            );
-            for c in clips {
-                println!(
-                    "{:<64}  {:<16} {:>7} {:>6.1} {:>8.2}  {}",
-                    c.id,
-                    c.name,
-                    c.frames,
-                    c.fps,
-                    c.duration_s,
-                    labels_of(c).join(",")
-                );
-            }
-            for c in clips {
-                warn(&c.name, &c.warnings);
-            }
-        }
+/// `{"clips": [...]}` as JSON, or a table of one line per clip.
+pub fn print_clips(clips: &[pb::Clip], output: Output) -> anyhow::Result<()> {
+    if output == Output::Json {
+        let clips: Vec<Value> = clips.iter().map(clip_json).collect();
+        return output.print(&json!({ "clips": clips }));
     }
+    let mut table =
+        Table::new(["id", "name", "frames", "fps", "s", "height m", "top m/s", "labels"]);
+    for c in clips {
+        table.row([
+            c.id.clone(),
+            c.name.clone(),
+            c.frames.to_string(),
+            format!("{:.1}", c.fps),
+            format!("{:.2}", c.duration_s),
+            format!("{:.2}", c.height_m),
+            format!("{:.2}", c.top_speed_mps),
+            labels_of(c).join(","),
+        ]);
+    }
+    emit(&table.to_string())?;
+    for c in clips {
+        warn(&c.name, &c.warnings);
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -18,7 +18,8 @@ use super::classes::ListArgs;
 use super::options::{polygon, world_ref};
 use super::status::status_error;
 use crate::cli::args::{parse_polygon, parse_rectangle, parse_zone};
-use crate::cli::output::Output;
+use crate::cli::output::{Output, emit};
+use crate::cli::table::Table;
 use motioncost::costmap::Obstacle;
 use motioncost::service::pb;
 use motioncost::world::WorldLimits;
@@ -77,7 +78,7 @@ pub async fn run_world(channel: Channel, command: WorldCommand) -> anyhow::Resul
                 .map_err(status_error)
                 .with_context(|| format!("putting world {:?}", args.name))?
                 .into_inner();
-            Output::from_flag(args.json).print(&world_json(&stored));
+            Output::from_flag(args.json).print(&world_json(&stored))?;
         }
         WorldCommand::Get(args) => {
             let request =
@@ -90,7 +91,7 @@ pub async fn run_world(channel: Channel, command: WorldCommand) -> anyhow::Resul
                 .into_inner();
             let mut shown = world_json(&found);
             shown["occupied_cells"] = json!(found.occupied_cells);
-            Output::from_flag(args.json).print(&shown);
+            Output::from_flag(args.json).print(&shown)?;
         }
     }
     Ok(())
@@ -104,30 +105,23 @@ pub async fn run_worlds(channel: Channel, args: &ListArgs) -> anyhow::Result<()>
         .map_err(status_error)?
         .into_inner()
         .worlds;
-    match Output::from_flag(args.json) {
-        output @ Output::Json => {
-            let worlds: Vec<Value> = worlds.iter().map(world_json).collect();
-            output.print(&json!({ "worlds": worlds }));
-        }
-        Output::Text => {
-            println!(
-                "{:<16} {:>7} {:>9} {:>5} {:>12}  id",
-                "world", "version", "obstacles", "zones", "raster_cells"
-            );
-            for w in &worlds {
-                println!(
-                    "{:<16} {:>7} {:>9} {:>5} {:>12}  {}",
-                    w.name,
-                    w.version,
-                    w.obstacles,
-                    w.zones,
-                    w.raster_cells,
-                    &w.id[..w.id.len().min(12)]
-                );
-            }
-        }
+    let output = Output::from_flag(args.json);
+    if output == Output::Json {
+        let worlds: Vec<Value> = worlds.iter().map(world_json).collect();
+        return output.print(&json!({ "worlds": worlds }));
     }
-    Ok(())
+    let mut table = Table::new(["world", "version", "obstacles", "zones", "raster_cells", "id"]);
+    for w in &worlds {
+        table.row([
+            w.name.clone(),
+            w.version.to_string(),
+            w.obstacles.to_string(),
+            w.zones.to_string(),
+            w.raster_cells.to_string(),
+            w.id.chars().take(12).collect(),
+        ]);
+    }
+    emit(&table.to_string())
 }
 
 /// The request `world put` sends.
