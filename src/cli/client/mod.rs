@@ -14,6 +14,7 @@
 mod build;
 mod classes;
 mod costmap;
+mod health;
 mod options;
 mod path_cost;
 mod progress;
@@ -56,6 +57,9 @@ pub struct ClientArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum ClientCommand {
+    /// Whether the server is serving: overall and per service (exit 1 if
+    /// not).
+    Health(health::HealthArgs),
     /// Upload clips (.bvh, .amc) and skeletons (.asf).
     Upload(upload::UploadArgs),
     /// List every stored clip.
@@ -94,6 +98,7 @@ pub fn run(args: ClientArgs) -> anyhow::Result<()> {
 async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
     let channel = connect(&args).await?;
     match args.command {
+        ClientCommand::Health(a) => health::run(channel, &a).await,
         ClientCommand::Upload(a) => upload::run(channel, &a).await,
         ClientCommand::Clips(a) => classes::run_clips(channel, &a).await,
         ClientCommand::Classes(a) => classes::run_classes(channel, &a).await,
