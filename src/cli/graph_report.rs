@@ -14,7 +14,7 @@ use motioncost::Control;
 use motioncost::capability::envelope::{Envelope, WINDOW_S};
 use motioncost::capability::render_sheet;
 use motioncost::capability::report::{ASYMMETRY_M, BehaviorReport, GraphReport, report};
-use motioncost::costmap::MapLimits;
+use motioncost::costmap::{GridSpec, MapLimits};
 use motioncost::graph::coverage::FramesKept;
 
 #[derive(Debug, Args)]
@@ -44,7 +44,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
     }
     if args.json {
-        let mut value = report_json(&report);
+        let mut value = report_json(&report, &reach_grids_m(&report));
         value["seconds"] = json!(round(seconds, 3));
         Output::Json.print(&value)
     } else {
@@ -63,13 +63,20 @@ fn clips(rows: &[FramesKept]) -> Vec<Value> {
     rows.iter().map(|c| json!({ "clip": c.name, "frames": c.frames, "kept": c.kept })).collect()
 }
 
-fn behavior_json(b: &BehaviorReport) -> Value {
+/// Each behavior's reach map as the JSON gives it: its cells' side and
+/// its own side, meters; `None` for a behavior that cannot loop.
+#[must_use]
+pub fn reach_grids_m(report: &GraphReport) -> Vec<Option<[f64; 2]>> {
+    let sides = |g: GridSpec| [g.cell_size_m, g.cell_size_m * g.cells_x as f64];
+    report.behaviors.iter().map(|b| b.reach_map.as_ref().map(|m| sides(m.grid))).collect()
+}
+
+fn behavior_json(b: &BehaviorReport, reach_grid_m: Option<[f64; 2]>) -> Value {
     let reach: Vec<Value> = b
         .reach
         .iter()
         .map(|r| json!({ "seconds": r.horizon_s, "area_m2": round(r.area_m2, 2), "clipped": r.clipped }))
         .collect();
-    let grid = b.reach_map.as_ref().map(|m| m.grid);
     json!({
         "behavior": b.behavior,
         "frames": b.frames,
@@ -78,8 +85,8 @@ fn behavior_json(b: &BehaviorReport) -> Value {
         "speed_mps": envelope(b.envelopes.map(|e| e.speed_mps)),
         "turn_rate_rad_per_s": envelope(b.envelopes.map(|e| e.turn_rate_rad_per_s)),
         "reach": reach,
-        "reach_cell_m": grid.map(|g| round(g.cell_size_m, 4)),
-        "reach_side_m": grid.map(|g| round(g.cell_size_m * g.cells_x as f64, 2)),
+        "reach_cell_m": reach_grid_m.map(|[cell, _]| round(cell, 4)),
+        "reach_side_m": reach_grid_m.map(|[_, side]| round(side, 2)),
         "truncated": b.truncated,
         "behind_s": b.behind_s.map(|s| round(s, 3)),
         "ahead_s": b.ahead_s.map(|s| round(s, 3)),
@@ -87,9 +94,17 @@ fn behavior_json(b: &BehaviorReport) -> Value {
     })
 }
 
-/// What `graph report --json` prints.
+/// What `graph report --json` prints; `reach_grids_m` as
+/// [`reach_grids_m`] gives them, one per behavior (a report from the
+/// server carries them instead of its maps).
 #[must_use]
-pub fn report_json(report: &GraphReport) -> Value {
+pub fn report_json(report: &GraphReport, reach_grids_m: &[Option<[f64; 2]>]) -> Value {
+    let behaviors: Vec<Value> = report
+        .behaviors
+        .iter()
+        .enumerate()
+        .map(|(i, b)| behavior_json(b, reach_grids_m.get(i).copied().flatten()))
+        .collect();
     json!({
         "class": report.class,
         "fps": report.fps,
@@ -97,12 +112,13 @@ pub fn report_json(report: &GraphReport) -> Value {
         "asymmetry_m": ASYMMETRY_M,
         "clips": clips(&report.clips),
         "dropped_clips": report.dropped_clips,
-        "behaviors": report.behaviors.iter().map(behavior_json).collect::<Vec<_>>(),
+        "behaviors": behaviors,
     })
 }
 
 /// The readable table `graph report` prints by default.
-fn table(report: &GraphReport) -> String {
+#[must_use]
+pub fn table(report: &GraphReport) -> String {
     let (frames, kept) = report.clips.iter().fold((0, 0), |(f, k), c| (f + c.frames, k + c.kept));
     let dropped = if report.dropped_clips.is_empty() {
         "none".to_string()

@@ -7,6 +7,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use serde_json::{Value, json};
 
+use super::graph::summary_json;
 use super::progress::Progress;
 use super::status::status_error;
 use crate::cli::output::{Output, round, warn};
@@ -50,19 +51,6 @@ pub fn build_json(graph: &pb::Graph) -> anyhow::Result<Value> {
         bail!("the server's graph of {:?} has no base graph", graph.class_name);
     };
     let report = graph.report.clone().unwrap_or_default();
-    let behaviors: serde_json::Map<String, Value> = own
-        .behaviors
-        .iter()
-        .map(|b| {
-            let summary = json!({
-                "edges": b.edges,
-                "frames": b.frames,
-                "seconds": round(b.seconds, 3),
-                "top_speed_mps": round(b.top_speed_mps, 3),
-            });
-            (b.name.clone(), summary)
-        })
-        .collect();
     let covered: serde_json::Map<String, Value> = own
         .behaviors
         .iter()
@@ -75,29 +63,19 @@ pub fn build_json(graph: &pb::Graph) -> anyhow::Result<Value> {
         .collect();
     let seconds: serde_json::Map<String, Value> =
         report.seconds.iter().map(|s| (s.stage.clone(), json!(round(s.seconds, 4)))).collect();
-    let mut summary = json!({
-        "class": graph.class_name,
-        "version": graph.version,
-        "fps": own.fps,
-        "window": own.window,
-        "clips": own.clips,
-        "nodes": own.nodes,
-        "edges": own.edges,
-        "transitions": report.transitions_kept,
-        "behaviors": behaviors,
-        "frames": report.frames,
-        "windows": report.windows,
-        "transitions_found": report.transitions_found,
-        "threshold": round(report.threshold_m2, 6),
-        "scc_fraction": round(report.scc_fraction, 4),
-        "coverage": {
-            "behaviors": covered,
-            "clips": clips,
-            "dropped_clips": report.dropped_clips,
-        },
-        "seconds": seconds,
-        "warnings": report.warnings,
-    });
+    // The local `graph build` counts the transitions its build kept.
+    let mut summary = summary_json(&graph.class_name, own);
+    summary["transitions"] = json!(report.transitions_kept);
+    summary["version"] = json!(graph.version);
+    summary["frames"] = json!(report.frames);
+    summary["windows"] = json!(report.windows);
+    summary["transitions_found"] = json!(report.transitions_found);
+    summary["threshold"] = json!(round(report.threshold_m2, 6));
+    summary["scc_fraction"] = json!(round(report.scc_fraction, 4));
+    summary["coverage"] =
+        json!({ "behaviors": covered, "clips": clips, "dropped_clips": report.dropped_clips });
+    summary["seconds"] = Value::Object(seconds);
+    summary["warnings"] = json!(report.warnings);
     if report.thresholds.len() > 1 {
         let per_group: serde_json::Map<String, Value> = report
             .thresholds

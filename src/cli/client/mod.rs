@@ -14,6 +14,7 @@
 mod build;
 mod classes;
 mod costmap;
+mod graph;
 mod health;
 mod options;
 mod path_cost;
@@ -71,6 +72,9 @@ pub enum ClientCommand {
     Class(classes::ClassCommand),
     /// Build a class's motion graph, with progress.
     Build(build::BuildArgs),
+    /// A built class's graph: sizes, behaviors, versions; with
+    /// --capability its capability report, with --png the report's sheet.
+    Graph(graph::GraphArgs),
     /// One behavior's cost map from the server, as `motioncost costmap`.
     Costmap(costmap::CostmapArgs),
     /// Seconds from many start poses to targets, from a CSV file.
@@ -104,6 +108,7 @@ async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
         ClientCommand::Classes(a) => classes::run_classes(channel, &a).await,
         ClientCommand::Class(c) => classes::run_class(channel, c).await,
         ClientCommand::Build(a) => build::run(channel, &a).await,
+        ClientCommand::Graph(a) => graph::run(channel, &a).await,
         ClientCommand::Costmap(a) => costmap::run(channel, &a).await,
         ClientCommand::PathCost(a) => path_cost::run(channel, &a).await,
         ClientCommand::Worlds(a) => worlds::run_worlds(channel, &a).await,
