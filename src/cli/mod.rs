@@ -16,6 +16,7 @@ mod serve_options;
 mod table;
 mod token;
 mod validate;
+mod validate_report;
 
 use std::path::PathBuf;
 

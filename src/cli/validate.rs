@@ -6,15 +6,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use serde_json::{Value, json};
 
 use super::clips::{ClipArg, ReadArgs, load_all};
-use super::output::{Output, emit, round};
+use super::output::{Output, emit};
+use super::validate_report::{Summary, summary_json, table};
 use motioncost::Control;
-use motioncost::costmap::{Algorithm, ExactParams};
+use motioncost::costmap::{Algorithm, ExactParams, GridSpec};
 use motioncost::validation::{
-    ClipSummary, DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, Report, Tally, ValidationParams,
-    check_params, cross_validate, picture, square_grid,
+    DEFAULT_CELL_M, DEFAULT_SIZE_M, EXACT, Event, ValidationParams, check_params, cross_validate,
+    picture, square_grid,
 };
 
 #[derive(Debug, Args)]
@@ -30,8 +30,18 @@ pub struct ValidateArgs {
     pub skeleton: Option<PathBuf>,
     #[command(flatten)]
     pub read: ReadArgs,
-    /// Folds, clips dealt round-robin in the order given (default: one
-    /// clip per fold, leave-one-clip-out).
+    #[command(flatten)]
+    pub validation: ValidationFlags,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How a validation runs and what it draws, for `validate` and `client
+/// validate` alike.
+#[derive(Debug, Clone, Args)]
+pub struct ValidationFlags {
+    /// Folds, clips dealt round-robin in order (default: one clip per
+    /// fold, leave-one-clip-out).
     #[arg(long)]
     pub folds: Option<usize>,
     /// Side of the square map, meters.
@@ -49,8 +59,31 @@ pub struct ValidateArgs {
     /// Write one PNG per validated clip here (`STEM.png`).
     #[arg(long)]
     pub png_dir: Option<PathBuf>,
-    #[arg(long)]
-    pub json: bool,
+}
+
+impl ValidationFlags {
+    /// The square map `--size-m` and `--cell-m` describe.
+    pub fn grid(&self) -> anyhow::Result<GridSpec> {
+        let (size, cell) = (self.size_m, self.cell_m);
+        let Some(grid) = square_grid(size, cell) else {
+            bail!(
+                "--size-m {size} --cell-m {cell}: the map needs positive sizes, a cell within the map"
+            );
+        };
+        Ok(grid)
+    }
+
+    /// The exact search of the map under test.
+    #[must_use]
+    pub fn exact(&self) -> ExactParams {
+        ExactParams { heading_bins: self.heading_bins, min_lattice_m: self.lattice_m, ..EXACT }
+    }
+
+    /// Creates `--png-dir`, if given.
+    pub fn create_png_dir(&self) -> anyhow::Result<()> {
+        let Some(dir) = &self.png_dir else { return Ok(()) };
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+    }
 }
 
 pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
@@ -60,7 +93,8 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
         args.clips.iter().map(|c| ClipArg::parse(c)).collect::<anyhow::Result<Vec<_>>>()?;
     // Refused before the clips are parsed, which can take a while.
     check_params(&params, clip_args.len())?;
-    if args.png_dir.is_some() {
+    let flags = &args.validation;
+    if flags.png_dir.is_some() {
         let mut stems = BTreeSet::new();
         if let Some(dup) =
             clip_args.iter().map(|c| stem(&c.path)).find(|s| !stems.insert(s.clone()))
@@ -68,9 +102,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
             bail!("two clips are named {dup:?}: their pictures would overwrite each other");
         }
     }
-    if let Some(dir) = &args.png_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
+    flags.create_png_dir()?;
     let clips = load_all(&clip_args, args.skeleton.as_deref(), reading)?;
     let mut pictures: Vec<(usize, PathBuf)> = Vec::new();
     let mut failure: Option<anyhow::Error> = None;
@@ -79,7 +111,7 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
             eprintln!("fold {}/{folds}: {held_out} clip(s) held out", fold + 1);
         }
         Event::Validated(result) => {
-            let Some(dir) = &args.png_dir else { return };
+            let Some(dir) = &flags.png_dir else { return };
             let path = dir.join(format!("{}.png", stem(&clip_args[result.index].path)));
             let written = std::fs::File::create(&path)
                 .with_context(|| format!("creating {}", path.display()))
@@ -101,86 +133,21 @@ pub fn run(args: &ValidateArgs) -> anyhow::Result<()> {
     if let Some(e) = failure {
         return Err(e);
     }
-    let summary = report_json(&args.behavior, &report, &pictures);
-    if args.json { Output::Json.print(&summary) } else { emit(&table(&report)) }
+    let summary = Summary::of(&args.behavior, &report, &pictures);
+    if args.json { Output::Json.print(&summary_json(&summary)) } else { emit(&table(&summary)) }
 }
 
 /// The validation these flags describe.
 fn params(args: &ValidateArgs) -> anyhow::Result<ValidationParams> {
-    let (size, cell) = (args.size_m, args.cell_m);
-    let Some(grid) = square_grid(size, cell) else {
-        bail!(
-            "--size-m {size} --cell-m {cell}: the map needs positive sizes, a cell within the map"
-        );
-    };
-    let mut params = ValidationParams::new(&args.behavior, grid);
-    params.folds = args.folds;
+    let flags = &args.validation;
+    let mut params = ValidationParams::new(&args.behavior, flags.grid()?);
+    params.folds = flags.folds;
     params.build.class = "validate".into();
-    params.algorithm = Algorithm::Exact(ExactParams {
-        heading_bins: args.heading_bins,
-        min_lattice_m: args.lattice_m,
-        ..EXACT
-    });
+    params.algorithm = Algorithm::Exact(flags.exact());
     Ok(params)
 }
 
-fn stem(path: &Path) -> String {
+/// A clip's picture's name: its file name without the extension.
+pub fn stem(path: &Path) -> String {
     path.file_stem().map_or_else(|| "clip".into(), |s| s.to_string_lossy().into_owned())
-}
-
-/// The figures of a tally under the JSON's keys.
-fn figures_json(map: &Tally, grassfire: &Tally) -> Value {
-    let (m, g) = (map.figures(), grassfire.figures());
-    json!({
-        "cells": map.cells,
-        "violations": round(m.violations, 4),
-        "tightness": m.tightness.map(|t| round(t, 4)),
-        "grassfire_violations": round(g.violations, 4),
-        "grassfire_tightness": g.tightness.map(|t| round(t, 4)),
-    })
-}
-
-/// What `validate --json` prints.
-#[must_use]
-pub fn report_json(behavior: &str, report: &Report, pictures: &[(usize, PathBuf)]) -> Value {
-    let clip = |c: &ClipSummary| {
-        let mut value = figures_json(&c.map, &c.grassfire);
-        value["clip"] = json!(c.clip);
-        value["fold"] = json!(c.fold);
-        if let Some((_, path)) = pictures.iter().find(|(i, _)| *i == c.index) {
-            value["png"] = json!(path.display().to_string());
-        }
-        value
-    };
-    let skipped: Vec<Value> =
-        report.skipped.iter().map(|s| json!({ "clip": s.clip, "reason": s.reason })).collect();
-    json!({
-        "behavior": behavior,
-        "folds": report.folds,
-        "clips": report.clips.iter().map(clip).collect::<Vec<_>>(),
-        "overall": figures_json(&report.map, &report.grassfire),
-        "skipped": skipped,
-    })
-}
-
-/// The report as an aligned table, overall last, skipped clips below.
-#[must_use]
-pub fn table(report: &Report) -> String {
-    let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
-    let row = |name: &str, map: &Tally, grassfire: &Tally| {
-        let (m, g) = (map.figures(), grassfire.figures());
-        let (mv, mt, gv, gt) = (m.violations, fmt(m.tightness), g.violations, fmt(g.tightness));
-        format!("{name:<14} {:>6}  {mv:>10.3} {mt:>9}  {gv:>10.3} {gt:>9}\n", map.cells)
-    };
-    let mut out = format!("{:<22}  {:<20}  {}\n", "", "cost map", "grassfire");
-    let (clip, cells, v, t) = ("clip", "cells", "violations", "tightness");
-    out += &format!("{clip:<14} {cells:>6}  {v:>10} {t:>9}  {v:>10} {t:>9}\n");
-    for c in &report.clips {
-        out += &row(&c.clip, &c.map, &c.grassfire);
-    }
-    out += &row("overall", &report.map, &report.grassfire);
-    for s in &report.skipped {
-        out += &format!("skipped {}: {}\n", s.clip, s.reason);
-    }
-    out
 }

@@ -22,6 +22,7 @@ mod progress;
 mod query;
 mod status;
 mod upload;
+mod validate;
 mod worlds;
 
 use std::path::{Path, PathBuf};
@@ -75,6 +76,9 @@ pub enum ClientCommand {
     /// A built class's graph: sizes, behaviors, versions; with
     /// --capability its capability report, with --png the report's sheet.
     Graph(graph::GraphArgs),
+    /// Cross-validate a class's behavior against its held-out clips, as
+    /// `motioncost validate`.
+    Validate(validate::ValidateArgs),
     /// One behavior's cost map from the server, as `motioncost costmap`.
     Costmap(costmap::CostmapArgs),
     /// Seconds from many start poses to targets, from a CSV file.
@@ -109,6 +113,7 @@ async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
         ClientCommand::Class(c) => classes::run_class(channel, c).await,
         ClientCommand::Build(a) => build::run(channel, &a).await,
         ClientCommand::Graph(a) => graph::run(channel, &a).await,
+        ClientCommand::Validate(a) => validate::run(channel, &a).await,
         ClientCommand::Costmap(a) => costmap::run(channel, &a).await,
         ClientCommand::PathCost(a) => path_cost::run(channel, &a).await,
         ClientCommand::Worlds(a) => worlds::run_worlds(channel, &a).await,
