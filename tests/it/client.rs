@@ -13,7 +13,7 @@ const WALKS: [&str; 5] = ["15", "16", "17", "18", "29"];
 const RUNS: [&str; 7] = ["35", "36", "41", "43", "51", "53", "55"];
 
 /// Runs the binary off the runtime's threads (the server runs on them).
-async fn motioncost(args: Vec<String>) -> Output {
+pub(crate) async fn motioncost(args: Vec<String>) -> Output {
     tokio::task::spawn_blocking(move || {
         Command::new(env!("CARGO_BIN_EXE_motioncost")).args(&args).output().expect("runs")
     })
@@ -21,19 +21,19 @@ async fn motioncost(args: Vec<String>) -> Output {
     .expect("joins")
 }
 
-async fn succeeds(args: &[String]) -> Output {
+pub(crate) async fn succeeds(args: &[String]) -> Output {
     let out = motioncost(args.to_vec()).await;
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{args:?} failed: {err}");
     out
 }
 
-async fn json(args: &[String]) -> Value {
+pub(crate) async fn json(args: &[String]) -> Value {
     let out = succeeds(args).await;
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e})"))
 }
 
-fn client(server: &TestServer, args: &[&str]) -> Vec<String> {
+pub(crate) fn client(server: &TestServer, args: &[&str]) -> Vec<String> {
     let mut all = vec!["client".to_string(), "--server".into(), server.url()];
     all.extend(args.iter().map(|a| a.to_string()));
     all
@@ -43,7 +43,7 @@ fn clip_paths() -> Vec<PathBuf> {
     WALKS.iter().chain(&RUNS).map(|t| sample(&format!("cmu-16/16_{t}.amc"))).collect()
 }
 
-fn s(p: &Path) -> String {
+pub(crate) fn s(p: &Path) -> String {
     p.to_str().unwrap().to_string()
 }
 

@@ -15,6 +15,7 @@ mod bvh;
 mod capability;
 mod cli;
 mod client;
+mod client_reports;
 mod costmap;
 mod costmap_cmu;
 mod crash;
