@@ -13,8 +13,10 @@ mod output;
 mod query;
 mod serve;
 mod serve_options;
+mod table;
 mod token;
 mod validate;
+mod validate_report;
 
 use std::path::PathBuf;
 
@@ -22,6 +24,7 @@ use clap::{Parser, Subcommand};
 use motioncost::mocap::Limits;
 use motioncost::mocap::files::sidecar_path;
 use motioncost::mocap::labels::names_in;
+pub use output::is_broken_pipe;
 pub use serve::LogFormat;
 
 /// motioncost: physical-capability models from motion capture.

@@ -14,12 +14,15 @@
 mod build;
 mod classes;
 mod costmap;
+mod graph;
+mod health;
 mod options;
 mod path_cost;
 mod progress;
 mod query;
 mod status;
 mod upload;
+mod validate;
 mod worlds;
 
 use std::path::{Path, PathBuf};
@@ -56,6 +59,9 @@ pub struct ClientArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum ClientCommand {
+    /// Whether the server is serving: overall and per service (exit 1 if
+    /// not).
+    Health(health::HealthArgs),
     /// Upload clips (.bvh, .amc) and skeletons (.asf).
     Upload(upload::UploadArgs),
     /// List every stored clip.
@@ -67,6 +73,12 @@ pub enum ClientCommand {
     Class(classes::ClassCommand),
     /// Build a class's motion graph, with progress.
     Build(build::BuildArgs),
+    /// A built class's graph: sizes, behaviors, versions; with
+    /// --capability its capability report, with --png the report's sheet.
+    Graph(graph::GraphArgs),
+    /// Cross-validate a class's behavior against its held-out clips, as
+    /// `motioncost validate`.
+    Validate(validate::ValidateArgs),
     /// One behavior's cost map from the server, as `motioncost costmap`.
     Costmap(costmap::CostmapArgs),
     /// Seconds from many start poses to targets, from a CSV file.
@@ -94,11 +106,14 @@ pub fn run(args: ClientArgs) -> anyhow::Result<()> {
 async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
     let channel = connect(&args).await?;
     match args.command {
+        ClientCommand::Health(a) => health::run(channel, &a).await,
         ClientCommand::Upload(a) => upload::run(channel, &a).await,
         ClientCommand::Clips(a) => classes::run_clips(channel, &a).await,
         ClientCommand::Classes(a) => classes::run_classes(channel, &a).await,
         ClientCommand::Class(c) => classes::run_class(channel, c).await,
         ClientCommand::Build(a) => build::run(channel, &a).await,
+        ClientCommand::Graph(a) => graph::run(channel, &a).await,
+        ClientCommand::Validate(a) => validate::run(channel, &a).await,
         ClientCommand::Costmap(a) => costmap::run(channel, &a).await,
         ClientCommand::PathCost(a) => path_cost::run(channel, &a).await,
         ClientCommand::Worlds(a) => worlds::run_worlds(channel, &a).await,
