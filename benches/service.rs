@@ -249,7 +249,7 @@ fn queries(rng: &mut ChaCha8Rng, first_id: u64, n: usize) -> Vec<pb::PathCostQue
 }
 
 fn batch(queries: Vec<pb::PathCostQuery>) -> pb::PathCostBatch {
-    pb::PathCostBatch { queries, options: None }
+    pb::PathCostBatch { queries, options: None, columns: None }
 }
 
 /// Answers/s of each run: batches made beforehand, sent from a task into

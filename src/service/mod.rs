@@ -6,7 +6,8 @@
 //! then routes the call to its handler ([`clips`], [`graphs`],
 //! [`costmaps`], [`queries`] with [`reach`], [`worlds`]; [`validation`] for
 //! `ValidateClass`'s work), which turns the request into library types
-//! ([`convert`]), opens its [`account`] (its caller's share of the pool,
+//! ([`convert`]; a path-cost batch's rows or columns in
+//! [`path_batch`]), opens its [`account`] (its caller's share of the pool,
 //! its work budget), asks the [`engine`] (store, built graphs, [`cache`],
 //! single [`flight`]s on the work [`pool`]) and answers through
 //! [`describe`] and [`stream`] ([`capability`] gathers a report's maps
@@ -27,6 +28,7 @@ pub mod error;
 pub mod flight;
 pub mod graphs;
 pub mod observe;
+pub mod path_batch;
 pub mod pb;
 pub mod pool;
 pub mod queries;

@@ -11,11 +11,10 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::account::{Account, CallerId};
 use super::cache::ServedMap;
-use super::convert::{
-    Element, in_message, map_request, map_spec, model, named, point, pose, required,
-};
+use super::convert::{in_message, map_request, map_spec, named, point, pose};
 use super::engine::{Engine, ModelRef};
 use super::error::{ServiceError, ServiceResult};
+use super::path_batch::PathBatch;
 use super::pb;
 use super::pb::query_service_server::QueryService;
 use super::reach::answer_reach;
@@ -178,42 +177,32 @@ impl QueryService for Queries {
     }
 }
 
-/// One batch's answers, in order. Queries naming the same model share one
-/// map lookup.
+/// One batch's answers, in order and in the form it came in. Queries
+/// naming the same model share one map lookup.
 async fn answer_batch(
     engine: &Engine,
     account: &Account,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
+    let queries = PathBatch::parse(batch)?;
     if let Some(world) = named_world(engine, batch.options.as_ref()).await? {
-        return answer_in_world(engine, account, batch, &world).await;
+        return answer_in_world(engine, account, batch.options.as_ref(), &queries, &world).await;
     }
-    let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
-    let mut answers = Vec::with_capacity(batch.queries.len());
-    for (index, q) in batch.queries.iter().enumerate() {
-        let at = |field| Element { list: "queries", index, field };
-        let wire = required(&q.model, at("model"))?;
-        let index_of_map = match maps.iter().position(|(m, _)| *m == wire) {
-            Some(i) => i,
-            None => {
-                let model = model(wire, at("model"))?;
-                let request: MapRequest =
-                    map_request(&model.behavior, batch.options.as_ref(), "options")?;
-                maps.push((wire, engine.map_now(account, &model, &request).await?.map));
-                maps.len() - 1
-            }
-        };
-        let start = pose(q.start.as_ref(), at("start"))?;
-        let target = point(q.target.as_ref(), at("target"))?;
-        let seconds = path_cost(&maps[index_of_map].1.outcome.map, start, target)
-            .map_err(|e| ServiceError::invalid(at("start").to_string(), e.to_string()))?;
-        answers.push(pb::PathCostAnswer {
-            id: q.id,
-            seconds: seconds.unwrap_or(0.0),
-            reachable: seconds.is_some(),
-        });
+    let mut maps: Vec<Arc<ServedMap>> = Vec::with_capacity(queries.models.len());
+    for model in &queries.models {
+        let request: MapRequest = map_request(&model.behavior, batch.options.as_ref(), "options")?;
+        maps.push(engine.map_now(account, model, &request).await?.map);
     }
-    Ok(pb::PathCostAnswers { answers })
+    let seconds = queries
+        .queries
+        .iter()
+        .enumerate()
+        .map(|(index, q)| {
+            path_cost(&maps[q.model].outcome.map, q.start, q.target)
+                .map_err(|e| ServiceError::invalid(queries.start_field(index), e.to_string()))
+        })
+        .collect::<ServiceResult<Vec<_>>>()?;
+    Ok(queries.answers(&seconds))
 }
 
 /// One batch's answers in a world: each query from its own start pose, the
@@ -221,25 +210,17 @@ async fn answer_batch(
 async fn answer_in_world(
     engine: &Engine,
     account: &Account,
-    batch: &pb::PathCostBatch,
+    options: Option<&pb::MapOptions>,
+    queries: &PathBatch<'_>,
     world: &WorldRecord,
 ) -> ServiceResult<pb::PathCostAnswers> {
-    let options = batch.options.as_ref();
-    let mut answers = Vec::with_capacity(batch.queries.len());
-    for (index, q) in batch.queries.iter().enumerate() {
-        let at = |field| Element { list: "queries", index, field };
-        let model = model(required(&q.model, at("model"))?, at("model"))?;
-        let start = pose(q.start.as_ref(), at("start"))?;
-        let target = point(q.target.as_ref(), at("target"))?;
-        let request = at_pose(world, options, &model.behavior, start)?;
-        let seconds = engine.path_cost_at(account, &model, &request, target).await?;
-        answers.push(pb::PathCostAnswer {
-            id: q.id,
-            seconds: seconds.unwrap_or(0.0),
-            reachable: seconds.is_some(),
-        });
+    let mut seconds = Vec::with_capacity(queries.queries.len());
+    for q in &queries.queries {
+        let model = &queries.models[q.model];
+        let request = at_pose(world, options, &model.behavior, q.start)?;
+        seconds.push(engine.path_cost_at(account, model, &request, q.target).await?);
     }
-    Ok(pb::PathCostAnswers { answers })
+    Ok(queries.answers(&seconds))
 }
 
 /// A reach-first situation: the checks of every query, then its answer.

@@ -23,6 +23,7 @@ mod fk;
 mod fuzz_corpus;
 mod graph;
 mod graph_scale;
+mod path_columns;
 mod production;
 mod python_client;
 mod reach;

@@ -112,7 +112,8 @@ async fn uploaded_on_one_built_on_another_queried_on_a_third() {
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
     };
-    let batch = pb::PathCostBatch { queries: vec![query], options: small_map().options };
+    let batch =
+        pb::PathCostBatch { queries: vec![query], options: small_map().options, columns: None };
     let mut answers = queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
     let answer = answers.message().await.unwrap().expect("an answer");
     assert!(answer.answers[0].reachable && answer.answers[0].seconds > 0.5, "{answer:?}");

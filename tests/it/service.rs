@@ -311,7 +311,7 @@ async fn path_cost_answers_equal_embed(store: Backend) {
         .collect();
     let batches: Vec<pb::PathCostBatch> = queries
         .chunks(1024)
-        .map(|c| pb::PathCostBatch { queries: c.to_vec(), options: Some(exact()) })
+        .map(|c| pb::PathCostBatch { queries: c.to_vec(), options: Some(exact()), columns: None })
         .collect();
     let mut client = QueryServiceClient::new(channel.clone());
     let mut answers = client.path_cost(tokio_stream::iter(batches)).await.unwrap().into_inner();
@@ -677,7 +677,8 @@ async fn conditioned_maps_and_queries_equal_the_library() {
             target: Some(pb::Point { x_m, y_m }),
         })
         .collect();
-    let batch = pb::PathCostBatch { queries: queries.clone(), options: Some(options) };
+    let batch =
+        pb::PathCostBatch { queries: queries.clone(), options: Some(options), columns: None };
     let mut client = QueryServiceClient::new(channel.clone());
     let mut answers = client.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
     let answers = answers.message().await.unwrap().expect("answers").answers;

@@ -190,7 +190,7 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         start: Some(pb::Pose { x_m: f64::NAN, y_m: 0.0, heading_rad: 0.0 }),
         target: Some(pb::Point { x_m: 1.0, y_m: 0.0 }),
     };
-    let batch = pb::PathCostBatch { queries: vec![nan_start], options: None };
+    let batch = pb::PathCostBatch { queries: vec![nan_start], options: None, columns: None };
     let mut answers =
         queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
     let e = answers.message().await.unwrap_err();
@@ -205,7 +205,7 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
     };
-    let batch = pb::PathCostBatch { queries: vec![good], options: None };
+    let batch = pb::PathCostBatch { queries: vec![good], options: None, columns: None };
     let mut answers =
         queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
     let answer = answers.message().await.unwrap().unwrap().answers[0];

@@ -76,7 +76,7 @@ async fn a_request_over_its_work_budget_is_refused_naming_it_and_leaves_no_trace
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
     };
-    let batch = pb::PathCostBatch { queries: vec![query], options: paper().options };
+    let batch = pb::PathCostBatch { queries: vec![query], options: paper().options, columns: None };
     let mut answers =
         client.queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
     spent_of(&answers.message().await.unwrap_err(), LIMIT);

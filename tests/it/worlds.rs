@@ -311,7 +311,7 @@ async fn a_path_cost_in_a_world_is_the_map_at_its_own_start() {
         }
     }
     assert!(queries.len() >= 15, "{} queries", queries.len());
-    let batch = pb::PathCostBatch { queries, options: Some(in_world("town")) };
+    let batch = pb::PathCostBatch { queries, options: Some(in_world("town")), columns: None };
     let mut client = QueryServiceClient::new(channel);
     let mut answers = client.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
     let answers = answers.message().await.unwrap().expect("answers").answers;
@@ -368,7 +368,11 @@ async fn reach_first_and_select_in_a_world_use_each_actors_map_at_its_pose() {
         start: Some(pb::Pose::default()),
         target: Some(goal),
     };
-    let batch = pb::PathCostBatch { queries: vec![query], options: Some(coarse(in_world("yard"))) };
+    let batch = pb::PathCostBatch {
+        queries: vec![query],
+        options: Some(coarse(in_world("yard"))),
+        columns: None,
+    };
     let mut answers =
         queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
     let cost = answers.message().await.unwrap().expect("answers").answers[0];

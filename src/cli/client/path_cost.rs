@@ -74,6 +74,7 @@ pub async fn run(channel: Channel, args: &PathCostArgs) -> anyhow::Result<()> {
             let batch = pb::PathCostBatch {
                 queries: chunk.iter().map(|q| q.message(&model)).collect(),
                 options: Some(options.clone()),
+                columns: None,
             };
             if tx.send(batch).await.is_err() {
                 break;

@@ -179,7 +179,7 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
         ),
     ] {
         let query = pb::PathCostQuery { model: Some(walk()), ..query };
-        let batch = pb::PathCostBatch { queries: vec![query], options: None };
+        let batch = pb::PathCostBatch { queries: vec![query], options: None, columns: None };
         let mut answers =
             client.queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
         let status = answers.message().await.unwrap_err();
@@ -292,7 +292,7 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
         target: point(1.0, 0.0),
         ..Default::default()
     };
-    let batch = pb::PathCostBatch { queries: vec![query], options: Some(billion) };
+    let batch = pb::PathCostBatch { queries: vec![query], options: Some(billion), columns: None };
     let mut answers =
         client.queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
     let path_status = answers.message().await.unwrap_err();

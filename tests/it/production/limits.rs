@@ -228,7 +228,7 @@ async fn map_memory_and_message_sizes_are_bounded() {
     let queries = (0..100_000)
         .map(|id| pb::PathCostQuery { id, model: Some(walk_model()), ..Default::default() })
         .collect();
-    let big = pb::PathCostBatch { queries, options: None };
+    let big = pb::PathCostBatch { queries, options: None, columns: None };
     let mut client = QueryServiceClient::new(channel.clone());
     let e = match client.path_cost(tokio_stream::iter([big])).await {
         Ok(answers) => answers.into_inner().message().await.unwrap_err(),

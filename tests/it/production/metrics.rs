@@ -113,7 +113,7 @@ async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 2.0, y_m: 0.0 }),
     };
-    let batch = pb::PathCostBatch { queries: vec![query], options: None };
+    let batch = pb::PathCostBatch { queries: vec![query], options: None, columns: None };
     let mut queries = QueryServiceClient::new(channel.clone());
     let mut answers = queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();
     let answered = answers.message().await.unwrap().expect("an answer batch");

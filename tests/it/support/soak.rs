@@ -492,7 +492,7 @@ fn path_batch(rng: &mut impl Rng) -> pb::PathCostBatch {
             target: Some(point(rng, 7.0)),
         })
         .collect();
-    pb::PathCostBatch { queries, options: None }
+    pb::PathCostBatch { queries, options: None, columns: None }
 }
 
 /// An agent walking among one or two running opponents, near a target.

@@ -1,0 +1,151 @@
+//! A path-cost batch in either of its wire forms, checked into one list of
+//! queries, and its answers written back in the form it came in. Rows
+//! (`queries`) name a model each; columns (`columns`) are one packed array
+//! per coordinate for one model, which a numpy client writes as the
+//! arrays' bytes. Errors name the field as the client spelled it:
+//! `queries[3].start.x_m`, or `columns.start_x_m[3]` and a column whose
+//! length differs from `columns.start_x_m`'s.
+
+use super::convert::{Element, model, point, pose, required};
+use super::engine::ModelRef;
+use super::error::{ServiceError, ServiceResult};
+use super::pb;
+use crate::graph::GroundPose;
+
+/// One query, checked: its model (an index into [`PathBatch::models`]),
+/// start pose and target.
+#[derive(Debug, Clone, Copy)]
+pub struct PathQuery {
+    pub model: usize,
+    pub start: GroundPose,
+    pub target: (f64, f64),
+}
+
+/// A batch's queries, checked, and the form its answers go back in.
+#[derive(Debug)]
+pub struct PathBatch<'a> {
+    /// The distinct models the queries name, first use first.
+    pub models: Vec<ModelRef>,
+    pub queries: Vec<PathQuery>,
+    form: Form<'a>,
+}
+
+#[derive(Debug)]
+enum Form<'a> {
+    /// The ids of the rows, in order.
+    Rows(Vec<u64>),
+    /// The columns' ids, empty when the client sent none.
+    Columns(&'a [u64]),
+}
+
+/// The columns of one coordinate each, with their field names.
+const COLUMNS: [&str; 5] =
+    ["start_x_m", "start_y_m", "start_heading_rad", "target_x_m", "target_y_m"];
+
+impl<'a> PathBatch<'a> {
+    /// Checks `batch`: every model named, every coordinate finite, and for
+    /// columns, every column as long as the first.
+    pub fn parse(batch: &'a pb::PathCostBatch) -> ServiceResult<Self> {
+        match &batch.columns {
+            None => Self::rows(&batch.queries),
+            Some(_) if !batch.queries.is_empty() => Err(ServiceError::invalid(
+                "columns",
+                "send the queries as rows (queries) or as columns, not both",
+            )),
+            Some(columns) => Self::columns(columns),
+        }
+    }
+
+    fn rows(rows: &'a [pb::PathCostQuery]) -> ServiceResult<Self> {
+        let mut wires: Vec<&pb::ModelRef> = Vec::new();
+        let mut models = Vec::new();
+        let mut queries = Vec::with_capacity(rows.len());
+        for (index, q) in rows.iter().enumerate() {
+            let at = |field| Element { list: "queries", index, field };
+            let wire = required(&q.model, at("model"))?;
+            let model_index = match wires.iter().position(|m| *m == wire) {
+                Some(i) => i,
+                None => {
+                    models.push(model(wire, at("model"))?);
+                    wires.push(wire);
+                    wires.len() - 1
+                }
+            };
+            let start = pose(q.start.as_ref(), at("start"))?;
+            let target = point(q.target.as_ref(), at("target"))?;
+            queries.push(PathQuery { model: model_index, start, target });
+        }
+        let ids = rows.iter().map(|q| q.id).collect();
+        Ok(Self { models, queries, form: Form::Rows(ids) })
+    }
+
+    fn columns(c: &'a pb::PathCostColumns) -> ServiceResult<Self> {
+        let model = model(required(&c.model, "columns.model")?, "columns.model")?;
+        let values =
+            [&c.start_x_m, &c.start_y_m, &c.start_heading_rad, &c.target_x_m, &c.target_y_m];
+        let n = c.start_x_m.len();
+        let lengths = COLUMNS.iter().zip(values).map(|(name, v)| (*name, v.len()));
+        let ids = (!c.ids.is_empty()).then_some(("ids", c.ids.len()));
+        if let Some((name, len)) = lengths.chain(ids).find(|(_, len)| *len != n) {
+            return Err(ServiceError::invalid(
+                format!("columns.{name}"),
+                format!(
+                    "has {len} values where columns.start_x_m has {n}: every column needs one per query"
+                ),
+            ));
+        }
+        for (name, column) in COLUMNS.iter().zip(values) {
+            if let Some(i) = column.iter().position(|v| !v.is_finite()) {
+                return Err(ServiceError::invalid(
+                    format!("columns.{name}[{i}]"),
+                    format!("{} is not finite", column[i]),
+                ));
+            }
+        }
+        let queries = (0..n)
+            .map(|i| PathQuery {
+                model: 0,
+                start: GroundPose::new(c.start_x_m[i], c.start_y_m[i], c.start_heading_rad[i]),
+                target: (c.target_x_m[i], c.target_y_m[i]),
+            })
+            .collect();
+        Ok(Self { models: vec![model], queries, form: Form::Columns(&c.ids) })
+    }
+
+    /// The field an error about query `index`'s start names:
+    /// `queries[3].start`, or `columns[3].start` for its three columns.
+    pub fn start_field(&self, index: usize) -> String {
+        match self.form {
+            Form::Rows(_) => Element { list: "queries", index, field: "start" }.to_string(),
+            Form::Columns(_) => format!("columns[{index}].start"),
+        }
+    }
+
+    /// The answers, one per query in order (`None`: unreachable), in the
+    /// batch's form.
+    pub fn answers(&self, seconds: &[Option<f64>]) -> pb::PathCostAnswers {
+        debug_assert_eq!(seconds.len(), self.queries.len());
+        match &self.form {
+            Form::Rows(ids) => pb::PathCostAnswers {
+                answers: ids
+                    .iter()
+                    .zip(seconds)
+                    .map(|(&id, s)| pb::PathCostAnswer {
+                        id,
+                        seconds: s.unwrap_or(0.0),
+                        reachable: s.is_some(),
+                    })
+                    .collect(),
+                columns: None,
+            },
+            Form::Columns(ids) => pb::PathCostAnswers {
+                answers: Vec::new(),
+                columns: Some(pb::PathCostAnswerColumns {
+                    ids: ids.to_vec(),
+                    seconds: seconds.iter().map(|s| s.unwrap_or(0.0)).collect(),
+                    reachable: seconds.iter().map(Option::is_some).collect(),
+                }),
+            },
+        }
+    }
+}
