@@ -2,6 +2,7 @@
 """motioncost from Python: upload CMU subject 16, build its motion graph,
 then stream path-cost queries made from numpy arrays over one PathCost call.
 
+    python3 -m pip install ./clients/python
     python3 clients/python/example.py --server 127.0.0.1:50051
 
 Prints what the server answered and exits non-zero on any error or when an
@@ -18,13 +19,13 @@ import time
 from pathlib import Path
 
 try:
-    import grpc
     import numpy as np
+
+    import motioncost
 except ImportError as e:
-    sys.exit(f"error: {e.name} is missing: python3 -m pip install -r {Path(__file__).parent / 'requirements.txt'}")
+    sys.exit(f"error: {e.name} is missing: python3 -m pip install {Path(__file__).parent}")
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
 
 SAMPLES = HERE.parents[1] / "samples" / "cmu-16"
 # The paper's map, the server's default: 15.24 m square, 10 cells a side.
@@ -74,28 +75,12 @@ def make_queries(n: int, seed: int):
     return start, target, local, q
 
 
-def batches(pb, model, ids, start, target, size):
-    for at in range(0, len(ids), size):
-        yield pb.queries_pb2.PathCostBatch(
-            queries=[
-                pb.queries_pb2.PathCostQuery(
-                    id=int(ids[i]),
-                    model=model,
-                    start=pb.common_pb2.Pose(x_m=s[0], y_m=s[1], heading_rad=s[2]),
-                    target=pb.common_pb2.Point(x_m=t[0], y_m=t[1]),
-                )
-                for i, s, t in zip(range(at, at + size), start[at : at + size], target[at : at + size])
-            ]
-        )
-
-
 def check(ok: bool, what: str):
     if not ok:
         raise CheckFailed(what)
 
 
-def check_answers(ids, got_ids, seconds, reachable, local, repeats, top_speed):
-    check(np.array_equal(ids, got_ids), "answer ids echo the query ids in order")
+def check_answers(seconds, reachable, local, repeats, top_speed):
     check(bool(reachable[0]) and 0 <= seconds[0] <= 0.5, f"the start is reachable at once ({seconds[0]:.3f} s)")
     check(not reachable[1], "a target 1 km away is unreachable")
     check(bool(reachable[2]) and seconds[2] > 0, f"3 m ahead is reachable ({seconds[2]:.3f} s)")
@@ -109,7 +94,7 @@ def check_answers(ids, got_ids, seconds, reachable, local, repeats, top_speed):
     far = reachable & (dist > 2 * cell)
     speed = (dist[far] - cell * math.sqrt(2)) / seconds[far]
     check(bool((speed <= 1.5 * top_speed).all()), f"no path beats the top speed {top_speed:.2f} m/s")
-    n, q = len(ids), repeats
+    n, q = len(seconds), repeats
     same = (reachable[4 : 4 + q] == reachable[n - q :]) & (
         ~reachable[4 : 4 + q] | np.isclose(seconds[4 : 4 + q], seconds[n - q :], atol=1e-6)
     )
@@ -117,29 +102,17 @@ def check_answers(ids, got_ids, seconds, reachable, local, repeats, top_speed):
 
 
 def run(args) -> None:
-    import motioncost_client as mc
-
-    t = args.timeout_s
-    channel, api = mc.connect(args.server)
+    client = motioncost.Client(args.server, timeout_s=args.timeout_s)
     print(f"connected to {args.server}")
-    asf = mc.upload(api.clips, args.samples / "16.asf", mc.clips_pb2.CLIP_FORMAT_ASF, timeout=t).clip
+    # 16_35 carries its frame ranges in 16_35.amc.labels; 16_15 is all walk.
+    asf, run_clip = client.upload(args.samples / "16.asf", args.samples / "16_35.amc")
     print(f"uploaded {asf.name}: skeleton {asf.id[:12]}, {asf.joints} joints, unit {asf.unit}")
-    ranges = (args.samples / "16_35.amc.labels").read_text()
-    amc = mc.clips_pb2.CLIP_FORMAT_AMC
-    run_clip = mc.upload(api.clips, args.samples / "16_35.amc", amc, skeleton_id=asf.id, label_ranges=ranges, timeout=t).clip
-    walk_clip = mc.upload(api.clips, args.samples / "16_15.amc", amc, skeleton_id=asf.id, labels=["walk"], timeout=t).clip
+    walk_clip = client.upload(args.samples / "16_15.amc", labels=["walk"])[0]
     for c in (run_clip, walk_clip):
         print(f"uploaded {c.name}: {c.frames} frames, {c.duration_s:.1f} s, height {c.height_m:.2f} m, labels {list(c.labels)} {c.label_ranges.split()}")
-    clips = [mc.graphs_pb2.ClassClip(clip_id=c.id) for c in (run_clip, walk_clip)]
-    cls = api.graphs.PutClass(mc.graphs_pb2.PutClassRequest(**{"class": mc.graphs_pb2.AgentClass(name=args.class_name, clips=clips)}), timeout=t)
+    cls = client.put_class(args.class_name, [run_clip, walk_clip])
     print(f"class {cls.name} version {cls.version} (built version {cls.built_version})")
-    graph = None
-    for event in api.graphs.BuildGraph(mc.graphs_pb2.BuildGraphRequest(class_name=cls.name), timeout=t):
-        if event.HasField("progress"):
-            print_progress(event.progress)
-        else:
-            graph = event.graph
-    check(graph is not None, "the build ends with the graph")
+    graph = client.build(cls.name, progress=print_progress)
     g = graph.graphs[0]
     behaviors = {b.name: b for b in g.behaviors}
     print(f"built {graph.class_name} v{graph.version}: {g.nodes} nodes, {g.edges} edges, "
@@ -147,15 +120,12 @@ def run(args) -> None:
     check(args.behavior in behaviors, f"the graph has behavior {args.behavior!r}")
 
     start, target, local, repeats = make_queries(args.queries, args.seed)
-    ids = np.arange(1, args.queries + 1, dtype=np.uint64)
-    model = mc.common_pb2.ModelRef(class_name=cls.name, behavior=args.behavior)
+    model = motioncost.Model(cls.name, args.behavior)
     began = time.perf_counter()
-    answers = [a for out in api.queries.PathCost(batches(mc, model, ids, start, target, args.batch), timeout=t) for a in out.answers]
+    seconds = client.path_cost(model, start, target, batch_size=args.batch)
     elapsed = time.perf_counter() - began
-    got_ids = np.array([a.id for a in answers], dtype=np.uint64)
-    seconds = np.array([a.seconds for a in answers])
-    reachable = np.array([a.reachable for a in answers], dtype=bool)
-    check(len(answers) == args.queries, f"{len(answers)} answers to {args.queries} queries")
+    reachable = ~np.isnan(seconds)
+    check(len(seconds) == args.queries, f"{len(seconds)} answers to {args.queries} queries")
     times = seconds[reachable]
     check(times.size > 0, "some targets are reachable")
     n_batches = -(-args.queries // args.batch)
@@ -165,19 +135,19 @@ def run(args) -> None:
           f"mean {times.mean():.2f}, max {times.max():.2f}")
     print(f"start itself {seconds[0]:.2f} s, 3 m ahead {seconds[2]:.2f} s, 6 m ahead "
           + (f"{seconds[3]:.2f} s" if reachable[3] else "unreachable") + (", 1 km away " + ("reachable!" if reachable[1] else "unreachable")))
-    check_answers(ids, got_ids, seconds, reachable, local, repeats, behaviors[args.behavior].top_speed_mps)
-    channel.close()
+    check_answers(seconds, reachable, local, repeats, behaviors[args.behavior].top_speed_mps)
+    client.close()
 
 
 _last_phase = {"phase": None, "step": -1}
 
 
-def print_progress(progress) -> None:
+def print_progress(phase: str, fraction: float) -> None:
     """One line per phase and per quarter of it."""
-    step = min(4, int(progress.fraction * 4 + 1e-9))
-    if progress.phase != _last_phase["phase"] or step > _last_phase["step"]:
-        _last_phase.update(phase=progress.phase, step=step)
-        print(f"  build: {progress.phase} {progress.fraction:.0%}", flush=True)
+    step = min(4, int(fraction * 4 + 1e-9))
+    if phase != _last_phase["phase"] or step > _last_phase["step"]:
+        _last_phase.update(phase=phase, step=step)
+        print(f"  build: {phase} {fraction:.0%}", flush=True)
 
 
 def main(argv=None) -> int:
@@ -187,17 +157,10 @@ def main(argv=None) -> int:
     except CheckFailed as e:
         print(f"check failed: {e}", file=sys.stderr)
         return 1
-    except grpc.FutureTimeoutError:
-        print(f"error: no server answers at {args.server}", file=sys.stderr)
+    except motioncost.MotionCostError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 1
-    except Exception as e:  # grpc.RpcError, a timeout, a missing package
-        code = getattr(e, "code", None)
-        if callable(code):
-            print(f"error: {code().name}: {e.details()}", file=sys.stderr)
-        else:
-            print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
-    print("checks passed: ids in order, start ~0 s, off-map unreachable, speeds plausible, pose-invariant")
+    print("checks passed: start ~0 s, off-map unreachable, speeds plausible, pose-invariant")
     return 0
 
 

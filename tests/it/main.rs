@@ -26,6 +26,7 @@ mod graph_scale;
 mod path_columns;
 mod production;
 mod python_client;
+mod python_package;
 mod reach;
 mod replicas;
 mod rig;

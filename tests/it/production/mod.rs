@@ -8,4 +8,4 @@ mod limits;
 mod metrics;
 mod shutdown;
 mod soak;
-mod tls;
+pub mod tls;

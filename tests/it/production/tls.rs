@@ -6,7 +6,8 @@
 use motioncost::service::pb::{self, clip_service_client::ClipServiceClient};
 use motioncost::service::{Config, Options};
 use rcgen::{
-    BasicConstraints, CertificateParams, CertifiedIssuer, ExtendedKeyUsagePurpose, IsCa, KeyPair,
+    BasicConstraints, CertificateParams, CertifiedIssuer, DnType, ExtendedKeyUsagePurpose, IsCa,
+    KeyPair,
 };
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Identity, ServerTlsConfig};
 use tonic_health::pb::health_check_response::ServingStatus;
@@ -36,6 +37,7 @@ pub fn new_pki() -> Pki {
     let leaf = |usage: ExtendedKeyUsagePurpose| {
         let names = vec!["localhost".to_string(), "127.0.0.1".to_string()];
         let mut params = CertificateParams::new(names).unwrap();
+        params.distinguished_name.push(DnType::CommonName, "localhost");
         params.extended_key_usages.push(usage);
         let key = KeyPair::generate().unwrap();
         let cert = params.signed_by(&key, &ca).unwrap();

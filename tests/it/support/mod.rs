@@ -3,8 +3,9 @@
 //! library ([`library`]), the process's peak memory, the server in
 //! process ([`server`]) and two callers of it with tokens of their own
 //! ([`callers`]), the real binary as a child ([`process`]) and mixed
-//! traffic against it ([`soak`], through [`client`]), and fresh
-//! PostgreSQL databases ([`postgres`]).
+//! traffic against it ([`soak`], through [`client`]), fresh
+//! PostgreSQL databases ([`postgres`]), and an interpreter with the Python
+//! package installed ([`python`]).
 #![allow(dead_code)]
 
 pub mod callers;
@@ -13,6 +14,7 @@ pub mod geodesic;
 pub mod library;
 pub mod postgres;
 pub mod process;
+pub mod python;
 pub mod rig;
 pub mod server;
 pub mod soak;
