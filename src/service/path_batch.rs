@@ -32,8 +32,8 @@ pub struct PathBatch<'a> {
 
 #[derive(Debug)]
 enum Form<'a> {
-    /// The ids of the rows, in order.
-    Rows(Vec<u64>),
+    /// The rows, for their ids.
+    Rows(&'a [pb::PathCostQuery]),
     /// The columns' ids, empty when the client sent none.
     Columns(&'a [u64]),
 }
@@ -75,8 +75,7 @@ impl<'a> PathBatch<'a> {
             let target = point(q.target.as_ref(), at("target"))?;
             queries.push(PathQuery { model: model_index, start, target });
         }
-        let ids = rows.iter().map(|q| q.id).collect();
-        Ok(Self { models, queries, form: Form::Rows(ids) })
+        Ok(Self { models, queries, form: Form::Rows(rows) })
     }
 
     fn columns(c: &'a pb::PathCostColumns) -> ServiceResult<Self> {
@@ -126,12 +125,12 @@ impl<'a> PathBatch<'a> {
     pub fn answers(&self, seconds: &[Option<f64>]) -> pb::PathCostAnswers {
         debug_assert_eq!(seconds.len(), self.queries.len());
         match &self.form {
-            Form::Rows(ids) => pb::PathCostAnswers {
-                answers: ids
+            Form::Rows(rows) => pb::PathCostAnswers {
+                answers: rows
                     .iter()
                     .zip(seconds)
-                    .map(|(&id, s)| pb::PathCostAnswer {
-                        id,
+                    .map(|(q, s)| pb::PathCostAnswer {
+                        id: q.id,
                         seconds: s.unwrap_or(0.0),
                         reachable: s.is_some(),
                     })

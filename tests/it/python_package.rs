@@ -32,9 +32,12 @@ fn pytest_suite_passes_against_live_servers() {
     // Shown with `cargo test --release --test it python_package -- --nocapture`.
     println!("{}", out.stdout);
     assert!(out.success, "pytest failed:\n--- stdout\n{}\n--- stderr\n{}", out.stdout, out.stderr);
-    let summary = out.stdout.lines().rev().find(|l| l.contains(" passed")).unwrap_or_else(|| {
-        panic!("no pytest summary in:\n{}\n{}", out.stdout, out.stderr)
-    });
+    let summary = out
+        .stdout
+        .lines()
+        .rev()
+        .find(|l| l.contains(" passed"))
+        .unwrap_or_else(|| panic!("no pytest summary in:\n{}\n{}", out.stdout, out.stderr));
     assert!(
         !summary.contains("skipped") && !summary.contains("deselected"),
         "the suite must run every test: {summary}"

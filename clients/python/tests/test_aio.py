@@ -62,6 +62,8 @@ def test_asyncio_stream_error_and_reuse(server):
             async with client.path_cost_stream("nobody:run") as pc:
                 with pytest.raises(motioncost.MotionCostError) as e:
                     await pc(*queries(4, seed=7))
+                with pytest.raises(RuntimeError, match="closed"):
+                    await pc(*queries(4, seed=7))
             return after - before, e.value
 
     calls, error = asyncio.run(main())

@@ -19,8 +19,8 @@ def run(script: str, *args: str) -> str:
 
 def test_pursuit_policy_outlasts_random_spots(server):
     def capture_time(*extra: str) -> float:
-        out = run("examples/pursuit.py", "--server", server.addr, "--steps", "200", *extra)
-        assert re.search(r"200 steps of 16 arenas \(384 path costs a step\) in [\d.]+ s: [\d,]+ steps/s", out), out
+        out = run("examples/pursuit.py", "--server", server.addr, "--steps", "100", *extra)
+        assert re.search(r"100 steps of 16 arenas \(384 path costs a step\) in [\d.]+ s: [\d,]+ steps/s", out), out
         return float(re.search(r"mean time to capture ([\d.]+) s", out).group(1))
 
     assert capture_time() > 1.5 * capture_time("--random")

@@ -103,6 +103,12 @@ def test_map_options_as_keywords_or_an_object(client):
     np.testing.assert_array_equal(bigger, client.path_cost("soldier:run", starts, targets, options=options))
     grassfire = client.path_cost("soldier:run", starts, targets, options=options, algorithm="grassfire")
     assert not np.array_equal(grassfire, bigger)
+    # Current motion conditions the map; a speed no frame shows is refused.
+    moving = client.path_cost("soldier:run", starts, targets, speed=3.0)
+    assert np.isnan(moving[0]) and not np.isnan(moving[1])
+    with pytest.raises(motioncost.MotionCostError) as e:
+        client.path_cost("soldier:run", starts, targets, speed=20.0)
+    assert e.value.code.name == "INVALID_ARGUMENT" and "20.00" in e.value.message
 
 
 def test_bad_arrays_and_options_are_refused_before_sending(client):
@@ -184,3 +190,22 @@ def test_reach_first_and_select(client):
     with pytest.raises(motioncost.MotionCostError) as e:
         client.select("soldier/wounded", (0.0, 0.0, 0.0), (6.0, 0.0), ["walk", "run"], options=small)
     assert e.value.code.name == "FAILED_PRECONDITION" and "run" in e.value.message, "wounded cannot run"
+
+
+def test_path_cost_in_a_stored_world(client):
+    from motioncost.v1 import common_pb2, worlds_pb2
+
+    wall = common_pb2.Polygon(vertices=[common_pb2.Point(x_m=x, y_m=y) for x, y in [(2, -4), (2.5, -4), (2.5, 4), (2, 4)]])
+    stored = client.stubs.worlds.PutWorld(
+        worlds_pb2.PutWorldRequest(name="py-wall", content=worlds_pb2.WorldContent(obstacles=[wall])),
+        metadata=client.metadata,
+    )
+    starts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    targets = np.array([[4.0, 0.0], [-1.5, 0.0], [7.0, 0.0]])
+    open_ground = client.path_cost("soldier:run", starts, targets)
+    walled = client.path_cost("soldier:run", starts, targets, world=f"py-wall@{stored.version}")
+    assert not np.isnan(open_ground).any()
+    assert np.isnan(walled[0]) or walled[0] > open_ground[0] + 0.2, "the wall is in the way"
+    assert walled[2] == pytest.approx(open_ground[2], abs=0.1), "beyond the wall, nothing is in the way"
+    with pytest.raises(ValueError, match="NAME"):
+        client.path_cost("soldier:run", starts, targets, world="py-wall@0")

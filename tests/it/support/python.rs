@@ -7,8 +7,9 @@
 //! `clients/python/requirements.txt` changes) with those pinned
 //! requirements from PyPI, so that `cargo test` passes on a machine whose
 //! Python has no packages. `MOTIONCOST_PYTHON` names an interpreter that
-//! already has them instead. The package itself is built and installed
-//! into it once per test run (its build hook generates the stubs from
+//! already has them instead (a virtual environment's: the package is
+//! installed into it). The package itself is built and installed into the
+//! interpreter once per test run (its build hook generates the stubs from
 //! `proto/`), so the tests always run today's sources. Nothing here skips:
 //! without a Python it fails and says what is missing.
 

@@ -19,7 +19,6 @@ from ._types import (
     ActorLike,
     CostMap,
     MapOptions,
-    Model,
     ModelLike,
     Reach,
     Selection,
@@ -432,6 +431,7 @@ class PathCostStream:
                 k = min(size, n - at)
                 out[at : at + k] = _wire.seconds_of(next(self._call), k)
         except StopIteration:
+            self._closed = True
             raise MotionCostError(grpc.StatusCode.UNAVAILABLE, "the server ended the path-cost stream") from None
         except grpc.RpcError as e:
             self._closed = True

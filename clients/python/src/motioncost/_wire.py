@@ -20,7 +20,6 @@ import numpy.typing as npt
 
 from ._types import (
     CostMap,
-    MapOptions,
     Model,
     Reach,
     ReachCell,

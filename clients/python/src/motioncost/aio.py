@@ -328,6 +328,7 @@ class PathCostStream:
         self._client = client
         self._writer = writer
         self._call: Any = None
+        self._failed = False
 
     async def __aenter__(self) -> PathCostStream:
         self._call = self._client._path_cost(metadata=self._client.metadata)
@@ -340,6 +341,8 @@ class PathCostStream:
         self, starts: npt.ArrayLike, targets: npt.ArrayLike, model: ModelLike | None = None
     ) -> npt.NDArray[np.float64]:
         """See `motioncost.PathCostStream.__call__`."""
+        if self._failed:
+            raise RuntimeError("this path-cost stream is closed")
         if self._call is None:
             raise RuntimeError("open the stream with `async with client.path_cost_stream(…) as pc`")
         s, t = _wire.queries(starts, targets)
@@ -353,10 +356,12 @@ class PathCostStream:
             for at in range(0, n, size):
                 answers = await self._call.read()
                 if answers is grpc.aio.EOF:
+                    self._failed = True
                     raise MotionCostError(grpc.StatusCode.UNAVAILABLE, "the server ended the path-cost stream")
                 k = min(size, n - at)
                 out[at : at + k] = _wire.seconds_of(answers, k)
         except grpc.RpcError as e:
+            self._failed = True
             raise from_rpc_error(e) from None
         return out
 
