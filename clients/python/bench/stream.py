@@ -5,7 +5,7 @@ timed tests):
 - `path_cost_stream` round trip for 64 queries: p50 and p99 over
   `--rounds` steps on one open stream (blocking and asyncio clients);
 - `path_cost` throughput: `--queries` (1M) queries in batches of 4096 over
-  one call, answers/s;
+  one call, answers/s (blocking, then asyncio);
 - the same queries as rows (one PathCostQuery message each, the form
   before columns) for comparison, on a tenth of them.
 
@@ -67,6 +67,13 @@ async def aio_round_trips(server: str, model: str, rounds: int) -> list[float]:
     return times
 
 
+async def aio_answers_per_s(server: str, token, model: str, starts, targets, batch: int) -> float:
+    async with motioncost.aio.Client(server, token=token, timeout_s=600) as client:
+        began = time.perf_counter()
+        seconds = await client.path_cost(model, starts, targets, batch_size=batch)
+        return len(seconds) / (time.perf_counter() - began)
+
+
 def rows_answers_per_s(client: motioncost.Client, model: str, starts, targets, batch: int) -> float:
     """The row form, through the generated stub: a message per query."""
     m = motioncost.Model.parse(model).to_pb()
@@ -124,6 +131,8 @@ def main() -> None:
             + ", ".join(f"{r:,.0f}" for r in rates)
             + f" answers/s (best {max(rates):,.0f}); {np.isnan(seconds).mean():.0%} unreachable"
         )
+        rate = asyncio.run(aio_answers_per_s(args.server, args.token, args.model, starts, targets, args.batch))
+        print(f"aio path_cost (a batch once the last is answered), {args.queries} queries: {rate:,.0f} answers/s")
         n = max(1, args.queries // 10)
         rows = rows_answers_per_s(client, args.model, starts[:n], targets[:n], args.batch)
         print(f"rows (a message per query), {n} queries in batches of {args.batch}: {rows:,.0f} answers/s")

@@ -61,6 +61,35 @@ def test_a_token_goes_on_every_call(auth_server):
     assert error.code.name == "UNAUTHENTICATED", error
 
 
+def test_asyncio_refusals_keep_their_code(auth_server):
+    """grpc.aio turns a write that meets a just-ended call into INTERNAL
+    (grpc/grpc#36066); the client writes only once the call is open, so
+    every refusal arrives as what the server said."""
+    server, _ = auth_server
+
+    async def main():
+        codes = []
+        async with motioncost.aio.Client(server.addr) as client:
+            for _ in range(40):
+                for call in (
+                    lambda: client.path_cost("soldier:run", *ONE),
+                    lambda: client.reach_first(("soldier:run", (0, 0, 0)), [("soldier:walk", (3, 0, 0))]),
+                ):
+                    try:
+                        await call()
+                    except motioncost.MotionCostError as e:
+                        codes.append(e.code.name)
+                try:
+                    async with client.path_cost_stream("soldier:run") as pc:
+                        await pc(*ONE)
+                except motioncost.MotionCostError as e:
+                    codes.append(e.code.name)
+        return codes
+
+    codes = asyncio.run(main())
+    assert codes == ["UNAUTHENTICATED"] * 120, sorted(set(codes))
+
+
 def test_tls_with_a_ca_file(tls_server):
     server, ca = tls_server
     port = server.addr.rsplit(":", 1)[1]

@@ -31,4 +31,5 @@ def test_benchmark_prints_its_figures(server):
     assert re.search(r"^path_cost_stream, 64 queries, 50 round trips: p50 [\d.]+ ms, p99 [\d.]+ ms", out, re.M), out
     assert re.search(r"^aio path_cost_stream, 64 queries", out, re.M), out
     assert re.search(r"^path_cost, 20000 queries in batches of 4096: [\d,]+ answers/s", out, re.M), out
+    assert re.search(r"^aio path_cost \(a batch once the last is answered\), 20000 queries: [\d,]+ answers/s", out, re.M), out
     assert re.search(r"^rows \(a message per query\), 2000 queries", out, re.M), out

@@ -43,13 +43,18 @@ def _field(trailers: Any) -> str | None:
     return None
 
 
-def from_rpc_error(e: grpc.RpcError) -> MotionCostError:
-    """The exception for a failed call (sync or asyncio)."""
-    code = e.code() if callable(getattr(e, "code", None)) else grpc.StatusCode.UNKNOWN
-    details = e.details() if callable(getattr(e, "details", None)) else str(e)
-    trailers = e.trailing_metadata() if callable(getattr(e, "trailing_metadata", None)) else None
+def error(code: grpc.StatusCode, details: str | None, trailers: Any) -> MotionCostError:
+    """The exception for a call that ended with `code`."""
     try:
         field = _field(trailers)
     except Exception:  # a malformed trailer: the code and message still say what happened
         field = None
     return MotionCostError(code, details or "", field)
+
+
+def from_rpc_error(e: grpc.RpcError) -> MotionCostError:
+    """The exception for a failed call (sync or asyncio)."""
+    code = e.code() if callable(getattr(e, "code", None)) else grpc.StatusCode.UNKNOWN
+    details = e.details() if callable(getattr(e, "details", None)) else str(e)
+    trailers = e.trailing_metadata() if callable(getattr(e, "trailing_metadata", None)) else None
+    return error(code, details, trailers)

@@ -6,6 +6,12 @@
             seconds = await pc(starts, targets)
 
 Arguments, answers and errors are those of the blocking client.
+
+Streams here write a message only once the server has answered the one
+before it (and the call's headers are in): grpc.aio reports a write that
+meets a call the server has just ended as INTERNAL "Internal error from
+Core" in place of the server's status (grpc/grpc#36066), so a refused
+token or a bad batch would lose its code and field if writes ran ahead.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import numpy.typing as npt
 
 from . import _wire
 from ._client import CHANNEL_OPTIONS, PATH_COST_METHOD, channel_target, metadata_for
-from ._errors import MotionCostError, from_rpc_error
+from ._errors import MotionCostError, error, from_rpc_error
 from ._types import (
     ActorLike,
     CostMap,
@@ -47,6 +53,35 @@ from .v1 import (
 )
 
 __all__ = ["Client", "PathCostStream"]
+
+
+async def _opened(call: Any) -> None:
+    """Waits for a streaming call's headers; raises the server's refusal
+    (a bad token, an unknown method) if it sent its status at once."""
+    await call.initial_metadata()
+    if call.done():
+        code = await call.code()
+        if code != grpc.StatusCode.OK:
+            raise error(code, await call.details(), await call.trailing_metadata())
+
+
+async def _answer(call: Any, request: Any) -> Any:
+    """Writes `request` on an open call and reads its one answer."""
+    await call.write(request)
+    answer = await call.read()
+    if answer is grpc.aio.EOF:
+        code = await call.code()
+        if code != grpc.StatusCode.OK:
+            raise error(code, await call.details(), await call.trailing_metadata())
+        raise MotionCostError(grpc.StatusCode.UNAVAILABLE, "the server ended the stream without an answer")
+    return answer
+
+
+async def _finish(call: Any) -> None:
+    """Half-closes an open call and waits for the server to end it."""
+    await call.done_writing()
+    if await call.read() is not grpc.aio.EOF:
+        raise MotionCostError(grpc.StatusCode.DATA_LOSS, "the server answered more than it was asked")
 
 
 class Stubs:
@@ -120,17 +155,18 @@ class Client:
         if len(s) == 0:
             return out
         writer = _wire.BatchWriter(m, map_options(options, map_keywords).to_pb(world_ref(world)))
-        at = 0
+        call = self._path_cost(timeout=self.timeout_s, metadata=self.metadata)
         try:
-            call = self._path_cost(writer.batches(s, t, batch_size), timeout=self.timeout_s, metadata=self.metadata)
-            async for answers in call:
-                k = min(batch_size, len(s) - at)
-                out[at : at + k] = _wire.seconds_of(answers, k)
-                at += k
+            await _opened(call)
+            for at in range(0, len(s), batch_size):
+                answers = await _answer(call, writer.batch(s[at : at + batch_size], t[at : at + batch_size]))
+                out[at : at + batch_size] = _wire.seconds_of(answers, min(batch_size, len(s) - at))
+            await _finish(call)
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
-        if at != len(s):
-            raise MotionCostError(grpc.StatusCode.DATA_LOSS, f"the server answered {at} of {len(s)} queries")
+        finally:
+            if not call.done():  # an answer that made no sense
+                call.cancel()
         return out
 
     def path_cost_stream(
@@ -199,13 +235,14 @@ class Client:
             max_cells,
             png,
         )
+        call = self.stubs.queries.ReachFirst(timeout=self.timeout_s, metadata=self.metadata)
         try:
-            call = self.stubs.queries.ReachFirst(iter([request]), timeout=self.timeout_s, metadata=self.metadata)
-            async for answer in call:
-                return _wire.reach(answer)
+            await _opened(call)
+            answer = await _answer(call, request)
+            await _finish(call)
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
-        raise MotionCostError(grpc.StatusCode.DATA_LOSS, "the server ended ReachFirst without an answer")
+        return _wire.reach(answer)
 
     async def select(
         self,
@@ -332,6 +369,11 @@ class PathCostStream:
 
     async def __aenter__(self) -> PathCostStream:
         self._call = self._client._path_cost(metadata=self._client.metadata)
+        try:
+            await _opened(self._call)
+        except MotionCostError:
+            self._failed = True
+            raise
         return self
 
     async def __aexit__(self, *exc: object) -> None:
@@ -352,17 +394,14 @@ class PathCostStream:
         size = _wire.DEFAULT_BATCH
         try:
             for at in range(0, n, size):
-                await self._call.write(self._writer.batch(s[at : at + size], t[at : at + size], model=m))
-            for at in range(0, n, size):
-                answers = await self._call.read()
-                if answers is grpc.aio.EOF:
-                    self._failed = True
-                    raise MotionCostError(grpc.StatusCode.UNAVAILABLE, "the server ended the path-cost stream")
-                k = min(size, n - at)
-                out[at : at + k] = _wire.seconds_of(answers, k)
+                answers = await _answer(self._call, self._writer.batch(s[at : at + size], t[at : at + size], model=m))
+                out[at : at + size] = _wire.seconds_of(answers, min(size, n - at))
         except grpc.RpcError as e:
             self._failed = True
             raise from_rpc_error(e) from None
+        except MotionCostError:
+            self._failed = True
+            raise
         return out
 
     async def close(self) -> None:
