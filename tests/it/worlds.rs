@@ -461,7 +461,8 @@ async fn the_cli_puts_lists_and_maps_in_worlds_as_the_local_command_does() {
     ]))
     .await;
     let keys: Vec<&str> = put.as_object().unwrap().keys().map(String::as_str).collect();
-    assert_eq!(keys, ["id", "name", "obstacles", "raster_cells", "version", "zones"]);
+    // The keys, in its order (JSON keeps the order written).
+    assert_eq!(keys, ["name", "version", "id", "obstacles", "zones", "raster_cells"]);
     assert_eq!(
         (&put["name"], &put["version"], &put["obstacles"]),
         (&"yard".into(), &1.into(), &2.into())
