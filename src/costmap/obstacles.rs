@@ -75,6 +75,10 @@ pub struct Environment {
 pub const DEFAULT_CLEARANCE_M: f64 = 0.25;
 /// Largest clearance a request may ask for, meters.
 pub const MAX_CLEARANCE_M: f64 = 2.0;
+/// Largest clearance in cells of a raster or of the grid's blocked cells:
+/// each step tests the cells of its capsule's box, so a clearance of many
+/// fine cells would cost every step thousands of tests.
+pub const MAX_CLEARANCE_CELLS: f64 = 32.0;
 
 /// Most zones any request may hold: a zone is one bit of a `u64`.
 const ZONE_BITS: usize = 64;
@@ -191,13 +195,16 @@ impl LocalEnvironment {
                     let mine = |c: i64, r: i64| {
                         c >= 0 && r >= 0 && cells.contains(&[c as usize, r as usize])
                     };
-                    let start = grid_units(grid, origin);
-                    if squares_near(start, start, clearance / grid.cell_size_m, mine) {
+                    let (start, k) = (grid_units(grid, origin), clearance / grid.cell_size_m);
+                    check_clearance_cells(k, &field)?;
+                    let size = [grid.cells_x as i64, grid.cells_y as i64];
+                    if squares_near(start, start, k, size, mine) {
                         return Err(CostMapError::StartInsideObstacle { obstacle: i });
                     }
                 }
                 Obstacle::Raster(raster) => {
                     let local = LocalRaster::new(raster, s);
+                    check_clearance_cells(clearance / raster.resolution_m(), &field)?;
                     if local.hit_by(origin, origin, clearance) {
                         return Err(CostMapError::StartInsideObstacle { obstacle: i });
                     }
@@ -264,14 +271,9 @@ impl LocalEnvironment {
         }
         let g = &self.grid;
         if self.clearance > 0.0 {
-            let (n, row_len) = ([g.cells_x as i64, g.cells_y as i64], g.cells_x);
-            let set = |c: i64, r: i64| {
-                (0..n[0]).contains(&c)
-                    && (0..n[1]).contains(&r)
-                    && self.blocked[r as usize * row_len + c as usize]
-            };
-            let k = self.clearance / g.cell_size_m;
-            return squares_near(grid_units(g, a), grid_units(g, b), k, set);
+            let set = |c: i64, r: i64| self.blocked[r as usize * g.cells_x + c as usize];
+            let (k, size) = (self.clearance / g.cell_size_m, [g.cells_x as i64, g.cells_y as i64]);
+            return squares_near(grid_units(g, a), grid_units(g, b), k, size, set);
         }
         let inv = 1.0 / g.cell_size_m;
         // Cell coordinates: cell (c, r) spans [c, c + 1) × [r, r + 1).
@@ -439,20 +441,23 @@ fn segments_within(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2], r2: f64) 
 
 /// Whether the segment `ab`, in units where squares are whole cells
 /// (`(c, r)` spans `[c, c + 1] × [r, r + 1]`), comes within `k` of a
-/// square that `set` holds: every square in the capsule's box is tested.
+/// square that `set` holds, of the `size[0] × size[1]` squares from
+/// `(0, 0)`: every one in the capsule's box is tested, so a step costs at
+/// most `(step + 2k + 2)²` tests ([`MAX_CLEARANCE_CELLS`] bounds `k`).
 pub(crate) fn squares_near(
     a: [f64; 2],
     b: [f64; 2],
     k: f64,
+    size: [i64; 2],
     set: impl Fn(i64, i64) -> bool,
 ) -> bool {
     if !(a.iter().chain(&b).all(|v| v.is_finite())) {
         return false;
     }
-    // Saturating casts: a far-off step spans no cell `set` holds.
+    // Saturating casts, then clamped: no square outside is ever visited.
     let span = |k0: usize| {
-        let lo = (a[k0].min(b[k0]) - k).floor() as i64;
-        let hi = (a[k0].max(b[k0]) + k).floor() as i64;
+        let lo = ((a[k0].min(b[k0]) - k).floor() as i64).max(0);
+        let hi = ((a[k0].max(b[k0]) + k).floor() as i64).min(size[k0] - 1);
         (lo, hi)
     };
     let ((c0, c1), (r0, r1)) = (span(0), span(1));
@@ -499,6 +504,19 @@ pub fn check_clearance(clearance: f64) -> Result<(), CostMapError> {
         let reason = format!("{clearance} is not a number of meters in [0, {MAX_CLEARANCE_M}]");
         Err(CostMapError::invalid("clearance_m", reason))
     }
+}
+
+/// A clearance of `cells` cells of an obstacle's squares is within
+/// [`MAX_CLEARANCE_CELLS`].
+fn check_clearance_cells(cells: f64, obstacle: &str) -> Result<(), CostMapError> {
+    if cells <= MAX_CLEARANCE_CELLS {
+        return Ok(());
+    }
+    let reason = format!(
+        "is {cells:.0} cells of {obstacle}, more than {MAX_CLEARANCE_CELLS}: coarsen its cells \
+         or lower the clearance"
+    );
+    Err(CostMapError::invalid("clearance_m", reason))
 }
 
 /// Closed segments `ab` and `pq` share a point (touching counts).
@@ -570,6 +588,21 @@ mod tests {
                 ));
             }
         }
+    }
+
+    #[test]
+    fn a_clearance_of_too_many_fine_cells_is_refused_by_name() {
+        // 1 mm raster cells: 0.25 m is 250 of them, each step's box 500².
+        let fine = Occupancy::new(8, 8, 0.001, [1.0, 1.0], 0.0, vec![0; 8]).expect("a raster");
+        let env = Environment { obstacles: vec![Obstacle::Raster(fine)], ..Environment::default() };
+        let grid = GridSpec::square(5.0, 10);
+        let seen = |c| LocalEnvironment::new(&env, c, &grid, &no_graph(), &MapLimits::default());
+        let refused = seen(0.25).expect_err("250 cells of clearance");
+        assert!(
+            matches!(&refused, CostMapError::InvalidParameter { field, .. } if field == "clearance_m")
+        );
+        assert!(refused.to_string().contains("environment.obstacles[0]"), "{refused}");
+        assert!(seen(0.02).is_ok());
     }
 
     #[test]

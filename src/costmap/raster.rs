@@ -306,7 +306,8 @@ impl LocalRaster {
             return false;
         }
         if k > 0.0 {
-            return squares_near(p, q, k, |i, j| self.raster.occupied(i, j));
+            let size = [i64::from(self.raster.cols), i64::from(self.raster.rows)];
+            return squares_near(p, q, k, size, |i, j| self.raster.occupied(i, j));
         }
         self.traverse(p, q)
     }
