@@ -15,6 +15,8 @@
 //! - [`world`]: named worlds (obstacles, zones, ROS occupancy maps) that
 //!   maps are computed in.
 //! - [`store`]: durable records of clips, classes, graphs, worlds and maps.
+//! - [`dis`]: the DIS gateway: Entity State PDUs on UDP as live entities
+//!   (ENU around a site origin, dead reckoning), queried by entity id.
 //!
 //! Data flows down this list, never back up. Beside it, shared by all:
 //! - [`control`]: cancelling long work, deadlines, work budgets, progress.
@@ -27,6 +29,7 @@ pub mod capability;
 pub mod control;
 pub mod costmap;
 pub mod digest;
+pub mod dis;
 pub mod error;
 pub mod graph;
 pub mod limit;
