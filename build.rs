@@ -5,13 +5,14 @@
 
 use std::path::PathBuf;
 
-const PROTOS: [&str; 6] = [
+const PROTOS: [&str; 7] = [
     "proto/motioncost/v1/common.proto",
     "proto/motioncost/v1/clips.proto",
     "proto/motioncost/v1/graphs.proto",
     "proto/motioncost/v1/costmaps.proto",
     "proto/motioncost/v1/queries.proto",
     "proto/motioncost/v1/worlds.proto",
+    "proto/motioncost/v1/entities.proto",
 ];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -244,6 +244,7 @@ fn queries(rng: &mut ChaCha8Rng, first_id: u64, n: usize) -> Vec<pb::PathCostQue
                 x_m: rng.random_range(-25.0..25.0),
                 y_m: rng.random_range(-25.0..25.0),
             }),
+            start_entity: String::new(),
         })
         .collect()
 }
@@ -579,6 +580,7 @@ fn heavy_contest(i: usize) -> pb::ReachFirstRequest {
         model: Some(run_model()),
         pose: Some(pose),
         current: Some(pb::MotionState { speed_mps, ..Default::default() }),
+        entity_id: String::new(),
     };
     let opponent = pb::Pose { x_m: 6.0 + i as f64, y_m: 1.0, heading_rad: std::f64::consts::PI };
     pb::ReachFirstRequest {

@@ -107,6 +107,7 @@ impl LimitArgs {
             max_streams_per_connection: self.max_streams_per_connection,
             tls: tls.config()?,
             auth: None,
+            entities: None,
         })
     }
 

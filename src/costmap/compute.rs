@@ -21,9 +21,9 @@ use super::unroll::{
 };
 use crate::control::Control;
 use crate::digest::Digest;
-use crate::graph::MotionGraph;
 use crate::graph::prune::{largest_scc, retain_edges};
 use crate::graph::splice::splice_pass_through;
+use crate::graph::{FrameMotion, MotionGraph};
 use crate::limit::LimitExceeded;
 
 /// The version of the code that turns a request into a map's numbers.
@@ -303,6 +303,22 @@ pub fn planning_graph(
         })
         .collect();
     splice_pass_through(retain_edges(graph.clone(), &keep))
+}
+
+/// How each start frame of `behavior`'s open-ground map moves: the frames
+/// a [`MotionState`] chooses among (see [`MotionState::or_nearest`]).
+///
+/// # Complexity
+/// O(graph) for the planning graph, then O(frames × window).
+#[must_use]
+pub fn start_motions(graph: &MotionGraph, behavior: usize) -> Vec<FrameMotion> {
+    let planning = planning_graph(graph, behavior, None);
+    planning
+        .edges
+        .iter()
+        .filter(|e| e.has_label(behavior))
+        .flat_map(|e| (0..e.frames).map(|k| e.motion_at(k, planning.fps)))
+        .collect()
 }
 
 /// Computes the map of a request validated against `graph`, checking

@@ -30,7 +30,7 @@ pub mod unroll;
 
 pub use compute::{
     Algorithm, MAP_VERSION, MapOutcome, MapRequest, MapStats, ValidMapRequest, compute_map,
-    compute_map_over, planning_graph,
+    compute_map_over, planning_graph, start_motions,
 };
 pub use exact::{ExactOutcome, ExactParams, ExactStats, GoalOutcome, GoalStats, exact, exact_at};
 pub use grassfire::grassfire;

@@ -74,6 +74,39 @@ impl MotionState {
         Ok(())
     }
 
+    /// For a caller that cannot choose its motion (a simulator's entity):
+    /// `None` when some frame of `shown` (a behavior's start frames, see
+    /// [`start_motions`](super::compute::start_motions)) matches, else this
+    /// motion at the speed of the frame nearest to it, so that the map
+    /// starts from the frames closest to how the agent moves. A turn rate
+    /// no frame near that speed shows is dropped too (any turn rate).
+    /// `None` also when `shown` is empty: there is nothing to fall back to.
+    ///
+    /// # Complexity
+    /// O(frames).
+    #[must_use]
+    pub fn or_nearest(&self, shown: &[FrameMotion]) -> Option<Self> {
+        if shown.is_empty() || shown.iter().any(|m| self.matches(*m)) {
+            return None;
+        }
+        let by_speed = |m: &&FrameMotion| (m.speed_mps - self.speed_mps).abs();
+        let nearest = |frames: &mut dyn Iterator<Item = &FrameMotion>| {
+            frames.min_by(|a, b| by_speed(a).total_cmp(&by_speed(b))).map(|m| m.speed_mps)
+        };
+        let turning = |m: &&FrameMotion| {
+            self.turn_rate_rad_s
+                .is_none_or(|r| (m.turn_rate_rad_s - r).abs() <= self.turn_tolerance_rad_s)
+        };
+        if let Some(speed_mps) = nearest(&mut shown.iter().filter(turning)) {
+            let at = Self { speed_mps, ..*self };
+            if shown.iter().any(|m| at.matches(*m)) {
+                return Some(at);
+            }
+        }
+        let any_turn = Self { turn_rate_rad_s: None, ..*self };
+        Some(Self { speed_mps: nearest(&mut shown.iter())?, ..any_turn })
+    }
+
     /// The error when no frame of `behavior` moves like this, with the
     /// range its frames do show, so the caller can tell what would match.
     pub(crate) fn unmatched(
@@ -112,6 +145,23 @@ mod tests {
         assert!(!run.matches(frame(3.6, 0.0)));
         assert!(!run.matches(frame(4.0, 0.5)));
         assert!(MotionState::at_speed(4.0).matches(frame(4.0, 3.0)), "any turn rate");
+    }
+
+    #[test]
+    fn an_unmatched_speed_falls_back_to_the_nearest_frames() {
+        let shown = [frame(1.2, 0.0), frame(1.5, 0.1), frame(3.9, 0.0), frame(4.4, 1.0)];
+        assert_eq!(MotionState::at_speed(1.3).or_nearest(&shown), None, "1.2 matches");
+        let still = MotionState::at_speed(0.0).or_nearest(&shown).unwrap();
+        assert_eq!(still.speed_mps, 1.2, "standing still: the slowest frames");
+        let between = MotionState::at_speed(2.9).or_nearest(&shown).unwrap();
+        assert_eq!(between.speed_mps, 3.9);
+        let turning = MotionState { turn_rate_rad_s: Some(1.1), ..MotionState::at_speed(0.0) };
+        let fell = turning.or_nearest(&shown).unwrap();
+        assert_eq!((fell.speed_mps, fell.turn_rate_rad_s), (4.4, Some(1.1)), "the turn kept");
+        let spin = MotionState { turn_rate_rad_s: Some(9.0), ..MotionState::at_speed(1.0) };
+        let fell = spin.or_nearest(&shown).unwrap();
+        assert_eq!((fell.speed_mps, fell.turn_rate_rad_s), (1.2, None), "no frame turns so");
+        assert_eq!(MotionState::at_speed(9.0).or_nearest(&[]), None);
     }
 
     #[test]

@@ -57,6 +57,9 @@ pub enum ServiceError {
     /// a retry, so never UNAVAILABLE.
     #[error("internal error: {0}")]
     Internal(String),
+    /// A DIS entity id the gateway does not hold.
+    #[error(transparent)]
+    Entity(#[from] crate::dis::Missing),
     #[error(transparent)]
     Core(#[from] Error),
     /// The error of work several callers shared (single flight).
@@ -74,7 +77,7 @@ impl ServiceError {
     fn kind(&self) -> Option<ErrorKind> {
         match self {
             Self::Invalid { .. } => Some(ErrorKind::InvalidArgument),
-            Self::NotFound { .. } => Some(ErrorKind::NotFound),
+            Self::NotFound { .. } | Self::Entity(_) => Some(ErrorKind::NotFound),
             Self::NotBuilt { .. } => Some(ErrorKind::FailedPrecondition),
             Self::Overloaded { .. } | Self::CallerBusy { .. } | Self::OverBudget { .. } => {
                 Some(ErrorKind::ResourceExhausted)

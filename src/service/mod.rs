@@ -1,10 +1,11 @@
 //! The gRPC service (DESIGN.md §5): ClipService, GraphService,
-//! CostMapService, QueryService and WorldService over the library, with
-//! the store beneath.
+//! CostMapService, QueryService, WorldService and EntityService over the
+//! library, with the store beneath (and the DIS gateway's table beside).
 //!
 //! Data flows one way: [`server`] checks the caller's token ([`auth`]),
 //! then routes the call to its handler ([`clips`], [`graphs`],
-//! [`costmaps`], [`queries`] with [`reach`], [`worlds`]; [`validation`] for
+//! [`costmaps`], [`queries`] with [`reach`], [`worlds`], [`entities`] (which
+//! also turns a query's DIS entity id into an actor); [`validation`] for
 //! `ValidateClass`'s work), which turns the request into library types
 //! ([`convert`]), opens its [`account`] (its caller's share of the pool,
 //! its work budget), asks the [`engine`] (store, built graphs, [`cache`],
@@ -23,6 +24,7 @@ pub mod convert;
 pub mod costmaps;
 pub mod describe;
 pub mod engine;
+pub mod entities;
 pub mod error;
 pub mod flight;
 pub mod graphs;

@@ -15,6 +15,7 @@ use super::convert::{
     Element, in_message, map_request, map_spec, model, named, point, pose, required,
 };
 use super::engine::{Engine, ModelRef};
+use super::entities::EntityLookup;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::query_service_server::QueryService;
@@ -25,6 +26,7 @@ use super::worlds::{at_pose, named_world};
 use crate::costmap::embed::path_cost;
 use crate::costmap::select::{plan_select, select_behavior};
 use crate::costmap::{CostMap, CostMapError, MapRequest};
+use crate::graph::GroundPose;
 use crate::store::WorldRecord;
 
 pub struct Queries {
@@ -32,6 +34,8 @@ pub struct Queries {
     pub limits: StreamLimits,
     /// Largest answer message, bytes: a reach-first answer lists cells.
     pub max_message_bytes: usize,
+    /// The DIS gateway's entities, for queries that name one.
+    pub entities: EntityLookup,
 }
 
 /// Most opponents in one reach-first situation, and behaviors in one
@@ -60,6 +64,7 @@ impl QueryService for Queries {
         let caller = CallerId::of(&request);
         let mut batches = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
+        let lookup = self.entities.clone();
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
@@ -72,7 +77,8 @@ impl QueryService for Queries {
                     }
                 };
                 let account = engine.account(caller.clone());
-                let answer = batches.within_deadline(answer_batch(&engine, &account, &batch));
+                let answer = answer_batch(&engine, &account, &lookup, &batch);
+                let answer = batches.within_deadline(answer);
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
@@ -94,6 +100,7 @@ impl QueryService for Queries {
         let mut situations = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let max_message_bytes = self.max_message_bytes;
+        let lookup = self.entities.clone();
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
@@ -106,7 +113,7 @@ impl QueryService for Queries {
                     }
                 };
                 let account = engine.account(caller.clone());
-                let answer = reach(&engine, &account, &situation, max_message_bytes);
+                let answer = reach(&engine, &account, &lookup, &situation, max_message_bytes);
                 let answer = situations.within_deadline(answer);
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
@@ -125,9 +132,22 @@ impl QueryService for Queries {
         let engine = self.engine.get()?;
         let account = engine.account(CallerId::of(&request));
         let r = request.into_inner();
-        named(&r.class_name, "class_name")?;
         at_most("behaviors", r.behaviors.len())?;
-        let start = pose(r.start.as_ref(), "start")?;
+        // From an entity: one reading of it, its class unless one is named.
+        let entity = if r.start_entity.is_empty() {
+            named(&r.class_name, "class_name")?;
+            None
+        } else {
+            if r.start.is_some() {
+                let reason = "give start or start_entity, not both";
+                return Err(ServiceError::invalid("start_entity", reason).into());
+            }
+            Some(self.entities.snapshot(&r.start_entity, "start_entity")?)
+        };
+        let start = match &entity {
+            Some(e) => GroundPose::new(e.ground.x_m, e.ground.y_m, e.ground.heading_rad),
+            None => pose(r.start.as_ref(), "start")?,
+        };
         let goal = point(r.goal.as_ref(), "goal")?;
         let world = named_world(&engine, r.options.as_ref()).await?;
         let spec = map_spec(r.options.as_ref(), "options")?;
@@ -148,13 +168,27 @@ impl QueryService for Queries {
             })
             .collect();
         let mut maps = Vec::with_capacity(plan.len());
+        let mut entities = Vec::new();
         for request in &plan {
-            let model = ModelRef {
+            let mut model = ModelRef {
                 class: r.class_name.clone(),
                 variant: r.variant.clone(),
                 behavior: request.behavior.clone(),
             };
-            maps.push(engine.map_now(&account, &model, request).await?.map);
+            let mut request = request.clone();
+            if let Some(e) = &entity {
+                let wire = pb::ModelRef {
+                    class_name: model.class.clone(),
+                    variant: model.variant.clone(),
+                    behavior: model.behavior.clone(),
+                };
+                let found =
+                    self.entities.resolve_snapshot(&engine, &account, e, Some(&wire), "").await?;
+                request.motion = Some(found.motion);
+                model = found.model;
+                entities.push(found.wire);
+            }
+            maps.push(engine.map_now(&account, &model, &request).await?.map);
         }
         let named_maps: Vec<(&str, &CostMap)> = r
             .behaviors
@@ -174,7 +208,7 @@ impl QueryService for Queries {
                 reachable: c.reachable,
             })
             .collect();
-        Ok(Response::new(pb::SelectBehaviorResponse { costs, best }))
+        Ok(Response::new(pb::SelectBehaviorResponse { costs, best, entities }))
     }
 }
 
@@ -183,15 +217,30 @@ impl QueryService for Queries {
 async fn answer_batch(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
     if let Some(world) = named_world(engine, batch.options.as_ref()).await? {
-        return answer_in_world(engine, account, batch, &world).await;
+        return answer_in_world(engine, account, lookup, batch, &world).await;
     }
     let mut maps: Vec<(&pb::ModelRef, Arc<ServedMap>)> = Vec::new();
     let mut answers = Vec::with_capacity(batch.queries.len());
+    let mut entities = Vec::new();
     for (index, q) in batch.queries.iter().enumerate() {
         let at = |field| Element { list: "queries", index, field };
+        if let Some(found) = from_entity(engine, account, lookup, q, index).await? {
+            let mut request =
+                map_request(&found.model.behavior, batch.options.as_ref(), "options")?;
+            request.motion = Some(found.motion);
+            let map = engine.map_now(account, &found.model, &request).await?.map;
+            let target = point(q.target.as_ref(), at("target"))?;
+            let seconds = path_cost(&map.outcome.map, found.pose, target).map_err(|e| {
+                ServiceError::invalid(at("start_entity").to_string(), e.to_string())
+            })?;
+            answers.push(answer(q.id, seconds));
+            entities.push(pb::ResolvedEntity { query_id: q.id, ..found.wire });
+            continue;
+        }
         let wire = required(&q.model, at("model"))?;
         let index_of_map = match maps.iter().position(|(m, _)| *m == wire) {
             Some(i) => i,
@@ -207,13 +256,33 @@ async fn answer_batch(
         let target = point(q.target.as_ref(), at("target"))?;
         let seconds = path_cost(&maps[index_of_map].1.outcome.map, start, target)
             .map_err(|e| ServiceError::invalid(at("start").to_string(), e.to_string()))?;
-        answers.push(pb::PathCostAnswer {
-            id: q.id,
-            seconds: seconds.unwrap_or(0.0),
-            reachable: seconds.is_some(),
-        });
+        answers.push(answer(q.id, seconds));
     }
-    Ok(pb::PathCostAnswers { answers })
+    Ok(pb::PathCostAnswers { answers, entities })
+}
+
+fn answer(id: u64, seconds: Option<f64>) -> pb::PathCostAnswer {
+    pb::PathCostAnswer { id, seconds: seconds.unwrap_or(0.0), reachable: seconds.is_some() }
+}
+
+/// The entity a query starts from, if it names one, read now.
+async fn from_entity(
+    engine: &Engine,
+    account: &Account,
+    lookup: &EntityLookup,
+    q: &pb::PathCostQuery,
+    index: usize,
+) -> ServiceResult<Option<super::entities::Resolved>> {
+    if q.start_entity.is_empty() {
+        return Ok(None);
+    }
+    let field = Element { list: "queries", index, field: "start_entity" }.to_string();
+    if q.start.is_some() {
+        return Err(ServiceError::invalid(field, "give start or start_entity, not both"));
+    }
+    let within = format!("queries[{index}]");
+    let id = (q.start_entity.as_str(), field.as_str());
+    Ok(Some(lookup.resolve(engine, account, id, q.model.as_ref(), &within).await?))
 }
 
 /// One batch's answers in a world: each query from its own start pose, the
@@ -221,34 +290,43 @@ async fn answer_batch(
 async fn answer_in_world(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     batch: &pb::PathCostBatch,
     world: &WorldRecord,
 ) -> ServiceResult<pb::PathCostAnswers> {
     let options = batch.options.as_ref();
     let mut answers = Vec::with_capacity(batch.queries.len());
+    let mut entities = Vec::new();
     for (index, q) in batch.queries.iter().enumerate() {
         let at = |field| Element { list: "queries", index, field };
-        let model = model(required(&q.model, at("model"))?, at("model"))?;
-        let start = pose(q.start.as_ref(), at("start"))?;
+        let found = from_entity(engine, account, lookup, q, index).await?;
+        let (model, start, motion, entity) = match found {
+            Some(f) => (f.model, f.pose, Some(f.motion), Some(f.wire)),
+            None => {
+                let model = model(required(&q.model, at("model"))?, at("model"))?;
+                (model, pose(q.start.as_ref(), at("start"))?, None, None)
+            }
+        };
         let target = point(q.target.as_ref(), at("target"))?;
-        let request = at_pose(world, options, &model.behavior, start)?;
+        let mut request = at_pose(world, options, &model.behavior, start)?;
+        if motion.is_some() {
+            request.motion = motion;
+        }
         let seconds = engine.path_cost_at(account, &model, &request, target).await?;
-        answers.push(pb::PathCostAnswer {
-            id: q.id,
-            seconds: seconds.unwrap_or(0.0),
-            reachable: seconds.is_some(),
-        });
+        answers.push(answer(q.id, seconds));
+        entities.extend(entity.map(|e| pb::ResolvedEntity { query_id: q.id, ..e }));
     }
-    Ok(pb::PathCostAnswers { answers })
+    Ok(pb::PathCostAnswers { answers, entities })
 }
 
 /// A reach-first situation: the checks of every query, then its answer.
 async fn reach(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     at_most("opponents", r.opponents.len())?;
-    answer_reach(engine, account, r, max_message_bytes).await
+    answer_reach(engine, account, lookup, r, max_message_bytes).await
 }

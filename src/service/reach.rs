@@ -9,10 +9,9 @@
 use prost::Message;
 
 use super::account::Account;
-use super::convert::{
-    Element, arrival_spread, in_message, map_spec, model, motion, point, pose, required,
-};
+use super::convert::{arrival_spread, in_message, map_spec, model, motion, point, pose, required};
 use super::engine::{Engine, ModelRef};
+use super::entities::EntityLookup;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::worlds::named_world;
@@ -42,33 +41,69 @@ impl Spreads<'_> {
     }
 }
 
-/// The request as the core's situation.
+/// Where the situation's actors come from: the request, and the entities
+/// it names by id (read once each, at the moment of the query).
+struct Actors<'a> {
+    engine: &'a Engine,
+    account: &'a Account,
+    lookup: &'a EntityLookup,
+    spreads: Spreads<'a>,
+    resolved: Vec<pb::ResolvedEntity>,
+}
+
+impl Actors<'_> {
+    /// The actor `a` (the message `within`: `agent`, `opponents[2]`).
+    async fn contestant(
+        &mut self,
+        a: &pb::Actor,
+        within: &str,
+    ) -> ServiceResult<Contestant<ModelRef>> {
+        if !a.entity_id.is_empty() {
+            if a.pose.is_some() || a.current.is_some() {
+                let reason = "give an entity_id or a pose and current, not both";
+                return Err(ServiceError::invalid(format!("{within}.entity_id"), reason));
+            }
+            let id = (a.entity_id.as_str(), &*format!("{within}.entity_id"));
+            let found = self
+                .lookup
+                .resolve(self.engine, self.account, id, a.model.as_ref(), within)
+                .await?;
+            self.resolved.push(found.wire);
+            return Ok(Contestant {
+                behavior: found.model.behavior.clone(),
+                pose: found.pose,
+                motion: Some(found.motion),
+                spread_s: self.spreads.of(&found.model).await?,
+                model: found.model,
+            });
+        }
+        let field = format!("{within}.model");
+        let model = model(required(&a.model, &field)?, &field)?;
+        Ok(Contestant {
+            behavior: model.behavior.clone(),
+            pose: pose(a.pose.as_ref(), format!("{within}.pose"))?,
+            motion: motion(a.current.as_ref(), within)?,
+            spread_s: self.spreads.of(&model).await?,
+            model,
+        })
+    }
+}
+
+/// The request as the core's situation, and the entities it named as
+/// they were read.
 async fn situation(
     engine: &Engine,
+    account: &Account,
+    lookup: &EntityLookup,
     r: &pb::ReachFirstRequest,
-) -> ServiceResult<Situation<ModelRef>> {
+) -> ServiceResult<(Situation<ModelRef>, Vec<pb::ResolvedEntity>)> {
     let fixed = r.arrival_spread_s.map(|s| arrival_spread(s, "arrival_spread_s")).transpose()?;
-    let mut spreads = Spreads { engine, fixed, seen: Vec::new() };
-    let agent = required(&r.agent, "agent")?;
-    let agent_model = model(required(&agent.model, "agent.model")?, "agent.model")?;
-    let agent = Contestant {
-        behavior: agent_model.behavior.clone(),
-        pose: pose(agent.pose.as_ref(), "agent.pose")?,
-        motion: motion(agent.current.as_ref(), "agent")?,
-        spread_s: spreads.of(&agent_model).await?,
-        model: agent_model,
-    };
+    let spreads = Spreads { engine, fixed, seen: Vec::new() };
+    let mut actors = Actors { engine, account, lookup, spreads, resolved: Vec::new() };
+    let agent = actors.contestant(required(&r.agent, "agent")?, "agent").await?;
     let mut opponents = Vec::with_capacity(r.opponents.len());
     for (i, o) in r.opponents.iter().enumerate() {
-        let at = |field| Element { list: "opponents", index: i, field };
-        let model = model(required(&o.model, at("model"))?, at("model"))?;
-        opponents.push(Contestant {
-            behavior: model.behavior.clone(),
-            pose: pose(o.pose.as_ref(), at("pose"))?,
-            motion: motion(o.current.as_ref(), &format!("opponents[{i}]"))?,
-            spread_s: spreads.of(&model).await?,
-            model,
-        });
+        opponents.push(actors.contestant(o, &format!("opponents[{i}]")).await?);
     }
     let scoring = match &r.target {
         Some(_) => {
@@ -77,24 +112,26 @@ async fn situation(
         }
         None => Scoring::Uniform,
     };
-    Ok(Situation {
+    let situation = Situation {
         agent,
         opponents,
         spec: map_spec(r.options.as_ref(), "options")?,
         params: ReachParams { action_s: r.action_time_s, margin_s: r.margin_s, scoring },
         rule: if r.probabilistic { Rule::Probabilistic } else { Rule::Deterministic },
-    })
+    };
+    Ok((situation, actors.resolved))
 }
 
 /// The answer to one situation, at most `max_message_bytes` encoded.
 pub async fn answer_reach(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     let world = named_world(engine, r.options.as_ref()).await?;
-    let situation = situation(engine, r).await?;
+    let (situation, entities) = situation(engine, account, lookup, r).await?;
     let max_cells = engine.map_limits().max_cells_per_side;
     let mut plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
     // In a world every actor's map is the one at its own pose there (cached
@@ -128,7 +165,7 @@ pub async fn answer_reach(
             let best = found.best().map(reach_cell);
             let listed = if max_listed == 0 { found.cells.len() } else { max_listed };
             let cells = found.cells.iter().take(listed).map(reach_cell).collect();
-            Ok::<_, ServiceError>(pb::ReachFirstAnswer { id, cells, best, png })
+            Ok::<_, ServiceError>(pb::ReachFirstAnswer { id, cells, best, png, entities })
         })
         .await?;
     let bytes = answer.encoded_len();

@@ -21,6 +21,7 @@ use super::auth::{AuthLayer, Tokens};
 use super::clips::Clips;
 use super::costmaps::CostMaps;
 use super::engine::Engine;
+use super::entities::{EntityLookup, EntityServer};
 use super::graphs::Graphs;
 use super::observe::{Methods, ObserveLayer};
 use super::pb;
@@ -39,12 +40,13 @@ impl EngineSlot {
 }
 
 /// The services health reports on, by their full proto names.
-pub const SERVICES: [&str; 5] = [
+pub const SERVICES: [&str; 6] = [
     "motioncost.v1.ClipService",
     "motioncost.v1.GraphService",
     "motioncost.v1.CostMapService",
     "motioncost.v1.QueryService",
     "motioncost.v1.WorldService",
+    "motioncost.v1.EntityService",
 ];
 
 /// What a server accepts and how it is reached; [`Default`] is what
@@ -65,6 +67,9 @@ pub struct Options {
     pub tls: Option<ServerTlsConfig>,
     /// Who may call what; `None` lets every caller do everything.
     pub auth: Option<Tokens>,
+    /// The DIS gateway's entities, for `EntityService` and queries by
+    /// entity id; `None` without a gateway.
+    pub entities: Option<crate::dis::Entities>,
 }
 
 impl Default for Options {
@@ -77,6 +82,7 @@ impl Default for Options {
             max_streams_per_connection: 128,
             tls: None,
             auth: None,
+            entities: None,
         }
     }
 }
@@ -199,6 +205,7 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
         builder = builder.tls_config(tls.clone()).map_err(ServeError::Tls)?;
     }
     let slot = EngineSlot::default();
+    let entities = EntityLookup::new(options.entities.clone());
     let clips = Clips {
         engine: slot.clone(),
         max_upload_bytes: options.max_upload_bytes,
@@ -240,12 +247,18 @@ pub async fn start(listener: TcpListener, options: &Options) -> Result<Running, 
                 engine: slot.clone(),
                 limits: options.stream,
                 max_message_bytes: options.max_message_bytes,
+                entities: entities.clone(),
             })
             .max_decoding_message_size(options.max_message_bytes)
             .max_encoding_message_size(options.max_message_bytes),
         )
         .add_service(
             pb::world_service_server::WorldServiceServer::new(Worlds { engine: slot.clone() })
+                .max_decoding_message_size(options.max_message_bytes)
+                .max_encoding_message_size(options.max_message_bytes),
+        )
+        .add_service(
+            pb::entity_service_server::EntityServiceServer::new(EntityServer { lookup: entities })
                 .max_decoding_message_size(options.max_message_bytes)
                 .max_encoding_message_size(options.max_message_bytes),
         );

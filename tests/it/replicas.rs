@@ -111,6 +111,7 @@ async fn uploaded_on_one_built_on_another_queried_on_a_third() {
         model: Some(walk()),
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![query], options: small_map().options };
     let mut answers = queries.path_cost(tokio_stream::iter([batch])).await.unwrap().into_inner();

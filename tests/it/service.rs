@@ -306,6 +306,7 @@ async fn path_cost_answers_equal_embed(store: Backend) {
                 model: Some(model("run", "")),
                 start: Some(start),
                 target: Some(target),
+                start_entity: String::new(),
             }
         })
         .collect();
@@ -349,11 +350,13 @@ async fn reach_first_and_select_equal_the_library(store: Backend) {
             model: Some(model("walk", "")),
             pose: Some(pb::Pose::default()),
             current: None,
+            entity_id: String::new(),
         }),
         opponents: vec![pb::Actor {
             model: Some(model("walk", "wounded")),
             pose: Some(pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: std::f64::consts::PI }),
             current: None,
+            entity_id: String::new(),
         }],
         action_time_s: 0.5,
         margin_s: 0.2,
@@ -407,6 +410,7 @@ async fn reach_first_and_select_equal_the_library(store: Backend) {
             goal: Some(pb::Point { x_m: goal.0, y_m: goal.1 }),
             behaviors: vec!["walk".into(), "run".into()],
             options: Some(exact()),
+            start_entity: String::new(),
         })
         .await
         .unwrap()
@@ -471,11 +475,13 @@ async fn probabilistic_reach_first_uses_each_class_spread(store: Backend) {
             model: Some(model("walk", "")),
             pose: Some(pb::Pose::default()),
             current: None,
+            entity_id: String::new(),
         }),
         opponents: vec![pb::Actor {
             model: Some(runner),
             pose: Some(pb::Pose { x_m: 6.0, y_m: 1.0, heading_rad: PI }),
             current: None,
+            entity_id: String::new(),
         }],
         action_time_s: 0.3,
         margin_s: 0.1,
@@ -675,6 +681,7 @@ async fn conditioned_maps_and_queries_equal_the_library() {
             model: Some(model("run", "")),
             start: Some(pb::Pose::default()),
             target: Some(pb::Point { x_m, y_m }),
+            start_entity: String::new(),
         })
         .collect();
     let batch = pb::PathCostBatch { queries: queries.clone(), options: Some(options) };
@@ -693,6 +700,7 @@ async fn conditioned_maps_and_queries_equal_the_library() {
         model: Some(model(behavior, "")),
         pose: Some(pose),
         current: Some(pb::MotionState { speed_mps: speed, ..Default::default() }),
+        entity_id: String::new(),
     };
     let situation = pb::ReachFirstRequest {
         id: 1,

@@ -189,6 +189,7 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         model: Some(model("run")),
         start: Some(pb::Pose { x_m: f64::NAN, y_m: 0.0, heading_rad: 0.0 }),
         target: Some(pb::Point { x_m: 1.0, y_m: 0.0 }),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![nan_start], options: None };
     let mut answers =
@@ -204,6 +205,7 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         model: Some(model("run")),
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![good], options: None };
     let mut answers =

@@ -75,6 +75,7 @@ async fn a_request_over_its_work_budget_is_refused_naming_it_and_leaves_no_trace
         model: paper().model,
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![query], options: paper().options };
     let mut answers =

@@ -307,7 +307,13 @@ async fn a_path_cost_in_a_world_is_the_map_at_its_own_start() {
             want.push(cells[grid.index(col, row)]);
             let id = u64::from(i) * 10 + j as u64;
             let target = Some(pb::Point { x_m: tx, y_m: ty });
-            queries.push(pb::PathCostQuery { id, model: Some(walk()), start: Some(start), target });
+            queries.push(pb::PathCostQuery {
+                id,
+                model: Some(walk()),
+                start: Some(start),
+                target,
+                start_entity: String::new(),
+            });
         }
     }
     assert!(queries.len() >= 15, "{} queries", queries.len());
@@ -355,6 +361,7 @@ async fn reach_first_and_select_in_a_world_use_each_actors_map_at_its_pose() {
         goal: Some(goal),
         behaviors: vec!["walk".into()],
         options: Some(options),
+        start_entity: String::new(),
     };
     let walled =
         queries.select_behavior(select(coarse(in_world("yard")))).await.unwrap().into_inner();
@@ -367,6 +374,7 @@ async fn reach_first_and_select_in_a_world_use_each_actors_map_at_its_pose() {
         model: Some(walk()),
         start: Some(pb::Pose::default()),
         target: Some(goal),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![query], options: Some(coarse(in_world("yard"))) };
     let mut answers =
@@ -379,11 +387,13 @@ async fn reach_first_and_select_in_a_world_use_each_actors_map_at_its_pose() {
             model: Some(walk()),
             pose: Some(pb::Pose::default()),
             current: None,
+            entity_id: String::new(),
         }),
         opponents: vec![pb::Actor {
             model: Some(walk()),
             pose: Some(pb::Pose { x_m: 2.5, y_m: 1.0, heading_rad: 3.0 }),
             current: None,
+            entity_id: String::new(),
         }],
         options: Some(coarse(in_world("yard"))),
         ..Default::default()

@@ -114,6 +114,7 @@ impl QueryLine {
             model: Some(model.clone()),
             start: Some(pb::Pose { x_m: x, y_m: y, heading_rad: heading_deg.to_radians() }),
             target: Some(pb::Point { x_m: self.target.0, y_m: self.target.1 }),
+            start_entity: String::new(),
         }
     }
 }

@@ -72,6 +72,7 @@ fn actor(text: &str) -> anyhow::Result<pb::Actor> {
         model: Some(model(class, variant, actor.behavior)),
         pose: Some(pose(actor.pose)),
         current: actor.motion.as_ref().map(motion_message),
+        entity_id: String::new(),
     })
 }
 
@@ -135,6 +136,7 @@ pub async fn run_select(channel: Channel, args: &SelectArgs) -> anyhow::Result<(
         goal: Some(point(to)),
         behaviors: args.behaviors.clone(),
         options: Some(map_options(&args.map, None)?),
+        start_entity: String::new(),
     };
     let mut client = QueryServiceClient::new(channel);
     let response = client.select_behavior(request).await.map_err(status_error)?.into_inner();
@@ -184,6 +186,7 @@ mod tests {
                 pb::BehaviorCost { behavior: "run".into(), seconds: 0.0, reachable: false },
             ],
             best: "walk".into(),
+            entities: Vec::new(),
         };
         let v = select_json(&selection(&response));
         assert_eq!(v["behaviors"][1]["seconds"], Value::Null);

@@ -98,7 +98,9 @@ fn listed(path: &str) -> Option<Access> {
         | "QueryService/ReachFirst"
         | "QueryService/SelectBehavior"
         | "WorldService/GetWorld"
-        | "WorldService/ListWorlds" => Role::Read,
+        | "WorldService/ListWorlds"
+        | "EntityService/ListEntities"
+        | "EntityService/WatchEntities" => Role::Read,
         // Validation builds graphs (throwaway ones): as heavy as a build.
         "ClipService/Upload"
         | "GraphService/PutClass"
@@ -261,6 +263,8 @@ mod tests {
             ("/motioncost.v1.WorldService/ListWorlds", Access::Needs(Role::Read)),
             ("/motioncost.v1.WorldService/PutWorld", Access::Needs(Role::Write)),
             ("/motioncost.v1.WorldService/DeleteWorld", Access::Needs(Role::Admin)),
+            ("/motioncost.v1.EntityService/ListEntities", Access::Needs(Role::Read)),
+            ("/motioncost.v1.EntityService/WatchEntities", Access::Needs(Role::Read)),
             ("/motioncost.v1.GraphService/DeleteClass", Access::Needs(Role::Admin)),
             ("/motioncost.v1.ClipService/Upload/x", Access::Needs(Role::Admin)),
             ("/other.Service/Get", Access::Needs(Role::Admin)),
@@ -288,7 +292,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(methods, 18);
+        assert_eq!(methods, 20);
     }
 
     #[test]

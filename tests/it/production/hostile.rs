@@ -186,7 +186,9 @@ async fn non_finite_numbers_and_a_billion_cells_are_refused_by_name() {
         assert_eq!(code_and_field(&status), (Code::InvalidArgument, Some(field.into())));
     }
 
-    let actor = |pose| Some(pb::Actor { model: Some(walk()), pose, current: None });
+    let actor = |pose| {
+        Some(pb::Actor { model: Some(walk()), pose, current: None, entity_id: String::new() })
+    };
     for (situation, field) in [
         (
             pb::ReachFirstRequest { agent: actor(pose(nan, 0.0, 0.0)), ..Default::default() },

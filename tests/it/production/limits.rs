@@ -257,6 +257,7 @@ fn fine_reach(max_cells: u32) -> pb::ReachFirstRequest {
         model: Some(walk_model()),
         pose: Some(pb::Pose { x_m, y_m: 0.0, heading_rad }),
         current: None,
+        entity_id: String::new(),
     };
     pb::ReachFirstRequest {
         agent: Some(actor(0.0, 0.0)),

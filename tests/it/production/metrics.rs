@@ -112,6 +112,7 @@ async fn metrics_count_every_call_by_method_and_code_and_show_the_engine() {
         model: Some(walk()),
         start: Some(pb::Pose::default()),
         target: Some(pb::Point { x_m: 2.0, y_m: 0.0 }),
+        start_entity: String::new(),
     };
     let batch = pb::PathCostBatch { queries: vec![query], options: None };
     let mut queries = QueryServiceClient::new(channel.clone());

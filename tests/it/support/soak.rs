@@ -265,9 +265,19 @@ async fn seed(client: &mut Client) -> String {
     // Opponents 1-3 m away (see `situation`) need one of two grown grids.
     let at = |x_m| Some(pb::Pose { x_m, ..Default::default() });
     let warm = pb::ReachFirstRequest {
-        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: at(0.0), current: None }),
+        agent: Some(pb::Actor {
+            model: Some(model("", "walk")),
+            pose: at(0.0),
+            current: None,
+            entity_id: String::new(),
+        }),
         opponents: [1.0, 2.99]
-            .map(|x| pb::Actor { model: Some(model("", "run")), pose: at(x), current: None })
+            .map(|x| pb::Actor {
+                model: Some(model("", "run")),
+                pose: at(x),
+                current: None,
+                entity_id: String::new(),
+            })
             .into(),
         ..Default::default()
     };
@@ -451,6 +461,7 @@ impl Worker {
             goal: Some(near(&mut self.rng, &start, 1.0..5.0)),
             behaviors: vec!["walk".into(), "run".into()],
             options: None,
+            start_entity: String::new(),
         };
         let call = async { Ok(self.client.queries.select_behavior(request).await?.into_inner()) };
         self.tally.time("SelectBehavior", call).await;
@@ -490,6 +501,7 @@ fn path_batch(rng: &mut impl Rng) -> pb::PathCostBatch {
             model: Some(model("", if id % 2 == 0 { "walk" } else { "run" })),
             start: Some(pose(rng, 3.0)),
             target: Some(point(rng, 7.0)),
+            start_entity: String::new(),
         })
         .collect();
     pb::PathCostBatch { queries, options: None }
@@ -501,11 +513,21 @@ fn situation(rng: &mut impl Rng, id: u64) -> pb::ReachFirstRequest {
     let opponent = |rng: &mut _| {
         let at = near(rng, &agent, 1.0..3.0);
         let pose = pb::Pose { x_m: at.x_m, y_m: at.y_m, heading_rad: agent.heading_rad };
-        pb::Actor { model: Some(model("", "run")), pose: Some(pose), current: None }
+        pb::Actor {
+            model: Some(model("", "run")),
+            pose: Some(pose),
+            current: None,
+            entity_id: String::new(),
+        }
     };
     pb::ReachFirstRequest {
         id,
-        agent: Some(pb::Actor { model: Some(model("", "walk")), pose: Some(agent), current: None }),
+        agent: Some(pb::Actor {
+            model: Some(model("", "walk")),
+            pose: Some(agent),
+            current: None,
+            entity_id: String::new(),
+        }),
         opponents: (0..rng.random_range(1..=2)).map(|_| opponent(rng)).collect(),
         action_time_s: 0.5,
         margin_s: 0.2,
