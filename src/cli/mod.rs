@@ -6,6 +6,7 @@ mod client;
 mod clips;
 mod costmap;
 mod demo;
+mod dis;
 mod graph;
 mod graph_report;
 mod inspect;
@@ -59,6 +60,9 @@ pub enum Command {
     /// Bearer tokens for `serve --tokens`.
     #[command(subcommand)]
     Token(token::TokenCommand),
+    /// DIS (IEEE 1278.1) tools: send Entity State PDUs to a gateway.
+    #[command(subcommand)]
+    Dis(dis::DisCommand),
 }
 
 /// Runs the parsed command line.
@@ -74,6 +78,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Client(args) => client::run(args),
         Command::Validate(args) => validate::run(&args),
         Command::Token(cmd) => token::run(&cmd),
+        Command::Dis(cmd) => dis::run(&cmd),
     }
 }
 

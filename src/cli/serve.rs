@@ -81,6 +81,8 @@ pub struct ServeArgs {
     pub tls: TlsArgs,
     #[command(flatten)]
     pub limits: LimitArgs,
+    #[command(flatten)]
+    pub dis: super::dis::DisServeArgs,
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks a
     /// free one).
     #[arg(long, value_name = "ADDR")]
@@ -119,6 +121,7 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
     let grace = serve_options::seconds("--grace-s", args.grace_s)?;
     let mut options = args.limits.options(&args.tls)?;
     options.auth = load_tokens(args)?;
+    let dis = args.dis.config()?;
     let mut config = Config::new(&args.data);
     if let Some(url) = &args.store {
         if !(url.starts_with("postgres://") || url.starts_with("postgresql://")) {
@@ -148,6 +151,13 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
         Some(addr) => Some(Exporter::bind(addr).await?),
         None => None,
     };
+    // After the recorder, so that its counters are the exporter's; held
+    // until the server stops.
+    let gateway = match dis {
+        Some(config) => Some(super::dis::bind(config).await?),
+        None => None,
+    };
+    options.entities = gateway.as_ref().map(|g| g.entities().clone());
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
@@ -190,6 +200,7 @@ async fn serve(args: &ServeArgs) -> anyhow::Result<Weak<Engine>> {
             running.shutdown(grace).await?;
         }
     }
+    drop(gateway);
     tracing::info!("stopped");
     Ok(Arc::downgrade(&engine))
 }

@@ -14,6 +14,7 @@
 mod build;
 mod classes;
 mod costmap;
+mod entities;
 mod options;
 mod path_cost;
 mod progress;
@@ -80,6 +81,8 @@ pub enum ClientCommand {
     Reach(query::ReachArgs),
     /// The cheapest behavior from a pose to a goal, as `motioncost select`.
     Select(query::SelectArgs),
+    /// The DIS entities the server's gateway sees (serve --dis-listen).
+    Entities(entities::EntitiesArgs),
 }
 
 /// Runs one client subcommand against `--server`.
@@ -105,6 +108,7 @@ async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
         ClientCommand::World(c) => worlds::run_world(channel, c).await,
         ClientCommand::Reach(a) => query::run_reach(channel, &a).await,
         ClientCommand::Select(a) => query::run_select(channel, &a).await,
+        ClientCommand::Entities(a) => entities::run(channel, &a).await,
     }
 }
 

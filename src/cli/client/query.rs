@@ -21,11 +21,24 @@ use pb::query_service_client::QueryServiceClient;
 #[derive(Debug, Args)]
 pub struct ReachArgs {
     /// The agent: CLASS[/VARIANT]:BEHAVIOR:x,y,heading (meters, degrees).
-    #[arg(long = "self", allow_hyphen_values = true)]
-    pub agent: String,
+    #[arg(
+        long = "self",
+        allow_hyphen_values = true,
+        required_unless_present = "self_entity",
+        conflicts_with = "self_entity"
+    )]
+    pub agent: Option<String>,
     /// An opponent, as --self (repeatable; the fastest counts).
-    #[arg(long, required = true, allow_hyphen_values = true)]
+    #[arg(long, required_unless_present = "opponent_entity", allow_hyphen_values = true)]
     pub opponent: Vec<String>,
+    /// The agent as a DIS entity of the server's gateway: ID=BEHAVIOR
+    /// (e.g. 1:3101:42=run), its class from its entity type's --dis-map
+    /// rule, its pose and motion as the gateway reckons them now.
+    #[arg(long, value_name = "ID=BEHAVIOR")]
+    pub self_entity: Option<String>,
+    /// An opponent as a DIS entity, as --self-entity (repeatable).
+    #[arg(long, value_name = "ID=BEHAVIOR")]
+    pub opponent_entity: Vec<String>,
     #[command(flatten)]
     pub terms: ReachTerms,
     #[command(flatten)]
@@ -76,13 +89,37 @@ fn actor(text: &str) -> anyhow::Result<pb::Actor> {
     })
 }
 
+/// Parses `ID=BEHAVIOR`: an entity of the gateway, asked about BEHAVIOR.
+fn entity_actor(text: &str) -> anyhow::Result<pb::Actor> {
+    let Some((id, behavior)) = text.split_once('=') else {
+        bail!("{text:?}: give ID=BEHAVIOR, e.g. 1:3101:42=run");
+    };
+    let id: motioncost::dis::EntityId = id.parse()?;
+    if behavior.is_empty() {
+        bail!("{text:?}: name the behavior after '='");
+    }
+    Ok(pb::Actor {
+        model: Some(model("", "", behavior)),
+        pose: None,
+        current: None,
+        entity_id: id.to_string(),
+    })
+}
+
 pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()> {
-    let agent = actor(&args.agent).context("--self")?;
-    let opponents = args
+    let agent = match (&args.agent, &args.self_entity) {
+        (Some(text), _) => actor(text).context("--self")?,
+        (None, Some(text)) => entity_actor(text).context("--self-entity")?,
+        (None, None) => bail!("give --self or --self-entity"),
+    };
+    let mut opponents = args
         .opponent
         .iter()
         .map(|o| actor(o).context("--opponent"))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    for o in &args.opponent_entity {
+        opponents.push(entity_actor(o).context("--opponent-entity")?);
+    }
     let request = pb::ReachFirstRequest {
         id: 0,
         agent: Some(agent),
@@ -105,8 +142,41 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
     if let Some(path) = &args.png {
         std::fs::write(path, &answer.png).with_context(|| format!("writing {}", path.display()))?;
     }
-    Output::from_flag(args.json).print(&reach_json(&reach_first(&answer)));
+    let mut json = reach_json(&reach_first(&answer));
+    if !answer.entities.is_empty()
+        && let Some(map) = json.as_object_mut()
+    {
+        map.insert("entities".into(), answer.entities.iter().map(resolved_json).collect());
+    }
+    Output::from_flag(args.json).print(&json);
+    for e in answer.entities.iter().filter(|e| e.speed_fell_back) {
+        let (seen, used) = (e.observed.unwrap_or_default(), e.used.unwrap_or_default());
+        eprintln!(
+            "note: entity {} moves at {:.2} m/s, which no frame of {} shows; its map starts \
+             from the nearest frames' {:.2} m/s",
+            e.id, seen.speed_mps, e.behavior, used.speed_mps
+        );
+    }
     Ok(())
+}
+
+/// How the server read an entity, for the JSON.
+fn resolved_json(e: &pb::ResolvedEntity) -> serde_json::Value {
+    let pose = e.pose.unwrap_or_default();
+    let (seen, used) = (e.observed.unwrap_or_default(), e.used.unwrap_or_default());
+    serde_json::json!({
+        "id": e.id,
+        "class": e.class_name,
+        "variant": e.variant,
+        "behavior": e.behavior,
+        "x_m": pose.x_m,
+        "y_m": pose.y_m,
+        "heading_rad": pose.heading_rad,
+        "speed_mps": seen.speed_mps,
+        "turn_rate_rad_s": seen.turn_rate_rad_s.unwrap_or(0.0),
+        "conditioned_speed_mps": used.speed_mps,
+        "speed_fell_back": e.speed_fell_back,
+    })
 }
 
 /// The server's answer as the library's, for the local `reach` JSON.
