@@ -19,6 +19,7 @@ mod costmap;
 mod costmap_cmu;
 mod crash;
 mod cross_format;
+mod dis;
 mod fk;
 mod fuzz_corpus;
 mod graph;
