@@ -63,7 +63,10 @@ fn pdu(entity: u16, k: usize, speed_mps: f64) -> Vec<u8> {
         heading_rad: (k % 360) as f64 * 0.0174,
         speed_mps,
         turn_rate_rad_s: 0.0,
-        algorithm: Algorithm::Fpw,
+        // Moving at speed but reckoned still: the agent and opponent of
+        // the latency samples keep their distance, so their maps (whose
+        // grids grow with it) stay the warm ones.
+        algorithm: Algorithm::Static,
         deactivated: false,
         marking: String::new(),
     })
@@ -177,7 +180,9 @@ async fn served(packets: &[Vec<u8>]) {
     let mut samples = Vec::with_capacity(SAMPLES);
     for i in 0..SAMPLES as u16 {
         let entity = 30_000 + i;
-        socket.send_to(&pdu(entity, usize::from(i), 1.5), to).unwrap();
+        // Where the warm-up agent stood: the opponent's grid (which grows
+        // with their distance) is the warm one.
+        socket.send_to(&pdu(entity, 0, 1.5), to).unwrap();
         let sent = Instant::now();
         // The PDU is in flight: ask until its entity answers.
         until_answered(&mut client, || ask(entity, 20_001)).await;

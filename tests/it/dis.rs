@@ -226,6 +226,15 @@ async fn bad_packets_are_counted_and_dropped_and_the_gateway_goes_on() {
     }
     assert!(now.entities.is_empty(), "{:?}", now.entities);
 
+    // A watcher: the (empty) table, then each change.
+    let mut watch = EntityServiceClient::new(channel.clone())
+        .watch_entities(pb::WatchEntitiesRequest {})
+        .await
+        .expect("watch")
+        .into_inner();
+    let first = watch.message().await.unwrap().and_then(|e| e.event);
+    assert_eq!(first, Some(pb::entity_event::Event::Synced(true)));
+
     // A flood of new entities: the table stops at its cap, and counts the rest.
     let flood = 5_000u16;
     for entity in 100..100 + flood {
@@ -237,6 +246,12 @@ async fn bad_packets_are_counted_and_dropped_and_the_gateway_goes_on() {
     assert_eq!(count(&now, "accepted"), 50);
     assert!(count(&now, "table_full") > 0, "{:?}", now.pdus);
     assert!(count(&now, "accepted") + count(&now, "table_full") <= u64::from(flood));
+    let Some(pb::entity_event::Event::Updated(seen)) =
+        watch.message().await.unwrap().and_then(|e| e.event)
+    else {
+        panic!("an update")
+    };
+    assert_eq!(seen.id, "1:3101:100");
 
     // Still serving: a known entity answers, an unknown one is NOT_FOUND by name.
     send(&encode(&Outgoing { deactivated: true, ..soldier_pdu(100, 3) }).unwrap());
@@ -345,5 +360,55 @@ async fn opendis_entities_answer_as_their_poses_do() {
     assert!(!by_id.cells.is_empty());
     assert_eq!(by_id.cells, spelled_out.cells);
     assert_eq!(by_id.best, spelled_out.best);
+
+    // PathCost and SelectBehavior from the runner, by id and spelled out.
+    let target = Some(pb::Point { x_m: 6.0, y_m: 6.0 });
+    let run = || pb::ModelRef { behavior: "run".into(), ..Default::default() };
+    let by_id = pb::PathCostBatch {
+        queries: vec![pb::PathCostQuery {
+            id: 5,
+            model: Some(run()),
+            start: None,
+            target,
+            start_entity: "1:3101:43".into(),
+        }],
+        options: Some(small_exact()),
+    };
+    let mut client = QueryServiceClient::new(channel.clone());
+    let answered = |batch: pb::PathCostBatch| {
+        let mut client = client.clone();
+        async move {
+            let mut answers = client.path_cost(tokio_stream::iter([batch])).await.unwrap();
+            answers.get_mut().message().await.unwrap().expect("answers")
+        }
+    };
+    let from_entity = answered(by_id).await;
+    let [read] = &from_entity.entities[..] else { panic!("{from_entity:?}") };
+    assert_eq!((read.id.as_str(), read.query_id), ("1:3101:43", 5));
+    let spelled = pb::PathCostBatch {
+        queries: vec![pb::PathCostQuery {
+            id: 5,
+            model: Some(pb::ModelRef { class_name: "soldier".into(), ..run() }),
+            start: read.pose,
+            target,
+            start_entity: String::new(),
+        }],
+        options: Some(pb::MapOptions { current: read.used, ..small_exact() }),
+    };
+    assert_eq!(from_entity.answers, answered(spelled).await.answers);
+    let select = |start_entity: &str, start, current| pb::SelectBehaviorRequest {
+        class_name: if start_entity.is_empty() { "soldier".into() } else { String::new() },
+        start,
+        goal: target,
+        behaviors: vec!["run".into()],
+        options: Some(pb::MapOptions { current, ..small_exact() }),
+        start_entity: start_entity.into(),
+        ..Default::default()
+    };
+    let by_id = client.select_behavior(select("1:3101:43", None, None)).await.unwrap().into_inner();
+    let read = &by_id.entities[0];
+    let spelled = select("", read.pose, read.used);
+    let spelled = client.select_behavior(spelled).await.unwrap().into_inner();
+    assert_eq!(by_id.costs, spelled.costs);
     server.stop().await;
 }
