@@ -4,21 +4,27 @@
 //! per coordinate for one model, which a numpy client writes as the
 //! arrays' bytes. Errors name the field as the client spelled it:
 //! `queries[3].start.x_m`, or `columns.start_x_m[3]` and a column whose
-//! length differs from `columns.start_x_m`'s.
+//! length differs from `columns.start_x_m`'s. A row may start from a DIS
+//! entity instead of a pose; it is read before the batch is checked, and
+//! its query carries the entity's pose and motion.
 
 use super::convert::{Element, model, point, pose, required};
 use super::engine::ModelRef;
+use super::entities::Resolved;
 use super::error::{ServiceError, ServiceResult};
 use super::pb;
+use crate::costmap::motion::MotionState;
 use crate::graph::GroundPose;
 
 /// One query, checked: its model (an index into [`PathBatch::models`]),
-/// start pose and target.
+/// start pose and target, and for a query from an entity, the entity's
+/// motion, which conditions its map.
 #[derive(Debug, Clone, Copy)]
 pub struct PathQuery {
     pub model: usize,
     pub start: GroundPose,
     pub target: (f64, f64),
+    pub motion: Option<MotionState>,
 }
 
 /// A batch's queries, checked, and the form its answers go back in.
@@ -44,10 +50,15 @@ const COLUMNS: [&str; 5] =
 
 impl<'a> PathBatch<'a> {
     /// Checks `batch`: every model named, every coordinate finite, and for
-    /// columns, every column as long as the first.
-    pub fn parse(batch: &'a pb::PathCostBatch) -> ServiceResult<Self> {
+    /// columns, every column as long as the first. `entities` holds, per
+    /// row, the entity it starts from, if it names one (see
+    /// [`super::queries`]); rows without one need a model and a start.
+    pub fn parse(
+        batch: &'a pb::PathCostBatch,
+        entities: &[Option<Resolved>],
+    ) -> ServiceResult<Self> {
         match &batch.columns {
-            None => Self::rows(&batch.queries),
+            None => Self::rows(&batch.queries, entities),
             Some(_) if !batch.queries.is_empty() => Err(ServiceError::invalid(
                 "columns",
                 "send the queries as rows (queries) or as columns, not both",
@@ -56,24 +67,34 @@ impl<'a> PathBatch<'a> {
         }
     }
 
-    fn rows(rows: &'a [pb::PathCostQuery]) -> ServiceResult<Self> {
-        let mut wires: Vec<&pb::ModelRef> = Vec::new();
-        let mut models = Vec::new();
+    fn rows(rows: &'a [pb::PathCostQuery], entities: &[Option<Resolved>]) -> ServiceResult<Self> {
+        let mut models: Vec<ModelRef> = Vec::new();
+        let mut index_of = |found: ModelRef| match models.iter().position(|m| *m == found) {
+            Some(i) => i,
+            None => {
+                models.push(found);
+                models.len() - 1
+            }
+        };
         let mut queries = Vec::with_capacity(rows.len());
         for (index, q) in rows.iter().enumerate() {
             let at = |field| Element { list: "queries", index, field };
-            let wire = required(&q.model, at("model"))?;
-            let model_index = match wires.iter().position(|m| *m == wire) {
-                Some(i) => i,
-                None => {
-                    models.push(model(wire, at("model"))?);
-                    wires.push(wire);
-                    wires.len() - 1
-                }
-            };
-            let start = pose(q.start.as_ref(), at("start"))?;
             let target = point(q.target.as_ref(), at("target"))?;
-            queries.push(PathQuery { model: model_index, start, target });
+            let query = match entities.get(index).and_then(Option::as_ref) {
+                Some(entity) => PathQuery {
+                    model: index_of(entity.model.clone()),
+                    start: entity.pose,
+                    target,
+                    motion: Some(entity.motion),
+                },
+                None => PathQuery {
+                    model: index_of(model(required(&q.model, at("model"))?, at("model"))?),
+                    start: pose(q.start.as_ref(), at("start"))?,
+                    target,
+                    motion: None,
+                },
+            };
+            queries.push(query);
         }
         Ok(Self { models, queries, form: Form::Rows(rows) })
     }
@@ -106,6 +127,7 @@ impl<'a> PathBatch<'a> {
                 model: 0,
                 start: GroundPose::new(c.start_x_m[i], c.start_y_m[i], c.start_heading_rad[i]),
                 target: (c.target_x_m[i], c.target_y_m[i]),
+                motion: None,
             })
             .collect();
         Ok(Self { models: vec![model], queries, form: Form::Columns(&c.ids) })
@@ -115,7 +137,11 @@ impl<'a> PathBatch<'a> {
     /// `queries[3].start`, or `columns[3].start` for its three columns.
     pub fn start_field(&self, index: usize) -> String {
         match self.form {
-            Form::Rows(_) => Element { list: "queries", index, field: "start" }.to_string(),
+            Form::Rows(rows) => {
+                let from_entity = rows.get(index).is_some_and(|q| !q.start_entity.is_empty());
+                let field = if from_entity { "start_entity" } else { "start" };
+                Element { list: "queries", index, field }.to_string()
+            }
             Form::Columns(_) => format!("columns[{index}].start"),
         }
     }
@@ -136,6 +162,7 @@ impl<'a> PathBatch<'a> {
                     })
                     .collect(),
                 columns: None,
+                entities: Vec::new(),
             },
             Form::Columns(ids) => pb::PathCostAnswers {
                 answers: Vec::new(),
@@ -144,6 +171,7 @@ impl<'a> PathBatch<'a> {
                     seconds: seconds.iter().map(|s| s.unwrap_or(0.0)).collect(),
                     reachable: seconds.iter().map(Option::is_some).collect(),
                 }),
+                entities: Vec::new(),
             },
         }
     }

@@ -11,8 +11,9 @@ use tonic::{Request, Response, Status, Streaming};
 
 use super::account::{Account, CallerId};
 use super::cache::ServedMap;
-use super::convert::{in_message, map_request, map_spec, named, point, pose};
+use super::convert::{Element, in_message, map_request, map_spec, named, point, pose};
 use super::engine::{Engine, ModelRef};
+use super::entities::{EntityLookup, Resolved};
 use super::error::{ServiceError, ServiceResult};
 use super::path_batch::PathBatch;
 use super::pb;
@@ -24,13 +25,15 @@ use super::worlds::{at_pose, named_world};
 use crate::costmap::embed::path_cost;
 use crate::costmap::select::{plan_select, select_behavior};
 use crate::costmap::{CostMap, CostMapError, MapRequest};
-use crate::store::WorldRecord;
+use crate::graph::GroundPose;
 
 pub struct Queries {
     pub engine: EngineSlot,
     pub limits: StreamLimits,
     /// Largest answer message, bytes: a reach-first answer lists cells.
     pub max_message_bytes: usize,
+    /// The DIS gateway's entities, for queries that name one.
+    pub entities: EntityLookup,
 }
 
 /// Most opponents in one reach-first situation, and behaviors in one
@@ -59,6 +62,7 @@ impl QueryService for Queries {
         let caller = CallerId::of(&request);
         let mut batches = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
+        let lookup = self.entities.clone();
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
@@ -71,7 +75,8 @@ impl QueryService for Queries {
                     }
                 };
                 let account = engine.account(caller.clone());
-                let answer = batches.within_deadline(answer_batch(&engine, &account, &batch));
+                let answer = answer_batch(&engine, &account, &lookup, &batch);
+                let answer = batches.within_deadline(answer);
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
                 if tx.send(answer).await.is_err() || failed {
@@ -93,6 +98,7 @@ impl QueryService for Queries {
         let mut situations = Inbound::new(request.into_inner(), self.limits, deadline);
         let engine = self.engine.get()?;
         let max_message_bytes = self.max_message_bytes;
+        let lookup = self.entities.clone();
         let (tx, answers) = channel();
         tokio::spawn(async move {
             loop {
@@ -105,7 +111,7 @@ impl QueryService for Queries {
                     }
                 };
                 let account = engine.account(caller.clone());
-                let answer = reach(&engine, &account, &situation, max_message_bytes);
+                let answer = reach(&engine, &account, &lookup, &situation, max_message_bytes);
                 let answer = situations.within_deadline(answer);
                 let answer = answer.await.map_err(Status::from);
                 let failed = answer.is_err();
@@ -124,9 +130,22 @@ impl QueryService for Queries {
         let engine = self.engine.get()?;
         let account = engine.account(CallerId::of(&request));
         let r = request.into_inner();
-        named(&r.class_name, "class_name")?;
         at_most("behaviors", r.behaviors.len())?;
-        let start = pose(r.start.as_ref(), "start")?;
+        // From an entity: one reading of it, its class unless one is named.
+        let entity = if r.start_entity.is_empty() {
+            named(&r.class_name, "class_name")?;
+            None
+        } else {
+            if r.start.is_some() {
+                let reason = "give start or start_entity, not both";
+                return Err(ServiceError::invalid("start_entity", reason).into());
+            }
+            Some(self.entities.snapshot(&r.start_entity, "start_entity")?)
+        };
+        let start = match &entity {
+            Some(e) => GroundPose::new(e.ground.x_m, e.ground.y_m, e.ground.heading_rad),
+            None => pose(r.start.as_ref(), "start")?,
+        };
         let goal = point(r.goal.as_ref(), "goal")?;
         let world = named_world(&engine, r.options.as_ref()).await?;
         let spec = map_spec(r.options.as_ref(), "options")?;
@@ -147,13 +166,27 @@ impl QueryService for Queries {
             })
             .collect();
         let mut maps = Vec::with_capacity(plan.len());
+        let mut entities = Vec::new();
         for request in &plan {
-            let model = ModelRef {
+            let mut model = ModelRef {
                 class: r.class_name.clone(),
                 variant: r.variant.clone(),
                 behavior: request.behavior.clone(),
             };
-            maps.push(engine.map_now(&account, &model, request).await?.map);
+            let mut request = request.clone();
+            if let Some(e) = &entity {
+                let wire = pb::ModelRef {
+                    class_name: model.class.clone(),
+                    variant: model.variant.clone(),
+                    behavior: model.behavior.clone(),
+                };
+                let found =
+                    self.entities.resolve_snapshot(&engine, &account, e, Some(&wire), "").await?;
+                request.motion = Some(found.motion);
+                model = found.model;
+                entities.push(found.wire);
+            }
+            maps.push(engine.map_now(&account, &model, &request).await?.map);
         }
         let named_maps: Vec<(&str, &CostMap)> = r
             .behaviors
@@ -173,7 +206,7 @@ impl QueryService for Queries {
                 reachable: c.reachable,
             })
             .collect();
-        Ok(Response::new(pb::SelectBehaviorResponse { costs, best }))
+        Ok(Response::new(pb::SelectBehaviorResponse { costs, best, entities }))
     }
 }
 
@@ -182,54 +215,87 @@ impl QueryService for Queries {
 async fn answer_batch(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     batch: &pb::PathCostBatch,
 ) -> ServiceResult<pb::PathCostAnswers> {
-    let queries = PathBatch::parse(batch)?;
-    if let Some(world) = named_world(engine, batch.options.as_ref()).await? {
-        return answer_in_world(engine, account, batch.options.as_ref(), &queries, &world).await;
+    let entities = from_entities(engine, account, lookup, &batch.queries).await?;
+    let queries = PathBatch::parse(batch, &entities)?;
+    let options = batch.options.as_ref();
+    let mut seconds = Vec::with_capacity(queries.queries.len());
+    if let Some(world) = named_world(engine, options).await? {
+        for q in &queries.queries {
+            let model = &queries.models[q.model];
+            let mut request = at_pose(world.as_ref(), options, &model.behavior, q.start)?;
+            request.motion = q.motion.or(request.motion);
+            seconds.push(engine.path_cost_at(account, model, &request, q.target).await?);
+        }
+    } else {
+        // One map per model on open ground; a query from an entity has a
+        // map of its own, conditioned on the entity's motion.
+        let mut maps: Vec<Option<Arc<ServedMap>>> = vec![None; queries.models.len()];
+        for (index, q) in queries.queries.iter().enumerate() {
+            let model = &queries.models[q.model];
+            let map = match (q.motion, &maps[q.model]) {
+                (None, Some(map)) => Arc::clone(map),
+                (motion, _) => {
+                    let mut request: MapRequest = map_request(&model.behavior, options, "options")?;
+                    request.motion = motion.or(request.motion);
+                    let map = engine.map_now(account, model, &request).await?.map;
+                    if motion.is_none() {
+                        maps[q.model] = Some(Arc::clone(&map));
+                    }
+                    map
+                }
+            };
+            seconds.push(
+                path_cost(&map.outcome.map, q.start, q.target).map_err(|e| {
+                    ServiceError::invalid(queries.start_field(index), e.to_string())
+                })?,
+            );
+        }
     }
-    let mut maps: Vec<Arc<ServedMap>> = Vec::with_capacity(queries.models.len());
-    for model in &queries.models {
-        let request: MapRequest = map_request(&model.behavior, batch.options.as_ref(), "options")?;
-        maps.push(engine.map_now(account, model, &request).await?.map);
-    }
-    let seconds = queries
+    let mut answers = queries.answers(&seconds);
+    answers.entities = batch
         .queries
         .iter()
-        .enumerate()
-        .map(|(index, q)| {
-            path_cost(&maps[q.model].outcome.map, q.start, q.target)
-                .map_err(|e| ServiceError::invalid(queries.start_field(index), e.to_string()))
-        })
-        .collect::<ServiceResult<Vec<_>>>()?;
-    Ok(queries.answers(&seconds))
+        .zip(entities)
+        .filter_map(|(q, found)| found.map(|f| pb::ResolvedEntity { query_id: q.id, ..f.wire }))
+        .collect();
+    Ok(answers)
 }
 
-/// One batch's answers in a world: each query from its own start pose, the
-/// value at its target of the map the options would make there.
-async fn answer_in_world(
+/// The entity each row starts from, read now, for the rows that name one.
+async fn from_entities(
     engine: &Engine,
     account: &Account,
-    options: Option<&pb::MapOptions>,
-    queries: &PathBatch<'_>,
-    world: &WorldRecord,
-) -> ServiceResult<pb::PathCostAnswers> {
-    let mut seconds = Vec::with_capacity(queries.queries.len());
-    for q in &queries.queries {
-        let model = &queries.models[q.model];
-        let request = at_pose(world, options, &model.behavior, q.start)?;
-        seconds.push(engine.path_cost_at(account, model, &request, q.target).await?);
+    lookup: &EntityLookup,
+    rows: &[pb::PathCostQuery],
+) -> ServiceResult<Vec<Option<Resolved>>> {
+    let mut found = Vec::with_capacity(rows.len());
+    for (index, q) in rows.iter().enumerate() {
+        if q.start_entity.is_empty() {
+            found.push(None);
+            continue;
+        }
+        let field = Element { list: "queries", index, field: "start_entity" }.to_string();
+        if q.start.is_some() {
+            return Err(ServiceError::invalid(field, "give start or start_entity, not both"));
+        }
+        let within = format!("queries[{index}]");
+        let id = (q.start_entity.as_str(), field.as_str());
+        found.push(Some(lookup.resolve(engine, account, id, q.model.as_ref(), &within).await?));
     }
-    Ok(queries.answers(&seconds))
+    Ok(found)
 }
 
 /// A reach-first situation: the checks of every query, then its answer.
 async fn reach(
     engine: &Engine,
     account: &Account,
+    lookup: &EntityLookup,
     r: &pb::ReachFirstRequest,
     max_message_bytes: usize,
 ) -> ServiceResult<pb::ReachFirstAnswer> {
     at_most("opponents", r.opponents.len())?;
-    answer_reach(engine, account, r, max_message_bytes).await
+    answer_reach(engine, account, lookup, r, max_message_bytes).await
 }

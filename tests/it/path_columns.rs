@@ -58,6 +58,7 @@ fn rows(c: &pb::PathCostColumns) -> Vec<pb::PathCostQuery> {
                 heading_rad: c.start_heading_rad[i],
             }),
             target: Some(pb::Point { x_m: c.target_x_m[i], y_m: c.target_y_m[i] }),
+            start_entity: String::new(),
         })
         .collect()
 }

@@ -14,6 +14,7 @@
 mod build;
 mod classes;
 mod costmap;
+mod entities;
 mod graph;
 mod health;
 mod options;
@@ -92,6 +93,8 @@ pub enum ClientCommand {
     Reach(query::ReachArgs),
     /// The cheapest behavior from a pose to a goal, as `motioncost select`.
     Select(query::SelectArgs),
+    /// The DIS entities the server's gateway sees (serve --dis-listen).
+    Entities(entities::EntitiesArgs),
 }
 
 /// Runs one client subcommand against `--server`.
@@ -120,6 +123,7 @@ async fn dispatch(args: ClientArgs) -> anyhow::Result<()> {
         ClientCommand::World(c) => worlds::run_world(channel, c).await,
         ClientCommand::Reach(a) => query::run_reach(channel, &a).await,
         ClientCommand::Select(a) => query::run_select(channel, &a).await,
+        ClientCommand::Entities(a) => entities::run(channel, &a).await,
     }
 }
 

@@ -57,17 +57,28 @@ fn environment() -> PathBuf {
     if let Some(given) = std::env::var_os("MOTIONCOST_PYTHON") {
         return PathBuf::from(given);
     }
+    virtual_env("python", &package_dir().join("requirements.txt"), &[])
+}
+
+/// The interpreter of the virtual environment `target/NAME`, filled from
+/// the `requirements` file and then by `pip install` of each of `extra`'s
+/// argument lists; made on first use, and made again when what it would
+/// install changes. Blocks.
+pub fn virtual_env(name: &str, requirements: &Path, extra: &[&[&str]]) -> PathBuf {
     let target =
         std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| repo().join("target"), PathBuf::from);
-    let venv = target.join("python");
+    let venv = target.join(name);
     let interpreter = venv.join("bin/python");
-    let requirements_file = package_dir().join("requirements.txt");
-    let requirements =
-        std::fs::read_to_string(&requirements_file).expect("clients/python/requirements.txt");
-    // The requirements the environment was filled from, written last: an
-    // environment cut short by a failed install is made again.
+    let shown = requirements.strip_prefix(repo()).unwrap_or(requirements).display().to_string();
+    let mut wanted =
+        std::fs::read_to_string(requirements).unwrap_or_else(|e| panic!("reading {shown}: {e}"));
+    for args in extra {
+        wanted.push_str(&format!("{}\n", args.join(" ")));
+    }
+    // What the environment was filled from, written last: an environment
+    // cut short by a failed install is made again.
     let stamp = venv.join("requirements.txt");
-    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(requirements.as_str()) {
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
         return interpreter;
     }
     let _ = std::fs::remove_dir_all(&venv);
@@ -76,13 +87,16 @@ fn environment() -> PathBuf {
         Command::new(&system).args(["-m", "venv"]).arg(&venv),
         &format!("making a virtual environment with `{system} -m venv` (Python 3.11+ with venv)"),
     );
-    run_or_panic(
-        Command::new(&interpreter)
-            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
-            .arg(&requirements_file),
-        "installing clients/python/requirements.txt from PyPI",
-    );
-    std::fs::write(&stamp, requirements).expect("writing the environment's stamp");
+    let pip = || {
+        let mut c = Command::new(&interpreter);
+        c.args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"]);
+        c
+    };
+    run_or_panic(pip().arg("-r").arg(requirements), &format!("installing {shown} from PyPI"));
+    for args in extra {
+        run_or_panic(pip().args(*args), &format!("installing {} from PyPI", args.join(" ")));
+    }
+    std::fs::write(&stamp, wanted).expect("writing the environment's stamp");
     interpreter
 }
 
