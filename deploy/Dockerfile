@@ -65,9 +65,14 @@ VOLUME ["/data"]
 # Prometheus /metrics.
 EXPOSE 50051 50052 9090
 
-# No HEALTHCHECK: the server's health is the gRPC health protocol, and the
-# image holds no gRPC health client to ask it (the binary has no health
-# subcommand). Kubernetes probes it natively (deploy/k8s/deployment.yaml).
+# Docker's and Compose's health: the binary's own gRPC health client, which
+# exits 1 unless every service is SERVING (health needs no token). An empty
+# store imports the samples for about a minute before it serves, hence the
+# start period. With TLS on the main port, point it at a plaintext
+# --health-listen port instead. Kubernetes probes gRPC health natively
+# (deploy/k8s/deployment.yaml).
+HEALTHCHECK --interval=15s --timeout=5s --start-period=180s --retries=3 \
+    CMD ["/usr/local/bin/motioncost", "client", "--server", "http://127.0.0.1:50051", "health"]
 ENTRYPOINT ["/usr/local/bin/motioncost"]
 # Off loopback the server requires a tokens file (see deploy/compose.yaml);
 # this is where compose mounts its secret.
