@@ -15,7 +15,7 @@ use super::clips::{ClipArg, Reading, load_clip};
 use super::costmap::{MapOptions, MotionArgs, PAPER_CELLS, PAPER_SIZE_M, compute, write_png};
 use super::graph::{build_from_files, build_summary};
 use super::inspect::summary;
-use super::output::{Output, round};
+use super::output::{Output, outln, round};
 use super::query::{reach, reach_json, situation, write_reach_png};
 use super::samples_dir;
 use motioncost::costmap::obstacles::DEFAULT_CLEARANCE_M;
@@ -218,17 +218,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", summary_path.display()))?;
     match Output::from_flag(args.json) {
         Output::Json => Output::Json.print(&result),
-        Output::Text => {
-            print_story(&result, &summary_path);
-            Ok(())
-        }
+        Output::Text => print_story(&result, &summary_path),
     }
 }
 
-fn print_story(result: &Value, summary_path: &Path) {
-    println!("clips (CMU subjects 16, 17, 6 in samples/):");
+fn print_story(result: &Value, summary_path: &Path) -> anyhow::Result<()> {
+    outln!("clips (CMU subjects 16, 17, 6 in samples/):")?;
     for c in result["clips"].as_array().into_iter().flatten() {
-        println!(
+        outln!(
             "  {:<10} {:>4} frames {:>5.2} s  height {:.2} m  path {:>4.2} m  {:>4.2} m/s  turn {:>+7.1}°  {}",
             c["clip"].as_str().unwrap_or("?"),
             c["frames"],
@@ -241,11 +238,11 @@ fn print_story(result: &Value, summary_path: &Path) {
                 .as_array()
                 .map(|l| l.iter().filter_map(Value::as_str).collect::<Vec<_>>().join(","))
                 .unwrap_or_default(),
-        );
+        )?;
     }
-    println!("graphs:");
+    outln!("graphs:")?;
     for (name, g) in result["graphs"].as_object().into_iter().flatten() {
-        println!(
+        outln!(
             "  {name:<13} {:>5} frames  {:>4} nodes  {:>5} edges  {:>4} transitions  {:>3.0}% kept  build {:.2} s",
             g["frames"],
             g["nodes"],
@@ -256,28 +253,28 @@ fn print_story(result: &Value, summary_path: &Path) {
                 .as_object()
                 .map(|s| s.values().filter_map(Value::as_f64).sum::<f64>())
                 .unwrap_or(0.0),
-        );
+        )?;
     }
-    println!(
+    outln!(
         "cost maps ({PAPER_SIZE_M} m square, {PAPER_CELLS}×{PAPER_CELLS} cells; mean seconds to cells beside the agent's row):"
-    );
+    )?;
     for (name, m) in result["maps"].as_object().into_iter().flatten() {
         let s = |v: &Value| v.as_f64().map_or("unreachable".to_string(), |s| format!("{s:.2} s"));
-        println!(
+        outln!(
             "  {name:<24} reached {:>3}/{}  ahead {:>11}  behind {:>11}",
             m["cells_reached"],
             m["cells"],
             s(&m["mean_s_ahead"]),
             s(&m["mean_s_behind"])
-        );
+        )?;
     }
     let r = &result["reach_first"];
-    println!(
+    outln!(
         "reach first (dribbler at the origin facing a basket 8 m ahead, walking defender at (8, 1.5) facing him, T = 0.5 s, ε = 0.2 s):"
-    );
-    println!("  {} cells where the dribbler arrives first", r["qualifying_cells"]);
+    )?;
+    outln!("  {} cells where the dribbler arrives first", r["qualifying_cells"])?;
     if let Some(best) = r["best"].as_object() {
-        println!(
+        outln!(
             "  best: ({:.2}, {:.2}) m, dribbler {:.2} s, defender {}",
             best["x"].as_f64().unwrap_or(0.0),
             best["y"].as_f64().unwrap_or(0.0),
@@ -285,10 +282,10 @@ fn print_story(result: &Value, summary_path: &Path) {
             best["opponent_s"]
                 .as_f64()
                 .map_or("cannot get there".to_string(), |s| format!("{s:.2} s")),
-        );
+        )?;
     }
     for p in result["pictures"].as_array().into_iter().flatten() {
-        println!("wrote {}", p.as_str().unwrap_or("?"));
+        outln!("wrote {}", p.as_str().unwrap_or("?"))?;
     }
-    println!("wrote {}", summary_path.display());
+    outln!("wrote {}", summary_path.display())
 }

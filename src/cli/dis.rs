@@ -12,6 +12,8 @@ use motioncost::dis::send::{Outgoing, encode};
 use motioncost::dis::table::{DEFAULT_MAX_ENTITIES, DEFAULT_TIMEOUT};
 use motioncost::dis::{EntityId, EntityType, GatewayConfig, Geodetic, LocalFrame, Rule, Rules};
 
+use super::output::outln;
+
 #[derive(Debug, Args)]
 pub struct DisServeArgs {
     /// Receive DIS Entity State PDUs (versions 6 and 7) on this UDP
@@ -178,7 +180,7 @@ fn send(args: &SendArgs) -> anyhow::Result<()> {
             marking: String::new(),
         })?;
         socket.send_to(&pdu, args.to).with_context(|| format!("sending to {}", args.to))?;
-        println!(
+        outln!(
             "sent {id} ({entity_type}) at {:.7},{:.7},{:.2} heading {:.1}° {:.2} m/s to {}",
             at.lat_deg,
             at.lon_deg,
@@ -186,7 +188,7 @@ fn send(args: &SendArgs) -> anyhow::Result<()> {
             h.to_degrees(),
             args.speed_mps,
             args.to
-        );
+        )?;
         if i + 1 < args.count {
             std::thread::sleep(interval);
         }

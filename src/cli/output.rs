@@ -52,6 +52,14 @@ pub fn emit(text: &str) -> anyhow::Result<()> {
     out.write_all(text.as_bytes()).and_then(|()| out.flush()).context("writing to stdout")
 }
 
+/// `println!` through [`emit`], for lines printed as they come.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::cli::output::emit(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use outln;
+
 /// Whether `err` is stdout's reader having gone (`motioncost … | head`),
 /// which ends a command successfully, as it would a C program's.
 #[must_use]

@@ -7,7 +7,7 @@ use serde_json::{Value, json};
 
 use super::Channel;
 use super::status::status_error;
-use crate::cli::output::round;
+use crate::cli::output::{outln, round};
 use motioncost::service::pb;
 use pb::entity_service_client::EntityServiceClient;
 
@@ -72,16 +72,16 @@ pub async fn run(channel: Channel, args: &EntitiesArgs) -> anyhow::Result<()> {
         if args.json {
             let entities: Vec<Value> = listed.entities.iter().map(entity_json).collect();
             let text = serde_json::to_string_pretty(&json!({ "entities": entities }))?;
-            println!("{text}");
+            outln!("{text}")?;
         } else {
-            println!("{HEADER}");
+            outln!("{HEADER}")?;
             for e in &listed.entities {
-                println!("{}", entity_line(e));
+                outln!("{}", entity_line(e))?;
             }
             let mut counts: Vec<_> = listed.pdus.iter().filter(|(_, n)| **n > 0).collect();
             counts.sort();
             let counts: Vec<String> = counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
-            println!("{} entities; PDUs: {}", listed.entities.len(), counts.join(", "));
+            outln!("{} entities; PDUs: {}", listed.entities.len(), counts.join(", "))?;
         }
         return Ok(());
     }
@@ -91,21 +91,21 @@ pub async fn run(channel: Channel, args: &EntitiesArgs) -> anyhow::Result<()> {
         .map_err(status_error)?
         .into_inner();
     if !args.json {
-        println!("{HEADER}");
+        outln!("{HEADER}")?;
     }
     while let Some(event) = events.message().await.map_err(status_error)? {
         use pb::entity_event::Event;
         match event.event {
             Some(Event::Updated(e)) if args.json => {
-                println!("{}", json!({ "updated": entity_json(&e) }))
+                outln!("{}", json!({ "updated": entity_json(&e) }))?
             }
-            Some(Event::Updated(e)) => println!("{}", entity_line(&e)),
+            Some(Event::Updated(e)) => outln!("{}", entity_line(&e))?,
             Some(Event::Removed(r)) if args.json => {
-                println!("{}", json!({ "removed": { "id": r.id, "reason": r.reason } }));
+                outln!("{}", json!({ "removed": { "id": r.id, "reason": r.reason } }))?;
             }
-            Some(Event::Removed(r)) => println!("{:<19} removed: {}", r.id, r.reason),
-            Some(Event::Synced(_)) if args.json => println!("{}", json!({ "synced": true })),
-            Some(Event::Synced(_)) => println!("-- the whole table so far; changes follow --"),
+            Some(Event::Removed(r)) => outln!("{:<19} removed: {}", r.id, r.reason)?,
+            Some(Event::Synced(_)) if args.json => outln!("{}", json!({ "synced": true }))?,
+            Some(Event::Synced(_)) => outln!("-- the whole table so far; changes follow --")?,
             None => {}
         }
     }
