@@ -34,8 +34,22 @@ fn main() -> ExitCode {
         // The reader of stdout has gone (`| head`): nothing went wrong.
         Err(err) if cli::is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", chain(&err));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, `: `-joined, each said once: a cause that
+/// repeats the one before it (tonic's transport errors wrap an error of the
+/// same words) is left out.
+fn chain(err: &anyhow::Error) -> String {
+    let mut said: Vec<String> = Vec::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if said.last().is_none_or(|last| !last.ends_with(&text)) {
+            said.push(text);
+        }
+    }
+    said.join(": ")
 }
