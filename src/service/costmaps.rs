@@ -9,7 +9,7 @@ use super::convert::{map_request, model, pose, required};
 use super::describe;
 use super::engine::Engine;
 use super::engine::FoundMap;
-use super::error::{ServiceError, ServiceResult};
+use super::error::{Places, ServiceError, ServiceResult};
 use super::pb::cost_map_service_server::CostMapService;
 use super::pb::{self, cost_map_event::Event};
 use super::server::EngineSlot;
@@ -39,7 +39,12 @@ impl CostMapService for CostMaps {
         let account = engine.account(caller);
         let (class, index) = engine.graph(&account, &model).await?;
         // Started before the stream opens, so a full pool is refused at once.
-        let job = engine.map_on(&account, Arc::clone(&class), index, &map).await?;
+        let places =
+            Places { behavior: "model.behavior", current: "options.current", options: "options" };
+        let job = engine
+            .map_on(&account, Arc::clone(&class), index, &map)
+            .await
+            .map_err(|e| e.placed(&places))?;
         let (tx, events) = channel();
         tokio::spawn(async move {
             let progress = |p| pb::CostMapEvent { event: Some(Event::Progress(p)) };

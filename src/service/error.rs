@@ -13,6 +13,7 @@ use tonic_types::{ErrorDetails, StatusExt};
 use super::account::CallerId;
 use super::auth::Refused;
 use crate::control::Interrupted;
+use crate::costmap::CostMapError;
 use crate::error::{Error, ErrorKind};
 use crate::limit::LimitExceeded;
 use crate::store::StoreError;
@@ -69,9 +70,60 @@ pub enum ServiceError {
 
 pub type ServiceResult<T> = Result<T, ServiceError>;
 
+/// Where a map's request came from in the message, so that an error the
+/// core names by its own field (`behavior`, `current`, `grid.cells`) names
+/// the message's instead (`queries[2].model.behavior`, `agent.current`).
+#[derive(Debug, Clone, Copy)]
+pub struct Places<'a> {
+    /// The field that named the behavior.
+    pub behavior: &'a str,
+    /// The field that gave the current motion.
+    pub current: &'a str,
+    /// The map options the rest came from.
+    pub options: &'a str,
+}
+
+impl Places<'_> {
+    fn of(&self, core: &str) -> String {
+        let (head, rest) = core.split_once('.').map_or((core, ""), |(h, r)| (h, r));
+        let joined =
+            |base: &str| if rest.is_empty() { base.to_string() } else { format!("{base}.{rest}") };
+        match head {
+            "behavior" => joined(self.behavior),
+            "current" => joined(self.current),
+            _ => format!("{}.{core}", self.options),
+        }
+    }
+}
+
 impl ServiceError {
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::Invalid { field: field.into(), reason: reason.into() }
+    }
+
+    /// This error of a map's request, its field named where `places` says
+    /// the request's parts are (also when the map's computation, shared
+    /// with other callers, found it); any other error unchanged.
+    #[must_use]
+    pub fn placed(self, places: &Places<'_>) -> Self {
+        let core = match &self {
+            Self::Core(e) => Some(e),
+            Self::Shared(shared) => match &**shared {
+                Self::Core(e) => Some(e),
+                _ => None,
+            },
+            _ => None,
+        };
+        let renamed = match core {
+            Some(Error::CostMap(CostMapError::InvalidParameter { field, reason })) => {
+                Some(Self::invalid(places.of(field), reason.clone()))
+            }
+            Some(Error::CostMap(e @ CostMapError::UnknownBehavior { .. })) => {
+                Some(Self::invalid(places.behavior, e.to_string()))
+            }
+            _ => None,
+        };
+        renamed.unwrap_or(self)
     }
 
     fn kind(&self) -> Option<ErrorKind> {

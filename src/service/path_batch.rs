@@ -11,7 +11,7 @@
 use super::convert::{Element, model, point, pose, required};
 use super::engine::ModelRef;
 use super::entities::Resolved;
-use super::error::{ServiceError, ServiceResult};
+use super::error::{Places, ServiceError, ServiceResult};
 use super::pb;
 use crate::costmap::motion::MotionState;
 use crate::graph::GroundPose;
@@ -144,6 +144,21 @@ impl<'a> PathBatch<'a> {
             }
             Form::Columns(_) => format!("columns[{index}].start"),
         }
+    }
+
+    /// `e`, an error of the map query `index` asks, naming that query's
+    /// fields: its model's behavior, its entity for the motion it gave,
+    /// and the batch's options.
+    pub fn placed(&self, index: usize, e: ServiceError) -> ServiceError {
+        let behavior = match self.form {
+            Form::Rows(_) => {
+                Element { list: "queries", index, field: "model.behavior" }.to_string()
+            }
+            Form::Columns(_) => "columns.model.behavior".to_string(),
+        };
+        let from_entity = self.queries.get(index).is_some_and(|q| q.motion.is_some());
+        let current = if from_entity { self.start_field(index) } else { "options.current".into() };
+        e.placed(&Places { behavior: &behavior, current: &current, options: "options" })
     }
 
     /// The answers, one per query in order (`None`: unreachable), in the

@@ -14,7 +14,7 @@ use super::cache::ServedMap;
 use super::convert::{Element, in_message, map_request, map_spec, named, point, pose};
 use super::engine::{Engine, ModelRef};
 use super::entities::{EntityLookup, Resolved};
-use super::error::{ServiceError, ServiceResult};
+use super::error::{Places, ServiceError, ServiceResult};
 use super::path_batch::PathBatch;
 use super::pb;
 use super::pb::query_service_server::QueryService;
@@ -167,7 +167,7 @@ impl QueryService for Queries {
             .collect();
         let mut maps = Vec::with_capacity(plan.len());
         let mut entities = Vec::new();
-        for request in &plan {
+        for (i, request) in plan.iter().enumerate() {
             let mut model = ModelRef {
                 class: r.class_name.clone(),
                 variant: r.variant.clone(),
@@ -186,7 +186,11 @@ impl QueryService for Queries {
                 model = found.model;
                 entities.push(found.wire);
             }
-            maps.push(engine.map_now(&account, &model, &request).await?.map);
+            let behavior = format!("behaviors[{i}]");
+            let current = if entity.is_some() { "start_entity" } else { "options.current" };
+            let places = Places { behavior: &behavior, current, options: "options" };
+            let found = engine.map_now(&account, &model, &request).await;
+            maps.push(found.map_err(|e| e.placed(&places))?.map);
         }
         let named_maps: Vec<(&str, &CostMap)> = r
             .behaviors
@@ -223,11 +227,12 @@ async fn answer_batch(
     let options = batch.options.as_ref();
     let mut seconds = Vec::with_capacity(queries.queries.len());
     if let Some(world) = named_world(engine, options).await? {
-        for q in &queries.queries {
+        for (index, q) in queries.queries.iter().enumerate() {
             let model = &queries.models[q.model];
             let mut request = at_pose(world.as_ref(), options, &model.behavior, q.start)?;
             request.motion = q.motion.or(request.motion);
-            seconds.push(engine.path_cost_at(account, model, &request, q.target).await?);
+            let found = engine.path_cost_at(account, model, &request, q.target).await;
+            seconds.push(found.map_err(|e| queries.placed(index, e))?);
         }
     } else {
         // One map per model on open ground; a query from an entity has a
@@ -240,7 +245,8 @@ async fn answer_batch(
                 (motion, _) => {
                     let mut request: MapRequest = map_request(&model.behavior, options, "options")?;
                     request.motion = motion.or(request.motion);
-                    let map = engine.map_now(account, model, &request).await?.map;
+                    let found = engine.map_now(account, model, &request).await;
+                    let map = found.map_err(|e| queries.placed(index, e))?.map;
                     if motion.is_none() {
                         maps[q.model] = Some(Arc::clone(&map));
                     }

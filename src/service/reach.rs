@@ -12,7 +12,7 @@ use super::account::Account;
 use super::convert::{arrival_spread, in_message, map_spec, model, motion, point, pose, required};
 use super::engine::{Engine, ModelRef};
 use super::entities::EntityLookup;
-use super::error::{ServiceError, ServiceResult};
+use super::error::{Places, ServiceError, ServiceResult};
 use super::pb;
 use super::worlds::named_world;
 use crate::LimitExceeded;
@@ -144,8 +144,20 @@ pub async fn answer_reach(
         }
     }
     let mut maps = Vec::with_capacity(plan.len());
-    for (model, request) in &plan {
-        maps.push(engine.map_now(account, model, request).await?.map);
+    for (i, (model, request)) in plan.iter().enumerate() {
+        let actor = match i {
+            0 => "agent".to_string(),
+            _ => format!("opponents[{}]", i - 1),
+        };
+        let spelled = r.agent.iter().chain(&r.opponents).nth(i);
+        let from_entity = spelled.is_some_and(|a| !a.entity_id.is_empty());
+        let (behavior, current) = (
+            format!("{actor}.model.behavior"),
+            format!("{actor}.{}", if from_entity { "entity_id" } else { "current" }),
+        );
+        let places = Places { behavior: &behavior, current: &current, options: "options" };
+        let found = engine.map_now(account, model, request).await;
+        maps.push(found.map_err(|e| e.placed(&places))?.map);
     }
     let (id, max_listed, png) = (r.id, r.max_cells as usize, r.png);
     // The contest is O(cells × opponents), up to 128 times that with noise,

@@ -172,7 +172,10 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
     assert_eq!(field_of(&e).as_deref(), Some("options.grid.size_m"));
     let e =
         maps.compute_cost_map(request(model("swim"), pb::MapOptions::default())).await.unwrap_err();
-    assert_eq!((e.code(), field_of(&e).as_deref()), (Code::InvalidArgument, Some("behavior")));
+    assert_eq!(
+        (e.code(), field_of(&e).as_deref()),
+        (Code::InvalidArgument, Some("model.behavior"))
+    );
     let mut ghost = model("run");
     ghost.class_name = "ghost".into();
     let e = maps.compute_cost_map(request(ghost, pb::MapOptions::default())).await.unwrap_err();
@@ -207,11 +210,41 @@ async fn absurd_requests_get_the_right_codes_and_the_server_keeps_serving(store:
         target: Some(pb::Point { x_m: 3.0, y_m: 0.0 }),
         start_entity: String::new(),
     };
-    let batch = pb::PathCostBatch { queries: vec![good], options: None, columns: None };
+    let batch = pb::PathCostBatch { queries: vec![good.clone()], options: None, columns: None };
     let mut answers =
         queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
     let answer = answers.message().await.unwrap().unwrap().answers[0];
     assert!(answer.reachable && answer.seconds > 0.5 && answer.seconds < 3.0, "{answer:?}");
+
+    // A map's refusal names the query, or the actor, it is for.
+    let swim = pb::PathCostQuery { model: Some(model("swim")), ..good.clone() };
+    let batch = pb::PathCostBatch { queries: vec![good, swim], options: None, columns: None };
+    let mut answers =
+        queries.path_cost(tokio_stream::iter(vec![batch])).await.unwrap().into_inner();
+    let e = answers.message().await.unwrap_err();
+    assert_eq!(
+        (e.code(), field_of(&e).as_deref()),
+        (Code::InvalidArgument, Some("queries[1].model.behavior"))
+    );
+    let actor = |x_m, speed_mps| pb::Actor {
+        model: Some(model("run")),
+        pose: Some(pb::Pose { x_m, ..Default::default() }),
+        current: Some(pb::MotionState { speed_mps, ..Default::default() }),
+        entity_id: String::new(),
+    };
+    let contest = pb::ReachFirstRequest {
+        agent: Some(actor(0.0, 3.0)),
+        opponents: vec![actor(4.0, 3.0), actor(6.0, 40.0)],
+        ..Default::default()
+    };
+    let mut answers =
+        queries.reach_first(tokio_stream::iter(vec![contest])).await.unwrap().into_inner();
+    let e = answers.message().await.unwrap_err();
+    assert_eq!(
+        (e.code(), field_of(&e).as_deref()),
+        (Code::InvalidArgument, Some("opponents[1].current")),
+        "{e:?}"
+    );
     server.stop().await;
 }
 

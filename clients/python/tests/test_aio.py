@@ -48,7 +48,7 @@ def test_asyncio_answers_as_the_blocking_client(server):
     np.testing.assert_array_equal(m.seconds, expected_map.seconds)
     assert s == expected_select
     assert r.best is not None
-    assert (error.code.name, error.field) == ("INVALID_ARGUMENT", "behavior")
+    assert (error.code.name, error.field) == ("INVALID_ARGUMENT", "columns.model.behavior")
 
 
 def test_asyncio_stream_error_and_reuse(server):

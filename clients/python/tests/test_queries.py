@@ -135,7 +135,7 @@ def test_server_errors_carry_code_message_and_field(client):
     with pytest.raises(motioncost.MotionCostError) as e:
         client.path_cost("soldier:fly", *one)
     assert e.value.code.name == "INVALID_ARGUMENT"
-    assert e.value.field == "behavior"
+    assert e.value.field == "columns.model.behavior"
     assert "fly" in e.value.message and "run" in e.value.message
     with pytest.raises(motioncost.MotionCostError) as e:
         client.path_cost("soldier:run", *one, heading_bins=0)

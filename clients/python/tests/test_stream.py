@@ -54,7 +54,7 @@ def test_an_error_ends_the_stream_with_the_field(server):
         with client.path_cost_stream("soldier:swim") as pc:
             with pytest.raises(motioncost.MotionCostError) as e:
                 pc(np.zeros((2, 3)), np.ones((2, 2)))
-            assert (e.value.code.name, e.value.field) == ("INVALID_ARGUMENT", "behavior")
+            assert (e.value.code.name, e.value.field) == ("INVALID_ARGUMENT", "columns.model.behavior")
             with pytest.raises(RuntimeError, match="closed"):
                 pc(np.zeros((2, 3)), np.ones((2, 2)))
         with client.path_cost_stream("soldier:run") as pc:
