@@ -153,6 +153,7 @@ mod tests {
             })
             .collect();
         MotionGraph {
+            mirror: false,
             class: "test".into(),
             fps,
             window: 10,

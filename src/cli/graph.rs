@@ -56,6 +56,9 @@ pub struct BuildArgs {
     /// Transition threshold as an absolute window distance (m², summed).
     #[arg(long)]
     pub threshold: Option<f64>,
+    /// Each clip also enters the graph reflected left ↔ right.
+    #[arg(long)]
+    pub mirror: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -96,6 +99,7 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
         fps: args.fps,
         window: args.window,
         threshold,
+        mirror: args.mirror,
         ..BuildParams::default()
     };
     let (graph, report) = build_from_files(&clip_args, args.skeleton.as_deref(), reading, &params)?;
@@ -209,6 +213,7 @@ pub fn describe(graph: &MotionGraph) -> Value {
         "nodes": graph.nodes.len(),
         "edges": graph.edges.len(),
         "transitions": transitions,
+        "mirror": graph.mirror,
         "behaviors": behaviors,
     })
 }

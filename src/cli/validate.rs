@@ -32,6 +32,10 @@ pub struct ValidateArgs {
     pub read: ReadArgs,
     #[command(flatten)]
     pub validation: ValidationFlags,
+    /// Each training clip also enters the graphs reflected left ↔ right
+    /// (a held-out clip's mirror is held out with it).
+    #[arg(long)]
+    pub mirror: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -143,6 +147,7 @@ fn params(args: &ValidateArgs) -> anyhow::Result<ValidationParams> {
     let mut params = ValidationParams::new(&args.behavior, flags.grid()?);
     params.folds = flags.folds;
     params.build.class = "validate".into();
+    params.build.mirror = args.mirror;
     params.algorithm = Algorithm::Exact(flags.exact());
     Ok(params)
 }

@@ -541,6 +541,7 @@ mod tests {
 
     fn no_graph() -> MotionGraph {
         MotionGraph {
+            mirror: false,
             class: "none".into(),
             fps: 30.0,
             window: 10,

@@ -52,6 +52,10 @@ pub struct BuildParams {
     /// Frames × joints over all clips once resampled to `fps`: what the
     /// build holds in memory (24 bytes each) before any distance.
     pub max_samples: usize,
+    /// Whether each clip also enters the graph reflected left ↔ right
+    /// ([`Clip::mirrored`]); off, the graph is what it was before mirrors
+    /// existed, to the byte.
+    pub mirror: bool,
 }
 
 impl Default for BuildParams {
@@ -65,6 +69,7 @@ impl Default for BuildParams {
             max_candidates: 1 << 20,
             // Ten hours of a 31-joint rig at 30 Hz.
             max_samples: 1 << 25,
+            mirror: false,
         }
     }
 }
@@ -187,6 +192,8 @@ pub enum BuildError {
     InvalidParameter { field: &'static str, reason: String },
     #[error("the graph has no strongly connected part: no transitions under the threshold")]
     Empty,
+    #[error("clip {clip:?}: {error}")]
+    Mirror { clip: String, error: crate::mocap::MirrorError },
     #[error(transparent)]
     Distance(DistanceError),
     #[error(transparent)]
@@ -209,10 +216,38 @@ impl From<DistanceError> for BuildError {
 /// all clips) and turns their labels (plus `extra[i]` for clip `i`) into
 /// bits. Returns the clips and the behavior names the bits refer to.
 ///
+/// With [`BuildParams::mirror`], the `n` clips are followed by their
+/// mirrors, in the same order: clip `n + i` is clip `i` reflected, with
+/// its labels (see [`source_clip`]).
+///
 /// # Errors
-/// An invalid parameter, too many behaviors, or the resampled clips over
-/// `max_samples`.
+/// An invalid parameter, too many behaviors, a rig that cannot be
+/// mirrored, or the resampled clips over `max_samples`.
 pub fn prepare(
+    clips: &[(Clip, Vec<String>)],
+    params: &ValidBuildParams,
+) -> Result<(Vec<GraphClip>, Vec<String>), BuildError> {
+    if !params.mirror {
+        return prepare_clips(clips, params);
+    }
+    let mut all = clips.to_vec();
+    for (clip, extra) in clips {
+        let mirrored = clip
+            .mirrored()
+            .map_err(|error| BuildError::Mirror { clip: clip.name.clone(), error })?;
+        all.push((mirrored, extra.clone()));
+    }
+    prepare_clips(&all, params)
+}
+
+/// The input clip that prepared clip `k` of `n` inputs came from: itself,
+/// or with [`BuildParams::mirror`] the clip it is the mirror of.
+#[must_use]
+pub fn source_clip(k: usize, n: usize) -> usize {
+    k.checked_rem(n).unwrap_or(k)
+}
+
+fn prepare_clips(
     clips: &[(Clip, Vec<String>)],
     params: &ValidBuildParams,
 ) -> Result<(Vec<GraphClip>, Vec<String>), BuildError> {
@@ -509,6 +544,7 @@ fn assemble(
     }
     MotionGraph {
         class: params.class.clone(),
+        mirror: params.mirror,
         fps: params.fps,
         window: params.window as u32,
         behaviors,

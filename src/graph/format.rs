@@ -3,21 +3,38 @@
 //! (varints, fields in declaration order, no maps, so equal graphs give
 //! equal bytes). Loading checks the structure, so a damaged or hostile file
 //! is an error, never a panic downstream.
+//!
+//! Version 2 follows the body with the build's settings that change what
+//! the graph is ([`Settings`]: so far whether its clips came with their
+//! mirrors). A graph whose settings are the defaults is still written as
+//! version 1, byte for byte as before mirrors, so its digest, and the key
+//! of every map of it, stay what they were.
 
 use super::model::MotionGraph;
 use crate::digest::Digest;
 
 const MAGIC: &[u8; 8] = b"MCGRAPH\0";
 
-/// The version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The newest version this build writes and reads (it reads 1 too).
+pub const FORMAT_VERSION: u32 = 2;
+
+/// The version of a graph with default [`Settings`], and of every graph
+/// before them.
+const PLAIN_VERSION: u32 = 1;
+
+/// What version 2 adds after the graph: the build settings that a graph's
+/// own fields do not show.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+struct Settings {
+    mirror: bool,
+}
 
 /// Why bytes are not a graph.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum FormatError {
     #[error("not a motioncost graph (bad magic)")]
     BadMagic,
-    #[error("graph format version {0} is not supported (this build reads {FORMAT_VERSION})")]
+    #[error("graph format version {0} is not supported (this build reads 1 to {FORMAT_VERSION})")]
     Version(u32),
     #[error("corrupt graph: {0}")]
     Corrupt(String),
@@ -26,10 +43,16 @@ pub enum FormatError {
 /// Serializes a graph.
 #[must_use]
 pub fn to_bytes(graph: &MotionGraph) -> Vec<u8> {
+    let settings = Settings { mirror: graph.mirror };
+    let plain = settings == Settings::default();
+    let version = if plain { PLAIN_VERSION } else { FORMAT_VERSION };
     let mut out = MAGIC.to_vec();
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     // Serializing plain structs of numbers, strings and vecs cannot fail.
     out.extend(postcard::to_allocvec(graph).unwrap_or_default());
+    if !plain {
+        out.extend(postcard::to_allocvec(&settings).unwrap_or_default());
+    }
     out
 }
 
@@ -46,11 +69,21 @@ pub fn from_bytes(bytes: &[u8]) -> Result<MotionGraph, FormatError> {
     let rest = bytes.strip_prefix(MAGIC.as_slice()).ok_or(FormatError::BadMagic)?;
     let (version, body) = rest.split_at_checked(4).ok_or(FormatError::BadMagic)?;
     let version = u32::from_le_bytes(version.try_into().map_err(|_| FormatError::BadMagic)?);
-    if version != FORMAT_VERSION {
-        return Err(FormatError::Version(version));
-    }
-    let graph: MotionGraph =
-        postcard::from_bytes(body).map_err(|e| FormatError::Corrupt(e.to_string()))?;
+    let corrupt = |e: postcard::Error| FormatError::Corrupt(e.to_string());
+    let graph = match version {
+        PLAIN_VERSION => postcard::from_bytes::<MotionGraph>(body).map_err(corrupt)?,
+        FORMAT_VERSION => {
+            let (mut graph, rest) =
+                postcard::take_from_bytes::<MotionGraph>(body).map_err(corrupt)?;
+            let (settings, rest) = postcard::take_from_bytes::<Settings>(rest).map_err(corrupt)?;
+            if !rest.is_empty() {
+                return Err(FormatError::Corrupt(format!("{} bytes after the graph", rest.len())));
+            }
+            graph.mirror = settings.mirror;
+            graph
+        }
+        _ => return Err(FormatError::Version(version)),
+    };
     check(&graph).map_err(FormatError::Corrupt)?;
     Ok(graph)
 }
@@ -94,4 +127,45 @@ fn check(graph: &MotionGraph) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn graph(mirror: bool) -> MotionGraph {
+        MotionGraph {
+            class: "c".into(),
+            fps: 30.0,
+            window: 10,
+            behaviors: vec!["walk".into()],
+            clips: Vec::new(),
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            mirror,
+        }
+    }
+
+    #[test]
+    fn a_graph_without_mirrors_keeps_version_1() {
+        let bytes = to_bytes(&graph(false));
+        assert_eq!(bytes[8..12], 1u32.to_le_bytes());
+        let mut before = MAGIC.to_vec();
+        before.extend_from_slice(&1u32.to_le_bytes());
+        before.extend(postcard::to_allocvec(&graph(false)).unwrap());
+        assert_eq!(bytes, before, "the bytes graphs had before mirrors");
+        assert!(!from_bytes(&bytes).unwrap().mirror);
+    }
+
+    #[test]
+    fn mirror_travels_in_version_2() {
+        let bytes = to_bytes(&graph(true));
+        assert_eq!(bytes[8..12], 2u32.to_le_bytes());
+        assert_eq!(from_bytes(&bytes).unwrap(), graph(true));
+        assert_ne!(graph(true).digest(), graph(false).digest());
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert!(matches!(from_bytes(&longer), Err(FormatError::Corrupt(_))));
+        assert!(matches!(from_bytes(&bytes[..bytes.len() - 1]), Err(FormatError::Corrupt(_))));
+    }
 }

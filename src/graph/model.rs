@@ -76,6 +76,12 @@ pub struct MotionGraph {
     pub clips: Vec<ClipInfo>,
     pub nodes: Vec<Node>,
     pub edges: Vec<Edge>,
+    /// Whether the clips came with their mirrors (the build's
+    /// [`mirror`](crate::graph::build::BuildParams::mirror)). Not in the
+    /// postcard body: [`format`](super::format) writes it after, and only
+    /// when set, so a graph without mirrors has the bytes it always had.
+    #[serde(skip)]
+    pub mirror: bool,
 }
 
 impl MotionGraph {

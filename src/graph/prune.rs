@@ -155,6 +155,7 @@ mod tests {
             e.id = i as u32;
         }
         MotionGraph {
+            mirror: false,
             class: "t".into(),
             fps: 30.0,
             window: 2,

@@ -96,6 +96,7 @@ mod tests {
 
     fn graph(edges: Vec<Edge>, nodes: usize) -> MotionGraph {
         MotionGraph {
+            mirror: false,
             class: "t".into(),
             fps: 30.0,
             window: 2,

@@ -30,6 +30,7 @@ mod ground;
 pub mod ingest;
 pub mod labels;
 mod limits;
+pub mod mirror;
 pub mod plausible;
 pub mod resample;
 mod skeleton;
@@ -44,6 +45,7 @@ pub use ingest::{
 };
 pub use labels::Labels;
 pub use limits::Limits;
+pub use mirror::MirrorError;
 pub use plausible::{ClipWarning, Figure};
 /// The version of how clips are read into motion (units, forward
 /// kinematics, facing, height). Bump it whenever the poses a clip reads as

@@ -34,7 +34,9 @@ use crate::costmap::{
     compute_map,
 };
 use crate::graph::MotionGraph;
-use crate::graph::build::{BuildError, BuildParams, GraphClip, ValidBuildParams, build, prepare};
+use crate::graph::build::{
+    BuildError, BuildParams, GraphClip, ValidBuildParams, build, prepare, source_clip,
+};
 use crate::mocap::Clip;
 use crate::mocap::labels::is_label;
 
@@ -272,7 +274,7 @@ pub fn cross_validate(
             .fold(0.0, f64::max);
         let depth = (DEPTH_PER_TRACK * longest_s * params.build.fps).ceil().max(1.0);
         let depth = depth.min(f64::from(params.limits.max_depth_frames)) as u32;
-        let fold_of = Fold { index: fold, folds, depth };
+        let fold_of = Fold { index: fold, folds, depth, inputs: clips.len() };
         let maps = match fold_maps(&prepared, &behaviors, fold_of, &build_params, params, control)?
         {
             Ok(maps) => maps,
@@ -307,13 +309,15 @@ pub fn cross_validate(
     Ok(report)
 }
 
-/// One fold of a validation: which, of how many, and how deep its maps
-/// search.
+/// One fold of a validation: which, of how many, how deep its maps
+/// search, and how many clips were given (a mirror is held out with the
+/// clip it mirrors: see [`source_clip`]).
 #[derive(Clone, Copy)]
 struct Fold {
     index: usize,
     folds: usize,
     depth: u32,
+    inputs: usize,
 }
 
 /// The number of folds, after checking every parameter before any work.
@@ -368,7 +372,7 @@ pub fn check_params(params: &ValidationParams, n: usize) -> Result<usize, Valida
 fn fold_maps(
     prepared: &[GraphClip],
     behaviors: &[String],
-    Fold { index: fold, folds, depth }: Fold,
+    Fold { index: fold, folds, depth, inputs }: Fold,
     build_params: &ValidBuildParams,
     params: &ValidationParams,
     control: &Control,
@@ -376,7 +380,7 @@ fn fold_maps(
     let training: Vec<GraphClip> = prepared
         .iter()
         .enumerate()
-        .filter(|(i, _)| i % folds != fold)
+        .filter(|(i, _)| source_clip(*i, inputs) % folds != fold)
         .map(|(_, c)| c.clone())
         .collect();
     let graph = match build(&training, behaviors.to_vec(), build_params, control) {

@@ -59,6 +59,7 @@ fn graph(behaviors: &[&str], mut edges: Vec<Edge>) -> MotionGraph {
         e.id = i as u32;
     }
     MotionGraph {
+        mirror: false,
         class: "test".into(),
         fps: FPS,
         window: 10,

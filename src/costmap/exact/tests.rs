@@ -75,6 +75,7 @@ fn random_graph(rng: &mut ChaCha8Rng) -> MotionGraph {
         e.id = i as u32;
     }
     MotionGraph {
+        mirror: false,
         class: "random".into(),
         fps: FPS,
         window: 10,
