@@ -167,6 +167,7 @@ fn cost_map_kind(e: &CostMapError) -> ErrorKind {
 fn build_field(e: &BuildError) -> Option<&str> {
     match e {
         BuildError::InvalidParameter { field, .. } => Some(field),
+        BuildError::Mirror { .. } => Some("mirror"),
         _ => None,
     }
 }

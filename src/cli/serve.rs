@@ -314,6 +314,7 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
                 threshold: ThresholdSetting::Percentile(
                     motioncost::graph::build::DEFAULT_PERCENTILE,
                 ),
+                mirror: false,
             },
             variants,
             arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,

@@ -83,6 +83,7 @@ pub fn params(record: &ClassRecord) -> BuildParams {
             ThresholdSetting::Percentile(p) => Threshold::Percentile(p),
             ThresholdSetting::Absolute(m2) => Threshold::Absolute(m2),
         },
+        mirror: d.build.mirror,
         ..BuildParams::default()
     }
 }

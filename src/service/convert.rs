@@ -256,7 +256,8 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
     let fps = finite(build.fps.unwrap_or(crate::mocap::resample::GRAPH_FPS), || {
         "class.build.fps".into()
     })?;
-    let build = BuildSettings { fps, window: build.window.unwrap_or(10), threshold };
+    let (window, mirror) = (build.window.unwrap_or(10), build.mirror.unwrap_or(false));
+    let build = BuildSettings { fps, window, threshold, mirror };
     let mut variants: Vec<VariantRecord> = Vec::with_capacity(class.variants.len());
     for (i, v) in class.variants.iter().enumerate() {
         let field = format!("class.variants[{i}]");

@@ -73,6 +73,7 @@ pub fn class(r: &ClassRecord, built_version: u64) -> pb::AgentClass {
             fps: Some(d.build.fps),
             window: Some(d.build.window),
             threshold,
+            mirror: Some(d.build.mirror),
         }),
         variants: d
             .variants

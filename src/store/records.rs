@@ -9,7 +9,8 @@
 //! a graph's build report) rather than a string or protobuf bytes, so that
 //! a change of the wire format is never a migration. Records of versions 1
 //! and 2 still read (see [`Record`]). World records came later, in version
-//! 3's encoding, and have no older layout.
+//! 3's encoding, and have no older layout. Version 4 added a class's
+//! `mirror` build setting; a class of an older version reads without it.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -71,6 +72,8 @@ pub struct BuildSettings {
     pub fps: f64,
     pub window: u32,
     pub threshold: ThresholdSetting,
+    /// Each clip also enters the graph reflected left ↔ right.
+    pub mirror: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -134,7 +137,7 @@ pub struct WorldRecord {
 }
 
 /// The first byte of every encoded record.
-const FORMAT_VERSION: u8 = 3;
+const FORMAT_VERSION: u8 = 4;
 
 /// A stored record type and how it reads the bodies of older format
 /// versions. Records that did not change since read them as they read the
@@ -149,7 +152,10 @@ impl Record for ClipRecord {
     /// Clips before version 3 had no figures: they read as unmeasured
     /// (zero speeds, no facing, no warnings), which the next build of a
     /// class that uses them measures again.
-    fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+    fn take_old(version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        if version >= 3 {
+            return postcard::take_from_bytes(body);
+        }
         let (old, rest) = postcard::take_from_bytes::<v2::ClipRecord>(body)?;
         let format = match old.format.as_str() {
             "bvh" => ClipFormat::Bvh,
@@ -205,7 +211,10 @@ impl Record for GraphRecord {
     /// Graphs before version 3 were built by the first reader, so they are
     /// rebuilt before use: their report (the service's protobuf then) is
     /// not read, and reads as empty.
-    fn take_old(_version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+    fn take_old(version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
+        if version >= 3 {
+            return postcard::take_from_bytes(body);
+        }
         let (old, rest) = postcard::take_from_bytes::<v2::GraphRecord>(body)?;
         let v2::GraphRecord { class, version, graph, report: _ } = old;
         let report = BuildReport::default();
@@ -214,14 +223,21 @@ impl Record for GraphRecord {
 }
 
 impl Record for ClassRecord {
-    /// A version-1 class had no arrival spread: it gets the default.
+    /// A version-1 class had no arrival spread: it gets the default. No
+    /// class before version 4 mirrored its clips.
     fn take_old(version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
-        if version != 1 {
-            return postcard::take_from_bytes(body);
-        }
-        let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
-        let v1::ClassDefinition { name, clips, build, variants } = old.definition;
-        let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
+        let (old, rest) = if version == 1 {
+            let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
+            let v1::ClassDefinition { name, clips, build, variants } = old.definition;
+            let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
+            let definition = v3::ClassDefinition { name, clips, build, variants, arrival_spread_s };
+            (v3::ClassRecord { definition, version: old.version }, rest)
+        } else {
+            postcard::take_from_bytes::<v3::ClassRecord>(body)?
+        };
+        let v3::ClassDefinition { name, clips, build, variants, arrival_spread_s } = old.definition;
+        let v3::BuildSettings { fps, window, threshold } = build;
+        let build = BuildSettings { fps, window, threshold, mirror: false };
         let definition = ClassDefinition { name, clips, build, variants, arrival_spread_s };
         Ok((ClassRecord { definition, version: old.version }, rest))
     }
@@ -264,11 +280,42 @@ mod v2 {
     }
 }
 
+/// Format versions 2 and 3's layout of a class, which version 4 changed:
+/// its build settings gained `mirror`.
+mod v3 {
+    use serde::{Deserialize, Serialize};
+
+    use super::{ClassClip, ThresholdSetting, VariantRecord};
+
+    #[derive(Serialize, Deserialize)]
+    pub struct BuildSettings {
+        pub fps: f64,
+        pub window: u32,
+        pub threshold: ThresholdSetting,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassDefinition {
+        pub name: String,
+        pub clips: Vec<ClassClip>,
+        pub build: BuildSettings,
+        pub variants: Vec<VariantRecord>,
+        pub arrival_spread_s: f64,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassRecord {
+        pub definition: ClassDefinition,
+        pub version: u64,
+    }
+}
+
 /// Format version 1's layouts of the records that changed since.
 mod v1 {
     use serde::{Deserialize, Serialize};
 
-    use super::{BuildSettings, ClassClip, VariantRecord};
+    use super::v3::BuildSettings;
+    use super::{ClassClip, VariantRecord};
 
     #[derive(Serialize, Deserialize)]
     pub struct ClassDefinition {
@@ -284,15 +331,21 @@ mod v1 {
         pub version: u64,
     }
 
-    /// `record` as format version 1 wrote it (its spread dropped).
+    /// `record` as format version 1 wrote it (its spread and mirror
+    /// dropped).
     #[cfg(test)]
     pub fn encode(record: &super::ClassRecord) -> Vec<u8> {
         let d = &record.definition;
+        let build = &d.build;
         let old = ClassRecord {
             definition: ClassDefinition {
                 name: d.name.clone(),
                 clips: d.clips.clone(),
-                build: d.build.clone(),
+                build: BuildSettings {
+                    fps: build.fps,
+                    window: build.window,
+                    threshold: build.threshold.clone(),
+                },
                 variants: d.variants.clone(),
             },
             version: record.version,
@@ -351,6 +404,7 @@ mod tests {
                     fps: 30.0,
                     window: 10,
                     threshold: ThresholdSetting::Percentile(0.2),
+                    mirror: true,
                 },
                 variants: vec![VariantRecord {
                     name: "slow".into(),
@@ -368,7 +422,9 @@ mod tests {
         let bytes = encode_v1_class(&new);
         let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
         let default = crate::costmap::reach::DEFAULT_SPREAD_S;
-        let expected = ClassDefinition { arrival_spread_s: default, ..new.definition.clone() };
+        let build = BuildSettings { mirror: false, ..new.definition.build.clone() };
+        let expected =
+            ClassDefinition { arrival_spread_s: default, build, ..new.definition.clone() };
         assert_eq!(read, ClassRecord { definition: expected, version: new.version });
         // A version-1 or -2 clip reads as unmeasured, a graph as the first
         // reader's.
@@ -410,6 +466,29 @@ mod tests {
             assert_eq!((read.reader_version, read.graph), (1, vec![1, 2]));
             assert_eq!(read.report, BuildReport::default());
         }
+        // A version-3 class reads without mirror.
+        let v3 = v3::ClassRecord {
+            definition: v3::ClassDefinition {
+                name: "walker".into(),
+                clips: new.definition.clips.clone(),
+                build: v3::BuildSettings {
+                    fps: 30.0,
+                    window: 10,
+                    threshold: ThresholdSetting::Percentile(0.2),
+                },
+                variants: new.definition.variants.clone(),
+                arrival_spread_s: 0.3,
+            },
+            version: 2,
+        };
+        let bytes = postcard::to_extend(&v3, vec![3]).unwrap();
+        let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
+        let build = BuildSettings { mirror: false, ..new.definition.build.clone() };
+        assert_eq!(read.definition, ClassDefinition { build, ..new.definition.clone() });
+        // A version-3 clip and graph read as they are.
+        let clip = ClipRecord { name: "16_15.amc".into(), ..ClipRecord::default() };
+        let bytes = postcard::to_extend(&clip, vec![3]).unwrap();
+        assert_eq!(decode::<ClipRecord>("clips", "c", &bytes).unwrap(), clip);
         // A class written now is not readable as version 1 would have it.
         let mut relabelled = encode(&new).unwrap();
         relabelled[0] = 1;

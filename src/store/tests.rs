@@ -187,6 +187,7 @@ pub(super) fn class(name: &str, clips: &[&str]) -> ClassDefinition {
             fps: 30.0,
             window: 10,
             threshold: ThresholdSetting::Percentile(0.2),
+            mirror: false,
         },
         variants: vec![],
         arrival_spread_s: crate::costmap::reach::DEFAULT_SPREAD_S,

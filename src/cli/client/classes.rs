@@ -69,6 +69,10 @@ pub struct PutArgs {
     /// probabilistic reach first (default 0.45).
     #[arg(long, value_name = "SECONDS")]
     pub arrival_spread: Option<f64>,
+    /// Each clip also enters the graph reflected left ↔ right (labels
+    /// unchanged).
+    #[arg(long)]
+    pub mirror: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -155,7 +159,12 @@ fn agent_class(args: &PutArgs) -> anyhow::Result<pb::AgentClass> {
     Ok(pb::AgentClass {
         name: args.name.clone(),
         clips,
-        build: Some(pb::BuildSettings { fps: args.fps, window: args.window, threshold }),
+        build: Some(pb::BuildSettings {
+            fps: args.fps,
+            window: args.window,
+            threshold,
+            mirror: args.mirror.then_some(true),
+        }),
         variants,
         arrival_spread_s: args.arrival_spread,
         ..pb::AgentClass::default()
@@ -229,6 +238,7 @@ fn class_json(class: &pb::AgentClass) -> Value {
             Some(pb::build_settings::Threshold::ThresholdM2(d)) => build["threshold"] = json!(d),
             None => {}
         }
+        build["mirror"] = json!(b.mirror.unwrap_or(false));
     }
     json!({
         "name": class.name,
