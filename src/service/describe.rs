@@ -185,6 +185,7 @@ pub fn graph_summary(
         transitions: transitions as u64,
         behaviors,
         capability: None,
+        mirror: graph.mirror,
     }
 }
 

@@ -24,6 +24,7 @@ mod fk;
 mod fuzz_corpus;
 mod graph;
 mod graph_scale;
+mod mirror;
 mod path_columns;
 mod production;
 mod python_client;

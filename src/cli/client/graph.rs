@@ -120,6 +120,7 @@ pub fn summary_json(class: &str, g: &pb::GraphSummary) -> Value {
         "nodes": g.nodes,
         "edges": g.edges,
         "transitions": g.transitions,
+        "mirror": g.mirror,
         "behaviors": behaviors,
     })
 }
