@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::support::rig::{Export, amc_as_bvh, export};
 use crate::support::server::{TestServer, build as build_class, field_of, upload_bytes};
-use crate::support::{sample_clip, walker};
+use crate::support::{sample, sample_clip, walker};
 use motioncost::Control;
 use motioncost::costmap::{
     Algorithm, CostMap, ExactParams, GridSpec, MapLimits, MapRequest, UnrollParams, compute_map,
@@ -386,5 +386,40 @@ async fn mirror_over_grpc_travels_with_the_class_and_refuses_an_unpairable_rig()
     assert_eq!(status.code(), tonic::Code::InvalidArgument, "{status:?}");
     assert!(status.message().contains("lthigh") || status.message().contains("rhip"), "{status:?}");
     assert_eq!(field_of(&status).as_deref(), Some("mirror"));
+    server.stop().await;
+}
+
+#[tokio::test]
+async fn the_command_line_builds_shows_and_puts_mirror() {
+    use crate::client::{client, json, s};
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let clips = [sample("cmu-16/16_17.amc"), sample("cmu-16/16_29.amc")];
+    for (flag, mirror, count) in [(None, false, 2), (Some("--mirror"), true, 4)] {
+        let out = dir.path().join(format!("walk-{mirror}.mcgraph"));
+        let mut args = vec!["graph".to_string(), "build".into(), "--class".into(), "w".into()];
+        args.extend(clips.iter().map(|c| s(c)));
+        args.extend(["--out".into(), s(&out), "--json".into()]);
+        args.extend(flag.map(String::from));
+        let built = json(&args).await;
+        let shown = json(&["graph".into(), "show".into(), s(&out), "--json".into()]).await;
+        for summary in [&built, &shown] {
+            assert_eq!(
+                (summary["mirror"].as_bool(), summary["clips"].as_u64()),
+                (Some(mirror), Some(count))
+            );
+        }
+    }
+
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    let ids = crate::support::server::upload_amcs(&channel, &sample("cmu-16/16.asf"), &clips).await;
+    let mut put: Vec<String> = client(&server, &["class", "put", "walkers"]);
+    put.extend(ids.iter().cloned());
+    put.extend(["--mirror".into(), "--json".into()]);
+    let class = json(&put).await;
+    assert_eq!(class["build"]["mirror"].as_bool(), Some(true), "{class}");
+    let built = json(&client(&server, &["build", "walkers", "--json"])).await;
+    let shown = json(&client(&server, &["graph", "walkers", "--json"])).await;
+    assert_eq!(shown["mirror"].as_bool(), Some(true), "{shown} after {built}");
     server.stop().await;
 }
