@@ -314,7 +314,9 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
                 threshold: ThresholdSetting::Percentile(
                     motioncost::graph::build::DEFAULT_PERCENTILE,
                 ),
-                mirror: false,
+                // Mirrors took the held-out walks' and runs' violations
+                // to none (README, "Mirrored capture").
+                mirror: true,
             },
             variants,
             arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
