@@ -809,6 +809,7 @@ async fn store_round_trips() {
             fps: 30.0,
             window: 10,
             threshold: ThresholdSetting::Percentile(0.2),
+            mirror: false,
         },
         variants: vec![],
         arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
