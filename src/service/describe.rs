@@ -73,6 +73,7 @@ pub fn class(r: &ClassRecord, built_version: u64) -> pb::AgentClass {
             fps: Some(d.build.fps),
             window: Some(d.build.window),
             threshold,
+            mirror: Some(d.build.mirror),
         }),
         variants: d
             .variants
@@ -184,6 +185,7 @@ pub fn graph_summary(
         transitions: transitions as u64,
         behaviors,
         capability: None,
+        mirror: graph.mirror,
     }
 }
 
