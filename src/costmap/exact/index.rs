@@ -33,6 +33,10 @@ pub(super) struct Key {
     pub bin: u32,
 }
 
+/// Arrivals ahead of the one being offered whose words are asked for
+/// (see [`prefetch`]).
+const AHEAD: usize = 8;
+
 /// Parts of the index, each applied by one thread at a time.
 pub(super) const PARTITIONS: usize = 16;
 
@@ -44,7 +48,7 @@ const MAX_TABLE: usize = 1 << 22;
 
 /// An arrival at a state: its exact root pose and node, and where the
 /// state's bits are.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Entry {
     pub x: f64,
     pub y: f64,
@@ -68,7 +72,7 @@ impl Entry {
 
 /// An arrival offered to the index: an entry, its cost in frames and its
 /// page.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Arrival {
     pub entry: Entry,
     pub cost: u32,
@@ -179,7 +183,11 @@ impl Index {
         let layout = &self.layout;
         let settle = |(p, part): (usize, &mut Partition)| {
             for task in gathered {
-                for a in &task[p] {
+                let list = &task[p];
+                for (i, a) in list.iter().enumerate() {
+                    if let Some(ahead) = list.get(i + AHEAD) {
+                        part.prefetch(layout, ahead);
+                    }
                     part.offer(layout, a);
                 }
             }
@@ -199,17 +207,39 @@ impl Index {
     /// Whether the state at `bit` of page `page` (as [`Layout::place`]
     /// gives them) has been expanded: an arrival there is then dropped
     /// anyway, so the search need not gather it.
+    #[cfg(test)]
     #[inline]
     pub(super) fn closed(&self, page: u32, bit: u64) -> bool {
-        let part = &self.parts[page as usize % PARTITIONS];
+        self.closed_word(page, bit).is_some_and(|at| self.is_closed(at, bit))
+    }
+
+    /// Where the closed bit of the state at `bit` of page `page` is (its
+    /// part and word), or `None` while its page has no bits (the state is
+    /// then open), with the word asked of the memory system ahead: the
+    /// search looks a state up here, and reads its bit
+    /// ([`is_closed`](Self::is_closed)) some arrivals later, so that the
+    /// cache misses of many overlap instead of stalling it one by one.
+    #[inline]
+    pub(super) fn closed_word(&self, page: u32, bit: u64) -> Option<(usize, usize)> {
+        let p = page as usize % PARTITIONS;
+        let part = &self.parts[p];
         match part.table[page as usize / PARTITIONS] {
-            0 => false,
+            0 => None,
             n => {
                 let words = self.layout.words;
                 let word = (n as usize - 1) * 2 * words + words + (bit / 64) as usize;
-                part.bits[word] & (1 << (bit % 64)) != 0
+                prefetch(&part.bits, word);
+                Some((p, word))
             }
         }
+    }
+
+    /// Whether the state at `bit` of a page, whose closed word
+    /// [`closed_word`](Self::closed_word) found at `at`, has been
+    /// expanded.
+    #[inline]
+    pub(super) fn is_closed(&self, at: (usize, usize), bit: u64) -> bool {
+        self.parts[at.0].bits[at.1] & (1 << (bit % 64)) != 0
     }
 
     /// Entries still queued, those of closed states included.
@@ -272,6 +302,17 @@ impl Partition {
     /// The estimate the budget is held to.
     fn estimate(&self) -> usize {
         self.bits.len() * 8 + self.queued * ENTRY_BYTES
+    }
+
+    /// Asks ahead for the words [`offer`](Self::offer) will read for `a`
+    /// (if its page has bits yet).
+    #[inline]
+    fn prefetch(&self, layout: &Layout, a: &Arrival) {
+        if let n @ 1.. = self.table[a.page as usize / PARTITIONS] {
+            let word = (n as usize - 1) * 2 * layout.words + (a.entry.bit / 64) as usize;
+            prefetch(&self.bits, word);
+            prefetch(&self.bits, word + layout.words);
+        }
     }
 
     /// Queues an arrival at its cost, unless its state is closed (or new
@@ -357,6 +398,24 @@ impl Partition {
                 .map(|b| b.capacity() * size_of::<Entry>())
                 .sum::<usize>()
     }
+}
+
+/// Asks for the cache line of `words[at]` ahead of its read (a hint: no
+/// effect on any value, and none at all off x86-64).
+#[inline(always)]
+fn prefetch(words: &[u64], at: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(word) = words.get(at) {
+        // SAFETY: prefetching reads nothing the program sees, and the
+        // address is of a live element.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                std::ptr::from_ref(word).cast::<i8>(),
+            );
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (words, at);
 }
 
 #[cfg(test)]

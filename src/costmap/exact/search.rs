@@ -139,23 +139,25 @@ impl Ctx<'_> {
 
     /// An arrival at `node` with `pose` after `cost` frames, unless it
     /// cannot reach the grid in time or its state is closed (`index` is
-    /// not written while a level expands, so that can be read here).
+    /// not written while a level expands, so that can be read here). Its
+    /// state's closed bit is read [`LAG`] arrivals later (see
+    /// [`Index::closed_word`]): gathered in the same order all the same.
     #[inline]
-    fn arrive(&self, index: &Index, out: &mut Gathered, node: u32, pose: Pose, cost: u32) {
+    fn arrive(&self, index: &Index, out: &mut Lagged, node: u32, pose: Pose, cost: u32) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if let Some((page, bit)) = self.layout.place(&key)
-            && !index.closed(page, bit)
-        {
+        if let Some((page, bit)) = self.layout.place(&key) {
             let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, bit };
-            out[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
+            let closed = index.closed_word(page, bit);
+            out.push(index, Pending { arrival: Arrival { entry, cost, page }, closed });
         }
     }
 
     /// Plays the rest of each start's edge (starts `first..` of `starts`).
     fn seed(&self, index: &Index, first: usize, out: &mut Gathered) -> Result<(), Interrupted> {
+        let out = &mut Lagged::new(out);
         let starts = &self.u.starts[first..(first + CHUNK_STARTS).min(self.u.starts.len())];
         for (i, start) in starts.iter().enumerate() {
             if i % CHECK_EVERY == 0 {
@@ -169,6 +171,7 @@ impl Ctx<'_> {
                 self.arrive(index, out, e.to, start.pose.then(e), take);
             }
         }
+        out.flush(index);
         Ok(())
     }
 
@@ -180,6 +183,7 @@ impl Ctx<'_> {
         states: &[Entry],
         out: &mut Gathered,
     ) -> Result<(), Interrupted> {
+        let out = &mut Lagged::new(out);
         let mut scratch = Vec::new();
         for (i, state) in states.iter().enumerate() {
             if i % CHECK_EVERY == CHECK_EVERY - 1 {
@@ -195,7 +199,61 @@ impl Ctx<'_> {
                 }
             }
         }
+        out.flush(index);
         Ok(())
+    }
+}
+
+/// Arrivals between a state's lookup in the index and the read of its
+/// closed bit: enough for the misses to overlap, few enough that the
+/// first is back when it is read.
+const LAG: usize = 16;
+
+/// An arrival looked up in the index, its closed bit not yet read.
+#[derive(Clone, Copy, Default)]
+struct Pending {
+    arrival: Arrival,
+    closed: Option<(usize, usize)>,
+}
+
+/// One task's arrivals on their way to its lists: the last [`LAG`]
+/// wait here (a ring), and each goes on, unless its state is closed, as
+/// a newer one takes its place, so the lists get them in arrival order.
+struct Lagged<'a> {
+    ring: [Pending; LAG],
+    pushed: usize,
+    out: &'a mut Gathered,
+}
+
+impl<'a> Lagged<'a> {
+    fn new(out: &'a mut Gathered) -> Self {
+        Self { ring: [Pending::default(); LAG], pushed: 0, out }
+    }
+
+    #[inline]
+    fn push(&mut self, index: &Index, p: Pending) {
+        let slot = &mut self.ring[self.pushed % LAG];
+        let oldest = std::mem::replace(slot, p);
+        if self.pushed >= LAG {
+            Self::gather(index, self.out, oldest);
+        }
+        self.pushed += 1;
+    }
+
+    /// Passes on those still waiting, oldest first.
+    fn flush(&mut self, index: &Index) {
+        for i in self.pushed.saturating_sub(LAG)..self.pushed {
+            Self::gather(index, self.out, self.ring[i % LAG]);
+        }
+        self.pushed = 0;
+    }
+
+    #[inline]
+    fn gather(index: &Index, out: &mut Gathered, p: Pending) {
+        let a = p.arrival;
+        if !p.closed.is_some_and(|at| index.is_closed(at, a.entry.bit)) {
+            out[a.page as usize % PARTITIONS].push(a);
+        }
     }
 }
 
