@@ -34,7 +34,8 @@ pub(super) struct Key {
 }
 
 /// Arrivals ahead of the one being offered whose words are asked for
-/// (see [`prefetch`]).
+/// (see [`prefetch`]); their pages' table entries are asked for twice as
+/// far ahead.
 const AHEAD: usize = 8;
 
 /// Parts of the index, each applied by one thread at a time.
@@ -185,6 +186,9 @@ impl Index {
             for task in gathered {
                 let list = &task[p];
                 for (i, a) in list.iter().enumerate() {
+                    if let Some(ahead) = list.get(i + 2 * AHEAD) {
+                        prefetch(&part.table, ahead.page as usize / PARTITIONS);
+                    }
                     if let Some(ahead) = list.get(i + AHEAD) {
                         part.prefetch(layout, ahead);
                     }
@@ -211,6 +215,14 @@ impl Index {
     #[inline]
     pub(super) fn closed(&self, page: u32, bit: u64) -> bool {
         self.closed_word(page, bit).is_some_and(|at| self.is_closed(at, bit))
+    }
+
+    /// Asks for page `page`'s entry in its part's table ahead of
+    /// [`closed_word`](Self::closed_word).
+    #[inline]
+    pub(super) fn prefetch_table(&self, page: u32) {
+        let part = &self.parts[page as usize % PARTITIONS];
+        prefetch(&part.table, page as usize / PARTITIONS);
     }
 
     /// Where the closed bit of the state at `bit` of page `page` is (its
@@ -276,8 +288,12 @@ struct Partition {
     /// arrival lies at most one edge's frames past the level being
     /// expanded, so `longest edge + 1` buckets suffice.
     ring: Vec<Vec<Entry>>,
-    /// The level last taken, oldest arrival first.
+    /// The level last taken, by state.
     taken: Vec<Entry>,
+    /// Room to take a level in: its entries' sort keys, and the entries
+    /// chosen.
+    keys: Vec<u64>,
+    chosen: Vec<Entry>,
     queued: usize,
     /// Most bytes this part may hold, by the estimate.
     budget: usize,
@@ -292,6 +308,8 @@ impl Partition {
             bits: Vec::new(),
             ring: vec![Vec::new(); longest_edge as usize + 1],
             taken: Vec::new(),
+            keys: Vec::new(),
+            chosen: Vec::new(),
             queued: 0,
             budget,
             states: 0,
@@ -368,6 +386,9 @@ impl Partition {
         std::mem::swap(&mut self.taken, slot);
         slot.shrink_to(self.taken.len());
         self.queued -= self.taken.len();
+        if self.take_by_keys(layout) {
+            return;
+        }
         self.taken.sort_unstable_by_key(|e| e.bit);
         // Each state's entries are now together: keep the least pose of
         // an open state's, in the place of its first.
@@ -391,8 +412,51 @@ impl Partition {
         taken.truncate(kept);
     }
 
+    /// [`take_level`](Self::take_level)'s sort and choice, by sorting
+    /// one word per entry (its state's bit above its place in the level)
+    /// rather than the entries, when the two fit a word; false (nothing
+    /// done) when they do not.
+    fn take_by_keys(&mut self, layout: &Layout) -> bool {
+        let n = self.taken.len() as u64;
+        let place_bits = u64::BITS - n.leading_zeros();
+        // Every state bit is below the bits' count.
+        let state_bits = u64::BITS - (self.bits.len() as u64 * 64).leading_zeros();
+        if place_bits + state_bits > u64::BITS {
+            return false;
+        }
+        let (keys, taken, bits) = (&mut self.keys, &self.taken, &mut self.bits);
+        keys.clear();
+        keys.extend(taken.iter().enumerate().map(|(i, e)| e.bit << place_bits | i as u64));
+        keys.sort_unstable();
+        let chosen = &mut self.chosen;
+        chosen.clear();
+        let mut last = u64::MAX;
+        for &k in keys.iter() {
+            let e = &taken[(k & ((1 << place_bits) - 1)) as usize];
+            if e.bit == last {
+                let held = chosen.last_mut().expect("an entry of this state");
+                if e.pose_order(held).is_lt() {
+                    *held = *e;
+                }
+                continue;
+            }
+            let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
+            // An entry of a state closed before goes (and so, each in its
+            // turn, do the state's others here).
+            if bits[word] & mask == 0 {
+                bits[word] |= mask;
+                chosen.push(*e);
+                last = e.bit;
+            }
+        }
+        std::mem::swap(&mut self.taken, &mut self.chosen);
+        true
+    }
+
     fn memory_bytes(&self) -> usize {
-        self.table.capacity() * size_of::<u32>()
+        self.keys.capacity() * size_of::<u64>()
+            + self.chosen.capacity() * size_of::<Entry>()
+            + self.table.capacity() * size_of::<u32>()
             + self.bits.capacity() * 8
             + (self.ring.iter().chain([&self.taken]))
                 .map(|b| b.capacity() * size_of::<Entry>())
@@ -403,7 +467,7 @@ impl Partition {
 /// Asks for the cache line of `words[at]` ahead of its read (a hint: no
 /// effect on any value, and none at all off x86-64).
 #[inline(always)]
-fn prefetch(words: &[u64], at: usize) {
+fn prefetch<T>(words: &[T], at: usize) {
     #[cfg(target_arch = "x86_64")]
     if let Some(word) = words.get(at) {
         // SAFETY: prefetching reads nothing the program sees, and the

@@ -141,7 +141,7 @@ impl Ctx<'_> {
     /// cannot reach the grid in time or its state is closed (`index` is
     /// not written while a level expands, so that can be read here). Its
     /// state's closed bit is read [`LAG`] arrivals later (see
-    /// [`Index::closed_word`]): gathered in the same order all the same.
+    /// [`Lagged`]): gathered in the same order all the same.
     #[inline]
     fn arrive(&self, index: &Index, out: &mut Lagged, node: u32, pose: Pose, cost: u32) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
@@ -150,8 +150,7 @@ impl Ctx<'_> {
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
         if let Some((page, bit)) = self.layout.place(&key) {
             let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, bit };
-            let closed = index.closed_word(page, bit);
-            out.push(index, Pending { arrival: Arrival { entry, cost, page }, closed });
+            out.push(index, Arrival { entry, cost, page });
         }
     }
 
@@ -204,12 +203,15 @@ impl Ctx<'_> {
     }
 }
 
-/// Arrivals between a state's lookup in the index and the read of its
-/// closed bit: enough for the misses to overlap, few enough that the
-/// first is back when it is read.
+/// Arrivals between an arrival's making and the read of its state's
+/// closed bit: its page's entry in the table is asked for when it is
+/// made, read (and the bit's word asked for) [`HALF`] arrivals later,
+/// and the bit read [`LAG`] arrivals later, so that the misses of many
+/// overlap and the first is back when it is read.
 const LAG: usize = 16;
+const HALF: usize = LAG / 2;
 
-/// An arrival looked up in the index, its closed bit not yet read.
+/// An arrival on its way, and its state's closed word once looked up.
 #[derive(Clone, Copy, Default)]
 struct Pending {
     arrival: Arrival,
@@ -231,21 +233,34 @@ impl<'a> Lagged<'a> {
     }
 
     #[inline]
-    fn push(&mut self, index: &Index, p: Pending) {
+    fn push(&mut self, index: &Index, arrival: Arrival) {
         let slot = &mut self.ring[self.pushed % LAG];
-        let oldest = std::mem::replace(slot, p);
+        let oldest = std::mem::replace(slot, Pending { arrival, closed: None });
         if self.pushed >= LAG {
             Self::gather(index, self.out, oldest);
+        }
+        index.prefetch_table(arrival.page);
+        if self.pushed >= HALF {
+            self.look_up(index, self.pushed - HALF);
         }
         self.pushed += 1;
     }
 
     /// Passes on those still waiting, oldest first.
     fn flush(&mut self, index: &Index) {
+        for i in self.pushed.saturating_sub(HALF)..self.pushed {
+            self.look_up(index, i);
+        }
         for i in self.pushed.saturating_sub(LAG)..self.pushed {
             Self::gather(index, self.out, self.ring[i % LAG]);
         }
         self.pushed = 0;
+    }
+
+    #[inline]
+    fn look_up(&mut self, index: &Index, i: usize) {
+        let p = &mut self.ring[i % LAG];
+        p.closed = index.closed_word(p.arrival.page, p.arrival.entry.bit);
     }
 
     #[inline]
