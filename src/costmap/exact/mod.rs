@@ -59,6 +59,12 @@
 //! for cell, as a one-thread best-first search's (kept in `reference` for
 //! the tests).
 //!
+//! The time goes to placing frames and to the index's cache misses (its
+//! bits are far larger than the caches): each arrival's page entry and
+//! closed bit are asked for when it is made and read some arrivals later,
+//! and a level is sorted by one word per entry, so that misses overlap
+//! rather than stall; none of it changes which arrival a state keeps.
+//!
 //! Until map version 4 the first arrival of equal cost won. Ties are
 //! common (costs are whole frames), so the two rules keep different poses
 //! in many states; the maps differ within the discretization's bound
