@@ -15,16 +15,11 @@
 //! - a thread that frees goes to the waiting work of the caller with the
 //!   least running, and of those to the one whose work started least
 //!   recently, so callers take turns. Each caller's own work runs in the
-//!   order it came;
-//! - each thread's work runs on a rayon pool of that thread's own (a
-//!   lane, as many workers as rayon's default, made when first used), so
-//!   that work running at once shares the cores by the operating system's
-//!   turns: on one shared rayon pool, a level of another's search waits
-//!   until the workers run out of the running one's tasks.
+//!   order it came.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use tokio::sync::Notify;
 
@@ -43,9 +38,6 @@ struct Inner {
     per_caller: usize,
     /// Threads one caller's work may run on at once.
     share: usize,
-    /// Each thread's rayon pool, made on first use (`None` if it could not
-    /// be: its work then runs on rayon's global pool).
-    lanes: Vec<OnceLock<Option<Arc<rayon::ThreadPool>>>>,
     state: Mutex<State>,
     /// Notified whenever a thread frees or the waiting line changes:
     /// waiters look again whether their turn has come.
@@ -65,8 +57,6 @@ struct State {
     waiting: BTreeMap<u64, CallerId>,
     arrivals: u64,
     starts: u64,
-    /// Lanes no running work holds.
-    free_lanes: Vec<usize>,
 }
 
 #[derive(Default)]
@@ -85,12 +75,10 @@ pub struct Admission {
     caller: CallerId,
 }
 
-/// A thread the pool gave to one piece of work, and its lane, until it
-/// ends.
+/// A thread the pool gave to one piece of work, until it ends.
 struct Thread {
     pool: Arc<Inner>,
     caller: CallerId,
-    lane: usize,
 }
 
 /// Work in the waiting line; leaves it when it gets its thread or its
@@ -110,11 +98,7 @@ impl Pool {
             queue_depth,
             per_caller: per_caller.max(1),
             share: if threads > 1 { threads - 1 } else { 1 },
-            lanes: (0..threads).map(|_| OnceLock::new()).collect(),
-            state: Mutex::new(State {
-                free_lanes: (0..threads).rev().collect(),
-                ..State::default()
-            }),
+            state: Mutex::default(),
             changed: Notify::new(),
             rejected: AtomicU64::default(),
             refused_per_caller: AtomicU64::default(),
@@ -168,13 +152,9 @@ impl Pool {
     ) -> ServiceResult<T> {
         let thread = self.inner.thread_for(&admission.caller).await;
         self.inner.started.fetch_add(1, Ordering::Relaxed);
-        let lane = self.inner.lane(thread.lane);
         tokio::task::spawn_blocking(move || {
             let _held = (thread, admission);
-            match lane {
-                Some(lane) => lane.install(work),
-                None => work(),
-            }
+            work()
         })
         .await
         .map_err(joined)?
@@ -217,20 +197,6 @@ impl Inner {
         self.state.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    /// Lane `lane`'s rayon pool, made if it is the first use.
-    fn lane(&self, lane: usize) -> Option<Arc<rayon::ThreadPool>> {
-        let made = self.lanes[lane].get_or_init(|| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(rayon::current_num_threads())
-                .thread_name(move |i| format!("work-{lane}-{i}"))
-                .build();
-            pool.map_err(|e| tracing::warn!(lane, error = %e, "no lane pool; rayon's global"))
-                .ok()
-                .map(Arc::new)
-        });
-        made.clone()
-    }
-
     /// Waits in line until the pool gives `caller`'s work a thread.
     async fn thread_for(self: &Arc<Self>, caller: &CallerId) -> Thread {
         let arrival = {
@@ -247,22 +213,20 @@ impl Inner {
             let changed = self.changed.notified();
             tokio::pin!(changed);
             changed.as_mut().enable();
-            if let Some(lane) = self.take(arrival) {
-                return Thread { pool: Arc::clone(self), caller: caller.clone(), lane };
+            if self.take(arrival) {
+                return Thread { pool: Arc::clone(self), caller: caller.clone() };
             }
             changed.await;
         }
     }
 
-    /// Gives work `arrival` a thread, and its lane, if its turn has come.
-    fn take(&self, arrival: u64) -> Option<usize> {
+    /// Gives work `arrival` a thread if its turn has come.
+    fn take(&self, arrival: u64) -> bool {
         let mut state = self.lock();
         if self.next_to_run(&state) != Some(arrival) {
-            return None;
+            return false;
         }
-        let caller = state.waiting.remove(&arrival)?;
-        // Fewer than `threads` run, each holding one lane.
-        let lane = state.free_lanes.pop().expect("a free lane");
+        let Some(caller) = state.waiting.remove(&arrival) else { return false };
         state.running += 1;
         state.starts += 1;
         let start = state.starts;
@@ -272,7 +236,7 @@ impl Inner {
         drop(state);
         // A thread may still be free for the next in line.
         self.changed.notify_waiters();
-        Some(lane)
+        true
     }
 
     /// The waiting work whose turn it is, if a thread is free: of callers
@@ -292,12 +256,9 @@ impl Inner {
             .map(|(arrival, _)| arrival)
     }
 
-    /// Lets go of one of `caller`'s places (and of its thread and lane,
-    /// if it ran).
-    fn release(&self, caller: &CallerId, place: bool, thread: Option<usize>) {
+    /// Lets go of one of `caller`'s places (and of its thread, if it ran).
+    fn release(&self, caller: &CallerId, place: bool, thread: bool) {
         let mut state = self.lock();
-        state.free_lanes.extend(thread);
-        let thread = thread.is_some();
         state.admitted -= usize::from(place);
         state.running -= usize::from(thread);
         if let Some(load) = state.callers.get_mut(caller) {
@@ -316,13 +277,13 @@ impl Inner {
 
 impl Drop for Admission {
     fn drop(&mut self) {
-        self.pool.release(&self.caller, true, None);
+        self.pool.release(&self.caller, true, false);
     }
 }
 
 impl Drop for Thread {
     fn drop(&mut self) {
-        self.pool.release(&self.caller, false, Some(self.lane));
+        self.pool.release(&self.caller, false, true);
     }
 }
 
@@ -389,33 +350,6 @@ mod tests {
         while (pool.running(), pool.waiting()) != (running, waiting) {
             tokio::task::yield_now().await;
         }
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn work_running_at_once_runs_on_rayon_pools_of_its_own() {
-        let pool = Pool::new(2, 8, 8);
-        let release = Arc::new(AtomicBool::new(false));
-        let lane = |release: &Arc<AtomicBool>| {
-            let held = hold(release);
-            move || {
-                let name = std::thread::current().name().map(str::to_owned);
-                held()?;
-                Ok(name.expect("a named lane thread"))
-            }
-        };
-        let (a, b) = (pool.clone(), pool.clone());
-        let (first, second) = (lane(&release), lane(&release));
-        let first = tokio::spawn(async move { a.run(&peer(1), first).await });
-        let second = tokio::spawn(async move { b.run(&peer(2), second).await });
-        until(&pool, 2, 0).await;
-        release.store(true, Ordering::SeqCst);
-        let names = [first.await.expect("joined"), second.await.expect("joined")];
-        let lanes: Vec<String> = names
-            .into_iter()
-            .map(|n| n.expect("ran").split('-').take(2).collect::<Vec<_>>().join("-"))
-            .collect();
-        assert!(lanes.iter().all(|l| l.starts_with("work-")), "{lanes:?}");
-        assert_ne!(lanes[0], lanes[1], "one lane each");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
