@@ -33,6 +33,11 @@ pub(super) struct Key {
     pub bin: u32,
 }
 
+/// Arrivals ahead of the one being offered whose words are asked for
+/// (see [`prefetch`]); their pages' table entries are asked for twice as
+/// far ahead.
+const AHEAD: usize = 8;
+
 /// Parts of the index, each applied by one thread at a time.
 pub(super) const PARTITIONS: usize = 16;
 
@@ -44,7 +49,7 @@ const MAX_TABLE: usize = 1 << 22;
 
 /// An arrival at a state: its exact root pose and node, and where the
 /// state's bits are.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Entry {
     pub x: f64,
     pub y: f64,
@@ -68,7 +73,7 @@ impl Entry {
 
 /// An arrival offered to the index: an entry, its cost in frames and its
 /// page.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Arrival {
     pub entry: Entry,
     pub cost: u32,
@@ -179,7 +184,14 @@ impl Index {
         let layout = &self.layout;
         let settle = |(p, part): (usize, &mut Partition)| {
             for task in gathered {
-                for a in &task[p] {
+                let list = &task[p];
+                for (i, a) in list.iter().enumerate() {
+                    if let Some(ahead) = list.get(i + 2 * AHEAD) {
+                        prefetch(&part.table, ahead.page as usize / PARTITIONS);
+                    }
+                    if let Some(ahead) = list.get(i + AHEAD) {
+                        part.prefetch(layout, ahead);
+                    }
                     part.offer(layout, a);
                 }
             }
@@ -199,17 +211,47 @@ impl Index {
     /// Whether the state at `bit` of page `page` (as [`Layout::place`]
     /// gives them) has been expanded: an arrival there is then dropped
     /// anyway, so the search need not gather it.
+    #[cfg(test)]
     #[inline]
     pub(super) fn closed(&self, page: u32, bit: u64) -> bool {
+        self.closed_word(page, bit).is_some_and(|at| self.is_closed(at, bit))
+    }
+
+    /// Asks for page `page`'s entry in its part's table ahead of
+    /// [`closed_word`](Self::closed_word).
+    #[inline]
+    pub(super) fn prefetch_table(&self, page: u32) {
         let part = &self.parts[page as usize % PARTITIONS];
+        prefetch(&part.table, page as usize / PARTITIONS);
+    }
+
+    /// Where the closed bit of the state at `bit` of page `page` is (its
+    /// part and word), or `None` while its page has no bits (the state is
+    /// then open), with the word asked of the memory system ahead: the
+    /// search looks a state up here, and reads its bit
+    /// ([`is_closed`](Self::is_closed)) some arrivals later, so that the
+    /// cache misses of many overlap instead of stalling it one by one.
+    #[inline]
+    pub(super) fn closed_word(&self, page: u32, bit: u64) -> Option<(usize, usize)> {
+        let p = page as usize % PARTITIONS;
+        let part = &self.parts[p];
         match part.table[page as usize / PARTITIONS] {
-            0 => false,
+            0 => None,
             n => {
                 let words = self.layout.words;
                 let word = (n as usize - 1) * 2 * words + words + (bit / 64) as usize;
-                part.bits[word] & (1 << (bit % 64)) != 0
+                prefetch(&part.bits, word);
+                Some((p, word))
             }
         }
+    }
+
+    /// Whether the state at `bit` of a page, whose closed word
+    /// [`closed_word`](Self::closed_word) found at `at`, has been
+    /// expanded.
+    #[inline]
+    pub(super) fn is_closed(&self, at: (usize, usize), bit: u64) -> bool {
+        self.parts[at.0].bits[at.1] & (1 << (bit % 64)) != 0
     }
 
     /// Entries still queued, those of closed states included.
@@ -246,8 +288,12 @@ struct Partition {
     /// arrival lies at most one edge's frames past the level being
     /// expanded, so `longest edge + 1` buckets suffice.
     ring: Vec<Vec<Entry>>,
-    /// The level last taken, oldest arrival first.
+    /// The level last taken, by state.
     taken: Vec<Entry>,
+    /// Room to take a level in: its entries' sort keys, and the entries
+    /// chosen.
+    keys: Vec<u64>,
+    chosen: Vec<Entry>,
     queued: usize,
     /// Most bytes this part may hold, by the estimate.
     budget: usize,
@@ -262,6 +308,8 @@ impl Partition {
             bits: Vec::new(),
             ring: vec![Vec::new(); longest_edge as usize + 1],
             taken: Vec::new(),
+            keys: Vec::new(),
+            chosen: Vec::new(),
             queued: 0,
             budget,
             states: 0,
@@ -272,6 +320,17 @@ impl Partition {
     /// The estimate the budget is held to.
     fn estimate(&self) -> usize {
         self.bits.len() * 8 + self.queued * ENTRY_BYTES
+    }
+
+    /// Asks ahead for the words [`offer`](Self::offer) will read for `a`
+    /// (if its page has bits yet).
+    #[inline]
+    fn prefetch(&self, layout: &Layout, a: &Arrival) {
+        if let n @ 1.. = self.table[a.page as usize / PARTITIONS] {
+            let word = (n as usize - 1) * 2 * layout.words + (a.entry.bit / 64) as usize;
+            prefetch(&self.bits, word);
+            prefetch(&self.bits, word + layout.words);
+        }
     }
 
     /// Queues an arrival at its cost, unless its state is closed (or new
@@ -327,6 +386,9 @@ impl Partition {
         std::mem::swap(&mut self.taken, slot);
         slot.shrink_to(self.taken.len());
         self.queued -= self.taken.len();
+        if self.take_by_keys(layout) {
+            return;
+        }
         self.taken.sort_unstable_by_key(|e| e.bit);
         // Each state's entries are now together: keep the least pose of
         // an open state's, in the place of its first.
@@ -350,13 +412,74 @@ impl Partition {
         taken.truncate(kept);
     }
 
+    /// [`take_level`](Self::take_level)'s sort and choice, by sorting
+    /// one word per entry (its state's bit above its place in the level)
+    /// rather than the entries, when the two fit a word; false (nothing
+    /// done) when they do not.
+    fn take_by_keys(&mut self, layout: &Layout) -> bool {
+        let n = self.taken.len() as u64;
+        let place_bits = u64::BITS - n.leading_zeros();
+        // Every state bit is below the bits' count.
+        let state_bits = u64::BITS - (self.bits.len() as u64 * 64).leading_zeros();
+        if place_bits + state_bits > u64::BITS {
+            return false;
+        }
+        let (keys, taken, bits) = (&mut self.keys, &self.taken, &mut self.bits);
+        keys.clear();
+        keys.extend(taken.iter().enumerate().map(|(i, e)| e.bit << place_bits | i as u64));
+        keys.sort_unstable();
+        let chosen = &mut self.chosen;
+        chosen.clear();
+        let mut last = u64::MAX;
+        for &k in keys.iter() {
+            let e = &taken[(k & ((1 << place_bits) - 1)) as usize];
+            if e.bit == last {
+                let held = chosen.last_mut().expect("an entry of this state");
+                if e.pose_order(held).is_lt() {
+                    *held = *e;
+                }
+                continue;
+            }
+            let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
+            // An entry of a state closed before goes (and so, each in its
+            // turn, do the state's others here).
+            if bits[word] & mask == 0 {
+                bits[word] |= mask;
+                chosen.push(*e);
+                last = e.bit;
+            }
+        }
+        std::mem::swap(&mut self.taken, &mut self.chosen);
+        true
+    }
+
     fn memory_bytes(&self) -> usize {
-        self.table.capacity() * size_of::<u32>()
+        self.keys.capacity() * size_of::<u64>()
+            + self.chosen.capacity() * size_of::<Entry>()
+            + self.table.capacity() * size_of::<u32>()
             + self.bits.capacity() * 8
             + (self.ring.iter().chain([&self.taken]))
                 .map(|b| b.capacity() * size_of::<Entry>())
                 .sum::<usize>()
     }
+}
+
+/// Asks for the cache line of `words[at]` ahead of its read (a hint: no
+/// effect on any value, and none at all off x86-64).
+#[inline(always)]
+fn prefetch<T>(words: &[T], at: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(word) = words.get(at) {
+        // SAFETY: prefetching reads nothing the program sees, and the
+        // address is of a live element.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                std::ptr::from_ref(word).cast::<i8>(),
+            );
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (words, at);
 }
 
 #[cfg(test)]

@@ -139,23 +139,24 @@ impl Ctx<'_> {
 
     /// An arrival at `node` with `pose` after `cost` frames, unless it
     /// cannot reach the grid in time or its state is closed (`index` is
-    /// not written while a level expands, so that can be read here).
+    /// not written while a level expands, so that can be read here). Its
+    /// state's closed bit is read [`LAG`] arrivals later (see
+    /// [`Lagged`]): gathered in the same order all the same.
     #[inline]
-    fn arrive(&self, index: &Index, out: &mut Gathered, node: u32, pose: Pose, cost: u32) {
+    fn arrive(&self, index: &Index, out: &mut Lagged, node: u32, pose: Pose, cost: u32) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if let Some((page, bit)) = self.layout.place(&key)
-            && !index.closed(page, bit)
-        {
+        if let Some((page, bit)) = self.layout.place(&key) {
             let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, bit };
-            out[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
+            out.push(index, Arrival { entry, cost, page });
         }
     }
 
     /// Plays the rest of each start's edge (starts `first..` of `starts`).
     fn seed(&self, index: &Index, first: usize, out: &mut Gathered) -> Result<(), Interrupted> {
+        let out = &mut Lagged::new(out);
         let starts = &self.u.starts[first..(first + CHUNK_STARTS).min(self.u.starts.len())];
         for (i, start) in starts.iter().enumerate() {
             if i % CHECK_EVERY == 0 {
@@ -169,6 +170,7 @@ impl Ctx<'_> {
                 self.arrive(index, out, e.to, start.pose.then(e), take);
             }
         }
+        out.flush(index);
         Ok(())
     }
 
@@ -180,6 +182,7 @@ impl Ctx<'_> {
         states: &[Entry],
         out: &mut Gathered,
     ) -> Result<(), Interrupted> {
+        let out = &mut Lagged::new(out);
         let mut scratch = Vec::new();
         for (i, state) in states.iter().enumerate() {
             if i % CHECK_EVERY == CHECK_EVERY - 1 {
@@ -195,7 +198,77 @@ impl Ctx<'_> {
                 }
             }
         }
+        out.flush(index);
         Ok(())
+    }
+}
+
+/// Arrivals between an arrival's making and the read of its state's
+/// closed bit: its page's entry in the table is asked for when it is
+/// made, read (and the bit's word asked for) [`HALF`] arrivals later,
+/// and the bit read [`LAG`] arrivals later, so that the misses of many
+/// overlap and the first is back when it is read.
+const LAG: usize = 16;
+const HALF: usize = LAG / 2;
+
+/// An arrival on its way, and its state's closed word once looked up.
+#[derive(Clone, Copy, Default)]
+struct Pending {
+    arrival: Arrival,
+    closed: Option<(usize, usize)>,
+}
+
+/// One task's arrivals on their way to its lists: the last [`LAG`]
+/// wait here (a ring), and each goes on, unless its state is closed, as
+/// a newer one takes its place, so the lists get them in arrival order.
+struct Lagged<'a> {
+    ring: [Pending; LAG],
+    pushed: usize,
+    out: &'a mut Gathered,
+}
+
+impl<'a> Lagged<'a> {
+    fn new(out: &'a mut Gathered) -> Self {
+        Self { ring: [Pending::default(); LAG], pushed: 0, out }
+    }
+
+    #[inline]
+    fn push(&mut self, index: &Index, arrival: Arrival) {
+        let slot = &mut self.ring[self.pushed % LAG];
+        let oldest = std::mem::replace(slot, Pending { arrival, closed: None });
+        if self.pushed >= LAG {
+            Self::gather(index, self.out, oldest);
+        }
+        index.prefetch_table(arrival.page);
+        if self.pushed >= HALF {
+            self.look_up(index, self.pushed - HALF);
+        }
+        self.pushed += 1;
+    }
+
+    /// Passes on those still waiting, oldest first.
+    fn flush(&mut self, index: &Index) {
+        for i in self.pushed.saturating_sub(HALF)..self.pushed {
+            self.look_up(index, i);
+        }
+        for i in self.pushed.saturating_sub(LAG)..self.pushed {
+            Self::gather(index, self.out, self.ring[i % LAG]);
+        }
+        self.pushed = 0;
+    }
+
+    #[inline]
+    fn look_up(&mut self, index: &Index, i: usize) {
+        let p = &mut self.ring[i % LAG];
+        p.closed = index.closed_word(p.arrival.page, p.arrival.entry.bit);
+    }
+
+    #[inline]
+    fn gather(index: &Index, out: &mut Gathered, p: Pending) {
+        let a = p.arrival;
+        if !p.closed.is_some_and(|at| index.is_closed(at, a.entry.bit)) {
+            out[a.page as usize % PARTITIONS].push(a);
+        }
     }
 }
 
