@@ -26,6 +26,8 @@ def test_upload_put_class_build_then_query(server):
         assert {b.name for b in graph.graphs[0].behaviors} >= {"run", "walk"}
         assert [g.variant for g in graph.graphs] == ["", "slow"]
         assert client.graph("py-test").version == graph.version
+        mirrored = client.put_class("py-mirror", [run, (again, ["walk"])], mirror=True)
+        assert mirrored.build.mirror and not cls.build.mirror
 
         starts, targets = np.zeros((2, 3)), np.array([[3.0, 0.0], [1e3, 0.0]])
         run_s = client.path_cost("py-test:run", starts, targets)

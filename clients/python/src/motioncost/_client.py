@@ -350,13 +350,15 @@ class Client:
         threshold_percentile: float | None = None,
         threshold: float | None = None,
         arrival_spread: float | None = None,
+        mirror: bool | None = None,
     ) -> graphs_pb2.AgentClass:
         """Creates or changes agent class `name` (`motioncost client class
         put`): `clips` are clip ids, uploaded Clips or (clip, labels) pairs;
         `variants` maps a name to its edits, e.g. `{"wounded": ["no-run",
-        "max-speed=1.6"]}`. Returns the class with its version."""
+        "max-speed=1.6"]}`; `mirror=True` builds each clip with its left-right
+        mirror too (`--mirror`). Returns the class with its version."""
         request = _wire.put_class_request(
-            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread
+            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror
         )
         try:
             return self.stubs.graphs.PutClass(request, timeout=self.timeout_s, metadata=self.metadata)

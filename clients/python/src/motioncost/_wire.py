@@ -321,6 +321,7 @@ def put_class_request(
     threshold_percentile: float | None,
     threshold: float | None,
     arrival_spread: float | None,
+    mirror: bool | None = None,
 ) -> graphs_pb2.PutClassRequest:
     """`clips` are clip ids, Clip messages, or (clip, labels) pairs;
     `variants` maps a name to edits as the CLI spells them
@@ -350,6 +351,8 @@ def put_class_request(
         cls.build.threshold_m2 = threshold
     if arrival_spread is not None:
         cls.arrival_spread_s = arrival_spread
+    if mirror is not None:
+        cls.build.mirror = mirror
     return graphs_pb2.PutClassRequest(**{"class": cls})
 
 

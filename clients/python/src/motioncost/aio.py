@@ -318,10 +318,11 @@ class Client:
         threshold_percentile: float | None = None,
         threshold: float | None = None,
         arrival_spread: float | None = None,
+        mirror: bool | None = None,
     ) -> graphs_pb2.AgentClass:
         """See `motioncost.Client.put_class`."""
         request = _wire.put_class_request(
-            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread
+            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror
         )
         try:
             return await self.stubs.graphs.PutClass(request, timeout=self.timeout_s, metadata=self.metadata)
