@@ -214,8 +214,11 @@ impl QueryService for Queries {
     }
 }
 
-/// One batch's answers, in order and in the form it came in. Queries
-/// naming the same model share one map lookup.
+/// One batch's answers, in order and in the form it came in. On open
+/// ground, queries naming the same model share one map, and a query from
+/// an entity has one of its own, conditioned on the entity's motion; in a
+/// world each query is answered from its own start
+/// ([`Engine::path_cost_at`]).
 async fn answer_batch(
     engine: &Engine,
     account: &Account,
