@@ -46,8 +46,14 @@ struct Files {
     studio: PathBuf,
 }
 
+/// Writes `motion` as `name` in a folder of its own: tests run side by
+/// side, and several write the same take in different rigs.
 fn write_bvh(name: &str, motion: &Motion) -> PathBuf {
-    let path = scratch().join(name);
+    static WRITTEN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = WRITTEN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = scratch().join(n.to_string());
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    let path = dir.join(name);
     let file = std::fs::File::create(&path).expect("create bvh");
     bvh::write(motion, std::io::BufWriter::new(file)).expect("write bvh");
     path
