@@ -68,6 +68,11 @@ services:
       # - --tls-cert=/run/secrets/tls_cert
       # - --tls-key=/run/secrets/tls_key
       # - --tls-client-ca=/run/secrets/tls_client_ca   # mutual TLS
+      # and, for the image's HEALTHCHECK (plaintext), a health-only port:
+      # - --health-listen=127.0.0.1:50052
+    # healthcheck:
+    #   test: ["CMD", "/usr/local/bin/motioncost", "client", "--server",
+    #          "http://127.0.0.1:50052", "health"]
     ports:
       # Loopback only until TLS is on; publish "50051:50051" then.
       - "127.0.0.1:50051:50051"
