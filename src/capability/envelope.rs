@@ -154,6 +154,7 @@ mod tests {
             .collect();
         MotionGraph {
             mirror: false,
+            endurance: None,
             class: "test".into(),
             fps,
             window: 10,

@@ -26,7 +26,7 @@ use motioncost::world::{World, WorldLimits};
 pub use motioncost::costmap::spec::{DEFAULT_CELLS as PAPER_CELLS, DEFAULT_SIZE_M as PAPER_SIZE_M};
 
 /// The flag of each map-spec field, so an error names what was typed.
-const FLAGS: [(&str, &str); 15] = [
+const FLAGS: [(&str, &str); 16] = [
     ("grid.size_m", "--size-m"),
     ("grid.cells", "--cells"),
     ("alpha", "--alpha"),
@@ -42,6 +42,7 @@ const FLAGS: [(&str, &str); 15] = [
     ("current.speed_tolerance_mps", "--speed-tol"),
     ("current.turn_rate_rad_s", "--turn-rate"),
     ("current.turn_tolerance_rad_s", "--turn-tol"),
+    ("current.reserve_fraction", "--reserve"),
 ];
 
 /// A map-spec error as the command line says it: the flag, then why.
@@ -128,6 +129,10 @@ pub struct MotionArgs {
     /// How far a start frame's turn rate may be from --turn-rate, rad/s.
     #[arg(long, default_value_t = DEFAULT_TURN_TOLERANCE_RAD_S, allow_hyphen_values = true)]
     pub turn_tol: f64,
+    /// What is left of the agent's reserve, 0 (spent) to 1 (fresh), for a
+    /// class built with an endurance (ignored by one without).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub reserve: f64,
 }
 
 impl MotionArgs {
@@ -178,6 +183,7 @@ impl MapOptions {
             clearance_m: self.clearance_m,
             environment,
             motion: self.motion.state()?,
+            reserve_fraction: self.motion.reserve,
         })
     }
 

@@ -17,7 +17,8 @@ use super::monte_carlo::{MonteCarloParams, MonteCarloStats, StopReason, monte_ca
 use super::motion::MotionState;
 use super::obstacles::{Environment, LocalEnvironment};
 use super::unroll::{
-    CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name, validate_grid,
+    CostMapError, Unroll, UnrollParams, UnrollRequest, behavior_by_name, check_reserve,
+    validate_grid,
 };
 use crate::control::Control;
 use crate::digest::Digest;
@@ -133,13 +134,16 @@ impl ValidMapRequest {
     }
 
     /// The request a conditioned map is clamped to (the same without its
-    /// motion), if this one has a floor to respect: a conditioned map
-    /// from an algorithm other than grassfire.
+    /// motion, for a fresh agent), if this one has a floor to respect: a
+    /// map conditioned on a motion or a spent reserve, from an algorithm
+    /// other than grassfire.
     #[must_use]
     pub fn unconditioned(&self) -> Option<MapRequest> {
         let r = &self.request;
-        (r.motion.is_some() && !matches!(r.algorithm, Algorithm::Grassfire))
-            .then(|| MapRequest { motion: None, ..r.clone() })
+        (r.conditioned() && !matches!(r.algorithm, Algorithm::Grassfire)).then(|| {
+            let params = UnrollParams { reserve_fraction: 1.0, ..r.params };
+            MapRequest { motion: None, params, ..r.clone() }
+        })
     }
 
     /// The digest of the graph's digest, the canonical request, the memory
@@ -152,6 +156,12 @@ impl ValidMapRequest {
 }
 
 impl MapRequest {
+    /// Whether the map is of an agent in a given state (its motion, or
+    /// its reserve part spent), not of one in any.
+    fn conditioned(&self) -> bool {
+        self.motion.is_some() || self.params.reserve_fraction < 1.0
+    }
+
     /// Checks every parameter against `graph` (whose digest is
     /// `graph_digest`, e.g. [`MotionGraph::digest`]) and `limits`, before any
     /// work: behavior, grid, depth, α, algorithm, environment.
@@ -170,6 +180,11 @@ impl MapRequest {
         }
         let mut request = self.clone();
         canonicalize(&mut request, limits);
+        check_reserve(request.params.reserve_fraction)?;
+        if graph.endurance.is_none() {
+            // A class that does not tire is the same at any reserve.
+            request.params.reserve_fraction = 1.0;
+        }
         validate_grid(&request.grid, limits)?;
         let p = &request.params;
         if !(p.alpha.is_finite() && p.alpha >= 0.0) {
@@ -209,7 +224,12 @@ impl MapRequest {
             .map_err(|e| CostMapError::invalid("request", e.to_string()))?;
         let budget = (limits.memory_bytes as u64).to_le_bytes();
         let version = MAP_VERSION.to_le_bytes();
-        let key = Digest::of_parts(&[&graph_digest.0, &body, &budget, &version]);
+        let reserve = request.params.reserve_fraction.to_le_bytes();
+        let mut parts = vec![&graph_digest.0[..], &body, &budget, &version];
+        if request.params.reserve_fraction < 1.0 {
+            parts.push(&reserve);
+        }
+        let key = Digest::of_parts(&parts);
         Ok(ValidMapRequest { request, behavior, limits: *limits, key })
     }
 }
@@ -251,6 +271,7 @@ fn canonicalize(request: &mut MapRequest, limits: &MapLimits) {
     let zero = |v: &mut f64| *v += 0.0;
     zero(&mut request.grid.cell_size_m);
     zero(&mut request.params.alpha);
+    zero(&mut request.params.reserve_fraction);
     match &mut request.algorithm {
         Algorithm::MonteCarlo(mc) => {
             mc.max_walks.get_or_insert(limits.max_walks);
@@ -380,15 +401,16 @@ pub fn compute_map_over(
     };
     let unroll = Unroll::new(&compiled)?;
     let (mut map, stats, mut reproducible) = run(&unroll, &req.algorithm, control)?;
-    if req.motion.is_some() && !matches!(req.algorithm, Algorithm::Grassfire) {
+    if req.conditioned() && !matches!(req.algorithm, Algorithm::Grassfire) {
         // Fewer start states can only raise the true minimum, but a search
         // is minimal only for its discretization (which pose first claims a
         // discretized state depends on the starts), so a conditioned run can
         // land a few frames under the unconditioned one. The map from any
         // state is a floor the answer must respect: clamp to it, unless the
         // motion kept every start and the run was that map already.
-        let free = Unroll::new(&UnrollRequest { motion: None, ..compiled })?;
-        if free.start_states() > unroll.start_states() {
+        let params = UnrollParams { reserve_fraction: 1.0, ..req.params };
+        let free = Unroll::new(&UnrollRequest { motion: None, params, ..compiled })?;
+        if free.start_states() > unroll.start_states() || free.reserve > unroll.reserve {
             let computed;
             let floor = match floor {
                 Some(floor) => {

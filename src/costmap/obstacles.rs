@@ -542,6 +542,7 @@ mod tests {
     fn no_graph() -> MotionGraph {
         MotionGraph {
             mirror: false,
+            endurance: None,
             class: "none".into(),
             fps: 30.0,
             window: 10,

@@ -8,6 +8,7 @@ use super::cells::{CellGrid, Kernel, LANES, OFF_GRID, OVERRUN, Portable, mark_ch
 use super::obstacles::LocalEnvironment;
 use super::unroll::Unroll;
 use crate::graph::GroundPose;
+use crate::graph::endurance::Effort;
 
 /// A root pose in the grid's local frame, with its heading's cosine and
 /// sine kept so placing a frame is two multiply-adds per axis.
@@ -60,6 +61,8 @@ pub(crate) struct CompiledEdge {
     pub primary: bool,
     /// Zones (bits by index) this edge may enter.
     pub licensed: u64,
+    /// What playing it does to the reserve of an agent that tires.
+    pub effort: Effort,
 }
 
 /// Frame `frame` of edge `edge`, placed so that frame is the origin.
@@ -68,6 +71,8 @@ pub(crate) struct Start {
     pub edge: u32,
     pub frame: u32,
     pub pose: Pose,
+    /// What playing the rest of the edge does to the reserve.
+    pub effort: Effort,
 }
 
 impl Unroll {

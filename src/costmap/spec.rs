@@ -16,7 +16,7 @@ use super::grid::GridSpec;
 use super::monte_carlo::MonteCarloParams;
 use super::motion::MotionState;
 use super::obstacles::{DEFAULT_CLEARANCE_M, Environment, check_clearance};
-use super::unroll::{CostMapError, UnrollParams};
+use super::unroll::{CostMapError, UnrollParams, check_reserve};
 
 /// The paper's map: 50 ft square.
 pub const DEFAULT_SIZE_M: f64 = 15.24;
@@ -83,6 +83,9 @@ pub struct MapSpec {
     pub environment: Option<Environment>,
     /// The agent's current motion; `None` for a map from any state.
     pub motion: Option<MotionState>,
+    /// What is left of the agent's reserve, 0 (spent) to 1 (fresh), for a
+    /// class that tires.
+    pub reserve_fraction: f64,
 }
 
 impl Default for MapSpec {
@@ -97,6 +100,7 @@ impl Default for MapSpec {
             clearance_m: DEFAULT_CLEARANCE_M,
             environment: None,
             motion: None,
+            reserve_fraction: 1.0,
         }
     }
 }
@@ -140,7 +144,7 @@ impl MapSpec {
         if let Some(motion) = &self.motion {
             motion.validate()?;
         }
-        Ok(())
+        check_reserve(self.reserve_fraction)
     }
 
     /// The algorithm as the library runs it.
@@ -173,6 +177,7 @@ impl MapSpec {
                 alpha: self.alpha,
                 max_depth_frames: self.max_depth_frames,
                 clearance_m: self.clearance_m,
+                reserve_fraction: self.reserve_fraction,
             },
             algorithm: self.algorithm(),
             environment: self.environment.clone(),

@@ -22,7 +22,8 @@ use super::limits::MapLimits;
 use super::motion::MotionState;
 use super::obstacles::{DEFAULT_CLEARANCE_M, Environment, LocalEnvironment};
 use super::place::{CompiledEdge, Pose, Start};
-use crate::graph::{GroundPose, MotionGraph};
+use crate::graph::endurance::Effort;
+use crate::graph::{Endurance, GroundPose, MotionGraph};
 use crate::limit::LimitExceeded;
 
 /// Default depth = this × frames to reach the grid's farthest corner in a
@@ -76,11 +77,27 @@ pub struct UnrollParams {
     /// How close the root may come to an obstacle, meters (half the body's
     /// width; see [`obstacles`](super::obstacles)).
     pub clearance_m: f64,
+    /// What is left of the agent's reserve, a fraction of its class's
+    /// [`Endurance::reserve_m`] (1 is fresh); a class that does not tire
+    /// ignores it. Not serialized: a map key holds it only when it is not
+    /// 1, so that untiring maps keep the keys they had.
+    #[serde(skip, default = "fresh")]
+    pub reserve_fraction: f64,
+}
+
+/// A fresh agent's [`UnrollParams::reserve_fraction`].
+const fn fresh() -> f64 {
+    1.0
 }
 
 impl Default for UnrollParams {
     fn default() -> Self {
-        Self { alpha: 0.0, max_depth_frames: None, clearance_m: DEFAULT_CLEARANCE_M }
+        Self {
+            alpha: 0.0,
+            max_depth_frames: None,
+            clearance_m: DEFAULT_CLEARANCE_M,
+            reserve_fraction: fresh(),
+        }
     }
 }
 
@@ -139,6 +156,10 @@ pub struct Unroll {
     pub(super) successors: Vec<[u32; 2]>,
     pub(crate) starts: Vec<Start>,
     pub(crate) env: Option<LocalEnvironment>,
+    /// How the agent tires (its graph's), and its reserve at the start,
+    /// meters (0 when it does not tire).
+    pub(crate) endurance: Option<Endurance>,
+    pub(crate) reserve: f32,
     primary_labels: u64,
     /// Most bytes the exact search may hold (the request's memory budget).
     pub(crate) memory_bytes: usize,
@@ -158,6 +179,7 @@ impl Unroll {
         if !(params.alpha.is_finite() && params.alpha >= 0.0) {
             return Err(CostMapError::invalid("alpha", "must be finite and non-negative"));
         }
+        check_reserve(params.reserve_fraction)?;
         let Some(name) = graph.behaviors.get(req.behavior).filter(|_| req.behavior < 64) else {
             return Err(CostMapError::UnknownBehavior {
                 requested: format!("#{}", req.behavior),
@@ -187,6 +209,10 @@ impl Unroll {
             successors: Vec::new(),
             starts: Vec::new(),
             env,
+            endurance: graph.endurance,
+            reserve: graph
+                .endurance
+                .map_or(0.0, |e| (params.reserve_fraction * e.reserve_m) as f32),
             primary_labels,
             memory_bytes: limits.memory_bytes,
         };
@@ -205,11 +231,18 @@ impl Unroll {
                 reason: "too many edges".into(),
             })?;
             let (mut edge_len, mut edge_step) = (0.0, 0.0f64);
-            for w in e.path.windows(2) {
+            // Root path length from each frame to the edge's end.
+            let mut rest = vec![0.0; e.path.len()];
+            for (k, w) in e.path.windows(2).enumerate().rev() {
                 let step = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
                 edge_len += step;
                 edge_step = edge_step.max(step);
+                rest[k] = edge_len;
             }
+            let effort = |from: u32| {
+                let seconds = f64::from(e.frames - from) / graph.fps;
+                u.endurance.map(|end| end.effort(rest[from as usize], seconds)).unwrap_or_default()
+            };
             u.max_step = u.max_step.max(edge_step);
             if primary {
                 length += edge_len;
@@ -227,7 +260,7 @@ impl Unroll {
                     }
                     let pose =
                         Pose::from_ground(e.path[k as usize].relative(GroundPose::default()));
-                    u.starts.push(Start { edge: ce, frame: k, pose });
+                    u.starts.push(Start { edge: ce, frame: k, pose, effort: effort(k) });
                 }
             }
             // Placement follows the path, so the end pose comes from it too.
@@ -242,6 +275,7 @@ impl Unroll {
                 dheading: last.heading,
                 primary,
                 licensed: u.env.as_ref().map_or(0, |z| z.licensed(e.labels)),
+                effort: effort(0),
             });
             u.points.extend(e.path.iter().map(|p| [p.x, p.y]));
             out[e.from as usize].push(ce);
@@ -321,6 +355,17 @@ impl Unroll {
         self.nominal_speed
     }
 
+    /// The reserve after `effort` from `reserve`, or `None` where the agent
+    /// cannot afford it (see [`Endurance::after`]); an agent that does not
+    /// tire affords everything, its reserve staying what it was.
+    #[inline]
+    pub(crate) fn spend(&self, reserve: f32, effort: &Effort) -> Option<f32> {
+        match &self.endurance {
+            None => Some(reserve),
+            Some(e) => e.after(reserve, effort),
+        }
+    }
+
     /// Number of start states (frames of the behavior's edges).
     #[must_use]
     pub fn start_states(&self) -> usize {
@@ -377,6 +422,14 @@ impl Unroll {
         map.frames[self.grid.index(self.grid.origin[0], self.grid.origin[1])] = 0.0;
         map
     }
+}
+
+/// A reserve fraction in `[0, 1]`.
+pub(crate) fn check_reserve(fraction: f64) -> Result<(), CostMapError> {
+    if (0.0..=1.0).contains(&fraction) {
+        return Ok(());
+    }
+    Err(CostMapError::invalid("current.reserve_fraction", format!("{fraction} is not in [0, 1]")))
 }
 
 /// A grid within the limits: 1 to `max_cells_per_side` cells a side, cells

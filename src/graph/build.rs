@@ -56,6 +56,9 @@ pub struct BuildParams {
     /// ([`Clip::mirrored`]); off, the graph is what it was before mirrors
     /// existed, to the byte.
     pub mirror: bool,
+    /// How the class tires; `None` never tires. It changes no edge, only
+    /// what the maps let the edges do, and travels with the graph.
+    pub endurance: Option<super::Endurance>,
 }
 
 impl Default for BuildParams {
@@ -70,6 +73,7 @@ impl Default for BuildParams {
             // Ten hours of a 31-joint rig at 30 Hz.
             max_samples: 1 << 25,
             mirror: false,
+            endurance: None,
         }
     }
 }
@@ -123,6 +127,9 @@ impl BuildParams {
         if !(1..=MAX_CANDIDATES).contains(&self.max_candidates) {
             let reason = format!("{} is not in 1..={MAX_CANDIDATES}", self.max_candidates);
             return invalid("max_candidates", reason);
+        }
+        if let Some(Err(bad)) = self.endurance.as_ref().map(super::Endurance::validate) {
+            return invalid(bad.field, "must be finite and positive".into());
         }
         match self.threshold {
             Threshold::Absolute(d) if !(d.is_finite() && d >= 0.0) => {
@@ -545,6 +552,7 @@ fn assemble(
     MotionGraph {
         class: params.class.clone(),
         mirror: params.mirror,
+        endurance: params.endurance,
         fps: params.fps,
         window: params.window as u32,
         behaviors,

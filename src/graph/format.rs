@@ -5,28 +5,35 @@
 //! is an error, never a panic downstream.
 //!
 //! Version 2 follows the body with the build's settings that change what
-//! the graph is ([`Settings`]: so far whether its clips came with their
-//! mirrors). A graph whose settings are the defaults is still written as
-//! version 1, byte for byte as before mirrors, so its digest, and the key
-//! of every map of it, stay what they were.
+//! the graph is ([`Settings`]: whether its clips came with their mirrors);
+//! version 3 with its endurance too. Each graph is written in the oldest
+//! version that holds it: one whose settings are the defaults is still
+//! version 1, byte for byte as before mirrors, and a mirrored graph that
+//! does not tire is version 2 as before endurance, so their digests, and
+//! the key of every map of them, stay what they were.
 
+use super::endurance::Endurance;
 use super::model::MotionGraph;
 use crate::digest::Digest;
 
 const MAGIC: &[u8; 8] = b"MCGRAPH\0";
 
-/// The newest version this build writes and reads (it reads 1 too).
-pub const FORMAT_VERSION: u32 = 2;
+/// The newest version this build writes and reads (it reads 1 and 2 too).
+pub const FORMAT_VERSION: u32 = 3;
+
+/// The version whose settings are only [`Settings::mirror`].
+const MIRROR_VERSION: u32 = 2;
 
 /// The version of a graph with default [`Settings`], and of every graph
 /// before them.
 const PLAIN_VERSION: u32 = 1;
 
-/// What version 2 adds after the graph: the build settings that a graph's
-/// own fields do not show.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// What versions 2 and 3 add after the graph: the build settings that a
+/// graph's own fields do not show. Version 2 stops after `mirror`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Settings {
     mirror: bool,
+    endurance: Option<Endurance>,
 }
 
 /// Why bytes are not a graph.
@@ -43,15 +50,20 @@ pub enum FormatError {
 /// Serializes a graph.
 #[must_use]
 pub fn to_bytes(graph: &MotionGraph) -> Vec<u8> {
-    let settings = Settings { mirror: graph.mirror };
-    let plain = settings == Settings::default();
-    let version = if plain { PLAIN_VERSION } else { FORMAT_VERSION };
+    let settings = Settings { mirror: graph.mirror, endurance: graph.endurance };
+    let version = match settings {
+        Settings { mirror: false, endurance: None } => PLAIN_VERSION,
+        Settings { endurance: None, .. } => MIRROR_VERSION,
+        Settings { endurance: Some(_), .. } => FORMAT_VERSION,
+    };
     let mut out = MAGIC.to_vec();
     out.extend_from_slice(&version.to_le_bytes());
     // Serializing plain structs of numbers, strings and vecs cannot fail.
     out.extend(postcard::to_allocvec(graph).unwrap_or_default());
-    if !plain {
-        out.extend(postcard::to_allocvec(&settings).unwrap_or_default());
+    match version {
+        PLAIN_VERSION => {}
+        MIRROR_VERSION => out.extend(postcard::to_allocvec(&graph.mirror).unwrap_or_default()),
+        _ => out.extend(postcard::to_allocvec(&settings).unwrap_or_default()),
     }
     out
 }
@@ -72,14 +84,23 @@ pub fn from_bytes(bytes: &[u8]) -> Result<MotionGraph, FormatError> {
     let corrupt = |e: postcard::Error| FormatError::Corrupt(e.to_string());
     let graph = match version {
         PLAIN_VERSION => postcard::from_bytes::<MotionGraph>(body).map_err(corrupt)?,
-        FORMAT_VERSION => {
+        MIRROR_VERSION | FORMAT_VERSION => {
             let (mut graph, rest) =
                 postcard::take_from_bytes::<MotionGraph>(body).map_err(corrupt)?;
-            let (settings, rest) = postcard::take_from_bytes::<Settings>(rest).map_err(corrupt)?;
+            let (settings, rest) = if version == MIRROR_VERSION {
+                let (mirror, rest) = postcard::take_from_bytes::<bool>(rest).map_err(corrupt)?;
+                (Settings { mirror, endurance: None }, rest)
+            } else {
+                postcard::take_from_bytes::<Settings>(rest).map_err(corrupt)?
+            };
             if !rest.is_empty() {
                 return Err(FormatError::Corrupt(format!("{} bytes after the graph", rest.len())));
             }
+            if let Some(Err(bad)) = settings.endurance.as_ref().map(Endurance::validate) {
+                return Err(FormatError::Corrupt(bad.to_string()));
+            }
             graph.mirror = settings.mirror;
+            graph.endurance = settings.endurance;
             graph
         }
         _ => return Err(FormatError::Version(version)),
@@ -143,6 +164,7 @@ mod tests {
             nodes: Vec::new(),
             edges: Vec::new(),
             mirror,
+            endurance: None,
         }
     }
 
@@ -167,5 +189,26 @@ mod tests {
         longer.push(0);
         assert!(matches!(from_bytes(&longer), Err(FormatError::Corrupt(_))));
         assert!(matches!(from_bytes(&bytes[..bytes.len() - 1]), Err(FormatError::Corrupt(_))));
+    }
+
+    #[test]
+    fn endurance_travels_in_version_3_and_leaves_version_2_as_it_was() {
+        let mirrored = to_bytes(&graph(true));
+        let mut before = MAGIC.to_vec();
+        before.extend_from_slice(&2u32.to_le_bytes());
+        before.extend(postcard::to_allocvec(&graph(true)).unwrap());
+        before.push(1);
+        assert_eq!(mirrored, before, "the bytes mirrored graphs had before endurance");
+        for mirror in [false, true] {
+            let tiring = MotionGraph { endurance: Some(Endurance::SOLDIER), ..graph(mirror) };
+            let bytes = to_bytes(&tiring);
+            assert_eq!(bytes[8..12], 3u32.to_le_bytes());
+            assert_eq!(from_bytes(&bytes).unwrap(), tiring);
+            assert_ne!(tiring.digest(), graph(mirror).digest());
+        }
+        let bad = Endurance { reserve_m: -1.0, ..Endurance::SOLDIER };
+        let bytes = to_bytes(&MotionGraph { endurance: Some(bad), ..graph(false) });
+        let e = from_bytes(&bytes).unwrap_err();
+        assert!(e.to_string().contains("endurance.reserve_m"), "{e}");
     }
 }

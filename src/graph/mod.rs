@@ -10,13 +10,15 @@
 //! [`build`] (compact graph, blends) → [`prune`] (largest SCCs, with
 //! [`coverage`] saying what they kept) → [`edit`] (derived graphs) →
 //! [`format`](mod@format) (bytes); [`splice`] shortens chains for
-//! unrolling; [`motion`] reads speed and turn rate at any frame.
+//! unrolling; [`motion`] reads speed and turn rate at any frame;
+//! [`endurance`] is how far past its sustainable speed the class can push.
 
 pub mod blocks;
 pub mod build;
 pub mod coverage;
 pub mod distance;
 pub mod edit;
+pub mod endurance;
 pub mod format;
 pub mod groups;
 mod model;
@@ -26,5 +28,6 @@ pub mod splice;
 pub mod threshold;
 pub mod warnings;
 
+pub use endurance::Endurance;
 pub use model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
 pub use motion::FrameMotion;

@@ -82,6 +82,11 @@ pub struct MotionGraph {
     /// when set, so a graph without mirrors has the bytes it always had.
     #[serde(skip)]
     pub mirror: bool,
+    /// How the class tires (the build's
+    /// [`endurance`](crate::graph::build::BuildParams::endurance)); `None`
+    /// never tires. Written after the body, as `mirror` is.
+    #[serde(skip)]
+    pub endurance: Option<super::Endurance>,
 }
 
 impl MotionGraph {

@@ -156,6 +156,7 @@ mod tests {
         }
         MotionGraph {
             mirror: false,
+            endurance: None,
             class: "t".into(),
             fps: 30.0,
             window: 2,

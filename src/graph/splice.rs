@@ -97,6 +97,7 @@ mod tests {
     fn graph(edges: Vec<Edge>, nodes: usize) -> MotionGraph {
         MotionGraph {
             mirror: false,
+            endurance: None,
             class: "t".into(),
             fps: 30.0,
             window: 2,

@@ -173,6 +173,7 @@ pub fn map_spec(options: Option<&pb::MapOptions>, field: &str) -> ServiceResult<
         clearance_m: options.clearance_m.unwrap_or(defaults.clearance_m),
         environment: environment.transpose()?,
         motion: options.current.as_ref().map(motion_state),
+        reserve_fraction: options.current.as_ref().and_then(|m| m.reserve_fraction).unwrap_or(1.0),
     })
 }
 

@@ -216,6 +216,7 @@ fn wire_motion(m: &MotionState) -> pb::MotionState {
         speed_tolerance_mps: Some(m.speed_tolerance_mps),
         turn_rate_rad_s: m.turn_rate_rad_s,
         turn_tolerance_rad_s: Some(m.turn_tolerance_rad_s),
+        reserve_fraction: None,
     }
 }
 

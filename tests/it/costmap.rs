@@ -60,6 +60,7 @@ fn graph(behaviors: &[&str], mut edges: Vec<Edge>) -> MotionGraph {
     }
     MotionGraph {
         mirror: false,
+        endurance: None,
         class: "test".into(),
         fps: FPS,
         window: 10,

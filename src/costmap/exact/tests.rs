@@ -76,6 +76,7 @@ fn random_graph(rng: &mut ChaCha8Rng) -> MotionGraph {
     }
     MotionGraph {
         mirror: false,
+        endurance: None,
         class: "random".into(),
         fps: FPS,
         window: 10,
