@@ -11,6 +11,11 @@
 //! obstacle covers, and cells a terrain zone covers unless the zone admits
 //! the behavior. No depth bound and no `α` term apply.
 //!
+//! For an agent that tires (its graph's [`Endurance`](crate::graph::Endurance)),
+//! the one speed lasts while the reserve does, and the critical speed
+//! holds after ([`Endurance::straight_seconds`](crate::graph::Endurance::straight_seconds)
+//! along each cell's path).
+//!
 //! Work: its cost follows from the grid alone, so it is charged up front,
 //! [`work_units`] of it (see [`crate::control`]).
 
@@ -92,8 +97,13 @@ pub fn grassfire(unroll: &Unroll) -> CostMap {
             }
         }
     }
+    let fps = unroll.fps();
+    let reserve = f64::from(unroll.reserve);
     for (slot, d) in map.frames.iter_mut().zip(cells) {
-        *slot = d * frames_per_cell;
+        *slot = match &unroll.endurance {
+            None => d * frames_per_cell,
+            Some(e) => e.straight_seconds(d * grid.cell_size_m, speed, reserve) * fps,
+        };
     }
     map
 }

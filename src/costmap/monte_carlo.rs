@@ -337,7 +337,7 @@ fn run_batch_with(
         cost: vec![f64::INFINITY; cells],
         walk: vec![0; cells],
     };
-    let mut scratch = Vec::new();
+    let mut scratch = [Vec::new(), Vec::new()];
     // Open maps: each walk writes its frames' cells here, then marks them
     // in one pass (room for a kernel pass past the depth bound).
     let mut cells =
@@ -451,13 +451,15 @@ impl<F: FnMut(usize, f64)> Place for Marks<'_, F> {
 
 /// One walk from `start`: the rest of its edge, then random usable
 /// out-edges until the depth bound, a dead end or an obstacle. Returns the
-/// frames played.
+/// frames played. An agent that tires picks among the edges its reserve
+/// affords, as the exact search allows them (and a start it cannot
+/// afford plays nothing).
 #[inline(always)]
 fn random_walk(
     u: &Unroll,
     start: &Start,
     rng: &mut ChaCha8Rng,
-    scratch: &mut Vec<u32>,
+    [scratch, affordable]: &mut [Vec<u32>; 2],
     place: &mut impl Place,
 ) -> u32 {
     let depth = u.depth_frames();
@@ -466,6 +468,7 @@ fn random_walk(
     let mut from = start.frame;
     let mut pose = start.pose;
     let mut t = 0;
+    let Some(mut reserve) = u.spend(u.reserve, &start.effort) else { return 0 };
     loop {
         let take = (edge.frames - from).min(depth - t);
         if !place.place(u, edge, from, from + take, &pose, t) {
@@ -480,12 +483,20 @@ fn random_walk(
         if u.out_of_reach(pose.x, pose.y, depth - t) {
             return t;
         }
-        let next = u.candidates_after(index, &pose, scratch);
+        let mut next = u.candidates_after(index, &pose, scratch);
+        if u.endurance.is_some() {
+            affordable.clear();
+            let afford = |&&i: &&u32| u.spend(reserve, &u.edges[i as usize].effort).is_some();
+            affordable.extend(next.iter().filter(afford));
+            next = affordable;
+        }
         if next.is_empty() {
             return t;
         }
         index = next[pick(rng, next.len())];
         edge = &u.edges[index as usize];
+        // Some: it was affordable (and an untiring agent's stays 0).
+        reserve = u.spend(reserve, &edge.effort).unwrap_or(reserve);
         from = 0;
     }
 }

@@ -21,9 +21,12 @@
 //!     centres are at most `L_e + 2r` apart, and `d(·, T)` is 1-Lipschitz:
 //!     `h(s) ≤ n_e + h(s')` (the floor keeps it, `n_e` being whole).
 //!
-//! Entries are taken by `f = g + h(s)`, then `g`, then state and pose.
-//! Every arrival at a state has the same `h`, so a state's first entry
-//! taken is its cheapest, and the least pose of those. By consistency each
+//! Entries are taken by `f = g + h(s)`, then `g`, then state, then the
+//! most reserve (for an agent that tires) and the least pose. Every
+//! arrival at a state has the same `h`, so a state's first entry taken is
+//! its cheapest, and the one the full search keeps of those; for an agent
+//! that tires, a later one is taken as there: if it brings a higher
+//! reserve level than the state was closed with. By consistency each
 //! parent of an arrival was taken before it (`f` no greater, `g` smaller),
 //! with the full search's pose (by induction), so the state gets every
 //! cheapest arrival that search gives it and no other: the same pose. Any
@@ -36,7 +39,8 @@
 //! The search is on one thread: queries run side by side on the pool.
 
 use std::cmp::{Ordering, Reverse};
-use std::collections::{BinaryHeap, HashSet};
+use std::collections::hash_map::Entry;
+use std::collections::{BinaryHeap, HashMap};
 use std::mem::size_of;
 use std::time::Instant;
 
@@ -83,6 +87,7 @@ struct Pending {
     f: u32,
     g: u32,
     key: Key,
+    reserve: f32,
     x: f64,
     y: f64,
     heading: f64,
@@ -92,6 +97,7 @@ impl Ord for Pending {
     fn cmp(&self, other: &Self) -> Ordering {
         (self.f, self.g, self.key)
             .cmp(&(other.f, other.g, other.key))
+            .then(other.reserve.total_cmp(&self.reserve))
             .then(self.x.total_cmp(&other.x))
             .then(self.y.total_cmp(&other.y))
             .then(self.heading.total_cmp(&other.heading))
@@ -158,14 +164,16 @@ struct Search<'a> {
     depth: u32,
     best: f64,
     queue: BinaryHeap<Reverse<Pending>>,
-    closed: HashSet<Key, FixedState>,
+    /// Each expanded state's closing level (see the index's
+    /// `Layout::closing`): 1 for an agent that never tires.
+    closed: HashMap<Key, u8, FixedState>,
     queued: u64,
     truncated: bool,
 }
 
 /// Bytes one closed state costs in its set (key and the table's spare
 /// room), for the memory estimate.
-const CLOSED_BYTES: usize = 2 * size_of::<Key>() + 8;
+const CLOSED_BYTES: usize = 2 * size_of::<(Key, u8)>() + 8;
 
 impl Search<'_> {
     fn bytes(&self) -> usize {
@@ -182,14 +190,19 @@ impl Search<'_> {
         self.player.play(self.u, e, from, to, pose, t0, mark)
     }
 
+    /// What closing a state with `reserve` keeps of it.
+    fn closing(&self, reserve: f32) -> u8 {
+        self.u.endurance.map_or(1, |e| e.level(reserve) + 1)
+    }
+
     /// Queues an arrival, unless the full search would drop it, its state
-    /// is closed, or it cannot lower the best.
-    fn arrive(&mut self, node: u32, pose: Pose, g: u32) {
+    /// is closed to it, or it cannot lower the best.
+    fn arrive(&mut self, node: u32, (pose, reserve): (Pose, f32), g: u32) {
         if g >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - g) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if self.closed.contains(&key) {
+        if self.closed.get(&key).is_some_and(|&c| c >= self.closing(reserve)) {
             return;
         }
         let f = g.saturating_add(self.heuristic.frames(self.lattice.centre(&key)));
@@ -201,7 +214,7 @@ impl Search<'_> {
             return;
         }
         let (x, y, heading) = (pose.x, pose.y, pose.heading);
-        self.queue.push(Reverse(Pending { f, g, key, x, y, heading }));
+        self.queue.push(Reverse(Pending { f, g, key, reserve, x, y, heading }));
         self.queued += 1;
     }
 }
@@ -245,7 +258,7 @@ pub fn exact_at(
         depth: unroll.depth_frames(),
         best: unroll.initial_map().frames[cell],
         queue: BinaryHeap::new(),
-        closed: HashSet::with_hasher(FixedState::default()),
+        closed: HashMap::with_hasher(FixedState::default()),
         queued: 0,
         truncated: false,
     };
@@ -254,11 +267,12 @@ pub fn exact_at(
     let starts = if s.best == 0.0 { &[][..] } else { &unroll.starts[..] };
     for start in starts {
         let e = &unroll.edges[start.edge as usize];
+        let Some(reserve) = unroll.spend(unroll.reserve, &start.effort) else { continue };
         let take = (e.frames - start.frame).min(s.depth);
         if s.play(e, start.frame, start.frame + take, &start.pose, 0)
             && take == e.frames - start.frame
         {
-            s.arrive(e.to, start.pose.then(e), take);
+            s.arrive(e.to, (start.pose.then(e), reserve), take);
         }
     }
     let mut memory = s.bytes();
@@ -268,8 +282,13 @@ pub fn exact_at(
         if f64::from(next.f) >= s.best {
             break;
         }
-        if !s.closed.insert(next.key) {
-            continue;
+        let closing = s.closing(next.reserve);
+        match s.closed.entry(next.key) {
+            Entry::Occupied(held) if *held.get() >= closing => continue,
+            Entry::Occupied(mut held) => *held.get_mut() = closing,
+            Entry::Vacant(slot) => {
+                slot.insert(closing);
+            }
         }
         expansions += 1;
         since_check += 1;
@@ -283,9 +302,10 @@ pub fn exact_at(
         let g = next.g;
         for &ei in unroll.candidates(next.key.node, &pose, &mut scratch) {
             let e = &unroll.edges[ei as usize];
+            let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
             let take = e.frames.min(s.depth - g);
             if s.play(e, 0, take, &pose, g) && take == e.frames {
-                s.arrive(e.to, pose.then(e), g + take);
+                s.arrive(e.to, (pose.then(e), reserve), g + take);
             }
         }
     }

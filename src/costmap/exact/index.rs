@@ -15,6 +15,16 @@
 //! order arrivals come in, so not of threads, and not of the order in
 //! which a goal-directed search (`super::goal`) visits states.
 //!
+//! # An agent that tires
+//! Its reserve is a dimension of the state, compared, not keyed: of a
+//! state's entries at the cost it is taken at, the one with the most
+//! reserve is kept (then the least pose), and closing it keeps its
+//! reserve's level ([`Endurance::level`]) in a byte beside the bits. A
+//! later arrival there, costlier, is dropped unless it brings a higher
+//! level: one that is no cheaper and has no more reserve can do nothing
+//! the expanded one could not. So an agent that never tires (one level)
+//! keeps exactly the states and poses it kept before reserves.
+//!
 //! Pages are dealt to [`PARTITIONS`] parts, so that arrivals at different
 //! states can be applied on different threads. A fixed count (not one per
 //! thread) keeps the search's answers, truncation included, independent
@@ -23,6 +33,8 @@
 use std::mem::size_of;
 
 use rayon::prelude::*;
+
+use crate::graph::Endurance;
 
 /// A discretized search state: graph node, lattice cell, heading bin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -47,27 +59,32 @@ const MIN_PAGE_SHIFT: u32 = 3;
 /// MiB): only lattices far finer than their maps need that.
 const MAX_TABLE: usize = 1 << 22;
 
-/// An arrival at a state: its exact root pose and node, and where the
-/// state's bits are.
+/// An arrival at a state: its exact root pose and node, the agent's
+/// reserve, and where the state's bits are.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Entry {
     pub x: f64,
     pub y: f64,
     pub heading: f64,
     pub node: u32,
+    /// Meters of reserve left (0 for an agent that does not tire).
+    pub reserve: f32,
     /// While gathered, the state's bit within its page; once queued, its
     /// seen bit's place in its part's bits (closed is one bitmap on).
     pub bit: u64,
 }
 
 impl Entry {
-    /// The order that picks one of a state's arrivals of equal cost: by
-    /// root pose, whichever came first.
+    /// Whether this arrival is kept over `other`, of the same state and
+    /// cost: the most reserve, then the least root pose, whichever came
+    /// first.
     #[inline]
-    fn pose_order(&self, other: &Self) -> std::cmp::Ordering {
-        (self.x.total_cmp(&other.x))
+    fn precedes(&self, other: &Self) -> bool {
+        (other.reserve.total_cmp(&self.reserve))
+            .then(self.x.total_cmp(&other.x))
             .then(self.y.total_cmp(&other.y))
             .then(self.heading.total_cmp(&other.heading))
+            .is_lt()
     }
 }
 
@@ -91,6 +108,8 @@ pub(super) struct Layout {
     bins: u32,
     /// Words of one page's bitmap (seen or closed).
     words: usize,
+    /// How the agent tires: its states' reserve levels are then kept.
+    tiring: Option<Endurance>,
 }
 
 /// Pages are at most 2¹¹ cells a side, so a state's bit in its page fits
@@ -118,7 +137,33 @@ impl Layout {
             nodes,
             bins,
             words: (1usize << (2 * shift)) * bins as usize / 64,
+            tiring: None,
         })
+    }
+
+    /// This layout for an agent that tires as `endurance` says.
+    pub(super) fn tiring(self, endurance: Option<Endurance>) -> Self {
+        Self { tiring: endurance, ..self }
+    }
+
+    /// What a state closed with `reserve` keeps: its level, plus one (0
+    /// is a state never expanded). Always 1 for an agent that never tires.
+    #[inline]
+    fn closing(&self, reserve: f32) -> u8 {
+        self.tiring.map_or(1, |e| e.level(reserve) + 1)
+    }
+
+    /// States of one page.
+    fn page_states(&self) -> usize {
+        self.words * 64
+    }
+
+    /// Where the level of a queued entry's state is: its page's bytes
+    /// follow the pages before it, as its bits do (two bitmaps a page).
+    #[inline]
+    fn level_at(&self, bit: u64) -> usize {
+        let page_bits = 2 * self.page_states() as u64;
+        ((bit / page_bits) as usize) * self.page_states() + (bit % page_bits) as usize
     }
 
     fn table_len(&self) -> usize {
@@ -213,8 +258,8 @@ impl Index {
     /// anyway, so the search need not gather it.
     #[cfg(test)]
     #[inline]
-    pub(super) fn closed(&self, page: u32, bit: u64) -> bool {
-        self.closed_word(page, bit).is_some_and(|at| self.is_closed(at, bit))
+    pub(super) fn closed(&self, page: u32, bit: u64, reserve: f32) -> bool {
+        self.closed_word(page, bit).is_some_and(|at| self.is_closed(at, bit, reserve))
     }
 
     /// Asks for page `page`'s entry in its part's table ahead of
@@ -231,6 +276,8 @@ impl Index {
     /// search looks a state up here, and reads its bit
     /// ([`is_closed`](Self::is_closed)) some arrivals later, so that the
     /// cache misses of many overlap instead of stalling it one by one.
+    ///
+    /// For an agent that tires, the place is of the state's level byte.
     #[inline]
     pub(super) fn closed_word(&self, page: u32, bit: u64) -> Option<(usize, usize)> {
         let p = page as usize % PARTITIONS;
@@ -238,8 +285,14 @@ impl Index {
         match part.table[page as usize / PARTITIONS] {
             0 => None,
             n => {
+                let page = n as usize - 1;
+                if self.layout.tiring.is_some() {
+                    let at = page * self.layout.page_states() + bit as usize;
+                    prefetch(&part.levels, at);
+                    return Some((p, at));
+                }
                 let words = self.layout.words;
-                let word = (n as usize - 1) * 2 * words + words + (bit / 64) as usize;
+                let word = page * 2 * words + words + (bit / 64) as usize;
                 prefetch(&part.bits, word);
                 Some((p, word))
             }
@@ -248,10 +301,15 @@ impl Index {
 
     /// Whether the state at `bit` of a page, whose closed word
     /// [`closed_word`](Self::closed_word) found at `at`, has been
-    /// expanded.
+    /// expanded (for an agent that tires: with at least the level of
+    /// `reserve`).
     #[inline]
-    pub(super) fn is_closed(&self, at: (usize, usize), bit: u64) -> bool {
-        self.parts[at.0].bits[at.1] & (1 << (bit % 64)) != 0
+    pub(super) fn is_closed(&self, at: (usize, usize), bit: u64, reserve: f32) -> bool {
+        let part = &self.parts[at.0];
+        if self.layout.tiring.is_some() {
+            return part.levels[at.1] >= self.layout.closing(reserve);
+        }
+        part.bits[at.1] & (1 << (bit % 64)) != 0
     }
 
     /// Entries still queued, those of closed states included.
@@ -284,6 +342,9 @@ struct Partition {
     /// Each page's words: a bitmap of the states seen, then one of those
     /// closed (expanded).
     bits: Vec<u64>,
+    /// For an agent that tires, each page's states' levels as closed
+    /// ([`Layout::closing`]; 0 while open), a byte a state; else empty.
+    levels: Vec<u8>,
     /// Dial's bucket queue on a ring: costs are whole frames and every
     /// arrival lies at most one edge's frames past the level being
     /// expanded, so `longest edge + 1` buckets suffice.
@@ -306,6 +367,7 @@ impl Partition {
         Self {
             table: vec![0; table],
             bits: Vec::new(),
+            levels: Vec::new(),
             ring: vec![Vec::new(); longest_edge as usize + 1],
             taken: Vec::new(),
             keys: Vec::new(),
@@ -319,7 +381,7 @@ impl Partition {
 
     /// The estimate the budget is held to.
     fn estimate(&self) -> usize {
-        self.bits.len() * 8 + self.queued * ENTRY_BYTES
+        self.bits.len() * 8 + self.levels.len() + self.queued * ENTRY_BYTES
     }
 
     /// Asks ahead for the words [`offer`](Self::offer) will read for `a`
@@ -330,6 +392,10 @@ impl Partition {
             let word = (n as usize - 1) * 2 * layout.words + (a.entry.bit / 64) as usize;
             prefetch(&self.bits, word);
             prefetch(&self.bits, word + layout.words);
+            if layout.tiring.is_some() {
+                let at = (n as usize - 1) * layout.page_states() + a.entry.bit as usize;
+                prefetch(&self.levels, at);
+            }
         }
     }
 
@@ -337,10 +403,11 @@ impl Partition {
     /// and past the budget).
     fn offer(&mut self, layout: &Layout, a: &Arrival) {
         let page_words = 2 * layout.words;
+        let page_levels = if layout.tiring.is_some() { layout.page_states() } else { 0 };
         let slot = a.page as usize / PARTITIONS;
         let at = match self.table[slot] {
             0 => {
-                if self.estimate() + page_words * 8 + ENTRY_BYTES > self.budget {
+                if self.estimate() + page_words * 8 + page_levels + ENTRY_BYTES > self.budget {
                     self.truncated = true;
                     return;
                 }
@@ -350,6 +417,7 @@ impl Partition {
                     return;
                 };
                 self.bits.resize(at + page_words, 0);
+                self.levels.resize(self.levels.len() + page_levels, 0);
                 self.table[slot] = n;
                 at
             }
@@ -364,7 +432,7 @@ impl Partition {
             }
             self.bits[word] |= mask;
             self.states += 1;
-        } else if self.bits[word + layout.words] & mask != 0 {
+        } else if self.closed(layout, bit, a.entry.reserve) {
             return;
         }
         let n = self.ring.len();
@@ -390,26 +458,59 @@ impl Partition {
             return;
         }
         self.taken.sort_unstable_by_key(|e| e.bit);
-        // Each state's entries are now together: keep the least pose of
-        // an open state's, in the place of its first.
-        let (bits, taken) = (&mut self.bits, &mut self.taken);
+        // Each state's entries are now together: keep the first of each
+        // that an open state takes, in the place of its first.
+        let mut taken = std::mem::take(&mut self.taken);
         let mut kept = 0;
+        let mut held: Option<Entry> = None;
         for i in 0..taken.len() {
             let e = taken[i];
-            if kept > 0 && taken[kept - 1].bit == e.bit {
-                if e.pose_order(&taken[kept - 1]).is_lt() {
-                    taken[kept - 1] = e;
+            match &mut held {
+                Some(h) if h.bit == e.bit => {
+                    if e.precedes(h) {
+                        *h = e;
+                    }
                 }
-                continue;
-            }
-            let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
-            if bits[word] & mask == 0 {
-                bits[word] |= mask;
-                taken[kept] = e;
-                kept += 1;
+                _ => {
+                    if let Some(h) = held.replace(e).filter(|h| self.close(layout, h)) {
+                        taken[kept] = h;
+                        kept += 1;
+                    }
+                }
             }
         }
+        if let Some(h) = held.filter(|h| self.close(layout, h)) {
+            taken[kept] = h;
+            kept += 1;
+        }
         taken.truncate(kept);
+        self.taken = taken;
+    }
+
+    /// Whether the state at queued bit `bit` is closed to an arrival with
+    /// `reserve` (see [`Layout::closing`]).
+    #[inline]
+    fn closed(&self, layout: &Layout, bit: u64, reserve: f32) -> bool {
+        if layout.tiring.is_some() {
+            return self.levels[layout.level_at(bit)] >= layout.closing(reserve);
+        }
+        self.bits[(bit / 64) as usize + layout.words] & (1 << (bit % 64)) != 0
+    }
+
+    /// Closes the state of `e`, its chosen entry at the level taken, and
+    /// says whether it is to be expanded: unless closed before (for an
+    /// agent that tires, at its reserve's level or higher).
+    #[inline]
+    fn close(&mut self, layout: &Layout, e: &Entry) -> bool {
+        if self.closed(layout, e.bit, e.reserve) {
+            return false;
+        }
+        if layout.tiring.is_some() {
+            self.levels[layout.level_at(e.bit)] = layout.closing(e.reserve);
+        } else {
+            self.bits[(e.bit / 64) as usize + layout.words] |= 1 << (e.bit % 64);
+        }
+        true
     }
 
     /// [`take_level`](Self::take_level)'s sort and choice, by sorting
@@ -424,32 +525,29 @@ impl Partition {
         if place_bits + state_bits > u64::BITS {
             return false;
         }
-        let (keys, taken, bits) = (&mut self.keys, &self.taken, &mut self.bits);
+        let (mut keys, mut chosen) =
+            (std::mem::take(&mut self.keys), std::mem::take(&mut self.chosen));
         keys.clear();
-        keys.extend(taken.iter().enumerate().map(|(i, e)| e.bit << place_bits | i as u64));
+        keys.extend(self.taken.iter().enumerate().map(|(i, e)| e.bit << place_bits | i as u64));
         keys.sort_unstable();
-        let chosen = &mut self.chosen;
         chosen.clear();
-        let mut last = u64::MAX;
-        for &k in keys.iter() {
-            let e = &taken[(k & ((1 << place_bits) - 1)) as usize];
-            if e.bit == last {
-                let held = chosen.last_mut().expect("an entry of this state");
-                if e.pose_order(held).is_lt() {
-                    *held = *e;
+        let mut held: Option<Entry> = None;
+        for &k in &keys {
+            let e = self.taken[(k & ((1 << place_bits) - 1)) as usize];
+            match &mut held {
+                Some(h) if h.bit == e.bit => {
+                    if e.precedes(h) {
+                        *h = e;
+                    }
                 }
-                continue;
-            }
-            let (word, mask) = ((e.bit / 64) as usize + layout.words, 1 << (e.bit % 64));
-            // An entry of a state closed before goes (and so, each in its
-            // turn, do the state's others here).
-            if bits[word] & mask == 0 {
-                bits[word] |= mask;
-                chosen.push(*e);
-                last = e.bit;
+                // A state's entries are together: the last state's choice
+                // is made, and goes unless closed before.
+                _ => chosen.extend(held.replace(e).filter(|h| self.close(layout, h))),
             }
         }
-        std::mem::swap(&mut self.taken, &mut self.chosen);
+        chosen.extend(held.filter(|h| self.close(layout, h)));
+        self.keys = keys;
+        self.chosen = std::mem::replace(&mut self.taken, chosen);
         true
     }
 
@@ -458,6 +556,7 @@ impl Partition {
             + self.chosen.capacity() * size_of::<Entry>()
             + self.table.capacity() * size_of::<u32>()
             + self.bits.capacity() * 8
+            + self.levels.capacity()
             + (self.ring.iter().chain([&self.taken]))
                 .map(|b| b.capacity() * size_of::<Entry>())
                 .sum::<usize>()
@@ -503,7 +602,7 @@ mod tests {
     ) -> Vec<u32> {
         let mut lists = vec![Vec::new(); PARTITIONS];
         if let Some((page, bit)) = layout.place(&key) {
-            let entry = Entry { x: f64::from(id), y: 0.0, heading: 0.0, node: key.node, bit };
+            let entry = Entry { x: f64::from(id), node: key.node, bit, ..Entry::default() };
             lists[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
         }
         let mut level = Vec::new();
@@ -528,7 +627,7 @@ mod tests {
         assert!(offer(&layout, &mut index, key, 6, 5, 5).is_empty());
         assert_eq!(index.queued(), 0);
         let (page, bit) = layout.place(&key).expect("on the lattice");
-        assert!(index.closed(page, bit));
+        assert!(index.closed(page, bit, 0.0));
         // Off the lattice: nowhere to go.
         assert!(layout.place(&Key { lx: 100, ..key }).is_none());
         assert!(layout.place(&Key { node: 200, ..key }).is_none());

@@ -32,7 +32,7 @@ impl Lattice {
         let cell = |v: f64, axis: usize| ((v + self.shift[axis]) * self.per_m).floor() as i64;
         let lx = [cell(x0, 0) - 1, cell(x1, 0) + 1];
         let ly = [cell(y0, 1) - 1, cell(y1, 1) + 1];
-        Layout::new(nodes, self.bins, lx, ly)
+        Some(Layout::new(nodes, self.bins, lx, ly)?.tiring(u.endurance))
     }
 
     /// A lattice cell's side, meters.

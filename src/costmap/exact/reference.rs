@@ -1,8 +1,10 @@
-//! The search as it was before levels ran in parallel (one thread, one
-//! hash map of every state), with the rule the parallel search keeps: a
-//! state keeps its cheapest arrival and, of equal ones, the least pose
-//! (before, the first to come). It is the reference the tests hold the
-//! parallel search to, cell for cell.
+//! The search as it was before levels ran in parallel (one thread, hash
+//! maps of every state), with the rule the parallel search keeps: a state
+//! keeps its cheapest arrival and, of equal ones, the most reserve and
+//! then the least pose (before, the first to come); for an agent that
+//! tires, a costlier arrival is expanded again if it brings a higher
+//! reserve level than the state was expanded with. It is the reference
+//! the tests hold the parallel search to, cell for cell.
 
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
@@ -28,15 +30,25 @@ struct Key {
     bin: u32,
 }
 
-/// A state's cheapest arrival. Cosine and sine are recomputed on
-/// expansion: a smaller record means fewer cache misses, which is what
-/// the search spends its time on.
+/// A state's best arrival at one cost.
+#[derive(Clone, Copy)]
 struct State {
+    key: Key,
     x: f64,
     y: f64,
     heading: f64,
-    node: u32,
-    cost: u32,
+    reserve: f32,
+}
+
+impl State {
+    /// The tie rule: the most reserve, then the least pose.
+    fn precedes(&self, other: &Self) -> bool {
+        (other.reserve.total_cmp(&self.reserve))
+            .then(self.x.total_cmp(&other.x))
+            .then(self.y.total_cmp(&other.y))
+            .then(self.heading.total_cmp(&other.heading))
+            .is_lt()
+    }
 }
 
 /// Dial's bucket queue on a ring: costs are whole frames and every push
@@ -78,12 +90,14 @@ struct Search<'u> {
     params: ExactParams,
     map: CostMap,
     unreached: usize,
+    /// Arrivals queued, each its state's best at its cost.
     states: Vec<State>,
-    /// Each state's best cost (kept here too, so arrivals that lose touch
-    /// no state record) and its index in `states`.
-    index: HashMap<Key, (u32, u32), FixedState>,
+    /// The queued arrival of each state at each cost.
+    pending: HashMap<(Key, u32), u32, FixedState>,
+    /// Each state seen, with the level it was expanded with: 0 while it
+    /// was not, 1 + the reserve's level (1 for an agent that never tires).
+    closed: HashMap<Key, u8, FixedState>,
     queue: Buckets,
-    truncated: bool,
 }
 
 /// Runs the search to completion, or until `control` stops it (the map so
@@ -106,9 +120,9 @@ pub(super) fn exact(
         unreached: map.frames.len() - map.reached(),
         map,
         states: Vec::new(),
-        index: HashMap::with_hasher(FixedState::default()),
+        pending: HashMap::with_hasher(FixedState::default()),
+        closed: HashMap::with_hasher(FixedState::default()),
         queue: Buckets::new(unroll.edges.iter().map(|e| e.frames).max().unwrap_or(0)),
-        truncated: false,
     };
     let depth = unroll.depth_frames();
     let mut interrupted = control.check().err();
@@ -120,11 +134,12 @@ pub(super) fn exact(
             }
         }
         let e = &unroll.edges[start.edge as usize];
+        let Some(reserve) = unroll.spend(unroll.reserve, &start.effort) else { continue };
         let take = (e.frames - start.frame).min(depth);
         if s.play(e, start.frame, start.frame + take, &start.pose, 0)
             && take == e.frames - start.frame
         {
-            s.arrive(e.to, start.pose.then(e), take);
+            s.arrive(e.to, start.pose.then(e), reserve, take);
         }
     }
     let mut expansions = 0u64;
@@ -133,11 +148,15 @@ pub(super) fn exact(
     while interrupted.is_none()
         && let Some((cost, id)) = s.queue.pop()
     {
-        let state = &s.states[id as usize];
-        if state.cost != cost {
+        let state = s.states[id as usize];
+        s.pending.remove(&(state.key, cost));
+        let closing = s.closing(state.reserve);
+        let held = s.closed.entry(state.key).or_default();
+        if *held >= closing {
             continue;
         }
-        let node = state.node;
+        *held = closing;
+        let node = state.key.node;
         let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
         expansions += 1;
         let refresh = expansions.is_multiple_of(CHECK_EVERY as u64);
@@ -157,18 +176,19 @@ pub(super) fn exact(
         }
         for &i in unroll.candidates(node, &pose, &mut scratch) {
             let e = &unroll.edges[i as usize];
+            let Some(reserve) = unroll.spend(state.reserve, &e.effort) else { continue };
             let take = e.frames.min(depth - cost);
             if s.play(e, 0, take, &pose, cost) && take == e.frames {
-                s.arrive(e.to, pose.then(e), cost + take);
+                s.arrive(e.to, pose.then(e), reserve, cost + take);
             }
         }
     }
     let stats = ExactStats {
-        states: s.states.len(),
+        states: s.closed.len(),
         expansions,
         cells_reached: s.map.reached(),
         interrupted,
-        truncated: s.truncated,
+        truncated: false,
         memory_bytes: 0,
         seconds: began.elapsed().as_secs_f64(),
     };
@@ -204,54 +224,40 @@ impl Search<'_> {
         Key { node, lx: lattice(x, grid.origin[0]), ly: lattice(y, grid.origin[1]), bin }
     }
 
-    /// Records an arrival at `node` with `pose` after `cost` frames, unless
-    /// a cheaper one, or an equal one with a lesser pose, holds its state,
-    /// or it cannot reach the grid in time.
-    fn arrive(&mut self, node: u32, pose: Pose, cost: u32) {
+    /// What closing a state with `reserve` keeps of it.
+    fn closing(&self, reserve: f32) -> u8 {
+        self.u.endurance.map_or(1, |e| e.level(reserve) + 1)
+    }
+
+    /// Records an arrival at `node` with `pose` and `reserve` after
+    /// `cost` frames, unless its state was expanded with as much reserve
+    /// (so at no greater cost), a better one holds its state at this
+    /// cost, or it cannot reach the grid in time.
+    fn arrive(&mut self, node: u32, pose: Pose, reserve: f32, cost: u32) {
         let u = self.u;
         let depth = u.depth_frames();
-        if cost >= depth {
-            return;
-        }
-        if u.out_of_reach(pose.x, pose.y, depth - cost) {
+        if cost >= depth || u.out_of_reach(pose.x, pose.y, depth - cost) {
             return;
         }
         let key = self.key(node, pose.x, pose.y, pose.heading);
-        let state = State { x: pose.x, y: pose.y, heading: pose.heading, node, cost };
-        let id = match self.index.entry(key) {
-            Entry::Occupied(mut slot) => {
-                let (best, id) = *slot.get();
-                let held = &mut self.states[id as usize];
-                let lesser = (state.x.total_cmp(&held.x))
-                    .then(state.y.total_cmp(&held.y))
-                    .then(state.heading.total_cmp(&held.heading))
-                    .is_lt();
-                if best < cost || (best == cost && !lesser) {
-                    return;
+        let closing = self.closing(reserve);
+        if *self.closed.entry(key).or_default() >= closing {
+            return;
+        }
+        let state = State { key, x: pose.x, y: pose.y, heading: pose.heading, reserve };
+        match self.pending.entry((key, cost)) {
+            Entry::Occupied(slot) => {
+                let held = &mut self.states[*slot.get() as usize];
+                if state.precedes(held) {
+                    *held = state;
                 }
-                *held = state;
-                if best == cost {
-                    // Already queued at this cost, and not yet expanded:
-                    // every arrival at a cost comes before that cost's
-                    // level is taken.
-                    return;
-                }
-                slot.insert((cost, id));
-                id
             }
             Entry::Vacant(slot) => {
-                let Ok(id) = u32::try_from(self.states.len()) else {
-                    return;
-                };
-                if false {
-                    self.truncated = true;
-                    return;
-                }
-                slot.insert((cost, id));
+                let Ok(id) = u32::try_from(self.states.len()) else { return };
+                slot.insert(id);
                 self.states.push(state);
-                id
+                self.queue.push(cost, id);
             }
-        };
-        self.queue.push(cost, id);
+        }
     }
 }

@@ -137,19 +137,26 @@ impl Ctx<'_> {
         self.player.play(self.u, e, from, to, pose, t0, mark)
     }
 
-    /// An arrival at `node` with `pose` after `cost` frames, unless it
-    /// cannot reach the grid in time or its state is closed (`index` is
-    /// not written while a level expands, so that can be read here). Its
-    /// state's closed bit is read [`LAG`] arrivals later (see
-    /// [`Lagged`]): gathered in the same order all the same.
+    /// An arrival at `node` with `pose` and `reserve` after `cost`
+    /// frames, unless it cannot reach the grid in time or its state is
+    /// closed (`index` is not written while a level expands, so that can
+    /// be read here). Its state's closed bit is read [`LAG`] arrivals
+    /// later (see [`Lagged`]): gathered in the same order all the same.
     #[inline]
-    fn arrive(&self, index: &Index, out: &mut Lagged, node: u32, pose: Pose, cost: u32) {
+    fn arrive(
+        &self,
+        index: &Index,
+        out: &mut Lagged,
+        node: u32,
+        (pose, reserve): (Pose, f32),
+        cost: u32,
+    ) {
         if cost >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - cost) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
         if let Some((page, bit)) = self.layout.place(&key) {
-            let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, bit };
+            let entry = Entry { x: pose.x, y: pose.y, heading: pose.heading, node, reserve, bit };
             out.push(index, Arrival { entry, cost, page });
         }
     }
@@ -163,11 +170,12 @@ impl Ctx<'_> {
                 self.control.check()?;
             }
             let e = &self.u.edges[start.edge as usize];
+            let Some(reserve) = self.u.spend(self.u.reserve, &start.effort) else { continue };
             let take = (e.frames - start.frame).min(self.depth);
             if self.play(e, start.frame, start.frame + take, &start.pose, 0)
                 && take == e.frames - start.frame
             {
-                self.arrive(index, out, e.to, start.pose.then(e), take);
+                self.arrive(index, out, e.to, (start.pose.then(e), reserve), take);
             }
         }
         out.flush(index);
@@ -192,9 +200,10 @@ impl Ctx<'_> {
             let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
             for &ei in self.u.candidates(node, &pose, &mut scratch) {
                 let e = &self.u.edges[ei as usize];
+                let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
                 if self.play(e, 0, take, &pose, cost) && take == e.frames {
-                    self.arrive(index, out, e.to, pose.then(e), cost + take);
+                    self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
                 }
             }
         }
@@ -266,7 +275,7 @@ impl<'a> Lagged<'a> {
     #[inline]
     fn gather(index: &Index, out: &mut Gathered, p: Pending) {
         let a = p.arrival;
-        if !p.closed.is_some_and(|at| index.is_closed(at, a.entry.bit)) {
+        if !p.closed.is_some_and(|at| index.is_closed(at, a.entry.bit, a.entry.reserve)) {
             out[a.page as usize % PARTITIONS].push(a);
         }
     }

@@ -16,7 +16,7 @@ use crate::costmap::grid::GridSpec;
 use crate::costmap::obstacles::{Environment, Obstacle, Polygon, TerrainZone};
 use crate::costmap::unroll::{Unroll, UnrollParams, UnrollRequest};
 use crate::graph::build::{BuildParams, build, prepare};
-use crate::graph::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+use crate::graph::{ClipInfo, Edge, EdgeKind, Endurance, GroundPose, MotionGraph, Node};
 use crate::mocap::files::{find_skeleton, sidecar_path};
 use crate::mocap::{ClipFormat, ClipHeader, LengthUnit, Limits, asf, labels, read_clip};
 
@@ -87,6 +87,21 @@ fn random_graph(rng: &mut ChaCha8Rng) -> MotionGraph {
     }
 }
 
+/// With chance 0.4, makes `graph`'s agent tire (a critical speed within
+/// its edges' speeds, a small reserve), and returns the reserve fraction
+/// it starts with (1 when it does not tire).
+fn tire(rng: &mut ChaCha8Rng, graph: &mut MotionGraph) -> f64 {
+    if !rng.random_bool(0.4) {
+        return 1.0;
+    }
+    graph.endurance = Some(Endurance {
+        critical_speed_mps: rng.random_range(0.5..3.0),
+        reserve_m: rng.random_range(0.5..20.0),
+        recovery_tau_s: rng.random_bool(0.5).then(|| rng.random_range(0.5..30.0)),
+    });
+    if rng.random_bool(0.5) { 1.0 } else { rng.random_range(0.0..1.0) }
+}
+
 fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
     Polygon { vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] }
 }
@@ -127,7 +142,8 @@ fn assert_same(new: &ExactOutcome, old: &ExactOutcome, what: &str) {
 fn random_requests_give_the_references_maps_on_any_number_of_threads() {
     let mut rng = ChaCha8Rng::seed_from_u64(19);
     for case in 0..120 {
-        let graph = random_graph(&mut rng);
+        let mut graph = random_graph(&mut rng);
+        let reserve_fraction = tire(&mut rng, &mut graph);
         let cells = rng.random_range(1..24);
         let grid = GridSpec::square(rng.random_range(2.0..20.0), cells);
         let params = ExactParams {
@@ -139,7 +155,12 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..200));
         let env = rng.random_bool(0.3).then(|| walled(&mut rng, 1.0, 0.5));
         let request = UnrollRequest {
-            params: UnrollParams { alpha, max_depth_frames: depth, ..UnrollParams::default() },
+            params: UnrollParams {
+                alpha,
+                max_depth_frames: depth,
+                reserve_fraction,
+                ..UnrollParams::default()
+            },
             environment: env.as_ref(),
             ..UnrollRequest::new(&graph, 0, grid)
         };
@@ -182,7 +203,8 @@ fn assert_goal_agrees(
 fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked() {
     let mut rng = ChaCha8Rng::seed_from_u64(20);
     for case in 0..80 {
-        let graph = random_graph(&mut rng);
+        let mut graph = random_graph(&mut rng);
+        let reserve_fraction = tire(&mut rng, &mut graph);
         let cells = rng.random_range(1..16);
         let grid = GridSpec::square(rng.random_range(2.0..16.0), cells);
         let params = ExactParams {
@@ -195,7 +217,12 @@ fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked(
         let x = rng.random_range(0.5..2.5);
         let env = rng.random_bool(0.5).then(|| walled(&mut rng, x, 0.4));
         let request = UnrollRequest {
-            params: UnrollParams { alpha, max_depth_frames: depth, ..UnrollParams::default() },
+            params: UnrollParams {
+                alpha,
+                max_depth_frames: depth,
+                reserve_fraction,
+                ..UnrollParams::default()
+            },
             environment: env.as_ref(),
             ..UnrollRequest::new(&graph, 0, grid)
         };
@@ -249,19 +276,29 @@ fn soldier() -> MotionGraph {
 
 #[test]
 fn the_bundled_soldiers_maps_are_the_references() {
-    let graph = soldier();
-    for (behavior, cells, params) in [
-        ("walk", 10, ExactParams::default()),
-        ("run", 10, ExactParams::default()),
-        ("run", 10, ExactParams { heading_bins: 64, subdivision: 2, min_lattice_m: 0.0 }),
-        ("run", 41, ExactParams::default()),
+    let mut graph = soldier();
+    // A tiring soldier's reserve matters on the paper's grid only if it is
+    // small: a tenth of the preset's, half spent.
+    let tired = Endurance { reserve_m: 15.0, ..Endurance::SOLDIER };
+    for (behavior, cells, params, endurance) in [
+        ("walk", 10, ExactParams::default(), None),
+        ("run", 10, ExactParams::default(), None),
+        ("run", 10, ExactParams { heading_bins: 64, subdivision: 2, min_lattice_m: 0.0 }, None),
+        ("run", 41, ExactParams::default(), None),
+        ("run", 10, ExactParams::default(), Some(tired)),
     ] {
+        graph.endurance = endurance;
         let b = graph.behavior_index(behavior).expect("behavior");
         let planning = planning_graph(&graph, b, None);
         let grid = GridSpec::square(15.24, cells);
-        let u = Unroll::new(&UnrollRequest::new(&planning, b, grid)).expect("valid");
+        let reserve_fraction = if endurance.is_some() { 0.5 } else { 1.0 };
+        let request = UnrollRequest {
+            params: UnrollParams { reserve_fraction, ..UnrollParams::default() },
+            ..UnrollRequest::new(&planning, b, grid)
+        };
+        let u = Unroll::new(&request).expect("valid");
         let (new, old) = both(&u, &params, 2);
-        let what = format!("{behavior} {cells}x{cells} {params:?}");
+        let what = format!("{behavior} {cells}x{cells} {params:?} {endurance:?}");
         assert_same(&new, &old, &what);
         assert_eq!(new.map.reached(), cells * cells, "{behavior}");
         if cells == 10 {
