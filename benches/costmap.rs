@@ -7,7 +7,8 @@
 //! Run: `cargo bench --bench costmap` (release profile, the default rayon
 //! pool). It takes about two minutes. `COSTMAP_BENCH=walk-rate` prints only
 //! the Monte Carlo walks/s rows (a few seconds), for iterating on the walk
-//! loop.
+//! loop; `COSTMAP_BENCH=exact`, `goal` and `endurance` only those rows
+//! (`endurance` with a 400 m map of 4 m cells too).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -28,7 +29,7 @@ use motioncost::costmap::{
     compute_map, exact, exact_at, grassfire, monte_carlo, planning_graph,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
-use motioncost::graph::{GroundPose, MotionGraph};
+use motioncost::graph::{Endurance, GroundPose, MotionGraph};
 use motioncost::mocap::LengthUnit;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -183,6 +184,55 @@ fn exact_rows(graph: &MotionGraph) {
     );
     let secs = format!("{:.3}", started.elapsed().as_secs_f64());
     row("reach first, first call", "30 m, 1 m cells", secs, "s", &notes);
+}
+
+/// What endurance costs the exact search (issue 22): the run map on the
+/// paper's grid without it, and with it for a fresh and a spent soldier
+/// (the preset, which subject 16's jogs rarely exceed, and a soldier
+/// long past fresh, CS 2.5 m/s and 40 m of reserve, which they often
+/// do); with `long`, also a 400 m map of 4 m cells, where the reserve
+/// runs out.
+fn endurance_rows(graph: &MotionGraph, long: bool) {
+    let run = graph.behavior_index("run").expect("run");
+    let spent = Endurance { critical_speed_mps: 2.5, reserve_m: 40.0, recovery_tau_s: None };
+    let mut cases = vec![(MAP_M, 10)];
+    if long {
+        cases.push((400.0, 100));
+    }
+    for (side_m, cells) in cases {
+        let grid = GridSpec::square(side_m, cells);
+        let mut untiring = None;
+        for (name, endurance, reserve_fraction) in [
+            ("none", None, 1.0),
+            ("soldier, fresh", Some(Endurance::SOLDIER), 1.0),
+            ("soldier, spent", Some(Endurance::SOLDIER), 0.0),
+            ("CS 2.5 D' 40, fresh", Some(spent), 1.0),
+            ("CS 2.5 D' 40, spent", Some(spent), 0.0),
+        ] {
+            let tiring = MotionGraph { endurance, ..graph.clone() };
+            let planning = planning_graph(&tiring, run, None);
+            let params = UnrollParams { reserve_fraction, ..UnrollParams::default() };
+            let request = UnrollRequest { params, ..UnrollRequest::new(&planning, run, grid) };
+            let u = Unroll::new(&request).expect("valid");
+            let out = (0..2)
+                .map(|_| exact(&u, &ExactParams::default(), &never()).expect("exact"))
+                .min_by(|a, b| a.stats.seconds.total_cmp(&b.stats.seconds))
+                .expect("runs");
+            let s = &out.stats;
+            let base = *untiring.get_or_insert(s.seconds);
+            let notes = format!(
+                "{name}: {:.2}x untiring; {} states, {} expansions, {:.0} MB held, mean {:.2} s{}",
+                s.seconds / base,
+                s.states,
+                s.expansions,
+                s.memory_bytes as f64 / 1e6,
+                out.map.frames.iter().sum::<f64>() / out.map.frames.len() as f64 / graph.fps,
+                if s.truncated { ", TRUNCATED" } else { "" }
+            );
+            let case = format!("run {side_m} m/{cells}");
+            row("exact, endurance", &case, format!("{:.3}", s.seconds), "s", &notes);
+        }
+    }
 }
 
 /// The goal-directed search (issue 20): one cell's exact cost from a pose
@@ -367,6 +417,10 @@ fn main() {
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "walk-rate") {
         return;
     }
+    if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "endurance") {
+        endurance_rows(&graph, true);
+        return;
+    }
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "goal") {
         goal_rows(&graph);
         return;
@@ -375,6 +429,7 @@ fn main() {
     if std::env::var("COSTMAP_BENCH").is_ok_and(|v| v == "exact") {
         return;
     }
+    endurance_rows(&graph, false);
     goal_rows(&graph);
 
     let mut maps100 = Vec::new();

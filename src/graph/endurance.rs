@@ -24,16 +24,20 @@
 //! state (node, cell, heading) was already expanded, at no greater cost,
 //! with a reserve of at least its level. So a kept arrival can hold up to
 //! one level's width less reserve than one dropped at a higher cost. On a
-//! straight course a meter of reserve is worth exactly `1/v_s` seconds
-//! (`v_s` the fastest gait at or below `CS`: differentiate
-//! [`Endurance::straight_seconds`] by `D′`), so each such merge may cost
-//! up to `D′/(LEVELS·v_s)` seconds: 0.17 s for the soldier preset at CS.
+//! straight course a meter of reserve is worth `1/CS` seconds
+//! (differentiate [`Endurance::straight_seconds`] by the reserve), so
+//! each such merge may cost up to `D′/(LEVELS·CS)` seconds: 1.3 s for
+//! the soldier preset, an upper bound that merges rarely reach, since the
+//! arrival kept is the cheaper. Measured on the bundled runs (paper grid)
+//! and a 400 m map of 4 m cells, 8, 32 and 255 levels give mean costs
+//! within 0.06% of each other, and 255 levels expand up to 2.9 times the
+//! states that 32 do (32 levels: 1.0–1.4 times the untiring search's).
 
 use serde::{Deserialize, Serialize};
 
-/// Reserve levels of the exact search (see the module docs). 255 keep a
-/// state's best level in a byte beside a "never expanded" value.
-pub const LEVELS: u32 = 255;
+/// Reserve levels of the exact search (see the module docs): at most 255,
+/// so that a state's best level and "never expanded" share a byte.
+pub const LEVELS: u32 = 32;
 
 /// A class's endurance: how fast it can go for ever, and how far past
 /// that it can push.
