@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
 
@@ -15,7 +15,7 @@ use motioncost::Control;
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
 use motioncost::graph::coverage::Coverage;
 use motioncost::graph::distance::Threshold;
-use motioncost::graph::{EdgeKind, MotionGraph, format};
+use motioncost::graph::{EdgeKind, Endurance, MotionGraph, format};
 
 #[derive(Debug, Subcommand)]
 pub enum GraphCommand {
@@ -59,8 +59,66 @@ pub struct BuildArgs {
     /// Each clip also enters the graph reflected left ↔ right.
     #[arg(long)]
     pub mirror: bool,
+    #[command(flatten)]
+    pub endurance: EnduranceArgs,
     #[arg(long)]
     pub json: bool,
+}
+
+/// How a class tires, for `graph build`, `validate` and `client class
+/// put` alike: a preset, or the critical-speed model's settings (the flags
+/// are the settings' names, so an error names the flag). None of them: it
+/// never tires.
+#[derive(Debug, Clone, Default, Args)]
+pub struct EnduranceArgs {
+    /// An endurance preset: `soldier` (a soldier under load; README,
+    /// "Endurance").
+    #[arg(
+        long,
+        value_name = "PRESET",
+        value_parser = endurance_preset,
+        conflicts_with_all = ["critical_speed_mps", "reserve_m", "recovery_tau_s"]
+    )]
+    pub endurance: Option<Endurance>,
+    /// The class tires: the fastest root ground speed it can hold for
+    /// ever, m/s (with --reserve-m).
+    #[arg(long, value_name = "M_PER_S", requires = "reserve_m", allow_hyphen_values = true)]
+    pub critical_speed_mps: Option<f64>,
+    /// The meters it can run above --critical-speed-mps when fresh.
+    #[arg(
+        long,
+        value_name = "METERS",
+        requires = "critical_speed_mps",
+        allow_hyphen_values = true
+    )]
+    pub reserve_m: Option<f64>,
+    /// Its recovery time constant at rest, seconds (default --reserve-m
+    /// over --critical-speed-mps).
+    #[arg(long, value_name = "SECONDS", requires = "reserve_m", allow_hyphen_values = true)]
+    pub recovery_tau_s: Option<f64>,
+}
+
+impl EnduranceArgs {
+    /// The endurance these flags describe, checked; `None` without them.
+    pub fn endurance(&self) -> anyhow::Result<Option<Endurance>> {
+        let endurance = match (self.endurance, self.critical_speed_mps, self.reserve_m) {
+            (Some(preset), ..) => preset,
+            (None, Some(critical_speed_mps), Some(reserve_m)) => {
+                Endurance { critical_speed_mps, reserve_m, recovery_tau_s: self.recovery_tau_s }
+            }
+            // clap asks for the two together.
+            _ => return Ok(None),
+        };
+        if let Err(bad) = endurance.validate() {
+            let flag = bad.field.trim_start_matches("endurance.").replace('_', "-");
+            bail!("--{flag}: must be finite and positive");
+        }
+        Ok(Some(endurance))
+    }
+}
+
+fn endurance_preset(name: &str) -> Result<Endurance, String> {
+    Endurance::preset(name).ok_or_else(|| format!("no preset {name:?} (there is: soldier)"))
 }
 
 #[derive(Debug, Args)]
@@ -100,6 +158,7 @@ fn build_command(args: &BuildArgs) -> anyhow::Result<Value> {
         window: args.window,
         threshold,
         mirror: args.mirror,
+        endurance: args.endurance.endurance()?,
         ..BuildParams::default()
     };
     let (graph, report) = build_from_files(&clip_args, args.skeleton.as_deref(), reading, &params)?;
@@ -214,6 +273,18 @@ pub fn describe(graph: &MotionGraph) -> Value {
         "edges": graph.edges.len(),
         "transitions": transitions,
         "mirror": graph.mirror,
+        "endurance": graph.endurance.as_ref().map(endurance_json),
         "behaviors": behaviors,
+    })
+}
+
+/// An endurance as `graph show --json` lists it (its time constant null
+/// when defaulted), and `client graph` too.
+#[must_use]
+pub fn endurance_json(e: &Endurance) -> Value {
+    json!({
+        "critical_speed_mps": e.critical_speed_mps,
+        "reserve_m": e.reserve_m,
+        "recovery_tau_s": e.recovery_tau_s,
     })
 }

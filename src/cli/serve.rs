@@ -328,6 +328,8 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
                 // Mirrors took the held-out walks' and runs' violations
                 // to none (README, "Mirrored capture").
                 mirror: true,
+                // The samples keep the paper's agents, who never tire.
+                endurance: None,
             },
             variants,
             arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,

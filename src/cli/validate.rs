@@ -36,6 +36,9 @@ pub struct ValidateArgs {
     /// (a held-out clip's mirror is held out with it).
     #[arg(long)]
     pub mirror: bool,
+    /// How the graphs' class tires (their maps are a fresh agent's).
+    #[command(flatten)]
+    pub endurance: super::graph::EnduranceArgs,
     #[arg(long)]
     pub json: bool,
 }
@@ -148,6 +151,7 @@ fn params(args: &ValidateArgs) -> anyhow::Result<ValidationParams> {
     params.folds = flags.folds;
     params.build.class = "validate".into();
     params.build.mirror = args.mirror;
+    params.build.endurance = args.endurance.endurance()?;
     params.algorithm = Algorithm::Exact(flags.exact());
     Ok(params)
 }

@@ -84,6 +84,7 @@ pub fn params(record: &ClassRecord) -> BuildParams {
             ThresholdSetting::Absolute(m2) => Threshold::Absolute(m2),
         },
         mirror: d.build.mirror,
+        endurance: d.build.endurance,
         ..BuildParams::default()
     }
 }

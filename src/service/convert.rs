@@ -15,7 +15,7 @@ use crate::costmap::{
     AlgorithmSpec, CostMapError, Environment, ExactParams, MapRequest, MapSpec, MotionState,
     Obstacle, Occupancy, Polygon, TerrainZone,
 };
-use crate::graph::GroundPose;
+use crate::graph::{Endurance, GroundPose};
 use crate::mocap::{ClipFormat, LengthUnit, Limits};
 use crate::store::{
     BuildSettings, ClassClip, ClassDefinition, EditRecord, ThresholdSetting, VariantRecord,
@@ -258,7 +258,8 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
         "class.build.fps".into()
     })?;
     let (window, mirror) = (build.window.unwrap_or(10), build.mirror.unwrap_or(false));
-    let build = BuildSettings { fps, window, threshold, mirror };
+    let endurance = build.endurance.as_ref().map(endurance).transpose()?;
+    let build = BuildSettings { fps, window, threshold, mirror, endurance };
     let mut variants: Vec<VariantRecord> = Vec::with_capacity(class.variants.len());
     for (i, v) in class.variants.iter().enumerate() {
         let field = format!("class.variants[{i}]");
@@ -280,6 +281,21 @@ pub fn class_definition(class: &pb::AgentClass) -> ServiceResult<ClassDefinition
     let spread = class.arrival_spread_s.unwrap_or(DEFAULT_SPREAD_S);
     let arrival_spread_s = arrival_spread(spread, "class.arrival_spread_s")?;
     Ok(ClassDefinition { name: name.to_string(), clips, build, variants, arrival_spread_s })
+}
+
+/// A class's endurance, checked as the build will check it (so a class
+/// that could never build is not stored): each setting finite and
+/// positive.
+fn endurance(e: &pb::Endurance) -> ServiceResult<Endurance> {
+    let endurance = Endurance {
+        critical_speed_mps: e.critical_speed_mps,
+        reserve_m: e.reserve_m,
+        recovery_tau_s: e.recovery_tau_s,
+    };
+    endurance.validate().map_err(|bad| {
+        ServiceError::invalid(format!("class.build.{}", bad.field), "must be finite and positive")
+    })?;
+    Ok(endurance)
 }
 
 /// A name things are stored under: 1–128 letters, digits, `_`, `-`, `.`.

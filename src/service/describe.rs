@@ -9,7 +9,7 @@ use crate::costmap::{Polygon, TerrainZone};
 use crate::digest::Digest;
 use crate::graph::build::BuildReport;
 use crate::graph::coverage::{Coverage, FramesKept};
-use crate::graph::{EdgeKind, GroundPose, MotionGraph};
+use crate::graph::{EdgeKind, Endurance, GroundPose, MotionGraph};
 use crate::mocap::ClipFormat;
 use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting, WorldRecord};
 use crate::validation::Tally;
@@ -74,6 +74,7 @@ pub fn class(r: &ClassRecord, built_version: u64) -> pb::AgentClass {
             window: Some(d.build.window),
             threshold,
             mirror: Some(d.build.mirror),
+            endurance: d.build.endurance.as_ref().map(endurance),
         }),
         variants: d
             .variants
@@ -186,6 +187,17 @@ pub fn graph_summary(
         behaviors,
         capability: None,
         mirror: graph.mirror,
+        endurance: graph.endurance.as_ref().map(endurance),
+    }
+}
+
+/// An endurance as classes and graphs show it: the recovery time
+/// constant only when it was set, so a default reads as one.
+fn endurance(e: &Endurance) -> pb::Endurance {
+    pb::Endurance {
+        critical_speed_mps: e.critical_speed_mps,
+        reserve_m: e.reserve_m,
+        recovery_tau_s: e.recovery_tau_s,
     }
 }
 

@@ -10,12 +10,14 @@
 //! a change of the wire format is never a migration. Records of versions 1
 //! and 2 still read (see [`Record`]). World records came later, in version
 //! 3's encoding, and have no older layout. Version 4 added a class's
-//! `mirror` build setting; a class of an older version reads without it.
+//! `mirror` build setting, version 5 its `endurance`; a class of an older
+//! version reads without them.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use super::StoreError;
+use crate::graph::Endurance;
 use crate::graph::build::BuildReport;
 use crate::mocap::ClipFormat;
 use crate::world::World;
@@ -74,6 +76,8 @@ pub struct BuildSettings {
     pub threshold: ThresholdSetting,
     /// Each clip also enters the graph reflected left ↔ right.
     pub mirror: bool,
+    /// How the class tires; `None` never tires.
+    pub endurance: Option<Endurance>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,7 +141,7 @@ pub struct WorldRecord {
 }
 
 /// The first byte of every encoded record.
-const FORMAT_VERSION: u8 = 4;
+const FORMAT_VERSION: u8 = 5;
 
 /// A stored record type and how it reads the bodies of older format
 /// versions. Records that did not change since read them as they read the
@@ -224,20 +228,27 @@ impl Record for GraphRecord {
 
 impl Record for ClassRecord {
     /// A version-1 class had no arrival spread: it gets the default. No
-    /// class before version 4 mirrored its clips.
+    /// class before version 4 mirrored its clips, and none before version
+    /// 5 tired.
     fn take_old(version: u8, body: &[u8]) -> postcard::Result<(Self, &[u8])> {
-        let (old, rest) = if version == 1 {
-            let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
-            let v1::ClassDefinition { name, clips, build, variants } = old.definition;
-            let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
-            let definition = v3::ClassDefinition { name, clips, build, variants, arrival_spread_s };
-            (v3::ClassRecord { definition, version: old.version }, rest)
-        } else {
-            postcard::take_from_bytes::<v3::ClassRecord>(body)?
+        let (old, rest) = match version {
+            1 => {
+                let (old, rest) = postcard::take_from_bytes::<v1::ClassRecord>(body)?;
+                let v1::ClassDefinition { name, clips, build, variants } = old.definition;
+                let arrival_spread_s = crate::costmap::reach::DEFAULT_SPREAD_S;
+                let definition =
+                    v3::ClassDefinition { name, clips, build, variants, arrival_spread_s };
+                (v3::ClassRecord { definition, version: old.version }.unmirrored(), rest)
+            }
+            2 | 3 => {
+                let (old, rest) = postcard::take_from_bytes::<v3::ClassRecord>(body)?;
+                (old.unmirrored(), rest)
+            }
+            _ => postcard::take_from_bytes::<v4::ClassRecord>(body)?,
         };
-        let v3::ClassDefinition { name, clips, build, variants, arrival_spread_s } = old.definition;
-        let v3::BuildSettings { fps, window, threshold } = build;
-        let build = BuildSettings { fps, window, threshold, mirror: false };
+        let v4::ClassDefinition { name, clips, build, variants, arrival_spread_s } = old.definition;
+        let v4::BuildSettings { fps, window, threshold, mirror } = build;
+        let build = BuildSettings { fps, window, threshold, mirror, endurance: None };
         let definition = ClassDefinition { name, clips, build, variants, arrival_spread_s };
         Ok((ClassRecord { definition, version: old.version }, rest))
     }
@@ -280,12 +291,43 @@ mod v2 {
     }
 }
 
+/// Format version 4's layout of a class, which version 5 changed: its
+/// build settings gained `endurance`.
+mod v4 {
+    use serde::{Deserialize, Serialize};
+
+    use super::{ClassClip, ThresholdSetting, VariantRecord};
+
+    #[derive(Serialize, Deserialize)]
+    pub struct BuildSettings {
+        pub fps: f64,
+        pub window: u32,
+        pub threshold: ThresholdSetting,
+        pub mirror: bool,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassDefinition {
+        pub name: String,
+        pub clips: Vec<ClassClip>,
+        pub build: BuildSettings,
+        pub variants: Vec<VariantRecord>,
+        pub arrival_spread_s: f64,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    pub struct ClassRecord {
+        pub definition: ClassDefinition,
+        pub version: u64,
+    }
+}
+
 /// Format versions 2 and 3's layout of a class, which version 4 changed:
 /// its build settings gained `mirror`.
 mod v3 {
     use serde::{Deserialize, Serialize};
 
-    use super::{ClassClip, ThresholdSetting, VariantRecord};
+    use super::{ClassClip, ThresholdSetting, VariantRecord, v4};
 
     #[derive(Serialize, Deserialize)]
     pub struct BuildSettings {
@@ -307,6 +349,18 @@ mod v3 {
     pub struct ClassRecord {
         pub definition: ClassDefinition,
         pub version: u64,
+    }
+
+    impl ClassRecord {
+        /// This class in version 4's layout: not mirrored.
+        pub fn unmirrored(self) -> v4::ClassRecord {
+            let ClassDefinition { name, clips, build, variants, arrival_spread_s } =
+                self.definition;
+            let BuildSettings { fps, window, threshold } = build;
+            let build = v4::BuildSettings { fps, window, threshold, mirror: false };
+            let definition = v4::ClassDefinition { name, clips, build, variants, arrival_spread_s };
+            v4::ClassRecord { definition, version: self.version }
+        }
     }
 }
 
@@ -331,8 +385,8 @@ mod v1 {
         pub version: u64,
     }
 
-    /// `record` as format version 1 wrote it (its spread and mirror
-    /// dropped).
+    /// `record` as format version 1 wrote it (its spread, mirror and
+    /// endurance dropped).
     #[cfg(test)]
     pub fn encode(record: &super::ClassRecord) -> Vec<u8> {
         let d = &record.definition;
@@ -405,6 +459,7 @@ mod tests {
                     window: 10,
                     threshold: ThresholdSetting::Percentile(0.2),
                     mirror: true,
+                    endurance: Some(Endurance::SOLDIER),
                 },
                 variants: vec![VariantRecord {
                     name: "slow".into(),
@@ -422,7 +477,8 @@ mod tests {
         let bytes = encode_v1_class(&new);
         let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
         let default = crate::costmap::reach::DEFAULT_SPREAD_S;
-        let build = BuildSettings { mirror: false, ..new.definition.build.clone() };
+        let build =
+            BuildSettings { mirror: false, endurance: None, ..new.definition.build.clone() };
         let expected =
             ClassDefinition { arrival_spread_s: default, build, ..new.definition.clone() };
         assert_eq!(read, ClassRecord { definition: expected, version: new.version });
@@ -483,7 +539,28 @@ mod tests {
         };
         let bytes = postcard::to_extend(&v3, vec![3]).unwrap();
         let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
-        let build = BuildSettings { mirror: false, ..new.definition.build.clone() };
+        let build =
+            BuildSettings { mirror: false, endurance: None, ..new.definition.build.clone() };
+        assert_eq!(read.definition, ClassDefinition { build, ..new.definition.clone() });
+        // A version-4 class reads with its mirror and without endurance.
+        let v4 = v4::ClassRecord {
+            definition: v4::ClassDefinition {
+                name: "walker".into(),
+                clips: new.definition.clips.clone(),
+                build: v4::BuildSettings {
+                    fps: 30.0,
+                    window: 10,
+                    threshold: ThresholdSetting::Percentile(0.2),
+                    mirror: true,
+                },
+                variants: new.definition.variants.clone(),
+                arrival_spread_s: 0.3,
+            },
+            version: 2,
+        };
+        let bytes = postcard::to_extend(&v4, vec![4]).unwrap();
+        let read: ClassRecord = decode("classes", "walker", &bytes).unwrap();
+        let build = BuildSettings { endurance: None, ..new.definition.build.clone() };
         assert_eq!(read.definition, ClassDefinition { build, ..new.definition.clone() });
         // A version-3 clip and graph read as they are.
         let clip = ClipRecord { name: "16_15.amc".into(), ..ClipRecord::default() };
@@ -500,6 +577,12 @@ mod tests {
         let bytes = encode(&class()).unwrap();
         assert_eq!(bytes[0], FORMAT_VERSION);
         assert_eq!(decode::<ClassRecord>("classes", "walker", &bytes).unwrap(), class());
+        // A set recovery time constant keeps its value.
+        let mut tau = class();
+        let endurance = Endurance { recovery_tau_s: Some(30.0), ..Endurance::SOLDIER };
+        tau.definition.build.endurance = Some(endurance);
+        let bytes = encode(&tau).unwrap();
+        assert_eq!(decode::<ClassRecord>("classes", "walker", &bytes).unwrap(), tau);
     }
 
     #[test]

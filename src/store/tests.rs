@@ -188,6 +188,7 @@ pub(super) fn class(name: &str, clips: &[&str]) -> ClassDefinition {
             window: 10,
             threshold: ThresholdSetting::Percentile(0.2),
             mirror: false,
+            endurance: None,
         },
         variants: vec![],
         arrival_spread_s: crate::costmap::reach::DEFAULT_SPREAD_S,

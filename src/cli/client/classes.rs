@@ -13,9 +13,12 @@ use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
 
+use super::graph::endurance_of;
+use super::options::endurance_message;
 use super::status::status_error;
 use super::upload::print_clips;
 use crate::cli::clips::split_labelled;
+use crate::cli::graph::{EnduranceArgs, endurance_json};
 use crate::cli::output::{Output, emit};
 use crate::cli::table::Table;
 use motioncost::mocap::labels::is_label;
@@ -73,6 +76,8 @@ pub struct PutArgs {
     /// unchanged).
     #[arg(long)]
     pub mirror: bool,
+    #[command(flatten)]
+    pub endurance: EnduranceArgs,
     #[arg(long)]
     pub json: bool,
 }
@@ -164,6 +169,7 @@ fn agent_class(args: &PutArgs) -> anyhow::Result<pb::AgentClass> {
             window: args.window,
             threshold,
             mirror: args.mirror.then_some(true),
+            endurance: args.endurance.endurance()?.as_ref().map(endurance_message),
         }),
         variants,
         arrival_spread_s: args.arrival_spread,
@@ -239,6 +245,7 @@ fn class_json(class: &pb::AgentClass) -> Value {
             None => {}
         }
         build["mirror"] = json!(b.mirror.unwrap_or(false));
+        build["endurance"] = json!(b.endurance.as_ref().map(|e| endurance_json(&endurance_of(e))));
     }
     json!({
         "name": class.name,

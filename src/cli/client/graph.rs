@@ -15,9 +15,11 @@ use serde_json::{Value, json};
 
 use super::Channel;
 use super::status::status_error;
+use crate::cli::graph::endurance_json;
 use crate::cli::graph_report::{report_json, table};
 use crate::cli::output::{Output, emit, round, text};
 use motioncost::capability::{BehaviorReport, Envelope, GraphReport, MotionEnvelopes, ReachArea};
+use motioncost::graph::Endurance;
 use motioncost::graph::coverage::FramesKept;
 use motioncost::service::pb;
 use pb::graph_service_client::GraphServiceClient;
@@ -121,8 +123,19 @@ pub fn summary_json(class: &str, g: &pb::GraphSummary) -> Value {
         "edges": g.edges,
         "transitions": g.transitions,
         "mirror": g.mirror,
+        "endurance": g.endurance.as_ref().map(|e| endurance_json(&endurance_of(e))),
         "behaviors": behaviors,
     })
+}
+
+/// An endurance the server sent, as the library's (for the local JSON).
+#[must_use]
+pub fn endurance_of(e: &pb::Endurance) -> Endurance {
+    Endurance {
+        critical_speed_mps: e.critical_speed_mps,
+        reserve_m: e.reserve_m,
+        recovery_tau_s: e.recovery_tau_s,
+    }
 }
 
 /// What `client graph` prints of `summary`, one of `graph`'s graphs: the

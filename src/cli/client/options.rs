@@ -8,7 +8,7 @@ use clap::Args;
 
 use crate::cli::costmap::{MapOptions, flag_error};
 use motioncost::costmap::{AlgorithmSpec, Environment, MotionState, Obstacle, Polygon};
-use motioncost::graph::GroundPose;
+use motioncost::graph::{Endurance, GroundPose};
 use motioncost::service::pb;
 
 /// Which model answers a map command: a class, its variant and a behavior.
@@ -113,6 +113,16 @@ pub fn motion_message(m: &MotionState) -> pb::MotionState {
         turn_rate_rad_s: m.turn_rate_rad_s,
         turn_tolerance_rad_s: Some(m.turn_tolerance_rad_s),
         reserve_fraction: None,
+    }
+}
+
+/// A class's endurance as the service takes it.
+#[must_use]
+pub fn endurance_message(e: &Endurance) -> pb::Endurance {
+    pb::Endurance {
+        critical_speed_mps: e.critical_speed_mps,
+        reserve_m: e.reserve_m,
+        recovery_tau_s: e.recovery_tau_s,
     }
 }
 
