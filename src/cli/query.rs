@@ -151,6 +151,8 @@ pub fn situation(
         behavior: a.behavior.clone(),
         pose: a.pose,
         motion: a.motion,
+        // Every actor is as tired as --reserve says.
+        reserve_fraction: None,
         spread_s,
     };
     Ok(Situation {

@@ -11,6 +11,7 @@ use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use crate::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use crate::costmap::reach::{DEFAULT_SPREAD_S, check_spread};
+use crate::costmap::unroll::check_reserve;
 use crate::costmap::{
     AlgorithmSpec, CostMapError, Environment, ExactParams, MapRequest, MapSpec, MotionState,
     Obstacle, Occupancy, Polygon, TerrainZone,
@@ -207,6 +208,14 @@ pub fn motion(
     let state = motion_state(m);
     state.validate().map_err(|e| in_message(within, e))?;
     Ok(Some(state))
+}
+
+/// The reserve a current motion gives, checked; `within` as for
+/// [`motion`]. `None` when it gives none.
+pub fn reserve(current: Option<&pb::MotionState>, within: &str) -> ServiceResult<Option<f64>> {
+    let Some(fraction) = current.and_then(|m| m.reserve_fraction) else { return Ok(None) };
+    check_reserve(fraction).map_err(|e| in_message(within, e))?;
+    Ok(Some(fraction))
 }
 
 fn environment(env: &pb::Environment, field: &str) -> ServiceResult<Environment> {

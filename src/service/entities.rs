@@ -23,9 +23,9 @@ use super::error::{ServiceError, ServiceResult};
 use super::pb;
 use super::pb::entity_service_server::EntityService;
 use super::stream::{EventStream, channel};
-use crate::costmap::MotionState;
 use crate::costmap::motion::{DEFAULT_SPEED_TOLERANCE_MPS, DEFAULT_TURN_TOLERANCE_RAD_S};
 use crate::costmap::start_motions;
+use crate::costmap::{MapRequest, MotionState};
 use crate::digest::Digest;
 use crate::dis::reckon::Algorithm;
 use crate::dis::table::{Change, Removal};
@@ -59,6 +59,14 @@ pub struct Resolved {
     pub pose: GroundPose,
     pub motion: MotionState,
     pub wire: pb::ResolvedEntity,
+}
+
+/// `request` as an entity's map: conditioned on its `motion`, and fresh,
+/// since DIS says nothing of how tired an entity is (whatever the
+/// options' `current` says of the agents the query spells).
+pub fn as_entity(request: &mut MapRequest, motion: MotionState) {
+    request.motion = Some(motion);
+    request.params.reserve_fraction = 1.0;
 }
 
 impl EntityLookup {

@@ -13,7 +13,7 @@ use super::account::{Account, CallerId};
 use super::cache::ServedMap;
 use super::convert::{Element, in_message, map_request, map_spec, named, point, pose};
 use super::engine::{Engine, ModelRef};
-use super::entities::{EntityLookup, Resolved};
+use super::entities::{EntityLookup, Resolved, as_entity};
 use super::error::{Places, ServiceError, ServiceResult};
 use super::path_batch::PathBatch;
 use super::pb;
@@ -182,7 +182,7 @@ impl QueryService for Queries {
                 };
                 let found =
                     self.entities.resolve_snapshot(&engine, &account, e, Some(&wire), "").await?;
-                request.motion = Some(found.motion);
+                as_entity(&mut request, found.motion);
                 model = found.model;
                 entities.push(found.wire);
             }
@@ -233,7 +233,9 @@ async fn answer_batch(
         for (index, q) in queries.queries.iter().enumerate() {
             let model = &queries.models[q.model];
             let mut request = at_pose(world.as_ref(), options, &model.behavior, q.start)?;
-            request.motion = q.motion.or(request.motion);
+            if let Some(motion) = q.motion {
+                as_entity(&mut request, motion);
+            }
             let found = engine.path_cost_at(account, model, &request, q.target).await;
             seconds.push(found.map_err(|e| queries.placed(index, e))?);
         }
@@ -247,7 +249,9 @@ async fn answer_batch(
                 (None, Some(map)) => Arc::clone(map),
                 (motion, _) => {
                     let mut request: MapRequest = map_request(&model.behavior, options, "options")?;
-                    request.motion = motion.or(request.motion);
+                    if let Some(motion) = motion {
+                        as_entity(&mut request, motion);
+                    }
                     let found = engine.map_now(account, model, &request).await;
                     let map = found.map_err(|e| queries.placed(index, e))?.map;
                     if motion.is_none() {

@@ -9,7 +9,9 @@
 use prost::Message;
 
 use super::account::Account;
-use super::convert::{arrival_spread, in_message, map_spec, model, motion, point, pose, required};
+use super::convert::{
+    arrival_spread, in_message, map_spec, model, motion, point, pose, required, reserve,
+};
 use super::engine::{Engine, ModelRef};
 use super::entities::EntityLookup;
 use super::error::{Places, ServiceError, ServiceResult};
@@ -73,6 +75,8 @@ impl Actors<'_> {
                 behavior: found.model.behavior.clone(),
                 pose: found.pose,
                 motion: Some(found.motion),
+                // DIS says nothing of how tired an entity is: fresh.
+                reserve_fraction: Some(1.0),
                 spread_s: self.spreads.of(&found.model).await?,
                 model: found.model,
             });
@@ -83,6 +87,7 @@ impl Actors<'_> {
             behavior: model.behavior.clone(),
             pose: pose(a.pose.as_ref(), format!("{within}.pose"))?,
             motion: motion(a.current.as_ref(), within)?,
+            reserve_fraction: reserve(a.current.as_ref(), within)?,
             spread_s: self.spreads.of(&model).await?,
             model,
         })

@@ -93,26 +93,33 @@ pub fn map_options(
         }
         AlgorithmSpec::Grassfire => pb::map_options::Algorithm::Grassfire(pb::Grassfire {}),
     };
+    // The service reads the reserve from the current motion, which needs a
+    // speed; a map from any state is a fresh agent's.
+    let current = spec.motion.as_ref().map(|m| motion_message(m, spec.reserve_fraction));
+    if current.is_none() && spec.reserve_fraction != 1.0 {
+        bail!("--reserve {}: the service needs --speed with it", spec.reserve_fraction);
+    }
     Ok(pb::MapOptions {
         grid: Some(pb::Grid { size_m: spec.size_m, cells }),
         algorithm: Some(algorithm),
         alpha: spec.alpha,
         max_depth_frames: spec.max_depth_frames,
         environment: spec.environment.as_ref().map(environment_message).transpose()?,
-        current: spec.motion.as_ref().map(motion_message),
+        current,
         world: None,
         clearance_m: Some(spec.clearance_m),
     })
 }
 
-/// A current motion as the service takes it.
-pub fn motion_message(m: &MotionState) -> pb::MotionState {
+/// A current motion, with what is left of the agent's reserve, as the
+/// service takes it.
+pub fn motion_message(m: &MotionState, reserve_fraction: f64) -> pb::MotionState {
     pb::MotionState {
         speed_mps: m.speed_mps,
         speed_tolerance_mps: Some(m.speed_tolerance_mps),
         turn_rate_rad_s: m.turn_rate_rad_s,
         turn_tolerance_rad_s: Some(m.turn_tolerance_rad_s),
-        reserve_fraction: None,
+        reserve_fraction: Some(reserve_fraction),
     }
 }
 
@@ -202,6 +209,17 @@ mod tests {
         let env = m.environment.unwrap();
         assert_eq!(env.start.unwrap().heading_rad, 0.5);
         assert_eq!(env.obstacles[0].vertices.len(), 4);
+    }
+
+    #[test]
+    fn the_reserve_travels_in_the_current_motion() {
+        let m = map_options(&options(&["--speed", "1", "--reserve", "0.5"]), None).unwrap();
+        assert_eq!(m.current.unwrap().reserve_fraction, Some(0.5));
+        let err = map_options(&options(&["--reserve", "0.5"]), None).unwrap_err().to_string();
+        assert!(err.contains("--speed"), "{err}");
+        let err = map_options(&options(&["--speed", "1", "--reserve", "2"]), None).unwrap_err();
+        assert!(err.to_string().contains("--reserve"), "{err}");
+        assert!(map_options(&options(&[]), None).unwrap().current.is_none());
     }
 
     #[test]

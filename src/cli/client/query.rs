@@ -10,9 +10,10 @@ use clap::Args;
 use super::options::{class_and_variant, map_options, model, motion_message, point, pose};
 use super::status::status_error;
 use crate::cli::args::{parse_point, parse_pose, split_actor};
-use crate::cli::costmap::MapOptions;
+use crate::cli::costmap::{MapOptions, flag_error};
 use crate::cli::output::Output;
 use crate::cli::query::{ReachTerms, reach_json, select_json};
+use motioncost::costmap::MapSpec;
 use motioncost::costmap::reach::{ReachCell, ReachFirst, Rule};
 use motioncost::costmap::select::{BehaviorCost, Selection};
 use motioncost::service::pb;
@@ -77,16 +78,34 @@ pub struct SelectArgs {
     pub json: bool,
 }
 
-/// Parses `CLASS[/VARIANT]:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]`.
-fn actor(text: &str) -> anyhow::Result<pb::Actor> {
+/// Parses `CLASS[/VARIANT]:BEHAVIOR:x,y,heading[@SPEED[,TURN_RATE]]`, the
+/// actor `reserve_fraction` of its reserve short of fresh. The service
+/// reads an actor's reserve from its motion, so a tired one needs a speed.
+fn actor(text: &str, reserve_fraction: f64) -> anyhow::Result<pb::Actor> {
     let actor = split_actor(text, "CLASS[/VARIANT]")?;
     let (class, variant) = class_and_variant(actor.model);
+    let current = actor.motion.as_ref().map(|m| motion_message(m, reserve_fraction));
+    if current.is_none() && reserve_fraction != 1.0 {
+        bail!("--reserve {reserve_fraction}: the service needs the actor's @SPEED with it");
+    }
     Ok(pb::Actor {
         model: Some(model(class, variant, actor.behavior)),
         pose: Some(pose(actor.pose)),
-        current: actor.motion.as_ref().map(motion_message),
+        current,
         entity_id: String::new(),
     })
+}
+
+/// The reach's shared map options, and the reserve that each actor the
+/// flags spell carries in its own motion (an entity's is fresh: DIS
+/// carries none).
+fn reach_options(map: &MapOptions) -> anyhow::Result<(pb::MapOptions, f64)> {
+    let reserve = map.motion.reserve;
+    let spec = MapSpec { reserve_fraction: reserve, ..MapSpec::default() };
+    spec.check().map_err(flag_error)?;
+    let mut shared = map.clone();
+    shared.motion.reserve = 1.0;
+    Ok((map_options(&shared, None)?, reserve))
 }
 
 /// Parses `ID=BEHAVIOR`: an entity of the gateway, asked about BEHAVIOR.
@@ -107,15 +126,16 @@ fn entity_actor(text: &str) -> anyhow::Result<pb::Actor> {
 }
 
 pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()> {
+    let (options, reserve) = reach_options(&args.map)?;
     let agent = match (&args.agent, &args.self_entity) {
-        (Some(text), _) => actor(text).context("--self")?,
+        (Some(text), _) => actor(text, reserve).context("--self")?,
         (None, Some(text)) => entity_actor(text).context("--self-entity")?,
         (None, None) => bail!("give --self or --self-entity"),
     };
     let mut opponents = args
         .opponent
         .iter()
-        .map(|o| actor(o).context("--opponent"))
+        .map(|o| actor(o, reserve).context("--opponent"))
         .collect::<anyhow::Result<Vec<_>>>()?;
     for o in &args.opponent_entity {
         opponents.push(entity_actor(o).context("--opponent-entity")?);
@@ -127,7 +147,7 @@ pub async fn run_reach(channel: Channel, args: &ReachArgs) -> anyhow::Result<()>
         action_time_s: args.terms.action_time,
         margin_s: args.terms.margin,
         target: args.terms.target()?.map(point),
-        options: Some(map_options(&args.map, None)?),
+        options: Some(options),
         probabilistic: args.terms.rule() == Rule::Probabilistic,
         arrival_spread_s: args.terms.sigma.flatten(),
         max_cells: args.max_cells,
@@ -236,15 +256,24 @@ mod tests {
 
     #[test]
     fn actors_name_class_variant_behavior_pose() {
-        let a = actor("soldier/wounded:walk:1,-2,90").unwrap();
+        let a = actor("soldier/wounded:walk:1,-2,90", 1.0).unwrap();
         let m = a.model.unwrap();
         assert_eq!(
             (m.class_name.as_str(), m.variant.as_str(), m.behavior.as_str()),
             ("soldier", "wounded", "walk")
         );
         assert_eq!(a.pose.unwrap().y_m, -2.0);
-        assert_eq!(actor("forward:dribble:0,0,0").unwrap().model.unwrap().variant, "");
-        assert!(actor("soldier:1,2,3").is_err());
+        assert_eq!(actor("forward:dribble:0,0,0", 1.0).unwrap().model.unwrap().variant, "");
+        assert!(actor("soldier:1,2,3", 1.0).is_err());
+    }
+
+    #[test]
+    fn a_tired_actor_carries_its_reserve_in_its_motion() {
+        let a = actor("soldier:run:0,0,0@3", 0.25).unwrap();
+        assert_eq!(a.current.unwrap().reserve_fraction, Some(0.25));
+        let err = actor("soldier:run:0,0,0", 0.25).unwrap_err().to_string();
+        assert!(err.contains("@SPEED"), "{err}");
+        assert!(actor("soldier:run:0,0,0", 1.0).unwrap().current.is_none());
     }
 
     #[test]

@@ -16,7 +16,8 @@ use crate::graph::GroundPose;
 
 /// Someone in the situation: which map they move by (`M` is the caller's
 /// name for a graph: a file, a class), their behavior, where they stand,
-/// how they move now and how their arrival times spread.
+/// how they move now, how tired they are and how their arrival times
+/// spread.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contestant<M> {
     pub model: M,
@@ -24,6 +25,8 @@ pub struct Contestant<M> {
     pub pose: GroundPose,
     /// The current motion; `None` for a map from any state.
     pub motion: Option<MotionState>,
+    /// What is left of their reserve, 0 to 1; `None` for the spec's.
+    pub reserve_fraction: Option<f64>,
     /// σ of the arrival times, seconds (see [`Rule`]).
     pub spread_s: f64,
 }
@@ -63,13 +66,19 @@ impl<M> Situation<M> {
                 "in reach first each actor moves its own way: give each one its motion",
             ));
         }
-        let mut mine = self.spec.request(&self.agent.behavior)?;
-        mine.motion = self.agent.motion;
+        let own = |c: &Contestant<M>| -> Result<MapRequest, CostMapError> {
+            let mut request = self.spec.request(&c.behavior)?;
+            request.motion = c.motion;
+            if let Some(fraction) = c.reserve_fraction {
+                request.params.reserve_fraction = fraction;
+            }
+            Ok(request)
+        };
+        let mine = own(&self.agent)?;
         let mut plan = Vec::with_capacity(1 + self.opponents.len());
         for o in &self.opponents {
-            let mut request = self.spec.request(&o.behavior)?;
+            let mut request = own(o)?;
             request.grid = opponent_grid(&mine.grid, self.agent.pose, o.pose, max_cells)?;
-            request.motion = o.motion;
             plan.push((&o.model, request));
         }
         plan.insert(0, (&self.agent.model, mine));
