@@ -21,6 +21,7 @@ mod costmap_cmu;
 mod crash;
 mod cross_format;
 mod dis;
+mod endurance;
 mod fk;
 mod fuzz_corpus;
 mod graph;
