@@ -28,6 +28,18 @@ def test_upload_put_class_build_then_query(server):
         assert client.graph("py-test").version == graph.version
         mirrored = client.put_class("py-mirror", [run, (again, ["walk"])], mirror=True)
         assert mirrored.build.mirror and not cls.build.mirror
+        tired = client.put_class("py-tired", [run], endurance="soldier")
+        assert (tired.build.endurance.critical_speed_mps, tired.build.endurance.reserve_m) == (3.5, 150.0)
+        assert not tired.build.endurance.HasField("recovery_tau_s") and not cls.build.HasField("endurance")
+        own = {"critical_speed_mps": 2.0, "reserve_m": 40.0, "recovery_tau_s": 30.0}
+        assert client.put_class("py-tired", [run], endurance=own).build.endurance.recovery_tau_s == 30.0
+        with pytest.raises(ValueError, match="no such preset"):
+            client.put_class("py-tired", [run], endurance="marathoner")
+        with pytest.raises(ValueError, match="missing reserve_m"):
+            client.put_class("py-tired", [run], endurance={"critical_speed_mps": 2.0})
+        with pytest.raises(motioncost.MotionCostError) as e:
+            client.put_class("py-tired", [run], endurance={**own, "reserve_m": 0.0})
+        assert (e.value.code.name, e.value.field) == ("INVALID_ARGUMENT", "class.build.endurance.reserve_m")
 
         starts, targets = np.zeros((2, 3)), np.array([[3.0, 0.0], [1e3, 0.0]])
         run_s = client.path_cost("py-test:run", starts, targets)

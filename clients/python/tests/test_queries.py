@@ -185,6 +185,16 @@ def test_reach_first_and_select(client):
     beside = client.reach_first(me, [fast], options=small)
     assert len(beside) < len(client.reach_first(me, [slow], options=small))
 
+    # A reserve goes with a speed (the server reads it from the motion),
+    # for the agent and for the options alike; out of [0, 1] it is refused.
+    with pytest.raises(ValueError, match="reserve needs speed"):
+        client.reach_first(motioncost.Actor("soldier:run", reserve=0.5), [slow], options=small)
+    with pytest.raises(ValueError, match="needs speed"):
+        client.select("soldier", (0.0, 0.0, 0.0), (6.0, 0.0), ["run"], options=small, reserve=0.5)
+    tired = motioncost.Actor("soldier:run", speed=3.0, speed_tol=5.0, reserve=2.0)
+    with pytest.raises(motioncost.MotionCostError) as e:
+        client.reach_first(tired, [slow], options=small)
+    assert e.value.field == "agent.current.reserve_fraction"
     s = client.select("soldier", (0.0, 0.0, 0.0), (6.0, 0.0), ["walk", "run"], options=small)
     assert s.best == "run" and s.seconds["run"] < s.seconds["walk"]
     with pytest.raises(motioncost.MotionCostError) as e:

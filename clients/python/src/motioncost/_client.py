@@ -351,14 +351,18 @@ class Client:
         threshold: float | None = None,
         arrival_spread: float | None = None,
         mirror: bool | None = None,
+        endurance: str | dict[str, float] | None = None,
     ) -> graphs_pb2.AgentClass:
         """Creates or changes agent class `name` (`motioncost client class
         put`): `clips` are clip ids, uploaded Clips or (clip, labels) pairs;
         `variants` maps a name to its edits, e.g. `{"wounded": ["no-run",
         "max-speed=1.6"]}`; `mirror=True` builds each clip with its left-right
-        mirror too (`--mirror`). Returns the class with its version."""
+        mirror too (`--mirror`); `endurance` makes the class tire: a preset
+        (`"soldier"`, `--endurance soldier`) or `{"critical_speed_mps": 3.5,
+        "reserve_m": 150.0}` with an optional `"recovery_tau_s"`. Returns the
+        class with its version."""
         request = _wire.put_class_request(
-            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror
+            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror, endurance
         )
         try:
             return self.stubs.graphs.PutClass(request, timeout=self.timeout_s, metadata=self.metadata)

@@ -115,6 +115,9 @@ class MapOptions:
     #: The agent's current turn rate, rad/s, left positive (with speed).
     turn_rate: float | None = None
     turn_tol: float = 0.35
+    #: What is left of the agent's reserve, 0 (spent) to 1 (fresh), for a
+    #: class that tires (with speed: the server reads it from the motion).
+    reserve: float = 1.0
 
     def __post_init__(self) -> None:
         # Zero means "the server's default" on the wire, so these two are
@@ -157,15 +160,22 @@ class MapOptions:
         if self.max_depth_frames is not None:
             m.max_depth_frames = self.max_depth_frames
         if self.speed is not None:
-            m.current.CopyFrom(motion_pb(self.speed, self.speed_tol, self.turn_rate, self.turn_tol))
+            m.current.CopyFrom(motion_pb(self.speed, self.speed_tol, self.turn_rate, self.turn_tol, self.reserve))
+        elif self.reserve != 1.0:
+            raise ValueError(f"reserve {self.reserve!r} needs speed: the server reads it from the current motion")
         if world is not None:
             m.world.CopyFrom(world)
         return m
 
 
-def motion_pb(speed: float, speed_tol: float, turn_rate: float | None, turn_tol: float) -> common_pb2.MotionState:
+def motion_pb(
+    speed: float, speed_tol: float, turn_rate: float | None, turn_tol: float, reserve: float = 1.0
+) -> common_pb2.MotionState:
     state = common_pb2.MotionState(
-        speed_mps=float(speed), speed_tolerance_mps=float(speed_tol), turn_tolerance_rad_s=float(turn_tol)
+        speed_mps=float(speed),
+        speed_tolerance_mps=float(speed_tol),
+        turn_tolerance_rad_s=float(turn_tol),
+        reserve_fraction=float(reserve),
     )
     if turn_rate is not None:
         state.turn_rate_rad_s = float(turn_rate)
@@ -217,7 +227,8 @@ def world_ref(world: WorldLike) -> common_pb2.WorldRef | None:
 class Actor:
     """An agent or opponent on the field: its model, its pose
     (x_m, y_m, heading_rad) and, optionally, how it moves now (speed in
-    m/s, turn rate in rad/s) so that its map starts from frames moving so.
+    m/s, turn rate in rad/s) so that its map starts from frames moving so,
+    and how much of its reserve is left (for a class that tires).
 
     Calls also take a `(model, pose)` tuple.
     """
@@ -228,15 +239,19 @@ class Actor:
     speed_tol: float = 0.3
     turn_rate: float | None = None
     turn_tol: float = 0.35
+    #: What is left of its reserve, 0 (spent) to 1 (fresh) (with speed).
+    reserve: float = 1.0
 
     def to_pb(self, what: str):
         from .v1 import queries_pb2
 
         actor = queries_pb2.Actor(model=as_model(self.model, f"{what}.model").to_pb(), pose=pose_pb(self.pose, f"{what}.pose"))
         if self.speed is not None:
-            actor.current.CopyFrom(motion_pb(self.speed, self.speed_tol, self.turn_rate, self.turn_tol))
+            actor.current.CopyFrom(motion_pb(self.speed, self.speed_tol, self.turn_rate, self.turn_tol, self.reserve))
         elif self.turn_rate is not None:
             raise ValueError(f"{what}: turn_rate needs speed")
+        elif self.reserve != 1.0:
+            raise ValueError(f"{what}: reserve needs speed")
         return actor
 
 

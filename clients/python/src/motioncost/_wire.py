@@ -12,7 +12,7 @@ reads; the tests check it against protobuf's own encoding.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -311,6 +311,13 @@ def upload_messages(header: clips_pb2.UploadHeader, path: Path) -> Iterator[clip
 
 # Classes ---------------------------------------------------------------
 
+#: The endurance presets `put_class(endurance=NAME)` takes, as the CLI's
+#: `--endurance NAME` (the library's `Endurance::preset`; a Rust test holds
+#: the two equal).
+ENDURANCE_PRESETS: dict[str, dict[str, float]] = {
+    "soldier": {"critical_speed_mps": 3.5, "reserve_m": 150.0},
+}
+
 
 def put_class_request(
     name: str,
@@ -322,10 +329,12 @@ def put_class_request(
     threshold: float | None,
     arrival_spread: float | None,
     mirror: bool | None = None,
+    endurance: str | Mapping[str, float] | None = None,
 ) -> graphs_pb2.PutClassRequest:
     """`clips` are clip ids, Clip messages, or (clip, labels) pairs;
     `variants` maps a name to edits as the CLI spells them
-    (`{"wounded": ["no-run", "max-speed=1.6"]}`)."""
+    (`{"wounded": ["no-run", "max-speed=1.6"]}`); `endurance` is a preset's
+    name or the settings by their field names."""
     cls = graphs_pb2.AgentClass(name=name)
     for i, clip in enumerate(clips):
         labels: list[str] = []
@@ -353,7 +362,26 @@ def put_class_request(
         cls.arrival_spread_s = arrival_spread
     if mirror is not None:
         cls.build.mirror = mirror
+    if endurance is not None:
+        cls.build.endurance.CopyFrom(_endurance(endurance))
     return graphs_pb2.PutClassRequest(**{"class": cls})
+
+
+def _endurance(endurance: str | Mapping[str, float]) -> graphs_pb2.Endurance:
+    """A preset by name, or `{"critical_speed_mps": …, "reserve_m": …}`
+    with an optional `recovery_tau_s`; the server checks the values."""
+    if isinstance(endurance, str):
+        if endurance not in ENDURANCE_PRESETS:
+            known = ", ".join(sorted(ENDURANCE_PRESETS))
+            raise ValueError(f"endurance {endurance!r}: no such preset (there is: {known})")
+        endurance = ENDURANCE_PRESETS[endurance]
+    fields = {"critical_speed_mps", "reserve_m", "recovery_tau_s"}
+    unknown = sorted(set(endurance) - fields)
+    missing = sorted({"critical_speed_mps", "reserve_m"} - set(endurance))
+    if unknown or missing:
+        wrong = "unknown " + ", ".join(unknown) if unknown else "missing " + ", ".join(missing)
+        raise ValueError(f"endurance: {wrong}; give critical_speed_mps, reserve_m and optionally recovery_tau_s")
+    return graphs_pb2.Endurance(**{k: float(v) for k, v in endurance.items() if v is not None})
 
 
 def _edit(text: str, variant: str) -> graphs_pb2.GraphEdit:

@@ -319,10 +319,11 @@ class Client:
         threshold: float | None = None,
         arrival_spread: float | None = None,
         mirror: bool | None = None,
+        endurance: str | dict[str, float] | None = None,
     ) -> graphs_pb2.AgentClass:
         """See `motioncost.Client.put_class`."""
         request = _wire.put_class_request(
-            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror
+            name, clips, variants, fps, window, threshold_percentile, threshold, arrival_spread, mirror, endurance
         )
         try:
             return await self.stubs.graphs.PutClass(request, timeout=self.timeout_s, metadata=self.metadata)
