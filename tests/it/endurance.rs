@@ -284,3 +284,71 @@ fn each_contestant_brings_its_reserve_to_its_map_request() {
     let reserves: Vec<f64> = plan.iter().map(|(_, r)| r.params.reserve_fraction).collect();
     assert_eq!(reserves, [0.25, 0.5, 0.0]);
 }
+
+/// A spent runner is slower than a fresh one, each ReachFirst actor by its
+/// own reserve: a soldier-endurance class of the bundled runs, the same
+/// situation with the agent fresh and spent.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_spent_agent_reaches_first_fewer_cells_or_later() {
+    let server = TestServer::start().await;
+    let channel = server.channel().await;
+    let runs: Vec<_> =
+        ["35", "36", "41"].iter().map(|t| sample(&format!("cmu-16/16_{t}.amc"))).collect();
+    let ids = crate::support::server::upload_amcs(&channel, &sample("cmu-16/16.asf"), &runs).await;
+    let mut class = crate::support::server::class("runner", &ids, vec![]);
+    class.build = tiring(Some(pb::Endurance {
+        critical_speed_mps: Endurance::SOLDIER.critical_speed_mps,
+        reserve_m: Endurance::SOLDIER.reserve_m,
+        recovery_tau_s: None,
+    }));
+    let mut graphs = GraphServiceClient::new(channel.clone());
+    graphs.put_class(pb::PutClassRequest { class: Some(class) }).await.expect("stored");
+    build_class(&channel, "runner").await;
+    let mut queries = QueryServiceClient::new(channel.clone());
+    let actor = |x_m: f64, reserve_fraction: f64| pb::Actor {
+        model: Some(pb::ModelRef {
+            class_name: "runner".into(),
+            variant: String::new(),
+            behavior: "run".into(),
+        }),
+        pose: Some(pb::Pose { x_m, y_m: 0.0, heading_rad: 0.0 }),
+        // Any frame starts it: only the reserve differs.
+        current: Some(pb::MotionState {
+            speed_mps: 0.0,
+            speed_tolerance_mps: Some(20.0),
+            reserve_fraction: Some(reserve_fraction),
+            ..Default::default()
+        }),
+        entity_id: String::new(),
+    };
+    let mut reached = Vec::new();
+    for reserve in [1.0, 0.0] {
+        // A fresh opponent 20 m behind: seconds late wherever the agent
+        // goes (so the cells the agent wins are the ones it reaches).
+        let request = pb::ReachFirstRequest {
+            agent: Some(actor(0.0, reserve)),
+            opponents: vec![actor(-20.0, 1.0)],
+            ..Default::default()
+        };
+        let mut answers = queries.reach_first(tokio_stream::iter([request])).await.unwrap();
+        let answer = answers.get_mut().message().await.expect("answered").expect("an answer");
+        let cells: std::collections::BTreeMap<(u32, u32), f64> =
+            answer.cells.iter().map(|c| ((c.col, c.row), c.self_s)).collect();
+        reached.push(cells);
+    }
+    let (fresh, spent) = (&reached[0], &reached[1]);
+    assert!(!fresh.is_empty(), "the fresh runner reaches cells");
+    for (cell, s) in spent {
+        let f =
+            fresh.get(cell).unwrap_or_else(|| panic!("{cell:?}: only the spent runner reaches it"));
+        assert!(*s >= f - 1e-3, "{cell:?}: spent {s} s, fresh {f} s");
+    }
+    let later = spent.iter().filter(|(cell, s)| **s > fresh[*cell] + 0.05).count();
+    assert!(
+        spent.len() < fresh.len() || later > 0,
+        "the spent runner is no slower: {} cells of {}, none later",
+        spent.len(),
+        fresh.len()
+    );
+    server.stop().await;
+}
