@@ -813,6 +813,7 @@ async fn store_round_trips() {
             window: 10,
             threshold: ThresholdSetting::Percentile(0.2),
             mirror: false,
+            endurance: None,
         },
         variants: vec![],
         arrival_spread_s: motioncost::costmap::reach::DEFAULT_SPREAD_S,
