@@ -22,6 +22,7 @@ mod crash;
 mod cross_format;
 mod dis;
 mod endurance;
+mod endurance_service;
 mod fk;
 mod fuzz_corpus;
 mod graph;
