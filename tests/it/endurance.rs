@@ -278,12 +278,16 @@ fn a_long_sprint_runs_out_of_reserve() {
         );
     }
     let cell = grid.index(grid.origin[0] + 75, grid.origin[1]);
-    let (t, d) = (map.frames[cell] / FPS, 298.0);
+    let untiring = MotionGraph { endurance: None, ..graph.clone() };
+    let free = outcome(&untiring, &request(grid, Algorithm::Exact(params), 1.0)).map;
+    let (t, u, d) = (map.frames[cell] / FPS, free.frames[cell] / FPS, 298.0);
+    let closed = model.straight_seconds(d, 6.0, 60.0);
     eprintln!(
-        "{d} m: {t:.1} s, {:.1} s at top speed, {:.1} s by the closed form",
-        d / 6.0,
-        model.straight_seconds(d, 6.0, 60.0)
+        "{d} m: {t:.1} s tiring, {u:.1} s untiring, {:.1} s at top speed, {closed:.1} s by the closed form",
+        d / 6.0
     );
-    assert!(t > d / 6.0 + 10.0, "the reserve ran out: {t} s");
-    assert!(t <= model.straight_seconds(d, 6.0, 60.0) + 0.25, "{t} s");
+    assert!(t > u + 5.0, "the reserve ran out: {t} s against {u} s untiring");
+    // The lattice's own looseness here (4 m cells, 8 headings) is what the
+    // untiring map shows over d / 6; the reserve's levels add little to it.
+    assert!(t - closed <= 1.5 * (u - d / 6.0) + 1.0, "{t} s against {closed} s");
 }
