@@ -116,6 +116,7 @@ pub fn block_candidates(
                 threshold: Threshold::Absolute(threshold),
                 block: params.block,
                 max_candidates: params.max_candidates,
+                index: params.index,
             },
             &scoped,
         )?;

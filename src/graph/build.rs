@@ -59,6 +59,10 @@ pub struct BuildParams {
     /// How the class tires; `None` never tires. It changes no edge, only
     /// what the maps let the edges do, and travels with the graph.
     pub endurance: Option<super::Endurance>,
+    /// Whether the distance pass finds its tiles through the profile
+    /// index ([`CandidateParams::index`](super::distance::CandidateParams::index)):
+    /// the same graph either way, off only to measure that.
+    pub index: bool,
 }
 
 impl Default for BuildParams {
@@ -74,6 +78,7 @@ impl Default for BuildParams {
             max_samples: 1 << 25,
             mirror: false,
             endurance: None,
+            index: true,
         }
     }
 }

@@ -22,7 +22,7 @@ use super::Windows;
 
 /// Relative margin on the bound for the rounding of the norms and of
 /// [`Windows::pair`] (both far below 1e-12 of `S`).
-const MARGIN: f64 = 1e-9;
+pub(super) const MARGIN: f64 = 1e-9;
 
 /// A run of windows: the range of each of their `2J` joint norms, of
 /// their two whole-window norms, and their largest moment.

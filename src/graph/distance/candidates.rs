@@ -1,5 +1,6 @@
-//! The all-pairs pass: every window pair of a [`Region`] gets its
-//! distance computed once (tiles, in parallel), but only transition
+//! The all-pairs pass: every window pair of a [`Region`] that no bound
+//! rules out gets its distance computed once (tiles, found through the
+//! index of `sparse` and computed in parallel), but only transition
 //! candidates are kept: local minima of `D` over the 3×3 neighbourhood
 //! `(a ± 1, b ± 1)`, at or below the threshold. Memory stays `O(N·WS·J +
 //! tiles·block² + candidates)`; the N×N matrix never exists.
@@ -16,6 +17,7 @@ use rayon::prelude::*;
 use super::bound::Span;
 use super::region::Region;
 use super::screen::Screen;
+use super::sparse::Reach;
 use super::tile::{Packed, Scratch};
 use super::{Alignment, DistanceError, Windows};
 use crate::control::{Control, Interrupted, Phase};
@@ -56,12 +58,17 @@ pub struct CandidateParams {
     /// whether it cut anything. A motion graph runs one pass per block of
     /// behavior groups, so the cap is per block there.
     pub max_candidates: usize,
+    /// Whether the pass finds the tiles worth computing through the
+    /// profile index (`sparse`) instead of visiting every tile. The
+    /// candidates are the same either way (the index only leaves out tiles
+    /// a rigorous bound rules out); off is for measuring that.
+    pub index: bool,
 }
 
 impl CandidateParams {
     #[must_use]
     pub fn new(threshold: Threshold) -> Self {
-        CandidateParams { threshold, block: DEFAULT_BLOCK, max_candidates: 1 << 20 }
+        CandidateParams { threshold, block: DEFAULT_BLOCK, max_candidates: 1 << 20, index: true }
     }
 }
 
@@ -320,8 +327,10 @@ impl Windows<'_> {
     }
 
     /// The tiled pass over `region`: every pair that survives the f32
-    /// screen against `threshold`, capped. Tiles the moment bound rules
-    /// out are counted, not computed.
+    /// screen against `threshold`, capped. Tiles the moment bound or the
+    /// profile index (`sparse`) rules out are counted, not computed; with
+    /// [`CandidateParams::index`] off, every tile is visited and only the
+    /// moment bound skips.
     fn screen_region(
         &self,
         region: &Region,
@@ -331,9 +340,6 @@ impl Windows<'_> {
         control: &Control,
     ) -> Result<Acc, Interrupted> {
         let tiling = region.tiling(params.block);
-        // Tiles left in each tile row: the one that finishes a row reports.
-        let left: Vec<AtomicU64> =
-            (0..tiling.rows()).map(|r| AtomicU64::new(tiling.in_row(r))).collect();
         let done = AtomicU64::new(0);
         let total = tiling.len().max(1) as f64;
         let cap = params.max_candidates;
@@ -342,26 +348,40 @@ impl Windows<'_> {
             region.row_tiles(params.block).map(|r| self.span_of(r)).collect();
         let col_spans: Vec<Span> =
             region.col_tiles(params.block).map(|c| self.span_of(c)).collect();
+        let reach = params.index.then(|| Reach::new(self, region, params.block, threshold));
+        let first_col = |row: usize| if region.rows == region.cols { row } else { 0 };
+        let col_tiles = region.cols.len().div_ceil(params.block.max(1));
         control.report(Phase::Distances, 0.0);
-        (0..tiling.len())
+        let mut acc = (0..tiling.rows())
             .into_par_iter()
-            .map(|t| tiling.get(t))
-            .try_fold(Acc::new, |mut acc, tile| {
-                control.check()?;
-                if row_spans[tile.row].may_reach(&col_spans[tile.col], threshold) {
-                    screen.tile(tile.rows.clone(), tile.cols.clone(), &mut acc);
-                    acc.bound(cap);
-                } else {
-                    let pairs = screen.allowed(tile.rows.clone(), &tile.cols);
-                    acc.evaluated += pairs;
-                    acc.skipped += pairs;
-                }
-                let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
-                if left[tile.row].fetch_sub(1, Ordering::Relaxed) == 1 {
+            .try_fold(
+                || (Acc::new(), Vec::new()),
+                |(mut acc, mut marks), row| {
+                    let cols = match &reach {
+                        Some(reach) => reach.cols(row, &mut marks),
+                        None => (first_col(row)..col_tiles).collect(),
+                    };
+                    for col in cols {
+                        control.check()?;
+                        if row_spans[row].may_reach(&col_spans[col], threshold) {
+                            let tile = tiling.at(row, col);
+                            screen.tile(tile.rows, tile.cols, &mut acc);
+                            acc.bound(cap);
+                        }
+                    }
+                    let finished =
+                        done.fetch_add(tiling.in_row(row), Ordering::Relaxed) + tiling.in_row(row);
                     control.report(Phase::Distances, finished as f64 / total);
-                }
-                Ok(acc)
-            })
-            .try_reduce(Acc::new, |x, y| Ok(x.merge(y, cap)))
+                    Ok((acc, marks))
+                },
+            )
+            .map(|r| r.map(|(acc, _)| acc))
+            .try_reduce(Acc::new, |x, y| Ok(x.merge(y, cap)))?;
+        // What the tiles computed is what they evaluated; the rest of the
+        // region's allowed pairs were ruled out by a bound.
+        let allowed = screen.allowed(region.rows.clone(), &region.cols);
+        acc.skipped = allowed - acc.evaluated;
+        acc.evaluated = allowed;
+        Ok(acc)
     }
 }

@@ -43,15 +43,22 @@
 //!   sample of pairs.
 //! - `bound`: a lower bound on `D` from each window's moments, which lets
 //!   the pass skip tiles no pair of which can be under the threshold.
+//! - `profile`: a pairwise tighter bound from each window's heights and
+//!   ground radii (neither moves under the alignment), projected to a few
+//!   principal directions.
+//! - `sparse`: the index over boxes of short runs in that projection,
+//!   which finds the tiles the pass computes without forming the others.
 //! - `screen`: the vectorised f32 screen of one tile.
 
 mod bound;
 mod candidates;
 mod exact;
 mod percentile;
+mod profile;
 mod refine;
 mod region;
 mod screen;
+mod sparse;
 mod tile;
 
 #[cfg(test)]

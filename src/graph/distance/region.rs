@@ -138,6 +138,12 @@ impl Tiling {
     pub fn get(&self, t: u64) -> Tile {
         let row = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
         let col = (t - self.starts[row]) as usize + if self.triangle { row } else { 0 };
+        self.at(row, col)
+    }
+
+    /// The `col`-th tile of tile row `row`, counting from the region's
+    /// first column tile (so `col ≥ row` in a triangle).
+    pub fn at(&self, row: usize, col: usize) -> Tile {
         let part = |r: &Range<usize>, i: usize| {
             let start = r.start + i * self.block;
             start..(start + self.block).min(r.end)

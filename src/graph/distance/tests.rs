@@ -264,7 +264,7 @@ fn brute_candidates(set: &Windows<'_>, threshold: f64) -> Vec<(usize, usize)> {
 }
 
 fn params(threshold: Threshold, block: usize) -> CandidateParams {
-    CandidateParams { threshold, block, max_candidates: 1 << 20 }
+    CandidateParams { threshold, block, max_candidates: 1 << 20, index: true }
 }
 
 #[test]
@@ -449,4 +449,104 @@ fn tiles_the_moment_bound_rules_out_are_skipped_and_nothing_is_lost() {
     let across = across.unwrap();
     assert_eq!(across.pairs_skipped, across.pairs_evaluated, "every cross tile is ruled out");
     assert!(across.pairs.is_empty());
+}
+
+/// The walker, and the same walker on a platform half a meter up: the
+/// moment bound cannot tell them apart (heights are centred on the mean of
+/// both, so each sits a quarter meter off it, with equal norms), the
+/// profile bound sees every height differ.
+fn walker_and_raised(lengths: &[usize], joints: usize) -> Data {
+    let mut data = walker_data(lengths, joints);
+    let raised: Vec<DVec3> =
+        data.positions.iter().map(|p| *p + DVec3::new(0.0, 0.5, 0.0)).collect();
+    data.positions.extend(raised);
+    let both: Vec<usize> = lengths.iter().chain(lengths).copied().collect();
+    data.clips = ranges(&both);
+    data
+}
+
+#[test]
+fn profile_bound_is_below_every_distance_and_at_least_the_moment_bound() {
+    for data in [walker_and_raised(&[80, 60], 7), random_data(9, &[50, 40], 5)] {
+        let set = data.windows(6);
+        let n = set.len();
+        let projection = set.projection(&[0..n]);
+        let points = set.project(&projection, 0..n);
+        let (mut profile, mut buf) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            set.profile_into(k, &mut buf);
+            profile.push(buf.clone());
+        }
+        for a in (0..n).step_by(3) {
+            for b in (0..n).step_by(4) {
+                let d = set.pair(a, b).distance;
+                let slack = 1e-12 * (set.moments[a] + set.moments[b]);
+                let full: f64 =
+                    profile[a].iter().zip(&profile[b]).map(|(x, y)| (x - y).powi(2)).sum();
+                let projected: f64 =
+                    points[a].iter().zip(&points[b]).map(|(x, y)| (x - y).powi(2)).sum();
+                assert!(full <= d + slack, "({a},{b}): profile {full} > {d}");
+                assert!(projected <= full + slack, "({a},{b}): projection {projected} > {full}");
+                let dims = 2 * set.joints();
+                let (na, nb) = (&set.norms[a * dims..][..dims], &set.norms[b * dims..][..dims]);
+                let norms: f64 = na.iter().zip(nb).map(|(x, y)| (x - y).powi(2)).sum();
+                assert!(norms <= full + slack, "({a},{b}): norms {norms} > profile {full}");
+            }
+        }
+        // ‖F‖² is the moment.
+        for k in (0..n).step_by(5) {
+            let s: f64 = profile[k].iter().map(|x| x * x).sum();
+            assert!(
+                (s - set.moments[k]).abs() <= 1e-9 * set.moments[k],
+                "{s} vs {}",
+                set.moments[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_index_skips_what_the_moment_bound_cannot_and_loses_nothing() {
+    let data = walker_and_raised(&[120, 100], 8);
+    let set = data.windows(8);
+    let threshold = 5.0;
+    let indexed = set.candidates(&params(Threshold::Absolute(threshold), 32)).unwrap();
+    let every = set
+        .candidates(&CandidateParams { index: false, ..params(Threshold::Absolute(threshold), 32) })
+        .unwrap();
+    let got: Vec<_> = indexed.pairs.iter().map(|c| (c.a, c.b)).collect();
+    assert!(got.len() > 10, "too few to mean anything: {}", got.len());
+    assert_eq!(got, brute_candidates(&set, threshold));
+    assert_eq!(indexed.pairs, every.pairs);
+    assert_eq!(indexed.pairs_evaluated, set.allowed_pairs());
+    assert_eq!(every.pairs_evaluated, set.allowed_pairs());
+    assert!(indexed.pairs_skipped > every.pairs_skipped, "{indexed:?} vs {every:?}");
+    // Across the two heights the moment bound skips nothing, the index all.
+    let region = Region::rectangle(0..set.len() / 2, set.len() / 2..set.len());
+    let across = |index: bool| {
+        let p = CandidateParams { index, ..params(Threshold::Absolute(threshold), 32) };
+        set.candidates_in(&region, &p, &Control::new()).unwrap()
+    };
+    let (with, without) = (across(true), across(false));
+    assert_eq!(without.pairs_skipped, 0);
+    assert_eq!(with.pairs_skipped, with.pairs_evaluated, "every cross tile is ruled out");
+    assert!(with.pairs.is_empty() && without.pairs.is_empty());
+}
+
+#[test]
+fn the_index_keeps_every_candidate_on_random_sets_and_any_block() {
+    let data = random_data(11, &[70, 40, 55], 3);
+    let set = data.windows(3);
+    let m = set.distance_matrix_f64();
+    let mut values: Vec<f64> = m.iter().copied().filter(|&d| d > 0.0).collect();
+    values.sort_by(f64::total_cmp);
+    // A low threshold, where the index has something to skip.
+    let threshold = values[values.len() / 50];
+    let expected = brute_candidates(&set, threshold);
+    assert!(!expected.is_empty());
+    for block in [1, 5, 16, 64] {
+        let found = set.candidates(&params(Threshold::Absolute(threshold), block)).unwrap();
+        let got: Vec<_> = found.pairs.iter().map(|c| (c.a, c.b)).collect();
+        assert_eq!(got, expected, "block {block}");
+    }
 }
