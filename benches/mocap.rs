@@ -1,24 +1,29 @@
 //! Mocap and graph benchmark: parse frames/s (BVH, AMC), FK frames/s,
-//! graph-build seconds end to end for the bundled sample set, and a build
-//! of one hour of capture at 30 Hz in a mixed class of ten behaviors (the
-//! subject-16 walks and runs, copied with rigid motions and ~1 mm of
-//! noise, among many near-static clips): seconds per phase, peak memory
-//! and the frames each behavior kept.
+//! graph-build seconds end to end for the bundled sample set, and builds
+//! at studio scale, a mixed class of ten behaviors at 30 Hz (the
+//! subject-16 walks and runs, each copy performed anew with its own bone
+//! lengths ±10% and tempo ±15%, turned, moved and with ~1 mm of joint
+//! noise, among many near-static clips): one hour through the distance
+//! pass's index and over every tile (recall and digests against it), and
+//! 3.6 hours through the index; seconds per phase, peak memory (from the
+//! start of each build), pairs computed against N²/2.
 //!
-//! Run: `cargo bench --bench mocap` (about two minutes on two cores).
+//! Run: `cargo bench --bench mocap` (several minutes on two cores).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
 
+use std::collections::BTreeSet;
 use std::hint::black_box;
 use std::time::Instant;
 
 use motioncost::Control;
+use motioncost::graph::EdgeKind;
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
 use motioncost::mocap::LengthUnit;
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::{Limits, amc, asf, bvh};
-use support::library::{Spec, library};
+use support::library::{Library, Spec, library};
 
 /// One hour of capture at 30 Hz: 108k windows, over half of them in
 /// short near-static clips, as in a studio's library.
@@ -27,16 +32,30 @@ const HOUR: Spec = Spec {
     standing_share: 0.55,
     standing_seconds: 4.0,
     joints: None,
+    perform: false,
     seed: 2004,
 };
 
-/// Builds the one-hour class and prints what it took and what it kept.
-fn hour_build() {
+/// A studio library of `windows` windows: the mixed one-hour class's
+/// shape, every locomotion copy performed anew (bones ±10%, tempo ±15%,
+/// 1 mm joint noise).
+fn studio(windows: usize) -> Spec {
+    Spec { windows, perform: true, ..HOUR }
+}
+
+/// What one build took and made.
+struct Built {
+    graph: motioncost::graph::MotionGraph,
+    report: BuildReport,
+    seconds: f64,
+    peak: String,
+}
+
+/// Builds `lib` once, the peak resident memory measured from here.
+fn timed_build(lib: &Library, index: bool) -> Built {
+    support::reset_peak_rss();
+    let params = BuildParams { class: "studio".into(), index, ..BuildParams::default() };
     let started = Instant::now();
-    let lib = library(&HOUR);
-    let make_s = started.elapsed().as_secs_f64();
-    let params = BuildParams { class: "studio".into(), ..BuildParams::default() };
-    let (started, cpu) = (Instant::now(), support::cpu_seconds());
     let (graph, report) = build(
         &lib.clips,
         lib.behaviors.clone(),
@@ -44,39 +63,105 @@ fn hour_build() {
         &Control::new(),
     )
     .expect("build");
-    let total = started.elapsed().as_secs_f64();
-    let cpu =
-        support::cpu_seconds().zip(cpu).map_or("unknown".into(), |(b, a)| format!("{:.1}", b - a));
+    let seconds = started.elapsed().as_secs_f64();
     let peak = support::peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
+    Built { graph, report, seconds, peak }
+}
+
+/// Pairs the blocks computed, and all pairs `N²/2` of the class.
+fn pairs(report: &BuildReport) -> (u64, f64) {
+    let computed = report.blocks.iter().map(|b| b.pairs - b.pairs_skipped).sum();
+    let n = report.windows as f64;
+    (computed, n * (n - 1.0) / 2.0)
+}
+
+fn print_build(label: &str, lib: &Library, built: &Built) {
+    let (computed, all) = pairs(&built.report);
     println!(
-        "graph build 1 h       {total:>9.3} s end to end, {cpu} s CPU  ({} clips, {} behaviors, {} windows, {} nodes, {} edges, {} transitions; made in {make_s:.1} s); peak RSS {peak}",
+        "{label:<22}{:>9.3} s end to end, peak RSS {}  ({} clips, {} windows, {} nodes, {} edges, {} transitions)",
+        built.seconds,
+        built.peak,
         lib.clips.len(),
-        lib.behaviors.len(),
-        report.windows,
-        graph.nodes.len(),
-        graph.edges.len(),
-        report.transitions_kept,
+        built.report.windows,
+        built.graph.nodes.len(),
+        built.graph.edges.len(),
+        built.report.transitions,
     );
-    println!("    phases: {}", stages(&report));
-    let capped: Vec<String> = report
-        .blocks
-        .iter()
-        .filter(|b| b.capped)
-        .map(|b| format!("{}×{}", report.groups[b.groups.0], report.groups[b.groups.1]))
-        .collect();
     println!(
-        "    {} blocks, {} hit the per-block cap of {} candidates: {}",
+        "    pairs computed {computed} of N²/2 = {all:.3e} ({:.2}%); phases: {}",
+        100.0 * computed as f64 / all,
+        stages(&built.report)
+    );
+}
+
+/// The transition edges of a graph, by the frames they join.
+fn transitions(graph: &motioncost::graph::MotionGraph) -> BTreeSet<(u32, u32, u32, u32)> {
+    let at = |n: u32| (graph.nodes[n as usize].clip, graph.nodes[n as usize].frame);
+    graph
+        .edges
+        .iter()
+        .filter(|e| matches!(e.kind, EdgeKind::Transition { .. }))
+        .map(|e| {
+            let ((a, f), (b, g)) = (at(e.from), at(e.to));
+            (a, f, b, g)
+        })
+        .collect()
+}
+
+/// The one-hour class through the index and exhaustively (every tile the
+/// moment bound cannot rule out), the 3.6-hour class through the index.
+fn studio_builds() {
+    let hour = library(&studio(HOUR.windows));
+    let indexed = timed_build(&hour, true);
+    print_build("studio 1 h, indexed", &hour, &indexed);
+    print_blocks(&indexed.report, BuildParams::default().max_candidates);
+    let every = timed_build(&hour, false);
+    print_build("studio 1 h, every tile", &hour, &every);
+    print_blocks(&every.report, BuildParams::default().max_candidates);
+    let (found, truth) = (transitions(&indexed.graph), transitions(&every.graph));
+    let recall = 100.0 * found.intersection(&truth).count() as f64 / truth.len().max(1) as f64;
+    println!(
+        "    recall against every tile: {recall:.3}% of {} transitions ({} extra); graph digests {}",
+        truth.len(),
+        found.difference(&truth).count(),
+        if indexed.graph.digest() == every.graph.digest() { "equal" } else { "DIFFER" },
+    );
+    drop((indexed, every, hour));
+    let long = library(&studio(HOUR.windows * 36 / 10));
+    let built = timed_build(&long, true);
+    print_build("studio 3.6 h, indexed", &long, &built);
+    print_blocks(&built.report, BuildParams::default().max_candidates);
+}
+
+/// The blocks that computed the most pairs, and the caps hit.
+fn print_blocks(report: &BuildReport, max_candidates: usize) {
+    let mut blocks: Vec<_> = report.blocks.iter().collect();
+    blocks.sort_by_key(|b| std::cmp::Reverse(b.pairs - b.pairs_skipped));
+    let name = |b: &motioncost::graph::blocks::BlockStats| {
+        format!("{}×{}", report.groups[b.groups.0], report.groups[b.groups.1])
+    };
+    let top: Vec<String> = blocks
+        .iter()
+        .take(5)
+        .map(|b| {
+            let share = 100.0 * (b.pairs - b.pairs_skipped) as f64 / b.pairs.max(1) as f64;
+            format!(
+                "{} {share:.0}% of {:.2e} ({:.1} + {:.1} s)",
+                name(b),
+                b.pairs as f64,
+                b.pass_s,
+                b.refine_s
+            )
+        })
+        .collect();
+    println!("    most pairs computed (share of the block's; pass + refine s): {}", top.join(", "));
+    let capped: Vec<String> = report.blocks.iter().filter(|b| b.capped).map(name).collect();
+    println!(
+        "    {} blocks, {} hit the per-block cap of {max_candidates} candidates: {}",
         report.blocks.len(),
         capped.len(),
-        params.max_candidates,
         if capped.is_empty() { "none".into() } else { capped.join(", ") }
     );
-    println!("    frames kept per behavior:");
-    for b in &report.coverage.behaviors {
-        let share = if b.frames == 0 { 0.0 } else { 100.0 * b.kept as f64 / b.frames as f64 };
-        println!("      {:<11} {:>7} of {:>7} ({share:.0}%)", b.name, b.kept, b.frames);
-    }
-    println!("    clips dropped entirely: {}", report.coverage.dropped_clips.len());
 }
 
 fn stages(report: &BuildReport) -> String {
@@ -171,5 +256,5 @@ fn main() {
             stages(&report)
         );
     }
-    hour_build();
+    studio_builds();
 }

@@ -24,6 +24,7 @@ fn studio() -> &'static Library {
             standing_share: 0.5,
             standing_seconds: 5.0,
             joints: Some(TWELVE_JOINTS),
+            perform: false,
             seed: 1,
         })
     })

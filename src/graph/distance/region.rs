@@ -108,8 +108,8 @@ impl Region {
     }
 }
 
-/// The tiles of a region, numbered row by row and each made from its
-/// number, so that a pass of many small tiles holds no list of them.
+/// The tiles of a region, row by row, each made from its place, so that a
+/// pass of many small tiles holds no list of them.
 pub(super) struct Tiling {
     region: Region,
     block: usize,
@@ -135,6 +135,7 @@ impl Tiling {
     }
 
     /// Tile number `t` (below [`len`](Self::len)).
+    #[cfg(test)]
     pub fn get(&self, t: u64) -> Tile {
         let row = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
         let col = (t - self.starts[row]) as usize + if self.triangle { row } else { 0 };

@@ -46,6 +46,10 @@ pub struct Spec {
     /// Keep only these CMU joints (fewer joints, a cheaper distance pass);
     /// all 31 when `None`.
     pub joints: Option<&'static [&'static str]>,
+    /// Whether every locomotion copy is performed anew ([`performed`]:
+    /// its own bone lengths and tempo) rather than the same capture
+    /// turned and moved.
+    pub perform: bool,
     pub seed: u64,
 }
 
@@ -92,16 +96,16 @@ pub fn library(spec: &Spec) -> Library {
     let load = |name: &str| -> Clip { sample_clip(&format!("cmu-16/{name}.amc")) };
     let mut behaviors: Vec<String> = LOCOMOTION.iter().map(|(b, _)| b.to_string()).collect();
     behaviors.extend(STANDING.iter().map(|b| b.to_string()));
-    let moving: Vec<(usize, String, Poses)> = LOCOMOTION
+    let sources: Vec<(usize, String, Clip)> = LOCOMOTION
         .iter()
         .enumerate()
         .flat_map(|(b, (_, names))| names.iter().map(move |n| (b, *n)))
-        .map(|(b, name)| {
-            (
-                b,
-                format!("{name}.amc"),
-                resample(&load(name).poses, FPS, usize::MAX).expect("resample"),
-            )
+        .map(|(b, name)| (b, format!("{name}.amc"), load(name)))
+        .collect();
+    let moving: Vec<(usize, String, Poses)> = sources
+        .iter()
+        .map(|(b, name, clip)| {
+            (*b, name.clone(), resample(&clip.poses, FPS, usize::MAX).expect("resample"))
         })
         .collect();
     let pose_source = load("16_15");
@@ -116,8 +120,12 @@ pub fn library(spec: &Spec) -> Library {
     let mut clips = Vec::new();
     let mut standing_made = 0;
     for copy in 0..copies {
-        for (b, name, poses) in &moving {
-            let moved = place(poses, &mut rng);
+        for ((b, name, poses), (_, _, source)) in moving.iter().zip(&sources) {
+            let moved = if spec.perform {
+                place(&performed(source, &mut rng), &mut rng)
+            } else {
+                place(poses, &mut rng)
+            };
             clips.push(graph_clip(format!("{name}#{copy}"), moved, *b, spec.joints));
         }
         for _ in 0..batch.min(standing_clips - standing_made) {
@@ -149,6 +157,31 @@ fn place(poses: &Poses, rng: &mut ChaCha8Rng) -> Poses {
     let mut out = poses.clone();
     out.positions = positions;
     out.trajectory.poses = poses.trajectory.poses.iter().map(|q| moved.compose(*q)).collect();
+    out
+}
+
+/// `clip` as another performer would give it: every bone `±10%` longer
+/// or shorter (one build for the performer, `±3%` more per bone), the
+/// root's travel scaled with the build, and the tempo `±15%` (the motion
+/// resampled faster or slower, then played at [`FPS`]).
+fn performed(clip: &Clip, rng: &mut ChaCha8Rng) -> Poses {
+    let build = rng.random_range(0.91..1.09);
+    let mut motion = clip.motion.clone();
+    for joint in motion.skeleton.joints.iter_mut().filter(|j| j.parent.is_some()) {
+        joint.offset *= build * rng.random_range(0.97..1.03);
+    }
+    let root: Vec<usize> = [Axis::X, Axis::Y, Axis::Z]
+        .iter()
+        .map(|&a| column(&motion, "root", Channel::Translation(a)))
+        .collect();
+    let width = motion.skeleton.channel_count();
+    for frame in motion.values.chunks_exact_mut(width) {
+        root.iter().for_each(|&c| frame[c] *= build);
+    }
+    let tempo = rng.random_range(0.85..1.15);
+    let poses = forward_kinematics(&motion, clip.meters_per_unit);
+    let mut out = resample(&poses, FPS * tempo, usize::MAX).expect("resample");
+    out.fps = FPS;
     out
 }
 

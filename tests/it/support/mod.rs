@@ -204,6 +204,13 @@ pub fn peak_rss_mib() -> Option<f64> {
     status_mib("self", "VmHWM")
 }
 
+/// Starts [`peak_rss_mib`] afresh from the memory resident now (Linux
+/// `clear_refs`), so that one phase's peak can be told from an earlier
+/// one's; does nothing where there is no such file.
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
 /// A memory figure (`VmRSS`, `VmHWM`, ...) of process `pid` (or `self`) in
 /// MiB, from `/proc/PID/status`; `None` where there is no such file.
 pub fn status_mib(pid: &str, field: &str) -> Option<f64> {
