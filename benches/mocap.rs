@@ -8,7 +8,8 @@
 //! 3.6 hours through the index; seconds per phase, peak memory (from the
 //! start of each build), pairs computed against N²/2.
 //!
-//! Run: `cargo bench --bench mocap` (several minutes on two cores).
+//! Run: `cargo bench --bench mocap` (several minutes on two cores;
+//! `MOCAP_BENCH=hour`: only the indexed one-hour build).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -115,6 +116,9 @@ fn studio_builds() {
     let indexed = timed_build(&hour, true);
     print_build("studio 1 h, indexed", &hour, &indexed);
     print_blocks(&indexed.report, BuildParams::default().max_candidates);
+    if std::env::var("MOCAP_BENCH").is_ok_and(|v| v == "hour") {
+        return;
+    }
     let every = timed_build(&hour, false);
     print_build("studio 1 h, every tile", &hour, &every);
     print_blocks(&every.report, BuildParams::default().max_candidates);

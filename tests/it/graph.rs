@@ -367,6 +367,7 @@ fn near_static_clips_cannot_starve_locomotion() {
         standing_share: 0.7,
         standing_seconds: 4.0,
         joints: None,
+        perform: false,
         seed: 3,
     });
     let params = BuildParams { max_candidates: 2000, ..BuildParams::default() };
@@ -442,4 +443,49 @@ fn the_report_says_what_pruning_kept_per_behavior_and_clip() {
     let dropped: Vec<&str> =
         coverage.clips.iter().filter(|c| c.kept == 0).map(|c| c.name.as_str()).collect();
     assert_eq!(coverage.dropped_clips, dropped);
+}
+
+/// The distance pass's index (`graph::distance::sparse`) leaves out only
+/// tiles a rigorous bound rules out: the graph is the one every tile
+/// gives, to the digest, on the bundled capture and on a mixed studio
+/// library of newly performed copies, while the index computes fewer
+/// pairs.
+#[test]
+fn the_distance_index_changes_no_graph() {
+    let exhaustive = BuildParams { index: false, ..BuildParams::default() };
+    let skipped = |r: &BuildReport| r.blocks.iter().map(|b| b.pairs_skipped).sum::<u64>();
+    let (indexed, with) = soldier(&MIXED, &BuildParams::default());
+    let (every, without) = soldier(&MIXED, &exhaustive);
+    assert_eq!(indexed.digest(), every.digest(), "bundled capture");
+    assert_eq!(with.transitions, without.transitions);
+    assert!(skipped(&with) >= skipped(&without));
+
+    let lib = library(&Spec {
+        windows: 8000,
+        standing_share: 0.5,
+        standing_seconds: 4.0,
+        joints: None,
+        perform: true,
+        seed: 7,
+    });
+    let run = |params: &BuildParams| {
+        let params = params.validate().expect("valid build params");
+        build(&lib.clips, lib.behaviors.clone(), &params, &Control::new()).expect("builds")
+    };
+    let ((indexed, with), (every, without)) = (run(&BuildParams::default()), run(&exhaustive));
+    assert!(with.transitions > 1000, "{} transitions", with.transitions);
+    assert_eq!(indexed.digest(), every.digest(), "mixed studio library");
+    assert_eq!(with.transitions, without.transitions);
+    assert!(
+        skipped(&with) > skipped(&without),
+        "the index skipped {} pairs, the moment bound alone {}",
+        skipped(&with),
+        skipped(&without)
+    );
+    for (a, b) in with.blocks.iter().zip(&without.blocks) {
+        assert_eq!(
+            (a.pairs, a.screened <= b.screened, a.candidates),
+            (b.pairs, true, b.candidates)
+        );
+    }
 }

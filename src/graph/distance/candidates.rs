@@ -356,9 +356,9 @@ impl Windows<'_> {
             .into_par_iter()
             .try_fold(
                 || (Acc::new(), Vec::new()),
-                |(mut acc, mut marks), row| {
+                |(mut acc, mut scratch), row| {
                     let cols = match &reach {
-                        Some(reach) => reach.cols(row, &mut marks),
+                        Some(reach) => reach.cols(row, &mut scratch),
                         None => (first_col(row)..col_tiles).collect(),
                     };
                     for col in cols {
@@ -372,7 +372,7 @@ impl Windows<'_> {
                     let finished =
                         done.fetch_add(tiling.in_row(row), Ordering::Relaxed) + tiling.in_row(row);
                     control.report(Phase::Distances, finished as f64 / total);
-                    Ok((acc, marks))
+                    Ok((acc, scratch))
                 },
             )
             .map(|r| r.map(|(acc, _)| acc))

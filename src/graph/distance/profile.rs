@@ -69,8 +69,17 @@ pub(super) struct Boxed {
 }
 
 impl Boxed {
-    const EMPTY: Boxed =
+    pub const EMPTY: Boxed =
         Boxed { lo: [f64::INFINITY; DIMS], hi: [f64::NEG_INFINITY; DIMS], moment: 0.0 };
+
+    /// The box of both.
+    pub fn union(&self, other: &Boxed) -> Boxed {
+        Boxed {
+            lo: std::array::from_fn(|d| self.lo[d].min(other.lo[d])),
+            hi: std::array::from_fn(|d| self.hi[d].max(other.hi[d])),
+            moment: self.moment.max(other.moment),
+        }
+    }
 
     /// `Σ gap²` over the dimensions: at most `‖q_a − q_b‖²`, so at most
     /// `D(a, b)`, for every `a` in one box and `b` in the other.

@@ -6,19 +6,21 @@
 //! what matters is whether some pair in it may be under the threshold.
 //! Consecutive windows share all but one frame, so a run of [`CHUNK`] of
 //! them has a small box, and a pair of boxes is tested once for its
-//! `CHUNK²` pairs. Why not boxes of whole tiles (as `bound` does with its
-//! norm ranges): a tile of locomotion spans several strides, and its box
-//! spans the whole gait.
+//! `CHUNK²` pairs. Why not boxes of whole tiles alone (as `bound` does
+//! with its norm ranges): a tile of locomotion spans several strides, and
+//! its box spans the whole gait; it is only the first, coarse test.
 //!
-//! The index is a sorted projection: the column runs sorted by the low
-//! end of their box on the first principal direction. The runs that may
-//! reach a row run lie in one slice of that order (their first coordinate
-//! within reach of the row run's, widened by the widest column box), found
-//! by two binary searches; only those are tested on every dimension, and
-//! no run outside the slice, no tile without a reachable run, and no pair
-//! of such a tile is ever formed. Exact: a tile is left out only when the
-//! box gap of every pair of runs in it, a lower bound on each pair's `D`
-//! (see `profile`), is over the threshold.
+//! The index is a sorted projection: the column tiles sorted by the low
+//! end of their box on the first principal direction. The tiles that may
+//! reach a row tile lie in one slice of that order (their first
+//! coordinate within reach of the row tile's, widened by the widest
+//! column box), found by two binary searches. Within the slice a tile
+//! pair's boxes are tested on every dimension, then the runs of each near
+//! the other's box, then those runs pairwise until one pair is near. No
+//! tile outside the slice and no pair of a tile left out is ever formed.
+//! Exact: a tile is left out only when the box gap of every pair of runs
+//! in it, a lower bound on each pair's `D` (see `profile`), is over the
+//! threshold.
 
 use std::ops::Range;
 
@@ -27,24 +29,32 @@ use super::bound::MARGIN;
 use super::profile::{Boxed, Point};
 use super::region::Region;
 
-/// Windows per run: well under a stride (about a second at 30 Hz), so a
-/// run's box is small; a tile of 256 windows holds 16 of them.
-pub(super) const CHUNK: usize = 16;
+/// Windows per run: a small part of a stride (a walk's is about 33 at
+/// 30 Hz, a run's 22), so a run's box is small.
+pub(super) const CHUNK: usize = 4;
+
+/// The runs of one tile, and their box.
+#[derive(Clone)]
+struct TileRuns {
+    tile: usize,
+    whole: Boxed,
+    runs: Vec<Boxed>,
+}
 
 /// The runs of one pass, indexed for [`Reach::cols`].
 pub(super) struct Reach {
     triangle: bool,
-    /// The boxes of each tile row's runs.
-    rows: Vec<Vec<Boxed>>,
-    /// The column runs' boxes and tile columns, by `lo[0]` ascending.
-    cols: Vec<(Boxed, usize)>,
+    /// The runs of each tile row.
+    rows: Vec<TileRuns>,
+    /// The runs of each column tile, by `whole.lo[0]` ascending.
+    cols: Vec<TileRuns>,
     /// Column tiles of the region.
     col_tiles: usize,
-    /// The largest `hi[0] − lo[0]` of a column box.
+    /// The largest `hi[0] − lo[0]` of a column tile's box.
     widest: f64,
     /// `√` of the threshold with the largest rounding margin: no column
-    /// run further than this from a row run on the first direction reaches
-    /// it.
+    /// tile further than this from a row tile on the first direction
+    /// reaches it.
     radius: f64,
     threshold: f64,
 }
@@ -68,7 +78,7 @@ impl Reach {
     /// The runs of `region` tiled by `block`, against `threshold`.
     ///
     /// # Complexity
-    /// `O(N · WS · J · DIMS)` for the profiles, then `O(N/CHUNK · log)`.
+    /// `O(N · WS · J · DIMS)` for the profiles, then `O(N/CHUNK)`.
     pub fn new(set: &Windows<'_>, region: &Region, block: usize, threshold: f64) -> Reach {
         let block = block.max(1);
         let triangle = region.rows == region.cols;
@@ -78,56 +88,67 @@ impl Reach {
             &[region.rows.clone(), region.cols.clone()]
         };
         let projection = set.projection(sides);
-        let boxes = |range: &Range<usize>| -> Vec<(Boxed, usize)> {
+        let tiles = |range: &Range<usize>| -> Vec<TileRuns> {
             let points: Vec<Point> = set.project(&projection, range.clone());
-            runs(range.clone(), block)
-                .into_iter()
-                .map(|(r, tile)| {
-                    let from = r.start - range.start;
-                    (set.boxed(r.clone(), &points[from..from + r.len()]), tile)
-                })
-                .collect()
+            let count = range.len().div_ceil(block);
+            let mut out: Vec<TileRuns> = (0..count)
+                .map(|tile| TileRuns { tile, whole: Boxed::EMPTY, runs: Vec::new() })
+                .collect();
+            for (r, tile) in runs(range.clone(), block) {
+                let from = r.start - range.start;
+                let b = set.boxed(r.clone(), &points[from..from + r.len()]);
+                out[tile].whole = out[tile].whole.union(&b);
+                out[tile].runs.push(b);
+            }
+            out
         };
-        let row_runs = boxes(&region.rows);
-        let mut cols = if triangle { row_runs.clone() } else { boxes(&region.cols) };
-        let mut rows = vec![Vec::new(); region.tile_rows(block)];
-        for (b, tile) in row_runs {
-            rows[tile].push(b);
-        }
-        cols.sort_by(|x, y| x.0.lo[0].total_cmp(&y.0.lo[0]).then(x.1.cmp(&y.1)));
-        let widest = cols.iter().map(|(b, _)| b.hi[0] - b.lo[0]).fold(0.0, f64::max);
-        let largest = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0, f64::max);
-        let moment = largest(&mut rows.iter().flatten().map(|b| b.moment))
-            + largest(&mut cols.iter().map(|(b, _)| b.moment));
-        let radius = (threshold + MARGIN * moment).max(0.0).sqrt();
+        let rows = tiles(&region.rows);
+        let mut cols = if triangle { rows.clone() } else { tiles(&region.cols) };
+        cols.sort_by(|x, y| x.whole.lo[0].total_cmp(&y.whole.lo[0]).then(x.tile.cmp(&y.tile)));
+        let widest = cols.iter().map(|t| t.whole.hi[0] - t.whole.lo[0]).fold(0.0, f64::max);
+        let largest = |v: &[TileRuns]| v.iter().map(|t| t.whole.moment).fold(0.0, f64::max);
+        let radius = (threshold + MARGIN * (largest(&rows) + largest(&cols))).max(0.0).sqrt();
         let col_tiles = region.cols.len().div_ceil(block);
         Reach { triangle, rows, cols, col_tiles, widest, radius, threshold }
     }
 
+    /// Whether the boxes `x` and `y` may hold a pair within the threshold.
+    fn near(&self, x: &Boxed, y: &Boxed) -> bool {
+        x.squared_gap(y) <= self.threshold + MARGIN * (x.moment + y.moment)
+    }
+
     /// The column tiles of tile row `row` that some pair of runs may
     /// reach, ascending (in a triangle, only those on or above the
-    /// diagonal). `marks` is scratch.
+    /// diagonal). `near_rows` is scratch.
     ///
     /// # Complexity
-    /// `O(runs in the row · (log + runs in its slices))`.
-    pub fn cols(&self, row: usize, marks: &mut Vec<bool>) -> Vec<usize> {
-        marks.clear();
-        marks.resize(self.col_tiles, false);
+    /// `O(log + Σ over the column tiles in the row's slice of the runs of
+    /// both tiles near the other's box, multiplied)`.
+    pub fn cols(&self, row: usize, near_rows: &mut Vec<Boxed>) -> Vec<usize> {
         let first = if self.triangle { row } else { 0 };
-        for r in &self.rows[row] {
-            let from =
-                self.cols.partition_point(|(c, _)| c.lo[0] < r.lo[0] - self.radius - self.widest);
-            let to = self.cols.partition_point(|(c, _)| c.lo[0] <= r.hi[0] + self.radius);
-            for (c, tile) in &self.cols[from..to.max(from)] {
-                if *tile >= first
-                    && !marks[*tile]
-                    && r.squared_gap(c) <= self.threshold + MARGIN * (r.moment + c.moment)
-                {
-                    marks[*tile] = true;
-                }
+        let r = &self.rows[row];
+        let lo = r.whole.lo[0] - self.radius - self.widest;
+        let from = self.cols.partition_point(|c| c.whole.lo[0] < lo);
+        let to = self.cols.partition_point(|c| c.whole.lo[0] <= r.whole.hi[0] + self.radius);
+        let mut out = Vec::new();
+        for c in self.cols[from..to.max(from)].iter().filter(|c| c.tile >= first) {
+            if !self.near(&r.whole, &c.whole) {
+                continue;
+            }
+            // Only runs near the other tile's box can be near its runs.
+            near_rows.clear();
+            near_rows.extend(r.runs.iter().filter(|x| self.near(x, &c.whole)).copied());
+            let reached = c
+                .runs
+                .iter()
+                .filter(|y| self.near(y, &r.whole))
+                .any(|y| near_rows.iter().any(|x| self.near(x, y)));
+            if reached {
+                out.push(c.tile);
             }
         }
-        (first..self.col_tiles).filter(|&t| marks[t]).collect()
+        out.sort_unstable();
+        out
     }
 }
 
