@@ -119,18 +119,22 @@ fn studio_builds() {
     if std::env::var("MOCAP_BENCH").is_ok_and(|v| v == "hour") {
         return;
     }
+    // Only what the comparison needs stays: the first graph would count
+    // in the second build's peak.
+    let (found, digest) = (transitions(&indexed.graph), indexed.graph.digest());
+    drop(indexed);
     let every = timed_build(&hour, false);
     print_build("studio 1 h, every tile", &hour, &every);
     print_blocks(&every.report, BuildParams::default().max_candidates);
-    let (found, truth) = (transitions(&indexed.graph), transitions(&every.graph));
+    let truth = transitions(&every.graph);
     let recall = 100.0 * found.intersection(&truth).count() as f64 / truth.len().max(1) as f64;
     println!(
         "    recall against every tile: {recall:.3}% of {} transitions ({} extra); graph digests {}",
         truth.len(),
         found.difference(&truth).count(),
-        if indexed.graph.digest() == every.graph.digest() { "equal" } else { "DIFFER" },
+        if digest == every.graph.digest() { "equal" } else { "DIFFER" },
     );
-    drop((indexed, every, hour));
+    drop((every, hour));
     let long = library(&studio(HOUR.windows * 36 / 10));
     let built = timed_build(&long, true);
     print_build("studio 3.6 h, indexed", &long, &built);

@@ -41,7 +41,8 @@ pub struct BlockStats {
     pub threshold: f64,
     /// Allowed pairs of the block.
     pub pairs: u64,
-    /// Of those, pairs the moment bound ruled out without computing them.
+    /// Of those, pairs the moment bound or the distance index ruled out
+    /// without computing them.
     pub pairs_skipped: u64,
     /// Pairs the f32 screen passed on to the f64 re-check.
     pub screened: usize,

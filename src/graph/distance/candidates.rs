@@ -103,8 +103,9 @@ pub struct Candidates {
     pub threshold: f64,
     /// Allowed pairs `a < b` of the region the pass decided on.
     pub pairs_evaluated: u64,
-    /// Of those, pairs in tiles where the moment bound (`bound`) ruled
-    /// out every pair, so the pass did not compute them.
+    /// Of those, pairs in tiles where the moment bound (`bound`) or the
+    /// profile index (`sparse`) ruled out every pair, so the pass did not
+    /// compute them.
     pub pairs_skipped: u64,
     /// Flops of the GEMMs the pass ran.
     pub gemm_flops: u64,
@@ -257,8 +258,11 @@ impl Windows<'_> {
     /// every few thousand re-checks.
     ///
     /// # Complexity
-    /// `O(P (WS + J))` time for the region's `P` pairs, in parallel over
-    /// tiles; memory `O(N·WS·J + threads·block² + max_candidates)`.
+    /// `O(P (WS + J))` time for the `P` pairs of the tiles no bound rules
+    /// out, in parallel over tile rows, plus the index (`sparse`):
+    /// `O(N·WS·J·8)` to project and box the windows, then per tile row its
+    /// slice of column tiles; memory `O(N·WS·J + threads·block² +
+    /// max_candidates)`, nothing of `N²`.
     ///
     /// # Errors
     /// [`DistanceError::Params`] for a zero block, a non-finite threshold,

@@ -168,9 +168,8 @@ impl Windows<'_> {
     pub(super) fn boxed(&self, windows: Range<usize>, points: &[Point]) -> Boxed {
         let mut b = Boxed::EMPTY;
         for (k, q) in windows.zip(points) {
-            for d in 0..DIMS {
-                b.lo[d] = b.lo[d].min(q[d]);
-                b.hi[d] = b.hi[d].max(q[d]);
+            for ((lo, hi), &v) in b.lo.iter_mut().zip(&mut b.hi).zip(q) {
+                (*lo, *hi) = (lo.min(v), hi.max(v));
             }
             b.moment = b.moment.max(self.moments[k]);
         }

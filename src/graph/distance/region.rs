@@ -104,7 +104,7 @@ impl Region {
             total += (if triangle { cols.saturating_sub(i) } else { cols }) as u64;
         }
         starts.push(total);
-        Tiling { region: self.clone(), block, triangle, starts }
+        Tiling { region: self.clone(), block, starts }
     }
 }
 
@@ -113,7 +113,6 @@ impl Region {
 pub(super) struct Tiling {
     region: Region,
     block: usize,
-    triangle: bool,
     /// The number of the first tile of each tile row, then the total.
     starts: Vec<u64>,
 }
@@ -138,7 +137,7 @@ impl Tiling {
     #[cfg(test)]
     pub fn get(&self, t: u64) -> Tile {
         let row = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
-        let col = (t - self.starts[row]) as usize + if self.triangle { row } else { 0 };
+        let col = (t - self.starts[row]) as usize + if self.region.is_triangle() { row } else { 0 };
         self.at(row, col)
     }
 

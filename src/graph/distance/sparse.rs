@@ -48,8 +48,6 @@ pub(super) struct Reach {
     rows: Vec<TileRuns>,
     /// The runs of each column tile, by `whole.lo[0]` ascending.
     cols: Vec<TileRuns>,
-    /// Column tiles of the region.
-    col_tiles: usize,
     /// The largest `hi[0] − lo[0]` of a column tile's box.
     widest: f64,
     /// `√` of the threshold with the largest rounding margin: no column
@@ -108,8 +106,7 @@ impl Reach {
         let widest = cols.iter().map(|t| t.whole.hi[0] - t.whole.lo[0]).fold(0.0, f64::max);
         let largest = |v: &[TileRuns]| v.iter().map(|t| t.whole.moment).fold(0.0, f64::max);
         let radius = (threshold + MARGIN * (largest(&rows) + largest(&cols))).max(0.0).sqrt();
-        let col_tiles = region.cols.len().div_ceil(block);
-        Reach { triangle, rows, cols, col_tiles, widest, radius, threshold }
+        Reach { triangle, rows, cols, widest, radius, threshold }
     }
 
     /// Whether the boxes `x` and `y` may hold a pair within the threshold.

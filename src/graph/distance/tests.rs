@@ -470,7 +470,7 @@ fn profile_bound_is_below_every_distance_and_at_least_the_moment_bound() {
     for data in [walker_and_raised(&[80, 60], 7), random_data(9, &[50, 40], 5)] {
         let set = data.windows(6);
         let n = set.len();
-        let projection = set.projection(&[0..n]);
+        let projection = set.projection(std::slice::from_ref(&(0..n)));
         let points = set.project(&projection, 0..n);
         let (mut profile, mut buf) = (Vec::new(), Vec::new());
         for k in 0..n {
