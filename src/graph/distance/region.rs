@@ -104,16 +104,15 @@ impl Region {
             total += (if triangle { cols.saturating_sub(i) } else { cols }) as u64;
         }
         starts.push(total);
-        Tiling { region: self.clone(), block, triangle, starts }
+        Tiling { region: self.clone(), block, starts }
     }
 }
 
-/// The tiles of a region, numbered row by row and each made from its
-/// number, so that a pass of many small tiles holds no list of them.
+/// The tiles of a region, row by row, each made from its place, so that a
+/// pass of many small tiles holds no list of them.
 pub(super) struct Tiling {
     region: Region,
     block: usize,
-    triangle: bool,
     /// The number of the first tile of each tile row, then the total.
     starts: Vec<u64>,
 }
@@ -135,9 +134,16 @@ impl Tiling {
     }
 
     /// Tile number `t` (below [`len`](Self::len)).
+    #[cfg(test)]
     pub fn get(&self, t: u64) -> Tile {
         let row = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
-        let col = (t - self.starts[row]) as usize + if self.triangle { row } else { 0 };
+        let col = (t - self.starts[row]) as usize + if self.region.is_triangle() { row } else { 0 };
+        self.at(row, col)
+    }
+
+    /// The `col`-th tile of tile row `row`, counting from the region's
+    /// first column tile (so `col ≥ row` in a triangle).
+    pub fn at(&self, row: usize, col: usize) -> Tile {
         let part = |r: &Range<usize>, i: usize| {
             let start = r.start + i * self.block;
             start..(start + self.block).min(r.end)
