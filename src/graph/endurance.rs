@@ -31,7 +31,10 @@
 //! arrival kept is the cheaper. Measured on the bundled runs (paper grid)
 //! and a 400 m map of 4 m cells, 8, 32 and 255 levels give mean costs
 //! within 0.06% of each other, and 255 levels expand up to 2.9 times the
-//! states that 32 do (32 levels: 1.0–1.4 times the untiring search's).
+//! states that 32 do. With 32, the search expands 1.0–1.3 times the
+//! untiring search's states on the paper's grid, and up to 16 times on
+//! 400 m maps where the reserve runs out and refills (a state is expanded
+//! again each time a slower way brings it a higher level).
 
 use serde::{Deserialize, Serialize};
 
