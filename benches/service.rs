@@ -26,7 +26,8 @@
 //!   for 1-3 replicas, and a store miss on redb against PostgreSQL.
 //!
 //! Run: `cargo bench --bench service` (release profile). About two minutes;
-//! `SERVICE_BENCH=world` stops after the two world figures.
+//! `SERVICE_BENCH=world` stops after the two world figures; `flood` runs
+//! only the flood figure.
 
 #[path = "service/replicas.rs"]
 mod replicas;
@@ -98,6 +99,11 @@ fn bench_options() -> motioncost::service::Options {
 }
 
 async fn bench() {
+    if std::env::var("SERVICE_BENCH").is_ok_and(|v| v == "flood") {
+        let mut rows = Vec::new();
+        flood_row(&mut rows).await;
+        return print_table(&rows);
+    }
     let server = TestServer::start_empty(&bench_options()).await;
     let channel = server.channel().await;
     let started = Instant::now();
@@ -208,6 +214,15 @@ async fn bench() {
     drop(channel);
     server.stop().await;
 
+    flood_row(&mut rows).await;
+    replicas::figures(&mut rows).await;
+    print_table(&rows);
+
+    store_round_trips().await;
+}
+
+/// The flood figure, on a server of its own.
+async fn flood_row(rows: &mut Vec<Row>) {
     let (alone, median, worst, flood_s) = second_caller_under_flood().await;
     let ratio = worst / alone;
     rows.push(Row {
@@ -222,11 +237,6 @@ async fn bench() {
              issue 19 measured 9.9 s (0.1 s alone)"
         ),
     });
-
-    replicas::figures(&mut rows).await;
-    print_table(&rows);
-
-    store_round_trips().await;
 }
 
 struct Row {
