@@ -42,12 +42,12 @@ fn clip(frames: u32, labels: u64, pose: impl Fn(f64) -> GroundPose) -> Edge {
     }
 }
 
-fn straight(frames: u32, meters: f64, labels: u64) -> Edge {
+pub(crate) fn straight(frames: u32, meters: f64, labels: u64) -> Edge {
     clip(frames, labels, move |u| GroundPose::new(u * meters, 0.0, 0.0))
 }
 
 /// A turn through `angle` (counter-clockwise positive) on a circle.
-fn arc(frames: u32, radius: f64, angle: f64, labels: u64) -> Edge {
+pub(crate) fn arc(frames: u32, radius: f64, angle: f64, labels: u64) -> Edge {
     clip(frames, labels, move |u| {
         let phi = u * angle;
         GroundPose::new(radius * phi.abs().sin(), radius * (1.0 - phi.cos()) * angle.signum(), phi)

@@ -13,7 +13,7 @@ use motioncost::costmap::{
 };
 use motioncost::digest::Digest;
 use motioncost::graph::build::{BuildParams, build, prepare};
-use motioncost::graph::{ClipInfo, Edge, EdgeKind, Endurance, GroundPose, MotionGraph, Node};
+use motioncost::graph::{ClipInfo, Edge, Endurance, MotionGraph, Node};
 use motioncost::mocap::LengthUnit;
 
 use crate::support::sample;
@@ -22,21 +22,7 @@ const FPS: f64 = 30.0;
 
 /// A straight edge at `speed` m/s for `frames` frames, labelled `run`.
 fn straight(speed: f64, frames: u32) -> Edge {
-    let step = speed / FPS;
-    let path: Vec<GroundPose> =
-        (0..=frames).map(|i| GroundPose::new(f64::from(i) * step, 0.0, 0.0)).collect();
-    Edge {
-        id: 0,
-        from: 0,
-        to: 0,
-        kind: EdgeKind::Clip,
-        frames,
-        delta: path[frames as usize],
-        path,
-        max_speed: speed,
-        turn_rate: 0.0,
-        labels: 1,
-    }
+    crate::costmap::straight(frames, speed * f64::from(frames) / FPS, 1)
 }
 
 /// One node, a sprint at `top` and a jog at `jog`, a third of a second
@@ -247,16 +233,8 @@ fn a_long_sprint_runs_out_of_reserve() {
     let model = Endurance { critical_speed_mps: 4.0, reserve_m: 60.0, recovery_tau_s: None };
     let mut graph = sprinter(6.0, 4.0, model);
     graph.edges = vec![straight(6.0, 45), straight(4.0, 45)];
-    for turn in [-0.5, 0.5] {
-        let path: Vec<GroundPose> = (0..=45)
-            .map(|i| {
-                let phi = turn * f64::from(i) / 45.0;
-                let r = 4.5 / turn.abs();
-                GroundPose::new(r * phi.abs().sin(), r * (1.0 - phi.cos()) * turn.signum(), phi)
-            })
-            .collect();
-        graph.edges.push(Edge { delta: path[45], path, ..straight(3.0, 45) });
-    }
+    // Turns of 0.5 rad either way on a circle of 9 m: 4.5 m in 1.5 s.
+    graph.edges.extend([-0.5, 0.5].map(|turn| crate::costmap::arc(45, 9.0, turn, 1)));
     for (i, e) in graph.edges.iter_mut().enumerate() {
         e.id = i as u32;
     }

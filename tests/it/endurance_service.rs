@@ -10,10 +10,9 @@ use std::time::Duration;
 use tonic::Code;
 
 use crate::client::{client, json, motioncost, s};
-use crate::support::server::{TestServer, build as build_class, field_of, upload_bytes};
+use crate::support::server::{TestServer, build as build_class, field_of, upload_walk_bvh};
 use crate::support::{sample, walker};
 use motioncost::graph::Endurance;
-use motioncost::mocap::bvh;
 use motioncost::service::pb;
 use pb::graph_service_client::GraphServiceClient;
 use pb::query_service_client::QueryServiceClient;
@@ -22,18 +21,7 @@ use pb::query_service_client::QueryServiceClient;
 async fn walk_ids(channel: &tonic::transport::Channel) -> Vec<String> {
     let mut ids = Vec::new();
     for (name, turn) in [("straight.bvh", 0.0), ("left.bvh", 90.0)] {
-        let mut bytes = Vec::new();
-        bvh::write(&walker(1.4, 4.0, 60.0, turn), &mut bytes).expect("BVH writes");
-        let header = pb::UploadHeader {
-            name: name.into(),
-            format: pb::ClipFormat::Bvh as i32,
-            unit: "meters".into(),
-            labels: vec!["walk".into()],
-            accept_implausible: true,
-            ..Default::default()
-        };
-        let uploaded = upload_bytes(channel, header, &bytes).await.expect("uploads");
-        ids.push(uploaded.clip.expect("a clip").id);
+        ids.push(upload_walk_bvh(channel, &walker(1.4, 4.0, 60.0, turn), name).await);
     }
     ids
 }

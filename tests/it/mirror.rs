@@ -12,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::support::rig::{Export, amc_as_bvh, export};
-use crate::support::server::{TestServer, build as build_class, field_of, upload_bytes};
+use crate::support::server::{TestServer, build as build_class, field_of, upload_walk_bvh};
 use crate::support::{sample, sample_clip, walker};
 use motioncost::Control;
 use motioncost::costmap::{
@@ -332,22 +332,8 @@ async fn mirror_over_grpc_travels_with_the_class_and_refuses_an_unpairable_rig()
     use pb::graph_service_client::GraphServiceClient;
     let server = TestServer::start().await;
     let channel = server.channel().await;
-    let upload = |motion: Motion, name: &str| {
-        let mut bytes = Vec::new();
-        bvh::write(&motion, &mut bytes).expect("BVH writes");
-        let header = pb::UploadHeader {
-            name: name.into(),
-            format: pb::ClipFormat::Bvh as i32,
-            unit: "meters".into(),
-            labels: vec!["walk".into()],
-            accept_implausible: true,
-            ..Default::default()
-        };
-        let channel = channel.clone();
-        async move { upload_bytes(&channel, header, &bytes).await.expect("uploads").clip.unwrap().id }
-    };
-    let left = upload(walker(1.4, 4.0, 60.0, 90.0), "left.bvh").await;
-    let straight = upload(walker(1.4, 4.0, 60.0, 0.0), "straight.bvh").await;
+    let left = upload_walk_bvh(&channel, &walker(1.4, 4.0, 60.0, 90.0), "left.bvh").await;
+    let straight = upload_walk_bvh(&channel, &walker(1.4, 4.0, 60.0, 0.0), "straight.bvh").await;
     let mut graphs = GraphServiceClient::new(channel.clone());
     let mut class = crate::support::server::class("walker", &[left.clone(), straight], vec![]);
     class.build = Some(pb::BuildSettings { mirror: Some(true), ..Default::default() });
@@ -365,7 +351,7 @@ async fn mirror_over_grpc_travels_with_the_class_and_refuses_an_unpairable_rig()
 
     let mut odd = walker(1.4, 4.0, 60.0, 0.0);
     odd.skeleton.joints[1].name = "lthigh".into(); // was lhip
-    let odd = upload(odd, "odd.bvh").await;
+    let odd = upload_walk_bvh(&channel, &odd, "odd.bvh").await;
     let mut class = crate::support::server::class("odd", &[odd], vec![]);
     class.build = Some(pb::BuildSettings { mirror: Some(true), ..Default::default() });
     graphs.put_class(pb::PutClassRequest { class: Some(class) }).await.expect("class stored");

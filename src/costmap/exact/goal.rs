@@ -47,7 +47,7 @@ use std::time::Instant;
 use foldhash::fast::FixedState;
 
 use super::ExactParams;
-use super::index::Key;
+use super::index::{Key, closing};
 use super::lattice::Lattice;
 use super::search::Player;
 use crate::control::{Control, Interrupted};
@@ -165,7 +165,7 @@ struct Search<'a> {
     best: f64,
     queue: BinaryHeap<Reverse<Pending>>,
     /// Each expanded state's closing level (see the index's
-    /// `Layout::closing`): 1 for an agent that never tires.
+    /// `closing`): 1 for an agent that never tires.
     closed: HashMap<Key, u8, FixedState>,
     queued: u64,
     truncated: bool,
@@ -192,7 +192,7 @@ impl Search<'_> {
 
     /// What closing a state with `reserve` keeps of it.
     fn closing(&self, reserve: f32) -> u8 {
-        self.u.endurance.map_or(1, |e| e.level(reserve) + 1)
+        closing(self.u.endurance.as_ref(), reserve)
     }
 
     /// Queues an arrival, unless the full search would drop it, its state

@@ -112,6 +112,15 @@ pub(super) struct Layout {
     tiring: Option<Endurance>,
 }
 
+/// What a state closed with `reserve` keeps, for an agent that tires as
+/// `tiring` says: its reserve's level, plus one (0 is a state never
+/// expanded); always 1 for an agent that never tires. Every search over
+/// the states closes them so.
+#[inline]
+pub(super) fn closing(tiring: Option<&Endurance>, reserve: f32) -> u8 {
+    tiring.map_or(1, |e| e.level(reserve) + 1)
+}
+
 /// Pages are at most 2¹¹ cells a side, so a state's bit in its page fits
 /// 32 bits.
 const MAX_PAGE_SHIFT: u32 = 11;
@@ -146,11 +155,9 @@ impl Layout {
         Self { tiring: endurance, ..self }
     }
 
-    /// What a state closed with `reserve` keeps: its level, plus one (0
-    /// is a state never expanded). Always 1 for an agent that never tires.
     #[inline]
     fn closing(&self, reserve: f32) -> u8 {
-        self.tiring.map_or(1, |e| e.level(reserve) + 1)
+        closing(self.tiring.as_ref(), reserve)
     }
 
     /// States of one page.
@@ -343,7 +350,7 @@ struct Partition {
     /// closed (expanded).
     bits: Vec<u64>,
     /// For an agent that tires, each page's states' levels as closed
-    /// ([`Layout::closing`]; 0 while open), a byte a state; else empty.
+    /// ([`closing`]; 0 while open), a byte a state; else empty.
     levels: Vec<u8>,
     /// Dial's bucket queue on a ring: costs are whole frames and every
     /// arrival lies at most one edge's frames past the level being
@@ -488,7 +495,7 @@ impl Partition {
     }
 
     /// Whether the state at queued bit `bit` is closed to an arrival with
-    /// `reserve` (see [`Layout::closing`]).
+    /// `reserve` (see [`closing`]).
     #[inline]
     fn closed(&self, layout: &Layout, bit: u64, reserve: f32) -> bool {
         if layout.tiring.is_some() {

@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use foldhash::fast::FixedState;
 
+use super::index::closing;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::Control;
 use crate::costmap::grid::CostMap;
@@ -226,7 +227,7 @@ impl Search<'_> {
 
     /// What closing a state with `reserve` keeps of it.
     fn closing(&self, reserve: f32) -> u8 {
-        self.u.endurance.map_or(1, |e| e.level(reserve) + 1)
+        closing(self.u.endurance.as_ref(), reserve)
     }
 
     /// Records an arrival at `node` with `pose` and `reserve` after

@@ -208,6 +208,27 @@ pub async fn upload_bytes(
     client.upload(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
 }
 
+/// Uploads `motion` as a BVH clip in meters named `name`, labelled `walk`
+/// (plausible or not: synthetic walkers are what it is for); its id.
+pub async fn upload_walk_bvh(
+    channel: &Channel,
+    motion: &motioncost::mocap::Motion,
+    name: &str,
+) -> String {
+    let mut bytes = Vec::new();
+    motioncost::mocap::bvh::write(motion, &mut bytes).expect("BVH writes");
+    let header = pb::UploadHeader {
+        name: name.into(),
+        format: pb::ClipFormat::Bvh as i32,
+        unit: "meters".into(),
+        labels: vec!["walk".into()],
+        accept_implausible: true,
+        ..Default::default()
+    };
+    let uploaded = upload_bytes(channel, header, &bytes).await.expect("uploads");
+    uploaded.clip.expect("a clip").id
+}
+
 /// An upload's messages: `header`, then `bytes` in 64 KiB chunks.
 pub fn upload_messages(header: pb::UploadHeader, bytes: &[u8]) -> Vec<pb::UploadRequest> {
     use pb::upload_request::Part;
