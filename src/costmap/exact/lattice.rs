@@ -63,7 +63,7 @@ impl Lattice {
 /// `v.floor() as i32` (saturating, NaN to 0) without a libm call, which
 /// the baseline x86-64 target needs for `floor`.
 #[inline]
-fn floor_i32(v: f64) -> i32 {
+pub(super) fn floor_i32(v: f64) -> i32 {
     let t = v as i64;
     let floor = t.saturating_sub(i64::from(v < t as f64));
     floor.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32

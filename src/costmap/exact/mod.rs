@@ -90,6 +90,7 @@ mod lattice;
 #[cfg(test)]
 mod reference;
 mod search;
+mod settled;
 #[cfg(test)]
 mod tests;
 

@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::index::{Arrival, Entry, Index, Layout, PARTITIONS};
 use super::lattice::Lattice;
+use super::settled::Settled;
 use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
@@ -58,12 +59,18 @@ impl Marks {
         }
     }
 
+    /// Cell `i`'s cost so far.
+    #[inline]
+    fn cost(&self, i: usize) -> f64 {
+        f64::from_bits(self.cells[i].load(Ordering::Relaxed))
+    }
+
     fn unreached(&self) -> usize {
         self.unreached.load(Ordering::Relaxed)
     }
 
     fn max(&self) -> f64 {
-        self.cells.iter().map(|c| f64::from_bits(c.load(Ordering::Relaxed))).fold(0.0, f64::max)
+        (0..self.cells.len()).map(|i| self.cost(i)).fold(0.0, f64::max)
     }
 
     fn into_map(self, mut map: CostMap) -> CostMap {
@@ -117,6 +124,12 @@ impl Player {
 /// the map.
 struct Ctx<'a> {
     u: &'a Unroll,
+    /// Whether tracing an edge does nothing but mark cells (nothing can
+    /// stop a walk), so that an edge among settled cells need not be
+    /// traced ([`Settled`]).
+    marks_only: bool,
+    /// Each edge's radius: the farthest its root gets from its start.
+    radius: Vec<f64>,
     lattice: Lattice,
     layout: Layout,
     player: Player,
@@ -182,10 +195,12 @@ impl Ctx<'_> {
         Ok(())
     }
 
-    /// Expands `states`, some of the level `cost`'s.
+    /// Expands `states`, some of the level `cost`'s, tracing no edge that
+    /// stays among `settled` cells.
     fn expand(
         &self,
         index: &Index,
+        settled: &Settled,
         cost: u32,
         states: &[Entry],
         out: &mut Gathered,
@@ -202,7 +217,10 @@ impl Ctx<'_> {
                 let e = &self.u.edges[ei as usize];
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
-                if self.play(e, 0, take, &pose, cost) && take == e.frames {
+                let traced = self.marks_only
+                    && settled.covers(pose.x, pose.y, self.radius[ei as usize])
+                    || self.play(e, 0, take, &pose, cost);
+                if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
                 }
             }
@@ -320,8 +338,24 @@ pub(super) fn run(
         )
     })?;
     let mut index = Index::new(layout, longest, u.memory_bytes);
-    let ctx =
-        Ctx { u, lattice, layout, player: Player::new(), marks: Marks::new(&map), depth, control };
+    let radius = (u.edges.iter())
+        .map(|e| {
+            let path = &u.points[e.start..=e.start + e.frames as usize];
+            path.iter().map(|q| q[0].hypot(q[1])).fold(0.0, f64::max)
+        })
+        .collect();
+    let ctx = Ctx {
+        u,
+        marks_only: u.env.is_none(),
+        radius,
+        lattice,
+        layout,
+        player: Player::new(),
+        marks: Marks::new(&map),
+        depth,
+        control,
+    };
+    let mut settled = Settled::new(&u.grid());
     let mut pool: Vec<Gathered> = Vec::new();
     let mut level: Vec<Entry> = Vec::new();
     let mut memory = 0usize;
@@ -356,6 +390,10 @@ pub(super) fn run(
         if ctx.marks.unreached() == 0 {
             max_cost = ctx.marks.max();
         }
+        // Every frame of this level costs at least `cost + 1`.
+        if ctx.marks_only && !settled.all() {
+            settled.update(f64::from(cost) + 1.0, |i| ctx.marks.cost(i));
+        }
         // Every frame still to be played costs at least `cost + 1`.
         if f64::from(cost) + 1.0 > max_cost {
             break;
@@ -369,8 +407,10 @@ pub(super) fn run(
         let tasks = level.len().div_ceil(chunk);
         lists(&mut pool, tasks);
         let index_ref = &index;
-        let expand =
-            |(states, out): (&[Entry], &mut Gathered)| ctx.expand(index_ref, cost, states, out);
+        let settled = &settled;
+        let expand = |(states, out): (&[Entry], &mut Gathered)| {
+            ctx.expand(index_ref, settled, cost, states, out)
+        };
         let outcome = if tasks > 1 {
             (level.par_chunks(chunk).zip(pool[..tasks].par_iter_mut()))
                 .map(expand)
