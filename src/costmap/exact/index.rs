@@ -201,9 +201,8 @@ impl Layout {
 
 /// Bytes the estimate charges per queued entry: three entries' worth, its
 /// own, the spare room of a bucket that grew by doubling, and its share
-/// of the level's arrivals gathered before they are queued (and of the
-/// level's copy for expansion), so that what the search holds stays
-/// within its budget.
+/// of the level's arrivals gathered before they are queued, so that what
+/// the search holds stays within its budget.
 const ENTRY_BYTES: usize = 3 * size_of::<Entry>();
 
 /// The index: the page layout and its parts.
@@ -224,15 +223,9 @@ impl Index {
     /// Applies arrivals gathered by tasks over consecutive states (each
     /// task's lists by part: every part takes its own in task order, so
     /// that which new states a full budget drops does not depend on the
-    /// split), then takes the states to expand at `next` into `level`:
-    /// part by part, each part's by state.
-    pub(super) fn settle(
-        &mut self,
-        gathered: &[Vec<Vec<Arrival>>],
-        next: u32,
-        parallel: bool,
-        level: &mut Vec<Entry>,
-    ) {
+    /// split), then takes the states to expand at `next` (see
+    /// [`level`](Self::level)).
+    pub(super) fn settle(&mut self, gathered: &[Vec<Vec<Arrival>>], next: u32, parallel: bool) {
         let layout = &self.layout;
         let settle = |(p, part): (usize, &mut Partition)| {
             for task in gathered {
@@ -254,10 +247,18 @@ impl Index {
         } else {
             self.parts.iter_mut().enumerate().for_each(settle);
         }
-        level.clear();
-        for part in &self.parts {
-            level.extend_from_slice(&part.taken);
-        }
+    }
+
+    /// The states taken by the last [`settle`](Self::settle), part by
+    /// part, each part's by state, in slices of at most `chunk` states
+    /// (none empty).
+    pub(super) fn level(&self, chunk: usize) -> impl Iterator<Item = &[Entry]> {
+        self.parts.iter().flat_map(move |p| p.taken.chunks(chunk.max(1)))
+    }
+
+    /// States in [`level`](Self::level).
+    pub(super) fn level_len(&self) -> usize {
+        self.parts.iter().map(|p| p.taken.len()).sum()
     }
 
     /// Whether the state at `bit` of page `page` (as [`Layout::place`]
@@ -612,9 +613,8 @@ mod tests {
             let entry = Entry { x: f64::from(id), node: key.node, bit, ..Entry::default() };
             lists[page as usize % PARTITIONS].push(Arrival { entry, cost, page });
         }
-        let mut level = Vec::new();
-        index.settle(&[lists], next, false, &mut level);
-        level.iter().map(|e| e.x as u32).collect()
+        index.settle(&[lists], next, false);
+        index.level(usize::MAX).flatten().map(|e| e.x as u32).collect()
     }
 
     #[test]

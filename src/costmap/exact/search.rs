@@ -357,7 +357,6 @@ pub(super) fn run(
     };
     let mut settled = Settled::new(&u.grid());
     let mut pool: Vec<Gathered> = Vec::new();
-    let mut level: Vec<Entry> = Vec::new();
     let mut memory = 0usize;
     let mut expansions = 0u64;
     let mut interrupted = control.check().err();
@@ -372,19 +371,20 @@ pub(super) fn run(
             .map(|(t, out)| ctx.seed(index_ref, t * CHUNK_STARTS, out))
             .find_any(Result::is_err)
             .and_then(Result::err);
-        index.settle(&pool[..tasks], cost, tasks > 1, &mut level);
+        index.settle(&pool[..tasks], cost, tasks > 1);
     }
     seeding.update(1.0);
 
     let mut searching = control.phase(Phase::Search);
     let mut max_cost = f64::INFINITY;
     while interrupted.is_none() {
-        if level.is_empty() {
+        let states = index.level_len();
+        if states == 0 {
             if index.queued() == 0 {
                 break;
             }
             cost += 1;
-            index.settle(&[], cost, false, &mut level);
+            index.settle(&[], cost, false);
             continue;
         }
         if ctx.marks.unreached() == 0 {
@@ -399,37 +399,40 @@ pub(super) fn run(
             break;
         }
         // A state expanded is a unit of work: the level is paid for first.
-        if let Err(why) = control.spend(level.len() as u64) {
+        if let Err(why) = control.spend(states as u64) {
             interrupted = Some(why);
             break;
         }
-        let chunk = level.len().div_ceil(threads).max(MIN_CHUNK);
-        let tasks = level.len().div_ceil(chunk);
-        lists(&mut pool, tasks);
-        let index_ref = &index;
-        let settled = &settled;
-        let expand = |(states, out): (&[Entry], &mut Gathered)| {
+        // The level is expanded where the index holds it, part by part in
+        // order, so its arrivals are gathered in the same order whatever
+        // the split.
+        let (index_ref, settled) = (&index, &settled);
+        let expand = |(states, out): (&&[Entry], &mut Gathered)| {
             ctx.expand(index_ref, settled, cost, states, out)
         };
-        let outcome = if tasks > 1 {
-            (level.par_chunks(chunk).zip(pool[..tasks].par_iter_mut()))
+        let (tasks, outcome) = if states > MIN_CHUNK {
+            let chunk = states.div_ceil(threads).max(MIN_CHUNK);
+            let chunks: Vec<&[Entry]> = index.level(chunk).collect();
+            lists(&mut pool, chunks.len());
+            let outcome = (chunks.par_iter().zip(&mut pool[..chunks.len()]))
                 .map(expand)
                 .find_any(Result::is_err)
-                .and_then(Result::err)
+                .and_then(Result::err);
+            (chunks.len(), outcome)
         } else {
-            expand((&level[..], &mut pool[0])).err()
+            lists(&mut pool, 1);
+            let out = &mut pool[0];
+            (1, index.level(states).try_for_each(|part| expand((&part, out))).err())
         };
         if let Some(why) = outcome {
             interrupted = Some(why);
             break;
         }
-        expansions += level.len() as u64;
+        expansions += states as u64;
         let arrivals: usize = pool[..tasks].iter().flatten().map(Vec::len).sum();
         cost += 1;
-        index.settle(&pool[..tasks], cost, arrivals >= MIN_CHUNK, &mut level);
-        let held = index.memory_bytes()
-            + gathered_bytes(&pool)
-            + level.capacity() * std::mem::size_of::<Entry>();
+        index.settle(&pool[..tasks], cost, arrivals >= MIN_CHUNK);
+        let held = index.memory_bytes() + gathered_bytes(&pool);
         memory = memory.max(held);
         searching.update(f64::from(cost) / f64::from(depth.max(1)));
     }
