@@ -69,11 +69,17 @@ const TARGET_P99_MS: f64 = 1.0;
 const TARGET_MAP_MS: f64 = 2.0;
 const TARGET_UPLOAD_MB_S: f64 = 50.0;
 const TARGET_BUILD_RATIO: f64 = 2.0;
-/// Heavy reach-first contests the flooding caller keeps in the air, as
-/// in issue 19's measurement.
-const FLOOD_CONTESTS: usize = 3;
+/// Heavy reach-first contests the flooding caller keeps in the air: more
+/// than issue 19's three, so that its one running map has others behind
+/// it however long the measurement takes.
+const FLOOD_CONTESTS: usize = 4;
+/// Their field, meters of 1 m cells.
+const FLOOD_FIELD_M: u32 = 30;
+/// Seconds the flood runs before the first timed map: a search's first
+/// levels are narrow and leave cores idle.
+const FLOOD_WARMUP_S: f64 = 2.0;
 /// Small maps timed alone, then again under the flood.
-const SMALL_MAPS: usize = 5;
+const SMALL_MAPS: usize = 15;
 const TARGET_FLOOD_RATIO: f64 = 3.0;
 /// PutWorld calls timed, each of a raster with one more wall.
 const WORLD_PUTS: usize = 5;
@@ -223,18 +229,24 @@ async fn bench() {
 
 /// The flood figure, on a server of its own.
 async fn flood_row(rows: &mut Vec<Row>) {
-    let (alone, median, worst, flood_s) = second_caller_under_flood().await;
-    let ratio = worst / alone;
+    let f = second_caller_under_flood().await;
+    let (median_ratio, worst_ratio) = (f.median / f.alone, f.worst / f.alone);
     rows.push(Row {
         figure: "a second caller's new small map while another floods".into(),
-        value: format!("{worst:.3} s worst ({ratio:.1}× alone)"),
-        target: "≤ 3× its time alone".into(),
-        met: ratio <= TARGET_FLOOD_RATIO,
+        value: format!(
+            "{:.3} s median ({median_ratio:.1}× alone), {:.3} s worst ({worst_ratio:.1}×)",
+            f.median, f.worst
+        ),
+        target: "≤ 3× its time alone (median and worst)".into(),
+        met: worst_ratio <= TARGET_FLOOD_RATIO,
         notes: format!(
-            "alone {alone:.3} s (median), flooded median {median:.3} s, of {SMALL_MAPS} new \
-             11×11 exact run maps each; the flood: {FLOOD_CONTESTS} reach-first contests on 30 m \
-             of 1 m cells, both maps conditioned on motion, {flood_s:.1} s in the air when cut; \
-             issue 19 measured 9.9 s (0.1 s alone)"
+            "alone {:.3} s (median), of {SMALL_MAPS} new 11×11 exact run maps each; flooded, the \
+             server computed each in {:.3} s (median; the rest is waiting and the round trip); \
+             the flood: {FLOOD_CONTESTS} reach-first contests on {FLOOD_FIELD_M} m of 1 m cells, \
+             both maps conditioned on motion, {FLOOD_WARMUP_S} s in the air before the first \
+             timed map and {:.1} s when cut, the process using {:.2} cores while the flooded \
+             maps ran ({:.2} alone); issue 19 measured 9.9 s (0.1 s alone)",
+            f.alone, f.computed, f.flood_s, f.flood_cores, f.alone_cores
         ),
     });
 }
@@ -701,7 +713,7 @@ fn heavy_contest(i: usize) -> pb::ReachFirstRequest {
         action_time_s: 0.5,
         margin_s: 0.2,
         options: Some(pb::MapOptions {
-            grid: Some(pb::Grid { size_m: 30.0, cells: 30 }),
+            grid: Some(pb::Grid { size_m: f64::from(FLOOD_FIELD_M), cells: FLOOD_FIELD_M }),
             algorithm: Some(pb::map_options::Algorithm::Exact(pb::Exact::default())),
             ..Default::default()
         }),
@@ -710,24 +722,42 @@ fn heavy_contest(i: usize) -> pb::ReachFirstRequest {
 }
 
 /// The second caller's small map `i`, timed from the call to the map.
-async fn timed_small_map(callers: &mut TwoCallers, i: usize) -> Duration {
+async fn timed_small_map(callers: &mut TwoCallers, i: usize) -> (Duration, pb::CostMap) {
     let started = Instant::now();
     let map = callers.second.map(small_map(i)).await.expect("the second caller's map");
     assert!(!map.cached, "a new map");
-    started.elapsed()
+    (started.elapsed(), map)
 }
 
-/// Seconds of the second caller's small maps: their median alone, then
-/// their median and their worst while the first caller's
-/// [`FLOOD_CONTESTS`] heavy contests are in the air (the worst is the one
-/// that waits longest for a thread), and how long the flood was in the
-/// air before it was cut.
-async fn second_caller_under_flood() -> (f64, f64, f64, f64) {
+/// The flood figure's parts, seconds but for the cores.
+struct Flooded {
+    /// The second caller's small maps alone, median.
+    alone: f64,
+    /// The same under the flood, median and worst.
+    median: f64,
+    worst: f64,
+    /// The server's own time computing each flooded map, median.
+    computed: f64,
+    /// How long the flood was in the air when cut.
+    flood_s: f64,
+    /// CPU seconds the process used per second while the small maps ran,
+    /// alone and under the flood: a flood that keeps both cores busy shows
+    /// about 2 on 2 cores (less when other work shares the machine).
+    alone_cores: f64,
+    flood_cores: f64,
+}
+
+/// The second caller's small maps alone, then again while the first
+/// caller's [`FLOOD_CONTESTS`] heavy contests are in the air (past their
+/// first [`FLOOD_WARMUP_S`] seconds, whose searches are still narrow).
+async fn second_caller_under_flood() -> Flooded {
     let mut callers = TwoCallers::start(|_| {}).await;
-    let mut alone = Vec::with_capacity(SMALL_MAPS);
+    let (mut alone, mut flooded, mut computed) = (Vec::new(), Vec::new(), Vec::new());
+    let mut cores = Cores::start();
     for i in 0..SMALL_MAPS {
-        alone.push(timed_small_map(&mut callers, i).await);
+        alone.push(timed_small_map(&mut callers, i).await.0);
     }
+    let alone_cores = cores.since();
     let flood: Vec<_> = (0..FLOOD_CONTESTS)
         .map(|i| {
             let mut queries = callers.first.queries.clone();
@@ -739,14 +769,17 @@ async fn second_caller_under_flood() -> (f64, f64, f64, f64) {
         })
         .collect();
     let flooding = Instant::now();
-    // Flooding once the first caller's maps are being computed.
     while callers.server.engine().stats().await.maps_in_flight == 0 {
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let mut flooded = Vec::with_capacity(SMALL_MAPS);
+    tokio::time::sleep(Duration::from_secs_f64(FLOOD_WARMUP_S)).await;
+    cores = Cores::start();
     for i in SMALL_MAPS..2 * SMALL_MAPS {
-        flooded.push(timed_small_map(&mut callers, i).await);
+        let (took, map) = timed_small_map(&mut callers, i).await;
+        flooded.push(took);
+        computed.push(Duration::from_secs_f64(map.stats.map_or(0.0, |s| s.compute_s)));
     }
+    let flood_cores = cores.since();
     let flood_s = flooding.elapsed().as_secs_f64();
     for contest in &flood {
         assert!(!contest.is_finished(), "the flood lasted the measurement");
@@ -758,7 +791,32 @@ async fn second_caller_under_flood() -> (f64, f64, f64, f64) {
     }
     callers.server.stop().await;
     let quantile = |samples: &mut Vec<Duration>, q| percentile_ms(samples, q) / 1e3;
-    (quantile(&mut alone, 0.5), quantile(&mut flooded, 0.5), quantile(&mut flooded, 1.0), flood_s)
+    Flooded {
+        alone: quantile(&mut alone, 0.5),
+        median: quantile(&mut flooded, 0.5),
+        worst: quantile(&mut flooded, 1.0),
+        computed: quantile(&mut computed, 0.5),
+        flood_s,
+        alone_cores,
+        flood_cores,
+    }
+}
+
+/// CPU seconds the process uses per wall second from a start.
+struct Cores {
+    cpu: f64,
+    wall: Instant,
+}
+
+impl Cores {
+    fn start() -> Self {
+        Self { cpu: support::cpu_seconds().unwrap_or(0.0), wall: Instant::now() }
+    }
+
+    fn since(&self) -> f64 {
+        let cpu = support::cpu_seconds().unwrap_or(0.0) - self.cpu;
+        cpu / self.wall.elapsed().as_secs_f64()
+    }
 }
 
 /// The store alone, per backend: p50 and p99 over [`CALLS`] calls each of

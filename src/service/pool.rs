@@ -16,10 +16,23 @@
 //!   least running, and of those to the one whose work started least
 //!   recently, so callers take turns. Each caller's own work runs in the
 //!   order it came.
+//!
+//! A thread's work spreads across the cores (the exact search's levels,
+//! the distance pass's tiles, Monte Carlo's batches) on a rayon pool of
+//! that thread's own, as many rayon threads as the global pool has, made
+//! when the thread first runs work. On one rayon pool shared by all, a
+//! heavy map's tasks hold every rayon thread, and a newcomer's small map
+//! waits at each of its levels until one of them finishes; on pools of
+//! their own, the newcomer's tasks start at once and the two maps' threads
+//! share the cores as the operating system shares them, so the newcomer
+//! gets its share of the machine instead of the gaps the heavy map leaves.
+//! Each piece of work sees as many rayon threads as it would on the global
+//! pool, so its results are the same. Idle rayon threads only cost memory
+//! (their stacks): at most `threads` times the global pool's threads.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 
 use tokio::sync::Notify;
 
@@ -38,6 +51,9 @@ struct Inner {
     per_caller: usize,
     /// Threads one caller's work may run on at once.
     share: usize,
+    /// Each thread's rayon pool, by thread; `None` when it could not be
+    /// made (its work then uses the global pool).
+    cores: Vec<OnceLock<Option<rayon::ThreadPool>>>,
     state: Mutex<State>,
     /// Notified whenever a thread frees or the waiting line changes:
     /// waiters look again whether their turn has come.
@@ -47,16 +63,31 @@ struct Inner {
     started: AtomicU64,
 }
 
-#[derive(Default)]
 struct State {
     admitted: usize,
     running: usize,
+    /// Threads no work holds, by index into [`Inner::cores`].
+    free: Vec<usize>,
     /// Callers holding places; one holding none is forgotten.
     callers: HashMap<CallerId, Load>,
     /// Admitted work waiting for a thread, by arrival.
     waiting: BTreeMap<u64, CallerId>,
     arrivals: u64,
     starts: u64,
+}
+
+impl State {
+    fn new(threads: usize) -> Self {
+        Self {
+            admitted: 0,
+            running: 0,
+            free: (0..threads).rev().collect(),
+            callers: HashMap::new(),
+            waiting: BTreeMap::new(),
+            arrivals: 0,
+            starts: 0,
+        }
+    }
 }
 
 #[derive(Default)]
@@ -79,6 +110,8 @@ pub struct Admission {
 struct Thread {
     pool: Arc<Inner>,
     caller: CallerId,
+    /// Which thread, for its rayon pool.
+    index: usize,
 }
 
 /// Work in the waiting line; leaves it when it gets its thread or its
@@ -98,7 +131,8 @@ impl Pool {
             queue_depth,
             per_caller: per_caller.max(1),
             share: if threads > 1 { threads - 1 } else { 1 },
-            state: Mutex::default(),
+            cores: (0..threads).map(|_| OnceLock::new()).collect(),
+            state: Mutex::new(State::new(threads)),
             changed: Notify::new(),
             rejected: AtomicU64::default(),
             refused_per_caller: AtomicU64::default(),
@@ -153,8 +187,8 @@ impl Pool {
         let thread = self.inner.thread_for(&admission.caller).await;
         self.inner.started.fetch_add(1, Ordering::Relaxed);
         tokio::task::spawn_blocking(move || {
-            let _held = (thread, admission);
-            work()
+            let _held = admission;
+            thread.run(work)
         })
         .await
         .map_err(joined)?
@@ -197,6 +231,23 @@ impl Inner {
         self.state.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
+    /// Thread `index`'s rayon pool, made the first time it is asked for;
+    /// `None` if the operating system would not start its threads.
+    fn cores(&self, index: usize) -> Option<&rayon::ThreadPool> {
+        let made = self.cores[index].get_or_init(|| {
+            // Called off any rayon pool, so this is the global pool's size.
+            let threads = rayon::current_num_threads();
+            let built = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(move |i| format!("work-{index}-rayon-{i}"))
+                .build();
+            built
+                .inspect_err(|e| tracing::warn!(cause = %e, index, "no rayon pool of its own"))
+                .ok()
+        });
+        made.as_ref()
+    }
+
     /// Waits in line until the pool gives `caller`'s work a thread.
     async fn thread_for(self: &Arc<Self>, caller: &CallerId) -> Thread {
         let arrival = {
@@ -213,20 +264,24 @@ impl Inner {
             let changed = self.changed.notified();
             tokio::pin!(changed);
             changed.as_mut().enable();
-            if self.take(arrival) {
-                return Thread { pool: Arc::clone(self), caller: caller.clone() };
+            if let Some(index) = self.take(arrival) {
+                return Thread { pool: Arc::clone(self), caller: caller.clone(), index };
             }
             changed.await;
         }
     }
 
-    /// Gives work `arrival` a thread if its turn has come.
-    fn take(&self, arrival: u64) -> bool {
+    /// Gives work `arrival` a thread, its index, if its turn has come.
+    fn take(&self, arrival: u64) -> Option<usize> {
         let mut state = self.lock();
         if self.next_to_run(&state) != Some(arrival) {
-            return false;
+            return None;
         }
-        let Some(caller) = state.waiting.remove(&arrival) else { return false };
+        let index = state.free.pop()?;
+        let Some(caller) = state.waiting.remove(&arrival) else {
+            state.free.push(index);
+            return None;
+        };
         state.running += 1;
         state.starts += 1;
         let start = state.starts;
@@ -236,7 +291,7 @@ impl Inner {
         drop(state);
         // A thread may still be free for the next in line.
         self.changed.notify_waiters();
-        true
+        Some(index)
     }
 
     /// The waiting work whose turn it is, if a thread is free: of callers
@@ -256,20 +311,21 @@ impl Inner {
             .map(|(arrival, _)| arrival)
     }
 
-    /// Lets go of one of `caller`'s places (and of its thread, if it ran).
-    fn release(&self, caller: &CallerId, place: bool, thread: bool) {
+    /// Lets go of one of `caller`'s places, or of thread `index` it ran on.
+    fn release(&self, caller: &CallerId, place: bool, thread: Option<usize>) {
         let mut state = self.lock();
         state.admitted -= usize::from(place);
-        state.running -= usize::from(thread);
+        state.running -= usize::from(thread.is_some());
+        state.free.extend(thread);
         if let Some(load) = state.callers.get_mut(caller) {
             load.admitted -= usize::from(place);
-            load.running -= usize::from(thread);
+            load.running -= usize::from(thread.is_some());
             if load.admitted == 0 {
                 state.callers.remove(caller);
             }
         }
         drop(state);
-        if thread {
+        if thread.is_some() {
             self.changed.notify_waiters();
         }
     }
@@ -277,13 +333,24 @@ impl Inner {
 
 impl Drop for Admission {
     fn drop(&mut self) {
-        self.pool.release(&self.caller, true, false);
+        self.pool.release(&self.caller, true, None);
+    }
+}
+
+impl Thread {
+    /// Runs `work` on this thread, its parallel parts on the thread's own
+    /// rayon pool (or the global one, if that could not be made).
+    fn run<T: Send>(&self, work: impl FnOnce() -> T + Send) -> T {
+        match self.pool.cores(self.index) {
+            Some(cores) => cores.install(work),
+            None => work(),
+        }
     }
 }
 
 impl Drop for Thread {
     fn drop(&mut self) {
-        self.pool.release(&self.caller, false, true);
+        self.pool.release(&self.caller, false, Some(self.index));
     }
 }
 
@@ -316,7 +383,7 @@ pub fn joined(e: tokio::task::JoinError) -> ServiceError {
 
 #[cfg(test)]
 mod tests {
-    use std::sync::atomic::AtomicBool;
+    use std::sync::atomic::{AtomicBool, AtomicUsize};
     use std::time::Duration;
 
     use super::*;
@@ -420,6 +487,52 @@ mod tests {
         assert_eq!(*order.lock().unwrap(), ["newcomer's first", "flooder's second"]);
         other.store(true, Ordering::SeqCst);
         b1.await.unwrap().unwrap();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_newcomers_parallel_work_is_not_held_behind_anothers_rayon_tasks() {
+        use rayon::prelude::*;
+        let pool = Pool::new(2, 8, 8);
+        let (holding, done, gave_up) = (
+            Arc::new(AtomicUsize::new(0)),
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(AtomicBool::new(false)),
+        );
+        // The flooder's work holds every rayon thread it can reach until
+        // the newcomer's parallel work is done. Were the two on one rayon
+        // pool, the newcomer's would wait for the flooder's, which gives
+        // up after a minute so that the test fails rather than hangs.
+        let flooder = {
+            let (holding, done, gave_up) =
+                (Arc::clone(&holding), Arc::clone(&done), Arc::clone(&gave_up));
+            spawn(&pool, peer(1), move || {
+                rayon::broadcast(|_| {
+                    holding.fetch_add(1, Ordering::SeqCst);
+                    let until = std::time::Instant::now() + Duration::from_secs(60);
+                    while !done.load(Ordering::SeqCst) {
+                        if std::time::Instant::now() > until {
+                            gave_up.store(true, Ordering::SeqCst);
+                            return;
+                        }
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                });
+                Ok(())
+            })
+        };
+        while holding.load(Ordering::SeqCst) < rayon::current_num_threads() {
+            tokio::task::yield_now().await;
+        }
+        let sum = pool.run(&peer(2), || Ok((1..=1000u64).into_par_iter().sum::<u64>())).await;
+        assert_eq!(sum.unwrap(), 500_500);
+        assert_eq!(
+            rayon::current_num_threads(),
+            pool.run(&peer(2), || Ok(rayon::current_num_threads())).await.unwrap(),
+            "as many rayon threads as the global pool"
+        );
+        done.store(true, Ordering::SeqCst);
+        flooder.await.unwrap().unwrap();
+        assert!(!gave_up.load(Ordering::SeqCst), "the newcomer's work waited for the flooder's");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

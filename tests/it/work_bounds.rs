@@ -137,12 +137,17 @@ async fn a_second_caller_is_served_while_the_first_floods() {
         assert!(message.contains(&format!("already has {per_caller}")), "{message}");
     }
 
+    // The second caller's map, exact and so spread over the cores like the
+    // flood's, is answered while the flood's first map still runs: neither
+    // a thread of the pool nor the cores the flood's map spreads over make
+    // it wait for the flood.
     let small = map_request("soldier", "run", exact(15.24, 11));
     let map = callers.second.map(small).await.expect("the second caller is served");
-    assert!(!map.cached, "a new map, computed while the flood waits");
+    assert!(!map.cached, "a new map, computed while the flood runs");
     let server = &callers.server;
     let stats = server.engine().stats().await;
     assert_eq!(stats.maps_in_flight, per_caller, "the flood is still in the air");
+    assert_eq!(server.engine().pool().running(), 1, "the flood's first map still runs");
     assert_eq!(stats.work_refused_per_caller, 4);
 
     drop(computing);
