@@ -16,7 +16,9 @@
 //!   and four more copies of each subject-16 clip), against the idle p99;
 //! - a second caller's new small map (exact, 11 × 11 run cells, a new
 //!   grid each time) while another caller floods the server with heavy
-//!   reach-first contests, against its time alone (two tokens);
+//!   reach-first contests, against its time alone (two tokens): the
+//!   median and the worst of fifteen, with the server's compute time and
+//!   the cores the process used, to tell waiting from sharing;
 //! - PutWorld of a 1000 × 1000 ROS raster (PGM and YAML decoded on the
 //!   server, stored durably), a new version each time, median of 5;
 //! - ReachFirst in a world of 100 boxes, an agent and three opponents
