@@ -8,8 +8,15 @@
 //! 3.6 hours through the index; seconds per phase, peak memory (from the
 //! start of each build), pairs computed against N²/2.
 //!
+//! Then the incremental build of issue 23: the one-hour class built with
+//! its cache, then five more minutes of takes added to it ("1 h + 5 min
+//! incremental": seconds per phase, peak RSS, pairs computed against N²/2
+//! and against new × all), checked against a full build of the same clips
+//! with the same thresholds (digests).
+//!
 //! Run: `cargo bench --bench mocap` (several minutes on two cores;
-//! `MOCAP_BENCH=hour`: only the indexed one-hour build).
+//! `MOCAP_BENCH=hour`: only the indexed one-hour build;
+//! `MOCAP_BENCH=incremental`: only the incremental one).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -21,6 +28,7 @@ use std::time::Instant;
 use motioncost::Control;
 use motioncost::graph::EdgeKind;
 use motioncost::graph::build::{BuildParams, BuildReport, build, prepare};
+use motioncost::graph::incremental::{BuildCache, Built as CachedBuild, build_cached};
 use motioncost::mocap::LengthUnit;
 use motioncost::mocap::fk::forward_kinematics;
 use motioncost::mocap::{Limits, amc, asf, bvh};
@@ -107,6 +115,86 @@ fn transitions(graph: &motioncost::graph::MotionGraph) -> BTreeSet<(u32, u32, u3
             (a, f, b, g)
         })
         .collect()
+}
+
+/// Builds `clips` from `cache` (or afresh, keeping a cache), the peak
+/// resident memory measured from here.
+fn timed_cached(
+    clips: &[motioncost::graph::build::GraphClip],
+    lib: &Library,
+    params: &BuildParams,
+    cache: Option<&BuildCache>,
+) -> (CachedBuild, f64, String) {
+    support::reset_peak_rss();
+    let started = Instant::now();
+    let built = build_cached(
+        clips,
+        lib.behaviors.clone(),
+        &params.validate().expect("valid build params"),
+        cache,
+        &Control::new(),
+    )
+    .expect("build");
+    let seconds = started.elapsed().as_secs_f64();
+    let peak = support::peak_rss_mib().map_or("unknown".into(), |m| format!("{m:.0} MiB"));
+    (built, seconds, peak)
+}
+
+/// One hour built with its cache, then five minutes more added to it, and
+/// the full build of the 65 minutes with the thresholds the incremental
+/// one reused, for its digest and its cost.
+fn incremental_builds() {
+    let lib = library(&studio(HOUR.windows * 13 / 12));
+    let windows = |c: &motioncost::graph::build::GraphClip| c.poses.frame_count() + 1 - 10;
+    let (mut hour, mut total) = (0, 0);
+    while total < HOUR.windows && hour < lib.clips.len() {
+        total += windows(&lib.clips[hour]);
+        hour += 1;
+    }
+    let params = BuildParams { class: "studio".into(), ..BuildParams::default() };
+    let (first, seconds, peak) = timed_cached(&lib.clips[..hour], &lib, &params, None);
+    println!(
+        "studio 1 h, full      {seconds:>9.3} s end to end, peak RSS {peak}  ({hour} clips, {} windows; cache of {} candidates, {:.1} MiB)",
+        first.report.windows,
+        first.cache.candidates(),
+        first.cache.to_bytes().len() as f64 / (1 << 20) as f64,
+    );
+    println!("    phases: {}", stages(&first.report));
+    let cache = first.cache;
+    drop(first.graph);
+    let (added, seconds, peak) = timed_cached(&lib.clips, &lib, &params, Some(&cache));
+    let inc = &added.increment;
+    let n = added.report.windows as f64;
+    let new_all = inc.windows_added as f64 * n;
+    println!(
+        "1 h + 5 min incremental{seconds:>8.3} s end to end, peak RSS {peak}  ({} clips, {} windows added to {}; incremental {}, thresholds reused {})",
+        lib.clips.len(),
+        inc.windows_added,
+        added.report.windows as u64 - inc.windows_added,
+        inc.incremental,
+        inc.thresholds_reused,
+    );
+    println!(
+        "    pairs computed {} of N²/2 = {:.3e} ({:.2}%), of new × all = {new_all:.3e} ({:.1}%); blocks: {} reused, {} new × all, {} whole; phases: {}",
+        inc.pairs_computed,
+        n * (n - 1.0) / 2.0,
+        100.0 * inc.pairs_computed as f64 / (n * (n - 1.0) / 2.0),
+        100.0 * inc.pairs_computed as f64 / new_all.max(1.0),
+        inc.blocks_reused,
+        inc.blocks_incremental,
+        inc.blocks_recomputed,
+        stages(&added.report)
+    );
+    let pinned = BuildParams { thresholds: added.cache.thresholds().to_vec(), ..params };
+    let digest = added.graph.digest();
+    drop((added, cache));
+    let (full, seconds, peak) = timed_cached(&lib.clips, &lib, &pinned, None);
+    let (computed, all) = pairs(&full.report);
+    println!(
+        "1 h + 5 min, full     {seconds:>9.3} s end to end, peak RSS {peak}  (same thresholds; pairs computed {computed} of N²/2 = {all:.3e}); graph digests {}",
+        if digest == full.graph.digest() { "equal" } else { "DIFFER" },
+    );
+    println!("    phases: {}", stages(&full.report));
 }
 
 /// The one-hour class through the index and exhaustively (every tile the
@@ -214,6 +302,10 @@ fn synthetic_bvh(frames: usize) -> String {
 }
 
 fn main() {
+    if std::env::var("MOCAP_BENCH").is_ok_and(|v| v == "incremental") {
+        incremental_builds();
+        return;
+    }
     let limits = Limits::default();
     let bvh_text = synthetic_bvh(4000);
     let bvh_rate = rate(1.0, || {
@@ -265,4 +357,7 @@ fn main() {
         );
     }
     studio_builds();
+    if std::env::var("MOCAP_BENCH").is_err() {
+        incremental_builds();
+    }
 }

@@ -336,7 +336,7 @@ async fn import_samples(engine: &Engine) -> anyhow::Result<()> {
         };
         let stored = engine.put_class(&account, definition).await;
         stored.map_err(|e| anyhow::anyhow!("class {class}: {e}"))?;
-        let job = engine.build(&account, class).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let job = engine.build(&account, class, false).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         let built = job.finished().await.map_err(|e| anyhow::anyhow!("building {class}: {e}"))?;
         tracing::info!(class, version = built.version, "sample class built");
     }

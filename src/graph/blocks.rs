@@ -57,8 +57,21 @@ pub struct BlockStats {
 }
 
 /// Windows a clip of `frames` frames has.
-fn windows_of(frames: usize, window: usize) -> usize {
+pub(super) fn windows_of(frames: usize, window: usize) -> usize {
     (frames + 1).saturating_sub(window)
+}
+
+/// Windows of each group's clips.
+pub(super) fn group_windows(clips: &[GraphClip], groups: &Groups, window: usize) -> Vec<usize> {
+    (0..groups.len())
+        .map(|g| groups.members(g).map(|c| windows_of(clips[c].poses.frame_count(), window)))
+        .map(Iterator::sum)
+        .collect()
+}
+
+/// The blocks of `groups` groups, in the order a build runs them.
+pub(super) fn block_order(groups: usize) -> Vec<(usize, usize)> {
+    (0..groups).flat_map(|g| (g..groups).map(move |h| (g, h))).collect()
 }
 
 /// The transition candidates of every block, in block order (`(0, 0)`,
@@ -76,12 +89,8 @@ pub fn block_candidates(
     params: &BuildParams,
     control: &Control,
 ) -> Result<(Vec<Located>, Vec<BlockStats>), DistanceError> {
-    let sizes: Vec<usize> = (0..groups.len())
-        .map(|g| groups.members(g).map(|c| windows_of(clips[c].poses.frame_count(), params.window)))
-        .map(Iterator::sum)
-        .collect();
-    let blocks: Vec<(usize, usize)> =
-        (0..groups.len()).flat_map(|g| (g..groups.len()).map(move |h| (g, h))).collect();
+    let sizes = group_windows(clips, groups, params.window);
+    let blocks = block_order(groups.len());
     let region = |g: usize, h: usize| {
         if g == h {
             Region::triangle(0..sizes[g])
@@ -97,59 +106,143 @@ pub fn block_candidates(
     for (index, &(g, h)) in blocks.iter().enumerate() {
         control.check()?;
         let (share, before, count) = (tiles[index], tiles_before, blocks.len() as f64);
-        let parent = control.clone();
-        let scoped = control.clone().with_progress(move |p| match p.phase {
-            Phase::Distances => {
-                parent.report(Phase::Distances, (before + p.fraction * share) / total_tiles);
-            }
-            Phase::Refine => parent.report(Phase::Refine, (index as f64 + p.fraction) / count),
-            phase => parent.report(phase, p.fraction),
-        });
+        let scoped = block_progress(control, index, count, before, share, total_tiles);
         let second = (g != h).then(|| groups.members(h)).into_iter().flatten();
-        let stack = Stack::of(clips, groups.members(g).chain(second));
-        let windows =
-            Windows::new(&stack.positions, weights.len(), weights, params.window, &stack.ranges)?;
+        let members: Vec<usize> = groups.members(g).chain(second).collect();
         let threshold = block_threshold(thresholds, g, h);
         let clock = Instant::now();
+        let pass = pass(clips, &members, &[region(g, h)], threshold, weights, params, &scoped, |_, _| {
+            false
+        })?;
+        stats.push(pass.stats((g, h), (sizes[g], sizes[h]), threshold));
+        tracing::debug!(
+            rows = %groups.names[g],
+            cols = %groups.names[h],
+            threshold,
+            candidates = pass.found.len(),
+            capped = pass.capped,
+            seconds = clock.elapsed().as_secs_f64(),
+            "block of the pair matrix"
+        );
+        found.extend(pass.found);
+        tiles_before += share;
+    }
+    Ok((found, stats))
+}
+
+/// A control that reports block `index` of `count`'s progress as a share
+/// of all blocks': distances by tiles (`before` of `total` done, the block
+/// has `share`), the re-check by blocks.
+pub(super) fn block_progress(
+    control: &Control,
+    index: usize,
+    count: f64,
+    before: f64,
+    share: f64,
+    total: f64,
+) -> Control {
+    let parent = control.clone();
+    control.clone().with_progress(move |p| match p.phase {
+        Phase::Distances => parent.report(Phase::Distances, (before + p.fraction * share) / total),
+        Phase::Refine => parent.report(Phase::Refine, (index as f64 + p.fraction) / count),
+        phase => parent.report(phase, p.fraction),
+    })
+}
+
+/// What one distance pass over some regions of a window set found.
+pub(super) struct Pass {
+    /// In region order, each region's sorted by window pair.
+    pub found: Vec<Located>,
+    /// Allowed pairs of the regions, and those a bound ruled out.
+    pub pairs: u64,
+    pub skipped: u64,
+    pub screened: usize,
+    pub capped: bool,
+    pub pass_s: f64,
+    pub refine_s: f64,
+}
+
+impl Pass {
+    /// Pairs whose distance the pass computed.
+    pub fn computed(&self) -> u64 {
+        self.pairs - self.skipped
+    }
+
+    pub fn stats(&self, groups: (usize, usize), windows: (usize, usize), threshold: f64) -> BlockStats {
+        BlockStats {
+            groups,
+            windows,
+            threshold,
+            pairs: self.pairs,
+            pairs_skipped: self.skipped,
+            screened: self.screened,
+            candidates: self.found.len(),
+            capped: self.capped,
+            pass_s: self.pass_s,
+            refine_s: self.refine_s,
+        }
+    }
+}
+
+/// The candidates under `threshold` in `regions` of the window set of the
+/// clips `members` (indices into `clips`) stacked in that order, each as
+/// `(clip, frame)` of `clips`. A candidate found as `(p, q)` for which
+/// `flip(p, q)` holds is turned round (`q` moved onto `p`'s inverse: its
+/// alignment recomputed as the pair `(q, p)`), so that a caller whose
+/// stack is in another order can still give each pair the orientation a
+/// full build's would.
+///
+/// # Errors
+/// Invalid window data, parameters, or [`DistanceError::Interrupted`].
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pass(
+    clips: &[GraphClip],
+    members: &[usize],
+    regions: &[Region],
+    threshold: f64,
+    weights: &[f64],
+    params: &BuildParams,
+    control: &Control,
+    flip: impl Fn((usize, usize), (usize, usize)) -> bool,
+) -> Result<Pass, DistanceError> {
+    let stack = Stack::of(clips, members.iter().copied());
+    let windows =
+        Windows::new(&stack.positions, weights.len(), weights, params.window, &stack.ranges)?;
+    let starts = windows.starts();
+    let mut out = Pass {
+        found: Vec::new(),
+        pairs: 0,
+        skipped: 0,
+        screened: 0,
+        capped: false,
+        pass_s: 0.0,
+        refine_s: 0.0,
+    };
+    for region in regions {
         let candidates = windows.candidates_in(
-            &region(g, h),
+            region,
             &CandidateParams {
                 threshold: Threshold::Absolute(threshold),
                 block: params.block,
                 max_candidates: params.max_candidates,
                 index: params.index,
             },
-            &scoped,
+            control,
         )?;
-        let starts = windows.starts();
-        found.extend(candidates.pairs.iter().map(|c| Located {
-            from: stack.locate(starts[c.a]),
-            to: stack.locate(starts[c.b]),
-            alignment: c.alignment,
+        out.found.extend(candidates.pairs.iter().map(|c| {
+            let (p, q) = (stack.locate(starts[c.a]), stack.locate(starts[c.b]));
+            if flip(p, q) {
+                Located { from: q, to: p, alignment: windows.pair(c.b, c.a) }
+            } else {
+                Located { from: p, to: q, alignment: c.alignment }
+            }
         }));
-        let s = candidates.seconds;
-        stats.push(BlockStats {
-            groups: (g, h),
-            windows: (sizes[g], sizes[h]),
-            threshold,
-            pairs: candidates.pairs_evaluated,
-            pairs_skipped: candidates.pairs_skipped,
-            screened: candidates.screened,
-            candidates: candidates.pairs.len(),
-            capped: candidates.capped,
-            pass_s: s.prepare + s.pass,
-            refine_s: s.refine,
-        });
-        tracing::debug!(
-            rows = %groups.names[g],
-            cols = %groups.names[h],
-            threshold,
-            candidates = candidates.pairs.len(),
-            capped = candidates.capped,
-            seconds = clock.elapsed().as_secs_f64(),
-            "block of the pair matrix"
-        );
-        tiles_before += share;
+        out.pairs += candidates.pairs_evaluated;
+        out.skipped += candidates.pairs_skipped;
+        out.screened += candidates.screened;
+        out.capped |= candidates.capped;
+        out.pass_s += candidates.seconds.prepare + candidates.seconds.pass;
+        out.refine_s += candidates.seconds.refine;
     }
-    Ok((found, stats))
+    Ok(out)
 }

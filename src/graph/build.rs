@@ -6,7 +6,7 @@
 use std::collections::BTreeSet;
 use std::time::Instant;
 
-use super::blocks::{BlockStats, block_candidates};
+use super::blocks::{BlockStats, Located, block_candidates};
 use super::coverage::Coverage;
 use super::distance::{DistanceError, Threshold};
 use super::groups::Groups;
@@ -63,6 +63,12 @@ pub struct BuildParams {
     /// index ([`CandidateParams::index`](super::distance::CandidateParams::index)):
     /// the same graph either way, off only to measure that.
     pub index: bool,
+    /// Thresholds pinned per group, by group name (m²): those groups keep
+    /// these instead of their percentile. Empty for an ordinary build; an
+    /// incremental build pins the thresholds it reuses
+    /// ([`super::incremental`]), and a full build given the same ones
+    /// makes the same graph, byte for byte.
+    pub thresholds: Vec<(String, f64)>,
 }
 
 impl Default for BuildParams {
@@ -79,6 +85,7 @@ impl Default for BuildParams {
             mirror: false,
             endurance: None,
             index: true,
+            thresholds: Vec::new(),
         }
     }
 }
@@ -132,6 +139,9 @@ impl BuildParams {
         if !(1..=MAX_CANDIDATES).contains(&self.max_candidates) {
             let reason = format!("{} is not in 1..={MAX_CANDIDATES}", self.max_candidates);
             return invalid("max_candidates", reason);
+        }
+        if let Some((group, t)) = self.thresholds.iter().find(|(_, t)| !(t.is_finite() && *t >= 0.0)) {
+            return invalid("thresholds", format!("{t} for {group:?} is not a finite distance ≥ 0"));
         }
         if let Some(Err(bad)) = self.endurance.as_ref().map(super::Endurance::validate) {
             return invalid(bad.field, "must be finite and positive".into());
@@ -313,6 +323,52 @@ pub fn build(
     params: &ValidBuildParams,
     control: &Control,
 ) -> Result<(MotionGraph, BuildReport), BuildError> {
+    let (graph, report, _) = build_with(clips, behaviors, params, &[], false, control, full_pass)?;
+    Ok((graph, report))
+}
+
+/// The distance stage of a full build: every block's pass.
+pub(super) fn full_pass(
+    clips: &[GraphClip],
+    groups: &Groups,
+    thresholds: &[f64],
+    weights: &[f64],
+    params: &BuildParams,
+    control: &Control,
+) -> Result<(Vec<Located>, Vec<BlockStats>), BuildError> {
+    Ok(block_candidates(clips, groups, thresholds, weights, params, control)?)
+}
+
+/// What a build can keep of its inputs to the graph for the next one
+/// ([`super::incremental`]): the groups, their thresholds and every
+/// block's candidates (in block order; [`BlockStats::candidates`] of each).
+pub(super) struct Kept {
+    pub groups: Groups,
+    pub thresholds: Vec<f64>,
+    pub candidates: Vec<Located>,
+}
+
+/// [`build`] with its distance stage given: `find` returns the candidates
+/// of every block, in block order and each block's sorted by window pair,
+/// and the blocks' stats. The groups `pinned` names (and those
+/// [`BuildParams::thresholds`] names) keep the threshold given. With
+/// `keep`, the groups, thresholds and candidates come back too.
+pub(super) fn build_with(
+    clips: &[GraphClip],
+    behaviors: Vec<String>,
+    params: &ValidBuildParams,
+    pinned: &[(String, f64)],
+    keep: bool,
+    control: &Control,
+    find: impl FnOnce(
+        &[GraphClip],
+        &Groups,
+        &[f64],
+        &[f64],
+        &BuildParams,
+        &Control,
+    ) -> Result<(Vec<Located>, Vec<BlockStats>), BuildError>,
+) -> Result<(MotionGraph, BuildReport, Option<Kept>), BuildError> {
     validate(clips, params)?;
     control.check()?;
     let mut report = BuildReport::default();
@@ -327,8 +383,16 @@ pub fn build(
     report.windows = clips.iter().map(|c| c.poses.frame_count() + 1 - params.window).sum();
     let weights = vec![1.0; joints];
     let groups = Groups::of(clips, &behaviors);
-    let thresholds =
-        group_thresholds(clips, &groups, &weights, params.window, params.threshold, control)?;
+    let pinned: Vec<(String, f64)> = params.thresholds.iter().chain(pinned).cloned().collect();
+    let thresholds = group_thresholds(
+        clips,
+        &groups,
+        &weights,
+        params.window,
+        params.threshold,
+        &pinned,
+        control,
+    )?;
     report.threshold = thresholds.iter().copied().fold(0.0, f64::max);
     report.thresholds = match params.threshold {
         Threshold::Percentile(_) if groups.len() > 1 => {
@@ -338,8 +402,7 @@ pub fn build(
     };
     lap(&mut report, "thresholds");
 
-    let (candidates, blocks) =
-        block_candidates(clips, &groups, &thresholds, &weights, params, control)?;
+    let (candidates, blocks) = find(clips, &groups, &thresholds, &weights, params, control)?;
     lap(&mut report, "distances");
     // The re-checks ran inside the blocks: report them as their own stage.
     let refine_s: f64 = blocks.iter().map(|b| b.refine_s).sum();
@@ -348,7 +411,7 @@ pub fn build(
     }
     report.seconds.push(("refine".into(), refine_s));
     report.blocks = blocks;
-    report.groups = groups.names;
+    report.groups = groups.names.clone();
 
     let last_blend = params.window - 1;
     let mut transitions = Vec::with_capacity(candidates.len() * 2);
@@ -368,7 +431,7 @@ pub fn build(
             distance: alignment.distance,
         });
     }
-    drop(candidates);
+    let kept = keep.then(|| Kept { groups, thresholds, candidates });
     report.transitions = transitions.len();
 
     control.check()?;
@@ -401,7 +464,7 @@ pub fn build(
         seconds = ?report.seconds,
         "built motion graph"
     );
-    Ok((graph, report))
+    Ok((graph, report, kept))
 }
 
 fn validate(clips: &[GraphClip], params: &BuildParams) -> Result<(), BuildError> {

@@ -9,7 +9,8 @@
 //! only where they are thresholded local minima: the transitions) →
 //! [`build`] (compact graph, blends) → [`prune`] (largest SCCs, with
 //! [`coverage`] saying what they kept) → [`edit`] (derived graphs) →
-//! [`format`](mod@format) (bytes); [`splice`] shortens chains for
+//! [`format`](mod@format) (bytes); [`incremental`] rebuilds a class
+//! that gained or lost clips from what its last build stored; [`splice`] shortens chains for
 //! unrolling; [`motion`] reads speed and turn rate at any frame;
 //! [`endurance`] is how far past its sustainable speed the class can push.
 
@@ -21,6 +22,7 @@ pub mod edit;
 pub mod endurance;
 pub mod format;
 pub mod groups;
+pub mod incremental;
 mod model;
 pub mod motion;
 pub mod prune;

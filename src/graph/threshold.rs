@@ -17,7 +17,9 @@ use super::groups::{Groups, Stack};
 use crate::control::{Control, Phase};
 
 /// The threshold of each group, in m² (summed over the window): the
-/// absolute one for all, or each group's own percentile. Reports
+/// absolute one for all, or each group's own percentile, except the groups
+/// `pinned` names, which keep the value given there (an incremental build's
+/// reused thresholds, see [`super::incremental`]). Reports
 /// [`Phase::Thresholds`] once per group.
 ///
 /// # Complexity
@@ -32,6 +34,7 @@ pub fn group_thresholds(
     weights: &[f64],
     window: usize,
     threshold: Threshold,
+    pinned: &[(String, f64)],
     control: &Control,
 ) -> Result<Vec<f64>, DistanceError> {
     let p = match threshold {
@@ -45,6 +48,10 @@ pub fn group_thresholds(
     let mut out = Vec::with_capacity(groups.len());
     for g in 0..groups.len() {
         control.check()?;
+        if let Some(&(_, t)) = pinned.iter().find(|(name, _)| *name == groups.names[g]) {
+            out.push(t);
+            continue;
+        }
         let stack = Stack::of(clips, groups.members(g));
         let joints = weights.len();
         let windows = Windows::new(&stack.positions, joints, weights, window, &stack.ranges)?;

@@ -7,13 +7,15 @@ use super::error::{ServiceError, ServiceResult};
 use super::upload::{self, Parsed, Upload};
 use crate::control::Control;
 use crate::digest::Digest;
-use crate::graph::build::{BuildParams, BuildReport, build, prepare};
+use crate::graph::build::{BuildParams, BuildReport, prepare};
+use crate::graph::incremental::{BuildCache, Increment, build_cached};
 use crate::graph::distance::Threshold;
 use crate::graph::edit::{Edit, derive};
 use crate::graph::{MotionGraph, format};
 use crate::mocap::{Clip, Limits};
 use crate::store::{
-    ClassRecord, ClipRecord, EditRecord, GraphRecord, StoreError, ThresholdSetting,
+    ClassRecord, ClipRecord, EditRecord, GraphCacheRecord, GraphRecord, StoreError,
+    ThresholdSetting,
 };
 
 /// One graph of a class: its own (variant `""`) or a variant's.
@@ -30,6 +32,8 @@ pub struct BuiltClass {
     pub report: BuildReport,
     /// The class's own graph first, then each variant's.
     pub graphs: Vec<LoadedGraph>,
+    /// How its build went about it, when this server ran the build.
+    pub increment: Option<Increment>,
 }
 
 impl BuiltClass {
@@ -90,27 +94,35 @@ pub fn params(record: &ClassRecord) -> BuildParams {
 }
 
 /// Builds a class version from its parsed clips (with the labels the class
-/// gives each).
+/// gives each), starting from `cache` (the class's last build's) when it
+/// fits: see [`crate::graph::incremental`]. Returns the graph to store and
+/// the cache for the next build.
 ///
 /// # Errors
 /// The build's error, or a variant its edits leave empty.
 pub fn build_class(
     record: &ClassRecord,
     clips: &[(Clip, Vec<String>)],
+    cache: Option<&BuildCache>,
     control: &Control,
-) -> ServiceResult<(BuiltClass, GraphRecord)> {
+) -> ServiceResult<(BuiltClass, GraphRecord, GraphCacheRecord)> {
     let params = params(record).validate().map_err(crate::Error::from)?;
     let (prepared, behaviors) = prepare(clips, &params).map_err(crate::Error::from)?;
-    let (graph, report) =
-        build(&prepared, behaviors, &params, control).map_err(crate::Error::from)?;
+    let built = build_cached(&prepared, behaviors, &params, cache, control)
+        .map_err(crate::Error::from)?;
+    let (class, version) = (record.definition.name.clone(), record.version);
+    let reader_version = crate::mocap::READER_VERSION;
     let stored = GraphRecord {
-        class: record.definition.name.clone(),
-        version: record.version,
-        graph: format::to_bytes(&graph),
-        report: report.clone(),
-        reader_version: crate::mocap::READER_VERSION,
+        class: class.clone(),
+        version,
+        graph: format::to_bytes(&built.graph),
+        report: built.report.clone(),
+        reader_version,
     };
-    Ok((with_variants(record, graph, report)?, stored))
+    let cache = GraphCacheRecord { class, version, reader_version, cache: built.cache.to_bytes() };
+    let mut class = with_variants(record, built.graph, built.report)?;
+    class.increment = Some(built.increment);
+    Ok((class, stored, cache))
 }
 
 /// A built class read back from its stored graph.
@@ -147,7 +159,7 @@ fn with_variants(
         });
     }
     graphs.insert(0, LoadedGraph { variant: String::new(), digest: graph.digest(), graph });
-    Ok(BuiltClass { name, version: record.version, report, graphs })
+    Ok(BuiltClass { name, version: record.version, report, graphs, increment: None })
 }
 
 /// A stored edit as the library's.

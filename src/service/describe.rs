@@ -9,6 +9,7 @@ use crate::costmap::{Polygon, TerrainZone};
 use crate::digest::Digest;
 use crate::graph::build::BuildReport;
 use crate::graph::coverage::{Coverage, FramesKept};
+use crate::graph::incremental::Increment;
 use crate::graph::{EdgeKind, Endurance, GroundPose, MotionGraph};
 use crate::mocap::ClipFormat;
 use crate::store::{ClassRecord, ClipRecord, EditRecord, ThresholdSetting, WorldRecord};
@@ -143,6 +144,22 @@ pub fn graph(built: &BuiltClass, class_version: u64) -> pb::Graph {
                 graph_summary(&g.variant, &g.graph, g.digest, coverage)
             })
             .collect(),
+        increment: built.increment.as_ref().map(increment),
+    }
+}
+
+fn increment(i: &Increment) -> pb::BuildIncrement {
+    let count = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
+    pb::BuildIncrement {
+        incremental: i.incremental,
+        full_reason: i.full_reason.clone().unwrap_or_default(),
+        windows_added: i.windows_added,
+        windows_removed: i.windows_removed,
+        pairs_computed: i.pairs_computed,
+        thresholds_reused: i.thresholds_reused,
+        blocks_reused: count(i.blocks_reused),
+        blocks_incremental: count(i.blocks_incremental),
+        blocks_recomputed: count(i.blocks_recomputed),
     }
 }
 

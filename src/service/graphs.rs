@@ -71,10 +71,10 @@ impl GraphService for Graphs {
     ) -> Result<Response<Self::BuildGraphStream>, Status> {
         let deadline = deadline(request.metadata());
         let caller = CallerId::of(&request);
-        let name = request.into_inner().class_name;
+        let pb::BuildGraphRequest { class_name: name, full } = request.into_inner();
         named(&name, "class_name")?;
         let engine = self.engine.get()?;
-        let job = engine.build(&engine.account(caller), &name).await?;
+        let job = engine.build(&engine.account(caller), &name, full).await?;
         let class_version = engine.class(&name).await?.version;
         let (tx, events) = channel();
         tokio::spawn(async move {

@@ -16,7 +16,9 @@ use redb::{
 };
 
 use super::records::{decode, encode};
-use super::{ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError, WorldRecord};
+use super::{
+    ClassDefinition, ClassRecord, ClipRecord, GraphCacheRecord, GraphRecord, StoreError, WorldRecord,
+};
 use crate::digest::Digest;
 use crate::world::World;
 
@@ -29,6 +31,7 @@ const CLIPS_NAME: &str = "clips";
 const CLIP_BYTES_NAME: &str = "clip_bytes";
 const CLASSES_NAME: &str = "classes";
 const GRAPHS_NAME: &str = "graphs";
+const GRAPH_CACHES_NAME: &str = "graph_caches";
 const MAPS_NAME: &str = "maps";
 const WORLDS_NAME: &str = "worlds";
 
@@ -40,6 +43,8 @@ const CLIP_BYTES: Def<&str> = TableDefinition::new(CLIP_BYTES_NAME);
 const CLASSES: Def<&str> = TableDefinition::new(CLASSES_NAME);
 /// Keyed by (class, version): tuples order by class, then version.
 const GRAPHS: Def<(&str, u64)> = TableDefinition::new(GRAPHS_NAME);
+/// Keyed by class: only the latest build's cache is kept.
+const GRAPH_CACHES: Def<&str> = TableDefinition::new(GRAPH_CACHES_NAME);
 const MAPS: Def<&[u8; 32]> = TableDefinition::new(MAPS_NAME);
 /// Keyed by (world, version), as graphs are.
 const WORLDS: Def<(&str, u64)> = TableDefinition::new(WORLDS_NAME);
@@ -96,8 +101,12 @@ impl RedbStore {
         // one on a fresh file.
         let txn = store.write(OP)?;
         for (def, name) in
-            [(CLIPS, CLIPS_NAME), (CLIP_BYTES, CLIP_BYTES_NAME), (CLASSES, CLASSES_NAME)]
-        {
+        [
+            (CLIPS, CLIPS_NAME),
+            (CLIP_BYTES, CLIP_BYTES_NAME),
+            (CLASSES, CLASSES_NAME),
+            (GRAPH_CACHES, GRAPH_CACHES_NAME),
+        ] {
             txn.open_table(def).ctx(OP, name)?;
         }
         txn.open_table(GRAPHS).ctx(OP, GRAPHS_NAME)?;
@@ -284,6 +293,16 @@ impl RedbStore {
         let bytes = self.get("graph", GRAPHS, GRAPHS_NAME, (class, version))?;
         let key = format!("{class} v{version}");
         bytes.map(|b| decode(GRAPHS_NAME, &key, &b)).transpose()
+    }
+
+    pub fn put_graph_cache(&self, cache: &GraphCacheRecord) -> Result<(), StoreError> {
+        let key = cache.class.as_str();
+        self.put("put_graph_cache", GRAPH_CACHES, GRAPH_CACHES_NAME, key, &encode(cache)?)
+    }
+
+    pub fn graph_cache(&self, class: &str) -> Result<Option<GraphCacheRecord>, StoreError> {
+        let bytes = self.get("graph_cache", GRAPH_CACHES, GRAPH_CACHES_NAME, class)?;
+        bytes.map(|b| decode(GRAPH_CACHES_NAME, class, &b)).transpose()
     }
 
     pub fn put_world(&self, name: &str, world: &World) -> Result<WorldRecord, StoreError> {

@@ -24,8 +24,8 @@ mod tests;
 pub use embedded::{DEFAULT_CACHE_BYTES, RedbStore};
 pub use postgres::PgStore;
 pub use records::{
-    BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord, GraphRecord,
-    ThresholdSetting, VariantRecord, WorldRecord,
+    BuildSettings, ClassClip, ClassDefinition, ClassRecord, ClipRecord, EditRecord,
+    GraphCacheRecord, GraphRecord, ThresholdSetting, VariantRecord, WorldRecord,
 };
 
 use std::path::{Path, PathBuf};
@@ -332,6 +332,26 @@ impl Store {
                 embedded(s, move |s| s.graph(&class, version)).await
             }
             Store::Postgres(s) => s.graph(class, version).await,
+        }
+    }
+
+    /// Stores what a class's build kept for the next one, replacing the
+    /// class's last.
+    pub async fn put_graph_cache(&self, cache: GraphCacheRecord) -> Result<(), StoreError> {
+        match self {
+            Store::Embedded(s) => embedded(s, move |s| s.put_graph_cache(&cache)).await,
+            Store::Postgres(s) => s.put_graph_cache(&cache).await,
+        }
+    }
+
+    /// What the class's last build kept for the next one, if any.
+    pub async fn graph_cache(&self, class: &str) -> Result<Option<GraphCacheRecord>, StoreError> {
+        match self {
+            Store::Embedded(s) => {
+                let class = class.to_owned();
+                embedded(s, move |s| s.graph_cache(&class)).await
+            }
+            Store::Postgres(s) => s.graph_cache(class).await,
         }
     }
 

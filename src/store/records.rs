@@ -129,6 +129,21 @@ pub struct GraphRecord {
     pub reader_version: u32,
 }
 
+/// What a class's last build kept for the next one to start from
+/// (`graph::incremental`): one per class, replaced by every build, so that
+/// it is bounded by one build's candidates, never by the class's history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphCacheRecord {
+    pub class: String,
+    /// The class version whose build made it.
+    pub version: u64,
+    /// The reader of the clips it was built from: a cache of an older one
+    /// is not used (its poses may differ).
+    pub reader_version: u32,
+    /// `graph::incremental::BuildCache` bytes, versioned themselves.
+    pub cache: Vec<u8>,
+}
+
 /// One version of a named world: its content and the content's id.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorldRecord {
@@ -225,6 +240,9 @@ impl Record for GraphRecord {
         Ok((GraphRecord { class, version, graph, report, reader_version: 1 }, rest))
     }
 }
+
+/// New in format version 5: no older layout.
+impl Record for GraphCacheRecord {}
 
 impl Record for ClassRecord {
     /// A version-1 class had no arrival spread: it gets the default. No

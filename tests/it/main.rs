@@ -27,6 +27,7 @@ mod fk;
 mod fuzz_corpus;
 mod graph;
 mod graph_scale;
+mod incremental;
 mod mirror;
 mod path_columns;
 mod production;

@@ -1,6 +1,8 @@
 //! `client build`: builds a class's motion graph on the server, with a
 //! progress bar on a terminal, and prints what the local `graph build`
-//! prints (the same keys) plus the class version the graph was built from.
+//! prints (the same keys) plus the class version the graph was built from
+//! and, under `build`, whether the build was incremental (`--full` asks
+//! for a full one).
 
 use super::Channel;
 use anyhow::{Context, bail};
@@ -19,6 +21,10 @@ use pb::graph_service_client::GraphServiceClient;
 pub struct BuildArgs {
     /// The class to build.
     pub name: String,
+    /// Build every window pair and sample each behavior's threshold afresh,
+    /// instead of starting from the class's last build.
+    #[arg(long)]
+    pub full: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -26,7 +32,7 @@ pub struct BuildArgs {
 pub async fn run(channel: Channel, args: &BuildArgs) -> anyhow::Result<()> {
     let mut client = GraphServiceClient::new(channel);
     let context = || format!("building class {:?}", args.name);
-    let request = pb::BuildGraphRequest { class_name: args.name.clone() };
+    let request = pb::BuildGraphRequest { class_name: args.name.clone(), full: args.full };
     let mut events =
         client.build_graph(request).await.map_err(status_error).with_context(context)?.into_inner();
     let progress = Progress::new(&format!("build {}", args.name));
@@ -92,6 +98,16 @@ pub fn build_json(graph: &pb::Graph) -> anyhow::Result<Value> {
         .collect();
     if !variants.is_empty() {
         summary["variants"] = json!(variants);
+    }
+    if let Some(i) = &graph.increment {
+        summary["build"] = json!({
+            "incremental": i.incremental,
+            "full_reason": i.full_reason,
+            "windows_added": i.windows_added,
+            "windows_removed": i.windows_removed,
+            "pairs_computed": i.pairs_computed,
+            "thresholds_reused": i.thresholds_reused,
+        });
     }
     Ok(summary)
 }

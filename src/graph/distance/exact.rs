@@ -44,18 +44,21 @@ impl Windows<'_> {
         self.distance_from(a, b, self.cross_sums(a, b))
     }
 
-    /// The cross sums `B`, `A` and `Σw y y'` of windows `a` and `b`, each
+    /// The cross sums `B`, `A` and the height term `Σw (y − y')²` of
+    /// windows `a` and `b` (the last needs no centring, so it is the same
+    /// in any window set), each
     /// summed in [`LANES`] interleaved partial sums (point `k` into lane
     /// `k % LANES`), which keeps independent additions in flight: this is
     /// the inner loop of every exact re-check and percentile sample.
     fn cross_sums(&self, a: usize, b: usize) -> (f64, f64, f64) {
         let ((ax, az), (bx, bz)) = (self.centroids[a], self.centroids[b]);
         let mut sums = [[0.0f64; LANES]; 3];
-        let mut add = |lane: usize, p: &DVec3, q: &DVec3, &(w, h): &(f64, f64)| {
+        let mut add = |lane: usize, p: &DVec3, q: &DVec3, &(w, _): &(f64, f64)| {
             let (px, pz, qx, qz) = (p.x - ax, p.z - az, q.x - bx, q.z - bz);
             sums[0][lane] += w * (px * qx + pz * qz);
             sums[1][lane] += w * (px * qz - qx * pz);
-            sums[2][lane] += w * ((p.y - h) * (q.y - h));
+            let dy = p.y - q.y;
+            sums[2][lane] += w * dy * dy;
         };
         let (pa, pb, wh) = (self.span(a), self.span(b), &self.point_weights);
         let (ca, cb, cw) = (pa.chunks_exact(LANES), pb.chunks_exact(LANES), wh.chunks_exact(LANES));
@@ -76,10 +79,11 @@ impl Windows<'_> {
         &self,
         a: usize,
         b: usize,
-        (cross_b, cross_a, cross_y): (f64, f64, f64),
+        (cross_b, cross_a, heights): (f64, f64, f64),
     ) -> f64 {
         let rotation = cross_a.hypot(cross_b);
-        (self.moments[a] + self.moments[b] - 2.0 * (cross_y + rotation)).max(0.0)
+        let ground = self.ground_moments[a] + self.ground_moments[b] - 2.0 * rotation;
+        (ground + heights).max(0.0)
     }
 
     /// The full `len × len` matrix of [`pair`](Self::pair) distances,

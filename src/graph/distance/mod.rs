@@ -26,6 +26,13 @@
 //! their height spread gives). `W` is folded into the centring. D is
 //! symmetric; `D(a, a) = 0`.
 //!
+//! The exact f64 value (`exact`) is evaluated as
+//! `D = S_xz,a + S_xz,b − 2√(A² + B²) + Σw (y − y')²`: the same number,
+//! but with no term that depends on the set's mean heights, so a pair's
+//! bits are those of its two windows whichever other clips share the set.
+//! That is what lets an incremental build (`graph::incremental`) compute
+//! only the new pairs and still equal a full build byte for byte.
+//!
 //! # Layout
 //! - this file: [`Windows`] (the window set, clip-aware) and
 //!   [`Alignment`].
@@ -162,6 +169,10 @@ pub struct Windows<'a> {
     /// Centred second moment `S` of each window (x, z about its centroid,
     /// y about each joint's entry in `heights`).
     moments: Vec<f64>,
+    /// The ground part `S_xz` of each window's moment (x, z about its own
+    /// centroid), summed directly: what the exact distance takes, since
+    /// unlike `S_y` it does not depend on which clips share the set.
+    ground_moments: Vec<f64>,
     /// Per window, `2J` norms: of each joint's centred ground coordinates
     /// over the window, then of its centred heights (`Σ` of their squares
     /// is `S`), for the lower bound of `bound`.
@@ -259,6 +270,7 @@ impl<'a> Windows<'a> {
             clip_of,
             centroids: Vec::new(),
             moments: Vec::new(),
+            ground_moments: Vec::new(),
             norms: Vec::new(),
             point_weights,
             heights,
@@ -268,7 +280,9 @@ impl<'a> Windows<'a> {
         for k in 0..set.len() {
             let centroid = set.centroid(k);
             set.centroids.push(centroid);
-            set.moments.push(set.moment_and_norms(k, centroid, &mut norms));
+            let (moment, ground) = set.moment_and_norms(k, centroid, &mut norms);
+            set.moments.push(moment);
+            set.ground_moments.push(ground);
         }
         set.norms = norms;
         Ok(set)
@@ -365,23 +379,26 @@ impl<'a> Windows<'a> {
         (sx / total, sz / total)
     }
 
-    /// The centred second moment `S` of window `k`; appends its `2J`
-    /// norms (see `norms`) to `out`.
-    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), out: &mut Vec<f64>) -> f64 {
+    /// The centred second moment `S` of window `k` and its ground part
+    /// `S_xz`; appends its `2J` norms (see `norms`) to `out`.
+    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), out: &mut Vec<f64>) -> (f64, f64) {
         let j = self.joints;
         let start = out.len();
         out.resize(start + 2 * j, 0.0);
         let parts = &mut out[start..];
+        let mut ground = 0.0;
         for frame in self.span(k).chunks_exact(j) {
             for (i, ((p, w), h)) in frame.iter().zip(self.weights).zip(&self.heights).enumerate() {
                 let (x, y, z) = (p.x - cx, p.y - h, p.z - cz);
-                parts[i] += w * (x * x + z * z);
+                let g = w * (x * x + z * z);
+                parts[i] += g;
                 parts[j + i] += w * y * y;
+                ground += g;
             }
         }
         let moment = parts.iter().sum();
         parts.iter_mut().for_each(|v| *v = v.sqrt());
-        moment
+        (moment, ground)
     }
 
     /// Window `k`'s second moment in its ground and height parts

@@ -14,7 +14,8 @@ use crate::service::classes::{BuiltClass, StoredClip, build_class, load_class};
 use crate::service::error::ServiceError;
 use crate::service::pool::Admission;
 use crate::service::shared::Turn;
-use crate::store::{ClassRecord, Store};
+use crate::graph::incremental::BuildCache;
+use crate::store::{ClassRecord, GraphCacheRecord, Store};
 
 /// What the store holds of a class version's graphs.
 pub(super) enum Stored {
@@ -66,6 +67,21 @@ pub(super) fn parse_clips(
         .collect()
 }
 
+/// A stored build cache this build can start from: of this clip reader,
+/// and readable. One that is not is logged and the build runs in full
+/// (and stores a new one): a cache only ever saves work.
+fn usable_cache(stored: GraphCacheRecord) -> Option<BuildCache> {
+    if stored.reader_version != READER_VERSION {
+        tracing::info!(class = %stored.class, "build cache of an older clip reader; building in full");
+        return None;
+    }
+    BuildCache::from_bytes(&stored.cache)
+        .inspect_err(|e| {
+            tracing::warn!(class = %stored.class, version = stored.version, cause = %e, "unusable build cache; building in full");
+        })
+        .ok()
+}
+
 impl Engine {
     /// The graph a model names: its built class and the graph's index.
     /// Loading or rebuilding it is `account`'s work.
@@ -102,7 +118,7 @@ impl Engine {
         let record = self.class(name).await?;
         match self.built_for(account, &record).await? {
             Stored::Built(b) => Ok(b),
-            Stored::Stale => self.build(account, name).await?.finished().await,
+            Stored::Stale => self.build(account, name, false).await?.finished().await,
             Stored::Absent => {
                 Err(ServiceError::NotBuilt { class: name.to_string(), version: record.version })
             }
@@ -145,10 +161,15 @@ impl Engine {
     /// The clips are read from the store before the build takes its place
     /// on the pool, one of `account`'s caller's; a build spends no request's
     /// budget (it is not a map, and those who wait for it share it).
+    ///
+    /// The build starts from what the class's last build stored
+    /// ([`crate::graph::incremental`]) unless `full`; either way it stores
+    /// what the next one starts from.
     pub async fn build(
         &self,
         account: &Account,
         name: &str,
+        full: bool,
     ) -> ServiceResult<Job<Arc<BuiltClass>>> {
         let record = self.class(name).await?;
         if let Stored::Built(built) = self.built_for(account, &record).await? {
@@ -178,16 +199,19 @@ impl Engine {
                 }
                 Turn::Mine(_claim) => {
                     let inputs = fetch_clips(&store, &record, &control).await?;
+                    let previous = if full { None } else { store.graph_cache(class).await? };
                     let started = Instant::now();
                     let control = control.clone();
-                    let (class, graph) = pool
+                    let (class, graph, cache) = pool
                         .run_admitted(admission, move || {
                             counts.builds_run.fetch_add(1, Ordering::Relaxed);
                             let clips = parse_clips(inputs, &limits, &control)?;
-                            build_class(&record, &clips, &control)
+                            let previous = previous.and_then(usable_cache);
+                            build_class(&record, &clips, previous.as_ref(), &control)
                         })
                         .await?;
                     store.put_graph(graph).await?;
+                    store.put_graph_cache(cache).await?;
                     metrics::histogram!(crate::service::observe::BUILD_SECONDS)
                         .record(started.elapsed());
                     class

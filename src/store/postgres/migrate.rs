@@ -32,6 +32,11 @@ pub(super) const MIGRATIONS: &[Migration] = &[
         name: "worlds",
         sql: include_str!("../../../migrations/postgres/0002_worlds.sql"),
     },
+    Migration {
+        version: 3,
+        name: "graph_caches",
+        sql: include_str!("../../../migrations/postgres/0003_graph_caches.sql"),
+    },
 ];
 
 /// The `pg_advisory_lock` key held while migrating: "moti" "on" in ASCII,

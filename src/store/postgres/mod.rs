@@ -53,13 +53,15 @@ const TIMEOUT: Duration = Duration::from_secs(10);
 const CATALOG_LOCK: i64 = 0x6d6f_7469_6f6e_0002;
 
 /// Every table of ours, for [`Store::size_bytes`].
-const TABLES: [&str; 10] = [
+const TABLES: [&str; 12] = [
     "schema_migrations",
     "clips",
     "clip_chunks",
     "classes",
     "graphs",
     "graph_chunks",
+    "graph_caches",
+    "graph_cache_chunks",
     "maps",
     "map_chunks",
     "leases",

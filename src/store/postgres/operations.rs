@@ -11,7 +11,8 @@ use super::{
 use crate::digest::Digest;
 use crate::store::records::{decode, encode};
 use crate::store::{
-    ClassDefinition, ClassRecord, ClipRecord, GraphRecord, StoreError, WorldRecord,
+    ClassDefinition, ClassRecord, ClipRecord, GraphCacheRecord, GraphRecord, StoreError,
+    WorldRecord,
 };
 use crate::world::World;
 
@@ -209,6 +210,32 @@ impl PgStore {
         }
         .await?;
         record.map(|b| decode("graphs", &key(), &b)).transpose()
+    }
+
+    pub async fn put_graph_cache(&self, cache: &GraphCacheRecord) -> Result<(), StoreError> {
+        let record = encode(cache)?;
+        let sql = [
+            "INSERT INTO graph_caches (class, chunks, size) VALUES ($1, $2, $3) \
+             ON CONFLICT (class) DO UPDATE SET chunks = EXCLUDED.chunks, size = EXCLUDED.size",
+            "DELETE FROM graph_cache_chunks WHERE class = $1",
+            "INSERT INTO graph_cache_chunks (class, n, bytes) VALUES ($1, $2, $3)",
+        ];
+        let key: Params<'_> = &[&cache.class];
+        self.put_chunked("put_graph_cache", sql, key, &record).await
+    }
+
+    pub async fn graph_cache(&self, class: &str) -> Result<Option<GraphCacheRecord>, StoreError> {
+        const OP: &str = "graph_cache";
+        let record = async {
+            let client = self.client(OP).await?;
+            let sql = "SELECT p.chunks, p.size, c.n, c.bytes FROM graph_caches p \
+                       LEFT JOIN graph_cache_chunks c ON c.class = p.class \
+                       WHERE p.class = $1 ORDER BY c.n";
+            let key = || class.to_string();
+            chunks::read(&client, OP, sql, &[&class], "graph_cache_chunks", key).await
+        }
+        .await?;
+        record.map(|b| decode("graph_caches", class, &b)).transpose()
     }
 
     pub async fn put_world(&self, name: &str, world: &World) -> Result<WorldRecord, StoreError> {

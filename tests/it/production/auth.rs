@@ -163,7 +163,7 @@ async fn write_uploads_and_builds_and_read_queries_but_cannot_write() {
         ..Default::default()
     };
     let put = pb::PutClassRequest { class: Some(class) };
-    let build = pb::BuildGraphRequest { class_name: "walker".into() };
+    let build = pb::BuildGraphRequest { class_name: "walker".into(), full: false };
     let mut graphs = GraphServiceClient::new(write);
     graphs.put_class(put.clone()).await.expect("write defines a class");
     let mut events = graphs.build_graph(build.clone()).await.expect("write builds").into_inner();

@@ -80,7 +80,7 @@ impl Client {
 
     /// Builds a class: the graph its stream ends with.
     pub async fn build(&mut self, name: &str) -> Result<pb::Graph, Status> {
-        let request = pb::BuildGraphRequest { class_name: name.into() };
+        let request = pb::BuildGraphRequest { class_name: name.into(), full: false };
         let mut events = self.graphs.build_graph(request).await?.into_inner();
         while let Some(event) = events.message().await? {
             if let Some(pb::build_graph_event::Event::Graph(graph)) = event.event {

@@ -304,10 +304,20 @@ pub fn class(name: &str, clip_ids: &[String], variants: Vec<pb::Variant>) -> pb:
 
 /// Builds a class; returns its progress events and the graph.
 pub async fn build(channel: &Channel, name: &str) -> (Vec<pb::Progress>, pb::Graph) {
+    build_with(channel, name, false).await
+}
+
+/// Builds a class, in full if `full`; returns its progress events and the
+/// graph.
+pub async fn build_with(
+    channel: &Channel,
+    name: &str,
+    full: bool,
+) -> (Vec<pb::Progress>, pb::Graph) {
     use pb::build_graph_event::Event;
     let mut client = GraphServiceClient::new(channel.clone());
     let mut events = client
-        .build_graph(pb::BuildGraphRequest { class_name: name.into() })
+        .build_graph(pb::BuildGraphRequest { class_name: name.into(), full })
         .await
         .expect("build starts")
         .into_inner();
