@@ -91,15 +91,10 @@ pub fn block_candidates(
 ) -> Result<(Vec<Located>, Vec<BlockStats>), DistanceError> {
     let sizes = group_windows(clips, groups, params.window);
     let blocks = block_order(groups.len());
-    let region = |g: usize, h: usize| {
-        if g == h {
-            Region::triangle(0..sizes[g])
-        } else {
-            Region::rectangle(0..sizes[g], sizes[g]..sizes[g] + sizes[h])
-        }
-    };
-    let tiles: Vec<f64> =
-        blocks.iter().map(|&(g, h)| region(g, h).tiles(params.block) as f64).collect();
+    let tiles: Vec<f64> = blocks
+        .iter()
+        .map(|&(g, h)| block_region(&sizes, (g, h)).tiles(params.block) as f64)
+        .collect();
     let total_tiles = tiles.iter().sum::<f64>().max(1.0);
     let mut tiles_before = 0.0;
     let (mut found, mut stats) = (Vec::new(), Vec::with_capacity(blocks.len()));
@@ -107,13 +102,9 @@ pub fn block_candidates(
         control.check()?;
         let (share, before, count) = (tiles[index], tiles_before, blocks.len() as f64);
         let scoped = block_progress(control, index, count, before, share, total_tiles);
-        let second = (g != h).then(|| groups.members(h)).into_iter().flatten();
-        let members: Vec<usize> = groups.members(g).chain(second).collect();
         let threshold = block_threshold(thresholds, g, h);
         let clock = Instant::now();
-        let pass = pass(clips, &members, &[region(g, h)], threshold, weights, params, &scoped, |_, _| {
-            false
-        })?;
+        let pass = whole_block(clips, groups, &sizes, (g, h), threshold, weights, params, &scoped)?;
         stats.push(pass.stats((g, h), (sizes[g], sizes[h]), threshold));
         tracing::debug!(
             rows = %groups.names[g],
@@ -128,6 +119,38 @@ pub fn block_candidates(
         tiles_before += share;
     }
     Ok((found, stats))
+}
+
+/// The part of the block's window set (`g`'s clips, then `h`'s) its pass
+/// covers: a triangle within one group, the rectangle between two.
+fn block_region(sizes: &[usize], (g, h): (usize, usize)) -> Region {
+    if g == h {
+        Region::triangle(0..sizes[g])
+    } else {
+        Region::rectangle(0..sizes[g], sizes[g]..sizes[g] + sizes[h])
+    }
+}
+
+/// Block `(g, h)` as a full build runs it: one pass over its window set
+/// (`sizes` are each group's windows).
+///
+/// # Errors
+/// As [`pass`].
+#[allow(clippy::too_many_arguments)]
+pub(super) fn whole_block(
+    clips: &[GraphClip],
+    groups: &Groups,
+    sizes: &[usize],
+    (g, h): (usize, usize),
+    threshold: f64,
+    weights: &[f64],
+    params: &BuildParams,
+    control: &Control,
+) -> Result<Pass, DistanceError> {
+    let second = (g != h).then(|| groups.members(h)).into_iter().flatten();
+    let members: Vec<usize> = groups.members(g).chain(second).collect();
+    let region = block_region(sizes, (g, h));
+    pass(clips, &members, &[region], threshold, weights, params, control, |_, _| false)
 }
 
 /// A control that reports block `index` of `count`'s progress as a share
@@ -168,7 +191,12 @@ impl Pass {
         self.pairs - self.skipped
     }
 
-    pub fn stats(&self, groups: (usize, usize), windows: (usize, usize), threshold: f64) -> BlockStats {
+    pub fn stats(
+        &self,
+        groups: (usize, usize),
+        windows: (usize, usize),
+        threshold: f64,
+    ) -> BlockStats {
         BlockStats {
             groups,
             windows,

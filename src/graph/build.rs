@@ -140,8 +140,13 @@ impl BuildParams {
             let reason = format!("{} is not in 1..={MAX_CANDIDATES}", self.max_candidates);
             return invalid("max_candidates", reason);
         }
-        if let Some((group, t)) = self.thresholds.iter().find(|(_, t)| !(t.is_finite() && *t >= 0.0)) {
-            return invalid("thresholds", format!("{t} for {group:?} is not a finite distance ≥ 0"));
+        if let Some((group, t)) =
+            self.thresholds.iter().find(|(_, t)| !(t.is_finite() && *t >= 0.0))
+        {
+            return invalid(
+                "thresholds",
+                format!("{t} for {group:?} is not a finite distance ≥ 0"),
+            );
         }
         if let Some(Err(bad)) = self.endurance.as_ref().map(super::Endurance::validate) {
             return invalid(bad.field, "must be finite and positive".into());

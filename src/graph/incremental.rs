@@ -59,8 +59,8 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::blocks::{
-    BlockStats, Located, Pass, block_order, block_progress, block_candidates, group_windows, pass,
-    windows_of,
+    BlockStats, Located, block_candidates, block_order, block_progress, group_windows, pass,
+    whole_block, windows_of,
 };
 use super::build::{BuildError, BuildParams, BuildReport, GraphClip, Kept, ValidBuildParams};
 use super::distance::{Alignment, Region, Threshold};
@@ -170,7 +170,10 @@ impl BuildCache {
         };
         for block in &cache.blocks {
             if let Some(p) = block.pairs.iter().find(|p| !(inside(p.from) && inside(p.to))) {
-                return Err(CacheError::Corrupt(format!("pair {:?} → {:?} names no window", p.from, p.to)));
+                return Err(CacheError::Corrupt(format!(
+                    "pair {:?} → {:?} names no window",
+                    p.from, p.to
+                )));
             }
         }
         Ok(cache)
@@ -272,7 +275,8 @@ pub fn build_cached(
                 true,
                 control,
                 |clips, groups, thresholds, weights, params, control| {
-                    let run = plan.candidates(clips, groups, thresholds, weights, params, control)?;
+                    let run =
+                        plan.candidates(clips, groups, thresholds, weights, params, control)?;
                     out = Some((run.screened, run.increment));
                     Ok((run.candidates, run.blocks))
                 },
@@ -448,7 +452,8 @@ impl<'a> Plan<'a> {
             };
             // Equal poses have equal windows; a cache that says otherwise
             // is not this clip's.
-            if cache.clips[k].windows != windows_of(clip.poses.frame_count(), params.window) as u64 {
+            if cache.clips[k].windows != windows_of(clip.poses.frame_count(), params.window) as u64
+            {
                 return Err(format!("the stored clip {:?} does not match its poses", clip.name));
             }
             new_of_old[k] = Some(c);
@@ -463,7 +468,8 @@ impl<'a> Plan<'a> {
             return Err("no stored clip is left".into());
         }
         let windows = |c: &GraphClip| windows_of(c.poses.frame_count(), params.window) as u64;
-        let windows_added = clips.iter().zip(&old).filter(|(_, o)| !**o).map(|(c, _)| windows(c)).sum();
+        let windows_added =
+            clips.iter().zip(&old).filter(|(_, o)| !**o).map(|(c, _)| windows(c)).sum();
         let windows_removed = cache
             .clips
             .iter()
@@ -472,12 +478,16 @@ impl<'a> Plan<'a> {
             .map(|(c, _)| c.windows)
             .sum();
         let changed = |name: &String| {
-            let added = clips.iter().enumerate().any(|(c, _)| !old[c] && groups.names[groups.of_clip[c]] == *name);
-            let removed = cache.clips.iter().zip(&new_of_old).any(|(c, n)| n.is_none() && c.group == *name);
+            let added = clips
+                .iter()
+                .enumerate()
+                .any(|(c, _)| !old[c] && groups.names[groups.of_clip[c]] == *name);
+            let removed =
+                cache.clips.iter().zip(&new_of_old).any(|(c, n)| n.is_none() && c.group == *name);
             added || removed
         };
-        let thresholds_moved = settings.percentile.0
-            && cache.thresholds.iter().any(|(name, _)| changed(name));
+        let thresholds_moved =
+            settings.percentile.0 && cache.thresholds.iter().any(|(name, _)| changed(name));
         Ok(Plan { cache, new_of_old, old, windows_added, windows_removed, thresholds_moved })
     }
 
@@ -503,19 +513,31 @@ impl<'a> Plan<'a> {
         let group_of = |c: usize| groups.of_clip[c];
         for (index, &(g, h)) in order.iter().enumerate() {
             control.check()?;
-            let scoped = block_progress(control, index, order.len() as f64, index as f64, 1.0, order.len() as f64);
+            let scoped = block_progress(
+                control,
+                index,
+                order.len() as f64,
+                index as f64,
+                1.0,
+                order.len() as f64,
+            );
             let names = (groups.names[g].clone(), groups.names[h].clone());
             let threshold = block_threshold(thresholds, g, h);
             let in_block = |c: usize| group_of(c) == g || group_of(c) == h;
             // A block the stored build numbered the other way round: its
             // pairs point from h to g, and are turned round below.
-            let reversed = |b: &&CachedBlock| g != h && b.groups == (names.1.clone(), names.0.clone());
+            let reversed =
+                |b: &&CachedBlock| g != h && b.groups == (names.1.clone(), names.0.clone());
             let stored = self.cache.blocks.iter().find(|b| b.groups == names || reversed(b));
             let turn = stored.is_some_and(|b| reversed(&b));
-            let added: Vec<usize> = (0..clips.len()).filter(|&c| in_block(c) && !self.old[c]).collect();
-            let removed = self.cache.clips.iter().zip(&self.new_of_old).any(|(c, n)| {
-                n.is_none() && (c.group == names.0 || c.group == names.1)
-            });
+            let added: Vec<usize> =
+                (0..clips.len()).filter(|&c| in_block(c) && !self.old[c]).collect();
+            let removed = self
+                .cache
+                .clips
+                .iter()
+                .zip(&self.new_of_old)
+                .any(|(c, n)| n.is_none() && (c.group == names.0 || c.group == names.1));
             let clock = Instant::now();
             // The stored pairs whose clips stay, in the new numbering.
             let kept = |b: &CachedBlock| -> Result<Vec<Located>, BuildError> {
@@ -550,11 +572,30 @@ impl<'a> Plan<'a> {
                 }
                 Some(b) if !b.capped => {
                     let stack = self.incremental_stack(clips, groups, (g, h), params.window);
-                    let new = pass(clips, &stack.members, &stack.regions, threshold, weights, params, &scoped, flip)?;
+                    let new = pass(
+                        clips,
+                        &stack.members,
+                        &stack.regions,
+                        threshold,
+                        weights,
+                        params,
+                        &scoped,
+                        flip,
+                    )?;
                     let screened = b.screened + new.screened as u64;
                     if new.capped || screened > params.max_candidates as u64 / 2 {
                         run.increment.pairs_computed += new.computed();
-                        self.whole(clips, groups, g, h, threshold, weights, params, &scoped, &sizes, &mut run)?
+                        Self::whole(
+                            clips,
+                            groups,
+                            &sizes,
+                            (g, h),
+                            threshold,
+                            weights,
+                            params,
+                            &scoped,
+                            &mut run,
+                        )?
                     } else {
                         run.increment.blocks_incremental += 1;
                         run.increment.pairs_computed += new.computed();
@@ -566,7 +607,17 @@ impl<'a> Plan<'a> {
                         (found, stats, screened)
                     }
                 }
-                _ => self.whole(clips, groups, g, h, threshold, weights, params, &scoped, &sizes, &mut run)?,
+                _ => Self::whole(
+                    clips,
+                    groups,
+                    &sizes,
+                    (g, h),
+                    threshold,
+                    weights,
+                    params,
+                    &scoped,
+                    &mut run,
+                )?,
             };
             if stats.candidates > params.max_candidates {
                 // Cannot be: a block over the cap is recomputed whole.
@@ -589,29 +640,20 @@ impl<'a> Plan<'a> {
         Ok(run)
     }
 
-    /// Block `(g, h)` as a full build runs it.
+    /// Block `(g, h)` as a full build runs it, counted in `run`.
     #[allow(clippy::too_many_arguments)]
     fn whole(
-        &self,
         clips: &[GraphClip],
         groups: &Groups,
-        g: usize,
-        h: usize,
+        sizes: &[usize],
+        (g, h): (usize, usize),
         threshold: f64,
         weights: &[f64],
         params: &BuildParams,
         control: &Control,
-        sizes: &[usize],
         run: &mut Run,
     ) -> Result<(Vec<Located>, BlockStats, u64), BuildError> {
-        let second = (g != h).then(|| groups.members(h)).into_iter().flatten();
-        let members: Vec<usize> = groups.members(g).chain(second).collect();
-        let region = if g == h {
-            Region::triangle(0..sizes[g])
-        } else {
-            Region::rectangle(0..sizes[g], sizes[g]..sizes[g] + sizes[h])
-        };
-        let whole: Pass = pass(clips, &members, &[region], threshold, weights, params, control, |_, _| false)?;
+        let whole = whole_block(clips, groups, sizes, (g, h), threshold, weights, params, control)?;
         run.increment.blocks_recomputed += 1;
         run.increment.pairs_computed += whole.computed();
         let stats = whole.stats((g, h), (sizes[g], sizes[h]), threshold);

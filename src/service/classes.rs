@@ -8,9 +8,9 @@ use super::upload::{self, Parsed, Upload};
 use crate::control::Control;
 use crate::digest::Digest;
 use crate::graph::build::{BuildParams, BuildReport, prepare};
-use crate::graph::incremental::{BuildCache, Increment, build_cached};
 use crate::graph::distance::Threshold;
 use crate::graph::edit::{Edit, derive};
+use crate::graph::incremental::{BuildCache, Increment, build_cached};
 use crate::graph::{MotionGraph, format};
 use crate::mocap::{Clip, Limits};
 use crate::store::{
@@ -108,8 +108,8 @@ pub fn build_class(
 ) -> ServiceResult<(BuiltClass, GraphRecord, GraphCacheRecord)> {
     let params = params(record).validate().map_err(crate::Error::from)?;
     let (prepared, behaviors) = prepare(clips, &params).map_err(crate::Error::from)?;
-    let built = build_cached(&prepared, behaviors, &params, cache, control)
-        .map_err(crate::Error::from)?;
+    let built =
+        build_cached(&prepared, behaviors, &params, cache, control).map_err(crate::Error::from)?;
     let (class, version) = (record.definition.name.clone(), record.version);
     let reader_version = crate::mocap::READER_VERSION;
     let stored = GraphRecord {

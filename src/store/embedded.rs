@@ -17,7 +17,8 @@ use redb::{
 
 use super::records::{decode, encode};
 use super::{
-    ClassDefinition, ClassRecord, ClipRecord, GraphCacheRecord, GraphRecord, StoreError, WorldRecord,
+    ClassDefinition, ClassRecord, ClipRecord, GraphCacheRecord, GraphRecord, StoreError,
+    WorldRecord,
 };
 use crate::digest::Digest;
 use crate::world::World;
@@ -100,8 +101,7 @@ impl RedbStore {
         // Create every table up front, so that reads never meet a missing
         // one on a fresh file.
         let txn = store.write(OP)?;
-        for (def, name) in
-        [
+        for (def, name) in [
             (CLIPS, CLIPS_NAME),
             (CLIP_BYTES, CLIP_BYTES_NAME),
             (CLASSES, CLASSES_NAME),

@@ -79,7 +79,8 @@ fn removing_a_cmu_clip_computes_no_distance_and_equals_a_full_build() {
     let all = cmu();
     let params = BuildParams::default();
     let built = run(&all, &params, None);
-    let fewer: Vec<_> = all.iter().enumerate().filter(|(i, _)| *i != 3).map(|(_, c)| c.clone()).collect();
+    let fewer: Vec<_> =
+        all.iter().enumerate().filter(|(i, _)| *i != 3).map(|(_, c)| c.clone()).collect();
     let removed = run(&fewer, &params, Some(&built.cache));
     let inc = &removed.increment;
     assert!(inc.incremental, "{:?}", inc.full_reason);
@@ -142,20 +143,26 @@ fn a_synthetic_studio_mix_grows_and_shrinks_incrementally() {
         let inc = &grown.increment;
         assert!(inc.incremental, "{case}: {:?}", inc.full_reason);
         assert_eq!(inc.thresholds_reused, case != "absolute", "{case}");
-        let pinned = BuildParams { thresholds: grown.cache.thresholds().to_vec(), ..params.clone() };
+        let pinned =
+            BuildParams { thresholds: grown.cache.thresholds().to_vec(), ..params.clone() };
         let full = run_prepared(&lib.clips, &lib.behaviors, &pinned, None);
         assert_eq!(grown.graph.digest(), full.graph.digest(), "{case}: grown");
         if case == "capped" {
             assert!(full.report.blocks.iter().any(|b| b.capped), "the cap cuts");
             assert!(inc.blocks_recomputed > 0, "{case}: {inc:?}");
         } else {
-            assert_eq!(inc.blocks_recomputed, 0, "{case}: {inc:?}");
+            // Behaviors whose every clip is new make whole blocks, but
+            // those are new × all too.
+            let n = grown.report.windows as u64;
+            assert!(inc.pairs_computed <= inc.windows_added * n, "{case}: {inc:?}");
             assert!(inc.pairs_computed < full.increment.pairs_computed, "{case}: {inc:?}");
+            assert!(inc.blocks_incremental > 0, "{case}: {inc:?}");
         }
         // And back: the new takes removed again.
         let shrunk = run_prepared(&before, &lib.behaviors, &params, Some(&grown.cache));
         assert!(shrunk.increment.incremental, "{case}");
-        let pinned = BuildParams { thresholds: shrunk.cache.thresholds().to_vec(), ..params.clone() };
+        let pinned =
+            BuildParams { thresholds: shrunk.cache.thresholds().to_vec(), ..params.clone() };
         let full = run_prepared(&before, &lib.behaviors, &pinned, None);
         assert_eq!(shrunk.graph.digest(), full.graph.digest(), "{case}: shrunk");
         if case != "capped" {

@@ -355,7 +355,9 @@ async fn mirror_over_grpc_travels_with_the_class_and_refuses_an_unpairable_rig()
     let mut class = crate::support::server::class("odd", &[odd], vec![]);
     class.build = Some(pb::BuildSettings { mirror: Some(true), ..Default::default() });
     graphs.put_class(pb::PutClassRequest { class: Some(class) }).await.expect("class stored");
-    let status = match graphs.build_graph(pb::BuildGraphRequest { class_name: "odd".into(), full: false }).await
+    let status = match graphs
+        .build_graph(pb::BuildGraphRequest { class_name: "odd".into(), full: false })
+        .await
     {
         Err(status) => status,
         Ok(events) => {

@@ -301,7 +301,8 @@ async fn a_cancelled_build_and_a_cancelled_map_stop(store: Backend) {
     assert_eq!(server.engine().counts().builds_run.load(Ordering::Relaxed), 1);
 
     // A deadline stops a build the same way.
-    let mut request = tonic::Request::new(pb::BuildGraphRequest { class_name: "long".into(), full: false });
+    let mut request =
+        tonic::Request::new(pb::BuildGraphRequest { class_name: "long".into(), full: false });
     request.set_timeout(Duration::from_millis(1500));
     let mut events = graphs.build_graph(request).await.unwrap().into_inner();
     let ended = loop {
@@ -537,7 +538,8 @@ async fn doubtful_capture_is_refused_or_named() {
     };
     put_class(&channel, "walker", &ids, vec![frozen.clone()]).await;
     let mut graphs = GraphServiceClient::new(channel.clone());
-    let built = graphs.build_graph(pb::BuildGraphRequest { class_name: "walker".into(), full: false });
+    let built =
+        graphs.build_graph(pb::BuildGraphRequest { class_name: "walker".into(), full: false });
     let mut events = built.await.unwrap().into_inner();
     let e = loop {
         match events.message().await {

@@ -8,13 +8,13 @@ use std::time::Instant;
 
 use super::{Engine, Job, ModelRef, ServiceResult};
 use crate::control::Control;
+use crate::graph::incremental::BuildCache;
 use crate::mocap::{Clip, Limits, READER_VERSION};
 use crate::service::account::Account;
 use crate::service::classes::{BuiltClass, StoredClip, build_class, load_class};
 use crate::service::error::ServiceError;
 use crate::service::pool::Admission;
 use crate::service::shared::Turn;
-use crate::graph::incremental::BuildCache;
 use crate::store::{ClassRecord, GraphCacheRecord, Store};
 
 /// What the store holds of a class version's graphs.
