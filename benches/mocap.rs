@@ -159,7 +159,8 @@ fn incremental_builds() {
         first.cache.candidates(),
         first.cache.to_bytes().len() as f64 / (1 << 20) as f64,
     );
-    println!("    phases: {}", stages(&first.report));
+    let (computed, all) = pairs(&first.report);
+    println!("    pairs computed {computed} of N²/2 = {all:.3e}; phases: {}", stages(&first.report));
     let cache = first.cache;
     drop(first.graph);
     let (added, seconds, peak) = timed_cached(&lib.clips, &lib, &params, Some(&cache));
@@ -185,6 +186,7 @@ fn incremental_builds() {
         inc.blocks_recomputed,
         stages(&added.report)
     );
+    print_blocks(&added.report, params.max_candidates);
     let pinned = BuildParams { thresholds: added.cache.thresholds().to_vec(), ..params };
     let digest = added.graph.digest();
     drop((added, cache));

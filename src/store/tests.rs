@@ -107,6 +107,7 @@ on_every_backend!(
     garbage_records_are_corrupt_not_panics,
     size_grows_with_data,
     world_versions_round_trip_and_delete,
+    a_class_keeps_one_graph_cache,
 );
 
 fn world(side: f64, raster: bool) -> crate::world::World {
@@ -327,6 +328,26 @@ async fn graphs_and_maps_round_trip(b: &mut impl Backend) {
     store.put_map(&key, b"map bytes".to_vec()).await.unwrap();
     assert_eq!(store.map(&key).await.unwrap().as_deref(), Some(&b"map bytes"[..]));
     assert_eq!(store.map(&Digest::of(b"other")).await.unwrap(), None);
+}
+
+/// A build cache is kept per class, the last one replacing the one before,
+/// and survives reopening; one large enough for several chunks reads back
+/// whole.
+async fn a_class_keeps_one_graph_cache(b: &mut impl Backend) {
+    let cache = |version, len| GraphCacheRecord {
+        class: "walker".into(),
+        version,
+        reader_version: 2,
+        cache: noise(len, version),
+    };
+    assert_eq!(b.store().graph_cache("walker").await.unwrap(), None);
+    b.store().put_graph_cache(cache(1, 10)).await.unwrap();
+    b.store().put_graph_cache(cache(2, 5 << 20)).await.unwrap();
+    b.store().put_graph_cache(GraphCacheRecord { class: "runner".into(), ..cache(7, 3) }).await.unwrap();
+    b.reopen().await;
+    assert_eq!(b.store().graph_cache("walker").await.unwrap(), Some(cache(2, 5 << 20)));
+    assert_eq!(b.store().graph_cache("runner").await.unwrap().map(|c| c.version), Some(7));
+    assert_eq!(b.store().graph_cache("walk").await.unwrap(), None);
 }
 
 async fn everything_survives_reopening(b: &mut impl Backend) {
