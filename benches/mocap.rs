@@ -160,7 +160,10 @@ fn incremental_builds() {
         first.cache.to_bytes().len() as f64 / (1 << 20) as f64,
     );
     let (computed, all) = pairs(&first.report);
-    println!("    pairs computed {computed} of N²/2 = {all:.3e}; phases: {}", stages(&first.report));
+    println!(
+        "    pairs computed {computed} of N²/2 = {all:.3e}; phases: {}",
+        stages(&first.report)
+    );
     let cache = first.cache;
     drop(first.graph);
     let (added, seconds, peak) = timed_cached(&lib.clips, &lib, &params, Some(&cache));

@@ -332,6 +332,11 @@ pub fn build(
     Ok((graph, report))
 }
 
+/// What a build's distance stage hands on: every block's candidates, in
+/// block order and each block's sorted by window pair, and the blocks'
+/// stats.
+pub(super) type Found = (Vec<Located>, Vec<BlockStats>);
+
 /// The distance stage of a full build: every block's pass.
 pub(super) fn full_pass(
     clips: &[GraphClip],
@@ -340,7 +345,7 @@ pub(super) fn full_pass(
     weights: &[f64],
     params: &BuildParams,
     control: &Control,
-) -> Result<(Vec<Located>, Vec<BlockStats>), BuildError> {
+) -> Result<Found, BuildError> {
     Ok(block_candidates(clips, groups, thresholds, weights, params, control)?)
 }
 
@@ -372,7 +377,7 @@ pub(super) fn build_with(
         &[f64],
         &BuildParams,
         &Control,
-    ) -> Result<(Vec<Located>, Vec<BlockStats>), BuildError>,
+    ) -> Result<Found, BuildError>,
 ) -> Result<(MotionGraph, BuildReport, Option<Kept>), BuildError> {
     validate(clips, params)?;
     control.check()?;

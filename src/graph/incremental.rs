@@ -27,6 +27,17 @@
 //! the threshold, far less than that margin). Removing clips from a capped
 //! block is the one case where removing computes distances.
 //!
+//! # Cost
+//! An added block costs its new × all pairs through the same index a full
+//! pass uses, plus `O(N·WS·J)` to prepare the block's windows; a removal
+//! or an untouched block costs nothing but the filter. A block the cap cut
+//! costs its whole pass again. Measured (`MOCAP_BENCH=incremental cargo
+//! bench --bench mocap`, on a shared two-core machine, so the seconds are
+//! loose): five minutes added to the studio hour computed 5.5·10⁸ pairs
+//! where the full build of the 65 minutes computed 1.8·10⁹ (99 s against
+//! 193 s there); 4 of the 55 blocks, those the cap had cut, were recomputed
+//! whole, the other 51 ran on their new × all pairs only.
+//!
 //! # Thresholds: reused until a full build
 //! A group's percentile threshold comes from a sample of the group's own
 //! window pairs, so it moves whenever the group gains or loses clips.
@@ -59,8 +70,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::blocks::{
-    BlockStats, Located, block_candidates, block_order, block_progress, group_windows, pass,
-    whole_block, windows_of,
+    BlockStats, Located, block_order, block_progress, group_windows, pass, whole_block, windows_of,
 };
 use super::build::{BuildError, BuildParams, BuildReport, GraphClip, Kept, ValidBuildParams};
 use super::distance::{Alignment, Region, Threshold};
@@ -301,9 +311,7 @@ pub fn build_cached(
                 &[],
                 true,
                 control,
-                |clips, groups, thresholds, weights, params, control| {
-                    Ok(block_candidates(clips, groups, thresholds, weights, params, control)?)
-                },
+                super::build::full_pass,
             )?;
             increment.pairs_computed =
                 report.blocks.iter().map(|b| b.pairs - b.pairs_skipped).sum();
@@ -313,6 +321,7 @@ pub fn build_cached(
             (graph, report, kept, screened)
         }
     };
+    // Asked for above, so always there.
     let Some(kept) = kept else {
         return Err(BuildError::NoClips);
     };

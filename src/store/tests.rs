@@ -343,7 +343,10 @@ async fn a_class_keeps_one_graph_cache(b: &mut impl Backend) {
     assert_eq!(b.store().graph_cache("walker").await.unwrap(), None);
     b.store().put_graph_cache(cache(1, 10)).await.unwrap();
     b.store().put_graph_cache(cache(2, 5 << 20)).await.unwrap();
-    b.store().put_graph_cache(GraphCacheRecord { class: "runner".into(), ..cache(7, 3) }).await.unwrap();
+    b.store()
+        .put_graph_cache(GraphCacheRecord { class: "runner".into(), ..cache(7, 3) })
+        .await
+        .unwrap();
     b.reopen().await;
     assert_eq!(b.store().graph_cache("walker").await.unwrap(), Some(cache(2, 5 << 20)));
     assert_eq!(b.store().graph_cache("runner").await.unwrap().map(|c| c.version), Some(7));
