@@ -441,7 +441,7 @@ pub(super) fn build_with(
             distance: alignment.distance,
         });
     }
-    let kept = keep.then(|| Kept { groups, thresholds, candidates });
+    let kept = keep.then_some(Kept { groups, thresholds, candidates });
     report.transitions = transitions.len();
 
     control.check()?;

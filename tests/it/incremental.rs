@@ -7,9 +7,10 @@ use motioncost::graph::build::{BuildParams, GraphClip, build, prepare};
 use motioncost::graph::distance::Threshold;
 use motioncost::graph::incremental::{BuildCache, Built, CacheError, build_cached};
 use motioncost::mocap::{Clip, LengthUnit};
+use motioncost::service::Options;
 
 use crate::support::library::{FPS, Spec, TWELVE_JOINTS, WINDOW, library};
-use crate::support::server::{TestServer, build_with, put_class, upload_amcs};
+use crate::support::server::{Backend, TestServer, build_with, put_class, upload_amcs};
 use crate::support::{load_clip, sample, sample_clips};
 
 fn cmu() -> Vec<(Clip, Vec<String>)> {
@@ -190,9 +191,13 @@ fn a_cache_of_other_settings_or_bytes_means_a_full_build() {
     assert_eq!(rebuilt.increment.full_reason.as_deref(), Some("the build settings changed"));
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn build_graph_starts_from_the_last_build_unless_asked_for_a_full_one() {
-    let server = TestServer::start().await;
+crate::on_both_stores!(build_graph_starts_from_the_last_build_unless_asked_for_a_full_one);
+
+/// Over gRPC, on a real port and either store: the class's second build
+/// starts from its first, a build that only removed a clip computes no
+/// distance, and `full` asks for a full one.
+async fn build_graph_starts_from_the_last_build_unless_asked_for_a_full_one(store: Backend) {
+    let server = TestServer::start_on(&store, &Options::default()).await;
     let channel = server.channel().await;
     let ids = upload_amcs(&channel, &sample("cmu-16/16.asf"), &sample_clips("cmu-16", None)).await;
     let increment = |graph: &motioncost::service::pb::Graph| {
