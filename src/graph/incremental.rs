@@ -561,6 +561,10 @@ impl<'a> Plan<'a> {
             let flip = |p: (usize, usize), q: (usize, usize)| {
                 if g == h { p > q } else { group_of(p.0) != g }
             };
+            let whole = |run: &mut Run| {
+                let block = (g, h);
+                Self::whole(clips, groups, &sizes, block, threshold, weights, params, &scoped, run)
+            };
             let (found, stats, screened) = match stored {
                 Some(b) if added.is_empty() && !(removed && b.capped) => {
                     run.increment.blocks_reused += 1;
@@ -594,17 +598,7 @@ impl<'a> Plan<'a> {
                     let screened = b.screened + new.screened as u64;
                     if new.capped || screened > params.max_candidates as u64 / 2 {
                         run.increment.pairs_computed += new.computed();
-                        Self::whole(
-                            clips,
-                            groups,
-                            &sizes,
-                            (g, h),
-                            threshold,
-                            weights,
-                            params,
-                            &scoped,
-                            &mut run,
-                        )?
+                        whole(&mut run)?
                     } else {
                         run.increment.blocks_incremental += 1;
                         run.increment.pairs_computed += new.computed();
@@ -616,17 +610,7 @@ impl<'a> Plan<'a> {
                         (found, stats, screened)
                     }
                 }
-                _ => Self::whole(
-                    clips,
-                    groups,
-                    &sizes,
-                    (g, h),
-                    threshold,
-                    weights,
-                    params,
-                    &scoped,
-                    &mut run,
-                )?,
+                _ => whole(&mut run)?,
             };
             if stats.candidates > params.max_candidates {
                 // Cannot be: a block over the cap is recomputed whole.
