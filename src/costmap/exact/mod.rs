@@ -62,7 +62,7 @@
 //! On a map with nothing to stop a walk, an edge whose every frame lands
 //! in cells already holding a cost no higher than the level's next frame
 //! (or off the grid) is not traced ([`settled`]): the marks it would offer
-//! are all refused. Late in a search that is most edges (81–94% on the
+//! are all refused. Late in a search that is most edges (81–96% on the
 //! bundled soldier's walk maps).
 //!
 //! The time goes to placing frames and to the index's cache misses (its
