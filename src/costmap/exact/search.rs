@@ -390,13 +390,14 @@ pub(super) fn run(
         if ctx.marks.unreached() == 0 {
             max_cost = ctx.marks.max();
         }
-        // Every frame of this level costs at least `cost + 1`.
-        if ctx.marks_only && !settled.all() {
-            settled.update(f64::from(cost) + 1.0, |i| ctx.marks.cost(i));
-        }
-        // Every frame still to be played costs at least `cost + 1`.
+        // Every frame still to be played costs at least `cost + 1`: past
+        // the map's maximum nothing can lower, and cells at or under it
+        // are settled.
         if f64::from(cost) + 1.0 > max_cost {
             break;
+        }
+        if ctx.marks_only && !settled.all() {
+            settled.update(f64::from(cost) + 1.0, |i| ctx.marks.cost(i));
         }
         // A state expanded is a unit of work: the level is paid for first.
         if let Err(why) = control.spend(states as u64) {
