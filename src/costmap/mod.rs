@@ -21,6 +21,7 @@ pub mod grid;
 pub mod limits;
 pub mod monte_carlo;
 pub mod motion;
+mod nearby;
 pub mod obstacles;
 mod place;
 pub mod pose_cost;

@@ -28,6 +28,7 @@
 
 use super::grid::GridSpec;
 use super::limits::MapLimits;
+use super::nearby::Nearby;
 use super::raster::{LocalRaster, Occupancy};
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
@@ -136,6 +137,8 @@ struct LocalPolygon {
 #[derive(Debug, Clone)]
 pub(crate) struct LocalEnvironment {
     obstacles: Vec<LocalPolygon>,
+    /// The obstacles by where they are, each box widened by the clearance.
+    walls: Nearby,
     /// Per grid cell; empty when no cells are blocked.
     blocked: Vec<bool>,
     /// The grid the blocked cells are on.
@@ -144,6 +147,8 @@ pub(crate) struct LocalEnvironment {
     rasters: Vec<LocalRaster>,
     /// Each zone's polygon and the label bits that may enter it.
     zones: Vec<(LocalPolygon, u64)>,
+    /// The zones by where they are.
+    grounds: Nearby,
     /// How close the root may come to an obstacle, meters.
     clearance: f64,
 }
@@ -225,7 +230,9 @@ impl LocalEnvironment {
             }
             zones.push((LocalPolygon::new(&zone.polygon, s, &field)?, mask));
         }
-        Ok(Self { obstacles, blocked, grid: *grid, rasters, zones, clearance })
+        let walls = Nearby::new(&obstacles.iter().map(|p| p.bounds(r2)).collect::<Vec<_>>());
+        let grounds = Nearby::new(&zones.iter().map(|z| z.0.bounds(0.0)).collect::<Vec<_>>());
+        Ok(Self { obstacles, walls, blocked, grid: *grid, rasters, zones, grounds, clearance })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -255,9 +262,26 @@ impl LocalEnvironment {
             return true;
         }
         let r = self.clearance;
+        let (lo, hi) = step_box(a, b);
         self.crosses_blocked(a, b)
-            || self.obstacles.iter().any(|p| p.hit_by(a, b, r * r))
+            || self.walls.any(lo, hi, |i| self.obstacles[i].hit_by(a, b, r * r))
             || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
+    }
+
+    /// Whether nothing can stop a step anywhere in the box `lo`–`hi`: no
+    /// obstacle comes within the clearance of it and no zone meets it.
+    /// Blocked cells and rasters are not indexed, so an environment with
+    /// any never says so.
+    pub(crate) fn clear(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        self.blocked.is_empty()
+            && self.rasters.is_empty()
+            && !self.walls.any(lo, hi, |_| true)
+            && !self.grounds.any(lo, hi, |_| true)
+    }
+
+    /// Whether [`clear`](Self::clear) can ever say yes.
+    pub(crate) fn may_be_clear(&self) -> bool {
+        self.blocked.is_empty() && self.rasters.is_empty()
     }
 
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
@@ -309,11 +333,15 @@ impl LocalEnvironment {
 
     /// The zones (bits by index) the step from `a` to `b` enters.
     pub(crate) fn zones_entered(&self, a: [f64; 2], b: [f64; 2]) -> u64 {
-        self.zones
-            .iter()
-            .enumerate()
-            .filter(|(_, z)| z.0.hit_by(a, b, 0.0))
-            .fold(0, |m, (i, _)| m | 1 << i)
+        let (lo, hi) = step_box(a, b);
+        let mut entered = 0;
+        self.grounds.any(lo, hi, |i| {
+            if self.zones[i].0.hit_by(a, b, 0.0) {
+                entered |= 1 << i;
+            }
+            false
+        });
+        entered
     }
 
     /// Cells a grid-walking baseline may not use: blocked cells, cells an
@@ -369,6 +397,13 @@ impl LocalPolygon {
         Ok(Self { pts, min, max })
     }
 
+    /// The bounding box, widened by `√r2` as [`hit_by`](Self::hit_by)'s
+    /// first test widens it: no step outside it comes within `√r2`.
+    fn bounds(&self, r2: f64) -> [[f64; 2]; 2] {
+        let r = r2.sqrt();
+        [[self.min[0] - r, self.min[1] - r], [self.max[0] + r, self.max[1] + r]]
+    }
+
     fn edges(&self) -> impl Iterator<Item = ([f64; 2], [f64; 2])> + '_ {
         let n = self.pts.len();
         (0..n).map(move |i| (self.pts[i], self.pts[(i + 1) % n]))
@@ -409,6 +444,12 @@ impl LocalPolygon {
                 .edges()
                 .any(|(p, q)| (0..4).any(|i| segments_meet(p, q, corners[i], corners[(i + 1) % 4])))
     }
+}
+
+/// The box a step from `a` to `b` spans.
+#[inline]
+fn step_box(a: [f64; 2], b: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    ([a[0].min(b[0]), a[1].min(b[1])], [a[0].max(b[0]), a[1].max(b[1])])
 }
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -680,5 +721,64 @@ mod tests {
         let small = square(0.4, 0.6);
         assert!(small.overlaps_rect([0.0, 0.0], [1.0, 1.0]));
         assert!(!small.overlaps_rect([2.0, 2.0], [3.0, 3.0]));
+    }
+
+    #[test]
+    fn steps_are_tested_against_the_polygons_near_them_as_against_all() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+        let graph = MotionGraph { behaviors: vec!["walk".into(), "crawl".into()], ..no_graph() };
+        let grid = GridSpec::square(40.0, 40);
+        let polygon = |rng: &mut rand_chacha::ChaCha8Rng, spread: f64| {
+            let (x, y) = (rng.random_range(-spread..spread), rng.random_range(-spread..spread));
+            let corners = rng.random_range(3..7);
+            let vertices = (0..corners)
+                .map(|k| {
+                    let angle = std::f64::consts::TAU * f64::from(k) / f64::from(corners);
+                    let r = rng.random_range(0.1..4.0);
+                    [x + r * angle.cos(), y + r * angle.sin()]
+                })
+                .collect();
+            Polygon { vertices }
+        };
+        for case in 0..40 {
+            let obstacles = (0..rng.random_range(0..60))
+                .map(|_| Obstacle::Polygon(polygon(&mut rng, 25.0)))
+                .collect();
+            let zones = (0..rng.random_range(0..5))
+                .map(|_| TerrainZone {
+                    polygon: polygon(&mut rng, 25.0),
+                    behaviors: vec!["crawl".into()],
+                })
+                .collect();
+            let start =
+                GroundPose::new(rng.random_range(-30.0..30.0), 40.0, rng.random_range(-3.0..3.0));
+            let env = Environment { start, obstacles, zones };
+            let clearance = [0.0, 0.25, 0.6][case % 3];
+            let Ok(local) =
+                LocalEnvironment::new(&env, clearance, &grid, &graph, &MapLimits::default())
+            else {
+                continue;
+            };
+            let r2 = clearance * clearance;
+            for _ in 0..2000 {
+                let a = [rng.random_range(-80.0..80.0), rng.random_range(-80.0..80.0)];
+                let len = if rng.random_bool(0.9) { 0.3 } else { 8.0 };
+                let b = [a[0] + rng.random_range(-len..len), a[1] + rng.random_range(-len..len)];
+                let all = local.obstacles.iter().any(|p| p.hit_by(a, b, r2));
+                assert_eq!(local.blocks(a, b, None), all, "case {case}: {a:?} to {b:?}");
+                let zones = (local.zones.iter().enumerate())
+                    .filter(|(_, z)| z.0.hit_by(a, b, 0.0))
+                    .fold(0, |m, (i, _)| m | 1 << i);
+                assert_eq!(local.zones_entered(a, b), zones, "case {case}: {a:?} to {b:?}");
+                let (lo, hi) = step_box(a, b);
+                if local.clear(lo, hi) {
+                    assert!(
+                        !all && zones == 0,
+                        "case {case}: clear, but {a:?} to {b:?} is stopped"
+                    );
+                }
+            }
+        }
     }
 }

@@ -7,6 +7,7 @@ use std::f64::consts::TAU;
 
 use super::ExactParams;
 use super::index::{Key, Layout};
+use crate::costmap::grid::floor_i32;
 use crate::costmap::unroll::Unroll;
 
 /// Root poses to lattice cells and heading bins.
@@ -57,29 +58,5 @@ impl Lattice {
         let lx = floor_i32((x + self.shift[0]) * self.per_m);
         let ly = floor_i32((y + self.shift[1]) * self.per_m);
         Key { node, lx, ly, bin }
-    }
-}
-
-/// `v.floor() as i32` (saturating, NaN to 0) without a libm call, which
-/// the baseline x86-64 target needs for `floor`.
-#[inline]
-pub(super) fn floor_i32(v: f64) -> i32 {
-    let t = v as i64;
-    let floor = t.saturating_sub(i64::from(v < t as f64));
-    floor.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
-}
-
-#[cfg(test)]
-mod tests {
-    use super::floor_i32;
-
-    #[test]
-    fn floor_is_the_saturating_cast_of_floor() {
-        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 3e9, -3e9, 0.0, -0.0];
-        let near =
-            (-40..40).map(|i| f64::from(i) * 0.25).flat_map(|v| [v, v.next_up(), v.next_down()]);
-        for v in odd.into_iter().chain(near) {
-            assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
-        }
     }
 }

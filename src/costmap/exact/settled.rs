@@ -17,8 +17,7 @@
 //! its root gets from where it starts) of the root, widened by a cell
 //! each way for the rounding of the kernels' placement.
 
-use super::lattice::floor_i32;
-use crate::costmap::grid::GridSpec;
+use crate::costmap::grid::{GridSpec, floor_i32};
 
 /// Settled cells of one map, as a bitmap a row.
 pub(super) struct Settled {
