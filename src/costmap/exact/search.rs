@@ -20,6 +20,7 @@ use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
 use crate::costmap::cells::Avx2;
 use crate::costmap::grid::CostMap;
+use crate::costmap::obstacles::LocalEnvironment;
 use crate::costmap::place::{CompiledEdge, Pose};
 use crate::costmap::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
@@ -124,10 +125,10 @@ impl Player {
 /// the map.
 struct Ctx<'a> {
     u: &'a Unroll,
-    /// Whether tracing an edge does nothing but mark cells (nothing can
-    /// stop a walk), so that an edge among settled cells need not be
-    /// traced ([`Settled`]).
-    marks_only: bool,
+    /// Whether an edge among settled cells may go untraced
+    /// ([`Settled`]): always on open ground, and in a world wherever
+    /// nothing near the edge can stop it ([`clear`](Self::clear)).
+    skips: bool,
     /// Each edge's radius: the farthest its root gets from its start.
     radius: Vec<f64>,
     lattice: Lattice,
@@ -142,6 +143,15 @@ struct Ctx<'a> {
 type Gathered = Vec<Vec<Arrival>>;
 
 impl Ctx<'_> {
+    /// Whether nothing within `r` of `(x, y)` can stop a walk (a
+    /// micrometre more, for the rounding of placed frames): tracing an
+    /// edge that stays there then does nothing but offer marks.
+    #[inline]
+    fn clear(&self, x: f64, y: f64, r: f64) -> bool {
+        let r = r + 1e-6;
+        self.u.env.as_ref().is_none_or(|env| env.clear([x - r, y - r], [x + r, y + r]))
+    }
+
     /// Plays frames `from + 1 ..= to` of `e` at `pose`, the first timed
     /// `t0 + 1`; false if an obstacle or zone stopped it.
     #[inline]
@@ -217,8 +227,10 @@ impl Ctx<'_> {
                 let e = &self.u.edges[ei as usize];
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
-                let traced = self.marks_only
-                    && settled.covers(pose.x, pose.y, self.radius[ei as usize])
+                let r = self.radius[ei as usize];
+                let traced = self.skips
+                    && settled.covers(pose.x, pose.y, r)
+                    && self.clear(pose.x, pose.y, r)
                     || self.play(e, 0, take, &pose, cost);
                 if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
@@ -346,7 +358,7 @@ pub(super) fn run(
         .collect();
     let ctx = Ctx {
         u,
-        marks_only: u.env.is_none(),
+        skips: u.env.as_ref().is_none_or(LocalEnvironment::may_be_clear),
         radius,
         lattice,
         layout,
@@ -396,7 +408,7 @@ pub(super) fn run(
         if f64::from(cost) + 1.0 > max_cost {
             break;
         }
-        if ctx.marks_only && !settled.all() {
+        if ctx.skips && !settled.all() {
             settled.update(f64::from(cost) + 1.0, |i| ctx.marks.cost(i));
         }
         // A state expanded is a unit of work: the level is paid for first.

@@ -4,10 +4,12 @@
 //! Levels are taken cheapest first, and every frame played while level
 //! `c` is expanded costs at least `c + 1` (whole frames, plus `α` terms
 //! that only add). A cell already marked at `c + 1` or less refuses every
-//! such frame, and it goes on refusing them at later levels. On a map
-//! with nothing to stop a walk, tracing an edge does nothing but offer
-//! marks, so an edge whose every frame lands in such cells, or off the
-//! grid, can be skipped whole: the map is the same, to the bit.
+//! such frame, and it goes on refusing them at later levels. Where nothing
+//! can stop a walk (on open ground, or in a world away from every
+//! obstacle and zone: `LocalEnvironment::clear`), tracing an edge does
+//! nothing but offer marks, so an edge whose every frame lands in such
+//! cells, or off the grid, can be skipped whole: the map is the same, to
+//! the bit.
 //!
 //! Most of a search's states lie behind the front where cells were first
 //! reached (the front moves with the fastest walks, the states with all

@@ -107,14 +107,21 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
 }
 
 /// A random heading among a wall 0.5 m thick from `x` on, across the
-/// agent's way, and (with chance `zone`) a strip only crawling crosses.
+/// agent's way, up to five boxes strewn beyond a metre of the start, and
+/// (with chance `zone`) a strip only crawling crosses.
 fn walled(rng: &mut ChaCha8Rng, x: f64, zone: f64) -> Environment {
     let start = GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI));
     let strip =
         || TerrainZone { polygon: rect(-3.0, 1.0, 3.0, 2.0), behaviors: vec!["crawl".into()] };
+    let mut obstacles = vec![Obstacle::Polygon(rect(x, -4.0, x + 0.5, 4.0))];
+    for _ in 0..rng.random_range(0..6) {
+        let (x, y) = (rng.random_range(-10.0..10.0), rng.random_range(1.0..10.0));
+        let y = if rng.random_bool(0.5) { y } else { -y - 1.0 };
+        obstacles.push(Obstacle::Polygon(rect(x, y, x + 1.0, y + 1.0)));
+    }
     Environment {
         start,
-        obstacles: vec![Obstacle::Polygon(rect(x, -4.0, x + 0.5, 4.0))],
+        obstacles,
         zones: if rng.random_bool(zone) { vec![strip()] } else { Vec::new() },
     }
 }
@@ -307,5 +314,38 @@ fn the_bundled_soldiers_maps_are_the_references() {
             // Toward one cell, it expands far fewer states than the map.
             assert!(goal < 9 * new.stats.expansions / 2, "{what}: {goal} expansions for 9 cells");
         }
+    }
+}
+
+#[test]
+fn the_bundled_soldiers_maps_among_boxes_are_the_references() {
+    // Edges among settled cells go untraced away from the boxes, and are
+    // traced near them: the maps must not tell.
+    let graph = soldier();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let start = GroundPose::new(0.3, -0.2, 0.7);
+    let obstacles = (0..30)
+        .map(|_| {
+            let (x, y) = (rng.random_range(-12.0..12.0), rng.random_range(-12.0..12.0));
+            [x, y, x + rng.random_range(0.3..3.0), y + rng.random_range(0.3..3.0)]
+        })
+        // None within a metre of the start.
+        .filter(|&[x0, y0, x1, y1]| {
+            x1 < start.x - 1.0 || x0 > start.x + 1.0 || y1 < start.y - 1.0 || y0 > start.y + 1.0
+        })
+        .map(|[x0, y0, x1, y1]| Obstacle::Polygon(rect(x0, y0, x1, y1)))
+        .collect();
+    let env = Environment { start, obstacles, zones: Vec::new() };
+    for behavior in ["run", "walk"] {
+        let b = graph.behavior_index(behavior).expect("behavior");
+        let planning = planning_graph(&graph, b, Some(&env));
+        let request = UnrollRequest {
+            environment: Some(&env),
+            ..UnrollRequest::new(&planning, b, GridSpec::square(15.24, 15))
+        };
+        let u = Unroll::new(&request).expect("valid");
+        let (new, old) = both(&u, &ExactParams::default(), 2);
+        assert_same(&new, &old, behavior);
+        assert!(new.map.reached() > 15 * 15 / 2, "{behavior}: {} cells reached", new.map.reached());
     }
 }
