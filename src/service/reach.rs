@@ -138,7 +138,11 @@ pub async fn answer_reach(
     let world = named_world(engine, r.options.as_ref()).await?;
     let (situation, entities) = situation(engine, account, lookup, r).await?;
     let max_cells = engine.map_limits().max_cells_per_side;
-    let mut plan = situation.plan(max_cells).map_err(|e| in_message("options", e))?;
+    let planned = match world {
+        Some(_) => situation.plan_in_world(max_cells),
+        None => situation.plan(max_cells),
+    };
+    let mut plan = planned.map_err(|e| in_message("options", e))?;
     // In a world every actor's map is the one at its own pose there (cached
     // by the world's content and that pose, so a still opponent's serves
     // every tick).

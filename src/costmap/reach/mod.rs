@@ -174,6 +174,59 @@ pub fn opponent_grid(
     agent_grid.covering(offset + half_diagonal, max_cells)
 }
 
+/// Cells a fitted opponent grid's sides are rounded out to.
+const FIT_CELLS: i64 = 4;
+
+/// The grid an opponent's map needs where maps are made per pose anyway
+/// (in a world): the agent's cells, only as many as hold the agent's whole
+/// grid as the opponent sees it, and the opponent's own cell. Each side is
+/// rounded out to [`FIT_CELLS`] cells, so that an agent that moves a little
+/// keeps a still opponent's map. [`opponent_grid`]'s square, centred on
+/// the opponent, must hold a circle through the far corner of the agent's
+/// grid: for an opponent at the edge of the agent's field, several times
+/// the cells, and a search to match.
+///
+/// # Errors
+/// The grid would pass `max_cells` a side (or the poses are not finite).
+pub fn fitted_opponent_grid(
+    agent_grid: &GridSpec,
+    agent: GroundPose,
+    opponent: GroundPose,
+    max_cells: usize,
+) -> Result<GridSpec, LimitExceeded> {
+    let s = agent_grid.cell_size_m;
+    let [col, row] = agent_grid.origin.map(|o| o as f64);
+    let xs = [-col - 0.5, agent_grid.cells_x as f64 - col - 0.5].map(|c| c * s);
+    let ys = [-row - 0.5, agent_grid.cells_y as f64 - row - 0.5].map(|r| r * s);
+    let (me, them) = (Embedding::new(agent), Embedding::new(opponent));
+    // Cells from the opponent's own, each way (the corners' cells).
+    let (mut lo, mut hi) = ([0.0f64; 2], [0.0f64; 2]);
+    let mut finite = true;
+    for corner in xs.iter().flat_map(|&x| ys.iter().map(move |&y| (x, y))) {
+        let (x, y) = them.to_local(me.to_world(corner));
+        for (k, v) in [x, y].into_iter().enumerate() {
+            let cell = (v / s + 0.5).floor();
+            // `min` and `max` would pass a NaN by.
+            finite &= cell.is_finite();
+            lo[k] = lo[k].min(cell);
+            hi[k] = hi[k].max(cell);
+        }
+    }
+    let fit = FIT_CELLS as f64;
+    let (lo, hi) = (lo.map(|v| (v / fit).floor() * fit), hi.map(|v| (v / fit).ceil() * fit));
+    let side = if finite { (hi[0] - lo[0]).max(hi[1] - lo[1]) + 1.0 } else { f64::NAN };
+    if side.is_nan() || side > max_cells as f64 {
+        let what = "cells a side to cover the agent's grid";
+        return Err(LimitExceeded::new("max_cells_per_side", what, side, max_cells as f64));
+    }
+    Ok(GridSpec {
+        cell_size_m: s,
+        cells_x: (hi[0] - lo[0]) as usize + 1,
+        cells_y: (hi[1] - lo[1]) as usize + 1,
+        origin: [-lo[0] as usize, -lo[1] as usize],
+    })
+}
+
 /// `C_opp − C_self` on the agent's grid (see [`DifferenceMap`]).
 ///
 /// # Errors
@@ -267,5 +320,63 @@ mod infinite_as_null {
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    #[test]
+    fn a_fitted_opponent_grid_holds_the_opponent_and_every_cell_of_the_agents() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let pose = |rng: &mut ChaCha8Rng| {
+            GroundPose::new(
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-4.0..4.0),
+            )
+        };
+        for case in 0..300 {
+            let cells = [rng.random_range(1..40), rng.random_range(1..40)];
+            let grid = GridSpec {
+                cell_size_m: rng.random_range(0.25..2.0),
+                cells_x: cells[0],
+                cells_y: cells[1],
+                origin: [rng.random_range(0..cells[0]), rng.random_range(0..cells[1])],
+            };
+            let (agent, opponent) = (pose(&mut rng), pose(&mut rng));
+            let fitted = fitted_opponent_grid(&grid, agent, opponent, 10_000).expect("fits");
+            assert_eq!(fitted.cell_size_m, grid.cell_size_m);
+            assert_eq!(fitted.cell_of(0.0, 0.0), Some((fitted.origin[0], fitted.origin[1])));
+            let (me, them) = (Embedding::new(agent), Embedding::new(opponent));
+            let mut used = [[usize::MAX, 0], [usize::MAX, 0]];
+            for row in 0..grid.cells_y {
+                for col in 0..grid.cells_x {
+                    let (x, y) = them.to_local(me.to_world(grid.cell_center(col, row)));
+                    let at = fitted.cell_of(x, y);
+                    let (c, r) = at.unwrap_or_else(|| panic!("case {case}: ({col}, {row}) off"));
+                    used = [
+                        [used[0][0].min(c), used[0][1].max(c)],
+                        [used[1][0].min(r), used[1][1].max(r)],
+                    ];
+                }
+            }
+            // No side more than the rounding (and a cell of corners) past
+            // what the agent's cells and the opponent's use.
+            let slack = 2 * FIT_CELLS as usize + 2;
+            let [ox, oy] = fitted.origin;
+            let span = |[lo, hi]: [usize; 2], o: usize| hi.max(o) - lo.min(o) + 1;
+            assert!(fitted.cells_x <= span(used[0], ox) + slack, "case {case}: {fitted:?}");
+            assert!(fitted.cells_y <= span(used[1], oy) + slack, "case {case}: {fitted:?}");
+        }
+        let far = GroundPose::new(1e6, 0.0, 0.0);
+        let grid = GridSpec::square(30.0, 30);
+        assert!(fitted_opponent_grid(&grid, GroundPose::default(), far, 1000).is_err());
+        let nan = GroundPose::new(f64::NAN, 0.0, 0.0);
+        assert!(fitted_opponent_grid(&grid, GroundPose::default(), nan, 1000).is_err());
     }
 }

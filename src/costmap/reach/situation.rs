@@ -6,13 +6,17 @@
 //! ([`reach_picture`](crate::costmap::render::reach_picture)). Both callers
 //! go through here, so a scene has one answer whoever asks.
 
-use super::{Actor, Noisy, ReachFirst, ReachParams, Rule, opponent_grid, reach_first_noisy};
+use super::{
+    Actor, Noisy, ReachFirst, ReachParams, Rule, fitted_opponent_grid, opponent_grid,
+    reach_first_noisy,
+};
 use crate::costmap::embed::QueryError;
-use crate::costmap::grid::CostMap;
+use crate::costmap::grid::{CostMap, GridSpec};
 use crate::costmap::motion::MotionState;
 use crate::costmap::spec::MapSpec;
 use crate::costmap::{CostMapError, MapRequest};
 use crate::graph::GroundPose;
+use crate::limit::LimitExceeded;
 
 /// Someone in the situation: which map they move by (`M` is the caller's
 /// name for a graph: a file, a class), their behavior, where they stand,
@@ -54,6 +58,30 @@ impl<M> Situation<M> {
     /// moves its own way), the spec's own error, or an opponent's grid
     /// past `max_cells` a side.
     pub fn plan(&self, max_cells: usize) -> Result<Vec<(&M, MapRequest)>, CostMapError> {
+        self.plan_with(max_cells, opponent_grid)
+    }
+
+    /// [`plan`](Self::plan) for a world, where every actor's map is made at
+    /// its own pose: each opponent's grid holds just the agent's
+    /// ([`fitted_opponent_grid`]), not the square around the opponent
+    /// that an open map, good at any pose, is cached as.
+    ///
+    /// # Errors
+    /// As [`plan`](Self::plan).
+    pub fn plan_in_world(&self, max_cells: usize) -> Result<Vec<(&M, MapRequest)>, CostMapError> {
+        self.plan_with(max_cells, fitted_opponent_grid)
+    }
+
+    fn plan_with(
+        &self,
+        max_cells: usize,
+        opponent_grid: impl Fn(
+            &GridSpec,
+            GroundPose,
+            GroundPose,
+            usize,
+        ) -> Result<GridSpec, LimitExceeded>,
+    ) -> Result<Vec<(&M, MapRequest)>, CostMapError> {
         if self.spec.environment.is_some() {
             return Err(CostMapError::invalid(
                 "environment",
