@@ -131,6 +131,8 @@ struct LocalPolygon {
     pts: Vec<[f64; 2]>,
     min: [f64; 2],
     max: [f64; 2],
+    /// Whether every turn goes the same way (collinear vertices allowed).
+    convex: bool,
 }
 
 /// An [`Environment`] validated and moved into the grid's local frame.
@@ -279,6 +281,21 @@ impl LocalEnvironment {
             && !self.grounds.any(lo, hi, |_| true)
     }
 
+    /// Whether no root can ever be in the closed box `lo`–`hi`: every step
+    /// that ends there is stopped (see [`blocks`](Self::blocks)), because
+    /// the box is a blocked cell of the grid (`cell`), or lies within the
+    /// clearance of one convex polygon (or inside it), with a micrometre
+    /// to spare for rounding. So a cell it holds is unreachable whatever
+    /// the walks. Rasters and unions of polygons are not judged: false
+    /// there says nothing.
+    pub(crate) fn walls_hold(&self, lo: [f64; 2], hi: [f64; 2], cell: Option<usize>) -> bool {
+        if cell.is_some_and(|i| self.blocked.get(i).copied().unwrap_or(false)) {
+            return true;
+        }
+        let r = self.clearance;
+        self.walls.any(lo, hi, |i| self.obstacles[i].holds(lo, hi, r))
+    }
+
     /// Whether [`clear`](Self::clear) can ever say yes.
     pub(crate) fn may_be_clear(&self) -> bool {
         self.blocked.is_empty() && self.rasters.is_empty()
@@ -394,7 +411,22 @@ impl LocalPolygon {
                 max[k] = max[k].max(q[k]);
             }
         }
-        Ok(Self { pts, min, max })
+        Ok(Self { convex: convex(&pts), pts, min, max })
+    }
+
+    /// Whether every point of the closed box `lo`–`hi` is within `r` of
+    /// this polygon (inside it among them), with [`HOLD_MARGIN`] to spare,
+    /// judged at its corners: enough for a convex polygon, whose distance
+    /// is convex (and whose depth inside is concave), so never true of
+    /// another.
+    fn holds(&self, lo: [f64; 2], hi: [f64; 2], r: f64) -> bool {
+        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
+        self.convex
+            && corners.iter().all(|&c| {
+                let edge = self.edges().map(|(p, q)| point_segment_d2(c, p, q));
+                let d = edge.fold(f64::INFINITY, f64::min).sqrt();
+                d <= r - HOLD_MARGIN || (self.contains(c) && (r >= HOLD_MARGIN || d >= HOLD_MARGIN))
+            })
     }
 
     /// The bounding box, widened by `√r2` as [`hit_by`](Self::hit_by)'s
@@ -446,10 +478,32 @@ impl LocalPolygon {
     }
 }
 
+/// Meters a box must lie within a wall's reach (or inside it) to be held
+/// by it ([`LocalPolygon::holds`]): far above the rounding of any
+/// distance here, far below any clearance that matters.
+const HOLD_MARGIN: f64 = 1e-6;
+
 /// The box a step from `a` to `b` spans.
 #[inline]
 fn step_box(a: [f64; 2], b: [f64; 2]) -> ([f64; 2], [f64; 2]) {
     ([a[0].min(b[0]), a[1].min(b[1])], [a[0].max(b[0]), a[1].max(b[1])])
+}
+
+/// Whether the polygon is convex: every turn goes the same way (collinear
+/// vertices allowed) and they add up to one round, not two (a star drawn
+/// in one stroke turns one way too).
+fn convex(pts: &[[f64; 2]]) -> bool {
+    let n = pts.len();
+    let (mut left, mut right, mut turned) = (false, false, 0.0f64);
+    for i in 0..n {
+        let (a, b, c) = (pts[i], pts[(i + 1) % n], pts[(i + 2) % n]);
+        let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+        let (x, dot) = (u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1]);
+        left |= x > 0.0;
+        right |= x < 0.0;
+        turned += x.atan2(dot);
+    }
+    !(left && right) && turned.abs() < 3.0 * std::f64::consts::PI
 }
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -779,6 +833,35 @@ mod tests {
                     );
                 }
             }
+            // A square the walls hold has no point a root may stand on.
+            let mut held = 0;
+            for _ in 0..2000 {
+                let lo = [rng.random_range(-35.0..35.0), rng.random_range(-35.0..35.0)];
+                let side = rng.random_range(0.05..1.5);
+                let hi = [lo[0] + side, lo[1] + side];
+                if !local.walls_hold(lo, hi, None) {
+                    continue;
+                }
+                held += 1;
+                for _ in 0..50 {
+                    let q = [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
+                    assert!(local.blocks(q, q, None), "case {case}: {q:?} stands in {lo:?}-{hi:?}");
+                }
+            }
+            assert!(local.obstacles.len() < 20 || held > 0, "case {case}: no square held");
         }
+    }
+
+    #[test]
+    fn only_convex_polygons_count_as_convex() {
+        let star: Vec<[f64; 2]> = (0..5)
+            .map(|k| {
+                let angle = std::f64::consts::TAU * f64::from(k * 2 % 5) / 5.0;
+                [angle.cos(), angle.sin()]
+            })
+            .collect();
+        assert!(!convex(&star), "a star drawn in one stroke turns one way, twice round");
+        assert!(convex(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 1.0], [0.0, 1.0]]));
+        assert!(!convex(&[[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]]));
     }
 }

@@ -416,6 +416,16 @@ impl Unroll {
         gap > 0.0 && f64::from(frames_left) * self.max_step < gap
     }
 
+    /// Whether no walk can ever mark grid cell `i`: the walls hold its
+    /// whole square ([`LocalEnvironment::walls_hold`]), so it is
+    /// unreachable whatever the search does.
+    pub(crate) fn walled(&self, i: usize) -> bool {
+        let Some(env) = &self.env else { return false };
+        let (x, y) = self.grid.cell_center(i % self.grid.cells_x, i / self.grid.cells_x);
+        let h = self.grid.cell_size_m / 2.0;
+        env.walls_hold([x - h, y - h], [x + h, y + h], Some(i))
+    }
+
     /// The map before any walk: only the origin cell, at cost 0.
     pub(crate) fn initial_map(&self) -> CostMap {
         let mut map = CostMap::unreachable(self.grid, self.fps);

@@ -59,7 +59,7 @@ use crate::graph::GroundPose;
 const CHECK_EVERY: u32 = 256;
 
 /// The search's figures.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GoalStats {
     /// Distinct states expanded.
     pub expansions: u64,
@@ -247,6 +247,11 @@ pub fn exact_at(
             "min_lattice_m",
             "the search lattice is too fine for this map: raise min_lattice_m or lower subdivision",
         ));
+    }
+    // A cell inside the walls: no search, bounded or not, can reach it.
+    if unroll.walled(cell) {
+        let stats = GoalStats { seconds: began.elapsed().as_secs_f64(), ..GoalStats::default() };
+        return Ok(GoalOutcome { frames: f64::INFINITY, stats });
     }
     let heuristic = Heuristic::new(unroll, &lattice, cell);
     let mut s = Search {

@@ -37,15 +37,29 @@ const MIN_CHUNK: usize = 256;
 /// minimum of the bits is the minimum of the costs.
 struct Marks {
     cells: Vec<AtomicU64>,
+    /// Cells not reached yet, of those a walk could reach.
     unreached: AtomicUsize,
+    /// Cells the walls hold ([`Unroll::walled`]; empty on open ground):
+    /// no walk marks them, so they wait for nothing.
+    walled: Vec<bool>,
 }
 
 impl Marks {
-    fn new(map: &CostMap) -> Self {
+    fn new(map: &CostMap, u: &Unroll) -> Self {
+        let walled: Vec<bool> = match u.env {
+            Some(_) => (0..map.frames.len()).map(|i| u.walled(i)).collect(),
+            None => Vec::new(),
+        };
+        let held = walled.iter().filter(|&&w| w).count();
         Self {
             cells: map.frames.iter().map(|f| AtomicU64::new(f.to_bits())).collect(),
-            unreached: AtomicUsize::new(map.frames.len() - map.reached()),
+            unreached: AtomicUsize::new(map.frames.len() - map.reached() - held),
+            walled,
         }
+    }
+
+    fn walled(&self, i: usize) -> bool {
+        self.walled.get(i).copied().unwrap_or(false)
     }
 
     #[inline]
@@ -54,7 +68,7 @@ impl Marks {
         let cell = &self.cells[i];
         if bits < cell.load(Ordering::Relaxed) {
             let was = cell.fetch_min(bits, Ordering::Relaxed);
-            if was == f64::INFINITY.to_bits() {
+            if was == f64::INFINITY.to_bits() && !self.walled(i) {
                 self.unreached.fetch_sub(1, Ordering::Relaxed);
             }
         }
@@ -70,8 +84,9 @@ impl Marks {
         self.unreached.load(Ordering::Relaxed)
     }
 
+    /// The highest cost of the cells a walk can reach.
     fn max(&self) -> f64 {
-        (0..self.cells.len()).map(|i| self.cost(i)).fold(0.0, f64::max)
+        (0..self.cells.len()).filter(|&i| !self.walled(i)).map(|i| self.cost(i)).fold(0.0, f64::max)
     }
 
     fn into_map(self, mut map: CostMap) -> CostMap {
@@ -363,7 +378,7 @@ pub(super) fn run(
         lattice,
         layout,
         player: Player::new(),
-        marks: Marks::new(&map),
+        marks: Marks::new(&map, u),
         depth,
         control,
     };
