@@ -131,7 +131,8 @@ struct LocalPolygon {
     pts: Vec<[f64; 2]>,
     min: [f64; 2],
     max: [f64; 2],
-    /// Whether every turn goes the same way (collinear vertices allowed).
+    /// Whether it is convex ([`convex`]), so that its corners decide
+    /// whether it holds a box ([`holds`](Self::holds)).
     convex: bool,
 }
 
@@ -425,6 +426,8 @@ impl LocalPolygon {
             && corners.iter().all(|&c| {
                 let edge = self.edges().map(|(p, q)| point_segment_d2(c, p, q));
                 let d = edge.fold(f64::INFINITY, f64::min).sqrt();
+                // Near enough, or inside: with no clearance to spare, deep
+                // enough inside that rounding cannot put it out.
                 d <= r - HOLD_MARGIN || (self.contains(c) && (r >= HOLD_MARGIN || d >= HOLD_MARGIN))
             })
     }

@@ -53,7 +53,9 @@ impl Marks {
         let held = walled.iter().filter(|&&w| w).count();
         Self {
             cells: map.frames.iter().map(|f| AtomicU64::new(f.to_bits())).collect(),
-            unreached: AtomicUsize::new(map.frames.len() - map.reached() - held),
+            // The start's cell is reached and never held (a start in a wall
+            // is refused), so nothing is counted twice.
+            unreached: AtomicUsize::new((map.frames.len() - map.reached()).saturating_sub(held)),
             walled,
         }
     }
