@@ -286,15 +286,17 @@ impl LocalEnvironment {
     /// that ends there is stopped (see [`blocks`](Self::blocks)), because
     /// the box is a blocked cell of the grid (`cell`), or lies within the
     /// clearance of one convex polygon (or inside it), with a micrometre
-    /// to spare for rounding. So a cell it holds is unreachable whatever
-    /// the walks. Rasters and unions of polygons are not judged: false
-    /// there says nothing.
+    /// to spare for rounding, or inside one raster's occupied cells. So a
+    /// cell it holds is unreachable whatever the walks. Unions of polygons
+    /// (and of polygons and rasters) are not judged: false there says
+    /// nothing.
     pub(crate) fn walls_hold(&self, lo: [f64; 2], hi: [f64; 2], cell: Option<usize>) -> bool {
         if cell.is_some_and(|i| self.blocked.get(i).copied().unwrap_or(false)) {
             return true;
         }
         let r = self.clearance;
         self.walls.any(lo, hi, |i| self.obstacles[i].holds(lo, hi, r))
+            || self.rasters.iter().any(|raster| raster.holds(lo, hi))
     }
 
     /// Whether [`clear`](Self::clear) can ever say yes.

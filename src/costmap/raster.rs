@@ -249,6 +249,13 @@ impl<'de> Deserialize<'de> for Occupancy {
     }
 }
 
+/// Meters a box's corners are widened by before the raster judges whether
+/// it holds the box ([`LocalRaster::holds`]).
+const HOLD_MARGIN_M: f64 = 1e-6;
+
+/// Most raster cells one [`LocalRaster::holds`] looks at.
+const MAX_HELD_CELLS: usize = 1 << 16;
+
 /// A raster seen from an agent's local frame: the affine map from local
 /// meters to raster cell coordinates, computed once per request.
 #[derive(Debug, Clone)]
@@ -353,6 +360,36 @@ impl LocalRaster {
             }
         }
         false
+    }
+
+    /// Whether every point of the local box `lo`–`hi` lies in an occupied
+    /// cell, judged on every cell of the raster box that holds its corners
+    /// widened by [`HOLD_MARGIN_M`] (for the rounding of the steps'
+    /// traversal), so that every step ending there is stopped
+    /// ([`hit_by`](Self::hit_by)). A box over more than [`MAX_HELD_CELLS`]
+    /// cells is not judged (false).
+    pub(crate) fn holds(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]].map(|c| self.uv(c));
+        if !corners.iter().flatten().all(|v| v.is_finite()) {
+            return false;
+        }
+        let margin = HOLD_MARGIN_M / self.raster.resolution_m;
+        let span = |k: usize| {
+            let (low, high) = corners
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(c[k]), b.max(c[k])));
+            ((low - margin).floor(), (high + margin).floor())
+        };
+        let ((i0, i1), (j0, j1)) = (span(0), span(1));
+        let (w, h) = (f64::from(self.raster.cols), f64::from(self.raster.rows));
+        if i0 < 0.0 || j0 < 0.0 || i1 >= w || j1 >= h {
+            return false;
+        }
+        if (i1 - i0 + 1.0) * (j1 - j0 + 1.0) > MAX_HELD_CELLS as f64 {
+            return false;
+        }
+        let (i0, i1, j0, j1) = (i0 as i64, i1 as i64, j0 as i64, j1 as i64);
+        (j0..=j1).all(|j| (i0..=i1).all(|i| self.raster.occupied(i, j)))
     }
 
     /// Whether any occupied cell overlaps the local axis-aligned box
@@ -476,5 +513,65 @@ mod tests {
         assert_eq!(postcard::from_bytes::<Occupancy>(&bytes).unwrap(), a);
         let json = serde_json::to_string(&a).unwrap();
         assert_eq!(serde_json::from_str::<Occupancy>(&json).unwrap(), a);
+    }
+
+    #[test]
+    fn a_box_the_raster_holds_has_no_point_a_step_may_end_on() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for case in 0..40 {
+            // Blobs of occupied cells, so that whole boxes fall inside some.
+            let (cols, rows) = (rng.random_range(5..60u32), rng.random_range(5..60u32));
+            let mut bits = vec![0u8; (cols * rows).div_ceil(8) as usize];
+            let blobs: Vec<[f64; 3]> = (0..6)
+                .map(|_| {
+                    let c = [
+                        rng.random_range(0.0..f64::from(cols)),
+                        rng.random_range(0.0..f64::from(rows)),
+                    ];
+                    [c[0], c[1], rng.random_range(1.0..12.0)]
+                })
+                .collect();
+            for j in 0..rows {
+                for i in 0..cols {
+                    let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+                    if blobs.iter().any(|b| (u - b[0]).hypot(v - b[1]) < b[2]) {
+                        let k = (j * cols + i) as usize;
+                        bits[k / 8] |= 1 << (k % 8);
+                    }
+                }
+            }
+            let resolution = rng.random_range(0.05..0.5);
+            let origin = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)];
+            let raster =
+                Occupancy::new(cols, rows, resolution, origin, rng.random_range(-3.0..3.0), bits)
+                    .expect("a raster");
+            let start =
+                GroundPose::new(rng.random_range(-5.0..5.0), 0.0, rng.random_range(-3.0..3.0));
+            let local = LocalRaster::new(&raster, start);
+            let reach = resolution * f64::from(cols.max(rows)) * 1.5 + 10.0;
+            let mut held = 0;
+            for _ in 0..3000 {
+                let lo = [rng.random_range(-reach..reach), rng.random_range(-reach..reach)];
+                let side = rng.random_range(0.01..1.0) * resolution * 4.0;
+                let hi = [lo[0] + side, lo[1] + side];
+                if !local.holds(lo, hi) {
+                    continue;
+                }
+                held += 1;
+                for _ in 0..20 {
+                    let q = [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
+                    let from =
+                        [q[0] + rng.random_range(-0.3..0.3), q[1] + rng.random_range(-0.3..0.3)];
+                    for clearance in [0.0, 0.25] {
+                        assert!(
+                            local.hit_by(from, q, clearance),
+                            "case {case}: {q:?} in {lo:?}-{hi:?}"
+                        );
+                    }
+                }
+            }
+            assert!(held > 0, "case {case}: no box held");
+        }
     }
 }
