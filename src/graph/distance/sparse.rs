@@ -16,11 +16,23 @@
 //! coordinate within reach of the row tile's, widened by the widest
 //! column box), found by two binary searches. Within the slice a tile
 //! pair's boxes are tested on every dimension, then the runs of each near
-//! the other's box, then those runs pairwise until one pair is near. No
+//! the other's box, then those runs pairwise, and for a pair of runs that
+//! is near, their windows pairwise, until one pair of windows is near. No
 //! tile outside the slice and no pair of a tile left out is ever formed.
-//! Exact: a tile is left out only when the box gap of every pair of runs
-//! in it, a lower bound on each pair's `D` (see `profile`), is over the
-//! threshold.
+//! Exact: a tile is left out only when, for every pair of windows in it,
+//! either the box gap of their runs or the distance of their projected
+//! profiles, each a lower bound on the pair's `D` (see `profile`), is over
+//! the threshold.
+//!
+//! Why windows after runs: a box test is as good as the box is small, and
+//! a run's box is not small where the motion is fast. Between a walk and
+//! a run at the walk's threshold, no pair of the 1 h bench is under it and
+//! the projected profiles of its sampled pairs all say so, but the boxes
+//! of four running windows overlap the walk's: those blocks were computed
+//! at 77–100% (every tile, none of which held a pair under the threshold).
+//! A pair of windows costs `DIMS` flops to test against a few hundred to
+//! compute, and a tile that is left out is tested at most once per pair
+//! of runs that are near.
 
 use std::ops::Range;
 
@@ -39,6 +51,8 @@ struct TileRuns {
     tile: usize,
     whole: Boxed,
     runs: Vec<Boxed>,
+    /// Per run, its windows' projected profiles and moments.
+    windows: Vec<Vec<(Point, f64)>>,
 }
 
 /// The runs of one pass, indexed for [`Reach::cols`].
@@ -90,13 +104,22 @@ impl Reach {
             let points: Vec<Point> = set.project(&projection, range.clone());
             let count = range.len().div_ceil(block);
             let mut out: Vec<TileRuns> = (0..count)
-                .map(|tile| TileRuns { tile, whole: Boxed::EMPTY, runs: Vec::new() })
+                .map(|tile| TileRuns {
+                    tile,
+                    whole: Boxed::EMPTY,
+                    runs: Vec::new(),
+                    windows: Vec::new(),
+                })
                 .collect();
             for (r, tile) in runs(range.clone(), block) {
                 let from = r.start - range.start;
                 let b = set.boxed(r.clone(), &points[from..from + r.len()]);
                 out[tile].whole = out[tile].whole.union(&b);
                 out[tile].runs.push(b);
+                let moments = set.moments[r.clone()].iter().copied();
+                out[tile]
+                    .windows
+                    .push(points[from..from + r.len()].iter().copied().zip(moments).collect());
             }
             out
         };
@@ -114,14 +137,30 @@ impl Reach {
         x.squared_gap(y) <= self.threshold + MARGIN * (x.moment + y.moment)
     }
 
-    /// The column tiles of tile row `row` that some pair of runs may
+    /// Whether some window of `xs` and one of `ys` (projected profiles
+    /// and moments) may be within the threshold.
+    fn windows_near(&self, xs: &[(Point, f64)], ys: &[(Point, f64)]) -> bool {
+        xs.iter().any(|(p, m)| {
+            ys.iter().any(|(q, n)| {
+                let d: f64 = p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+                d <= self.threshold + MARGIN * (m + n)
+            })
+        })
+    }
+
+    /// The column tiles of tile row `row` that some pair of windows may
     /// reach, ascending (in a triangle, only those on or above the
     /// diagonal). `near_rows` is scratch.
     ///
     /// # Complexity
     /// `O(log + Σ over the column tiles in the row's slice of the runs of
-    /// both tiles near the other's box, multiplied)`.
-    pub fn cols(&self, row: usize, near_rows: &mut Vec<Boxed>) -> Vec<usize> {
+    /// both tiles near the other's box, multiplied, and [`CHUNK`]² for each
+    /// pair of them that is near)`.
+    pub fn cols<'s>(
+        &'s self,
+        row: usize,
+        near_rows: &mut Vec<(Boxed, &'s [(Point, f64)])>,
+    ) -> Vec<usize> {
         let first = if self.triangle { row } else { 0 };
         let r = &self.rows[row];
         let lo = r.whole.lo[0] - self.radius - self.widest;
@@ -134,12 +173,19 @@ impl Reach {
             }
             // Only runs near the other tile's box can be near its runs.
             near_rows.clear();
-            near_rows.extend(r.runs.iter().filter(|x| self.near(x, &c.whole)).copied());
-            let reached = c
-                .runs
-                .iter()
-                .filter(|y| self.near(y, &r.whole))
-                .any(|y| near_rows.iter().any(|x| self.near(x, y)));
+            near_rows.extend(
+                r.runs
+                    .iter()
+                    .zip(&r.windows)
+                    .filter(|(x, _)| self.near(x, &c.whole))
+                    .map(|(x, windows)| (*x, windows.as_slice())),
+            );
+            let reached =
+                c.runs.iter().zip(&c.windows).filter(|(y, _)| self.near(y, &r.whole)).any(
+                    |(y, ys)| {
+                        near_rows.iter().any(|(x, xs)| self.near(x, y) && self.windows_near(xs, ys))
+                    },
+                );
             if reached {
                 out.push(c.tile);
             }
