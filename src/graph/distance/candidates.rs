@@ -353,6 +353,12 @@ impl Windows<'_> {
         let col_spans: Vec<Span> =
             region.col_tiles(params.block).map(|c| self.span_of(c)).collect();
         let reach = params.index.then(|| Reach::new(self, region, params.block, threshold));
+        // Certainly over the threshold, and so rejected by the f32 screen
+        // too: see `sparse` for why twice the slack.
+        let far = |a: usize, b: usize| {
+            let slack = 2.0 * f64::from(packed.slack[a] + packed.slack[b]);
+            !self.allowed(a, b) || self.distance(a, b) > threshold + slack
+        };
         let first_col = |row: usize| if region.rows == region.cols { row } else { 0 };
         let col_tiles = region.cols.len().div_ceil(params.block.max(1));
         control.report(Phase::Distances, 0.0);
@@ -362,7 +368,7 @@ impl Windows<'_> {
                 || (Acc::new(), Vec::new()),
                 |(mut acc, mut scratch), row| {
                     let cols = match &reach {
-                        Some(reach) => reach.cols(row, &mut scratch),
+                        Some(reach) => reach.cols(row, &mut scratch, &far),
                         None => (first_col(row)..col_tiles).collect(),
                     };
                     for col in cols {

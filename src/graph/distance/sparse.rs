@@ -33,6 +33,19 @@
 //! A pair of windows costs `DIMS` flops to test against a few hundred to
 //! compute, and a tile that is left out is tested at most once per pair
 //! of runs that are near.
+//!
+//! Why an exact check last: even window by window, a few pairs of a
+//! 256² tile pass the projected test although their `D` is well over the
+//! threshold, and one is enough to compute the tile (walk_left×run stayed
+//! at 46%). So a pair that passes it gets its exact f64 distance
+//! ([`Windows::distance`], `O(WS·J)`), at most [`EXACT_BUDGET`] of them
+//! per tile pair (beyond that the tile is computed, as it would be
+//! anyway): a few hundred thousand flops against the tile's tens of
+//! millions. A pair counts as far only when its exact `D` exceeds the
+//! threshold by twice the f32 pass's slack of both windows (`tile`),
+//! `D > t + 2(s_a + s_b)`: then `D₃₂ − (s_a + s_b) > t + (s_a + s_b)`,
+//! which the f32 screen rejects too, so leaving the tile out changes no
+//! pair the screen passes on, not even under a candidate cap.
 
 use std::ops::Range;
 
@@ -45,14 +58,26 @@ use super::region::Region;
 /// 30 Hz, a run's 22), so a run's box is small.
 pub(super) const CHUNK: usize = 4;
 
+/// Exact distances one tile pair may compute before the index gives up
+/// and lets the pass compute the tile.
+const EXACT_BUDGET: usize = 64;
+
+/// One window of a run: its projected profile, moment and index.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Window {
+    q: Point,
+    moment: f64,
+    k: usize,
+}
+
 /// The runs of one tile, and their box.
 #[derive(Clone)]
 struct TileRuns {
     tile: usize,
     whole: Boxed,
     runs: Vec<Boxed>,
-    /// Per run, its windows' projected profiles and moments.
-    windows: Vec<Vec<(Point, f64)>>,
+    /// Per run, its windows.
+    windows: Vec<Vec<Window>>,
 }
 
 /// The runs of one pass, indexed for [`Reach::cols`].
@@ -116,10 +141,10 @@ impl Reach {
                 let b = set.boxed(r.clone(), &points[from..from + r.len()]);
                 out[tile].whole = out[tile].whole.union(&b);
                 out[tile].runs.push(b);
-                let moments = set.moments[r.clone()].iter().copied();
+                let windows = r.clone().zip(&points[from..from + r.len()]);
                 out[tile]
                     .windows
-                    .push(points[from..from + r.len()].iter().copied().zip(moments).collect());
+                    .push(windows.map(|(k, &q)| Window { q, moment: set.moments[k], k }).collect());
             }
             out
         };
@@ -137,29 +162,47 @@ impl Reach {
         x.squared_gap(y) <= self.threshold + MARGIN * (x.moment + y.moment)
     }
 
-    /// Whether some window of `xs` and one of `ys` (projected profiles
-    /// and moments) may be within the threshold.
-    fn windows_near(&self, xs: &[(Point, f64)], ys: &[(Point, f64)]) -> bool {
-        xs.iter().any(|(p, m)| {
-            ys.iter().any(|(q, n)| {
-                let d: f64 = p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
-                d <= self.threshold + MARGIN * (m + n)
+    /// Whether some window of `xs` and one of `ys` may be within the
+    /// threshold: their projected profiles are near, and then (while
+    /// `budget` lasts) `far(a, b)` does not say their exact distance is
+    /// over it. An exhausted budget counts as near.
+    fn windows_near(
+        &self,
+        xs: &[Window],
+        ys: &[Window],
+        budget: &mut usize,
+        far: &impl Fn(usize, usize) -> bool,
+    ) -> bool {
+        xs.iter().any(|x| {
+            ys.iter().any(|y| {
+                let d: f64 = x.q.iter().zip(&y.q).map(|(a, b)| (a - b) * (a - b)).sum();
+                if d > self.threshold + MARGIN * (x.moment + y.moment) {
+                    return false;
+                }
+                if *budget == 0 {
+                    return true;
+                }
+                *budget -= 1;
+                !far(x.k, y.k)
             })
         })
     }
 
     /// The column tiles of tile row `row` that some pair of windows may
     /// reach, ascending (in a triangle, only those on or above the
-    /// diagonal). `near_rows` is scratch.
+    /// diagonal). `far(a, b)` says window pair `(a, b)` is certainly over
+    /// the threshold (see the module docs); `near_rows` is scratch.
     ///
     /// # Complexity
     /// `O(log + Σ over the column tiles in the row's slice of the runs of
     /// both tiles near the other's box, multiplied, and [`CHUNK`]² for each
-    /// pair of them that is near)`.
+    /// pair of them that is near), plus `O(EXACT_BUDGET·WS·J)` per column
+    /// tile`.
     pub fn cols<'s>(
         &'s self,
         row: usize,
-        near_rows: &mut Vec<(Boxed, &'s [(Point, f64)])>,
+        near_rows: &mut Vec<(Boxed, &'s [Window])>,
+        far: &impl Fn(usize, usize) -> bool,
     ) -> Vec<usize> {
         let first = if self.triangle { row } else { 0 };
         let r = &self.rows[row];
@@ -180,10 +223,13 @@ impl Reach {
                     .filter(|(x, _)| self.near(x, &c.whole))
                     .map(|(x, windows)| (*x, windows.as_slice())),
             );
+            let mut budget = EXACT_BUDGET;
             let reached =
                 c.runs.iter().zip(&c.windows).filter(|(y, _)| self.near(y, &r.whole)).any(
                     |(y, ys)| {
-                        near_rows.iter().any(|(x, xs)| self.near(x, y) && self.windows_near(xs, ys))
+                        near_rows.iter().any(|(x, xs)| {
+                            self.near(x, y) && self.windows_near(xs, ys, &mut budget, far)
+                        })
                     },
                 );
             if reached {
