@@ -54,7 +54,9 @@
 //!   ground radii (neither moves under the alignment), projected to a few
 //!   principal directions.
 //! - `sparse`: the index over boxes of short runs in that projection,
-//!   which finds the tiles the pass computes without forming the others.
+//!   which finds the tiles the pass computes without forming the others;
+//!   near runs are tested window by window, and the few window pairs that
+//!   pass get their exact distance before a tile is computed for them.
 //! - `screen`: the vectorised f32 screen of one tile.
 
 mod bound;

@@ -550,3 +550,51 @@ fn the_index_keeps_every_candidate_on_random_sets_and_any_block() {
         assert_eq!(got, expected, "block {block}");
     }
 }
+
+#[test]
+fn the_exact_stage_leaves_out_only_tiles_whose_pairs_are_all_over() {
+    // Walkers at two tempi (one at 1.6 times the other's rate) and a low
+    // threshold: the projection alone lets tiles through that the exact
+    // stage then leaves out.
+    let mut data = walker_data(&[150, 120], 6);
+    let mut fast = Vec::new();
+    walker_frames(200, 6, 0.002, 0.4, &mut fast);
+    let fast: Vec<DVec3> = fast.chunks_exact(6).step_by(2).flatten().copied().collect();
+    data.positions.extend(fast);
+    data.clips = ranges(&[150, 120, 100]);
+    let set = data.windows(6);
+    let n = set.len();
+    let m = set.distance_matrix_f64();
+    let mut values: Vec<f64> = m.iter().copied().filter(|&d| d > 0.0).collect();
+    values.sort_by(f64::total_cmp);
+    let threshold = values[values.len() / 20];
+    let packed = Packed::new(&set);
+    let block = 16;
+    let region = Region::triangle(0..n);
+    let reach = super::sparse::Reach::new(&set, &region, block, threshold);
+    let far = |a: usize, b: usize| {
+        let slack = 2.0 * f64::from(packed.slack[a] + packed.slack[b]);
+        !set.allowed(a, b) || set.distance(a, b) > threshold + slack
+    };
+    let (mut scratch, mut with, mut without) = (Vec::new(), 0, 0);
+    for row in 0..n.div_ceil(block) {
+        let exact = reach.cols(row, &mut scratch, &far);
+        let projected = reach.cols(row, &mut scratch, &|_, _| false);
+        assert!(exact.iter().all(|c| projected.contains(c)), "row {row}");
+        (with, without) = (with + exact.len(), without + projected.len());
+        for col in (row..n.div_ceil(block)).filter(|c| !exact.contains(c)) {
+            for a in row * block..((row + 1) * block).min(n) {
+                for b in (col * block..((col + 1) * block).min(n)).filter(|&b| b > a) {
+                    assert!(
+                        !set.allowed(a, b) || m[a * n + b] > threshold,
+                        "({a}, {b}) is under the threshold in a tile left out"
+                    );
+                }
+            }
+        }
+    }
+    assert!(with < without, "the exact stage left out nothing ({with} of {without})");
+    let found = set.candidates(&params(Threshold::Absolute(threshold), block)).unwrap();
+    let got: Vec<_> = found.pairs.iter().map(|c| (c.a, c.b)).collect();
+    assert_eq!(got, brute_candidates(&set, threshold));
+}
