@@ -16,11 +16,36 @@
 //! coordinate within reach of the row tile's, widened by the widest
 //! column box), found by two binary searches. Within the slice a tile
 //! pair's boxes are tested on every dimension, then the runs of each near
-//! the other's box, then those runs pairwise until one pair is near. No
+//! the other's box, then those runs pairwise, and for a pair of runs that
+//! is near, their windows pairwise, until one pair of windows is near. No
 //! tile outside the slice and no pair of a tile left out is ever formed.
-//! Exact: a tile is left out only when the box gap of every pair of runs
-//! in it, a lower bound on each pair's `D` (see `profile`), is over the
-//! threshold.
+//! Exact: a tile is left out only when, for every pair of windows in it,
+//! either the box gap of their runs or the distance of their projected
+//! profiles, each a lower bound on the pair's `D` (see `profile`), is over
+//! the threshold.
+//!
+//! Why windows after runs: a box test is as good as the box is small, and
+//! a run's box is not small where the motion is fast. Between a walk and
+//! a run at the walk's threshold, no pair of the 1 h bench is under it and
+//! the projected profiles of its sampled pairs all say so, but the boxes
+//! of four running windows overlap the walk's: those blocks were computed
+//! at 77–100% (every tile, none of which held a pair under the threshold).
+//! A pair of windows costs `DIMS` flops to test against a few hundred to
+//! compute, and a tile that is left out is tested at most once per pair
+//! of runs that are near.
+//!
+//! Why an exact check last: even window by window, a few pairs of a
+//! 256² tile pass the projected test although their `D` is well over the
+//! threshold, and one is enough to compute the tile (walk_left×run stayed
+//! at 46%). So a pair that passes it gets its exact f64 distance
+//! ([`Windows::distance`], `O(WS·J)`), at most [`EXACT_BUDGET`] of them
+//! per tile pair (beyond that the tile is computed, as it would be
+//! anyway): a few hundred thousand flops against the tile's tens of
+//! millions. A pair counts as far only when its exact `D` exceeds the
+//! threshold by twice the f32 pass's slack of both windows (`tile`),
+//! `D > t + 2(s_a + s_b)`: then `D₃₂ − (s_a + s_b) > t + (s_a + s_b)`,
+//! which the f32 screen rejects too, so leaving the tile out changes no
+//! pair the screen passes on, not even under a candidate cap.
 
 use std::ops::Range;
 
@@ -33,12 +58,26 @@ use super::region::Region;
 /// 30 Hz, a run's 22), so a run's box is small.
 pub(super) const CHUNK: usize = 4;
 
+/// Exact distances one tile pair may compute before the index gives up
+/// and lets the pass compute the tile.
+const EXACT_BUDGET: usize = 64;
+
+/// One window of a run: its projected profile, moment and index.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Window {
+    q: Point,
+    moment: f64,
+    k: usize,
+}
+
 /// The runs of one tile, and their box.
 #[derive(Clone)]
 struct TileRuns {
     tile: usize,
     whole: Boxed,
     runs: Vec<Boxed>,
+    /// Per run, its windows.
+    windows: Vec<Vec<Window>>,
 }
 
 /// The runs of one pass, indexed for [`Reach::cols`].
@@ -90,13 +129,22 @@ impl Reach {
             let points: Vec<Point> = set.project(&projection, range.clone());
             let count = range.len().div_ceil(block);
             let mut out: Vec<TileRuns> = (0..count)
-                .map(|tile| TileRuns { tile, whole: Boxed::EMPTY, runs: Vec::new() })
+                .map(|tile| TileRuns {
+                    tile,
+                    whole: Boxed::EMPTY,
+                    runs: Vec::new(),
+                    windows: Vec::new(),
+                })
                 .collect();
             for (r, tile) in runs(range.clone(), block) {
                 let from = r.start - range.start;
                 let b = set.boxed(r.clone(), &points[from..from + r.len()]);
                 out[tile].whole = out[tile].whole.union(&b);
                 out[tile].runs.push(b);
+                let windows = r.clone().zip(&points[from..from + r.len()]);
+                out[tile]
+                    .windows
+                    .push(windows.map(|(k, &q)| Window { q, moment: set.moments[k], k }).collect());
             }
             out
         };
@@ -114,14 +162,48 @@ impl Reach {
         x.squared_gap(y) <= self.threshold + MARGIN * (x.moment + y.moment)
     }
 
-    /// The column tiles of tile row `row` that some pair of runs may
+    /// Whether some window of `xs` and one of `ys` may be within the
+    /// threshold: their projected profiles are near, and then (while
+    /// `budget` lasts) `far(a, b)` does not say their exact distance is
+    /// over it. An exhausted budget counts as near.
+    fn windows_near(
+        &self,
+        xs: &[Window],
+        ys: &[Window],
+        budget: &mut usize,
+        far: &impl Fn(usize, usize) -> bool,
+    ) -> bool {
+        xs.iter().any(|x| {
+            ys.iter().any(|y| {
+                let d: f64 = x.q.iter().zip(&y.q).map(|(a, b)| (a - b) * (a - b)).sum();
+                if d > self.threshold + MARGIN * (x.moment + y.moment) {
+                    return false;
+                }
+                if *budget == 0 {
+                    return true;
+                }
+                *budget -= 1;
+                !far(x.k, y.k)
+            })
+        })
+    }
+
+    /// The column tiles of tile row `row` that some pair of windows may
     /// reach, ascending (in a triangle, only those on or above the
-    /// diagonal). `near_rows` is scratch.
+    /// diagonal). `far(a, b)` says window pair `(a, b)` is certainly over
+    /// the threshold (see the module docs); `near_rows` is scratch.
     ///
     /// # Complexity
     /// `O(log + Σ over the column tiles in the row's slice of the runs of
-    /// both tiles near the other's box, multiplied)`.
-    pub fn cols(&self, row: usize, near_rows: &mut Vec<Boxed>) -> Vec<usize> {
+    /// both tiles near the other's box, multiplied, and [`CHUNK`]² for each
+    /// pair of them that is near), plus `O(EXACT_BUDGET·WS·J)` per column
+    /// tile`.
+    pub fn cols<'s>(
+        &'s self,
+        row: usize,
+        near_rows: &mut Vec<(Boxed, &'s [Window])>,
+        far: &impl Fn(usize, usize) -> bool,
+    ) -> Vec<usize> {
         let first = if self.triangle { row } else { 0 };
         let r = &self.rows[row];
         let lo = r.whole.lo[0] - self.radius - self.widest;
@@ -134,12 +216,22 @@ impl Reach {
             }
             // Only runs near the other tile's box can be near its runs.
             near_rows.clear();
-            near_rows.extend(r.runs.iter().filter(|x| self.near(x, &c.whole)).copied());
-            let reached = c
-                .runs
-                .iter()
-                .filter(|y| self.near(y, &r.whole))
-                .any(|y| near_rows.iter().any(|x| self.near(x, y)));
+            near_rows.extend(
+                r.runs
+                    .iter()
+                    .zip(&r.windows)
+                    .filter(|(x, _)| self.near(x, &c.whole))
+                    .map(|(x, windows)| (*x, windows.as_slice())),
+            );
+            let mut budget = EXACT_BUDGET;
+            let reached =
+                c.runs.iter().zip(&c.windows).filter(|(y, _)| self.near(y, &r.whole)).any(
+                    |(y, ys)| {
+                        near_rows.iter().any(|(x, xs)| {
+                            self.near(x, y) && self.windows_near(xs, ys, &mut budget, far)
+                        })
+                    },
+                );
             if reached {
                 out.push(c.tile);
             }
