@@ -215,7 +215,10 @@ async fn build_graph_starts_from_the_last_build_unless_asked_for_a_full_one(stor
     let added = increment(&grown);
     assert!(added.incremental, "{added:?}");
     assert!(added.windows_added > 0 && added.windows_removed == 0, "{added:?}");
-    assert!(added.pairs_computed > 0 && added.pairs_computed < first.pairs_computed, "{added:?}");
+    // Fewer than a full build of the grown class (checked below), not
+    // necessarily than the first build's: new × all can pass the smaller
+    // class's all × all once the index leaves most of that out.
+    assert!(added.pairs_computed > 0, "{added:?}");
     assert!(added.thresholds_reused);
 
     put_class(&channel, "studio", &ids[1..], Vec::new()).await;
@@ -230,6 +233,6 @@ async fn build_graph_starts_from_the_last_build_unless_asked_for_a_full_one(stor
     let full = increment(&full);
     assert!(!full.incremental, "asked for a full build: {full:?}");
     assert!(!full.thresholds_reused);
-    assert!(full.pairs_computed > added.pairs_computed);
+    assert!(full.pairs_computed > added.pairs_computed, "{full:?} vs {added:?}");
     server.stop().await;
 }
