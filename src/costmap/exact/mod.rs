@@ -59,11 +59,12 @@
 //! for cell, as a one-thread best-first search's (kept in `reference` for
 //! the tests).
 //!
-//! On a map with nothing to stop a walk, an edge whose every frame lands
-//! in cells already holding a cost no higher than the level's next frame
-//! (or off the grid) is not traced ([`settled`]): the marks it would offer
-//! are all refused. Late in a search that is most edges (81–96% on the
-//! bundled soldier's walk maps).
+//! Where nothing can stop a walk (open ground, or a world away from its
+//! obstacles and zones), an edge whose every frame lands in cells already
+//! holding a cost no higher than the level's next frame (or off the grid)
+//! is not traced ([`settled`]): the marks it would offer are all refused.
+//! Late in a search that is most edges (81–96% on the bundled soldier's
+//! walk maps).
 //!
 //! The time goes to placing frames and to the index's cache misses (its
 //! bits are far larger than the caches): each arrival's page entry and
@@ -83,8 +84,9 @@
 //! # Complexity
 //! `O(S·F)` for `S` states reached within the depth bound and `F` frames
 //! per edge, over the threads there are. It stops as soon as no pending
-//! state can lower any cell (every cell reached and the next level at
-//! least the map's maximum). Memory: one bit per state, a page of
+//! state can lower any cell (every cell reached, but those the walls
+//! hold, which no walk can be in, and the next level at least the map's
+//! maximum). Memory: one bit per state, a page of
 //! `64 × heading_bins` bits per node and 8 × 8 lattice cells it visits,
 //! and about 100 bytes per waiting state; the peak is in the stats and
 //! held within the request's memory budget (past it new states are
