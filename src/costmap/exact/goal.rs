@@ -38,16 +38,13 @@
 //!
 //! The search is on one thread: queries run side by side on the pool.
 
-use std::cmp::{Ordering, Reverse};
-use std::collections::hash_map::Entry;
-use std::collections::{BinaryHeap, HashMap};
+use std::cmp::Ordering;
+use std::collections::BTreeMap;
 use std::mem::size_of;
 use std::time::Instant;
 
-use foldhash::fast::FixedState;
-
 use super::ExactParams;
-use super::index::{Key, closing};
+use super::index::{Key, Layout, closing};
 use super::lattice::Lattice;
 use super::search::Player;
 use crate::control::{Control, Interrupted};
@@ -163,21 +160,89 @@ struct Search<'a> {
     cell: usize,
     depth: u32,
     best: f64,
-    queue: BinaryHeap<Reverse<Pending>>,
-    /// Each expanded state's closing level (see the index's
-    /// `closing`): 1 for an agent that never tires.
-    closed: HashMap<Key, u8, FixedState>,
+    /// The entries waiting, in groups of equal `f` and `g`, taken in that
+    /// order: a group is sorted only when it is taken (nothing joins it
+    /// then, every edge playing a frame), which costs far less than
+    /// keeping every entry in one heap.
+    queue: BTreeMap<(u32, u32), Vec<Pending>>,
+    /// Entries in `queue`.
+    waiting: usize,
+    closed: Closed,
     queued: u64,
     truncated: bool,
 }
 
-/// Bytes one closed state costs in its set (key and the table's spare
-/// room), for the memory estimate.
-const CLOSED_BYTES: usize = 2 * size_of::<(Key, u8)>() + 8;
+/// Each expanded state's closing level (see the index's `closing`; 0
+/// while open), paged as the full search pages its states: a dense table
+/// over the reachable lattice finds a page, made when the search first
+/// closes one of its states. A page holds a bit a state for an agent that
+/// never tires (its level is 1), a byte a state for one that does: the
+/// lookups are cache misses, and smaller pages miss less.
+struct Closed {
+    layout: Layout,
+    /// Units (bits or bytes) a state.
+    tiring: bool,
+    /// Page `p`'s number in `units`, plus one; 0 while it has none.
+    table: Vec<u32>,
+    /// Each page's states: bits in bytes, or bytes.
+    units: Vec<u8>,
+}
+
+impl Closed {
+    fn new(layout: Layout, tiring: bool) -> Self {
+        Self { layout, tiring, table: vec![0; layout.table_len()], units: Vec::new() }
+    }
+
+    /// Bytes of one page.
+    fn page_bytes(&self) -> usize {
+        let states = self.layout.page_states();
+        if self.tiring { states } else { states / 8 }
+    }
+
+    /// The level state `key` was closed with (0 if open), or `None` off
+    /// the lattice the full search pages: it drops arrivals there.
+    #[inline]
+    fn level(&self, key: &Key) -> Option<u8> {
+        let (page, bit) = self.layout.place(key)?;
+        let n = self.table[page as usize] as usize;
+        if n == 0 {
+            return Some(0);
+        }
+        let at = (n - 1) * self.page_bytes();
+        Some(if self.tiring {
+            self.units[at + bit as usize]
+        } else {
+            (self.units[at + (bit / 8) as usize] >> (bit % 8)) & 1
+        })
+    }
+
+    /// Closes state `key` with `level` (at least 1; 1 for an agent that
+    /// never tires).
+    fn close(&mut self, key: &Key, level: u8) {
+        let Some((page, bit)) = self.layout.place(key) else { return };
+        let size = self.page_bytes();
+        let slot = &mut self.table[page as usize];
+        if *slot == 0 {
+            self.units.resize(self.units.len() + size, 0);
+            // Fits: pages number at most the table's length, a u32.
+            *slot = (self.units.len() / size) as u32;
+        }
+        let at = (*slot as usize - 1) * size;
+        if self.tiring {
+            self.units[at + bit as usize] = level;
+        } else {
+            self.units[at + (bit / 8) as usize] |= 1 << (bit % 8);
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        self.table.len() * size_of::<u32>() + self.units.len()
+    }
+}
 
 impl Search<'_> {
     fn bytes(&self) -> usize {
-        self.closed.len() * CLOSED_BYTES + self.queue.len() * size_of::<Pending>()
+        self.closed.bytes() + self.waiting * size_of::<Pending>()
     }
 
     fn play(&mut self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
@@ -202,7 +267,7 @@ impl Search<'_> {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if self.closed.get(&key).is_some_and(|&c| c >= self.closing(reserve)) {
+        if self.closed.level(&key).is_none_or(|c| c >= self.closing(reserve)) {
             return;
         }
         let f = g.saturating_add(self.heuristic.frames(self.lattice.centre(&key)));
@@ -214,7 +279,9 @@ impl Search<'_> {
             return;
         }
         let (x, y, heading) = (pose.x, pose.y, pose.heading);
-        self.queue.push(Reverse(Pending { f, g, key, reserve, x, y, heading }));
+        let entry = Pending { f, g, key, reserve, x, y, heading };
+        self.queue.entry((f, g)).or_default().push(entry);
+        self.waiting += 1;
         self.queued += 1;
     }
 }
@@ -242,12 +309,12 @@ pub fn exact_at(
     let lattice = Lattice::new(unroll, params);
     // The full search refuses a lattice it cannot page; so must this one.
     let nodes = unroll.edges.iter().map(|e| e.to as usize + 1).max().unwrap_or(0);
-    if lattice.layout(unroll, nodes).is_none() {
+    let Some(layout) = lattice.layout(unroll, nodes) else {
         return Err(CostMapError::invalid(
             "min_lattice_m",
             "the search lattice is too fine for this map: raise min_lattice_m or lower subdivision",
         ));
-    }
+    };
     // A cell inside the walls: no search, bounded or not, can reach it.
     if unroll.walled(cell) {
         let stats = GoalStats { seconds: began.elapsed().as_secs_f64(), ..GoalStats::default() };
@@ -262,8 +329,9 @@ pub fn exact_at(
         cell,
         depth: unroll.depth_frames(),
         best: unroll.initial_map().frames[cell],
-        queue: BinaryHeap::new(),
-        closed: HashMap::with_hasher(FixedState::default()),
+        queue: BTreeMap::new(),
+        waiting: 0,
+        closed: Closed::new(layout, unroll.endurance.is_some()),
         queued: 0,
         truncated: false,
     };
@@ -283,36 +351,38 @@ pub fn exact_at(
     let mut memory = s.bytes();
     let (mut expansions, mut since_check) = (0u64, 0u32);
     let mut scratch = Vec::new();
-    while let Some(Reverse(next)) = s.queue.pop() {
-        if f64::from(next.f) >= s.best {
-            break;
-        }
-        let closing = s.closing(next.reserve);
-        match s.closed.entry(next.key) {
-            Entry::Occupied(held) if *held.get() >= closing => continue,
-            Entry::Occupied(mut held) => *held.get_mut() = closing,
-            Entry::Vacant(slot) => {
-                slot.insert(closing);
+    'search: while let Some((_, mut group)) = s.queue.pop_first() {
+        group.sort_unstable();
+        let taken = group.len();
+        for next in group {
+            if f64::from(next.f) >= s.best {
+                break 'search;
+            }
+            let closing = s.closing(next.reserve);
+            if s.closed.level(&next.key).is_none_or(|c| c >= closing) {
+                continue;
+            }
+            s.closed.close(&next.key, closing);
+            expansions += 1;
+            since_check += 1;
+            if since_check == CHECK_EVERY {
+                control.spend(u64::from(since_check)).map_err(interrupted)?;
+                control.check().map_err(interrupted)?;
+                since_check = 0;
+                memory = memory.max(s.bytes());
+            }
+            let pose = Pose::from_ground(GroundPose::new(next.x, next.y, next.heading));
+            let g = next.g;
+            for &ei in unroll.candidates(next.key.node, &pose, &mut scratch) {
+                let e = &unroll.edges[ei as usize];
+                let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
+                let take = e.frames.min(s.depth - g);
+                if s.play(e, 0, take, &pose, g) && take == e.frames {
+                    s.arrive(e.to, (pose.then(e), reserve), g + take);
+                }
             }
         }
-        expansions += 1;
-        since_check += 1;
-        if since_check == CHECK_EVERY {
-            control.spend(u64::from(since_check)).map_err(interrupted)?;
-            control.check().map_err(interrupted)?;
-            since_check = 0;
-            memory = memory.max(s.bytes());
-        }
-        let pose = Pose::from_ground(GroundPose::new(next.x, next.y, next.heading));
-        let g = next.g;
-        for &ei in unroll.candidates(next.key.node, &pose, &mut scratch) {
-            let e = &unroll.edges[ei as usize];
-            let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
-            let take = e.frames.min(s.depth - g);
-            if s.play(e, 0, take, &pose, g) && take == e.frames {
-                s.arrive(e.to, (pose.then(e), reserve), g + take);
-            }
-        }
+        s.waiting -= taken;
     }
     control.spend(u64::from(since_check)).map_err(interrupted)?;
     let stats = GoalStats {

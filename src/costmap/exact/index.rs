@@ -161,7 +161,7 @@ impl Layout {
     }
 
     /// States of one page.
-    fn page_states(&self) -> usize {
+    pub(super) fn page_states(&self) -> usize {
         self.words * 64
     }
 
@@ -173,7 +173,8 @@ impl Layout {
         ((bit / page_bits) as usize) * self.page_states() + (bit % page_bits) as usize
     }
 
-    fn table_len(&self) -> usize {
+    /// Pages over the reachable lattice, of every node.
+    pub(super) fn table_len(&self) -> usize {
         self.nodes * self.pages[0] * self.pages[1]
     }
 
