@@ -57,6 +57,8 @@ pub(crate) struct CompiledEdge {
     pub end: [f64; 2],
     pub turn: [f64; 2],
     pub dheading: f64,
+    /// The farthest its root gets from its start, meters.
+    pub radius: f64,
     /// Carries the behavior itself (not only a zone's behavior).
     pub primary: bool,
     /// Zones (bits by index) this edge may enter.

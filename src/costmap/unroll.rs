@@ -273,6 +273,7 @@ impl Unroll {
                 end: [last.x, last.y],
                 turn: [dc, ds],
                 dheading: last.heading,
+                radius: e.path.iter().map(|p| p.x.hypot(p.y)).fold(0.0, f64::max),
                 primary,
                 licensed: u.env.as_ref().map_or(0, |z| z.licensed(e.labels)),
                 effort: effort(0),
@@ -424,6 +425,15 @@ impl Unroll {
         let (x, y) = self.grid.cell_center(i % self.grid.cells_x, i / self.grid.cells_x);
         let h = self.grid.cell_size_m / 2.0;
         env.walls_hold([x - h, y - h], [x + h, y + h], Some(i))
+    }
+
+    /// Whether nothing within `r` of local `(x, y)` can stop a walk (a
+    /// micrometre more, for the rounding of placed frames): tracing an
+    /// edge that stays there then does nothing but offer marks.
+    #[inline]
+    pub(crate) fn clear_around(&self, x: f64, y: f64, r: f64) -> bool {
+        let r = r + 1e-6;
+        self.env.as_ref().is_none_or(|env| env.clear([x - r, y - r], [x + r, y + r]))
     }
 
     /// The map before any walk: only the origin cell, at cost 0.

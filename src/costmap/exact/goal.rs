@@ -140,12 +140,18 @@ impl Heuristic {
         Self { target: [x0, x0 + h, y0, y0 + h], radius, per_m: per_m * (1.0 - 1e-9) }
     }
 
+    /// Meters from `p` to the target cell's square (0 inside it).
+    #[inline]
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        let [x0, x1, y0, y1] = self.target;
+        let dx = (x0 - p[0]).max(p[0] - x1).max(0.0);
+        let dy = (y0 - p[1]).max(p[1] - y1).max(0.0);
+        dx.hypot(dy)
+    }
+
     #[inline]
     fn frames(&self, centre: [f64; 2]) -> u32 {
-        let [x0, x1, y0, y1] = self.target;
-        let dx = (x0 - centre[0]).max(centre[0] - x1).max(0.0);
-        let dy = (y0 - centre[1]).max(centre[1] - y1).max(0.0);
-        let d = (dx.hypot(dy) - self.radius).max(0.0);
+        let d = (self.distance(centre) - self.radius).max(0.0);
         // Saturating: a bound past any depth prunes as well as the exact one.
         (d * self.per_m) as u32
     }
@@ -253,6 +259,16 @@ impl Search<'_> {
             }
         };
         self.player.play(self.u, e, from, to, pose, t0, mark)
+    }
+
+    /// Whether an edge played at `pose`, its root staying within `r` of
+    /// it, can neither mark the target cell nor be stopped: it then need
+    /// not be traced, as the full search leaves edges among settled cells
+    /// untraced.
+    #[inline]
+    fn away(&self, pose: &Pose, r: f64) -> bool {
+        self.heuristic.distance([pose.x, pose.y]) > r + 1e-6
+            && self.u.clear_around(pose.x, pose.y, r)
     }
 
     /// What closing a state with `reserve` keeps of it.
@@ -377,7 +393,8 @@ pub fn exact_at(
                 let e = &unroll.edges[ei as usize];
                 let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
                 let take = e.frames.min(s.depth - g);
-                if s.play(e, 0, take, &pose, g) && take == e.frames {
+                let traced = s.away(&pose, e.radius) || s.play(e, 0, take, &pose, g);
+                if traced && take == e.frames {
                     s.arrive(e.to, (pose.then(e), reserve), g + take);
                 }
             }

@@ -144,10 +144,8 @@ struct Ctx<'a> {
     u: &'a Unroll,
     /// Whether an edge among settled cells may go untraced
     /// ([`Settled`]): always on open ground, and in a world wherever
-    /// nothing near the edge can stop it ([`clear`](Self::clear)).
+    /// nothing near the edge can stop it ([`Unroll::clear_around`]).
     skips: bool,
-    /// Each edge's radius: the farthest its root gets from its start.
-    radius: Vec<f64>,
     lattice: Lattice,
     layout: Layout,
     player: Player,
@@ -160,15 +158,6 @@ struct Ctx<'a> {
 type Gathered = Vec<Vec<Arrival>>;
 
 impl Ctx<'_> {
-    /// Whether nothing within `r` of `(x, y)` can stop a walk (a
-    /// micrometre more, for the rounding of placed frames): tracing an
-    /// edge that stays there then does nothing but offer marks.
-    #[inline]
-    fn clear(&self, x: f64, y: f64, r: f64) -> bool {
-        let r = r + 1e-6;
-        self.u.env.as_ref().is_none_or(|env| env.clear([x - r, y - r], [x + r, y + r]))
-    }
-
     /// Plays frames `from + 1 ..= to` of `e` at `pose`, the first timed
     /// `t0 + 1`; false if an obstacle or zone stopped it.
     #[inline]
@@ -244,10 +233,10 @@ impl Ctx<'_> {
                 let e = &self.u.edges[ei as usize];
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
-                let r = self.radius[ei as usize];
+                let r = e.radius;
                 let traced = self.skips
                     && settled.covers(pose.x, pose.y, r)
-                    && self.clear(pose.x, pose.y, r)
+                    && self.u.clear_around(pose.x, pose.y, r)
                     || self.play(e, 0, take, &pose, cost);
                 if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
@@ -367,16 +356,9 @@ pub(super) fn run(
         )
     })?;
     let mut index = Index::new(layout, longest, u.memory_bytes);
-    let radius = (u.edges.iter())
-        .map(|e| {
-            let path = &u.points[e.start..=e.start + e.frames as usize];
-            path.iter().map(|q| q[0].hypot(q[1])).fold(0.0, f64::max)
-        })
-        .collect();
     let ctx = Ctx {
         u,
         skips: u.env.as_ref().is_none_or(LocalEnvironment::may_be_clear),
-        radius,
         lattice,
         layout,
         player: Player::new(),
