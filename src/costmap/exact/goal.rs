@@ -83,7 +83,9 @@ pub struct GoalOutcome {
 struct Pending {
     f: u32,
     g: u32,
-    key: Key,
+    /// The state's place, its page and its bit there (see [`Closed`]).
+    state: State,
+    node: u32,
     reserve: f32,
     x: f64,
     y: f64,
@@ -92,8 +94,8 @@ struct Pending {
 
 impl Ord for Pending {
     fn cmp(&self, other: &Self) -> Ordering {
-        (self.f, self.g, self.key)
-            .cmp(&(other.f, other.g, other.key))
+        (self.f, self.g, self.state)
+            .cmp(&(other.f, other.g, other.state))
             .then(other.reserve.total_cmp(&self.reserve))
             .then(self.x.total_cmp(&other.x))
             .then(self.y.total_cmp(&other.y))
@@ -146,7 +148,9 @@ impl Heuristic {
         let [x0, x1, y0, y1] = self.target;
         let dx = (x0 - p[0]).max(p[0] - x1).max(0.0);
         let dy = (y0 - p[1]).max(p[1] - y1).max(0.0);
-        dx.hypot(dy)
+        // Not `hypot`: nothing here can overflow, and glibc's took 6% of
+        // a walk's path cost.
+        (dx * dx + dy * dy).sqrt()
     }
 
     #[inline]
@@ -178,6 +182,13 @@ struct Search<'a> {
     truncated: bool,
 }
 
+/// A state's page and its bit there, ordered as the states are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct State {
+    page: u32,
+    bit: u32,
+}
+
 /// Each expanded state's closing level (see the index's `closing`; 0
 /// while open), paged as the full search pages its states: a dense table
 /// over the reachable lattice finds a page, made when the search first
@@ -205,27 +216,33 @@ impl Closed {
         if self.tiring { states } else { states / 8 }
     }
 
-    /// The level state `key` was closed with (0 if open), or `None` off
-    /// the lattice the full search pages: it drops arrivals there.
+    /// Where state `key` is, or `None` off the lattice the full search
+    /// pages: it drops arrivals there.
     #[inline]
-    fn level(&self, key: &Key) -> Option<u8> {
+    fn place(&self, key: &Key) -> Option<State> {
         let (page, bit) = self.layout.place(key)?;
+        // Fits: a page holds fewer than 2³² states (`Layout`).
+        Some(State { page, bit: bit as u32 })
+    }
+
+    /// The level `state` was closed with (0 if open).
+    #[inline]
+    fn level(&self, State { page, bit }: State) -> u8 {
         let n = self.table[page as usize] as usize;
         if n == 0 {
-            return Some(0);
+            return 0;
         }
         let at = (n - 1) * self.page_bytes();
-        Some(if self.tiring {
+        if self.tiring {
             self.units[at + bit as usize]
         } else {
             (self.units[at + (bit / 8) as usize] >> (bit % 8)) & 1
-        })
+        }
     }
 
-    /// Closes state `key` with `level` (at least 1; 1 for an agent that
+    /// Closes `state` with `level` (at least 1; 1 for an agent that
     /// never tires).
-    fn close(&mut self, key: &Key, level: u8) {
-        let Some((page, bit)) = self.layout.place(key) else { return };
+    fn close(&mut self, State { page, bit }: State, level: u8) {
         let size = self.page_bytes();
         let slot = &mut self.table[page as usize];
         if *slot == 0 {
@@ -283,7 +300,8 @@ impl Search<'_> {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
-        if self.closed.level(&key).is_none_or(|c| c >= self.closing(reserve)) {
+        let Some(state) = self.closed.place(&key) else { return };
+        if self.closed.level(state) >= self.closing(reserve) {
             return;
         }
         let f = g.saturating_add(self.heuristic.frames(self.lattice.centre(&key)));
@@ -295,7 +313,7 @@ impl Search<'_> {
             return;
         }
         let (x, y, heading) = (pose.x, pose.y, pose.heading);
-        let entry = Pending { f, g, key, reserve, x, y, heading };
+        let entry = Pending { f, g, state, node, reserve, x, y, heading };
         self.queue.entry((f, g)).or_default().push(entry);
         self.waiting += 1;
         self.queued += 1;
@@ -375,10 +393,10 @@ pub fn exact_at(
                 break 'search;
             }
             let closing = s.closing(next.reserve);
-            if s.closed.level(&next.key).is_none_or(|c| c >= closing) {
+            if s.closed.level(next.state) >= closing {
                 continue;
             }
-            s.closed.close(&next.key, closing);
+            s.closed.close(next.state, closing);
             expansions += 1;
             since_check += 1;
             if since_check == CHECK_EVERY {
@@ -389,7 +407,7 @@ pub fn exact_at(
             }
             let pose = Pose::from_ground(GroundPose::new(next.x, next.y, next.heading));
             let g = next.g;
-            for &ei in unroll.candidates(next.key.node, &pose, &mut scratch) {
+            for &ei in unroll.candidates(next.node, &pose, &mut scratch) {
                 let e = &unroll.edges[ei as usize];
                 let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
                 let take = e.frames.min(s.depth - g);
