@@ -78,7 +78,7 @@ pub struct GoalOutcome {
     pub stats: GoalStats,
 }
 
-/// An arrival waiting: its order is the order of taking.
+/// An arrival waiting.
 #[derive(Debug, Clone, Copy)]
 struct Pending {
     f: u32,
@@ -92,30 +92,17 @@ struct Pending {
     heading: f64,
 }
 
-impl Ord for Pending {
-    fn cmp(&self, other: &Self) -> Ordering {
-        (self.f, self.g, self.state)
-            .cmp(&(other.f, other.g, other.state))
+impl Pending {
+    /// The order of taking within a group (equal `f` and `g`): by state,
+    /// then the most reserve and the least pose.
+    fn within_group(&self, other: &Self) -> Ordering {
+        (self.state.cmp(&other.state))
             .then(other.reserve.total_cmp(&self.reserve))
             .then(self.x.total_cmp(&other.x))
             .then(self.y.total_cmp(&other.y))
             .then(self.heading.total_cmp(&other.heading))
     }
 }
-
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl PartialEq for Pending {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-
-impl Eq for Pending {}
 
 /// The lower bound of frames from a state to the target (module docs).
 struct Heuristic {
@@ -386,7 +373,7 @@ pub fn exact_at(
     let (mut expansions, mut since_check) = (0u64, 0u32);
     let mut scratch = Vec::new();
     'search: while let Some((_, mut group)) = s.queue.pop_first() {
-        group.sort_unstable();
+        group.sort_unstable_by(Pending::within_group);
         let taken = group.len();
         for next in group {
             if f64::from(next.f) >= s.best {
