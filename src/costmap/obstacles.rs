@@ -33,6 +33,7 @@ use super::raster::{LocalRaster, Occupancy};
 use super::unroll::CostMapError;
 use crate::graph::{GroundPose, MotionGraph};
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 /// A simple polygon, vertices in order (either winding), meters.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -144,6 +145,9 @@ pub(crate) struct LocalEnvironment {
     walls: Nearby,
     /// Per grid cell; empty when no cells are blocked.
     blocked: Vec<bool>,
+    /// The blocked cells counted, for [`clear`](Self::clear): made when
+    /// it is first asked, since most requests never ask.
+    blocked_counts: OnceLock<SquareCounts>,
     /// The grid the blocked cells are on.
     grid: GridSpec,
     /// Occupancy rasters, each with its map from local meters to cells.
@@ -235,7 +239,17 @@ impl LocalEnvironment {
         }
         let walls = Nearby::new(&obstacles.iter().map(|p| p.bounds(r2)).collect::<Vec<_>>());
         let grounds = Nearby::new(&zones.iter().map(|z| z.0.bounds(0.0)).collect::<Vec<_>>());
-        Ok(Self { obstacles, walls, blocked, grid: *grid, rasters, zones, grounds, clearance })
+        Ok(Self {
+            obstacles,
+            walls,
+            blocked,
+            blocked_counts: OnceLock::new(),
+            grid: *grid,
+            rasters,
+            zones,
+            grounds,
+            clearance,
+        })
     }
 
     pub(crate) fn has_zones(&self) -> bool {
@@ -271,15 +285,33 @@ impl LocalEnvironment {
             || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
     }
 
-    /// Whether nothing can stop a step anywhere in the box `lo`–`hi`: no
-    /// obstacle comes within the clearance of it and no zone meets it.
-    /// Blocked cells and rasters are not indexed, so an environment with
-    /// any never says so.
+    /// Whether nothing can stop a step anywhere in the box `lo`–`hi` (no
+    /// [`blocks`](Self::blocks), no zone entered, whatever its ends in the
+    /// box): no polygon's box widened by the clearance meets it, no zone's
+    /// box does, and no blocked cell or occupied raster cell lies within
+    /// the clearance and a cell of it ([`SquareCounts`], O(1) a kind).
+    /// False says nothing.
     pub(crate) fn clear(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
-        self.blocked.is_empty()
-            && self.rasters.is_empty()
-            && !self.walls.any(lo, hi, |_| true)
+        !self.walls.any(lo, hi, |_| true)
             && !self.grounds.any(lo, hi, |_| true)
+            && self.no_blocked_near(lo, hi)
+            && self.rasters.iter().all(|raster| raster.clear(lo, hi, self.clearance))
+    }
+
+    /// Whether no blocked cell lies within the clearance and a cell (see
+    /// [`clear_reach`]) of the box `lo`–`hi`, so that neither the cell a
+    /// step lands in nor [`crosses_blocked`](Self::crosses_blocked) can
+    /// stop a step in it.
+    fn no_blocked_near(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        if self.blocked.is_empty() {
+            return true;
+        }
+        let g = &self.grid;
+        let counts = self.blocked_counts.get_or_init(|| {
+            SquareCounts::new([g.cells_x, g.cells_y], |c, r| self.blocked[r * g.cells_x + c])
+        });
+        let reach = clear_reach(self.clearance, g.cell_size_m);
+        counts.none_near(grid_units(g, lo), grid_units(g, hi), reach)
     }
 
     /// Whether no root can ever be in the closed box `lo`–`hi`: every step
@@ -297,11 +329,6 @@ impl LocalEnvironment {
         let r = self.clearance;
         self.walls.any(lo, hi, |i| self.obstacles[i].holds(lo, hi, r))
             || self.rasters.iter().any(|raster| raster.holds(lo, hi))
-    }
-
-    /// Whether [`clear`](Self::clear) can ever say yes.
-    pub(crate) fn may_be_clear(&self) -> bool {
-        self.blocked.is_empty() && self.rasters.is_empty()
     }
 
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
@@ -570,6 +597,91 @@ pub(crate) fn squares_near(
             }
         })
     })
+}
+
+/// Meters a box is widened by, beyond the clearance and a whole square,
+/// before [`SquareCounts`] judges it clear: far above the rounding of
+/// placed frames and of the maps into square units.
+const CLEAR_MARGIN_M: f64 = 1e-6;
+
+/// How far, in squares of `side` meters, a box is widened each way before
+/// [`SquareCounts::none_near`] judges it: the clearance, a micrometre, and
+/// a whole square, so that an end rounded across a square's edge (the
+/// kernels' cell of a step, the traversal's last cell) is still counted.
+pub(crate) fn clear_reach(clearance: f64, side: f64) -> f64 {
+    (clearance + CLEAR_MARGIN_M) / side + 1.0
+}
+
+/// The set squares of a `cols × rows` array, summed from `(0, 0)` (an
+/// integral image), so that whether a rectangle holds one is four reads:
+/// it lets [`LocalEnvironment::clear`] answer for blocked cells and
+/// rasters in O(1), as the search asks it for every edge it may skip.
+/// Counts are `u32`, 4 bytes a square (32 times a raster's bits); an
+/// array of `u32::MAX` squares or more is not counted, and never judged
+/// clear.
+#[derive(Clone)]
+pub(crate) struct SquareCounts {
+    cols: usize,
+    rows: usize,
+    /// `(cols + 1) × (rows + 1)`, row-major: entry `(c, r)` counts the set
+    /// squares `(i, j)` with `i < c` and `j < r`. Empty when too many
+    /// squares for `u32`.
+    sums: Box<[u32]>,
+}
+
+impl SquareCounts {
+    /// The counts of the squares `set` holds, `(col, row)` from `(0, 0)`.
+    pub(crate) fn new(size: [usize; 2], set: impl Fn(usize, usize) -> bool) -> Self {
+        let [cols, rows] = size;
+        if cols.saturating_mul(rows) >= u32::MAX as usize {
+            return Self { cols, rows, sums: Box::new([]) };
+        }
+        let width = cols + 1;
+        let mut sums = vec![0u32; width * (rows + 1)];
+        for r in 0..rows {
+            let mut row = 0u32;
+            for c in 0..cols {
+                row += u32::from(set(c, r));
+                sums[(r + 1) * width + c + 1] = sums[r * width + c + 1] + row;
+            }
+        }
+        Self { cols, rows, sums: sums.into() }
+    }
+
+    /// Whether no set square lies in the box `lo`–`hi` (square units:
+    /// `(c, r)` spans `[c, c + 1] × [r, r + 1]`) widened by `reach` each
+    /// way, counting every square the widened box's ends fall in (floor),
+    /// so every square a segment in the box comes within `reach - 1` of.
+    /// Squares off the array count as free. False for a non-finite box or
+    /// reach, and for an array too large to count.
+    pub(crate) fn none_near(&self, lo: [f64; 2], hi: [f64; 2], reach: f64) -> bool {
+        if !lo.iter().chain(&hi).chain([&reach]).all(|v| v.is_finite()) || self.sums.is_empty() {
+            return false;
+        }
+        // Clamped as numbers first: a huge box casts to no wrong square.
+        let span = |k: usize, n: usize| {
+            let first = (lo[k].min(hi[k]) - reach).floor().max(0.0);
+            let last = (lo[k].max(hi[k]) + reach).floor().min(n as f64 - 1.0);
+            (first <= last).then(|| (first as usize, last as usize + 1))
+        };
+        let (Some((c0, c1)), Some((r0, r1))) = (span(0, self.cols), span(1, self.rows)) else {
+            // The widened box misses the array: nothing there is set.
+            return true;
+        };
+        let at = |c: usize, r: usize| self.sums[r * (self.cols + 1) + c];
+        // The sum over the rectangle, whose terms may wrap on the way.
+        at(c1, r1).wrapping_sub(at(c0, r1)).wrapping_sub(at(c1, r0)).wrapping_add(at(c0, r0)) == 0
+    }
+}
+
+impl std::fmt::Debug for SquareCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let set = self.sums.last().copied().unwrap_or(0);
+        f.debug_struct("SquareCounts")
+            .field("size", &[self.cols, self.rows])
+            .field("set", &set)
+            .finish()
+    }
 }
 
 /// The squared distance from segment `ab` to the closed square `lo`–`hi`.
@@ -868,5 +980,117 @@ mod tests {
         assert!(!convex(&star), "a star drawn in one stroke turns one way, twice round");
         assert!(convex(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 1.0], [0.0, 1.0]]));
         assert!(!convex(&[[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]]));
+    }
+
+    #[test]
+    fn no_step_in_a_box_clear_of_blocked_cells_is_stopped() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(43);
+        let limits = MapLimits::default();
+        let mut judged = 0;
+        for case in 0..60 {
+            let cells = rng.random_range(4..50);
+            let grid =
+                GridSpec::square(f64::from(cells as u32) * rng.random_range(0.05..0.5), cells);
+            let side = grid.cell_size_m;
+            // Discs of blocked cells, none within reach of the start.
+            let blobs: Vec<[f64; 3]> = (0..rng.random_range(0..5))
+                .map(|_| {
+                    let half = side * cells as f64 / 2.0;
+                    let r = rng.random_range(0.5..6.0) * side;
+                    [rng.random_range(-half..half), rng.random_range(-half..half), r]
+                })
+                .collect();
+            let mut blocked = Vec::new();
+            for row in 0..cells {
+                for col in 0..cells {
+                    let (x, y) = grid.cell_center(col, row);
+                    if x.hypot(y) > 0.3 + side
+                        && blobs.iter().any(|b| (x - b[0]).hypot(y - b[1]) < b[2])
+                    {
+                        blocked.push([col, row]);
+                    }
+                }
+            }
+            let centres: Vec<[f64; 2]> = (blocked.iter())
+                .map(|&[c, r]| {
+                    let (x, y) = grid.cell_center(c, r);
+                    [x, y]
+                })
+                .collect();
+            let env =
+                Environment { obstacles: vec![Obstacle::Cells(blocked)], ..Environment::default() };
+            let reach = side * cells as f64;
+            for clearance in [0.0, 0.25] {
+                let Ok(local) = LocalEnvironment::new(&env, clearance, &grid, &no_graph(), &limits)
+                else {
+                    // A clearance of more than 32 cells.
+                    assert!(clearance / side > MAX_CLEARANCE_CELLS, "case {case}");
+                    continue;
+                };
+                judged += 1;
+                let cell = |p: [f64; 2]| grid.cell_of(p[0], p[1]).map(|(c, r)| grid.index(c, r));
+                let (mut clear, mut far, mut far_clear) = (0, 0, 0);
+                for _ in 0..1500 {
+                    let scale = [0.3, 2.0, 8.0, 40.0][rng.random_range(0..4)] * side;
+                    let lo = [rng.random_range(-reach..reach), rng.random_range(-reach..reach)];
+                    let hi = [
+                        lo[0] + rng.random_range(0.0..scale),
+                        lo[1] + rng.random_range(0.0..scale),
+                    ];
+                    let yes = local.clear(lo, hi);
+                    // Far: no blocked cell's centre near enough for the box
+                    // widened by the clearance and a cell to reach its cell.
+                    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+                    let half = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
+                    let gap = half + 1.5 * clearance + 2.5 * side + 1e-3;
+                    if centres.iter().all(|c| (c[0] - centre[0]).hypot(c[1] - centre[1]) > gap) {
+                        far += 1;
+                        far_clear += usize::from(yes);
+                    }
+                    if !yes {
+                        continue;
+                    }
+                    clear += 1;
+                    for _ in 0..30 {
+                        let mut end = || {
+                            let mut p =
+                                [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
+                            // Often on a side or a corner, where rounding tells.
+                            for k in 0..2 {
+                                match rng.random_range(0..4) {
+                                    0 => p[k] = lo[k],
+                                    1 => p[k] = hi[k],
+                                    _ => {}
+                                }
+                            }
+                            p
+                        };
+                        let (a, b) = (end(), end());
+                        assert!(
+                            !local.blocks(a, b, cell(b)),
+                            "case {case}, clearance {clearance}: {a:?} to {b:?} stopped in \
+                             {lo:?}-{hi:?}, which is clear"
+                        );
+                    }
+                }
+                assert_eq!(
+                    far_clear, far,
+                    "case {case}, clearance {clearance}: far boxes not clear"
+                );
+                assert!(far > 100, "case {case}: only {far} boxes far from the blocked cells");
+                assert!(centres.is_empty() || clear < 1500, "case {case}: every box clear");
+            }
+        }
+        assert!(judged > 100, "{judged} environments judged");
+        let (lo, hi) = ([f64::NAN, 0.0], [1.0, 1.0]);
+        let env = Environment {
+            obstacles: vec![Obstacle::Cells(vec![[0, 0]])],
+            ..Environment::default()
+        };
+        let grid = GridSpec::square(5.0, 10);
+        let local = LocalEnvironment::new(&env, 0.25, &grid, &no_graph(), &limits).expect("valid");
+        assert!(!local.clear(lo, hi) && !local.clear([-f64::MAX; 2], [f64::MAX; 2]));
+        assert!(local.clear([0.0, 0.0], [1.0, 1.0]) && !local.clear([-2.1, -2.1], [-1.0, -1.0]));
     }
 }

@@ -11,17 +11,22 @@
 //! needs no memory beyond the raster itself, which every request of a
 //! world shares (the bits sit behind an `Arc`).
 //!
+//! The exact search also asks whether a box is clear of the raster, so
+//! that it may skip tracing an edge there ([`LocalRaster::clear`]): the
+//! occupied cells are counted once per request that asks, in a `u32` a
+//! cell (4 MiB for a 1000 × 1000 map), and then each answer is O(1).
+//!
 //! Geometry (ROS conventions): cell `(col, row)` here counts rows from the
 //! *bottom* (row 0 has the smallest y before rotation; an image's last
 //! row). Its centre is `origin + R(yaw) · resolution · (col + ½, row + ½)`.
 
 use std::fmt;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize};
 
-use super::obstacles::squares_near;
+use super::obstacles::{SquareCounts, clear_reach, squares_near};
 use crate::graph::GroundPose;
 
 /// Cells an occupancy raster may hold at most, whatever a caller's limits
@@ -264,6 +269,9 @@ pub(crate) struct LocalRaster {
     /// `[u, v] = m · [x, y] + t`, in cells.
     m: [[f64; 2]; 2],
     t: [f64; 2],
+    /// The occupied cells counted, for [`clear`](Self::clear): made when
+    /// it is first asked, since goal searches and other requests never ask.
+    counts: OnceLock<SquareCounts>,
 }
 
 impl LocalRaster {
@@ -280,7 +288,7 @@ impl LocalRaster {
         let ex = to_raster(1.0, 0.0);
         let ey = to_raster(0.0, 1.0);
         let m = [[ex[0] - t[0], ey[0] - t[0]], [ex[1] - t[1], ey[1] - t[1]]];
-        Self { raster: raster.clone(), m, t }
+        Self { raster: raster.clone(), m, t, counts: OnceLock::new() }
     }
 
     #[inline]
@@ -362,6 +370,44 @@ impl LocalRaster {
         false
     }
 
+    /// The box in raster cell coordinates that holds the local box
+    /// `lo`–`hi`: its corners' least and greatest `u` and `v` (`uv` is
+    /// affine, so the image of the box lies between them). `None` if a
+    /// corner is not finite there (`min` and `max` would drop a NaN).
+    fn uv_bounds(&self, lo: [f64; 2], hi: [f64; 2]) -> Option<([f64; 2], [f64; 2])> {
+        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]].map(|c| self.uv(c));
+        if !corners.iter().flatten().all(|v| v.is_finite()) {
+            return None;
+        }
+        let (mut low, mut high) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for c in corners {
+            for k in 0..2 {
+                (low[k], high[k]) = (low[k].min(c[k]), high[k].max(c[k]));
+            }
+        }
+        Some((low, high))
+    }
+
+    /// Whether no step with both ends in the local box `lo`–`hi` can be
+    /// [`hit_by`](Self::hit_by) this raster at `clearance`: no occupied
+    /// cell lies within the clearance, a cell and a micrometre of the
+    /// box's extent in raster cells ([`clear_reach`]), which holds every
+    /// cell the traversal or the capsule's box may test (`uv` scales by
+    /// 1 / resolution alike on both axes). False if a corner is not
+    /// finite.
+    ///
+    /// # Complexity
+    /// O(1), after the first call's count of the raster's cells.
+    pub(crate) fn clear(&self, lo: [f64; 2], hi: [f64; 2], clearance: f64) -> bool {
+        let Some((low, high)) = self.uv_bounds(lo, hi) else { return false };
+        let r = &self.raster;
+        let counts = self.counts.get_or_init(|| {
+            let cols = r.cols as usize;
+            SquareCounts::new([cols, r.rows as usize], |i, j| r.occupied(i as i64, j as i64))
+        });
+        counts.none_near(low, high, clear_reach(clearance, r.resolution_m))
+    }
+
     /// Whether every point of the local box `lo`–`hi` lies in an occupied
     /// cell, judged on every cell of the raster box that holds its corners
     /// widened by [`HOLD_MARGIN_M`] (for the rounding of the steps'
@@ -369,17 +415,9 @@ impl LocalRaster {
     /// ([`hit_by`](Self::hit_by)). A box over more than [`MAX_HELD_CELLS`]
     /// cells is not judged (false).
     pub(crate) fn holds(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
-        let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]].map(|c| self.uv(c));
-        if !corners.iter().flatten().all(|v| v.is_finite()) {
-            return false;
-        }
+        let Some((low, high)) = self.uv_bounds(lo, hi) else { return false };
         let margin = HOLD_MARGIN_M / self.raster.resolution_m;
-        let span = |k: usize| {
-            let (low, high) = corners
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(c[k]), b.max(c[k])));
-            ((low - margin).floor(), (high + margin).floor())
-        };
+        let span = |k: usize| ((low[k] - margin).floor(), (high[k] + margin).floor());
         let ((i0, i1), (j0, j1)) = (span(0), span(1));
         let (w, h) = (f64::from(self.raster.cols), f64::from(self.raster.rows));
         if i0 < 0.0 || j0 < 0.0 || i1 >= w || j1 >= h {
@@ -515,37 +553,45 @@ mod tests {
         assert_eq!(serde_json::from_str::<Occupancy>(&json).unwrap(), a);
     }
 
-    #[test]
-    fn a_box_the_raster_holds_has_no_point_a_step_may_end_on() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for case in 0..40 {
-            // Blobs of occupied cells, so that whole boxes fall inside some.
-            let (cols, rows) = (rng.random_range(5..60u32), rng.random_range(5..60u32));
-            let mut bits = vec![0u8; (cols * rows).div_ceil(8) as usize];
-            let blobs: Vec<[f64; 3]> = (0..6)
-                .map(|_| {
-                    let c = [
-                        rng.random_range(0.0..f64::from(cols)),
-                        rng.random_range(0.0..f64::from(rows)),
-                    ];
-                    [c[0], c[1], rng.random_range(1.0..12.0)]
-                })
-                .collect();
-            for j in 0..rows {
-                for i in 0..cols {
-                    let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
-                    if blobs.iter().any(|b| (u - b[0]).hypot(v - b[1]) < b[2]) {
-                        let k = (j * cols + i) as usize;
-                        bits[k / 8] |= 1 << (k % 8);
-                    }
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A raster of 5 to 59 cells a side, occupied in `blobs` discs of up to
+    /// `radius` cells, of random resolution, origin and yaw.
+    fn blobs(rng: &mut ChaCha8Rng, blobs: usize, radius: f64) -> Occupancy {
+        let (cols, rows) = (rng.random_range(5..60u32), rng.random_range(5..60u32));
+        let mut bits = vec![0u8; (cols * rows).div_ceil(8) as usize];
+        let blobs: Vec<[f64; 3]> = (0..blobs)
+            .map(|_| {
+                let c = [
+                    rng.random_range(0.0..f64::from(cols)),
+                    rng.random_range(0.0..f64::from(rows)),
+                ];
+                [c[0], c[1], rng.random_range(1.0..radius)]
+            })
+            .collect();
+        for j in 0..rows {
+            for i in 0..cols {
+                let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+                if blobs.iter().any(|b| (u - b[0]).hypot(v - b[1]) < b[2]) {
+                    let k = (j * cols + i) as usize;
+                    bits[k / 8] |= 1 << (k % 8);
                 }
             }
-            let resolution = rng.random_range(0.05..0.5);
-            let origin = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)];
-            let raster =
-                Occupancy::new(cols, rows, resolution, origin, rng.random_range(-3.0..3.0), bits)
-                    .expect("a raster");
+        }
+        let resolution = rng.random_range(0.05..0.5);
+        let origin = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)];
+        Occupancy::new(cols, rows, resolution, origin, rng.random_range(-3.0..3.0), bits)
+            .expect("a raster")
+    }
+
+    #[test]
+    fn a_box_the_raster_holds_has_no_point_a_step_may_end_on() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for case in 0..40 {
+            // Blobs of occupied cells, so that whole boxes fall inside some.
+            let raster = blobs(&mut rng, 6, 12.0);
+            let (cols, rows, resolution) = (raster.cols, raster.rows, raster.resolution_m);
             let start =
                 GroundPose::new(rng.random_range(-5.0..5.0), 0.0, rng.random_range(-3.0..3.0));
             let local = LocalRaster::new(&raster, start);
@@ -572,6 +618,105 @@ mod tests {
                 }
             }
             assert!(held > 0, "case {case}: no box held");
+        }
+    }
+
+    /// A point of the box `lo`–`hi`: a corner, a point of a side or one
+    /// inside, the first two where rounding is nearest to tell.
+    fn in_box(rng: &mut ChaCha8Rng, lo: [f64; 2], hi: [f64; 2]) -> [f64; 2] {
+        let mut p = [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
+        for k in 0..2 {
+            match rng.random_range(0..4) {
+                0 => p[k] = lo[k],
+                1 => p[k] = hi[k],
+                _ => {}
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn no_step_in_a_box_clear_of_the_raster_is_stopped() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for case in 0..60 {
+            // Sparse blobs, so that many boxes are far from all of them.
+            let count = rng.random_range(0..5);
+            let raster = blobs(&mut rng, count, 6.0);
+            let start = GroundPose::new(
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-3.0..3.0),
+            );
+            let local = LocalRaster::new(&raster, start);
+            let res = raster.resolution_m;
+            let occupied: Vec<[f64; 2]> = (0..raster.rows)
+                .flat_map(|j| (0..raster.cols).map(move |i| (i, j)))
+                .filter(|&(i, j)| raster.occupied(i.into(), j.into()))
+                .map(|(i, j)| {
+                    let c = raster.cell_corners(i, j);
+                    let w =
+                        GroundPose::new((c[0][0] + c[2][0]) / 2.0, (c[0][1] + c[2][1]) / 2.0, 0.0);
+                    let l = start.relative(w);
+                    [l.x, l.y]
+                })
+                .collect();
+            let reach = res * f64::from(raster.cols.max(raster.rows)) * 1.5 + 8.0;
+            for clearance in [0.0, 0.25] {
+                let (mut clear, mut far, mut far_clear) = (0, 0, 0);
+                for _ in 0..1500 {
+                    let scale = [0.3, 2.0, 8.0, 40.0][rng.random_range(0..4)] * res;
+                    let lo = [rng.random_range(-reach..reach), rng.random_range(-reach..reach)];
+                    let hi = [
+                        lo[0] + rng.random_range(0.0..scale),
+                        lo[1] + rng.random_range(0.0..scale),
+                    ];
+                    let yes = local.clear(lo, hi, clearance);
+                    // Far: no occupied cell's centre near enough for the
+                    // box's extent on the raster's axes (within √2 of its
+                    // half diagonal of the centre), widened by the
+                    // clearance and a cell, to reach its cell.
+                    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+                    let half = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
+                    let gap = 1.5 * (half + clearance) + 2.5 * res + 1e-3;
+                    if occupied.iter().all(|c| (c[0] - centre[0]).hypot(c[1] - centre[1]) > gap) {
+                        far += 1;
+                        far_clear += usize::from(yes);
+                    }
+                    if !yes {
+                        continue;
+                    }
+                    clear += 1;
+                    for _ in 0..30 {
+                        let (a, b) = (in_box(&mut rng, lo, hi), in_box(&mut rng, lo, hi));
+                        assert!(
+                            !local.hit_by(a, b, clearance),
+                            "case {case}, clearance {clearance}: {a:?} to {b:?} stopped in \
+                             {lo:?}-{hi:?}, which is clear"
+                        );
+                    }
+                }
+                assert_eq!(
+                    far_clear, far,
+                    "case {case}, clearance {clearance}: far boxes not clear"
+                );
+                assert!(far > 100, "case {case}: only {far} boxes far from the raster");
+                assert!(occupied.is_empty() || clear < 1500, "case {case}: every box clear");
+            }
+        }
+    }
+
+    #[test]
+    fn clear_refuses_what_it_cannot_judge() {
+        let local = LocalRaster::new(&wall(), GroundPose::default());
+        // Column 4 spans x in [2, 2.5]: a cell and 1.5 m reach it from 0.5.
+        assert!(local.clear([-3.0, -3.0], [0.5, 6.0], 0.0));
+        assert!(!local.clear([-3.0, -3.0], [0.5, 6.0], 1.5), "the clearance reaches column 4");
+        assert!(!local.clear([1.0, 1.0], [1.4, 1.4], 0.25));
+        assert!(local.clear([1e300, 1e300], [2e300, 2e300], 0.25), "far off the raster");
+        assert!(!local.clear([-1e300, -1e300], [1e300, 1e300], 0.25), "over all of it");
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX] {
+            assert!(!local.clear([bad, 0.0], [1.0, 1.0], 0.0), "{bad}");
+            assert!(!local.clear([-bad, -bad], [bad, bad], 0.0), "{bad}");
         }
     }
 }

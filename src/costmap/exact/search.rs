@@ -20,7 +20,6 @@ use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
 use crate::costmap::cells::Avx2;
 use crate::costmap::grid::CostMap;
-use crate::costmap::obstacles::LocalEnvironment;
 use crate::costmap::place::{CompiledEdge, Pose};
 use crate::costmap::unroll::{CostMapError, Unroll};
 use crate::graph::GroundPose;
@@ -142,10 +141,6 @@ impl Player {
 /// the map.
 struct Ctx<'a> {
     u: &'a Unroll,
-    /// Whether an edge among settled cells may go untraced
-    /// ([`Settled`]): always on open ground, and in a world wherever
-    /// nothing near the edge can stop it ([`clear`](Self::clear)).
-    skips: bool,
     /// Each edge's radius: the farthest its root gets from its start.
     radius: Vec<f64>,
     lattice: Lattice,
@@ -245,9 +240,10 @@ impl Ctx<'_> {
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
                 let r = self.radius[ei as usize];
-                let traced = self.skips
-                    && settled.covers(pose.x, pose.y, r)
-                    && self.clear(pose.x, pose.y, r)
+                // An edge among settled cells goes untraced ([`Settled`]):
+                // always on open ground, and in a world wherever nothing
+                // near it can stop it.
+                let traced = settled.covers(pose.x, pose.y, r) && self.clear(pose.x, pose.y, r)
                     || self.play(e, 0, take, &pose, cost);
                 if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
@@ -375,7 +371,6 @@ pub(super) fn run(
         .collect();
     let ctx = Ctx {
         u,
-        skips: u.env.as_ref().is_none_or(LocalEnvironment::may_be_clear),
         radius,
         lattice,
         layout,
@@ -425,7 +420,7 @@ pub(super) fn run(
         if f64::from(cost) + 1.0 > max_cost {
             break;
         }
-        if ctx.skips && !settled.all() {
+        if !settled.all() {
             settled.update(f64::from(cost) + 1.0, |i| ctx.marks.cost(i));
         }
         // A state expanded is a unit of work: the level is paid for first.
