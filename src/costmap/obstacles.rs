@@ -286,11 +286,11 @@ impl LocalEnvironment {
     }
 
     /// Whether nothing can stop a step anywhere in the box `lo`–`hi` (no
-    /// [`blocks`](Self::blocks), no zone entered, whatever its ends in the
-    /// box): no polygon's box widened by the clearance meets it, no zone's
-    /// box does, and no blocked cell or occupied raster cell lies within
-    /// the clearance and a cell of it ([`SquareCounts`], O(1) a kind).
-    /// False says nothing.
+    /// [`blocks`](Self::blocks), no zone entered, wherever its ends are in
+    /// the box): no polygon (by its box widened by the clearance) and no
+    /// zone is listed near it ([`Nearby`]), and no blocked cell or
+    /// occupied raster cell lies within the clearance and a cell of it
+    /// ([`SquareCounts`], O(1) a kind). False says nothing.
     pub(crate) fn clear(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
         !self.walls.any(lo, hi, |_| true)
             && !self.grounds.any(lo, hi, |_| true)
@@ -658,11 +658,15 @@ impl SquareCounts {
         if !lo.iter().chain(&hi).chain([&reach]).all(|v| v.is_finite()) || self.sums.is_empty() {
             return false;
         }
-        // Clamped as numbers first: a huge box casts to no wrong square.
+        // Ends at or past 0 truncate to their floor, saturating, so a huge
+        // box casts to no wrong square (and no libm `floor` is called).
         let span = |k: usize, n: usize| {
-            let first = (lo[k].min(hi[k]) - reach).floor().max(0.0);
-            let last = (lo[k].max(hi[k]) + reach).floor().min(n as f64 - 1.0);
-            (first <= last).then(|| (first as usize, last as usize + 1))
+            let (first, last) = (lo[k].min(hi[k]) - reach, lo[k].max(hi[k]) + reach);
+            if last < 0.0 || n == 0 {
+                return None;
+            }
+            let (first, last) = (first.max(0.0) as usize, (last as usize).min(n - 1));
+            (first <= last).then_some((first, last + 1))
         };
         let (Some((c0, c1)), Some((r0, r1))) = (span(0, self.cols), span(1, self.rows)) else {
             // The widened box misses the array: nothing there is set.
