@@ -14,6 +14,7 @@ use crate::control::Control;
 use crate::costmap::compute::planning_graph;
 use crate::costmap::grid::GridSpec;
 use crate::costmap::obstacles::{Environment, Obstacle, Polygon, TerrainZone};
+use crate::costmap::raster::Occupancy;
 use crate::costmap::unroll::{Unroll, UnrollParams, UnrollRequest};
 use crate::graph::build::{BuildParams, build, prepare};
 use crate::graph::{ClipInfo, Edge, EdgeKind, Endurance, GroundPose, MotionGraph, Node};
@@ -108,8 +109,10 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
 
 /// A random heading among a wall 0.5 m thick from `x` on, across the
 /// agent's way, up to five boxes strewn beyond a metre of the start, and
-/// (with chance `zone`) a strip only crawling crosses.
-fn walled(rng: &mut ChaCha8Rng, x: f64, zone: f64) -> Environment {
+/// (with chance `zone`) a strip only crawling crosses; each with chance
+/// 0.3, a turned raster of boxes ([`boxes_raster`]) and a few blocked
+/// cells of `grid`, none within a metre of the start.
+fn walled(rng: &mut ChaCha8Rng, grid: &GridSpec, x: f64, zone: f64) -> Environment {
     let start = GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI));
     let strip =
         || TerrainZone { polygon: rect(-3.0, 1.0, 3.0, 2.0), behaviors: vec!["crawl".into()] };
@@ -119,11 +122,62 @@ fn walled(rng: &mut ChaCha8Rng, x: f64, zone: f64) -> Environment {
         let y = if rng.random_bool(0.5) { y } else { -y - 1.0 };
         obstacles.push(Obstacle::Polygon(rect(x, y, x + 1.0, y + 1.0)));
     }
+    if rng.random_bool(0.3) {
+        obstacles.push(Obstacle::Raster(boxes_raster(rng)));
+    }
+    if rng.random_bool(0.3) {
+        let cells = (0..rng.random_range(1..12))
+            .map(|_| [rng.random_range(0..grid.cells_x), rng.random_range(0..grid.cells_y)])
+            .filter(|&[c, r]| {
+                let (x, y) = grid.cell_center(c, r);
+                x.hypot(y) > 1.0 + grid.cell_size_m
+            })
+            .collect();
+        obstacles.push(Obstacle::Cells(cells));
+    }
     Environment {
         start,
         obstacles,
         zones: if rng.random_bool(zone) { vec![strip()] } else { Vec::new() },
     }
+}
+
+/// A raster of 0.1 m to 0.4 m cells, turned at random, its corner up to
+/// 12 m from the start (the world's origin), with a few boxes of cells
+/// occupied but none within a metre of the start: a small ROS map.
+fn boxes_raster(rng: &mut ChaCha8Rng) -> Occupancy {
+    let resolution = rng.random_range(0.1..0.4);
+    let (cols, rows) = (rng.random_range(10..80u32), rng.random_range(10..80u32));
+    let corner = GroundPose::new(
+        rng.random_range(-12.0..0.0),
+        rng.random_range(-12.0..0.0),
+        rng.random_range(-PI..PI),
+    );
+    let boxes: Vec<[u32; 4]> = (0..rng.random_range(1..8))
+        .map(|_| {
+            let (c, r) = (rng.random_range(0..cols), rng.random_range(0..rows));
+            [c, r, c + rng.random_range(1..10), r + rng.random_range(1..10)]
+        })
+        .collect();
+    let mut bits = vec![0u8; (cols * rows).div_ceil(8) as usize];
+    for j in 0..rows {
+        for i in 0..cols {
+            let local = GroundPose::new(
+                (f64::from(i) + 0.5) * resolution,
+                (f64::from(j) + 0.5) * resolution,
+                0.0,
+            );
+            let centre = corner.compose(local);
+            if boxes.iter().any(|b| (b[0]..b[2]).contains(&i) && (b[1]..b[3]).contains(&j))
+                && centre.x.hypot(centre.y) > 1.0 + resolution
+            {
+                let k = (j * cols + i) as usize;
+                bits[k / 8] |= 1 << (k % 8);
+            }
+        }
+    }
+    let origin = [corner.x, corner.y];
+    Occupancy::new(cols, rows, resolution, origin, corner.heading, bits).expect("a raster")
 }
 
 /// Both searches on one request; the parallel one on `threads` threads.
@@ -160,7 +214,7 @@ fn random_requests_give_the_references_maps_on_any_number_of_threads() {
         };
         let alpha = if rng.random_bool(0.25) { rng.random_range(0.0..2.0) } else { 0.0 };
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..200));
-        let env = rng.random_bool(0.3).then(|| walled(&mut rng, 1.0, 0.5));
+        let env = rng.random_bool(0.3).then(|| walled(&mut rng, &grid, 1.0, 0.5));
         let request = UnrollRequest {
             params: UnrollParams {
                 alpha,
@@ -222,7 +276,7 @@ fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked(
         let alpha = if rng.random_bool(0.2) { rng.random_range(0.0..2.0) } else { 0.0 };
         let depth = rng.random_bool(0.5).then(|| rng.random_range(1..150));
         let x = rng.random_range(0.5..2.5);
-        let env = rng.random_bool(0.5).then(|| walled(&mut rng, x, 0.4));
+        let env = rng.random_bool(0.5).then(|| walled(&mut rng, &grid, x, 0.4));
         let request = UnrollRequest {
             params: UnrollParams {
                 alpha,
@@ -320,11 +374,12 @@ fn the_bundled_soldiers_maps_are_the_references() {
 #[test]
 fn the_bundled_soldiers_maps_among_boxes_are_the_references() {
     // Edges among settled cells go untraced away from the boxes, and are
-    // traced near them: the maps must not tell.
+    // traced near them: the maps must not tell, whether the boxes are
+    // polygons or a ROS map's cells.
     let graph = soldier();
     let mut rng = ChaCha8Rng::seed_from_u64(23);
     let start = GroundPose::new(0.3, -0.2, 0.7);
-    let obstacles = (0..30)
+    let boxes: Vec<[f64; 4]> = (0..30)
         .map(|_| {
             let (x, y) = (rng.random_range(-12.0..12.0), rng.random_range(-12.0..12.0));
             [x, y, x + rng.random_range(0.3..3.0), y + rng.random_range(0.3..3.0)]
@@ -333,10 +388,28 @@ fn the_bundled_soldiers_maps_among_boxes_are_the_references() {
         .filter(|&[x0, y0, x1, y1]| {
             x1 < start.x - 1.0 || x0 > start.x + 1.0 || y1 < start.y - 1.0 || y0 > start.y + 1.0
         })
-        .map(|[x0, y0, x1, y1]| Obstacle::Polygon(rect(x0, y0, x1, y1)))
         .collect();
-    let env = Environment { start, obstacles, zones: Vec::new() };
-    for behavior in ["run", "walk"] {
+    let polygons = boxes.iter().map(|&[x0, y0, x1, y1]| Obstacle::Polygon(rect(x0, y0, x1, y1)));
+    // The cells of 0.1 m, slightly turned, whose centres lie in a box.
+    let corner = GroundPose::new(-13.0, -13.0, 0.05);
+    let (side, resolution) = (300u32, 0.1);
+    let mut bits = vec![0u8; (side * side).div_ceil(8) as usize];
+    for j in 0..side {
+        for i in 0..side {
+            let (u, v) = ((f64::from(i) + 0.5) * resolution, (f64::from(j) + 0.5) * resolution);
+            let c = corner.compose(GroundPose::new(u, v, 0.0));
+            if boxes.iter().any(|b| (b[0]..=b[2]).contains(&c.x) && (b[1]..=b[3]).contains(&c.y)) {
+                let k = (j * side + i) as usize;
+                bits[k / 8] |= 1 << (k % 8);
+            }
+        }
+    }
+    let raster = Occupancy::new(side, side, resolution, [corner.x, corner.y], corner.heading, bits)
+        .expect("a raster");
+    let worlds = [("polygons", polygons.collect()), ("raster", vec![Obstacle::Raster(raster)])];
+    for ((kind, obstacles), behavior) in worlds.iter().flat_map(|w| [(w, "run"), (w, "walk")]) {
+        let env = Environment { start, obstacles: obstacles.clone(), zones: Vec::new() };
+        let what = format!("{behavior} among {kind}");
         let b = graph.behavior_index(behavior).expect("behavior");
         let planning = planning_graph(&graph, b, Some(&env));
         let request = UnrollRequest {
@@ -345,7 +418,7 @@ fn the_bundled_soldiers_maps_among_boxes_are_the_references() {
         };
         let u = Unroll::new(&request).expect("valid");
         let (new, old) = both(&u, &ExactParams::default(), 2);
-        assert_same(&new, &old, behavior);
-        assert!(new.map.reached() > 15 * 15 / 2, "{behavior}: {} cells reached", new.map.reached());
+        assert_same(&new, &old, &what);
+        assert!(new.map.reached() > 15 * 15 / 2, "{what}: {} cells reached", new.map.reached());
     }
 }
