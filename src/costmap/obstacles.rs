@@ -754,6 +754,7 @@ fn segments_meet(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::costmap::raster::tests::in_box;
 
     fn no_graph() -> MotionGraph {
         MotionGraph {
@@ -1057,20 +1058,7 @@ mod tests {
                     }
                     clear += 1;
                     for _ in 0..30 {
-                        let mut end = || {
-                            let mut p =
-                                [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
-                            // Often on a side or a corner, where rounding tells.
-                            for k in 0..2 {
-                                match rng.random_range(0..4) {
-                                    0 => p[k] = lo[k],
-                                    1 => p[k] = hi[k],
-                                    _ => {}
-                                }
-                            }
-                            p
-                        };
-                        let (a, b) = (end(), end());
+                        let (a, b) = (in_box(&mut rng, lo, hi), in_box(&mut rng, lo, hi));
                         assert!(
                             !local.blocks(a, b, cell(b)),
                             "case {case}, clearance {clearance}: {a:?} to {b:?} stopped in \

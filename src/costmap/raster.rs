@@ -505,7 +505,7 @@ impl LocalRaster {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A 10 × 10 raster of 0.5 m cells from (0, 0), occupied in column 4.
@@ -636,7 +636,7 @@ mod tests {
 
     /// A point of the box `lo`–`hi`: a corner, a point of a side or one
     /// inside, the first two where rounding is nearest to tell.
-    fn in_box(rng: &mut ChaCha8Rng, lo: [f64; 2], hi: [f64; 2]) -> [f64; 2] {
+    pub(crate) fn in_box(rng: &mut ChaCha8Rng, lo: [f64; 2], hi: [f64; 2]) -> [f64; 2] {
         let mut p = [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
         for k in 0..2 {
             match rng.random_range(0..4) {
