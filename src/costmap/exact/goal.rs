@@ -36,6 +36,12 @@
 //! grid are dropped as that search drops them, which bounds a search for
 //! an unreachable cell by the same depth.
 //!
+//! What makes it cheap: only the target cell's marks matter, so an edge
+//! whose root stays too far from that cell to mark it, where nothing can
+//! stop it, goes untraced; the queue holds groups of equal `f` and `g`,
+//! each sorted only when taken; and closed states are bits in pages, as
+//! the full search pages them, not keys in a hash set.
+//!
 //! The search is on one thread: queries run side by side on the pool.
 
 use std::cmp::Ordering;
