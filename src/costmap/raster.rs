@@ -13,7 +13,8 @@
 //!
 //! The exact search also asks whether a box is clear of the raster, so
 //! that it may skip tracing an edge there ([`LocalRaster::clear`]): the
-//! occupied cells are counted once per request that asks, in a `u32` a
+//! occupied cells are counted the first time it is asked, once for the
+//! raster and every clone of it (so once per stored world), in a `u32` a
 //! cell (4 MiB for a 1000 × 1000 map), and then each answer is O(1).
 //!
 //! Geometry (ROS conventions): cell `(col, row)` here counts rows from the
