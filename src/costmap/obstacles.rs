@@ -285,17 +285,25 @@ impl LocalEnvironment {
             || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
     }
 
-    /// Whether nothing can stop a step anywhere in the box `lo`–`hi` (no
-    /// [`blocks`](Self::blocks), no zone entered, wherever its ends are in
-    /// the box): no polygon (by its box widened by the clearance) and no
-    /// zone is listed near it ([`Nearby`]), and no blocked cell or
-    /// occupied raster cell lies within the clearance and a cell of it
-    /// ([`SquareCounts`], O(1) a kind). False says nothing.
-    pub(crate) fn clear(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
-        !self.walls.any(lo, hi, |_| true)
-            && !self.grounds.any(lo, hi, |_| true)
+    /// Whether nothing can stop a step whose ends both lie within `reach`
+    /// of `centre` (no [`blocks`](Self::blocks), no zone entered): every
+    /// polygon listed near the disc's box ([`Nearby`]) lies farther than
+    /// the clearance from the whole disc ([`LocalPolygon::far_from`]), no
+    /// zone is listed near it, and no blocked cell or occupied raster cell
+    /// lies within the clearance and a cell of its box ([`SquareCounts`],
+    /// O(1) a kind). False says nothing.
+    ///
+    /// A polygon is judged by its distance, not only by its box: a step
+    /// near a polygon's box but not near the polygon (beside a rotated
+    /// wall, or in the corner of an L) is clear too.
+    pub(crate) fn clear(&self, centre: [f64; 2], reach: f64) -> bool {
+        let (lo, hi) =
+            ([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach]);
+        let gap = reach + self.clearance + HOLD_MARGIN;
+        !self.grounds.any(lo, hi, |_| true)
             && self.no_blocked_near(lo, hi)
             && self.rasters.iter().all(|raster| raster.clear(lo, hi, self.clearance))
+            && !self.walls.any(lo, hi, |i| !self.obstacles[i].far_from(centre, gap))
     }
 
     /// Whether no blocked cell lies within the clearance and a cell (see
@@ -459,6 +467,18 @@ impl LocalPolygon {
                 // enough inside that rounding cannot put it out.
                 d <= r - HOLD_MARGIN || (self.contains(c) && (r >= HOLD_MARGIN || d >= HOLD_MARGIN))
             })
+    }
+
+    /// Whether every point within `gap` of `c` lies outside the polygon
+    /// and off its boundary: then no step with both ends within
+    /// `gap − r` of `c` comes within `r` of it ([`hit_by`](Self::hit_by)),
+    /// the disc being convex and the distance 1-Lipschitz.
+    fn far_from(&self, c: [f64; 2], gap: f64) -> bool {
+        if (0..2).any(|k| c[k] < self.min[k] - gap || c[k] > self.max[k] + gap) {
+            return true;
+        }
+        let gap2 = gap * gap;
+        !self.contains(c) && self.edges().all(|(p, q)| point_segment_d2(c, p, q) > gap2)
     }
 
     /// The bounding box, widened by `√r2` as [`hit_by`](Self::hit_by)'s
@@ -753,6 +773,8 @@ fn segments_meet(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2]) -> bool {
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
+
     use super::*;
     use crate::costmap::raster::tests::in_box;
 
@@ -947,8 +969,8 @@ mod tests {
                     .filter(|(_, z)| z.0.hit_by(a, b, 0.0))
                     .fold(0, |m, (i, _)| m | 1 << i);
                 assert_eq!(local.zones_entered(a, b), zones, "case {case}: {a:?} to {b:?}");
-                let (lo, hi) = step_box(a, b);
-                if local.clear(lo, hi) {
+                let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+                if local.clear(mid, (b[0] - a[0]).hypot(b[1] - a[1]) / 2.0) {
                     assert!(
                         !all && zones == 0,
                         "case {case}: clear, but {a:?} to {b:?} is stopped"
@@ -972,6 +994,34 @@ mod tests {
             }
             assert!(local.obstacles.len() < 20 || held > 0, "case {case}: no square held");
         }
+    }
+
+    #[test]
+    fn a_disc_beside_a_slanted_wall_is_clear_though_within_its_box() {
+        // A thin wall along y = x from (0, 0) to (10, 10), world meters;
+        // the start at (8, -2), heading +x, so local = world - (8, -2).
+        let wall = Polygon { vertices: vec![[0.0, 0.0], [10.0, 10.0], [10.0, 10.3], [0.0, 0.3]] };
+        let env = Environment {
+            start: GroundPose::new(8.0, -2.0, 0.0),
+            obstacles: vec![Obstacle::Polygon(wall)],
+            zones: Vec::new(),
+        };
+        let grid = GridSpec::square(40.0, 40);
+        let local = LocalEnvironment::new(&env, 0.25, &grid, &no_graph(), &MapLimits::default())
+            .expect("valid");
+        // World (8, 2), local (0, 4): inside the wall's box, 6/√2 = 4.243 m
+        // from the wall, so clear for reaches under 4.243 - 0.25.
+        let centre = [0.0, 4.0];
+        assert!(local.clear(centre, 3.9));
+        assert!(!local.clear(centre, 4.1));
+        for k in 0..64 {
+            let angle = std::f64::consts::TAU * f64::from(k) / 64.0;
+            let b = [centre[0] + 3.9 * angle.cos(), centre[1] + 3.9 * angle.sin()];
+            assert!(!local.blocks(centre, b, None), "{b:?}");
+        }
+        // Toward the wall, 4.1 m is within the clearance of it.
+        let toward = [centre[0] - 4.1 * FRAC_1_SQRT_2, centre[1] + 4.1 * FRAC_1_SQRT_2];
+        assert!(local.blocks(centre, toward, None));
     }
 
     #[test]
@@ -1043,12 +1093,14 @@ mod tests {
                         lo[0] + rng.random_range(0.0..scale),
                         lo[1] + rng.random_range(0.0..scale),
                     ];
-                    let yes = local.clear(lo, hi);
-                    // Far: no blocked cell's centre near enough for the box
-                    // widened by the clearance and a cell to reach its cell.
+                    // The disc around the box, whose square `clear` widens.
                     let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
                     let half = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
-                    let gap = half + 1.5 * clearance + 2.5 * side + 1e-3;
+                    let yes = local.clear(centre, half);
+                    // Far: no blocked cell's centre near enough for that
+                    // square widened by the clearance and a cell to reach
+                    // its cell.
+                    let gap = SQRT_2 * half + 1.5 * clearance + 2.5 * side + 1e-3;
                     if centres.iter().all(|c| (c[0] - centre[0]).hypot(c[1] - centre[1]) > gap) {
                         far += 1;
                         far_clear += usize::from(yes);
@@ -1070,19 +1122,18 @@ mod tests {
                     far_clear, far,
                     "case {case}, clearance {clearance}: far boxes not clear"
                 );
-                assert!(far > 100, "case {case}: only {far} boxes far from the blocked cells");
+                assert!(far > 50, "case {case}: only {far} boxes far from the blocked cells");
                 assert!(centres.is_empty() || clear < 1500, "case {case}: every box clear");
             }
         }
         assert!(judged > 100, "{judged} environments judged");
-        let (lo, hi) = ([f64::NAN, 0.0], [1.0, 1.0]);
         let env = Environment {
             obstacles: vec![Obstacle::Cells(vec![[0, 0]])],
             ..Environment::default()
         };
         let grid = GridSpec::square(5.0, 10);
         let local = LocalEnvironment::new(&env, 0.25, &grid, &no_graph(), &limits).expect("valid");
-        assert!(!local.clear(lo, hi) && !local.clear([-f64::MAX; 2], [f64::MAX; 2]));
-        assert!(local.clear([0.0, 0.0], [1.0, 1.0]) && !local.clear([-2.1, -2.1], [-1.0, -1.0]));
+        assert!(!local.clear([f64::NAN, 0.0], 1.0) && !local.clear([0.0, 0.0], f64::MAX));
+        assert!(local.clear([0.5, 0.5], 0.5) && !local.clear([-1.5, -1.5], 0.6));
     }
 }

@@ -432,8 +432,7 @@ impl Unroll {
     /// edge that stays there then does nothing but offer marks.
     #[inline]
     pub(crate) fn clear_around(&self, x: f64, y: f64, r: f64) -> bool {
-        let r = r + 1e-6;
-        self.env.as_ref().is_none_or(|env| env.clear([x - r, y - r], [x + r, y + r]))
+        self.env.as_ref().is_none_or(|env| env.clear([x, y], r + 1e-6))
     }
 
     /// The map before any walk: only the origin cell, at cost 0.
