@@ -400,11 +400,17 @@ pub fn exact_at(
             }
             let pose = Pose::from_ground(GroundPose::new(next.x, next.y, next.heading));
             let g = next.g;
-            for &ei in unroll.candidates(next.node, &pose, &mut scratch) {
+            let edges = unroll.candidates(next.node, &pose, &mut scratch);
+            // One test for all the node's edges where the farthest-reaching
+            // passes (most states: far from the target and the walls).
+            let reach =
+                edges.iter().map(|&ei| unroll.edges[ei as usize].radius).fold(0.0, f64::max);
+            let all_away = s.away(&pose, reach);
+            for &ei in edges {
                 let e = &unroll.edges[ei as usize];
                 let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
                 let take = e.frames.min(s.depth - g);
-                let traced = s.away(&pose, e.radius) || s.play(e, 0, take, &pose, g);
+                let traced = all_away || s.away(&pose, e.radius) || s.play(e, 0, take, &pose, g);
                 if traced && take == e.frames {
                     s.arrive(e.to, (pose.then(e), reserve), g + take);
                 }

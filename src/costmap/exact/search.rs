@@ -224,17 +224,22 @@ impl Ctx<'_> {
             }
             let node = state.node;
             let pose = Pose::from_ground(GroundPose::new(state.x, state.y, state.heading));
-            for &ei in self.u.candidates(node, &pose, &mut scratch) {
+            let edges = self.u.candidates(node, &pose, &mut scratch);
+            // An edge among settled cells goes untraced ([`Settled`]):
+            // always on open ground, and in a world wherever nothing near
+            // it can stop it. One test serves all the node's edges where
+            // the farthest-reaching passes (most states, late in a search).
+            let skips = |r: f64| {
+                settled.covers(pose.x, pose.y, r) && self.u.clear_around(pose.x, pose.y, r)
+            };
+            let reach =
+                edges.iter().map(|&ei| self.u.edges[ei as usize].radius).fold(0.0, f64::max);
+            let all_skip = skips(reach);
+            for &ei in edges {
                 let e = &self.u.edges[ei as usize];
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
-                let r = e.radius;
-                // An edge among settled cells goes untraced ([`Settled`]):
-                // always on open ground, and in a world wherever nothing
-                // near it can stop it.
-                let traced = settled.covers(pose.x, pose.y, r)
-                    && self.u.clear_around(pose.x, pose.y, r)
-                    || self.play(e, 0, take, &pose, cost);
+                let traced = all_skip || skips(e.radius) || self.play(e, 0, take, &pose, cost);
                 if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
                 }
