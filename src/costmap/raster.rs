@@ -319,7 +319,8 @@ impl LocalRaster {
     ///
     /// # Complexity
     /// O(1) for a step whose box misses the raster, else one test per
-    /// raster cell crossed, or per cell of the capsule's box.
+    /// raster cell crossed, or per cell of the capsule's box within the
+    /// raster: never more than the raster's cells.
     #[inline]
     pub(crate) fn hit_by(&self, a: [f64; 2], b: [f64; 2], clearance: f64) -> bool {
         let (p, q) = (self.uv(a), self.uv(b));
@@ -333,7 +334,11 @@ impl LocalRaster {
         {
             return false;
         }
-        if k > 0.0 {
+        // A step longer than the raster is across (no frame's is) goes by
+        // its capsule's box, which the raster bounds, not cell by cell
+        // along a line whose far end may lie any distance off.
+        let long = (q[0] - p[0]).abs() + (q[1] - p[1]).abs() > w + h;
+        if k > 0.0 || long {
             let size = [i64::from(self.raster.cols), i64::from(self.raster.rows)];
             return squares_near(p, q, k, size, |i, j| self.raster.occupied(i, j));
         }
@@ -647,6 +652,25 @@ pub(crate) mod tests {
             }
         }
         p
+    }
+
+    #[test]
+    fn a_step_from_far_off_is_judged_by_the_raster_alone() {
+        // 20 × 20 cells of 0.5 m from the origin, column 10 (x in 5–5.5 m)
+        // occupied; the map's frame is the world's.
+        let mut bits = vec![0u8; 400 / 8];
+        for j in 0..20 {
+            let k = j * 20 + 10;
+            bits[k / 8] |= 1 << (k % 8);
+        }
+        let raster = Occupancy::new(20, 20, 0.5, [0.0, 0.0], 0.0, bits).expect("a raster");
+        let local = LocalRaster::new(&raster, GroundPose::default());
+        for far in [1e3, 1e12, f64::MAX / 4.0] {
+            assert!(!local.hit_by([-far, 2.0], [4.0, 2.0], 0.0), "stops short of the wall");
+            assert!(local.hit_by([-far, 2.0], [7.0, 2.0], 0.0), "crosses the wall");
+            assert!(local.hit_by([far, far], [5.2, 3.0], 0.0), "ends in it");
+            assert!(!local.hit_by([-far, -far], [-far, far], 0.0), "passes beside the raster");
+        }
     }
 
     #[test]
