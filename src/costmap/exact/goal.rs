@@ -85,7 +85,7 @@ pub struct GoalOutcome {
 }
 
 /// An arrival waiting.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Pending {
     f: u32,
     g: u32,
@@ -171,15 +171,30 @@ struct Search<'a> {
     /// Entries in `queue`.
     waiting: usize,
     closed: Closed,
+    /// The last arrivals, on their way to the queue ([`Search::arrive`]).
+    lagged: [Pending; LAG],
+    /// Arrivals put in `lagged` since it was last emptied.
+    pushed: usize,
     queued: u64,
     truncated: bool,
 }
 
+/// Arrivals between the request for a state's closed unit and its read.
+const LAG: usize = 8;
+
 /// A state's page and its bit there, ordered as the states are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
 struct State {
     page: u32,
     bit: u32,
+}
+
+impl State {
+    /// One word in the states' order.
+    #[inline]
+    fn word(self) -> u64 {
+        u64::from(self.page) << 32 | u64::from(self.bit)
+    }
 }
 
 /// Each expanded state's closing level (see the index's `closing`; 0
@@ -230,6 +245,17 @@ impl Closed {
             self.units[at + bit as usize]
         } else {
             (self.units[at + (bit / 8) as usize] >> (bit % 8)) & 1
+        }
+    }
+
+    /// Asks for `state`'s unit ahead of [`level`](Self::level) (a hint:
+    /// it changes no value).
+    #[inline]
+    fn prefetch(&self, State { page, bit }: State) {
+        let n = self.table[page as usize] as usize;
+        if n > 0 {
+            let unit = if self.tiring { bit } else { bit / 8 };
+            super::index::prefetch(&self.units, (n - 1) * self.page_bytes() + unit as usize);
         }
     }
 
@@ -287,27 +313,50 @@ impl Search<'_> {
     }
 
     /// Queues an arrival, unless the full search would drop it, its state
-    /// is closed to it, or it cannot lower the best.
+    /// is closed to it, or it cannot lower the best. Its state's closed
+    /// unit is asked for now and read [`LAG`] arrivals later, so that the
+    /// cache misses of several overlap (nothing closes a state meanwhile:
+    /// the ring is emptied before each group is taken, and a state closed
+    /// later is passed over when taken anyway).
     fn arrive(&mut self, node: u32, (pose, reserve): (Pose, f32), g: u32) {
         if g >= self.depth || self.u.out_of_reach(pose.x, pose.y, self.depth - g) {
             return;
         }
         let key = self.lattice.key(node, pose.x, pose.y, pose.heading);
         let Some(state) = self.closed.place(&key) else { return };
-        if self.closed.level(state) >= self.closing(reserve) {
-            return;
-        }
         let f = g.saturating_add(self.heuristic.frames(self.lattice.centre(&key)));
         if f64::from(f) >= self.best {
+            return;
+        }
+        self.closed.prefetch(state);
+        let (x, y, heading) = (pose.x, pose.y, pose.heading);
+        let entry = Pending { f, g, state, node, reserve, x, y, heading };
+        let oldest = std::mem::replace(&mut self.lagged[self.pushed % LAG], entry);
+        if self.pushed >= LAG {
+            self.queue(oldest);
+        }
+        self.pushed += 1;
+    }
+
+    /// Queues the arrivals still in the ring, oldest first.
+    fn flush(&mut self) {
+        for i in self.pushed.saturating_sub(LAG)..self.pushed {
+            self.queue(self.lagged[i % LAG]);
+        }
+        self.pushed = 0;
+    }
+
+    fn queue(&mut self, entry: Pending) {
+        if self.closed.level(entry.state) >= self.closing(entry.reserve)
+            || f64::from(entry.f) >= self.best
+        {
             return;
         }
         if self.bytes() + size_of::<Pending>() > self.u.memory_bytes {
             self.truncated = true;
             return;
         }
-        let (x, y, heading) = (pose.x, pose.y, pose.heading);
-        let entry = Pending { f, g, state, node, reserve, x, y, heading };
-        self.queue.entry((f, g)).or_default().push(entry);
+        self.queue.entry((entry.f, entry.g)).or_default().push(entry);
         self.waiting += 1;
         self.queued += 1;
     }
@@ -359,6 +408,8 @@ pub fn exact_at(
         queue: BTreeMap::new(),
         waiting: 0,
         closed: Closed::new(layout, unroll.endurance.is_some()),
+        lagged: [Pending::default(); LAG],
+        pushed: 0,
         queued: 0,
         truncated: false,
     };
@@ -378,10 +429,17 @@ pub fn exact_at(
     let mut memory = s.bytes();
     let (mut expansions, mut since_check) = (0u64, 0u32);
     let mut scratch = Vec::new();
+    s.flush();
     'search: while let Some((_, mut group)) = s.queue.pop_first() {
-        group.sort_unstable_by(Pending::within_group);
+        // By state, one word each; of a state's entries only the first by
+        // the tie rule can be taken (it closes the state to the rest).
+        group.sort_unstable_by_key(|p| p.state.word());
         let taken = group.len();
-        for next in group {
+        let firsts = group.chunk_by(|a, b| a.state == b.state).map(|same| {
+            let first = same.iter().min_by(|a, b| a.within_group(b));
+            *first.expect("a chunk is never empty")
+        });
+        for next in firsts {
             if f64::from(next.f) >= s.best {
                 break 'search;
             }
@@ -417,6 +475,7 @@ pub fn exact_at(
             }
         }
         s.waiting -= taken;
+        s.flush();
     }
     control.spend(u64::from(since_check)).map_err(interrupted)?;
     let stats = GoalStats {

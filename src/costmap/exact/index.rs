@@ -575,7 +575,7 @@ impl Partition {
 /// Asks for the cache line of `words[at]` ahead of its read (a hint: no
 /// effect on any value, and none at all off x86-64).
 #[inline(always)]
-fn prefetch<T>(words: &[T], at: usize) {
+pub(super) fn prefetch<T>(words: &[T], at: usize) {
     #[cfg(target_arch = "x86_64")]
     if let Some(word) = words.get(at) {
         // SAFETY: prefetching reads nothing the program sees, and the
