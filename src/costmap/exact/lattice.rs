@@ -54,9 +54,37 @@ impl Lattice {
     #[inline]
     pub(super) fn key(&self, node: u32, x: f64, y: f64, heading: f64) -> Key {
         let bins = self.bins;
-        let bin = ((heading.rem_euclid(TAU) / TAU * f64::from(bins)) as u32).min(bins - 1);
+        let bin = ((turn_of(heading) / TAU * f64::from(bins)) as u32).min(bins - 1);
         let lx = floor_i32((x + self.shift[0]) * self.per_m);
         let ly = floor_i32((y + self.shift[1]) * self.per_m);
         Key { node, lx, ly, bin }
+    }
+}
+
+/// `heading.rem_euclid(TAU)`, to the bit, without its `fmod` call for a
+/// heading within a turn of zero (nearly all: headings add up edge by
+/// edge from the start's): there `%` returns the heading itself.
+#[inline]
+fn turn_of(heading: f64) -> f64 {
+    if (0.0..TAU).contains(&heading) {
+        heading
+    } else if heading < 0.0 && heading > -TAU {
+        heading + TAU
+    } else {
+        heading.rem_euclid(TAU)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_turn_is_rem_euclid_to_the_bit() {
+        let edges = [0.0, -0.0, TAU, -TAU, 1e-300, -1e-300, -1e-17, f64::MAX, f64::NAN];
+        let steps = (-4000..4000).map(|k| f64::from(k) * 0.0123_f64.sqrt());
+        for h in edges.into_iter().chain(steps).chain(edges.map(|h| TAU - h)) {
+            assert_eq!(turn_of(h).to_bits(), h.rem_euclid(TAU).to_bits(), "{h}");
+        }
     }
 }
