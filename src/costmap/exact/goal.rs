@@ -38,9 +38,11 @@
 //!
 //! What makes it cheap: only the target cell's marks matter, so an edge
 //! whose root stays too far from that cell to mark it, where nothing can
-//! stop it, goes untraced; the queue holds groups of equal `f` and `g`,
-//! each sorted only when taken; and closed states are bits in pages, as
-//! the full search pages them, not keys in a hash set.
+//! stop it, goes untraced (one test for all of a state's edges where its
+//! farthest-reaching passes); the queue holds groups of equal `f` and
+//! `g`, each sorted only when taken, by one word a state; and closed
+//! states are bits in pages, as the full search pages them, not keys in a
+//! hash set, each arrival's asked for some arrivals before it is read.
 //!
 //! The search is on one thread: queries run side by side on the pool.
 
