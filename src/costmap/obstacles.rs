@@ -300,10 +300,24 @@ impl LocalEnvironment {
         let (lo, hi) =
             ([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach]);
         let gap = reach + self.clearance + HOLD_MARGIN;
+        // A polygon is listed in every square it meets: the first few
+        // judged far are not judged again.
+        let (mut far, mut judged) = ([usize::MAX; 8], 0);
+        let near = |i: usize| {
+            if far[..judged].contains(&i) {
+                return false;
+            }
+            let near = !self.obstacles[i].far_from(centre, gap);
+            if !near && judged < far.len() {
+                far[judged] = i;
+                judged += 1;
+            }
+            near
+        };
         !self.grounds.any(lo, hi, |_| true)
             && self.no_blocked_near(lo, hi)
             && self.rasters.iter().all(|raster| raster.clear(lo, hi, self.clearance))
-            && !self.walls.any(lo, hi, |i| !self.obstacles[i].far_from(centre, gap))
+            && !self.walls.any(lo, hi, near)
     }
 
     /// Whether no blocked cell lies within the clearance and a cell (see
