@@ -285,6 +285,45 @@ impl LocalEnvironment {
             || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
     }
 
+    /// Whether the step from `a` to `b` enters an obstacle, as
+    /// [`blocks`](Self::blocks) says, of the polygons `walls` only: exact
+    /// when both ends lie within `reach` of a `centre` whose
+    /// [`walls_near`](Self::walls_near) `walls` are.
+    pub(crate) fn blocks_among(
+        &self,
+        a: [f64; 2],
+        b: [f64; 2],
+        cell: Option<usize>,
+        walls: &[u32],
+    ) -> bool {
+        if let Some(i) = cell
+            && self.blocked.get(i).copied().unwrap_or(false)
+        {
+            return true;
+        }
+        let r = self.clearance;
+        self.crosses_blocked(a, b)
+            || walls.iter().any(|&i| self.obstacles[i as usize].hit_by(a, b, r * r))
+            || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
+    }
+
+    /// The polygons that can stop a step whose ends both lie within
+    /// `reach` of `centre` (the rest lie farther than the clearance from
+    /// all of that disc, as for [`clear`](Self::clear)), into `walls`.
+    pub(crate) fn walls_near(&self, centre: [f64; 2], reach: f64, walls: &mut Vec<u32>) {
+        walls.clear();
+        let (lo, hi) =
+            ([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach]);
+        let gap = reach + self.clearance + HOLD_MARGIN;
+        self.walls.any(lo, hi, |i| {
+            let i = i as u32;
+            if !walls.contains(&i) && !self.obstacles[i as usize].far_from(centre, gap) {
+                walls.push(i);
+            }
+            false
+        });
+    }
+
     /// Whether nothing can stop a step whose ends both lie within `reach`
     /// of `centre` (no [`blocks`](Self::blocks), no zone entered): every
     /// polygon listed near the disc's box ([`Nearby`]) lies farther than
@@ -973,12 +1012,18 @@ mod tests {
                 continue;
             };
             let r2 = clearance * clearance;
+            let mut near = Vec::new();
             for _ in 0..2000 {
                 let a = [rng.random_range(-80.0..80.0), rng.random_range(-80.0..80.0)];
                 let len = if rng.random_bool(0.9) { 0.3 } else { 8.0 };
                 let b = [a[0] + rng.random_range(-len..len), a[1] + rng.random_range(-len..len)];
                 let all = local.obstacles.iter().any(|p| p.hit_by(a, b, r2));
                 assert_eq!(local.blocks(a, b, None), all, "case {case}: {a:?} to {b:?}");
+                // Against the polygons near a disc that holds the step.
+                let reach = (b[0] - a[0]).hypot(b[1] - a[1]) * rng.random_range(1.0..3.0);
+                local.walls_near(a, reach, &mut near);
+                let among = local.blocks_among(a, b, None, &near);
+                assert_eq!(among, all, "case {case}: {a:?} to {b:?} among {near:?}");
                 let zones = (local.zones.iter().enumerate())
                     .filter(|(_, z)| z.0.hit_by(a, b, 0.0))
                     .fold(0, |m, (i, _)| m | 1 << i);

@@ -138,11 +138,14 @@ impl Unroll {
         t0: u32,
         mark: &mut F,
     ) -> bool {
-        self.trace_with(Portable, e, from, to, pose, t0, mark)
+        self.trace_with(Portable, e, from, to, pose, t0, None, mark)
     }
 
     /// [`trace`](Self::trace) with the cells of open maps from `kernel`
-    /// (the same cells, to the bit, from any kernel).
+    /// (the same cells, to the bit, from any kernel), and in a world, if
+    /// `walls` is given, its steps tested against those polygons only: the
+    /// [`walls_near`](LocalEnvironment::walls_near) of a disc around `pose`
+    /// that holds every frame played.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn trace_with<F: FnMut(usize, f64)>(
@@ -153,13 +156,14 @@ impl Unroll {
         to: u32,
         pose: &Pose,
         t0: u32,
+        walls: Option<&[u32]>,
         mark: &mut F,
     ) -> bool {
         if self.is_open() {
             self.trace_open(kernel, e, from, to, pose, t0, mark);
             true
         } else {
-            self.trace_guarded(e, from, to, pose, t0, mark)
+            self.trace_guarded(e, from, to, pose, t0, walls, mark)
         }
     }
 
@@ -209,6 +213,7 @@ impl Unroll {
 
     /// [`trace`](Self::trace) with obstacle, zone and `α` handling.
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn trace_guarded<F: FnMut(usize, f64)>(
         &self,
         e: &CompiledEdge,
@@ -216,6 +221,7 @@ impl Unroll {
         to: u32,
         pose: &Pose,
         t0: u32,
+        walls: Option<&[u32]>,
         mark: &mut F,
     ) -> bool {
         let g = &self.grid;
@@ -237,8 +243,11 @@ impl Unroll {
             let cell = on_grid.then(|| gy as usize * g.cells_x + gx as usize);
             if let Some(env) = &self.env {
                 let here = pose.place(*q);
-                if env.blocks(prev, here, cell) || env.zones_entered(prev, here) & !e.licensed != 0
-                {
+                let blocked = match walls {
+                    Some(walls) => env.blocks_among(prev, here, cell, walls),
+                    None => env.blocks(prev, here, cell),
+                };
+                if blocked || env.zones_entered(prev, here) & !e.licensed != 0 {
                     return false;
                 }
                 prev = here;

@@ -54,7 +54,7 @@ use std::time::Instant;
 use super::ExactParams;
 use super::index::{Key, Layout, closing};
 use super::lattice::Lattice;
-use super::search::Player;
+use super::search::{Player, Walls};
 use crate::control::{Control, Interrupted};
 use crate::costmap::place::{CompiledEdge, Pose};
 use crate::costmap::unroll::{CostMapError, Unroll};
@@ -289,14 +289,21 @@ impl Search<'_> {
         self.closed.bytes() + self.waiting * size_of::<Pending>()
     }
 
-    fn play(&mut self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
+    fn play(
+        &mut self,
+        e: &CompiledEdge,
+        (from, to): (u32, u32),
+        pose: &Pose,
+        t0: u32,
+        walls: Option<&[u32]>,
+    ) -> bool {
         let (cell, best) = (self.cell, &mut self.best);
         let mark = &mut |i, c: f64| {
             if i == cell && c < *best {
                 *best = c;
             }
         };
-        self.player.play(self.u, e, from, to, pose, t0, mark)
+        self.player.play(self.u, e, from, to, pose, t0, walls, mark)
     }
 
     /// Whether an edge played at `pose`, its root staying within `r` of
@@ -422,7 +429,7 @@ pub fn exact_at(
         let e = &unroll.edges[start.edge as usize];
         let Some(reserve) = unroll.spend(unroll.reserve, &start.effort) else { continue };
         let take = (e.frames - start.frame).min(s.depth);
-        if s.play(e, start.frame, start.frame + take, &start.pose, 0)
+        if s.play(e, (start.frame, start.frame + take), &start.pose, 0, None)
             && take == e.frames - start.frame
         {
             s.arrive(e.to, (start.pose.then(e), reserve), take);
@@ -430,7 +437,7 @@ pub fn exact_at(
     }
     let mut memory = s.bytes();
     let (mut expansions, mut since_check) = (0u64, 0u32);
-    let mut scratch = Vec::new();
+    let (mut scratch, mut walls) = (Vec::new(), Walls::default());
     s.flush();
     'search: while let Some((_, mut group)) = s.queue.pop_first() {
         // By state, one word each; of a state's entries only the first by
@@ -466,11 +473,14 @@ pub fn exact_at(
             let reach =
                 edges.iter().map(|&ei| unroll.edges[ei as usize].radius).fold(0.0, f64::max);
             let all_away = s.away(&pose, reach);
+            walls.next_state();
             for &ei in edges {
                 let e = &unroll.edges[ei as usize];
                 let Some(reserve) = unroll.spend(next.reserve, &e.effort) else { continue };
                 let take = e.frames.min(s.depth - g);
-                let traced = all_away || s.away(&pose, e.radius) || s.play(e, 0, take, &pose, g);
+                let traced = all_away
+                    || s.away(&pose, e.radius)
+                    || s.play(e, (0, take), &pose, g, walls.of(unroll, &pose, reach));
                 if traced && take == e.frames {
                     s.arrive(e.to, (pose.then(e), reserve), g + take);
                 }

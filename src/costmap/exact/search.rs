@@ -19,6 +19,7 @@ use super::{ExactOutcome, ExactParams, ExactStats};
 use crate::control::{Control, Interrupted, Phase};
 #[cfg(target_arch = "x86_64")]
 use crate::costmap::cells::Avx2;
+use crate::costmap::cells::Portable;
 use crate::costmap::grid::CostMap;
 use crate::costmap::place::{CompiledEdge, Pose};
 use crate::costmap::unroll::{CostMapError, Unroll};
@@ -116,7 +117,8 @@ impl Player {
 
     /// Plays frames `from + 1 ..= to` of `e` at `pose`, the first timed
     /// `t0 + 1`, marking each frame's cell; false if an obstacle or zone
-    /// stopped it.
+    /// stopped it. In a world, `walls`, if given, are the polygons near a
+    /// disc around `pose` that holds the frames (see [`Walls`]).
     #[inline]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn play<F: FnMut(usize, f64)>(
@@ -127,13 +129,45 @@ impl Player {
         to: u32,
         pose: &Pose,
         t0: u32,
+        walls: Option<&[u32]>,
         mark: &mut F,
     ) -> bool {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = self.avx2 {
-            return u.trace_with(avx2, e, from, to, pose, t0, mark);
+            return u.trace_with(avx2, e, from, to, pose, t0, walls, mark);
         }
-        u.trace(e, from, to, pose, t0, mark)
+        u.trace_with(Portable, e, from, to, pose, t0, walls, mark)
+    }
+}
+
+/// The polygons that can stop the edges of one state, found once for all
+/// of them (and only if one is traced): those near the disc around the
+/// state's pose that holds every frame of its edges
+/// ([`LocalEnvironment::walls_near`](crate::costmap::obstacles::LocalEnvironment::walls_near)).
+/// Steps are then tested against those alone instead of asking the
+/// obstacles' squares at every step.
+#[derive(Default)]
+pub(super) struct Walls {
+    list: Vec<u32>,
+    /// Whether `list` is of the current state.
+    found: bool,
+}
+
+impl Walls {
+    /// Forgets the last state's polygons.
+    pub(super) fn next_state(&mut self) {
+        self.found = false;
+    }
+
+    /// The current state's polygons, at `pose` with edges reaching `reach`
+    /// (`None` on open ground).
+    pub(super) fn of(&mut self, u: &Unroll, pose: &Pose, reach: f64) -> Option<&[u32]> {
+        let env = u.env.as_ref()?;
+        if !self.found {
+            env.walls_near([pose.x, pose.y], reach + 1e-6, &mut self.list);
+            self.found = true;
+        }
+        Some(&self.list)
     }
 }
 
@@ -156,9 +190,16 @@ impl Ctx<'_> {
     /// Plays frames `from + 1 ..= to` of `e` at `pose`, the first timed
     /// `t0 + 1`; false if an obstacle or zone stopped it.
     #[inline]
-    fn play(&self, e: &CompiledEdge, from: u32, to: u32, pose: &Pose, t0: u32) -> bool {
+    fn play(
+        &self,
+        e: &CompiledEdge,
+        (from, to): (u32, u32),
+        pose: &Pose,
+        t0: u32,
+        walls: Option<&[u32]>,
+    ) -> bool {
         let mark = &mut |i, c| self.marks.lower(i, c);
-        self.player.play(self.u, e, from, to, pose, t0, mark)
+        self.player.play(self.u, e, from, to, pose, t0, walls, mark)
     }
 
     /// An arrival at `node` with `pose` and `reserve` after `cost`
@@ -196,7 +237,7 @@ impl Ctx<'_> {
             let e = &self.u.edges[start.edge as usize];
             let Some(reserve) = self.u.spend(self.u.reserve, &start.effort) else { continue };
             let take = (e.frames - start.frame).min(self.depth);
-            if self.play(e, start.frame, start.frame + take, &start.pose, 0)
+            if self.play(e, (start.frame, start.frame + take), &start.pose, 0, None)
                 && take == e.frames - start.frame
             {
                 self.arrive(index, out, e.to, (start.pose.then(e), reserve), take);
@@ -217,7 +258,7 @@ impl Ctx<'_> {
         out: &mut Gathered,
     ) -> Result<(), Interrupted> {
         let out = &mut Lagged::new(out);
-        let mut scratch = Vec::new();
+        let (mut scratch, mut walls) = (Vec::new(), Walls::default());
         for (i, state) in states.iter().enumerate() {
             if i % CHECK_EVERY == CHECK_EVERY - 1 {
                 self.control.check()?;
@@ -235,11 +276,14 @@ impl Ctx<'_> {
             let reach =
                 edges.iter().map(|&ei| self.u.edges[ei as usize].radius).fold(0.0, f64::max);
             let all_skip = skips(reach);
+            walls.next_state();
             for &ei in edges {
                 let e = &self.u.edges[ei as usize];
                 let Some(reserve) = self.u.spend(state.reserve, &e.effort) else { continue };
                 let take = e.frames.min(self.depth - cost);
-                let traced = all_skip || skips(e.radius) || self.play(e, 0, take, &pose, cost);
+                let traced = all_skip
+                    || skips(e.radius)
+                    || self.play(e, (0, take), &pose, cost, walls.of(self.u, &pose, reach));
                 if traced && take == e.frames {
                     self.arrive(index, out, e.to, (pose.then(e), reserve), cost + take);
                 }
