@@ -273,21 +273,13 @@ impl LocalEnvironment {
     /// Whether the step from `a` to `b` (local meters; `b` in grid cell
     /// `cell`, if on the grid) enters an obstacle.
     pub(crate) fn blocks(&self, a: [f64; 2], b: [f64; 2], cell: Option<usize>) -> bool {
-        if let Some(i) = cell
-            && self.blocked.get(i).copied().unwrap_or(false)
-        {
-            return true;
-        }
-        let r = self.clearance;
+        let r2 = self.clearance * self.clearance;
         let (lo, hi) = step_box(a, b);
-        self.crosses_blocked(a, b)
-            || self.walls.any(lo, hi, |i| self.obstacles[i].hit_by(a, b, r * r))
-            || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
+        self.stops(a, b, cell, || self.walls.any(lo, hi, |i| self.obstacles[i].hit_by(a, b, r2)))
     }
 
-    /// Whether the step from `a` to `b` enters an obstacle, as
-    /// [`blocks`](Self::blocks) says, of the polygons `walls` only: exact
-    /// when both ends lie within `reach` of a `centre` whose
+    /// [`blocks`](Self::blocks), of the polygons `walls` only: the same
+    /// answer when both ends lie within `reach` of a `centre` whose
     /// [`walls_near`](Self::walls_near) `walls` are.
     pub(crate) fn blocks_among(
         &self,
@@ -296,6 +288,21 @@ impl LocalEnvironment {
         cell: Option<usize>,
         walls: &[u32],
     ) -> bool {
+        let r2 = self.clearance * self.clearance;
+        let hit = |&i: &u32| self.obstacles[i as usize].hit_by(a, b, r2);
+        self.stops(a, b, cell, || walls.iter().any(hit))
+    }
+
+    /// Whether a blocked cell, a polygon (`walls_hit`, asked only if no
+    /// blocked cell stops it) or a raster stops the step from `a` to `b`.
+    #[inline]
+    fn stops(
+        &self,
+        a: [f64; 2],
+        b: [f64; 2],
+        cell: Option<usize>,
+        walls_hit: impl FnOnce() -> bool,
+    ) -> bool {
         if let Some(i) = cell
             && self.blocked.get(i).copied().unwrap_or(false)
         {
@@ -303,7 +310,7 @@ impl LocalEnvironment {
         }
         let r = self.clearance;
         self.crosses_blocked(a, b)
-            || walls.iter().any(|&i| self.obstacles[i as usize].hit_by(a, b, r * r))
+            || walls_hit()
             || self.rasters.iter().any(|raster| raster.hit_by(a, b, r))
     }
 
@@ -312,9 +319,7 @@ impl LocalEnvironment {
     /// all of that disc, as for [`clear`](Self::clear)), into `walls`.
     pub(crate) fn walls_near(&self, centre: [f64; 2], reach: f64, walls: &mut Vec<u32>) {
         walls.clear();
-        let (lo, hi) =
-            ([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach]);
-        let gap = reach + self.clearance + HOLD_MARGIN;
+        let ((lo, hi), gap) = self.disc(centre, reach);
         self.walls.any(lo, hi, |i| {
             let i = i as u32;
             if !walls.contains(&i) && !self.obstacles[i as usize].far_from(centre, gap) {
@@ -336,9 +341,7 @@ impl LocalEnvironment {
     /// near a polygon's box but not near the polygon (beside a rotated
     /// wall, or in the corner of an L) is clear too.
     pub(crate) fn clear(&self, centre: [f64; 2], reach: f64) -> bool {
-        let (lo, hi) =
-            ([centre[0] - reach, centre[1] - reach], [centre[0] + reach, centre[1] + reach]);
-        let gap = reach + self.clearance + HOLD_MARGIN;
+        let ((lo, hi), gap) = self.disc(centre, reach);
         // A polygon is listed in every square it meets: the first few
         // judged far are not judged again.
         let (mut far, mut judged) = ([usize::MAX; 8], 0);
@@ -357,6 +360,15 @@ impl LocalEnvironment {
             && self.no_blocked_near(lo, hi)
             && self.rasters.iter().all(|raster| raster.clear(lo, hi, self.clearance))
             && !self.walls.any(lo, hi, near)
+    }
+
+    /// The box of the disc of `reach` around `centre`, and how far from
+    /// `centre` a polygon must lie to be [`far_from`](LocalPolygon::far_from)
+    /// every step in the disc.
+    fn disc(&self, centre: [f64; 2], reach: f64) -> (([f64; 2], [f64; 2]), f64) {
+        let lo = [centre[0] - reach, centre[1] - reach];
+        let hi = [centre[0] + reach, centre[1] + reach];
+        ((lo, hi), reach + self.clearance + HOLD_MARGIN)
     }
 
     /// Whether no blocked cell lies within the clearance and a cell (see
