@@ -96,11 +96,14 @@ fn print_build(label: &str, lib: &Library, built: &Built) {
         built.graph.edges.len(),
         built.report.transitions,
     );
+    let screened: usize = built.report.blocks.iter().map(|b| b.screened).sum();
     println!(
-        "    pairs computed {computed} of N²/2 = {all:.3e} ({:.2}%); phases: {}",
+        "    pairs computed {computed} of N²/2 = {all:.3e} ({:.2}%), {screened} re-checked in f64; phases: {}",
         100.0 * computed as f64 / all,
         stages(&built.report)
     );
+    // The digest says whether a change of code changed the graph.
+    println!("    graph digest {}", built.graph.digest());
 }
 
 /// The transition edges of a graph, by the frames they join.

@@ -1,24 +1,25 @@
 //! Building a compact motion graph from clips: transitions from the window
-//! distances (per block of behavior groups, [`super::blocks`]), cut
-//! points, clip and blended transition edges with their ground motion,
-//! then pruning to strongly connected parts.
+//! distances (per block of behavior groups, [`super::blocks`]), then the
+//! graph's cut points and edges (`assemble`), pruned to strongly connected
+//! parts, and the kept edges' ground motion.
 
 use std::collections::BTreeSet;
 use std::time::Instant;
 
+use super::assemble::{Transition, assemble, trace_paths};
 use super::blocks::{BlockStats, Located, block_candidates};
 use super::coverage::Coverage;
 use super::distance::{DistanceError, Threshold};
 use super::groups::Groups;
-use super::model::{ClipInfo, Edge, EdgeKind, GroundPose, MotionGraph, Node};
+use super::model::{EdgeKind, GroundPose, MotionGraph};
 use super::prune::keep_connected;
 use super::threshold::group_thresholds;
 use super::warnings::{BuildWarning, build_warnings};
 use crate::control::{Control, Phase};
 use crate::limit::LimitExceeded;
+use crate::mocap::Poses;
 use crate::mocap::resample::{resample, source_position};
 use crate::mocap::{Clip, ClipWarning};
-use crate::mocap::{Poses, wrap_angle};
 
 /// One clip prepared for graph building: poses at the graph rate and the
 /// behavior bits of every frame.
@@ -423,7 +424,6 @@ pub(super) fn build_with(
     report.blocks = blocks;
     report.groups = groups.names.clone();
 
-    let last_blend = params.window - 1;
     let mut transitions = Vec::with_capacity(candidates.len() * 2);
     for candidate in &candidates {
         let (alignment, t_ab) = (&candidate.alignment, candidate.alignment.ground_pose());
@@ -446,14 +446,22 @@ pub(super) fn build_with(
 
     control.check()?;
     control.report(Phase::Assemble, 0.0);
-    let graph = assemble(clips, behaviors, params, &transitions, last_blend);
-    drop(transitions);
-    lap(&mut report, "assemble");
+    let graph = assemble(clips, behaviors, params, &transitions);
+    let first_transition = (graph.edges.len() - transitions.len()) as u32;
+    let assembled = clock.elapsed().as_secs_f64();
+    clock = Instant::now();
     control.check()?;
     control.report(Phase::Assemble, 0.5);
     let coverage = Coverage::of(&graph);
-    let graph = keep_connected(graph);
-    lap(&mut report, "prune");
+    let mut graph = keep_connected(graph);
+    let pruned = clock.elapsed().as_secs_f64();
+    clock = Instant::now();
+    // Paths only for the edges pruning kept (see `assemble`).
+    trace_paths(&mut graph, clips, &transitions, first_transition);
+    drop(transitions);
+    let traced = clock.elapsed().as_secs_f64();
+    report.seconds.push(("assemble".into(), assembled + traced));
+    report.seconds.push(("prune".into(), pruned));
     report.coverage = coverage.kept_in(&graph);
     let clip_warnings = clips.iter().map(|c| (c.name.as_str(), c.warnings.as_slice()));
     report.warnings = build_warnings(clip_warnings, &report.coverage);
@@ -536,136 +544,4 @@ fn check_clip(clip: &GraphClip) -> Result<(), BuildError> {
         ));
     }
     Ok(())
-}
-
-/// A transition from `from` = (clip, frame) into `to`, where `align` maps
-/// the target clip's ground coordinates onto the source clip's.
-struct Transition {
-    from: (usize, usize),
-    to: (usize, usize),
-    align: GroundPose,
-    distance: f64,
-}
-
-fn assemble(
-    clips: &[GraphClip],
-    behaviors: Vec<String>,
-    params: &BuildParams,
-    transitions: &[Transition],
-    last_blend: usize,
-) -> MotionGraph {
-    // Cut points: clip ends, departures, arrivals and label changes.
-    let mut cuts: Vec<BTreeSet<usize>> = clips
-        .iter()
-        .map(|c| {
-            let n = c.poses.frame_count();
-            let mut set = BTreeSet::from([0, n - 1]);
-            set.extend((1..n).filter(|&k| c.labels[k] != c.labels[k - 1]));
-            set
-        })
-        .collect();
-    for t in transitions {
-        cuts[t.from.0].insert(t.from.1);
-        cuts[t.to.0].insert(t.to.1 + last_blend);
-    }
-    let mut nodes = Vec::new();
-    let mut node_of: Vec<std::collections::HashMap<usize, u32>> = Vec::with_capacity(clips.len());
-    for (c, set) in cuts.iter().enumerate() {
-        let mut map = std::collections::HashMap::with_capacity(set.len());
-        for &frame in set {
-            map.insert(frame, nodes.len() as u32);
-            nodes.push(Node { clip: c as u32, frame: frame as u32 });
-        }
-        node_of.push(map);
-    }
-    let mut edges = Vec::new();
-    for (c, set) in cuts.iter().enumerate() {
-        let traj = &clips[c].poses.trajectory.poses;
-        let frames: Vec<usize> = set.iter().copied().collect();
-        for w in frames.windows(2) {
-            let (s, e) = (w[0], w[1]);
-            let path: Vec<GroundPose> = (s..=e).map(|k| traj[s].relative(traj[k])).collect();
-            edges.push(edge(
-                node_of[c][&s],
-                node_of[c][&e],
-                EdgeKind::Clip,
-                path,
-                clips[c].labels[s],
-                params.fps,
-            ));
-        }
-    }
-    for t in transitions {
-        let (ca, fa) = t.from;
-        let (cb, fb) = t.to;
-        let (ta, tb) = (&clips[ca].poses.trajectory.poses, &clips[cb].poses.trajectory.poses);
-        let start = ta[fa];
-        let path: Vec<GroundPose> = (0..=last_blend)
-            .map(|i| {
-                let alpha = ease(i as f64 / last_blend as f64);
-                let a = ta[fa + i];
-                let b = t.align.compose(tb[fb + i]);
-                let blended = GroundPose::new(
-                    a.x + (b.x - a.x) * alpha,
-                    a.y + (b.y - a.y) * alpha,
-                    a.heading + wrap_angle(b.heading - a.heading) * alpha,
-                );
-                start.relative(blended)
-            })
-            .collect();
-        let labels = clips[ca].labels[fa] & clips[cb].labels[fb + last_blend];
-        let kind = EdgeKind::Transition { distance: t.distance };
-        edges.push(edge(
-            node_of[ca][&fa],
-            node_of[cb][&(fb + last_blend)],
-            kind,
-            path,
-            labels,
-            params.fps,
-        ));
-    }
-    for (i, e) in edges.iter_mut().enumerate() {
-        e.id = i as u32;
-    }
-    MotionGraph {
-        class: params.class.clone(),
-        mirror: params.mirror,
-        endurance: params.endurance,
-        fps: params.fps,
-        window: params.window as u32,
-        behaviors,
-        clips: clips
-            .iter()
-            .map(|c| ClipInfo { name: c.name.clone(), frames: c.poses.frame_count() })
-            .collect(),
-        nodes,
-        edges,
-    }
-}
-
-/// Ease-in/ease-out blend weight (Kovar's C¹ blend): 2t³ − 3t² + 1 falling
-/// from the source, so the target's weight rises as 3t² − 2t³.
-fn ease(t: f64) -> f64 {
-    t * t * (3.0 - 2.0 * t)
-}
-
-/// An edge over a local-frame path, with its speed and turn-rate extremes.
-fn edge(from: u32, to: u32, kind: EdgeKind, path: Vec<GroundPose>, labels: u64, fps: f64) -> Edge {
-    let (mut max_speed, mut turn_rate) = (0.0f64, 0.0f64);
-    for w in path.windows(2) {
-        max_speed = max_speed.max((w[1].x - w[0].x).hypot(w[1].y - w[0].y) * fps);
-        turn_rate = turn_rate.max((w[1].heading - w[0].heading).abs() * fps);
-    }
-    Edge {
-        id: 0,
-        from,
-        to,
-        kind,
-        frames: (path.len() - 1) as u32,
-        delta: *path.last().unwrap_or(&GroundPose::default()),
-        path,
-        max_speed,
-        turn_rate,
-        labels,
-    }
 }

@@ -7,13 +7,15 @@
 //! own) → [`blocks`] (the pair matrix one block per pair of groups, each
 //! a [`distance`] pass: all-pairs window distances by blockwise GEMM, kept
 //! only where they are thresholded local minima: the transitions) →
-//! [`build`] (compact graph, blends) → [`prune`] (largest SCCs, with
-//! [`coverage`] saying what they kept) → [`edit`] (derived graphs) →
+//! [`build`] (compact graph; its `assemble` makes the edges, [`prune`]
+//! keeps the largest SCCs, with [`coverage`] saying what they kept, and
+//! only then are the kept edges' blended paths traced) → [`edit`] (derived graphs) →
 //! [`format`](mod@format) (bytes); [`incremental`] rebuilds a class
 //! that gained or lost clips from what its last build stored; [`splice`] shortens chains for
 //! unrolling; [`motion`] reads speed and turn rate at any frame;
 //! [`endurance`] is how far past its sustainable speed the class can push.
 
+mod assemble;
 pub mod blocks;
 pub mod build;
 pub mod coverage;

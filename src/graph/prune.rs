@@ -1,7 +1,8 @@
 //! Pruning dead ends: keeping the largest strongly connected component
 //! of the whole graph and of each behavior's subgraph, so that a character
 //! can keep moving from anywhere it can be. Each is `O(V + E)`, so pruning
-//! is `O(B · (V + E))` for `B` behaviors.
+//! is `O(B · (V + E))` for `B` behaviors, the components found in
+//! parallel.
 //!
 //! Components come from petgraph's Kosaraju, not its Tarjan: that one
 //! recurses once per node along a path, and a long capture is a chain of
@@ -9,6 +10,7 @@
 
 use petgraph::algo::kosaraju_scc;
 use petgraph::graph::DiGraph;
+use rayon::prelude::*;
 
 use super::model::{Edge, MotionGraph};
 
@@ -71,9 +73,16 @@ pub fn largest_scc(graph: &MotionGraph, keep: impl Fn(&Edge) -> bool) -> Vec<boo
 /// Edge ids are kept; nodes are renumbered.
 #[must_use]
 pub fn keep_connected(graph: MotionGraph) -> MotionGraph {
-    let overall = largest_scc(&graph, |_| true);
-    let per_behavior: Vec<Vec<bool>> =
-        (0..graph.behaviors.len()).map(|b| largest_scc(&graph, |e| e.has_label(b))).collect();
+    // The components are independent of each other: find them in parallel.
+    let (overall, per_behavior) = rayon::join(
+        || largest_scc(&graph, |_| true),
+        || {
+            (0..graph.behaviors.len())
+                .into_par_iter()
+                .map(|b| largest_scc(&graph, |e| e.has_label(b)))
+                .collect::<Vec<Vec<bool>>>()
+        },
+    );
     let keep: Vec<bool> = graph
         .edges
         .iter()

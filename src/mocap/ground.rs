@@ -22,25 +22,54 @@ impl GroundPose {
     /// frame: the composition `self ∘ local`.
     #[must_use]
     pub fn compose(self, local: GroundPose) -> GroundPose {
-        let (s, c) = self.heading.sin_cos();
-        GroundPose {
-            x: self.x + c * local.x - s * local.y,
-            y: self.y + s * local.x + c * local.y,
-            heading: self.heading + local.heading,
-        }
+        self.frame().compose(local)
     }
 
     /// `other` expressed in this pose's local frame: the inverse of
     /// [`compose`](Self::compose).
     #[must_use]
     pub fn relative(self, other: GroundPose) -> GroundPose {
-        let (s, c) = self.heading.sin_cos();
-        let (dx, dy) = (other.x - self.x, other.y - self.y);
+        self.frame().relative(other)
+    }
+
+    /// This pose with its heading's sine and cosine, for moving many poses
+    /// through it at the price of one `sin_cos`.
+    #[must_use]
+    pub fn frame(self) -> PoseFrame {
+        let (sin, cos) = self.heading.sin_cos();
+        PoseFrame { pose: self, sin, cos }
+    }
+}
+
+/// A [`GroundPose`] with its heading's sine and cosine worked out: what a
+/// path of many frames is moved through. Its answers are those of
+/// [`GroundPose::compose`] and [`GroundPose::relative`] to the bit, since
+/// those are these.
+#[derive(Debug, Clone, Copy)]
+pub struct PoseFrame {
+    pose: GroundPose,
+    sin: f64,
+    cos: f64,
+}
+
+impl PoseFrame {
+    /// [`GroundPose::compose`].
+    #[must_use]
+    pub fn compose(&self, local: GroundPose) -> GroundPose {
+        let (p, s, c) = (self.pose, self.sin, self.cos);
         GroundPose {
-            x: c * dx + s * dy,
-            y: -s * dx + c * dy,
-            heading: other.heading - self.heading,
+            x: p.x + c * local.x - s * local.y,
+            y: p.y + s * local.x + c * local.y,
+            heading: p.heading + local.heading,
         }
+    }
+
+    /// [`GroundPose::relative`].
+    #[must_use]
+    pub fn relative(&self, other: GroundPose) -> GroundPose {
+        let (p, s, c) = (self.pose, self.sin, self.cos);
+        let (dx, dy) = (other.x - p.x, other.y - p.y);
+        GroundPose { x: c * dx + s * dy, y: -s * dx + c * dy, heading: other.heading - p.heading }
     }
 }
 

@@ -39,7 +39,7 @@ mod text;
 pub use body::{Body, Facing, FacingSource};
 pub use error::{ParseError, ParseErrorKind};
 pub use fk::{Poses, Rig, Trajectory, TranslationRule};
-pub use ground::{GroundPose, WINDOW_S, window_half_frames, wrap_angle};
+pub use ground::{GroundPose, PoseFrame, WINDOW_S, window_half_frames, wrap_angle};
 pub use ingest::{
     Clip, ClipFormat, ClipHeader, LengthUnit, TYPICAL_HEIGHT_M, infer_unit, read_clip,
 };
