@@ -306,9 +306,11 @@ impl Windows<'_> {
 
         let clock = Instant::now();
         let screened = kept.len();
-        // Row by row, columns in order: consecutive re-checks then share
-        // most of their frames in cache (in key order they would not).
-        kept.sort_unstable_by_key(|k| (k.pair.a, k.pair.b));
+        // Diagonal by diagonal: the next pair's windows, and every
+        // neighbour's, are this pair's shifted by a frame, so a re-check
+        // finds nearly all its frames in cache. Row by row, each pair's
+        // second window came from memory.
+        kept.sort_unstable_by_key(|k| (i64::from(k.pair.b) - i64::from(k.pair.a), k.pair.a));
         let mut pairs = self.refine(&kept, &packed, threshold, control)?;
         drop(kept);
         pairs.sort_by(|x, y| {

@@ -183,8 +183,8 @@ pub struct Windows<'a> {
     /// (D only sees height differences of the same joint) and keeps the
     /// moments, and so the f32 error bound, small.
     heights: Vec<f64>,
-    /// `(w_j, heights[j])` of every point of a window, frame by frame.
-    point_weights: Vec<(f64, f64)>,
+    /// `w_j` of every point of a window, frame by frame.
+    point_weights: Vec<f64>,
     /// `Σ_j w_j`.
     weight_sum: f64,
 }
@@ -261,7 +261,7 @@ impl<'a> Windows<'a> {
         // Sized by the window only when a window fits in some clip, so
         // never by more than the frames given.
         let point_weights = (0..if starts.is_empty() { 0 } else { window })
-            .flat_map(|_| weights.iter().copied().zip(heights.iter().copied()))
+            .flat_map(|_| weights.iter().copied())
             .collect();
         let mut set = Windows {
             positions,

@@ -49,10 +49,11 @@ impl Windows<'_> {
     /// local minimum among its exact neighbours. Neighbours go lowest f32
     /// bound first: for a pair that is no minimum, that one is almost
     /// always lower, and one exact neighbour settles it. The alignment is
-    /// computed for the pairs that pass only.
+    /// computed for the pairs that pass only, from the sums their distance
+    /// came from.
     fn confirm(&self, kept: &Kept, threshold: f64) -> Option<Candidate> {
         let (a, b) = (kept.pair.a as usize, kept.pair.b as usize);
-        let d = self.distance(a, b);
+        let (d, sums) = self.distance_and_sums(a, b);
         if d > threshold {
             return None;
         }
@@ -67,6 +68,6 @@ impl Windows<'_> {
         if order.iter().any(lower) {
             return None;
         }
-        Some(Candidate { a, b, alignment: self.pair(a, b) })
+        Some(Candidate { a, b, alignment: self.aligned(a, b, sums) })
     }
 }

@@ -201,6 +201,22 @@ fn distance_is_symmetric_and_the_motions_inverse() {
     assert!((ba.apply(ab.apply(p)) - p).length() < 1e-9);
 }
 
+/// Whatever the CPU, the exact sums are the portable code's to the bit,
+/// with every remainder of points past the vector lanes.
+#[test]
+fn exact_sums_are_the_portable_ones_to_the_bit() {
+    let bits = |(x, y, z): (f64, f64, f64)| [x.to_bits(), y.to_bits(), z.to_bits()];
+    for (seed, joints, window) in [(1, 1, 1), (2, 2, 3), (3, 3, 4), (4, 5, 7), (5, 31, 10)] {
+        let data = random_data(seed, &[40, 23], joints);
+        let set = data.windows(window);
+        for a in (0..set.len()).step_by(3) {
+            for b in 0..set.len() {
+                assert_eq!(bits(set.cross_sums(a, b)), bits(set.cross_sums_portable(a, b)));
+            }
+        }
+    }
+}
+
 /// Checks the f32 tile values against `pair`, over several tiles.
 fn check_tiles(data: &Data, window: usize, block: usize, relative: f64) {
     let set = data.windows(window);
