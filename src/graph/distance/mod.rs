@@ -76,6 +76,7 @@ mod tests;
 use std::ops::Range;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::graph::GroundPose;
 
@@ -183,6 +184,8 @@ pub struct Windows<'a> {
     /// (D only sees height differences of the same joint) and keeps the
     /// moments, and so the f32 error bound, small.
     heights: Vec<f64>,
+    /// `√w_j` per joint, for the profiles of `profile`.
+    root_weights: Vec<f64>,
     /// `w_j` of every point of a window, frame by frame.
     point_weights: Vec<f64>,
     /// `Σ_j w_j`.
@@ -276,16 +279,23 @@ impl<'a> Windows<'a> {
             norms: Vec::new(),
             point_weights,
             heights,
+            root_weights: weights.iter().map(|w| w.sqrt()).collect(),
             weight_sum,
         };
-        let mut norms = Vec::with_capacity(set.len() * 2 * joints);
-        for k in 0..set.len() {
-            let centroid = set.centroid(k);
-            set.centroids.push(centroid);
-            let (moment, ground) = set.moment_and_norms(k, centroid, &mut norms);
-            set.moments.push(moment);
-            set.ground_moments.push(ground);
-        }
+        // Each window's figures are its own: work them out in parallel.
+        let mut norms = vec![0.0; set.len() * 2 * joints];
+        let figures: Vec<((f64, f64), f64, f64)> = norms
+            .par_chunks_mut(2 * joints)
+            .enumerate()
+            .map(|(k, out)| {
+                let centroid = set.centroid(k);
+                let (moment, ground) = set.moment_and_norms(k, centroid, out);
+                (centroid, moment, ground)
+            })
+            .collect();
+        set.centroids = figures.iter().map(|f| f.0).collect();
+        set.moments = figures.iter().map(|f| f.1).collect();
+        set.ground_moments = figures.iter().map(|f| f.2).collect();
         set.norms = norms;
         Ok(set)
     }
@@ -382,12 +392,9 @@ impl<'a> Windows<'a> {
     }
 
     /// The centred second moment `S` of window `k` and its ground part
-    /// `S_xz`; appends its `2J` norms (see `norms`) to `out`.
-    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), out: &mut Vec<f64>) -> (f64, f64) {
+    /// `S_xz`; writes its `2J` norms (see `norms`) into `parts`, zeroed.
+    fn moment_and_norms(&self, k: usize, (cx, cz): (f64, f64), parts: &mut [f64]) -> (f64, f64) {
         let j = self.joints;
-        let start = out.len();
-        out.resize(start + 2 * j, 0.0);
-        let parts = &mut out[start..];
         let mut ground = 0.0;
         for frame in self.span(k).chunks_exact(j) {
             for (i, ((p, w), h)) in frame.iter().zip(self.weights).zip(&self.heights).enumerate() {

@@ -52,9 +52,23 @@ pub(super) struct Projection {
     directions: Vec<Vec<f64>>,
 }
 
+/// `x · y` in [`DOT_LANES`] partial sums, so that the additions are
+/// independent (and vectorise) rather than one chain of them. Any order
+/// of summation rounds far inside the bound's margin (`bound::MARGIN`).
 fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.iter().zip(y).map(|(a, b)| a * b).sum()
+    let (cx, cy) = (x.chunks_exact(DOT_LANES), y.chunks_exact(DOT_LANES));
+    let tail: f64 = cx.remainder().iter().zip(cy.remainder()).map(|(a, b)| a * b).sum();
+    let mut lanes = [0.0f64; DOT_LANES];
+    for (a, b) in cx.zip(cy) {
+        for lane in 0..DOT_LANES {
+            lanes[lane] += a[lane] * b[lane];
+        }
+    }
+    lanes.iter().sum::<f64>() + tail
 }
+
+/// Partial sums of [`dot`].
+const DOT_LANES: usize = 8;
 
 /// A window's projected profile.
 pub(super) type Point = [f64; DIMS];
@@ -95,8 +109,7 @@ impl Windows<'_> {
         let (cx, cz) = self.centroids[k];
         out.clear();
         for frame in self.span(k).chunks_exact(self.joints) {
-            for ((p, w), h) in frame.iter().zip(self.weights).zip(&self.heights) {
-                let root = w.sqrt();
+            for ((p, &root), h) in frame.iter().zip(&self.root_weights).zip(&self.heights) {
                 out.push(root * (p.y - h));
                 let (x, z) = (p.x - cx, p.z - cz);
                 out.push(root * (x * x + z * z).sqrt());
