@@ -4,7 +4,7 @@
 //! pruning its path, in parallel.
 //!
 //! Why two steps: an hour of capture makes millions of transition edges
-//! and pruning drops about a third of them. The paths are most of a
+//! and pruning drops about 30% of them. The paths are most of a
 //! graph's memory (a pose per frame), and pruning reads only each edge's
 //! ends, frames and labels, so no path is made for an edge that goes.
 

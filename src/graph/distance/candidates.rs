@@ -310,15 +310,17 @@ impl Windows<'_> {
         // neighbour's, are this pair's shifted by a frame, so a re-check
         // finds nearly all its frames in cache. Row by row, each pair's
         // second window came from memory.
-        kept.sort_unstable_by_key(|k| (i64::from(k.pair.b) - i64::from(k.pair.a), k.pair.a));
+        kept.par_sort_unstable_by_key(|k| (i64::from(k.pair.b) - i64::from(k.pair.a), k.pair.a));
         let mut pairs = self.refine(&kept, &packed, threshold, control)?;
         drop(kept);
-        pairs.sort_by(|x, y| {
+        // Every key below is a distinct pair's, so unstable sorts are
+        // deterministic.
+        pairs.par_sort_unstable_by(|x, y| {
             x.alignment.distance.total_cmp(&y.alignment.distance).then((x.a, x.b).cmp(&(y.a, y.b)))
         });
         capped |= pairs.len() > cap;
         pairs.truncate(cap);
-        pairs.sort_by_key(|c| (c.a, c.b));
+        pairs.par_sort_unstable_by_key(|c| (c.a, c.b));
         seconds.refine = clock.elapsed().as_secs_f64();
         Ok(Candidates {
             pairs,

@@ -140,14 +140,11 @@ impl Windows<'_> {
         /// Four points' coordinates as x, y and z vectors, from the 12
         /// values at `p` (x₀ y₀ z₀ x₁ | y₁ z₁ x₂ y₂ | z₂ x₃ y₃ z₃).
         #[target_feature(enable = "avx2")]
-        fn gather(p: &[DVec3]) -> [__m256d; 3] {
-            debug_assert_eq!(p.len(), LANES);
-            // SAFETY: DVec3 is `repr(C)` of three f64 (glam), so the
-            // points are 3·len f64 in a row, aligned as f64.
-            let values: &[f64] =
-                unsafe { std::slice::from_raw_parts(p.as_ptr().cast(), 3 * p.len()) };
-            // SAFETY: `values` holds 12 f64, and each load reads 4 of them.
-            let [v0, v1, v2] = [0, 4, 8].map(|k| unsafe { _mm256_loadu_pd(values[k..].as_ptr()) });
+        fn gather(p: &[DVec3; LANES]) -> [__m256d; 3] {
+            let values: *const f64 = p.as_ptr().cast();
+            // SAFETY: DVec3 is `repr(C)` of three f64 (glam), so the four
+            // points are 12 f64 in a row, and each load reads 4 of them.
+            let [v0, v1, v2] = [0, 4, 8].map(|k| unsafe { _mm256_loadu_pd(values.add(k)) });
             let xy = _mm256_blend_pd::<0b1100>(v0, v1); // x₀ y₀ x₂ y₂
             let zx = _mm256_permute2f128_pd::<0x21>(v0, v2); // z₀ x₁ z₂ x₃
             let yz = _mm256_blend_pd::<0b1100>(v1, v2); // y₁ z₁ y₃ z₃
@@ -162,11 +159,11 @@ impl Windows<'_> {
         let (mut s0, mut s1, mut s2) =
             (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
         let (pa, pb, wh) = (self.span(a), self.span(b), &self.point_weights);
-        let (ca, cb, cw) = (pa.chunks_exact(LANES), pb.chunks_exact(LANES), wh.chunks_exact(LANES));
-        let tail = (ca.remainder(), cb.remainder(), cw.remainder());
-        for ((p, q), w) in ca.zip(cb).zip(cw) {
+        let ((ca, ta), (cb, tb), (cw, tw)) =
+            (pa.as_chunks::<LANES>(), pb.as_chunks::<LANES>(), wh.as_chunks::<LANES>());
+        for ((p, q), w) in ca.iter().zip(cb).zip(cw) {
             let ([px, py, pz], [qx, qy, qz]) = (gather(p), gather(q));
-            // SAFETY: `w` holds LANES = 4 f64.
+            // SAFETY: `w` is LANES = 4 f64.
             let w = unsafe { _mm256_loadu_pd(w.as_ptr()) };
             let (px, pz) = (_mm256_sub_pd(px, ax4), _mm256_sub_pd(pz, az4));
             let (qx, qz) = (_mm256_sub_pd(qx, bx4), _mm256_sub_pd(qz, bz4));
@@ -182,7 +179,7 @@ impl Windows<'_> {
             // SAFETY: `out` holds LANES = 4 f64.
             unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
         }
-        self.finish(a, b, sums, tail)
+        self.finish(a, b, sums, (ta, tb, tw))
     }
 
     fn distance_from(&self, a: usize, b: usize, (cross_b, cross_a, heights): CrossSums) -> f64 {
