@@ -81,14 +81,14 @@ impl Windows<'_> {
     pub(super) fn cross_sums_portable(&self, a: usize, b: usize) -> CrossSums {
         let mut sums = [[0.0f64; LANES]; 3];
         let (pa, pb, wh) = (self.span(a), self.span(b), &self.point_weights);
-        let (ca, cb, cw) = (pa.chunks_exact(LANES), pb.chunks_exact(LANES), wh.chunks_exact(LANES));
-        let tail = (ca.remainder(), cb.remainder(), cw.remainder());
-        for ((p, q), w) in ca.zip(cb).zip(cw) {
+        let ((ca, ta), (cb, tb), (cw, tw)) =
+            (pa.as_chunks::<LANES>(), pb.as_chunks::<LANES>(), wh.as_chunks::<LANES>());
+        for ((p, q), w) in ca.iter().zip(cb).zip(cw) {
             for lane in 0..LANES {
                 self.add_point(a, b, &mut sums, lane, (p[lane], q[lane], w[lane]));
             }
         }
-        self.finish(a, b, sums, tail)
+        self.finish(a, b, sums, (ta, tb, tw))
     }
 
     /// Point `(p, q, w)` of windows a and b into the partial sums' `lane`.
