@@ -15,6 +15,7 @@
 
 mod cells;
 pub mod compute;
+mod enclosed;
 pub mod exact;
 pub mod grassfire;
 pub mod grid;

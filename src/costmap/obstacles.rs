@@ -404,6 +404,27 @@ impl LocalEnvironment {
             || self.rasters.iter().any(|raster| raster.holds(lo, hi))
     }
 
+    /// How close the root may come to an obstacle, meters.
+    pub(crate) fn clearance(&self) -> f64 {
+        self.clearance
+    }
+
+    /// Whether an obstacle (a polygon, a blocked cell or an occupied
+    /// raster cell, its inside among its points) lies within `r` of `p`,
+    /// for `r` no more than the clearance. Zones are not walls.
+    pub(crate) fn near_wall(&self, p: [f64; 2], r: f64) -> bool {
+        let (lo, hi, r2) = ([p[0] - r, p[1] - r], [p[0] + r, p[1] + r], r * r);
+        let near_blocked = || {
+            let g = &self.grid;
+            let set = |c: i64, r: i64| self.blocked[r as usize * g.cells_x + c as usize];
+            let (at, size) = (grid_units(g, p), [g.cells_x as i64, g.cells_y as i64]);
+            squares_near(at, at, r / g.cell_size_m, size, set)
+        };
+        self.walls.any(lo, hi, |i| self.obstacles[i].hit_by(p, p, r2))
+            || (!self.blocked.is_empty() && near_blocked())
+            || self.rasters.iter().any(|raster| raster.hit_by(p, p, r))
+    }
+
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
     /// along it, not only where it lands: on cells finer than a frame's
     /// step, a root would otherwise hop over a wall of blocked cells.
@@ -837,13 +858,13 @@ fn segments_meet(a: [f64; 2], b: [f64; 2], p: [f64; 2], q: [f64; 2]) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use std::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
     use super::*;
     use crate::costmap::raster::tests::in_box;
 
-    fn no_graph() -> MotionGraph {
+    pub(crate) fn no_graph() -> MotionGraph {
         MotionGraph {
             mirror: false,
             endurance: None,

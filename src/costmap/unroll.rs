@@ -427,6 +427,15 @@ impl Unroll {
         env.walls_hold([x - h, y - h], [x + h, y + h], Some(i))
     }
 
+    /// Whether no walk can ever mark grid cell `i` though no one wall
+    /// holds it: the free space round it is closed off from the start
+    /// ([`enclosed`](super::enclosed)). Dearer than [`walled`](Self::walled)
+    /// (up to some thousands of obstacle tests), so asked only of cells a
+    /// search is still waiting for.
+    pub(crate) fn walled_off(&self, i: usize) -> bool {
+        self.env.as_ref().is_some_and(|env| super::enclosed::walled_off(env, &self.grid, i))
+    }
+
     /// Whether nothing within `r` of local `(x, y)` can stop a walk (a
     /// micrometre more, for the rounding of placed frames): tracing an
     /// edge that stays there then does nothing but offer marks.

@@ -34,7 +34,9 @@
 //! `f` reaches the cell's best, nothing left can lower it: that best is
 //! the map's value. States past the depth bound or out of reach of the
 //! grid are dropped as that search drops them, which bounds a search for
-//! an unreachable cell by the same depth.
+//! an unreachable cell by the same depth; one the walls hold or close
+//! off from the start ([`enclosed`](crate::costmap::enclosed)) is
+//! answered unreachable without a search.
 //!
 //! What makes it cheap: only the target cell's marks matter, so an edge
 //! whose root stays too far from that cell to mark it, where nothing can
@@ -400,8 +402,9 @@ pub fn exact_at(
             "the search lattice is too fine for this map: raise min_lattice_m or lower subdivision",
         ));
     };
-    // A cell inside the walls: no search, bounded or not, can reach it.
-    if unroll.walled(cell) {
+    // A cell inside the walls or walled off: no search, bounded or not,
+    // can reach it.
+    if unroll.walled(cell) || unroll.walled_off(cell) {
         let stats = GoalStats { seconds: began.elapsed().as_secs_f64(), ..GoalStats::default() };
         return Ok(GoalOutcome { frames: f64::INFINITY, stats });
     }

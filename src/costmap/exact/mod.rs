@@ -85,8 +85,10 @@
 //! `O(S·F)` for `S` states reached within the depth bound and `F` frames
 //! per edge, over the threads there are. It stops as soon as no pending
 //! state can lower any cell (every cell reached, but those the walls
-//! hold, which no walk can be in, and the next level at least the map's
-//! maximum). Memory: one bit per state, a page of
+//! hold or close off from the start, which no walk can be in, and the
+//! next level at least the map's maximum). A cell closed off by several
+//! walls is only known so when asked ([`enclosed`](super::enclosed)):
+//! the search asks the few it is still waiting for once it stalls. Memory: one bit per state, a page of
 //! `64 × heading_bins` bits per node and 8 × 8 lattice cells it visits,
 //! and about 100 bytes per waiting state; the peak is in the stats and
 //! held within the request's memory budget (past it new states are

@@ -64,6 +64,14 @@ impl Marks {
         self.walled.get(i).copied().unwrap_or(false)
     }
 
+    /// Counts cell `i`, not reached, among those no walk can mark.
+    fn wall_off(&mut self, i: usize) {
+        if !self.walled(i) && self.cost(i) == f64::INFINITY {
+            self.walled[i] = true;
+            *self.unreached.get_mut() -= 1;
+        }
+    }
+
     #[inline]
     fn lower(&self, i: usize, cost: f64) {
         let bits = cost.to_bits();
@@ -96,6 +104,59 @@ impl Marks {
             *f = f64::from_bits(c.into_inner());
         }
         map
+    }
+}
+
+/// Levels in a row that reach no new cell before the cells still waited
+/// for are asked whether they are walled off.
+const STALL_LEVELS: u32 = 8;
+
+/// Most cells still waited for that are asked: past it, the search is
+/// still spreading, not stalled.
+const MAX_ASKED: usize = 256;
+
+/// The cells a search in a world waits for in vain: once no new cell has
+/// been reached for [`STALL_LEVELS`] levels and few are left, each left
+/// is asked once whether walls close it off from the start
+/// ([`Unroll::walled_off`]). Those that are count as walled, so the
+/// search stops when the rest are final instead of at its depth bound.
+/// It only stops a search that could lower nothing more, so no map
+/// changes.
+struct Stall {
+    unreached: usize,
+    levels: u32,
+    asked: Vec<bool>,
+}
+
+impl Stall {
+    fn new() -> Self {
+        Self { unreached: usize::MAX, levels: 0, asked: Vec::new() }
+    }
+
+    fn next_level(&mut self, u: &Unroll, marks: &mut Marks) {
+        let left = marks.unreached();
+        if u.env.is_none() || left == 0 {
+            return;
+        }
+        if left != self.unreached {
+            (self.unreached, self.levels) = (left, 0);
+            return;
+        }
+        self.levels += 1;
+        if self.levels < STALL_LEVELS || left > MAX_ASKED {
+            return;
+        }
+        self.levels = 0;
+        self.asked.resize(marks.cells.len(), false);
+        for i in 0..marks.cells.len() {
+            if !self.asked[i] && !marks.walled(i) && marks.cost(i) == f64::INFINITY {
+                self.asked[i] = true;
+                if u.walled_off(i) {
+                    marks.wall_off(i);
+                }
+            }
+        }
+        self.unreached = marks.unreached();
     }
 }
 
@@ -402,7 +463,7 @@ pub(super) fn run(
         )
     })?;
     let mut index = Index::new(layout, longest, u.memory_bytes);
-    let ctx = Ctx {
+    let mut ctx = Ctx {
         u,
         lattice,
         layout,
@@ -433,6 +494,7 @@ pub(super) fn run(
 
     let mut searching = control.phase(Phase::Search);
     let mut max_cost = f64::INFINITY;
+    let mut stall = Stall::new();
     while interrupted.is_none() {
         let states = index.level_len();
         if states == 0 {
@@ -443,6 +505,7 @@ pub(super) fn run(
             index.settle(&[], cost, false);
             continue;
         }
+        stall.next_level(u, &mut ctx.marks);
         if ctx.marks.unreached() == 0 {
             max_cost = ctx.marks.max();
         }

@@ -293,6 +293,78 @@ fn the_goal_directed_search_gives_the_full_maps_value_in_every_cell_it_is_asked(
     }
 }
 
+/// A world of pockets, none within a metre and a half of the start: a
+/// room of random size and place whose doorway may be too narrow for the
+/// agent (or missing), two boxes that overlap, and a few boxes strewn.
+fn pockets(rng: &mut ChaCha8Rng) -> Environment {
+    let far = |rng: &mut ChaCha8Rng| {
+        let (d, a) = (rng.random_range(2.0..7.0), rng.random_range(-PI..PI));
+        (d * a.cos(), d * a.sin())
+    };
+    let (x, y) = far(rng);
+    let (w, h, t) = (rng.random_range(0.5..3.0), rng.random_range(0.5..3.0), 0.3);
+    let door = [0.0, 0.3, 0.45, 0.8][rng.random_range(0..4)];
+    let (x, y) = (x - w / 2.0, y - h / 2.0);
+    let mut walls = vec![
+        rect(x - t, y + h, x + w + t, y + h + t),
+        rect(x - t, y - t, x + w + t, y),
+        rect(x + w, y, x + w + t, y + h),
+        rect(x - t, y, x, y + (h - door) / 2.0),
+        rect(x - t, y + (h + door) / 2.0, x, y + h),
+    ];
+    let (bx, by) = far(rng);
+    walls.push(rect(bx, by, bx + 1.1, by + 2.0));
+    walls.push(rect(bx + 0.9, by, bx + 2.0, by + 2.0));
+    for _ in 0..rng.random_range(0..4) {
+        let (x, y) = far(rng);
+        walls.push(rect(x, y, x + rng.random_range(0.3..2.0), y + rng.random_range(0.3..2.0)));
+    }
+    let clear_of_start = |p: &Polygon| {
+        let (lo, hi) = (p.vertices[0], p.vertices[2]);
+        hi[0] < -1.5 || lo[0] > 1.5 || hi[1] < -1.5 || lo[1] > 1.5
+    };
+    Environment {
+        start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
+        obstacles: walls.into_iter().filter(clear_of_start).map(Obstacle::Polygon).collect(),
+        zones: Vec::new(),
+    }
+}
+
+#[test]
+fn no_walk_reaches_a_cell_walled_off_and_the_search_stops_without_waiting_for_it() {
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let (mut proven, mut stopped_early) = (0, 0);
+    for case in 0..60 {
+        let graph = random_graph(&mut rng);
+        let cells = rng.random_range(6..24);
+        let grid = GridSpec::square(rng.random_range(8.0..20.0), cells);
+        let params = ExactParams {
+            heading_bins: [7, 16, 32][rng.random_range(0..3)],
+            ..ExactParams::default()
+        };
+        let env = pockets(&mut rng);
+        let request =
+            UnrollRequest { environment: Some(&env), ..UnrollRequest::new(&graph, 0, grid) };
+        let u = Unroll::new(&request).expect("valid request");
+        let what = format!("case {case} ({params:?})");
+        let (new, old) = both(&u, &params, 2);
+        assert_same(&new, &old, &what);
+        let walled_off: Vec<usize> = (0..grid.len()).filter(|&i| u.walled_off(i)).collect();
+        for &i in &walled_off {
+            // The reference searches to its depth bound, knowing nothing of this.
+            assert_eq!(old.map.frames[i], f64::INFINITY, "{what}: cell {i} was reached");
+            let goal = exact_at(&u, &params, i, &Control::new()).expect("valid");
+            assert_eq!((goal.frames, goal.stats.expansions), (f64::INFINITY, 0), "{what}: {i}");
+        }
+        proven += walled_off.len();
+        // The reference notices it may stop only every 1024 expansions.
+        stopped_early += usize::from(new.stats.expansions + 1024 < old.stats.expansions);
+        assert_goal_agrees(&u, &params, &new, &mut rng, 4, &what);
+    }
+    assert!(proven >= 100, "only {proven} cells walled off");
+    assert!(stopped_early >= 5, "only {stopped_early} searches stopped early");
+}
+
 /// The bundled soldier: every `samples/cmu-16` clip, labelled by its
 /// sidecar.
 fn soldier() -> MotionGraph {
