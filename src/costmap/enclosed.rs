@@ -32,8 +32,9 @@
 //! would not be were that square closed, and so is found from it.
 //!
 //! The search for them is depth-first and bounded: it gives up (proving
-//! nothing) once it leaves a window round the cell or meets the start,
-//! so an open cell costs a few dozen squares and a pocket its own. Zones
+//! nothing) once it leaves a window round the cell, meets the start or
+//! has made [`MAX_TESTS`] obstacle tests, so an open cell costs a few
+//! dozen squares and a pocket its own. Zones
 //! are ground, not walls, and are ignored; ignoring anything only makes
 //! the free set larger, so the proof stays sound.
 
@@ -57,6 +58,11 @@ const SIDE_PER_CLEARANCE: f64 = 0.5;
 /// in quarters to tell: a gap narrower than the agent reads as closed
 /// unless it is within `δ/2^REFINE·√2` of the agent's width.
 const REFINE: u32 = 3;
+
+/// Most obstacle tests one proof makes before it gives up: a window
+/// crowded with walls (a dense ROS map) costs at most this, some
+/// milliseconds.
+const MAX_TESTS: u32 = 1 << 14;
 
 /// Meters kept off the clearance, for the rounding of placed frames.
 const ROUNDING_M: f64 = 1e-6;
@@ -102,14 +108,18 @@ pub(crate) fn walled_off(env: &LocalEnvironment, grid: &GridSpec, i: usize) -> b
     let own = MARGIN..MARGIN + split;
     let mut stack: Vec<(usize, usize)> =
         own.clone().flat_map(|b| own.clone().map(move |a| (a, b))).collect();
+    let mut tests = MAX_TESTS;
     while let Some((a, b)) = stack.pop() {
         let at = b * width + a;
         if seen[at] != UNSEEN {
             continue;
         }
-        if closed(env, centre(a, b), half, REFINE) {
+        if closed(env, centre(a, b), half, REFINE, &mut tests) {
             seen[at] = CLOSED;
             continue;
+        }
+        if tests == 0 {
+            return false;
         }
         if holds_start(a, b) || a == 0 || b == 0 || a == width - 1 || b == width - 1 {
             return false;
@@ -128,19 +138,24 @@ pub(crate) fn walled_off(env: &LocalEnvironment, grid: &GridSpec, i: usize) -> b
 /// Whether every point of the square of half-side `half` round `p` lies
 /// within the clearance of an obstacle: one does within `c − half·√2`
 /// of `p`; or, where none lies within `c + half·√2` either (the square is
-/// surely open) is unknown, each quarter is, `depth` times more.
-fn closed(env: &LocalEnvironment, p: [f64; 2], half: f64, depth: u32) -> bool {
+/// surely open) is unknown, each quarter is, `depth` times more. Each
+/// obstacle test is paid from `tests`; with none left, false.
+fn closed(env: &LocalEnvironment, p: [f64; 2], half: f64, depth: u32, tests: &mut u32) -> bool {
     let (c, spread) = (env.clearance(), half * SQRT_2);
+    let mut near = |r: f64| {
+        *tests = tests.saturating_sub(1);
+        *tests > 0 && env.near_wall(p, r)
+    };
     let reach = c - spread - ROUNDING_M;
-    if reach > 0.0 && env.near_wall(p, reach) {
+    if reach > 0.0 && near(reach) {
         return true;
     }
-    if depth == 0 || !env.near_wall(p, c + spread) {
+    if depth == 0 || !near(c + spread) {
         return false;
     }
     let q = half / 2.0;
     let quarters = [[-q, -q], [q, -q], [-q, q], [q, q]];
-    quarters.iter().all(|d| closed(env, [p[0] + d[0], p[1] + d[1]], q, depth - 1))
+    quarters.iter().all(|d| closed(env, [p[0] + d[0], p[1] + d[1]], q, depth - 1, tests))
 }
 
 #[cfg(test)]
@@ -149,6 +164,8 @@ mod tests {
     use crate::costmap::limits::MapLimits;
     use crate::costmap::obstacles::tests::no_graph;
     use crate::costmap::obstacles::{Environment, Obstacle, Polygon};
+    use crate::costmap::raster::Occupancy;
+    use crate::graph::GroundPose;
 
     fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Obstacle {
         Obstacle::Polygon(Polygon { vertices: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] })
@@ -195,6 +212,42 @@ mod tests {
         }
         let env = seen(room(0.7), &grid);
         assert!(!walled_off(&env, &grid, inside), "a door 0.7 m wide is open");
+    }
+
+    #[test]
+    fn a_room_drawn_in_a_ros_map_is_walled_off_too() {
+        // The closed room's walls as 0.1 m raster cells, the raster turned.
+        let grid = GridSpec::square(16.0, 16);
+        let walls: Vec<[f64; 4]> = room(0.0)
+            .iter()
+            .map(|o| match o {
+                Obstacle::Polygon(p) => {
+                    let (lo, hi) = (p.vertices[0], p.vertices[2]);
+                    [lo[0], lo[1], hi[0], hi[1]]
+                }
+                _ => unreachable!("the room is polygons"),
+            })
+            .collect();
+        let (side, resolution, corner) = (60u32, 0.1, GroundPose::new(3.0, -3.0, 0.02));
+        let mut bits = vec![0u8; (side * side).div_ceil(8) as usize];
+        for j in 0..side {
+            for i in 0..side {
+                let (u, v) = ((f64::from(i) + 0.5) * resolution, (f64::from(j) + 0.5) * resolution);
+                let c = corner.compose(GroundPose::new(u, v, 0.0));
+                let hit =
+                    |w: &[f64; 4]| (w[0]..=w[2]).contains(&c.x) && (w[1]..=w[3]).contains(&c.y);
+                if walls.iter().any(hit) {
+                    let k = (j * side + i) as usize;
+                    bits[k / 8] |= 1 << (k % 8);
+                }
+            }
+        }
+        let origin = [corner.x, corner.y];
+        let raster =
+            Occupancy::new(side, side, resolution, origin, corner.heading, bits).expect("a raster");
+        let env = seen(vec![Obstacle::Raster(raster)], &grid);
+        assert!(walled_off(&env, &grid, at(&grid, 5.6, 0.0)), "the room");
+        assert!(!walled_off(&env, &grid, at(&grid, 2.5, 3.5)), "outside");
     }
 
     #[test]

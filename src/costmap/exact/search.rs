@@ -113,7 +113,7 @@ const STALL_LEVELS: u32 = 8;
 
 /// Most cells still waited for that are asked: past it, the search is
 /// still spreading, not stalled.
-const MAX_ASKED: usize = 256;
+const MAX_ASKED: usize = 64;
 
 /// The cells a search in a world waits for in vain: once no new cell has
 /// been reached for [`STALL_LEVELS`] levels and few are left, each left
