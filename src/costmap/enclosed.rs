@@ -62,7 +62,7 @@ const REFINE: u32 = 3;
 /// Most obstacle tests one proof makes before it gives up: a window
 /// crowded with walls (a dense ROS map) costs at most this, some
 /// milliseconds.
-const MAX_TESTS: u32 = 1 << 14;
+const MAX_TESTS: u32 = 1 << 12;
 
 /// Meters kept off the clearance, for the rounding of placed frames.
 const ROUNDING_M: f64 = 1e-6;

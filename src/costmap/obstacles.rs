@@ -410,8 +410,9 @@ impl LocalEnvironment {
     }
 
     /// Whether an obstacle (a polygon, a blocked cell or an occupied
-    /// raster cell, its inside among its points) lies within `r` of `p`,
-    /// for `r` no more than the clearance. Zones are not walls.
+    /// raster cell, its inside among its points) lies within `r` of `p`.
+    /// Zones are not walls. A raster's cells within `r` are each tested,
+    /// so `r` should stay near the clearance.
     pub(crate) fn near_wall(&self, p: [f64; 2], r: f64) -> bool {
         let (lo, hi, r2) = ([p[0] - r, p[1] - r], [p[0] + r, p[1] + r], r * r);
         let near_blocked = || {
