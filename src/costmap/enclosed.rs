@@ -136,10 +136,11 @@ pub(crate) fn walled_off(env: &LocalEnvironment, grid: &GridSpec, i: usize) -> b
 }
 
 /// Whether every point of the square of half-side `half` round `p` lies
-/// within the clearance of an obstacle: one does within `c − half·√2`
-/// of `p`; or, where none lies within `c + half·√2` either (the square is
-/// surely open) is unknown, each quarter is, `depth` times more. Each
-/// obstacle test is paid from `tests`; with none left, false.
+/// within the clearance `c` of an obstacle. True if one lies within
+/// `c − half·√2` of `p`; false if none lies within `c + half·√2` (the
+/// square is surely open); in between, whether all four quarters are,
+/// down to `depth` more halvings (false past them). Each obstacle test
+/// is paid from `tests`; with none left, false.
 fn closed(env: &LocalEnvironment, p: [f64; 2], half: f64, depth: u32, tests: &mut u32) -> bool {
     let (c, spread) = (env.clearance(), half * SQRT_2);
     let mut near = |r: f64| {
