@@ -94,6 +94,22 @@ async fn listed_until(
     }
 }
 
+/// The listing once the gateway has stopped taking in PDUs: the same
+/// counts twice, 100 ms apart (a flood's last packets may still be
+/// queued when the table first shows it full).
+async fn listed_when_quiet(channel: &Channel) -> pb::ListEntitiesResponse {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut last = listed(channel).await;
+    loop {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let now = listed(channel).await;
+        if now.pdus == last.pdus || Instant::now() > deadline {
+            return now;
+        }
+        last = now;
+    }
+}
+
 fn count(listed: &pb::ListEntitiesResponse, result: &str) -> u64 {
     listed.pdus.get(result).copied().unwrap_or(0)
 }
@@ -203,8 +219,9 @@ async fn bad_packets_are_counted_and_dropped_and_the_gateway_goes_on() {
     for entity in 100..100 + flood {
         send(&encode(&soldier_pdu(entity, 3)).unwrap());
     }
-    let now =
-        listed_until(&channel, |l| l.entities.len() == 50 && count(l, "table_full") > 0).await;
+    listed_until(&channel, |l| l.entities.len() == 50 && count(l, "table_full") > 0).await;
+    // Only then may a slot freed below stay free.
+    let now = listed_when_quiet(&channel).await;
     assert_eq!(now.entities.len(), 50, "capped");
     assert_eq!(count(&now, "accepted"), 50);
     assert!(count(&now, "table_full") > 0, "{:?}", now.pdus);
