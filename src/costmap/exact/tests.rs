@@ -319,9 +319,10 @@ fn pockets(rng: &mut ChaCha8Rng) -> Environment {
         let (x, y) = far(rng);
         walls.push(rect(x, y, x + rng.random_range(0.3..2.0), y + rng.random_range(0.3..2.0)));
     }
+    // A jamb may be drawn upside down (a door wider than the room).
     let clear_of_start = |p: &Polygon| {
-        let (lo, hi) = (p.vertices[0], p.vertices[2]);
-        hi[0] < -1.5 || lo[0] > 1.5 || hi[1] < -1.5 || lo[1] > 1.5
+        let [a, b] = [p.vertices[0], p.vertices[2]];
+        (0..2).any(|k| a[k].max(b[k]) < -1.5 || a[k].min(b[k]) > 1.5)
     };
     Environment {
         start: GroundPose::new(0.0, 0.0, rng.random_range(-PI..PI)),
