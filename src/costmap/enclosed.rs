@@ -94,11 +94,11 @@ pub(crate) fn walled_off(env: &LocalEnvironment, grid: &GridSpec, i: usize) -> b
     // edge it lies on (outside the window, it matches none).
     let start = |cell: usize, origin: usize| {
         let s = (origin as f64 - cell as f64 + 0.5) * split as f64 + MARGIN as f64;
-        (s - 1e-9).floor()..=(s + 1e-9).floor()
+        (s - 1e-9).floor() as i64..=(s + 1e-9).floor() as i64
     };
     let (start_a, start_b) = (start(col, grid.origin[0]), start(row, grid.origin[1]));
     let holds_start =
-        |a: usize, b: usize| start_a.contains(&(a as f64)) && start_b.contains(&(b as f64));
+        |a: usize, b: usize| start_a.contains(&(a as i64)) && start_b.contains(&(b as i64));
 
     const UNSEEN: u8 = 0;
     const OPEN: u8 = 1;

@@ -415,15 +415,18 @@ impl LocalEnvironment {
     /// so `r` should stay near the clearance.
     pub(crate) fn near_wall(&self, p: [f64; 2], r: f64) -> bool {
         let (lo, hi, r2) = ([p[0] - r, p[1] - r], [p[0] + r, p[1] + r], r * r);
-        let near_blocked = || {
-            let g = &self.grid;
-            let set = |c: i64, r: i64| self.blocked[r as usize * g.cells_x + c as usize];
-            let (at, size) = (grid_units(g, p), [g.cells_x as i64, g.cells_y as i64]);
-            squares_near(at, at, r / g.cell_size_m, size, set)
-        };
         self.walls.any(lo, hi, |i| self.obstacles[i].hit_by(p, p, r2))
-            || (!self.blocked.is_empty() && near_blocked())
+            || (!self.blocked.is_empty() && self.blocked_within(p, p, r))
             || self.rasters.iter().any(|raster| raster.hit_by(p, p, r))
+    }
+
+    /// Whether the segment `ab` comes within `r` meters of a blocked cell
+    /// (there are some).
+    fn blocked_within(&self, a: [f64; 2], b: [f64; 2], r: f64) -> bool {
+        let g = &self.grid;
+        let set = |c: i64, r: i64| self.blocked[r as usize * g.cells_x + c as usize];
+        let (k, size) = (r / g.cell_size_m, [g.cells_x as i64, g.cells_y as i64]);
+        squares_near(grid_units(g, a), grid_units(g, b), k, size, set)
     }
 
     /// Whether the step from `a` to `b` meets a blocked cell anywhere
@@ -435,12 +438,10 @@ impl LocalEnvironment {
         if self.blocked.is_empty() {
             return false;
         }
-        let g = &self.grid;
         if self.clearance > 0.0 {
-            let set = |c: i64, r: i64| self.blocked[r as usize * g.cells_x + c as usize];
-            let (k, size) = (self.clearance / g.cell_size_m, [g.cells_x as i64, g.cells_y as i64]);
-            return squares_near(grid_units(g, a), grid_units(g, b), k, size, set);
+            return self.blocked_within(a, b, self.clearance);
         }
+        let g = &self.grid;
         let inv = 1.0 / g.cell_size_m;
         // Cell coordinates: cell (c, r) spans [c, c + 1) × [r, r + 1).
         let (ox, oy) = (g.origin[0] as f64 + 0.5, g.origin[1] as f64 + 0.5);
