@@ -26,7 +26,7 @@ use motioncost::costmap::reach::{
 use motioncost::costmap::{
     Algorithm, CostMap, Environment, ExactParams, GridSpec, MapLimits, MapRequest,
     MonteCarloParams, MonteCarloStats, Obstacle, Polygon, Unroll, UnrollParams, UnrollRequest,
-    compute_map, exact, exact_at, grassfire, monte_carlo, planning_graph,
+    compute_map, compute_map_over, exact, exact_at, grassfire, monte_carlo, planning_graph,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::{Endurance, GroundPose, MotionGraph};
@@ -153,7 +153,8 @@ fn exact_rows(graph: &MotionGraph) {
     }
     let started = Instant::now();
     let field = GridSpec::square(30.0, 30);
-    let conditioned = |behavior: &str, speed_mps: f64| {
+    let mut split = Vec::new();
+    let mut conditioned = |behavior: &str, speed_mps: f64| {
         let request = MapRequest {
             behavior: behavior.into(),
             grid: field,
@@ -162,8 +163,20 @@ fn exact_rows(graph: &MotionGraph) {
             environment: None,
             motion: Some(MotionState::at_speed(speed_mps)),
         };
-        let valid = request.validate(graph, graph.digest(), &MapLimits::default()).expect("valid");
-        compute_map(graph, &valid, &never()).expect("map").map
+        let limits = MapLimits::default();
+        let valid = request.validate(graph, graph.digest(), &limits).expect("valid");
+        // As the service makes them: the floor (the map from any state, which
+        // later calls find cached), then the conditioned map over it.
+        let free = valid.unconditioned().expect("a conditioned exact map has a floor");
+        let free = free.validate(graph, graph.digest(), &limits).expect("valid");
+        let timed = Instant::now();
+        let floor = compute_map(graph, &free, &never()).expect("floor");
+        let floor_s = timed.elapsed().as_secs_f64();
+        let timed = Instant::now();
+        let map = compute_map_over(graph, &valid, Some(&floor), &never()).expect("map").map;
+        let s = timed.elapsed().as_secs_f64();
+        split.push(format!("{behavior} {s:.2} s over a floor of {floor_s:.2} s"));
+        map
     };
     let (agent, opponent) = (conditioned("run", 3.5), conditioned("walk", 1.2));
     let params = ReachParams {
@@ -178,8 +191,8 @@ fn exact_rows(graph: &MotionGraph) {
     )
     .expect("reach");
     let notes = format!(
-        "agent run at 3.5 m/s, opponent walk at 1.2 m/s; 4 exact maps (2 conditioned, 2 floors); \
-         {} qualifying cells",
+        "agent run at 3.5 m/s, opponent walk at 1.2 m/s; 4 exact maps: {}; {} qualifying cells",
+        split.join(", "),
         found.cells.len()
     );
     let secs = format!("{:.3}", started.elapsed().as_secs_f64());
