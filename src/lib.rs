@@ -24,6 +24,12 @@
 //! - [`digest`]: content names for graphs, requests and uploads.
 //! - [`stats`]: the one median and quantile.
 //! - [`error`]: the crate's one [`Error`] and its [`ErrorKind`].
+//!
+//! Module docs explain a module to the engineers who carry it on, and so
+//! link the private parts they are made of: read them with
+//! `cargo doc --document-private-items`, where those links resolve.
+
+#![allow(rustdoc::private_intra_doc_links)]
 
 pub mod capability;
 pub mod control;

@@ -6,7 +6,7 @@
 //!
 //! After [`costmap`](crate::costmap) in the data flow: it reads a graph
 //! and its cost maps. [`envelope`] (rates over the behavior's frames) →
-//! [`report`] (the figures, planned then finished with the maps) →
+//! [`report`](mod@report) (the figures, planned then finished with the maps) →
 //! [`sheet`] (the picture).
 
 pub mod envelope;

@@ -9,7 +9,7 @@
 //! walks), [`exact`](mod@exact) (best-first search) or
 //! [`grassfire`](mod@grassfire) (the baseline)
 //! → queries over finished maps: [`embed`] (path cost at any pose),
-//! [`reach`] (reach first), [`select`] (cheapest behavior), [`pose_cost`]
+//! [`reach`] (reach first), [`select`] (cheapest behavior), [`pose_cost`](mod@pose_cost)
 //! (one cell's exact cost from a pose of its own, around obstacles) and [`render`]
 //! (PNG heat maps).
 

@@ -46,7 +46,7 @@ pub struct ParseError {
     pub line: usize,
     /// 1-based column (in bytes), when the problem is at a token.
     pub column: Option<usize>,
-    /// The file the error is in, once known (set by [`super::load`]).
+    /// The file the error is in, once known (set by [`in_file`](Self::in_file)).
     pub file: Option<String>,
 }
 

@@ -119,7 +119,7 @@ pub struct Candidates {
 
 /// A pair that passed the f32 screen, with lower bounds on its
 /// neighbours' distances (`+∞` where there is no neighbour), in
-/// [`NEIGHBOURS`] order: the f64 re-check skips every neighbour whose bound
+/// [`NEIGHBOURS`](super::NEIGHBOURS) order: the f64 re-check skips every neighbour whose bound
 /// already exceeds the pair's exact distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Kept {

@@ -57,7 +57,7 @@ fn invalid(why: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidInput, why)
 }
 
-/// The HIERARCHY section, checking the preconditions of [`write`].
+/// The HIERARCHY section, checking the preconditions of [`write`](fn@write).
 fn hierarchy_text(skeleton: &Skeleton) -> Result<String, String> {
     use std::fmt::Write as _;
     let mut out = String::from("HIERARCHY\n");

@@ -11,7 +11,7 @@
 //! ground's `y = 0` (`y = −z`), so ground `(x, y, heading)` becomes
 //! `(x, −y, −heading)`. Any vertical plane gives the same motion up to a
 //! turn and a shift, which a graph's alignment removes. A joint `j` of the
-//! mirror takes the rest of its pair `k` ([`pairs`]), reflected:
+//! mirror takes the rest of its pair `k` ([`pairs`](fn@pairs)), reflected:
 //! - offset `S·o_k`, ASF axis `S·A_k·S` (still a rotation);
 //! - the local rotation `S·M_k·S`: a rotation about x or y turns the other
 //!   way (its angle negated), one about z, the mirror plane's normal, is
@@ -66,7 +66,7 @@ fn sign(channel: Channel) -> f64 {
 /// `motion` reflected left ↔ right.
 ///
 /// # Errors
-/// [`MirrorError::Unpaired`] when its joints do not pair ([`pairs`]).
+/// [`MirrorError::Unpaired`] when its joints do not pair ([`pairs`](fn@pairs)).
 ///
 /// # Complexity
 /// O(frames × channels).

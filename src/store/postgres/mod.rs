@@ -1,4 +1,4 @@
-//! A [`Store`] in a PostgreSQL database, shared by every replica.
+//! A [`Store`](crate::store::Store) in a PostgreSQL database, shared by every replica.
 //!
 //! The driver is `tokio-postgres` behind a `deadpool-postgres` pool, on
 //! the caller's runtime: a call is a future like any other, parked only on
@@ -52,7 +52,7 @@ const TIMEOUT: Duration = Duration::from_secs(10);
 /// the lock sees everything the previous holder committed.
 const CATALOG_LOCK: i64 = 0x6d6f_7469_6f6e_0002;
 
-/// Every table of ours, for [`Store::size_bytes`].
+/// Every table of ours, for [`Store::size_bytes`](crate::store::Store::size_bytes).
 const TABLES: [&str; 12] = [
     "schema_migrations",
     "clips",
@@ -68,7 +68,7 @@ const TABLES: [&str; 12] = [
     "worlds",
 ];
 
-/// A [`Store`] in a PostgreSQL database, shared by every replica.
+/// A [`Store`](crate::store::Store) in a PostgreSQL database, shared by every replica.
 pub struct PgStore {
     pool: Pool,
     /// The URL without its password, for messages.

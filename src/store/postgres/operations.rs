@@ -16,7 +16,7 @@ use crate::store::{
 };
 use crate::world::World;
 
-/// The operations of [`Store`](super::Store).
+/// The operations of [`Store`](crate::store::Store).
 impl PgStore {
     pub async fn put_clip(&self, clip: &ClipRecord, bytes: &[u8]) -> Result<bool, StoreError> {
         const OP: &str = "put_clip";
@@ -361,7 +361,7 @@ impl PgStore {
     }
 }
 
-/// The operations of [`Leases`](super::Leases).
+/// The operations of [`Leases`](crate::store::Leases).
 impl PgStore {
     pub async fn claim(&self, key: &str, holder: &str, ttl: Duration) -> Result<bool, StoreError> {
         const OP: &str = "claim";
