@@ -46,6 +46,19 @@
 //! states are bits in pages, as the full search pages them, not keys in a
 //! hash set, each arrival's asked for some arrivals before it is read.
 //!
+//! # How little the heuristic prunes
+//! On the graphs we build, `κ` is set by its edge term, not by `σ`. Their
+//! edges are short: the bundled soldier's walk has 566 of its 1,432 at
+//! three frames or fewer. A one-frame edge can move a state's lattice
+//! cell, and so its centre, by √2 lattice sides, which a consistent
+//! heuristic of the state must allow. On 1 m cells that bound is about
+//! 45 m/s for walk and run alike, against top speeds of 2.1 and 4.5 m/s,
+//! so the search is nearly Dijkstra's within the target's cost. It is the
+//! early stop and the untraced far edges that make it cheap. A tighter
+//! bound needs a heuristic of the pose, with a state reopened, and every
+//! mark made downstream of its old claim dropped, when a cheaper arrival
+//! comes late; or longer edges.
+//!
 //! The search is on one thread: queries run side by side on the pool.
 
 use std::cmp::Ordering;
