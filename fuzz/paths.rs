@@ -17,16 +17,18 @@ use std::sync::OnceLock;
 
 use motioncost::Control;
 use motioncost::costmap::{
-    ExactParams, GridSpec, MapLimits, MonteCarloParams, Unroll, UnrollRequest, exact, grassfire,
-    monte_carlo, planning_graph,
+    ExactParams, GridSpec, MapLimits, MonteCarloParams, Unroll, UnrollParams, UnrollRequest, exact,
+    exact_at, grassfire, monte_carlo, planning_graph,
 };
 use motioncost::graph::build::{BuildParams, build, prepare};
 use motioncost::graph::format;
+use motioncost::graph::{GroundPose, MotionGraph};
 use motioncost::mocap::resample::resample;
 use motioncost::mocap::{
     Channel, Clip, ClipFormat, ClipHeader, LengthUnit, Limits, Motion, Skeleton, amc, asf, bvh,
     labels, read_clip,
 };
+use motioncost::world::{World, WorldLimits, ros};
 
 /// The graph rate every path resamples to.
 const FPS: f64 = 30.0;
@@ -302,5 +304,93 @@ pub fn graph(data: &[u8]) {
                 MonteCarloParams { max_walks: Some(64), patience: None, ..Default::default() };
             let _ = monte_carlo(&unroll, &walks, &Control::new());
         }
+    }
+}
+
+/// Bundled CMU walks, straight and veering both ways, whose graph every
+/// world is mapped with.
+const CMU_WALKS: [(&str, &[u8]); 3] = [
+    ("16_12.amc", include_bytes!("../samples/cmu-16/16_12.amc")),
+    ("16_13.amc", include_bytes!("../samples/cmu-16/16_13.amc")),
+    ("16_15.amc", include_bytes!("../samples/cmu-16/16_15.amc")),
+];
+
+/// The graph of [`CMU_WALKS`], labelled `walk`, with the default build.
+fn walk_graph() -> MotionGraph {
+    let skeleton = asf::parse(CMU_ASF, &Limits::default()).expect("bundled ASF");
+    let clip = |(name, bytes): (&str, &[u8])| {
+        let info =
+            ClipHeader { name: name.into(), skeleton: Some(&skeleton), ..ClipHeader::default() };
+        let clip = read_clip(bytes, ClipFormat::Amc, info, &Limits::default());
+        (clip.expect("bundled AMC"), vec!["walk".to_string()])
+    };
+    let params = BuildParams { class: "fuzz".into(), ..BuildParams::default() };
+    let params = params.validate().expect("valid build params");
+    let clips: Vec<_> = CMU_WALKS.into_iter().map(clip).collect();
+    let (prepared, behaviors) = prepare(&clips, &params).expect("bundled clip prepares");
+    build(&prepared, behaviors, &params, &Control::new()).expect("bundled clip builds").0
+}
+
+/// Small bounds on a world, so that one run stays in milliseconds.
+fn world_limits() -> WorldLimits {
+    WorldLimits {
+        max_polygons: 64,
+        max_vertices: 1024,
+        max_zones: 8,
+        max_raster_cells: 1 << 16,
+        max_yaml_bytes: 4 << 10,
+    }
+}
+
+/// A world as an upload or `--world FILE` gives it: JSON of the world's
+/// own shape, or a ROS map's YAML, a NUL byte, then its image (PGM or
+/// PNG). A world that reads and passes its checks gets an id, and is then
+/// mapped from the origin (its start refused inside a wall is a fine
+/// answer): a bundled CMU walk's grassfire and exact maps on a 6 m grid
+/// of 1 m cells, 240 frames deep, and one goal-directed cost, which must
+/// equal the exact map's value at its cell.
+pub fn world(data: &[u8]) {
+    let limits = world_limits();
+    let world = match data.iter().position(|&b| b == 0) {
+        Some(nul) => {
+            let Ok(yaml) = std::str::from_utf8(&data[..nul]) else { return };
+            let Ok(raster) = ros::ros_map(yaml, &data[nul + 1..], &limits) else { return };
+            World { raster: Some(raster), ..World::default() }
+        }
+        None => {
+            let Ok(text) = std::str::from_utf8(data) else { return };
+            let Ok(world) = World::from_json(text, &limits) else { return };
+            world
+        }
+    };
+    if world.check(&limits).is_err() {
+        return;
+    }
+    let _ = world.id();
+    static GRAPH: OnceLock<MotionGraph> = OnceLock::new();
+    let graph = GRAPH.get_or_init(walk_graph);
+    let Some(walk) = graph.behavior_index("walk") else { return };
+    let env = world.environment(GroundPose::default());
+    let planning = planning_graph(graph, walk, Some(&env));
+    let request = UnrollRequest {
+        environment: Some(&env),
+        params: UnrollParams { max_depth_frames: Some(240), ..UnrollParams::default() },
+        limits: map_limits(),
+        ..UnrollRequest::new(&planning, walk, GridSpec::square(6.0, 6))
+    };
+    let Ok(unroll) = Unroll::new(&request) else { return };
+    let _ = grassfire(&unroll);
+    let Ok(map) = exact(&unroll, &ExactParams::default(), &Control::new()) else { return };
+    if map.stats.truncated {
+        return;
+    }
+    let cell = data.len() % map.map.frames.len();
+    if let Ok(goal) = exact_at(&unroll, &ExactParams::default(), cell, &Control::new()) {
+        assert!(
+            goal.stats.truncated || goal.frames.to_bits() == map.map.frames[cell].to_bits(),
+            "the goal-directed cost of cell {cell} is {}, the exact map's {}",
+            goal.frames,
+            map.map.frames[cell],
+        );
     }
 }

@@ -7,7 +7,7 @@ set -eu
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 corpus=fuzz/corpus
-for t in bvh asf amc labels graph; do
+for t in bvh asf amc labels graph world; do
     mkdir -p "$corpus/$t"
     cp fuzz/regressions/$t/* "$corpus/$t/"
 done

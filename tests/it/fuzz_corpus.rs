@@ -58,6 +58,11 @@ fn graph_corpus_replays() {
     replay("graph", paths::graph);
 }
 
+#[test]
+fn world_corpus_replays() {
+    replay("world", paths::world);
+}
+
 /// The 2 MB input, made here rather than committed: a thousand
 /// joints and a million one-value frames. Each factor is within its limit;
 /// frames × joints is not, and that is refused at `Frames:`, before any
