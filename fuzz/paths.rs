@@ -346,9 +346,9 @@ fn world_limits() -> WorldLimits {
 /// own shape, or a ROS map's YAML, a NUL byte, then its image (PGM or
 /// PNG). A world that reads and passes its checks gets an id, and is then
 /// mapped from the origin (its start refused inside a wall is a fine
-/// answer): a bundled CMU walk's grassfire and exact maps on a 6 m grid
-/// of 1 m cells, 240 frames deep, and one goal-directed cost, which must
-/// equal the exact map's value at its cell.
+/// answer): the grassfire and exact maps of three bundled CMU walks on a
+/// 6 m grid of 1 m cells, 240 frames deep, and one goal-directed cost,
+/// which must equal the exact map's value at its cell.
 pub fn world(data: &[u8]) {
     let limits = world_limits();
     let world = match data.iter().position(|&b| b == 0) {
