@@ -174,8 +174,8 @@ fn exact_rows(graph: &MotionGraph) {
         let floor_s = timed.elapsed().as_secs_f64();
         let timed = Instant::now();
         let map = compute_map_over(graph, &valid, Some(&floor), &never()).expect("map").map;
-        let s = timed.elapsed().as_secs_f64();
-        split.push(format!("{behavior} {s:.2} s over a floor of {floor_s:.2} s"));
+        let map_s = timed.elapsed().as_secs_f64();
+        split.push(format!("{behavior} {map_s:.2} s over a floor of {floor_s:.2} s"));
         map
     };
     let (agent, opponent) = (conditioned("run", 3.5), conditioned("walk", 1.2));

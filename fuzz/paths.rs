@@ -355,17 +355,19 @@ pub fn world(data: &[u8]) {
         Some(nul) => {
             let Ok(yaml) = std::str::from_utf8(&data[..nul]) else { return };
             let Ok(raster) = ros::ros_map(yaml, &data[nul + 1..], &limits) else { return };
-            World { raster: Some(raster), ..World::default() }
+            let world = World { raster: Some(raster), ..World::default() };
+            if world.check(&limits).is_err() {
+                return;
+            }
+            world
         }
+        // Checked as it is read.
         None => {
             let Ok(text) = std::str::from_utf8(data) else { return };
             let Ok(world) = World::from_json(text, &limits) else { return };
             world
         }
     };
-    if world.check(&limits).is_err() {
-        return;
-    }
     let _ = world.id();
     static GRAPH: OnceLock<MotionGraph> = OnceLock::new();
     let graph = GRAPH.get_or_init(walk_graph);
