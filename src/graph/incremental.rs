@@ -30,8 +30,10 @@
 //! # Cost
 //! An added block costs its new × all pairs through the same index a full
 //! pass uses, plus `O(N·WS·J)` to prepare the block's windows; a removal
-//! or an untouched block costs nothing but the filter. A block the cap cut
-//! costs its whole pass again. Measured (`MOCAP_BENCH=incremental cargo
+//! or an untouched block costs nothing but the filter, and neither does a
+//! block between two groups that the distance bound rules out whole
+//! ([`super::blocks`]). A block the cap cut costs its whole pass again.
+//! Measured (`MOCAP_BENCH=incremental cargo
 //! bench --bench mocap`, on a shared two-core machine, so the seconds are
 //! loose): five minutes added to the studio hour computed 5.5·10⁸ pairs
 //! where the full build of the 65 minutes computed 1.8·10⁹ (99 s against
@@ -70,7 +72,8 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::blocks::{
-    BlockStats, Located, block_order, block_progress, group_windows, pass, whole_block, windows_of,
+    BlockStats, Located, Pass, block_order, block_progress, group_spans, group_windows, pass,
+    ruled_out, whole_block, windows_of,
 };
 use super::build::{BuildError, BuildParams, BuildReport, GraphClip, Kept, ValidBuildParams};
 use super::distance::{Alignment, Region, Threshold};
@@ -219,7 +222,8 @@ pub struct Increment {
     /// too), against `N²/2` of the class.
     pub pairs_computed: u64,
     /// Blocks recomputed whole (the cap, see the module docs), reused as
-    /// stored, and run on their new pairs only.
+    /// stored (or ruled out whole by the distance bound, with nothing to
+    /// compute either way), and run on their new pairs only.
     pub blocks_recomputed: usize,
     pub blocks_reused: usize,
     pub blocks_incremental: usize,
@@ -512,6 +516,7 @@ impl<'a> Plan<'a> {
         control: &Control,
     ) -> Result<Run, BuildError> {
         let sizes = group_windows(clips, groups, params.window);
+        let spans = group_spans(clips, groups, weights, params.window)?;
         let order = block_order(groups.len());
         let mut run = Run {
             candidates: Vec::new(),
@@ -566,6 +571,13 @@ impl<'a> Plan<'a> {
                 Self::whole(clips, groups, &sizes, block, threshold, weights, params, &scoped, run)
             };
             let (found, stats, screened) = match stored {
+                // No pair of the block is under its threshold, stored or
+                // new: nothing to compute, nothing to keep.
+                _ if ruled_out(&spans, &sizes, (g, h), threshold) => {
+                    run.increment.blocks_reused += 1;
+                    let none = Pass::ruled_out(&sizes, (g, h));
+                    (Vec::new(), none.stats((g, h), (sizes[g], sizes[h]), threshold), 0)
+                }
                 Some(b) if added.is_empty() && !(removed && b.capped) => {
                     run.increment.blocks_reused += 1;
                     let found = kept(b)?;

@@ -26,7 +26,7 @@ pub(super) const MARGIN: f64 = 1e-9;
 
 /// A run of windows: the range of each of their `2J` joint norms, of
 /// their two whole-window norms, and their largest moment.
-pub(super) struct Span {
+pub(crate) struct Span {
     ranges: Vec<(f64, f64)>,
     whole: [(f64, f64); 2],
     moment: f64,
@@ -59,7 +59,7 @@ impl Windows<'_> {
     ///
     /// # Complexity
     /// `O(len · J)`.
-    pub(super) fn span_of(&self, windows: Range<usize>) -> Span {
+    pub(crate) fn span_of(&self, windows: Range<usize>) -> Span {
         let (j, empty) = (self.joints, (f64::INFINITY, f64::NEG_INFINITY));
         let widen = |r: &mut (f64, f64), v: f64| *r = (r.0.min(v), r.1.max(v));
         let mut ranges = vec![empty; 2 * j];

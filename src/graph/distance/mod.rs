@@ -80,6 +80,7 @@ use rayon::prelude::*;
 
 use crate::graph::GroundPose;
 
+pub(crate) use bound::Span;
 pub use candidates::{
     Candidate, CandidateParams, Candidates, DEFAULT_BLOCK, PERCENTILE_SAMPLE, PhaseSeconds,
     Threshold,
