@@ -17,13 +17,14 @@
 //! walking), and preparing one for its pass (stacking its clips, the
 //! windows' figures, the index) costs the same whether or not the pass
 //! then finds anything. The test is the bound the pass applies tile by
-//! tile ([`Span::may_reach`]), over each group's windows as one span
-//! ([`group_spans`]). Where it rules a block out no pair of it is under
-//! the threshold, so the block has no candidate, as its pass would have
-//! found; its pairs count as skipped. Measured (`cargo bench --bench
-//! mocap`): in the studio hour 37 of the 55 blocks computed no pair, and
-//! preparing them took 1.2 s (26–45 ms each); with the test, the distance
-//! phase took 10.3 s instead of 11.3, and the graph is the same.
+//! tile ([`Span::may_reach`]), on each group's windows a tile's side at a
+//! time ([`group_spans`]), before anything is prepared. Where it rules a
+//! block out, no pair of it is under the threshold, so the block has no
+//! candidate, as its pass would have found; its pairs count as skipped.
+//! Measured (`cargo bench --bench mocap`): in the studio hour 37 of the
+//! 55 blocks computed no pair, and preparing them took 1.2 s (26–45 ms
+//! each); with the test, the distance phase took 10.0 s instead of 11.3,
+//! and the graph is the same.
 
 use std::time::Instant;
 
@@ -105,7 +106,7 @@ pub fn block_candidates(
     control: &Control,
 ) -> Result<(Vec<Located>, Vec<BlockStats>), DistanceError> {
     let sizes = group_windows(clips, groups, params.window);
-    let spans = group_spans(clips, groups, weights, params.window)?;
+    let spans = group_spans(clips, groups, weights, params.window, params.block)?;
     let blocks = block_order(groups.len());
     let tiles: Vec<f64> = blocks
         .iter()
@@ -141,12 +142,14 @@ pub fn block_candidates(
     Ok((found, stats))
 }
 
-/// The span ([`Span`]) of each group's windows. They are taken from one
-/// window set of every group's clips, so that all windows' height norms
-/// are about the same centre: the bound compares norms of two windows,
-/// and holds only when both are centred alike (their ground norms are
-/// each about its own centroid, which no set changes). Empty for a class
-/// of one group, which has no block between two.
+/// The spans ([`Span`]) of each group's windows, `chunk` windows at a
+/// time (the pass's tile side, so that a block is ruled out where its
+/// tiles would have been). They are taken from one window set of every
+/// group's clips, so that all windows' height norms are about the same
+/// centre: the bound compares norms of two windows, and holds only when
+/// both are centred alike (their ground norms are each about its own
+/// centroid, which no set changes). Empty for a class of one group, which
+/// has no block between two.
 ///
 /// # Errors
 /// Invalid window data ([`Windows::new`]).
@@ -155,7 +158,8 @@ pub(super) fn group_spans(
     groups: &Groups,
     weights: &[f64],
     window: usize,
-) -> Result<Vec<Span>, DistanceError> {
+    chunk: usize,
+) -> Result<Vec<Vec<Span>>, DistanceError> {
     if groups.len() < 2 {
         return Ok(Vec::new());
     }
@@ -165,17 +169,22 @@ pub(super) fn group_spans(
     let spans = group_windows(clips, groups, window)
         .into_iter()
         .map(|size| {
+            let group = first..first + size;
             first += size;
-            windows.span_of(first - size..first)
+            group
+                .step_by(chunk.max(1))
+                .map(|k| windows.span_of(k..(k + chunk).min(first)))
+                .collect()
         })
         .collect();
     Ok(spans)
 }
 
 /// Whether block `(g, h)`, of two groups, can have no candidate under
-/// `threshold`: the bound rules out every pair of its windows.
+/// `threshold`: the bound rules out every pair of its windows, a chunk of
+/// each group against a chunk of the other at a time.
 pub(super) fn ruled_out(
-    spans: &[Span],
+    spans: &[Vec<Span>],
     sizes: &[usize],
     (g, h): (usize, usize),
     threshold: f64,
@@ -183,7 +192,9 @@ pub(super) fn ruled_out(
     g != h
         && sizes[g] > 0
         && sizes[h] > 0
-        && spans.get(g).zip(spans.get(h)).is_some_and(|(a, b)| !a.may_reach(b, threshold))
+        && spans.get(g).zip(spans.get(h)).is_some_and(|(rows, cols)| {
+            rows.iter().all(|a| cols.iter().all(|b| !a.may_reach(b, threshold)))
+        })
 }
 
 /// The part of the block's window set (`g`'s clips, then `h`'s) its pass
@@ -410,7 +421,7 @@ mod tests {
         let params = BuildParams::default();
         let weights = [1.0; 3];
         let sizes = group_windows(&clips, &groups, params.window);
-        let spans = group_spans(&clips, &groups, &weights, params.window).expect("spans");
+        let spans = group_spans(&clips, &groups, &weights, params.window, 16).expect("spans");
         let (mut ruled, mut joined) = (0, 0);
         for threshold in [1e-4, 1e-2, 0.1, 1.0, 100.0] {
             for (g, h) in block_order(groups.len()).into_iter().filter(|(g, h)| g != h) {
