@@ -21,10 +21,11 @@
 //! time ([`group_spans`]), before anything is prepared. Where it rules a
 //! block out, no pair of it is under the threshold, so the block has no
 //! candidate, as its pass would have found; its pairs count as skipped.
-//! Measured (`cargo bench --bench mocap`): in the studio hour 37 of the
-//! 55 blocks computed no pair, and preparing them took 1.2 s (26–45 ms
-//! each); with the test, the distance phase took 10.0 s instead of 11.3,
-//! and the graph is the same.
+//! With the index off ([`BuildParams::index`]), the reference for it,
+//! every block runs. Measured (`cargo bench --bench mocap`): in the
+//! studio hour 37 of the 55 blocks computed no pair, and preparing them
+//! took 1.2 s (26–45 ms each); with the test, the distance phase took
+//! 10.0 s instead of 11.3, and the graph is the same.
 
 use std::time::Instant;
 
@@ -106,7 +107,7 @@ pub fn block_candidates(
     control: &Control,
 ) -> Result<(Vec<Located>, Vec<BlockStats>), DistanceError> {
     let sizes = group_windows(clips, groups, params.window);
-    let spans = group_spans(clips, groups, weights, params.window, params.block)?;
+    let spans = group_spans(clips, groups, weights, params)?;
     let blocks = block_order(groups.len());
     let tiles: Vec<f64> = blocks
         .iter()
@@ -142,14 +143,14 @@ pub fn block_candidates(
     Ok((found, stats))
 }
 
-/// The spans ([`Span`]) of each group's windows, `chunk` windows at a
-/// time (the pass's tile side, so that a block is ruled out where its
-/// tiles would have been). They are taken from one window set of every
+/// The spans ([`Span`]) of each group's windows, a tile's side
+/// ([`BuildParams::block`]) at a time, so that a block is ruled out where
+/// its tiles would have been. They are taken from one window set of every
 /// group's clips, so that all windows' height norms are about the same
 /// centre: the bound compares norms of two windows, and holds only when
 /// both are centred alike (their ground norms are each about its own
-/// centroid, which no set changes). Empty for a class of one group, which
-/// has no block between two.
+/// centroid, which no set changes). Empty, ruling nothing out, with the
+/// index off and for a class of one group (no block between two).
 ///
 /// # Errors
 /// Invalid window data ([`Windows::new`]).
@@ -157,12 +158,12 @@ pub(super) fn group_spans(
     clips: &[GraphClip],
     groups: &Groups,
     weights: &[f64],
-    window: usize,
-    chunk: usize,
+    params: &BuildParams,
 ) -> Result<Vec<Vec<Span>>, DistanceError> {
-    if groups.len() < 2 {
+    if !params.index || groups.len() < 2 {
         return Ok(Vec::new());
     }
+    let (window, chunk) = (params.window, params.block.max(1));
     let stack = Stack::of(clips, (0..groups.len()).flat_map(|g| groups.members(g)));
     let windows = Windows::new(&stack.positions, weights.len(), weights, window, &stack.ranges)?;
     let mut first = 0;
@@ -421,7 +422,8 @@ mod tests {
         let params = BuildParams::default();
         let weights = [1.0; 3];
         let sizes = group_windows(&clips, &groups, params.window);
-        let spans = group_spans(&clips, &groups, &weights, params.window, 16).expect("spans");
+        let chunks = BuildParams { block: 16, ..BuildParams::default() };
+        let spans = group_spans(&clips, &groups, &weights, &chunks).expect("spans");
         let (mut ruled, mut joined) = (0, 0);
         for threshold in [1e-4, 1e-2, 0.1, 1.0, 100.0] {
             for (g, h) in block_order(groups.len()).into_iter().filter(|(g, h)| g != h) {

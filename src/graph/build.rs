@@ -61,7 +61,8 @@ pub struct BuildParams {
     /// what the maps let the edges do, and travels with the graph.
     pub endurance: Option<super::Endurance>,
     /// Whether the distance pass finds its tiles through the profile
-    /// index ([`CandidateParams::index`](super::distance::CandidateParams::index)):
+    /// index ([`CandidateParams::index`](super::distance::CandidateParams::index)),
+    /// and skips the blocks a bound rules out whole ([`super::blocks`]):
     /// the same graph either way, off only to measure that.
     pub index: bool,
     /// Thresholds pinned per group, by group name (m²): those groups keep

@@ -516,7 +516,7 @@ impl<'a> Plan<'a> {
         control: &Control,
     ) -> Result<Run, BuildError> {
         let sizes = group_windows(clips, groups, params.window);
-        let spans = group_spans(clips, groups, weights, params.window, params.block)?;
+        let spans = group_spans(clips, groups, weights, params)?;
         let order = block_order(groups.len());
         let mut run = Run {
             candidates: Vec::new(),
