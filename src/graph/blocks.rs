@@ -144,13 +144,15 @@ pub fn block_candidates(
 }
 
 /// The spans ([`Span`]) of each group's windows, a tile's side
-/// ([`BuildParams::block`]) at a time, so that a block is ruled out where
-/// its tiles would have been. They are taken from one window set of every
-/// group's clips, so that all windows' height norms are about the same
-/// centre: the bound compares norms of two windows, and holds only when
-/// both are centred alike (their ground norms are each about its own
-/// centroid, which no set changes). Empty, ruling nothing out, with the
-/// index off and for a class of one group (no block between two).
+/// ([`BuildParams::block`]) at a time, so that the test is about as tight
+/// as the pass's own tile by tile. They are taken from one window set of
+/// every group's clips, so that all windows' height norms are about the
+/// same centre: the bound compares norms of two windows, and holds only
+/// when both are centred alike (their ground norms are each about its own
+/// centroid, which no set changes). That set is the class's frames once
+/// more, `O(N·J)`, and is gone before the first block runs. Empty, ruling
+/// nothing out, with the index off and for a class of one group (no block
+/// between two).
 ///
 /// # Errors
 /// Invalid window data ([`Windows::new`]).
@@ -172,10 +174,7 @@ pub(super) fn group_spans(
         .map(|size| {
             let group = first..first + size;
             first += size;
-            group
-                .step_by(chunk.max(1))
-                .map(|k| windows.span_of(k..(k + chunk).min(first)))
-                .collect()
+            group.step_by(chunk).map(|k| windows.span_of(k..(k + chunk).min(first))).collect()
         })
         .collect();
     Ok(spans)
