@@ -595,7 +595,10 @@ impl<'a> Plan<'a> {
                     };
                     (found, stats, b.screened)
                 }
-                Some(b) if !b.capped => {
+                // A block whose stored pairs alone are over half the cap
+                // is recomputed whole whatever its new pairs hold (the
+                // rule below), so they are not computed first.
+                Some(b) if !b.capped && b.screened <= params.max_candidates as u64 / 2 => {
                     let stack = self.incremental_stack(clips, groups, (g, h), params.window);
                     let new = pass(
                         clips,
