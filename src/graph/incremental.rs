@@ -33,9 +33,8 @@
 //! or an untouched block costs nothing but the filter, and neither does a
 //! block between two groups that the distance bound rules out whole
 //! ([`super::blocks`]). A block the cap cut costs its whole pass again.
-//! Measured (`MOCAP_BENCH=incremental cargo
-//! bench --bench mocap`, on a shared two-core machine, so the seconds are
-//! loose): five minutes added to the studio hour computed 5.5·10⁸ pairs
+//! Measured (`MOCAP_BENCH=incremental cargo bench --bench mocap`, on a
+//! shared two-core machine, so the seconds are loose): five minutes added to the studio hour computed 5.5·10⁸ pairs
 //! where the full build of the 65 minutes computed 1.8·10⁹ (99 s against
 //! 193 s there); 4 of the 55 blocks, those the cap had cut, were recomputed
 //! whole, the other 51 ran on their new × all pairs only.
@@ -516,7 +515,12 @@ impl<'a> Plan<'a> {
         control: &Control,
     ) -> Result<Run, BuildError> {
         let sizes = group_windows(clips, groups, params.window);
-        let spans = group_spans(clips, groups, weights, params)?;
+        // Only a block that gains windows can be spared a pass by them.
+        let spans = if self.windows_added > 0 {
+            group_spans(clips, groups, weights, params)?
+        } else {
+            Vec::new()
+        };
         let order = block_order(groups.len());
         let mut run = Run {
             candidates: Vec::new(),
@@ -571,13 +575,6 @@ impl<'a> Plan<'a> {
                 Self::whole(clips, groups, &sizes, block, threshold, weights, params, &scoped, run)
             };
             let (found, stats, screened) = match stored {
-                // No pair of the block is under its threshold, stored or
-                // new: nothing to compute, nothing to keep.
-                _ if ruled_out(&spans, &sizes, (g, h), threshold) => {
-                    run.increment.blocks_reused += 1;
-                    let none = Pass::ruled_out(&sizes, (g, h));
-                    (Vec::new(), none.stats((g, h), (sizes[g], sizes[h]), threshold), 0)
-                }
                 Some(b) if added.is_empty() && !(removed && b.capped) => {
                     run.increment.blocks_reused += 1;
                     let found = kept(b)?;
@@ -594,6 +591,13 @@ impl<'a> Plan<'a> {
                         refine_s: 0.0,
                     };
                     (found, stats, b.screened)
+                }
+                // No pair of the block is under its threshold, stored or
+                // new: nothing to compute, nothing to keep.
+                _ if ruled_out(&spans, &sizes, (g, h), threshold) => {
+                    run.increment.blocks_reused += 1;
+                    let none = Pass::ruled_out(&sizes, (g, h));
+                    (Vec::new(), none.stats((g, h), (sizes[g], sizes[h]), threshold), 0)
                 }
                 // A block whose stored pairs alone are over half the cap
                 // is recomputed whole whatever its new pairs hold (the
